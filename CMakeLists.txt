@@ -1,0 +1,89 @@
+cmake_minimum_required(VERSION 3.16)
+project(fullslam VERSION 0.1.0 LANGUAGES CXX)
+
+# Release only when no build type was given; never force it (STYLE.md).
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+
+option(FULLSLAM_WERROR "Treat compiler warnings as errors" OFF)
+option(FULLSLAM_BUILD_TESTS "Build the GoogleTest suite" ON)
+option(FULLSLAM_BUILD_TOOLS "Build the fullslam command-line program" ON)
+set(FULLSLAM_SANITIZERS "" CACHE STRING "Semicolon list of sanitizers, e.g. address;undefined")
+
+list(APPEND CMAKE_MODULE_PATH "${CMAKE_CURRENT_SOURCE_DIR}/cmake")
+include(FullslamWarnings)
+include(FullslamSanitizers)
+include(GNUInstallDirs)
+
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(Ceres 2.1 REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)
+
+# One small target per module (DESIGN.md); each links only what it may use.
+function(fullslam_add_module name)
+  cmake_parse_arguments(ARG "" "" "SOURCES;DEPS;PRIVATE_DEPS" ${ARGN})
+  add_library(fullslam_${name} ${ARG_SOURCES})
+  add_library(fullslam::${name} ALIAS fullslam_${name})
+  target_include_directories(fullslam_${name} PUBLIC
+    $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+    $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>
+    PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
+  target_link_libraries(fullslam_${name} PUBLIC ${ARG_DEPS} PRIVATE ${ARG_PRIVATE_DEPS})
+  set_target_properties(fullslam_${name} PROPERTIES EXPORT_NAME ${name})
+  fullslam_set_warnings(fullslam_${name})
+  fullslam_set_sanitizers(fullslam_${name})
+  install(TARGETS fullslam_${name} EXPORT fullslamTargets
+    ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
+    LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR})
+endfunction()
+
+fullslam_add_module(common SOURCES src/common/status.cc src/common/check.cc)
+fullslam_add_module(geometry
+  SOURCES src/geometry/pose2.cc src/geometry/pose3.cc
+  DEPS fullslam::common Eigen3::Eigen)
+fullslam_add_module(graph
+  SOURCES src/graph/graph.cc src/graph/factor.cc
+  DEPS fullslam::geometry)
+fullslam_add_module(io
+  SOURCES src/io/graph_reader.cc src/io/graph_writer.cc src/io/atomic_file.cc
+  DEPS fullslam::graph)
+fullslam_add_module(backend
+  SOURCES src/backend/optimizer.cc src/backend/initialization.cc
+          src/backend/cost_functions.cc src/backend/manifolds.cc
+  DEPS fullslam::graph
+  PRIVATE_DEPS Ceres::ceres nlohmann_json::nlohmann_json)
+
+add_library(fullslam INTERFACE)
+add_library(fullslam::fullslam ALIAS fullslam)
+target_link_libraries(fullslam INTERFACE
+  fullslam::common fullslam::geometry fullslam::graph fullslam::io fullslam::backend)
+set_target_properties(fullslam PROPERTIES EXPORT_NAME fullslam)
+install(TARGETS fullslam EXPORT fullslamTargets)
+install(DIRECTORY include/fullslam DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+
+include(CMakePackageConfigHelpers)
+set(FULLSLAM_CMAKE_DIR ${CMAKE_INSTALL_LIBDIR}/cmake/fullslam)
+install(EXPORT fullslamTargets NAMESPACE fullslam:: DESTINATION ${FULLSLAM_CMAKE_DIR})
+configure_package_config_file(cmake/fullslamConfig.cmake.in
+  ${CMAKE_CURRENT_BINARY_DIR}/fullslamConfig.cmake
+  INSTALL_DESTINATION ${FULLSLAM_CMAKE_DIR})
+write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/fullslamConfigVersion.cmake
+  COMPATIBILITY SameMinorVersion)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/fullslamConfig.cmake
+              ${CMAKE_CURRENT_BINARY_DIR}/fullslamConfigVersion.cmake
+        DESTINATION ${FULLSLAM_CMAKE_DIR})
+
+if(FULLSLAM_BUILD_TOOLS)
+  add_subdirectory(tools)
+endif()
+if(FULLSLAM_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()

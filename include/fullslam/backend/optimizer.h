@@ -1,0 +1,138 @@
+// fullslam/backend/optimizer.h
+//
+// Optimizer: solves a factor graph with Ceres (SuiteSparse CHOLMOD) and
+// writes the estimates back. What it promises:
+//  - the cost is g2o's: each factor's error (factor_errors.h) whitened with
+//    U, UᵀU = Ω, so the reported χ² = Σ eᵀΩe equals g2o's on the same graph;
+//  - SE2 angles and SE3 rotations live on their manifolds (pose2.h, pose3.h);
+//  - the gauge is fixed: variables marked fixed (FIX lines, Options::fixed),
+//    else in every connected part without a fixed variable or a prior, the
+//    pose with the smallest id is held constant (as g2o holds its first
+//    vertex). A graph with a free gauge is never handed to Ceres;
+//  - the graph is only changed when the solve succeeds: on a failure (NaN,
+//    divergence, interruption) the graph keeps its input values.
+// Ceres stays behind this header: no Ceres type appears in it.
+#ifndef FULLSLAM_BACKEND_OPTIMIZER_H_
+#define FULLSLAM_BACKEND_OPTIMIZER_H_
+
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "fullslam/common/status.h"
+#include "fullslam/graph/graph.h"
+
+namespace fullslam {
+
+enum class MinimizerType {
+  kLevenbergMarquardt,  // "lm": Ceres's trust-region LM.
+  kDogleg,              // "dogleg": Powell's dogleg.
+  kGaussNewton,         // "gn": LM started with a huge trust region, so every
+                        // accepted step is the Gauss–Newton step; a step that
+                        // raises χ² is still rejected (no blind GN).
+};
+const char* ToString(MinimizerType type);
+Result<MinimizerType> MinimizerTypeFromString(const std::string& name);
+
+enum class LinearSolverChoice {
+  kAuto,     // "auto": see Options::linear_solver.
+  kCholmod,  // "cholmod": sparse normal Cholesky (CHOLMOD) on the full system.
+  kSchur,    // "schur": eliminate landmarks first (sparse Schur, CHOLMOD).
+};
+const char* ToString(LinearSolverChoice choice);
+Result<LinearSolverChoice> LinearSolverChoiceFromString(const std::string& name);
+
+enum class Termination {
+  kNotRun,        // Optimize() was not called.
+  kConverged,     // A tolerance was met.
+  kNoConvergence, // The iteration limit was reached first; estimates written.
+  kFailure,       // Ceres failed or produced non-finite values; graph unchanged.
+  kUserAbort,     // The callback asked to stop; graph unchanged.
+  kInvalidGraph,  // Validation failed; nothing was solved.
+};
+const char* ToString(Termination termination);
+
+class Optimizer {
+ public:
+  struct IterationReport {
+    int iteration = 0;
+    double chi2 = 0.0;          // 2 × Ceres cost (robustified if kernels are on).
+    double step_norm = 0.0;     // ‖Δx‖ of this iteration.
+    double trust_region_radius = 0.0;
+    bool step_accepted = false;
+    double time_s = 0.0;        // Since the solve started.
+  };
+
+  struct Options {
+    // Minimiser; "gn" is usually fastest from a good initial guess.
+    MinimizerType minimizer = MinimizerType::kGaussNewton;
+    // kAuto: sparse Schur when the graph has landmarks that outnumber a
+    // tenth of the poses, else sparse normal Cholesky; both with CHOLMOD.
+    LinearSolverChoice linear_solver = LinearSolverChoice::kAuto;
+    // Most iterations; reaching it is reported as kNoConvergence.
+    int max_iterations = 100;
+    // Threads for Jacobian evaluation and the linear solver.
+    int num_threads = 1;
+    // Stop when an iteration lowers χ² by less than this fraction.
+    double function_tolerance = 1e-6;
+    // Stop when the largest gradient entry (scaled by Ceres) is below this.
+    double gradient_tolerance = 1e-10;
+    // Stop when ‖Δx‖ ≤ tolerance · (‖x‖ + tolerance).
+    double parameter_tolerance = 1e-8;
+    // Extra variables to hold constant; with none, FIX lines and then the
+    // smallest-id pose per unanchored part fix the gauge.
+    std::vector<Key> fixed;
+    // Called after every iteration; return false to stop the solve (the
+    // graph is then left unchanged).
+    std::function<bool(const IterationReport&)> callback;
+
+    // Names the field, value and rule when an option is out of range.
+    Status Validate() const;
+  };
+
+  struct Summary {
+    Termination termination = Termination::kNotRun;
+    std::string message = "Solve was not called.";
+    double initial_chi2 = 0.0;  // g2o's χ² before and after.
+    double final_chi2 = 0.0;
+    int iterations = 0;         // Iterations Ceres ran (accepted or not).
+    double time_s = 0.0;        // Wall time of Optimize(), problem build included.
+    double solve_time_s = 0.0;  // Of which in Ceres's Solve().
+    std::string linear_solver;  // As used: "SPARSE_NORMAL_CHOLESKY (SUITE_SPARSE)" …
+    std::string minimizer;
+    std::vector<Key> gauge;     // Variables held constant to fix the gauge.
+    std::size_t num_variables = 0;  // Optimised (not fixed, touched).
+    std::size_t num_residuals = 0;
+    std::size_t num_factors = 0;
+
+    bool ok() const {
+      return termination == Termination::kConverged || termination == Termination::kNoConvergence;
+    }
+    // One line: "converged: chi2 1.2e9 -> 137.91 in 6 iterations, 0.08 s (...)".
+    std::string BriefReport() const;
+    // The summary as a JSON object.
+    std::string ToJson() const;
+  };
+
+  Optimizer();
+  explicit Optimizer(Options options);
+
+  // Solves `graph` in place: every variable must have an estimate
+  // (initialization.h gives them one). Returns the summary; estimates are
+  // written back only when summary.ok().
+  Summary Optimize(Graph* graph) const;
+
+  const Options& options() const { return options_; }
+
+ private:
+  Options options_;
+};
+
+// The gauge Optimizer would pick: `extra` plus fixed variables, then the
+// smallest-id pose of each connected part with neither a fixed variable nor
+// a prior. Parts with no pose get their smallest-id variable.
+std::vector<Key> ChooseGauge(const Graph& graph, const std::vector<Key>& extra);
+
+}  // namespace fullslam
+
+#endif  // FULLSLAM_BACKEND_OPTIMIZER_H_

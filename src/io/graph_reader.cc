@@ -1,0 +1,685 @@
+// Reader for g2o files and the dialects listed in graph_io.h.
+#include <algorithm>
+#include <charconv>
+#include <cmath>
+#include <fstream>
+#include <istream>
+#include <set>
+#include <string_view>
+#include <unordered_map>
+#include <unordered_set>
+
+#include <Eigen/Cholesky>
+#include <Eigen/LU>
+
+#include "fullslam/io/graph_io.h"
+
+namespace fullslam {
+namespace {
+
+constexpr const char* kKnownTags =
+    "VERTEX_SE2, VERTEX_XY, VERTEX_SE3:QUAT, VERTEX_TRACKXYZ, EDGE_SE2, EDGE_SE2_XY, "
+    "EDGE_SE3:QUAT, EDGE_SE3_TRACKXYZ, PARAMS_SE3OFFSET, FIX, VERTEX2, EDGE2, EQUIV, VERTEX3, "
+    "EDGE3, ODOMETRY, LANDMARK, LANDMARK2, BR, EDGE_RANGE_BEARING_SE2_XY, EDGE_PRIOR_SE2, "
+    "EDGE_PRIOR_XY, EDGE_PRIOR_SE3:QUAT, EDGE_PRIOR_XYZ";
+
+// Information of EQUIV's zero-motion constraint (graph_io.h).
+constexpr double kEquivInformation = 1e6;
+
+// Splits a line into whitespace-separated tokens (views into the line).
+void Tokenize(std::string_view line, std::vector<std::string_view>* tokens) {
+  tokens->clear();
+  std::size_t i = 0;
+  const std::size_t n = line.size();
+  while (i < n) {
+    while (i < n && (line[i] == ' ' || line[i] == '\t' || line[i] == '\r' || line[i] == '\v' ||
+                     line[i] == '\f')) {
+      ++i;
+    }
+    if (i == n) break;
+    const std::size_t start = i;
+    while (i < n && !(line[i] == ' ' || line[i] == '\t' || line[i] == '\r' || line[i] == '\v' ||
+                      line[i] == '\f')) {
+      ++i;
+    }
+    tokens->push_back(line.substr(start, i - start));
+  }
+}
+
+VariableType ExpectedType(const Factor& f, int slot) {
+  switch (f.type) {
+    case FactorType::kPrior: return f.prior_type;
+    case FactorType::kBetweenPose2: return VariableType::kPose2;
+    case FactorType::kBetweenPose3: return VariableType::kPose3;
+    case FactorType::kPosePoint2:
+    case FactorType::kRangeBearing2: return slot == 0 ? VariableType::kPose2 : VariableType::kPoint2;
+    case FactorType::kPosePoint3: return slot == 0 ? VariableType::kPose3 : VariableType::kPoint3;
+  }
+  return VariableType::kPose2;
+}
+
+// Where a variable id was first mentioned and as what, for implicit variables.
+struct Mention {
+  VariableType type;
+  std::size_t line;
+};
+
+class Parser {
+ public:
+  Parser(std::string name, const GraphReadOptions& options) : name_(std::move(name)), options_(options) {}
+
+  Status ParseLine(std::string_view raw, std::size_t line_number);
+  Result<GraphDocument> Finish();
+
+ private:
+  Status Error(const std::string& what) const {
+    return Status::ParseError(name_ + ":" + std::to_string(line_) + ": " + what);
+  }
+  Status TokenError(std::size_t index, const std::string& expected) const {
+    return Error("token " + std::to_string(index + 1) + " '" + std::string(tokens_[index]) +
+                 "': expected " + expected + " (" + std::string(tokens_[0]) + ")");
+  }
+  Status ExpectCount(std::size_t count, const char* layout) const {
+    if (tokens_.size() == count) return Status::Ok();
+    if (tokens_.size() < count) {
+      return Error(std::string(tokens_[0]) + " needs " + std::to_string(count - 1) +
+                   " values, found " + std::to_string(tokens_.size() - 1) + "; expected '" +
+                   layout + "'");
+    }
+    return Error("unexpected extra token " + std::to_string(count + 1) + " '" +
+                 std::string(tokens_[count]) + "' after " + layout);
+  }
+  Status ParseId(std::size_t index, Key* out) const {
+    const std::string_view t = tokens_[index];
+    const auto [end, ec] = std::from_chars(t.data(), t.data() + t.size(), *out);
+    if (ec != std::errc() || end != t.data() + t.size()) return TokenError(index, "an integer id");
+    return Status::Ok();
+  }
+  Status ParseNumber(std::size_t index, double* out) const {
+    std::string_view t = tokens_[index];
+    if (!t.empty() && t[0] == '+') t.remove_prefix(1);
+    const auto [end, ec] = std::from_chars(t.data(), t.data() + t.size(), *out);
+    if (ec == std::errc::result_out_of_range) return TokenError(index, "a number in double range");
+    if (ec != std::errc() || end != t.data() + t.size()) return TokenError(index, "a number");
+    if (!std::isfinite(*out)) return TokenError(index, "a finite number");
+    return Status::Ok();
+  }
+  // Parses tokens [first, first + n) as numbers.
+  Status ParseNumbers(std::size_t first, int n, double* out) const {
+    for (int k = 0; k < n; ++k) {
+      Status s = ParseNumber(first + static_cast<std::size_t>(k), out + k);
+      if (!s.ok()) return s;
+    }
+    return Status::Ok();
+  }
+  // Reads an n×n symmetric matrix given as its upper triangle, row by row.
+  template <int N>
+  Status ParseUpperTriangle(std::size_t first, Eigen::Matrix<double, N, N>* m) const {
+    std::size_t index = first;
+    for (int r = 0; r < N; ++r) {
+      for (int c = r; c < N; ++c) {
+        double v = 0;
+        Status s = ParseNumber(index++, &v);
+        if (!s.ok()) return s;
+        (*m)(r, c) = v;
+        (*m)(c, r) = v;
+      }
+    }
+    return Status::Ok();
+  }
+  template <int N>
+  Status CheckPositiveDefinite(const Eigen::Matrix<double, N, N>& m, const char* what) const {
+    Eigen::LLT<Eigen::Matrix<double, N, N>> llt(m);
+    if (llt.info() != Eigen::Success || !(m.diagonal().minCoeff() > 0.0)) {
+      return Error(std::string(what) + " is not positive definite");
+    }
+    return Status::Ok();
+  }
+  template <int N>
+  Status CovarianceToInformation(const Eigen::Matrix<double, N, N>& covariance,
+                                 Eigen::Matrix<double, N, N>* information) const {
+    Status s = CheckPositiveDefinite<N>(covariance, "covariance");
+    if (!s.ok()) return s;
+    *information = covariance.inverse();
+    *information = 0.5 * (*information + information->transpose()).eval();
+    return Status::Ok();
+  }
+  Status ParseQuaternion(std::size_t first, Eigen::Quaterniond* q) const {
+    double c[4];
+    Status s = ParseNumbers(first, 4, c);
+    if (!s.ok()) return s;
+    const double norm = std::sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2] + c[3] * c[3]);
+    if (!(norm > 1e-12) || !std::isfinite(norm)) {
+      return TokenError(first, "a quaternion qx qy qz qw of non-zero norm");
+    }
+    *q = Eigen::Quaterniond(c[3] / norm, c[0] / norm, c[1] / norm, c[2] / norm);
+    return Status::Ok();
+  }
+
+  Status AddVariable(const Variable& v) {
+    if (doc_.graph.HasVariable(v.id)) {
+      return Error("duplicate vertex id " + std::to_string(v.id) + " (first defined on line " +
+                   std::to_string(vertex_lines_[v.id]) + ")");
+    }
+    vertex_lines_[v.id] = line_;
+    doc_.lines.push_back({GraphDocument::LineKind::kVariable, doc_.graph.variables().size()});
+    return doc_.graph.AddVariable(v);
+  }
+  void Mentions(Key id, VariableType type) { mentions_.try_emplace(id, Mention{type, line_}); }
+  // Adds `f` after checking its information matrix (read from the line's
+  // tokens starting at `info_token`) is symmetric positive definite.
+  Status AddFactor(const Factor& f, std::size_t info_token) {
+    const Eigen::MatrixXd information = f.Information();
+    Eigen::LLT<Eigen::MatrixXd> llt(information);
+    if (llt.info() != Eigen::Success || !(information.diagonal().minCoeff() > 0.0)) {
+      return Error("information matrix (from token " + std::to_string(info_token + 1) +
+                   ") is not positive definite; expected a symmetric positive definite " +
+                   std::to_string(f.dim) + "x" + std::to_string(f.dim) + " upper triangle (" +
+                   std::string(tokens_[0]) + ")");
+    }
+    doc_.lines.push_back({GraphDocument::LineKind::kFactor, doc_.graph.factors().size()});
+    factor_lines_.push_back(line_);
+    doc_.graph.AddFactor(f);
+    return Status::Ok();
+  }
+
+  Status ParseVertexSe2(bool toro);
+  Status ParseVertexSe3Quat();
+  Status ParseVertex3();
+  Status ParsePoint(int dim);
+  Status ParseEdgeSe2(bool toro);
+  Status ParseEquiv();
+  Status ParseOdometry();
+  Status ParseEdgeSe3Quat();
+  Status ParseEdge3();
+  Status ParseEdgePoint2(const char* tag);
+  Status ParseEdgeTrackXyz();
+  Status ParseBearingRange();
+  Status ParseRangeBearing();
+  Status ParsePrior(VariableType type);
+  Status ParseFix();
+  Status ParseParams();
+
+  std::string name_;
+  GraphReadOptions options_;
+  std::size_t line_ = 0;
+  std::vector<std::string_view> tokens_;
+  GraphDocument doc_;
+  std::unordered_map<Key, std::size_t> vertex_lines_;
+  std::unordered_map<Key, Mention> mentions_;
+  std::vector<std::size_t> landmark2_factors_;
+  std::vector<std::size_t> factor_lines_;
+  std::vector<std::pair<Key, std::size_t>> fixes_;  // id, line
+  std::set<int> offsets_defined_;
+  int edge2_order_ = 0;  // 0 undecided, 1 TORO, 2 g2o.
+  std::size_t edge2_decided_line_ = 0;
+};
+
+Status Parser::ParseVertexSe2(bool toro) {
+  Status s = ExpectCount(5, toro ? "VERTEX2 id x y theta" : "VERTEX_SE2 id x y theta");
+  Key id = 0;
+  double v[3];
+  if (s.ok()) s = ParseId(1, &id);
+  if (s.ok()) s = ParseNumbers(2, 3, v);
+  if (s.ok()) s = AddVariable(Variable::FromPose2(id, Pose2(v[0], v[1], v[2])));
+  return s;
+}
+
+Status Parser::ParseVertexSe3Quat() {
+  Status s = ExpectCount(9, "VERTEX_SE3:QUAT id x y z qx qy qz qw");
+  Key id = 0;
+  double t[3];
+  Eigen::Quaterniond q;
+  if (s.ok()) s = ParseId(1, &id);
+  if (s.ok()) s = ParseNumbers(2, 3, t);
+  if (s.ok()) s = ParseQuaternion(5, &q);
+  if (s.ok()) s = AddVariable(Variable::FromPose3(id, Pose3(q, Eigen::Vector3d(t[0], t[1], t[2]))));
+  return s;
+}
+
+Status Parser::ParseVertex3() {
+  Status s = ExpectCount(8, "VERTEX3 id x y z roll pitch yaw");
+  Key id = 0;
+  double v[6];
+  if (s.ok()) s = ParseId(1, &id);
+  if (s.ok()) s = ParseNumbers(2, 6, v);
+  if (s.ok()) {
+    s = AddVariable(Variable::FromPose3(
+        id, Pose3::FromRollPitchYaw(Eigen::Vector3d(v[0], v[1], v[2]), v[3], v[4], v[5])));
+  }
+  return s;
+}
+
+Status Parser::ParsePoint(int dim) {
+  Status s = ExpectCount(static_cast<std::size_t>(dim) + 2,
+                         dim == 2 ? "VERTEX_XY id x y" : "VERTEX_TRACKXYZ id x y z");
+  Key id = 0;
+  double v[3];
+  if (s.ok()) s = ParseId(1, &id);
+  if (s.ok()) s = ParseNumbers(2, dim, v);
+  if (!s.ok()) return s;
+  return AddVariable(dim == 2 ? Variable::FromPoint2(id, Eigen::Vector2d(v[0], v[1]))
+                              : Variable::FromPoint3(id, Eigen::Vector3d(v[0], v[1], v[2])));
+}
+
+Status Parser::ParseEdgeSe2(bool toro) {
+  Status s = ExpectCount(12, toro ? "EDGE2 i j dx dy dtheta Ixx Ixy Iyy Itt Ixt Iyt"
+                                  : "EDGE_SE2 i j dx dy dtheta I11 I12 I13 I22 I23 I33");
+  Key i = 0, j = 0;
+  double z[3], w[6];
+  if (s.ok()) s = ParseId(1, &i);
+  if (s.ok()) s = ParseId(2, &j);
+  if (s.ok()) s = ParseNumbers(3, 3, z);
+  if (s.ok()) s = ParseNumbers(6, 6, w);
+  if (!s.ok()) return s;
+  auto g2o_order = [&] {
+    Eigen::Matrix3d m;
+    m << w[0], w[1], w[2], w[1], w[3], w[4], w[2], w[4], w[5];
+    return m;
+  };
+  auto toro_order = [&] {
+    Eigen::Matrix3d m;
+    m << w[0], w[1], w[4], w[1], w[2], w[5], w[4], w[5], w[3];
+    return m;
+  };
+  Eigen::Matrix3d information = g2o_order();
+  if (toro) {
+    if (edge2_order_ == 0) {
+      const Eigen::Matrix3d t = toro_order();
+      const bool toro_pd = Eigen::LLT<Eigen::Matrix3d>(t).info() == Eigen::Success &&
+                           t.diagonal().minCoeff() > 0;
+      const Eigen::Matrix3d g = g2o_order();
+      const bool g2o_pd = Eigen::LLT<Eigen::Matrix3d>(g).info() == Eigen::Success &&
+                          g.diagonal().minCoeff() > 0;
+      edge2_order_ = (!toro_pd && g2o_pd) ? 2 : 1;
+      edge2_decided_line_ = line_;
+      if (edge2_order_ == 2) {
+        doc_.notes.push_back("EDGE2 information read in g2o's order (I11 I12 I13 I22 I23 I33): "
+                             "in TORO's order the first EDGE2 (line " +
+                             std::to_string(line_) + ") is not positive definite");
+      }
+    }
+    information = edge2_order_ == 1 ? toro_order() : g2o_order();
+  }
+  Mentions(i, VariableType::kPose2);
+  Mentions(j, VariableType::kPose2);
+  return AddFactor(Factor::BetweenPose2(i, j, Pose2(z[0], z[1], z[2]), information), 5);
+}
+
+Status Parser::ParseEquiv() {
+  Status s = ExpectCount(3, "EQUIV i j");
+  Key i = 0, j = 0;
+  if (s.ok()) s = ParseId(1, &i);
+  if (s.ok()) s = ParseId(2, &j);
+  if (!s.ok()) return s;
+  Mentions(i, VariableType::kPose2);
+  Mentions(j, VariableType::kPose2);
+  return AddFactor(Factor::BetweenPose2(i, j, Pose2(), kEquivInformation * Eigen::Matrix3d::Identity()), 1);
+}
+
+Status Parser::ParseOdometry() {
+  Status s = ExpectCount(12, "ODOMETRY i j dx dy dtheta S11 S12 S13 S22 S23 S33 (covariance)");
+  Key i = 0, j = 0;
+  double z[3];
+  Eigen::Matrix3d covariance, information;
+  if (s.ok()) s = ParseId(1, &i);
+  if (s.ok()) s = ParseId(2, &j);
+  if (s.ok()) s = ParseNumbers(3, 3, z);
+  if (s.ok()) s = ParseUpperTriangle<3>(6, &covariance);
+  if (s.ok()) s = CovarianceToInformation<3>(covariance, &information);
+  if (!s.ok()) return s;
+  Mentions(i, VariableType::kPose2);
+  Mentions(j, VariableType::kPose2);
+  return AddFactor(Factor::BetweenPose2(i, j, Pose2(z[0], z[1], z[2]), information), 5);
+}
+
+Status Parser::ParseEdgeSe3Quat() {
+  Status s = ExpectCount(31, "EDGE_SE3:QUAT i j x y z qx qy qz qw + 21 information entries");
+  Key i = 0, j = 0;
+  double t[3];
+  Eigen::Quaterniond q;
+  Matrix6d information;
+  if (s.ok()) s = ParseId(1, &i);
+  if (s.ok()) s = ParseId(2, &j);
+  if (s.ok()) s = ParseNumbers(3, 3, t);
+  if (s.ok()) s = ParseQuaternion(6, &q);
+  if (s.ok()) s = ParseUpperTriangle<6>(10, &information);
+  if (!s.ok()) return s;
+  Mentions(i, VariableType::kPose3);
+  Mentions(j, VariableType::kPose3);
+  return AddFactor(Factor::BetweenPose3(i, j, Pose3(q, Eigen::Vector3d(t[0], t[1], t[2])), information), 9);
+}
+
+Status Parser::ParseEdge3() {
+  Status s = ExpectCount(30, "EDGE3 i j x y z roll pitch yaw + 21 information entries");
+  Key i = 0, j = 0;
+  double v[6];
+  Matrix6d information;
+  if (s.ok()) s = ParseId(1, &i);
+  if (s.ok()) s = ParseId(2, &j);
+  if (s.ok()) s = ParseNumbers(3, 6, v);
+  if (s.ok()) s = ParseUpperTriangle<6>(9, &information);
+  if (!s.ok()) return s;
+  // e_rpy ≈ 2 e_qvec near the optimum, so Ω_qvec = T Ω_rpy T, T = diag(1,1,1,2,2,2).
+  Vector6d scale;
+  scale << 1, 1, 1, 2, 2, 2;
+  information = scale.asDiagonal() * information * scale.asDiagonal();
+  Mentions(i, VariableType::kPose3);
+  Mentions(j, VariableType::kPose3);
+  return AddFactor(Factor::BetweenPose3(
+      i, j, Pose3::FromRollPitchYaw(Eigen::Vector3d(v[0], v[1], v[2]), v[3], v[4], v[5]),
+      information), 8);
+}
+
+Status Parser::ParseEdgePoint2(const char* tag) {
+  const std::string t(tag);
+  const bool covariance = t == "LANDMARK";
+  Status s = ExpectCount(8, covariance ? "LANDMARK i l x y S11 S12 S22 (covariance)"
+                                       : (t + " i l x y I11 I12 I22").c_str());
+  Key i = 0, l = 0;
+  double z[2];
+  Eigen::Matrix2d m, information;
+  if (s.ok()) s = ParseId(1, &i);
+  if (s.ok()) s = ParseId(2, &l);
+  if (s.ok()) s = ParseNumbers(3, 2, z);
+  if (s.ok()) s = ParseUpperTriangle<2>(5, &m);
+  if (s.ok() && covariance) s = CovarianceToInformation<2>(m, &information);
+  if (!s.ok()) return s;
+  if (!covariance) information = m;
+  Mentions(i, VariableType::kPose2);
+  if (t == "LANDMARK2") {
+    landmark2_factors_.push_back(doc_.graph.factors().size());
+  } else {
+    Mentions(l, VariableType::kPoint2);
+  }
+  return AddFactor(Factor::PosePoint2(i, l, Eigen::Vector2d(z[0], z[1]), information), 4);
+}
+
+Status Parser::ParseEdgeTrackXyz() {
+  Status s = ExpectCount(13, "EDGE_SE3_TRACKXYZ i l offset_id x y z + 6 information entries");
+  Key i = 0, l = 0, offset = 0;
+  double z[3];
+  Eigen::Matrix3d information;
+  if (s.ok()) s = ParseId(1, &i);
+  if (s.ok()) s = ParseId(2, &l);
+  if (s.ok()) s = ParseId(3, &offset);
+  if (s.ok()) s = ParseNumbers(4, 3, z);
+  if (s.ok()) s = ParseUpperTriangle<3>(7, &information);
+  if (!s.ok()) return s;
+  if (offsets_defined_.count(static_cast<int>(offset)) == 0) {
+    return TokenError(3, "the id of a PARAMS_SE3OFFSET defined above");
+  }
+  Mentions(i, VariableType::kPose3);
+  Mentions(l, VariableType::kPoint3);
+  return AddFactor(Factor::PosePoint3(i, l, Eigen::Vector3d(z[0], z[1], z[2]), information,
+                               static_cast<int>(offset)), 6);
+}
+
+Status Parser::ParseBearingRange() {
+  Status s = ExpectCount(7, "BR i l bearing range sigma_bearing sigma_range");
+  Key i = 0, l = 0;
+  double v[4];
+  if (s.ok()) s = ParseId(1, &i);
+  if (s.ok()) s = ParseId(2, &l);
+  if (s.ok()) s = ParseNumbers(3, 4, v);
+  if (!s.ok()) return s;
+  if (!(v[2] > 0.0)) return TokenError(5, "a positive standard deviation");
+  if (!(v[3] > 0.0)) return TokenError(6, "a positive standard deviation");
+  Mentions(i, VariableType::kPose2);
+  Mentions(l, VariableType::kPoint2);
+  const Eigen::Matrix2d information =
+      Eigen::Vector2d(1.0 / (v[3] * v[3]), 1.0 / (v[2] * v[2])).asDiagonal();
+  return AddFactor(Factor::RangeBearing2(i, l, v[1], v[0], information), 4);
+}
+
+Status Parser::ParseRangeBearing() {
+  Status s = ExpectCount(8, "EDGE_RANGE_BEARING_SE2_XY i l range bearing I11 I12 I22");
+  Key i = 0, l = 0;
+  double z[2];
+  Eigen::Matrix2d information;
+  if (s.ok()) s = ParseId(1, &i);
+  if (s.ok()) s = ParseId(2, &l);
+  if (s.ok()) s = ParseNumbers(3, 2, z);
+  if (s.ok()) s = ParseUpperTriangle<2>(5, &information);
+  if (!s.ok()) return s;
+  Mentions(i, VariableType::kPose2);
+  Mentions(l, VariableType::kPoint2);
+  return AddFactor(Factor::RangeBearing2(i, l, z[0], z[1], information), 4);
+}
+
+Status Parser::ParsePrior(VariableType type) {
+  Key id = 0;
+  Status s;
+  switch (type) {
+    case VariableType::kPose2: {
+      s = ExpectCount(11, "EDGE_PRIOR_SE2 id x y theta + 6 information entries");
+      double z[3];
+      Eigen::Matrix3d information;
+      if (s.ok()) s = ParseId(1, &id);
+      if (s.ok()) s = ParseNumbers(2, 3, z);
+      if (s.ok()) s = ParseUpperTriangle<3>(5, &information);
+      if (s.ok()) s = AddFactor(Factor::PriorPose2(id, Pose2(z[0], z[1], z[2]), information), 4);
+      break;
+    }
+    case VariableType::kPoint2: {
+      s = ExpectCount(7, "EDGE_PRIOR_XY id x y I11 I12 I22");
+      double z[2];
+      Eigen::Matrix2d information;
+      if (s.ok()) s = ParseId(1, &id);
+      if (s.ok()) s = ParseNumbers(2, 2, z);
+      if (s.ok()) s = ParseUpperTriangle<2>(4, &information);
+      if (s.ok()) s = AddFactor(Factor::PriorPoint2(id, Eigen::Vector2d(z[0], z[1]), information), 3);
+      break;
+    }
+    case VariableType::kPose3: {
+      s = ExpectCount(30, "EDGE_PRIOR_SE3:QUAT id x y z qx qy qz qw + 21 information entries");
+      double t[3];
+      Eigen::Quaterniond q;
+      Matrix6d information;
+      if (s.ok()) s = ParseId(1, &id);
+      if (s.ok()) s = ParseNumbers(2, 3, t);
+      if (s.ok()) s = ParseQuaternion(5, &q);
+      if (s.ok()) s = ParseUpperTriangle<6>(9, &information);
+      if (s.ok()) {
+        s = AddFactor(Factor::PriorPose3(id, Pose3(q, Eigen::Vector3d(t[0], t[1], t[2])), information), 8);
+      }
+      break;
+    }
+    case VariableType::kPoint3: {
+      s = ExpectCount(11, "EDGE_PRIOR_XYZ id x y z + 6 information entries");
+      double z[3];
+      Eigen::Matrix3d information;
+      if (s.ok()) s = ParseId(1, &id);
+      if (s.ok()) s = ParseNumbers(2, 3, z);
+      if (s.ok()) s = ParseUpperTriangle<3>(5, &information);
+      if (s.ok()) {
+        s = AddFactor(Factor::PriorPoint3(id, Eigen::Vector3d(z[0], z[1], z[2]), information), 4);
+      }
+      break;
+    }
+  }
+  if (s.ok()) Mentions(id, type);
+  return s;
+}
+
+Status Parser::ParseFix() {
+  if (tokens_.size() < 2) return Error("FIX needs at least one vertex id");
+  std::vector<Key> ids;
+  for (std::size_t k = 1; k < tokens_.size(); ++k) {
+    Key id = 0;
+    Status s = ParseId(k, &id);
+    if (!s.ok()) return s;
+    ids.push_back(id);
+    fixes_.emplace_back(id, line_);
+  }
+  doc_.lines.push_back({GraphDocument::LineKind::kFix, doc_.fix_lines.size()});
+  doc_.fix_lines.push_back(std::move(ids));
+  return Status::Ok();
+}
+
+Status Parser::ParseParams() {
+  Status s = ExpectCount(9, "PARAMS_SE3OFFSET id x y z qx qy qz qw");
+  Key id = 0;
+  double t[3];
+  Eigen::Quaterniond q;
+  if (s.ok()) s = ParseId(1, &id);
+  if (s.ok()) s = ParseNumbers(2, 3, t);
+  if (s.ok()) s = ParseQuaternion(5, &q);
+  if (!s.ok()) return s;
+  if (id < 0 || id > 1000000) return TokenError(1, "a parameter id in [0, 1000000]");
+  if (!offsets_defined_.insert(static_cast<int>(id)).second) {
+    return TokenError(1, "a PARAMS_SE3OFFSET id not defined before");
+  }
+  doc_.graph.SetSe3Offset(static_cast<int>(id), Pose3(q, Eigen::Vector3d(t[0], t[1], t[2])));
+  doc_.lines.push_back({GraphDocument::LineKind::kParams, static_cast<std::size_t>(id)});
+  return Status::Ok();
+}
+
+Status Parser::ParseLine(std::string_view raw, std::size_t line_number) {
+  line_ = line_number;
+  Tokenize(raw, &tokens_);
+  if (tokens_.empty() || tokens_[0][0] == '#') {
+    std::string_view kept = raw;
+    while (!kept.empty() && (kept.back() == '\r' || kept.back() == ' ' || kept.back() == '\t')) {
+      kept.remove_suffix(1);
+    }
+    doc_.lines.push_back({GraphDocument::LineKind::kVerbatim, doc_.verbatim.size()});
+    doc_.verbatim.emplace_back(kept);
+    return Status::Ok();
+  }
+  const std::string_view tag = tokens_[0];
+  Status s;
+  if (tag == "VERTEX_SE2") s = ParseVertexSe2(false);
+  else if (tag == "VERTEX2") s = ParseVertexSe2(true);
+  else if (tag == "VERTEX_XY") s = ParsePoint(2);
+  else if (tag == "VERTEX_SE3:QUAT") s = ParseVertexSe3Quat();
+  else if (tag == "VERTEX3") s = ParseVertex3();
+  else if (tag == "VERTEX_TRACKXYZ") s = ParsePoint(3);
+  else if (tag == "EDGE_SE2") s = ParseEdgeSe2(false);
+  else if (tag == "EDGE2") s = ParseEdgeSe2(true);
+  else if (tag == "EQUIV") s = ParseEquiv();
+  else if (tag == "ODOMETRY") s = ParseOdometry();
+  else if (tag == "EDGE_SE3:QUAT") s = ParseEdgeSe3Quat();
+  else if (tag == "EDGE3") s = ParseEdge3();
+  else if (tag == "EDGE_SE2_XY") s = ParseEdgePoint2("EDGE_SE2_XY");
+  else if (tag == "LANDMARK2") s = ParseEdgePoint2("LANDMARK2");
+  else if (tag == "LANDMARK") s = ParseEdgePoint2("LANDMARK");
+  else if (tag == "EDGE_SE3_TRACKXYZ") s = ParseEdgeTrackXyz();
+  else if (tag == "BR") s = ParseBearingRange();
+  else if (tag == "EDGE_RANGE_BEARING_SE2_XY") s = ParseRangeBearing();
+  else if (tag == "EDGE_PRIOR_SE2") s = ParsePrior(VariableType::kPose2);
+  else if (tag == "EDGE_PRIOR_XY") s = ParsePrior(VariableType::kPoint2);
+  else if (tag == "EDGE_PRIOR_SE3:QUAT") s = ParsePrior(VariableType::kPose3);
+  else if (tag == "EDGE_PRIOR_XYZ") s = ParsePrior(VariableType::kPoint3);
+  else if (tag == "FIX") s = ParseFix();
+  else if (tag == "PARAMS_SE3OFFSET") s = ParseParams();
+  else if (options_.skip_unknown) {
+    ++doc_.skipped_unknown;
+    return Status::Ok();
+  } else {
+    return Error("unknown tag '" + std::string(tag) + "'; expected one of " + kKnownTags +
+                 " (or pass --skip-unknown)");
+  }
+  if (s.ok()) ++doc_.tag_counts[std::string(tag)];
+  return s;
+}
+
+Result<GraphDocument> Parser::Finish() {
+  Graph& graph = doc_.graph;
+  // LANDMARK2 landmarks: their own id space (cityTrees10000).
+  if (!landmark2_factors_.empty()) {
+    Key max_id = 0;
+    bool collide = false;
+    for (const auto& [id, mention] : mentions_) max_id = std::max(max_id, id);
+    for (const auto& v : graph.variables()) max_id = std::max(max_id, v.id);
+    for (std::size_t index : landmark2_factors_) {
+      const Key l = graph.factors()[index].keys[1];
+      max_id = std::max(max_id, l);
+      auto m = mentions_.find(l);
+      const Variable* v = graph.FindVariable(l);
+      if ((m != mentions_.end() && m->second.type != VariableType::kPoint2) ||
+          (v != nullptr && v->type != VariableType::kPoint2)) {
+        collide = true;
+      }
+    }
+    if (collide) {
+      Key shift = 1;
+      while (shift <= max_id) shift *= 10;
+      doc_.landmark_id_shift = shift;
+      doc_.notes.push_back("LANDMARK2 landmark ids collide with pose ids: landmark l is written as "
+                           "vertex " + std::to_string(shift) + " + l");
+    }
+    for (std::size_t index : landmark2_factors_) {
+      Factor& f = graph.mutable_factors()[index];
+      f.keys[1] += doc_.landmark_id_shift;
+      mentions_.try_emplace(f.keys[1], Mention{VariableType::kPoint2, 0});
+    }
+  }
+  // Variables that only edges mention, in order of first mention.
+  std::vector<std::pair<std::size_t, Key>> implicit;
+  for (const auto& [id, mention] : mentions_) {
+    const Variable* v = graph.FindVariable(id);
+    if (v == nullptr) implicit.emplace_back(mention.line, id);
+  }
+  std::sort(implicit.begin(), implicit.end());
+  for (const auto& [line, id] : implicit) {
+    Status s = graph.AddVariable(Variable::Uninitialized(id, mentions_.at(id).type));
+    if (!s.ok()) return s;
+  }
+  doc_.variables_without_estimate = implicit.size();
+  if (!implicit.empty()) {
+    doc_.notes.push_back(std::to_string(implicit.size()) +
+                         " variables have no vertex line; they need an initial guess");
+  }
+  for (const auto& [id, line] : fixes_) {
+    Variable* v = graph.FindMutableVariable(id);
+    if (v == nullptr) {
+      return Status::ParseError(name_ + ":" + std::to_string(line) + ": FIX refers to vertex " +
+                                std::to_string(id) + ", which no line defines");
+    }
+    v->fixed = true;
+  }
+  // Type clashes: an id used as a pose by one line and as a point by another.
+  for (std::size_t i = 0; i < graph.factors().size(); ++i) {
+    const Factor& f = graph.factors()[i];
+    for (int slot = 0; slot < f.num_keys(); ++slot) {
+      const Key id = f.keys[static_cast<std::size_t>(slot)];
+      const VariableType needed = ExpectedType(f, slot);
+      const VariableType actual = graph.variable(id).type;
+      if (needed != actual) {
+        return Status::ParseError(name_ + ":" + std::to_string(factor_lines_[i]) + ": vertex " +
+                                  std::to_string(id) + " is a " + ToString(actual) +
+                                  ", expected a " + ToString(needed) + " here");
+      }
+    }
+  }
+  if (graph.variables().empty() && graph.factors().empty()) {
+    return Status::ParseError(name_ + ": no vertices or edges in the file");
+  }
+  return std::move(doc_);
+}
+
+}  // namespace
+
+Result<GraphDocument> ReadGraph(std::istream& in, const std::string& name,
+                                const GraphReadOptions& options) {
+  Parser parser(name, options);
+  std::string line;
+  std::size_t line_number = 0;
+  while (std::getline(in, line)) {
+    ++line_number;
+    Status s = parser.ParseLine(line, line_number);
+    if (!s.ok()) return s;
+  }
+  if (in.bad()) return Status::IoError(name + ": read failed after line " + std::to_string(line_number));
+  if (line_number == 0) return Status::ParseError(name + ": file is empty");
+  return parser.Finish();
+}
+
+Result<GraphDocument> ReadGraphFile(const std::string& path, const GraphReadOptions& options) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return Status::IoError("cannot open '" + path + "' for reading");
+  return ReadGraph(in, path, options);
+}
+
+}  // namespace fullslam

@@ -1,0 +1,29 @@
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+add_library(fullslam_testing INTERFACE)
+target_include_directories(fullslam_testing INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(fullslam_testing INTERFACE fullslam::fullslam GTest::gtest GTest::gtest_main)
+
+function(fullslam_add_test name)
+  add_executable(${name} ${ARGN})
+  target_link_libraries(${name} PRIVATE fullslam_testing)
+  fullslam_set_warnings(${name})
+  fullslam_set_sanitizers(${name})
+  target_compile_definitions(${name} PRIVATE
+    FULLSLAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+    FULLSLAM_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data")
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
+endfunction()
+
+fullslam_add_test(geometry_test geometry/pose2_test.cc geometry/pose3_test.cc)
+fullslam_add_test(graph_test graph/graph_test.cc graph/factor_errors_test.cc)
+fullslam_add_test(io_test io/graph_io_test.cc)
+fullslam_add_test(backend_test backend/optimizer_test.cc backend/manifolds_test.cc)
+target_include_directories(backend_test PRIVATE ${PROJECT_SOURCE_DIR}/src)
+target_link_libraries(backend_test PRIVATE Ceres::ceres)
+fullslam_add_test(datasets_test backend/datasets_test.cc)
+
+if(FULLSLAM_BUILD_TOOLS)
+  add_subdirectory(tools)
+endif()

@@ -1,0 +1,18 @@
+find_package(CLI11 REQUIRED)
+
+add_executable(fullslam_cli
+  fullslam/main.cc
+  fullslam/optimize_command.cc
+  fullslam/interrupt.cc)
+set_target_properties(fullslam_cli PROPERTIES OUTPUT_NAME fullslam)
+target_link_libraries(fullslam_cli PRIVATE fullslam::fullslam CLI11::CLI11 nlohmann_json::nlohmann_json)
+target_include_directories(fullslam_cli PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+fullslam_set_warnings(fullslam_cli)
+fullslam_set_sanitizers(fullslam_cli)
+install(TARGETS fullslam_cli RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+
+# Generates data/demo_manhattan.g2o (the quick start's default data).
+add_executable(fullslam_make_demo_graph make_demo_graph.cc)
+target_link_libraries(fullslam_make_demo_graph PRIVATE fullslam::io)
+fullslam_set_warnings(fullslam_make_demo_graph)
+fullslam_set_sanitizers(fullslam_make_demo_graph)

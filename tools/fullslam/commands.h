@@ -1,0 +1,17 @@
+// The subcommands of the fullslam program: each registers its flags on the
+// CLI11 app and returns the process exit code when run.
+#ifndef FULLSLAM_TOOLS_COMMANDS_H_
+#define FULLSLAM_TOOLS_COMMANDS_H_
+
+#include <functional>
+
+#include <CLI/CLI.hpp>
+
+namespace fullslam::tools {
+
+// Adds `optimize` to `app`; `run` is set to the function that executes it.
+void AddOptimizeCommand(CLI::App* app, std::function<int()>* run);
+
+}  // namespace fullslam::tools
+
+#endif  // FULLSLAM_TOOLS_COMMANDS_H_

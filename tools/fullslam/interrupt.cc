@@ -1,0 +1,29 @@
+#include "fullslam/interrupt.h"
+
+#include <atomic>
+#include <csignal>
+#include <unistd.h>
+
+namespace fullslam::tools {
+namespace {
+std::atomic<int> g_signals{0};
+
+extern "C" void OnSignal(int signal_number) {
+  if (g_signals.fetch_add(1) >= 1) {
+    // Second signal: leave now. Temporary files are the only thing left.
+    ::_exit(128 + signal_number);
+  }
+}
+}  // namespace
+
+void InstallInterruptHandler() {
+  struct sigaction action {};
+  action.sa_handler = OnSignal;
+  sigemptyset(&action.sa_mask);
+  sigaction(SIGINT, &action, nullptr);
+  sigaction(SIGTERM, &action, nullptr);
+}
+
+bool Interrupted() { return g_signals.load() > 0; }
+
+}  // namespace fullslam::tools

@@ -1,0 +1,169 @@
+// fullslam optimize IN -o OUT: read a graph file, optimise it, write it back.
+#include <chrono>
+#include <cstdio>
+#include <fstream>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <CLI/CLI.hpp>
+#include <nlohmann/json.hpp>
+
+#include "fullslam/backend/initialization.h"
+#include "fullslam/backend/optimizer.h"
+#include "fullslam/commands.h"
+#include "fullslam/interrupt.h"
+#include "fullslam/io/atomic_file.h"
+#include "fullslam/io/graph_io.h"
+
+namespace fullslam::tools {
+namespace {
+
+struct OptimizeArgs {
+  std::string input;
+  std::string output;
+  std::string json_path;
+  int max_iterations = 100;
+  std::string solver = "gn";
+  std::string linear_solver = "auto";
+  std::string init = "auto";
+  std::vector<Key> fix;
+  bool skip_unknown = false;
+  int threads = 1;
+  bool quiet = false;
+};
+
+int Fail(const std::string& message) {
+  std::fprintf(stderr, "fullslam optimize: error: %s\n", message.c_str());
+  return 1;
+}
+
+int RunOptimize(const OptimizeArgs& args) {
+  const auto start = std::chrono::steady_clock::now();
+  auto since_start = [&] {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  };
+  Optimizer::Options options;
+  options.max_iterations = args.max_iterations;
+  options.num_threads = args.threads;
+  auto minimizer = MinimizerTypeFromString(args.solver);
+  if (!minimizer.ok()) return Fail(minimizer.status().message());
+  options.minimizer = *minimizer;
+  auto linear = LinearSolverChoiceFromString(args.linear_solver);
+  if (!linear.ok()) return Fail(linear.status().message());
+  options.linear_solver = *linear;
+  auto init = InitMethodFromString(args.init);
+  if (!init.ok()) return Fail(init.status().message());
+  if (Status s = options.Validate(); !s.ok()) return Fail(s.message());
+  if (args.output == args.input) return Fail("the output must not overwrite the input");
+
+  // Outputs are opened (as temporary files) before any work, so an
+  // unwritable destination fails at once; they appear only on success.
+  AtomicFile output;
+  if (Status s = output.Open(args.output); !s.ok()) return Fail(s.message());
+  AtomicFile json_file;
+  if (!args.json_path.empty()) {
+    if (Status s = json_file.Open(args.json_path); !s.ok()) return Fail(s.message());
+  }
+
+  GraphReadOptions read_options;
+  read_options.skip_unknown = args.skip_unknown;
+  auto document = ReadGraphFile(args.input, read_options);
+  if (!document.ok()) return Fail(document.status().message());
+  GraphDocument& doc = *document;
+  const double read_s = since_start();
+  for (const auto& note : doc.notes) std::printf("note: %s\n", note.c_str());
+  if (doc.skipped_unknown > 0) {
+    std::printf("note: skipped %zu lines with unknown tags\n", doc.skipped_unknown);
+  }
+  Graph& graph = doc.graph;
+  for (Key id : args.fix) {
+    if (!graph.HasVariable(id)) return Fail("--fix " + std::to_string(id) + ": no such vertex");
+  }
+  options.fixed = args.fix;
+  const ValidationReport report = graph.Validate();
+  if (!report.ok()) return Fail(args.input + ": invalid graph:\n" + report.ToString(10));
+  std::size_t untouched = 0;
+  for (const auto& w : report.warnings) untouched += w.find("not touched") != std::string::npos;
+  if (untouched > 0) {
+    std::printf("note: %zu vertices are not touched by any edge; they keep their values\n",
+                untouched);
+  }
+  const std::vector<Key> gauge = ChooseGauge(graph, options.fixed);
+  int num_components = 0;
+  graph.ConnectedComponents(&num_components);
+  auto init_report = Initialize(&graph, *init, gauge);
+  if (!init_report.ok()) return Fail(init_report.status().message());
+  std::printf("read %s: %zu poses, %zu landmarks, %zu edges in %.3f s; %s\n", args.input.c_str(),
+              graph.NumPoses(), graph.NumLandmarks(), graph.factors().size(), read_s,
+              init_report->BriefReport().c_str());
+  if (num_components > 1) {
+    std::printf("note: the graph has %d disconnected parts; each has its own gauge\n",
+                num_components);
+  }
+
+  InstallInterruptHandler();
+  options.callback = [&](const Optimizer::IterationReport& it) {
+    if (!args.quiet) {
+      std::printf("iteration %3d  chi2 %-16.10g step %-11.4g radius %-9.3g %s %.3f s\n",
+                  it.iteration, it.chi2, it.step_norm, it.trust_region_radius,
+                  it.step_accepted ? "accepted" : "rejected", it.time_s);
+      std::fflush(stdout);
+    }
+    return !Interrupted();
+  };
+  const Optimizer optimizer(options);
+  const Optimizer::Summary summary = optimizer.Optimize(&graph);
+  if (Interrupted()) return Fail("interrupted; no output written");
+  if (!summary.ok()) {
+    return Fail(std::string("optimisation failed (") + ToString(summary.termination) +
+                "): " + summary.message + "; no output written");
+  }
+  if (Status s = WriteG2o(doc, output.stream()); !s.ok()) return Fail(s.message());
+  if (Status s = output.Commit(); !s.ok()) return Fail(s.message());
+
+  const double total_s = since_start();
+  std::printf("%s\n", summary.BriefReport().c_str());
+  std::printf("wrote %s (total %.3f s)\n", args.output.c_str(), total_s);
+  if (!args.json_path.empty()) {
+    nlohmann::json j = nlohmann::json::parse(summary.ToJson());
+    j["input"] = args.input;
+    j["output"] = args.output;
+    j["num_poses"] = graph.NumPoses();
+    j["num_landmarks"] = graph.NumLandmarks();
+    j["num_edges"] = graph.factors().size();
+    j["init"] = ToString(init_report->chosen);
+    j["init_file_chi2"] = init_report->file_chi2;
+    j["init_spanning_tree_chi2"] = init_report->spanning_tree_chi2;
+    j["read_time_s"] = read_s;
+    j["total_time_s"] = total_s;
+    j["notes"] = doc.notes;
+    json_file.stream() << j.dump(2) << "\n";
+    if (Status s = json_file.Commit(); !s.ok()) return Fail(s.message());
+  }
+  return 0;
+}
+
+}  // namespace
+
+void AddOptimizeCommand(CLI::App* app, std::function<int()>* run) {
+  auto args = std::make_shared<OptimizeArgs>();
+  CLI::App* cmd = app->add_subcommand("optimize", "Optimise a g2o/TORO/iSAM graph file");
+  cmd->add_option("input", args->input, "Input graph file (g2o, TORO, iSAM, GTSAM dialects)")
+      ->required();
+  cmd->add_option("-o,--output", args->output, "Output g2o file (written atomically)")->required();
+  cmd->add_option("--max-iterations", args->max_iterations, "Most solver iterations")
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--solver", args->solver, "Minimiser: gn (default), lm or dogleg");
+  cmd->add_option("--linear-solver", args->linear_solver,
+                  "Linear solver: auto (default), cholmod or schur");
+  cmd->add_option("--init", args->init, "Initial guess: auto (default), file or spanning-tree");
+  cmd->add_option("--fix", args->fix, "Hold this vertex constant (repeatable)");
+  cmd->add_option("--json", args->json_path, "Write a JSON summary here");
+  cmd->add_flag("--skip-unknown", args->skip_unknown, "Skip lines with unknown tags");
+  cmd->add_option("--threads", args->threads, "Threads for Ceres")->check(CLI::PositiveNumber);
+  cmd->add_flag("--quiet", args->quiet, "No per-iteration lines");
+  cmd->callback([run, args] { *run = [args] { return RunOptimize(*args); }; });
+}
+
+}  // namespace fullslam::tools
