@@ -3,7 +3,7 @@ include(GoogleTest)
 
 add_library(fullslam_testing INTERFACE)
 target_include_directories(fullslam_testing INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(fullslam_testing INTERFACE fullslam::fullslam GTest::gtest GTest::gtest_main)
+target_link_libraries(fullslam_testing INTERFACE fullslam::fullslam GTest::gmock GTest::gtest GTest::gtest_main)
 
 function(fullslam_add_test name)
   add_executable(${name} ${ARGN})
@@ -12,7 +12,7 @@ function(fullslam_add_test name)
   fullslam_set_sanitizers(${name})
   target_compile_definitions(${name} PRIVATE
     FULLSLAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
-    FULLSLAM_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data")
+    FULLSLAM_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/tests/data")
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
 endfunction()
 

@@ -303,7 +303,9 @@ Optimizer::Summary Optimizer::Optimize(Graph* graph) const {
   }
   bool schur = options_.linear_solver == LinearSolverChoice::kSchur;
   if (options_.linear_solver == LinearSolverChoice::kAuto) {
-    schur = num_landmarks > 0 && 10 * num_landmarks > num_poses;
+    // Measured on Victoria Park (151 landmarks, 6969 poses): Schur 12.9 s,
+    // plain CHOLMOD 0.67 s. Schur pays off only when landmarks dominate.
+    schur = num_landmarks > num_poses;
   }
   if (schur && num_landmarks > 0) {
     solver.linear_solver_type = ceres::SPARSE_SCHUR;

@@ -6,6 +6,7 @@
 #include <istream>
 #include <set>
 #include <string_view>
+#include <tuple>
 #include <unordered_map>
 #include <unordered_set>
 
@@ -156,16 +157,24 @@ class Parser {
     return Status::Ok();
   }
 
+  // Poses and points keep separate duplicate checks: some files give points
+  // their own id space (Finish() separates them when ids collide).
   Status AddVariable(const Variable& v) {
-    if (doc_.graph.HasVariable(v.id)) {
+    auto& lines = IsPose(v.type) ? pose_vertex_lines_ : point_vertex_lines_;
+    auto [it, inserted] = lines.try_emplace(v.id, line_);
+    if (!inserted) {
       return Error("duplicate vertex id " + std::to_string(v.id) + " (first defined on line " +
-                   std::to_string(vertex_lines_[v.id]) + ")");
+                   std::to_string(it->second) + ")");
     }
-    vertex_lines_[v.id] = line_;
-    doc_.lines.push_back({GraphDocument::LineKind::kVariable, doc_.graph.variables().size()});
-    return doc_.graph.AddVariable(v);
+    doc_.lines.push_back({GraphDocument::LineKind::kVariable, pending_.size()});
+    pending_.push_back(v);
+    return Status::Ok();
   }
-  void Mentions(Key id, VariableType type) { mentions_.try_emplace(id, Mention{type, line_}); }
+  // Records that the factor about to be added uses `id` as `type` in `slot`.
+  void Mentions(Key id, VariableType type, int slot = 0) {
+    (IsPose(type) ? pose_mentions_ : point_mentions_).try_emplace(id, Mention{type, line_});
+    if (!IsPose(type)) point_slots_.emplace_back(doc_.graph.factors().size(), slot);
+  }
   // Adds `f` after checking its information matrix (read from the line's
   // tokens starting at `info_token`) is symmetric positive definite.
   Status AddFactor(const Factor& f, std::size_t info_token) {
@@ -205,9 +214,10 @@ class Parser {
   std::size_t line_ = 0;
   std::vector<std::string_view> tokens_;
   GraphDocument doc_;
-  std::unordered_map<Key, std::size_t> vertex_lines_;
-  std::unordered_map<Key, Mention> mentions_;
-  std::vector<std::size_t> landmark2_factors_;
+  std::vector<Variable> pending_;  // Vertex lines, in file order.
+  std::unordered_map<Key, std::size_t> pose_vertex_lines_, point_vertex_lines_;
+  std::unordered_map<Key, Mention> pose_mentions_, point_mentions_;
+  std::vector<std::pair<std::size_t, int>> point_slots_;  // (factor, slot) holding a point.
   std::vector<std::size_t> factor_lines_;
   std::vector<std::pair<Key, std::size_t>> fixes_;  // id, line
   std::set<int> offsets_defined_;
@@ -387,11 +397,7 @@ Status Parser::ParseEdgePoint2(const char* tag) {
   if (!s.ok()) return s;
   if (!covariance) information = m;
   Mentions(i, VariableType::kPose2);
-  if (t == "LANDMARK2") {
-    landmark2_factors_.push_back(doc_.graph.factors().size());
-  } else {
-    Mentions(l, VariableType::kPoint2);
-  }
+  Mentions(l, VariableType::kPoint2, 1);
   return AddFactor(Factor::PosePoint2(i, l, Eigen::Vector2d(z[0], z[1]), information), 4);
 }
 
@@ -410,7 +416,7 @@ Status Parser::ParseEdgeTrackXyz() {
     return TokenError(3, "the id of a PARAMS_SE3OFFSET defined above");
   }
   Mentions(i, VariableType::kPose3);
-  Mentions(l, VariableType::kPoint3);
+  Mentions(l, VariableType::kPoint3, 1);
   return AddFactor(Factor::PosePoint3(i, l, Eigen::Vector3d(z[0], z[1], z[2]), information,
                                static_cast<int>(offset)), 6);
 }
@@ -426,7 +432,7 @@ Status Parser::ParseBearingRange() {
   if (!(v[2] > 0.0)) return TokenError(5, "a positive standard deviation");
   if (!(v[3] > 0.0)) return TokenError(6, "a positive standard deviation");
   Mentions(i, VariableType::kPose2);
-  Mentions(l, VariableType::kPoint2);
+  Mentions(l, VariableType::kPoint2, 1);
   const Eigen::Matrix2d information =
       Eigen::Vector2d(1.0 / (v[3] * v[3]), 1.0 / (v[2] * v[2])).asDiagonal();
   return AddFactor(Factor::RangeBearing2(i, l, v[1], v[0], information), 4);
@@ -443,7 +449,7 @@ Status Parser::ParseRangeBearing() {
   if (s.ok()) s = ParseUpperTriangle<2>(5, &information);
   if (!s.ok()) return s;
   Mentions(i, VariableType::kPose2);
-  Mentions(l, VariableType::kPoint2);
+  Mentions(l, VariableType::kPoint2, 1);
   return AddFactor(Factor::RangeBearing2(i, l, z[0], z[1], information), 4);
 }
 
@@ -498,7 +504,10 @@ Status Parser::ParsePrior(VariableType type) {
       break;
     }
   }
-  if (s.ok()) Mentions(id, type);
+  if (s.ok()) {  // The factor is already added: record it by hand.
+    (IsPose(type) ? pose_mentions_ : point_mentions_).try_emplace(id, Mention{type, line_});
+    if (!IsPose(type)) point_slots_.emplace_back(doc_.graph.factors().size() - 1, 0);
+  }
   return s;
 }
 
@@ -586,45 +595,67 @@ Status Parser::ParseLine(std::string_view raw, std::size_t line_number) {
 
 Result<GraphDocument> Parser::Finish() {
   Graph& graph = doc_.graph;
-  // LANDMARK2 landmarks: their own id space (cityTrees10000).
-  if (!landmark2_factors_.empty()) {
-    Key max_id = 0;
-    bool collide = false;
-    for (const auto& [id, mention] : mentions_) max_id = std::max(max_id, id);
-    for (const auto& v : graph.variables()) max_id = std::max(max_id, v.id);
-    for (std::size_t index : landmark2_factors_) {
-      const Key l = graph.factors()[index].keys[1];
-      max_id = std::max(max_id, l);
-      auto m = mentions_.find(l);
-      const Variable* v = graph.FindVariable(l);
-      if ((m != mentions_.end() && m->second.type != VariableType::kPoint2) ||
-          (v != nullptr && v->type != VariableType::kPoint2)) {
-        collide = true;
-      }
-    }
-    if (collide) {
-      Key shift = 1;
-      while (shift <= max_id) shift *= 10;
-      doc_.landmark_id_shift = shift;
-      doc_.notes.push_back("LANDMARK2 landmark ids collide with pose ids: landmark l is written as "
-                           "vertex " + std::to_string(shift) + " + l");
-    }
-    for (std::size_t index : landmark2_factors_) {
-      Factor& f = graph.mutable_factors()[index];
-      f.keys[1] += doc_.landmark_id_shift;
-      mentions_.try_emplace(f.keys[1], Mention{VariableType::kPoint2, 0});
-    }
+  // Points in their own id space (cityTrees10000's LANDMARK2, GTSAM's
+  // VERTEX_TRACKXYZ): when a point id is also a pose id, every point id is
+  // shifted by a power of ten above all ids, and the document says so.
+  auto is_pose_id = [&](Key id) {
+    return pose_vertex_lines_.count(id) != 0 || pose_mentions_.count(id) != 0;
+  };
+  bool collide = false;
+  Key max_id = 0;
+  for (const auto& v : pending_) max_id = std::max(max_id, v.id);
+  for (const auto& [id, m] : pose_mentions_) max_id = std::max(max_id, id);
+  for (const auto& [id, m] : point_mentions_) {
+    max_id = std::max(max_id, id);
+    collide = collide || is_pose_id(id);
   }
-  // Variables that only edges mention, in order of first mention.
-  std::vector<std::pair<std::size_t, Key>> implicit;
-  for (const auto& [id, mention] : mentions_) {
-    const Variable* v = graph.FindVariable(id);
-    if (v == nullptr) implicit.emplace_back(mention.line, id);
+  for (const auto& [id, line] : point_vertex_lines_) collide = collide || is_pose_id(id);
+  if (collide) {
+    Key shift = 10;
+    while (shift <= max_id) shift *= 10;
+    doc_.landmark_id_shift = shift;
+    doc_.notes.push_back("point (landmark) ids collide with pose ids, so points have their own id "
+                         "space here: point l is vertex " + std::to_string(shift) + " + l");
+    for (auto& v : pending_) {
+      if (!IsPose(v.type)) v.id += shift;
+    }
+    for (const auto& [factor, slot] : point_slots_) {
+      Factor& f = graph.mutable_factors()[factor];
+      f.keys[static_cast<std::size_t>(slot)] += shift;
+      if (f.type == FactorType::kPrior) f.keys[1] = f.keys[0];
+    }
+    std::unordered_map<Key, Mention> shifted;
+    for (const auto& [id, m] : point_mentions_) shifted.emplace(id + shift, m);
+    point_mentions_ = std::move(shifted);
+  }
+  for (const auto& v : pending_) {
+    Status s = graph.AddVariable(v);
+    if (!s.ok()) return Status::ParseError(name_ + ": " + s.message());
+  }
+  // Variables that only edges mention, in order of first mention. A file
+  // that has vertex lines of a kind must define every vertex of that kind
+  // it uses; edges-only files (and landmark-less-vertex files) get them
+  // created without an estimate.
+  std::vector<std::tuple<std::size_t, Key, VariableType>> implicit;
+  for (const auto* mentions : {&pose_mentions_, &point_mentions_}) {
+    for (const auto& [id, mention] : *mentions) {
+      if (!graph.HasVariable(id)) implicit.emplace_back(mention.line, id, mention.type);
+    }
   }
   std::sort(implicit.begin(), implicit.end());
-  for (const auto& [line, id] : implicit) {
-    Status s = graph.AddVariable(Variable::Uninitialized(id, mentions_.at(id).type));
-    if (!s.ok()) return s;
+  for (const auto& [line, id, type] : implicit) {
+    const bool declares_kind = IsPose(type) ? !pose_vertex_lines_.empty() : !point_vertex_lines_.empty();
+    if (declares_kind) {
+      return Status::ParseError(name_ + ":" + std::to_string(line) + ": edge refers to vertex " +
+                                std::to_string(id - (IsPose(type) ? 0 : doc_.landmark_id_shift)) +
+                                ", which no vertex line defines (the file defines other " +
+                                (IsPose(type) ? "poses" : "points") + ")");
+    }
+  }
+  for (const auto& [line, id, type] : implicit) {
+    if (graph.HasVariable(id)) continue;  // Used as both kinds: the type check reports it.
+    Status s = graph.AddVariable(Variable::Uninitialized(id, type));
+    if (!s.ok()) return Status::ParseError(name_ + ": " + s.message());
   }
   doc_.variables_without_estimate = implicit.size();
   if (!implicit.empty()) {

@@ -66,8 +66,8 @@ class Optimizer {
   struct Options {
     // Minimiser; "gn" is usually fastest from a good initial guess.
     MinimizerType minimizer = MinimizerType::kGaussNewton;
-    // kAuto: sparse Schur when the graph has landmarks that outnumber a
-    // tenth of the poses, else sparse normal Cholesky; both with CHOLMOD.
+    // kAuto: sparse Schur when landmarks outnumber poses, else sparse
+    // normal Cholesky; both with CHOLMOD.
     LinearSolverChoice linear_solver = LinearSolverChoice::kAuto;
     // Most iterations; reaching it is reported as kNoConvergence.
     int max_iterations = 100;

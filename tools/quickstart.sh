@@ -1,0 +1,46 @@
+#!/usr/bin/env bash
+# Quick start, step 1: install what is missing, build, run the main job.
+#
+#   tools/quickstart.sh            # from the repository root
+#
+# - installs the Debian packages fullslam needs that are not installed yet
+#   (non-interactive apt-get; through sudo when not root);
+# - configures and builds into build/ (Release unless CMAKE_BUILD_TYPE is set;
+#   FULLSLAM_WERROR=ON makes warnings errors, as CI does);
+# - runs the main job on the default data: optimises data/demo_manhattan.g2o
+#   into build/demo/ (optimised graph and JSON summary).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+packages=(build-essential cmake ninja-build pkg-config
+          libceres-dev libsuitesparse-dev libeigen3-dev libgoogle-glog-dev libgflags-dev
+          libgtest-dev libgmock-dev libbenchmark-dev libcli11-dev nlohmann-json3-dev)
+missing=()
+for p in "${packages[@]}"; do
+  if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed"; then
+    missing+=("$p")
+  fi
+done
+if [[ ${#missing[@]} -gt 0 ]]; then
+  echo "quickstart: installing ${missing[*]}"
+  sudo=()
+  if [[ $(id -u) -ne 0 ]]; then sudo=(sudo); fi
+  export DEBIAN_FRONTEND=noninteractive
+  "${sudo[@]}" apt-get update -qq
+  "${sudo[@]}" apt-get install -y -qq --no-install-recommends "${missing[@]}"
+fi
+
+generator=()
+if command -v ninja >/dev/null; then generator=(-G Ninja); fi
+if [[ ! -f build/CMakeCache.txt ]]; then
+  cmake -S . -B build "${generator[@]}" -DCMAKE_BUILD_TYPE="${CMAKE_BUILD_TYPE:-Release}" \
+    -DFULLSLAM_WERROR="${FULLSLAM_WERROR:-OFF}"
+else
+  cmake build -DFULLSLAM_WERROR="${FULLSLAM_WERROR:-OFF}" > /dev/null
+fi
+cmake --build build --parallel "$(nproc)"
+
+mkdir -p build/demo
+build/tools/fullslam optimize data/demo_manhattan.g2o -o build/demo/demo_manhattan.optimized.g2o \
+  --json build/demo/summary.json
+echo "quickstart: done; outputs in build/demo/. Next: ctest --test-dir build --output-on-failure"
