@@ -73,16 +73,18 @@ while IFS= read -r path; do
       continue 2
     fi
     t1=$(date +%s.%N)
-    times+=("$(echo "$t1 - $t0" | bc)")
+    times+=("$(awk -v a="$t0" -v b="$t1" 'BEGIN { printf "%.4f", b - a }')")
   done
   wall=$(printf '%s\n' "${times[@]}" | sort -g | awk '{a[NR]=$1} END {print a[int((NR+1)/2)]}')
-  read -r v e i f it term < <(python3 -c '
-import json,sys; j=json.load(open(sys.argv[1]))
-print(j["num_poses"]+j["num_landmarks"], j["num_edges"], j["initial_chi2"], j["final_chi2"], j["iterations"], j["termination"].replace(" ","_"))' "$tmp/s.json")
+  field() { sed -n "s/^  \"$1\": \"\{0,1\}\([^\",]*\)\"\{0,1\},\{0,1\}$/\1/p" "$tmp/s.json" | head -1; }
+  np=$(field num_poses); nl=$(field num_landmarks); e=$(field num_edges)
+  i=$(field initial_chi2); f=$(field final_chi2); it=$(field iterations)
+  term=$(field termination | tr ' ' _)
+  v=$((np + nl))
   ref=${best[$rel]:-}
   ratio=-
   if [[ -n $ref ]]; then
-    ratio=$(python3 -c "import sys; r=float(sys.argv[2]); f=float(sys.argv[1]); print('%.6f' % (f/r) if r>0 else ('ok' if f<1e-6 else '%.3g' % f))" "$f" "$ref")
+    ratio=$(awk -v f="$f" -v r="$ref" 'BEGIN { if (r > 0) printf "%.6f", f / r; else if (f < 1e-6) print "ok"; else printf "%.3g", f }')
   fi
   printf '%-52s %13s %14.6g %14.9g %14s %8s %5s %8.3f %s\n' "$rel" "$v/$e" "$i" "$f" "${ref:--}" "$ratio" "$it" "$wall" "$term"
 done < <(find "$data/pose2d" "$data/pose3d" "$data/landmark2d" -type f \( -name '*.g2o' -o -name '*.txt' -o -name '*.graph' -o -name '*.toro' \) | sort)

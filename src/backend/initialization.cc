@@ -187,15 +187,16 @@ Result<InitReport> Initialize(Graph* graph, InitMethod method, const std::vector
     report.chosen = InitMethod::kFile;
     return report;
   }
-  Graph tree = *graph;
-  report.unreached = InitializeSpanningTree(&tree, gauge);
-  report.spanning_tree_chi2 = TotalChi2(tree);
+  // Only the values change: keep them, not a copy of the whole graph.
+  std::vector<Variable> file_values = graph->variables();
+  report.unreached = InitializeSpanningTree(graph, gauge);
+  report.spanning_tree_chi2 = TotalChi2(*graph);
   const bool use_tree = method == InitMethod::kSpanningTree || !complete ||
                         !(report.file_chi2 <= report.spanning_tree_chi2);
   if (use_tree) {
-    *graph = std::move(tree);
     report.chosen = InitMethod::kSpanningTree;
   } else {
+    graph->mutable_variables() = std::move(file_values);
     report.chosen = InitMethod::kFile;
   }
   return report;

@@ -70,6 +70,11 @@ class Parser {
   Parser(std::string name, const GraphReadOptions& options) : name_(std::move(name)), options_(options) {}
 
   Status ParseLine(std::string_view raw, std::size_t line_number);
+  void Reserve(std::size_t lines) {
+    doc_.lines.reserve(lines);
+    factor_lines_.reserve(lines);
+    doc_.graph.mutable_factors().reserve(lines);
+  }
   Result<GraphDocument> Finish();
 
  private:
@@ -693,8 +698,9 @@ Result<GraphDocument> Parser::Finish() {
 }  // namespace
 
 Result<GraphDocument> ReadGraph(std::istream& in, const std::string& name,
-                                const GraphReadOptions& options) {
+                                const GraphReadOptions& options, std::size_t expected_lines) {
   Parser parser(name, options);
+  parser.Reserve(expected_lines);
   std::string line;
   std::size_t line_number = 0;
   while (std::getline(in, line)) {
@@ -710,7 +716,12 @@ Result<GraphDocument> ReadGraph(std::istream& in, const std::string& name,
 Result<GraphDocument> ReadGraphFile(const std::string& path, const GraphReadOptions& options) {
   std::ifstream in(path, std::ios::binary);
   if (!in) return Status::IoError("cannot open '" + path + "' for reading");
-  return ReadGraph(in, path, options);
+  // A size hint lets the reader reserve once instead of growing (and
+  // copying) its arrays; unused capacity is never touched.
+  in.seekg(0, std::ios::end);
+  const auto size = static_cast<std::size_t>(std::max<std::streamoff>(0, in.tellg()));
+  in.seekg(0, std::ios::beg);
+  return ReadGraph(in, path, options, size / 40 + 16);
 }
 
 }  // namespace fullslam

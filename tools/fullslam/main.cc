@@ -1,4 +1,6 @@
 // fullslam: one program, one subcommand per job (README.md).
+#include <malloc.h>
+
 #include <cstdio>
 #include <functional>
 
@@ -7,6 +9,12 @@
 #include "fullslam/commands.h"
 
 int main(int argc, char** argv) {
+  // A batch program that builds large arrays once: serve them from the heap
+  // and keep freed memory, instead of fresh mmap'd pages that each fault in
+  // (measured on M3500: 5478 → 3931 page faults, 114 → 90 ms).
+  mallopt(M_MMAP_THRESHOLD, 1 << 30);
+  mallopt(M_TRIM_THRESHOLD, 1 << 30);
+  mallopt(M_TOP_PAD, 64 << 20);
   CLI::App app{"fullslam: graph-based full SLAM (Ceres + SuiteSparse) and its EKF baseline"};
   app.require_subcommand(1);
   app.set_version_flag("--version", "fullslam 0.1.0");

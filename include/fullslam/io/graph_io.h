@@ -77,8 +77,10 @@ struct GraphDocument {
   std::size_t variables_without_estimate = 0;
 };
 
+// `expected_lines` is a capacity hint (0: none).
 Result<GraphDocument> ReadGraph(std::istream& in, const std::string& name,
-                                const GraphReadOptions& options = {});
+                                const GraphReadOptions& options = {},
+                                std::size_t expected_lines = 0);
 Result<GraphDocument> ReadGraphFile(const std::string& path, const GraphReadOptions& options = {});
 
 // A document for a graph built in code: vertices in id order, then factors.
