@@ -62,7 +62,8 @@ status=0
 while IFS= read -r path; do
   rel=${path#"$data"/}
   [[ $rel =~ $filter ]] || continue
-  case $rel in *groundTruth.dat|*GT_LC.txt) continue ;; esac
+  # Not graphs: raw logs, format notes, node tables.
+  case $rel in *groundTruth.dat|*GT_LC.txt|*/acfr_ascii/*|*/rfs-slam_processed/*|*/info.txt) continue ;; esac
   times=()
   for ((r = 0; r < runs; r++)); do
     t0=$(date +%s.%N)

@@ -349,6 +349,7 @@ Optimizer::Summary Optimizer::Optimize(Graph* graph) const {
       case ceres::FAILURE: summary.termination = Termination::kFailure; break;
     }
     summary.message = ceres_summary.message;
+    summary.solver_report = ceres_summary.FullReport();
   } else {
     summary.termination = Termination::kConverged;
     summary.message = "nothing to optimise";

@@ -31,6 +31,7 @@ struct OptimizeArgs {
   bool skip_unknown = false;
   int threads = 1;
   bool quiet = false;
+  bool solver_report = false;
 };
 
 int Fail(const std::string& message) {
@@ -123,6 +124,7 @@ int RunOptimize(const OptimizeArgs& args) {
   if (Status s = output.Commit(); !s.ok()) return Fail(s.message());
 
   const double total_s = since_start();
+  if (args.solver_report) std::printf("%s\n", summary.solver_report.c_str());
   std::printf("%s\n", summary.BriefReport().c_str());
   std::printf("wrote %s (total %.3f s)\n", args.output.c_str(), total_s);
   if (!args.json_path.empty()) {
@@ -163,6 +165,8 @@ void AddOptimizeCommand(CLI::App* app, std::function<int()>* run) {
   cmd->add_flag("--skip-unknown", args->skip_unknown, "Skip lines with unknown tags");
   cmd->add_option("--threads", args->threads, "Threads for Ceres")->check(CLI::PositiveNumber);
   cmd->add_flag("--quiet", args->quiet, "No per-iteration lines");
+  cmd->add_flag("--solver-report", args->solver_report,
+                "Print Ceres's full report (time per phase) after the solve");
   cmd->callback([run, args] { *run = [args] { return RunOptimize(*args); }; });
 }
 

@@ -104,6 +104,9 @@ class Optimizer {
     std::size_t num_variables = 0;  // Optimised (not fixed, touched).
     std::size_t num_residuals = 0;
     std::size_t num_factors = 0;
+    // Ceres's FullReport(): where the time went (preprocessing, Jacobians,
+    // linear solver). Empty when Ceres did not run.
+    std::string solver_report;
 
     bool ok() const {
       return termination == Termination::kConverged || termination == Termination::kNoConvergence;
