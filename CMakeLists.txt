@@ -16,6 +16,7 @@ option(FULLSLAM_WERROR "Treat compiler warnings as errors" OFF)
 option(FULLSLAM_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(FULLSLAM_BUILD_TOOLS "Build the fullslam command-line program" ON)
 set(FULLSLAM_SANITIZERS "" CACHE STRING "Semicolon list of sanitizers, e.g. address;undefined")
+option(FULLSLAM_FUZZ "Build libFuzzer targets (needs clang)" OFF)
 
 list(APPEND CMAKE_MODULE_PATH "${CMAKE_CURRENT_SOURCE_DIR}/cmake")
 include(FullslamWarnings)

@@ -6,4 +6,8 @@ function(fullslam_set_sanitizers target)
                                              -fno-sanitize-recover=all)
     target_link_options(${target} PUBLIC -fsanitize=${sanitizers})
   endif()
+  if(FULLSLAM_FUZZ)
+    # Coverage feedback for libFuzzer in every library the targets use.
+    target_compile_options(${target} PRIVATE -fsanitize=fuzzer-no-link)
+  endif()
 endfunction()

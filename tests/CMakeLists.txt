@@ -27,3 +27,5 @@ fullslam_add_test(datasets_test backend/datasets_test.cc)
 if(FULLSLAM_BUILD_TOOLS)
   add_subdirectory(tools)
 endif()
+
+add_subdirectory(fuzz)

@@ -46,15 +46,18 @@ int main(int argc, char** argv) {
   std::uint32_t seed = 42;
   for (int i = 2; i + 1 < argc; i += 2) {
     const std::string flag = argv[i];
-    if (flag == "--poses") num_poses = std::atoi(argv[i + 1]);
-    else if (flag == "--seed") seed = static_cast<std::uint32_t>(std::strtoul(argv[i + 1], nullptr, 10));
+    if (flag == "--poses")
+      num_poses = std::atoi(argv[i + 1]);
+    else if (flag == "--seed")
+      seed = static_cast<std::uint32_t>(std::strtoul(argv[i + 1], nullptr, 10));
   }
   Rng rng(seed);
   const double step = 1.0;  // One pose per metre along the grid.
   const double sigma_xy = 0.05, sigma_theta = 0.01;
-  Eigen::Matrix3d information = Eigen::Vector3d(1 / (sigma_xy * sigma_xy), 1 / (sigma_xy * sigma_xy),
-                                                1 / (sigma_theta * sigma_theta))
-                                    .asDiagonal();
+  Eigen::Matrix3d information =
+      Eigen::Vector3d(
+          1 / (sigma_xy * sigma_xy), 1 / (sigma_xy * sigma_xy), 1 / (sigma_theta * sigma_theta))
+          .asDiagonal();
   fullslam::Graph graph;
   std::vector<Pose2> truth;
   truth.emplace_back(0, 0, 0);
@@ -79,7 +82,8 @@ int main(int argc, char** argv) {
     }
     const Pose2 true_motion = last.Between(next);
     truth.push_back(next);
-    const Pose2 noisy(true_motion.x() + rng.Normal(sigma_xy), true_motion.y() + rng.Normal(sigma_xy),
+    const Pose2 noisy(true_motion.x() + rng.Normal(sigma_xy),
+                      true_motion.y() + rng.Normal(sigma_xy),
                       true_motion.theta() + rng.Normal(sigma_theta));
     estimate = estimate * noisy;
     (void)graph.AddVariable(fullslam::Variable::FromPose2(i, estimate));
@@ -87,8 +91,10 @@ int main(int argc, char** argv) {
     auto& seen = places[{std::lround(next.x()), std::lround(next.y())}];
     for (int j : seen) {
       if (i - j < 5) continue;
-      const Pose2 z = truth[static_cast<std::size_t>(i)].Between(truth[static_cast<std::size_t>(j)]);
-      const Pose2 noisy_z(z.x() + rng.Normal(sigma_xy), z.y() + rng.Normal(sigma_xy),
+      const Pose2 z =
+          truth[static_cast<std::size_t>(i)].Between(truth[static_cast<std::size_t>(j)]);
+      const Pose2 noisy_z(z.x() + rng.Normal(sigma_xy),
+                          z.y() + rng.Normal(sigma_xy),
                           z.theta() + rng.Normal(sigma_theta));
       graph.AddFactor(fullslam::Factor::BetweenPose2(i, j, noisy_z, information));
       break;  // One closure per revisit.

@@ -1,7 +1,7 @@
 #include "backend/cost_functions.h"
 
-#include <Eigen/Cholesky>
 #include <ceres/sized_cost_function.h>
+#include <Eigen/Cholesky>
 
 #include "backend/manifolds.h"
 #include "fullslam/common/check.h"
@@ -19,7 +19,8 @@ Pose3 Pose3FromArray(const double* p) {
 
 // Writes U · J_tangent into an ambient 7-column Pose3 Jacobian.
 template <int R>
-void LiftPose3Jacobian(const Eigen::Matrix<double, R, 6>& J_tangent, const double* pose,
+void LiftPose3Jacobian(const Eigen::Matrix<double, R, 6>& J_tangent,
+                       const double* pose,
                        double* out) {
   RowMajorMap<R, 7> J(out);
   J.template leftCols<3>() = J_tangent.template leftCols<3>();
@@ -36,8 +37,8 @@ class BetweenPose2Cost final : public ceres::SizedCostFunction<3, 3, 3> {
     const Pose2 x_j(p[1][0], p[1][1], p[1][2]);
     Eigen::Matrix3d J_i, J_j;
     const bool want = jacobians != nullptr;
-    const Eigen::Vector3d e = BetweenPose2Error(x_i, x_j, z_, want ? &J_i : nullptr,
-                                                want ? &J_j : nullptr);
+    const Eigen::Vector3d e =
+        BetweenPose2Error(x_i, x_j, z_, want ? &J_i : nullptr, want ? &J_j : nullptr);
     Eigen::Map<Eigen::Vector3d>{residuals} = u_ * e;
     if (want) {
       if (jacobians[0] != nullptr) RowMajorMap<3, 3>{jacobians[0]} = u_ * J_i;
@@ -59,8 +60,11 @@ class BetweenPose3Cost final : public ceres::SizedCostFunction<6, 7, 7> {
   bool Evaluate(double const* const* p, double* residuals, double** jacobians) const override {
     Matrix6d J_i, J_j;
     const bool want = jacobians != nullptr;
-    const Vector6d e = BetweenPose3Error(Pose3FromArray(p[0]), Pose3FromArray(p[1]), z_,
-                                         want ? &J_i : nullptr, want ? &J_j : nullptr);
+    const Vector6d e = BetweenPose3Error(Pose3FromArray(p[0]),
+                                         Pose3FromArray(p[1]),
+                                         z_,
+                                         want ? &J_i : nullptr,
+                                         want ? &J_j : nullptr);
     Eigen::Map<Vector6d>{residuals} = u_ * e;
     if (want) {
       if (jacobians[0] != nullptr) LiftPose3Jacobian<6>(u_ * J_i, p[0], jacobians[0]);
@@ -105,16 +109,20 @@ class PosePoint2Cost final : public ceres::SizedCostFunction<2, 3, 2> {
 // EDGE_SE3_TRACKXYZ (factor_errors.h: PosePoint3Error).
 class PosePoint3Cost final : public ceres::SizedCostFunction<3, 7, 3> {
  public:
-  PosePoint3Cost(const Eigen::Vector3d& z, const Pose3& offset,
+  PosePoint3Cost(const Eigen::Vector3d& z,
+                 const Pose3& offset,
                  const Eigen::Matrix3d& sqrt_information)
       : z_(z), offset_(offset), u_(sqrt_information) {}
   bool Evaluate(double const* const* p, double* residuals, double** jacobians) const override {
     Eigen::Matrix<double, 3, 6> J_x;
     Eigen::Matrix3d J_l;
     const bool want = jacobians != nullptr;
-    const Eigen::Vector3d e =
-        PosePoint3Error(Pose3FromArray(p[0]), Eigen::Vector3d(p[1][0], p[1][1], p[1][2]), offset_,
-                        z_, want ? &J_x : nullptr, want ? &J_l : nullptr);
+    const Eigen::Vector3d e = PosePoint3Error(Pose3FromArray(p[0]),
+                                              Eigen::Vector3d(p[1][0], p[1][1], p[1][2]),
+                                              offset_,
+                                              z_,
+                                              want ? &J_x : nullptr,
+                                              want ? &J_l : nullptr);
     Eigen::Map<Eigen::Vector3d>{residuals} = u_ * e;
     if (want) {
       if (jacobians[0] != nullptr) LiftPose3Jacobian<3>(u_ * J_x, p[0], jacobians[0]);
@@ -137,8 +145,8 @@ class PriorPose2Cost final : public ceres::SizedCostFunction<3, 3> {
   bool Evaluate(double const* const* p, double* residuals, double** jacobians) const override {
     Eigen::Matrix3d J;
     const bool want = jacobians != nullptr && jacobians[0] != nullptr;
-    const Eigen::Vector3d e =
-        BetweenPose2Error(Pose2(), Pose2(p[0][0], p[0][1], p[0][2]), z_, nullptr, want ? &J : nullptr);
+    const Eigen::Vector3d e = BetweenPose2Error(
+        Pose2(), Pose2(p[0][0], p[0][1], p[0][2]), z_, nullptr, want ? &J : nullptr);
     Eigen::Map<Eigen::Vector3d>{residuals} = u_ * e;
     if (want) RowMajorMap<3, 3>{jacobians[0]} = u_ * J;
     return true;
@@ -155,8 +163,8 @@ class PriorPose3Cost final : public ceres::SizedCostFunction<6, 7> {
   bool Evaluate(double const* const* p, double* residuals, double** jacobians) const override {
     Matrix6d J;
     const bool want = jacobians != nullptr && jacobians[0] != nullptr;
-    const Vector6d e = BetweenPose3Error(Pose3(), Pose3FromArray(p[0]), z_, nullptr,
-                                         want ? &J : nullptr);
+    const Vector6d e =
+        BetweenPose3Error(Pose3(), Pose3FromArray(p[0]), z_, nullptr, want ? &J : nullptr);
     Eigen::Map<Vector6d>{residuals} = u_ * e;
     if (want) LiftPose3Jacobian<6>(u_ * J, p[0], jacobians[0]);
     return true;
@@ -208,13 +216,14 @@ std::unique_ptr<ceres::CostFunction> MakeCostFunction(const Factor& f, const Gra
     case FactorType::kRangeBearing2:
       return std::make_unique<PosePoint2Cost<true>>(Eigen::Vector2d(z[0], z[1]), u);
     case FactorType::kPosePoint3:
-      return std::make_unique<PosePoint3Cost>(Eigen::Vector3d(z[0], z[1], z[2]),
-                                              graph.se3_offsets().at(f.offset_id), u);
+      return std::make_unique<PosePoint3Cost>(
+          Eigen::Vector3d(z[0], z[1], z[2]), graph.se3_offsets().at(f.offset_id), u);
     case FactorType::kPrior:
       switch (f.prior_type) {
         case VariableType::kPose2:
           return std::make_unique<PriorPose2Cost>(Pose2(z[0], z[1], z[2]), u);
-        case VariableType::kPose3: return std::make_unique<PriorPose3Cost>(Pose3FromArray(z), u);
+        case VariableType::kPose3:
+          return std::make_unique<PriorPose3Cost>(Pose3FromArray(z), u);
         case VariableType::kPoint2:
           return std::make_unique<PriorPointCost<2>>(Eigen::Vector2d(z[0], z[1]), u);
         case VariableType::kPoint3:

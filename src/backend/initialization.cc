@@ -12,9 +12,12 @@ namespace fullslam {
 
 const char* ToString(InitMethod method) {
   switch (method) {
-    case InitMethod::kAuto: return "auto";
-    case InitMethod::kFile: return "file";
-    case InitMethod::kSpanningTree: return "spanning-tree";
+    case InitMethod::kAuto:
+      return "auto";
+    case InitMethod::kFile:
+      return "file";
+    case InitMethod::kSpanningTree:
+      return "spanning-tree";
   }
   return "unknown";
 }
@@ -30,8 +33,10 @@ Result<InitMethod> InitMethodFromString(const std::string& name) {
 std::string InitReport::BriefReport() const {
   std::ostringstream out;
   out << "initial guess: " << ToString(chosen);
-  if (file_chi2 >= 0) out << " (file chi2 " << file_chi2;
-  else out << " (file: incomplete";
+  if (file_chi2 >= 0)
+    out << " (file chi2 " << file_chi2;
+  else
+    out << " (file: incomplete";
   if (spanning_tree_chi2 >= 0) out << ", spanning-tree chi2 " << spanning_tree_chi2;
   out << ")";
   if (unreached > 0) out << "; " << unreached << " variables not reached by the tree";
@@ -76,7 +81,8 @@ bool Propagate(const Factor& f, const Graph& graph, const Variable& source, Vari
       target->SetPoint3(sensor.TransformFrom(Eigen::Vector3d(z[0], z[1], z[2])));
       return true;
     }
-    case FactorType::kPrior: return false;
+    case FactorType::kPrior:
+      return false;
   }
   return false;
 }

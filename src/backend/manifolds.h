@@ -2,8 +2,8 @@
 #ifndef FULLSLAM_SRC_BACKEND_MANIFOLDS_H_
 #define FULLSLAM_SRC_BACKEND_MANIFOLDS_H_
 
-#include <Eigen/Core>
 #include <ceres/manifold.h>
+#include <Eigen/Core>
 
 namespace fullslam::internal {
 

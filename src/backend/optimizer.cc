@@ -18,9 +18,12 @@ namespace fullslam {
 
 const char* ToString(MinimizerType type) {
   switch (type) {
-    case MinimizerType::kLevenbergMarquardt: return "lm";
-    case MinimizerType::kDogleg: return "dogleg";
-    case MinimizerType::kGaussNewton: return "gn";
+    case MinimizerType::kLevenbergMarquardt:
+      return "lm";
+    case MinimizerType::kDogleg:
+      return "dogleg";
+    case MinimizerType::kGaussNewton:
+      return "gn";
   }
   return "unknown";
 }
@@ -34,9 +37,12 @@ Result<MinimizerType> MinimizerTypeFromString(const std::string& name) {
 
 const char* ToString(LinearSolverChoice choice) {
   switch (choice) {
-    case LinearSolverChoice::kAuto: return "auto";
-    case LinearSolverChoice::kCholmod: return "cholmod";
-    case LinearSolverChoice::kSchur: return "schur";
+    case LinearSolverChoice::kAuto:
+      return "auto";
+    case LinearSolverChoice::kCholmod:
+      return "cholmod";
+    case LinearSolverChoice::kSchur:
+      return "schur";
   }
   return "unknown";
 }
@@ -51,12 +57,18 @@ Result<LinearSolverChoice> LinearSolverChoiceFromString(const std::string& name)
 
 const char* ToString(Termination termination) {
   switch (termination) {
-    case Termination::kNotRun: return "not run";
-    case Termination::kConverged: return "converged";
-    case Termination::kNoConvergence: return "no convergence";
-    case Termination::kFailure: return "failure";
-    case Termination::kUserAbort: return "user abort";
-    case Termination::kInvalidGraph: return "invalid graph";
+    case Termination::kNotRun:
+      return "not run";
+    case Termination::kConverged:
+      return "converged";
+    case Termination::kNoConvergence:
+      return "no convergence";
+    case Termination::kFailure:
+      return "failure";
+    case Termination::kUserAbort:
+      return "user abort";
+    case Termination::kInvalidGraph:
+      return "invalid graph";
   }
   return "unknown";
 }
@@ -82,11 +94,19 @@ Optimizer::Optimizer(Options options) : options_(std::move(options)) {}
 
 std::string Optimizer::Summary::BriefReport() const {
   char buffer[512];
-  std::snprintf(buffer, sizeof(buffer),
+  std::snprintf(buffer,
+                sizeof(buffer),
                 "%s: chi2 %.9g -> %.9g in %d iterations, %.3f s (solve %.3f s), %s, %s%s%s",
-                fullslam::ToString(termination), initial_chi2, final_chi2, iterations, time_s,
-                solve_time_s, minimizer.c_str(), linear_solver.c_str(),
-                message.empty() ? "" : "; ", message.c_str());
+                fullslam::ToString(termination),
+                initial_chi2,
+                final_chi2,
+                iterations,
+                time_s,
+                solve_time_s,
+                minimizer.c_str(),
+                linear_solver.c_str(),
+                message.empty() ? "" : "; ",
+                message.c_str());
   return buffer;
 }
 
@@ -173,9 +193,12 @@ class CallbackAdapter final : public ceres::IterationCallback {
 
 ceres::LossFunction* MakeLoss(const RobustLoss& robust) {
   switch (robust.kernel) {
-    case RobustKernel::kNone: return nullptr;
-    case RobustKernel::kHuber: return new ceres::HuberLoss(robust.scale);
-    case RobustKernel::kCauchy: return new ceres::CauchyLoss(robust.scale);
+    case RobustKernel::kNone:
+      return nullptr;
+    case RobustKernel::kHuber:
+      return new ceres::HuberLoss(robust.scale);
+    case RobustKernel::kCauchy:
+      return new ceres::CauchyLoss(robust.scale);
   }
   return nullptr;
 }
@@ -211,8 +234,8 @@ Optimizer::Summary Optimizer::Optimize(Graph* graph) const {
   for (const auto& v : variables) {
     if (!v.has_estimate) {
       summary.termination = Termination::kInvalidGraph;
-      summary.message = "variable " + std::to_string(v.id) +
-                        " has no estimate; initialise the graph first";
+      summary.message =
+          "variable " + std::to_string(v.id) + " has no estimate; initialise the graph first";
       return summary;
     }
   }
@@ -262,8 +285,8 @@ Optimizer::Summary Optimizer::Optimize(Graph* graph) const {
       }
       blocks.push_back(block);
     }
-    problem.AddResidualBlock(internal::MakeCostFunction(f, *graph).release(), MakeLoss(f.robust),
-                             blocks);
+    problem.AddResidualBlock(
+        internal::MakeCostFunction(f, *graph).release(), MakeLoss(f.robust), blocks);
     ++summary.num_factors;
   }
   std::unordered_set<Key> constant(summary.gauge.begin(), summary.gauge.end());
@@ -292,7 +315,9 @@ Optimizer::Summary Optimizer::Optimize(Graph* graph) const {
     case MinimizerType::kLevenbergMarquardt:
       solver.trust_region_strategy_type = ceres::LEVENBERG_MARQUARDT;
       break;
-    case MinimizerType::kDogleg: solver.trust_region_strategy_type = ceres::DOGLEG; break;
+    case MinimizerType::kDogleg:
+      solver.trust_region_strategy_type = ceres::DOGLEG;
+      break;
     case MinimizerType::kGaussNewton:
       // A trust region so large that the LM damping (1/radius) vanishes:
       // accepted steps are Gauss–Newton steps; a rejected one shrinks it.
@@ -311,7 +336,8 @@ Optimizer::Summary Optimizer::Optimize(Graph* graph) const {
     solver.linear_solver_type = ceres::SPARSE_SCHUR;
     auto ordering = std::make_shared<ceres::ParameterBlockOrdering>();
     for (std::size_t i = 0; i < variables.size(); ++i) {
-      if (used[i]) ordering->AddElementToGroup(&parameters[offset[i]], IsPose(variables[i].type) ? 1 : 0);
+      if (used[i])
+        ordering->AddElementToGroup(&parameters[offset[i]], IsPose(variables[i].type) ? 1 : 0);
     }
     solver.linear_solver_ordering = ordering;
     summary.linear_solver = "SPARSE_SCHUR (SUITE_SPARSE)";
@@ -323,7 +349,8 @@ Optimizer::Summary Optimizer::Optimize(Graph* graph) const {
   const std::function<bool(const IterationReport&)> always = [](const IterationReport&) {
     return true;
   };
-  adapter = std::make_unique<CallbackAdapter>(options_.callback ? options_.callback : always, start);
+  adapter =
+      std::make_unique<CallbackAdapter>(options_.callback ? options_.callback : always, start);
   solver.callbacks.push_back(adapter.get());
 
   std::string why;
@@ -342,11 +369,21 @@ Optimizer::Summary Optimizer::Optimize(Graph* graph) const {
     summary.iterations = static_cast<int>(ceres_summary.iterations.size()) - 1;
     if (summary.iterations < 0) summary.iterations = 0;
     switch (ceres_summary.termination_type) {
-      case ceres::CONVERGENCE: summary.termination = Termination::kConverged; break;
-      case ceres::NO_CONVERGENCE: summary.termination = Termination::kNoConvergence; break;
-      case ceres::USER_SUCCESS: summary.termination = Termination::kConverged; break;
-      case ceres::USER_FAILURE: summary.termination = Termination::kUserAbort; break;
-      case ceres::FAILURE: summary.termination = Termination::kFailure; break;
+      case ceres::CONVERGENCE:
+        summary.termination = Termination::kConverged;
+        break;
+      case ceres::NO_CONVERGENCE:
+        summary.termination = Termination::kNoConvergence;
+        break;
+      case ceres::USER_SUCCESS:
+        summary.termination = Termination::kConverged;
+        break;
+      case ceres::USER_FAILURE:
+        summary.termination = Termination::kUserAbort;
+        break;
+      case ceres::FAILURE:
+        summary.termination = Termination::kFailure;
+        break;
     }
     summary.message = ceres_summary.message;
     summary.solver_report = ceres_summary.FullReport();

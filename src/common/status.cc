@@ -4,13 +4,20 @@ namespace fullslam {
 
 const char* ToString(StatusCode code) {
   switch (code) {
-    case StatusCode::kOk: return "OK";
-    case StatusCode::kInvalidArgument: return "invalid argument";
-    case StatusCode::kParseError: return "parse error";
-    case StatusCode::kInvalidGraph: return "invalid graph";
-    case StatusCode::kIoError: return "I/O error";
-    case StatusCode::kSolverFailure: return "solver failure";
-    case StatusCode::kCancelled: return "cancelled";
+    case StatusCode::kOk:
+      return "OK";
+    case StatusCode::kInvalidArgument:
+      return "invalid argument";
+    case StatusCode::kParseError:
+      return "parse error";
+    case StatusCode::kInvalidGraph:
+      return "invalid graph";
+    case StatusCode::kIoError:
+      return "I/O error";
+    case StatusCode::kSolverFailure:
+      return "solver failure";
+    case StatusCode::kCancelled:
+      return "cancelled";
   }
   return "unknown";
 }

@@ -34,8 +34,8 @@ Pose2 Pose2::Compose(const Pose2& other, Jacobian* J_c_a, Jacobian* J_c_b) const
         s, c, 0,         //
         0, 0, 1;
   }
-  return Pose2(x_ + c * other.x_ - s * other.y_, y_ + s * other.x_ + c * other.y_,
-               theta_ + other.theta_);
+  return Pose2(
+      x_ + c * other.x_ - s * other.y_, y_ + s * other.x_ + c * other.y_, theta_ + other.theta_);
 }
 
 Pose2 Pose2::Inverse(Jacobian* J_inv) const {
@@ -69,7 +69,8 @@ Pose2 Pose2::Between(const Pose2& other, Jacobian* J_d_a, Jacobian* J_d_b) const
   return Pose2(t.x(), t.y(), other.theta_ - theta_);
 }
 
-Eigen::Vector2d Pose2::TransformTo(const Eigen::Vector2d& p, Eigen::Matrix<double, 2, 3>* J_q_pose,
+Eigen::Vector2d Pose2::TransformTo(const Eigen::Vector2d& p,
+                                   Eigen::Matrix<double, 2, 3>* J_q_pose,
                                    Eigen::Matrix2d* J_q_p) const {
   const Eigen::Vector2d d(p.x() - x_, p.y() - y_);
   const Eigen::Matrix2d Rt = rotation().transpose();

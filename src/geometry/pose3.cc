@@ -11,15 +11,15 @@ Eigen::Quaterniond QuaternionExp(const Eigen::Vector3d& rotation_vector) {
   // Below ~1e-8 rad the Taylor expansion is exact in double precision and
   // avoids dividing by a vanishing angle (Sophus's small-angle branch).
   if (theta_sq < 1e-16) {
-    Eigen::Quaterniond q(1.0, 0.5 * rotation_vector.x(), 0.5 * rotation_vector.y(),
-                         0.5 * rotation_vector.z());
+    Eigen::Quaterniond q(
+        1.0, 0.5 * rotation_vector.x(), 0.5 * rotation_vector.y(), 0.5 * rotation_vector.z());
     return q.normalized();
   }
   const double theta = std::sqrt(theta_sq);
   const double half = 0.5 * theta;
   const double k = std::sin(half) / theta;
-  return Eigen::Quaterniond(std::cos(half), k * rotation_vector.x(), k * rotation_vector.y(),
-                            k * rotation_vector.z());
+  return Eigen::Quaterniond(
+      std::cos(half), k * rotation_vector.x(), k * rotation_vector.y(), k * rotation_vector.z());
 }
 
 Eigen::Vector3d QuaternionLog(const Eigen::Quaterniond& q_in) {
@@ -65,7 +65,8 @@ Pose3 Pose3::Between(const Pose3& other) const {
   return Pose3(qi * other.q_, qi * (other.t_ - t_));
 }
 
-Eigen::Vector3d Pose3::TransformTo(const Eigen::Vector3d& p, Eigen::Matrix<double, 3, 6>* J_q_pose,
+Eigen::Vector3d Pose3::TransformTo(const Eigen::Vector3d& p,
+                                   Eigen::Matrix<double, 3, 6>* J_q_pose,
                                    Eigen::Matrix3d* J_q_p) const {
   const Eigen::Matrix3d Rt = q_.toRotationMatrix().transpose();
   const Eigen::Vector3d q = Rt * (p - t_);

@@ -5,8 +5,11 @@
 
 namespace fullslam {
 
-Eigen::Vector3d BetweenPose2Error(const Pose2& x_i, const Pose2& x_j, const Pose2& z,
-                                  Eigen::Matrix3d* J_e_xi, Eigen::Matrix3d* J_e_xj) {
+Eigen::Vector3d BetweenPose2Error(const Pose2& x_i,
+                                  const Pose2& x_j,
+                                  const Pose2& z,
+                                  Eigen::Matrix3d* J_e_xi,
+                                  Eigen::Matrix3d* J_e_xj) {
   const bool want = J_e_xi != nullptr || J_e_xj != nullptr;
   Eigen::Matrix3d J_d_xi, J_d_xj;
   const Pose2 d = x_i.Between(x_j, want ? &J_d_xi : nullptr, want ? &J_d_xj : nullptr);
@@ -26,8 +29,8 @@ Eigen::Vector3d BetweenPose2Error(const Pose2& x_i, const Pose2& x_j, const Pose
   return e;
 }
 
-Vector6d BetweenPose3Error(const Pose3& x_i, const Pose3& x_j, const Pose3& z, Matrix6d* J_e_xi,
-                           Matrix6d* J_e_xj) {
+Vector6d BetweenPose3Error(
+    const Pose3& x_i, const Pose3& x_j, const Pose3& z, Matrix6d* J_e_xi, Matrix6d* J_e_xj) {
   const Eigen::Quaterniond q_i_inv = x_i.rotation().conjugate();
   const Eigen::Quaterniond q_d = q_i_inv * x_j.rotation();
   const Eigen::Vector3d t_d = q_i_inv * (x_j.translation() - x_i.translation());
@@ -57,13 +60,19 @@ Vector6d BetweenPose3Error(const Pose3& x_i, const Pose3& x_j, const Pose3& z, M
   return e;
 }
 
-Eigen::Vector2d PosePoint2Error(const Pose2& x, const Eigen::Vector2d& l, const Eigen::Vector2d& z,
-                                Eigen::Matrix<double, 2, 3>* J_e_x, Eigen::Matrix2d* J_e_l) {
+Eigen::Vector2d PosePoint2Error(const Pose2& x,
+                                const Eigen::Vector2d& l,
+                                const Eigen::Vector2d& z,
+                                Eigen::Matrix<double, 2, 3>* J_e_x,
+                                Eigen::Matrix2d* J_e_l) {
   return x.TransformTo(l, J_e_x, J_e_l) - z;
 }
 
-Eigen::Vector3d PosePoint3Error(const Pose3& x, const Eigen::Vector3d& l, const Pose3& offset,
-                                const Eigen::Vector3d& z, Eigen::Matrix<double, 3, 6>* J_e_x,
+Eigen::Vector3d PosePoint3Error(const Pose3& x,
+                                const Eigen::Vector3d& l,
+                                const Pose3& offset,
+                                const Eigen::Vector3d& z,
+                                Eigen::Matrix<double, 3, 6>* J_e_x,
                                 Eigen::Matrix3d* J_e_l) {
   const Pose3 sensor = x * offset;
   const Eigen::Matrix3d R_s_t = sensor.rotation_matrix().transpose();
@@ -77,8 +86,10 @@ Eigen::Vector3d PosePoint3Error(const Pose3& x, const Eigen::Vector3d& l, const 
   return p - z;
 }
 
-Eigen::Vector2d RangeBearingError(const Pose2& x, const Eigen::Vector2d& l,
-                                  const Eigen::Vector2d& z, Eigen::Matrix<double, 2, 3>* J_e_x,
+Eigen::Vector2d RangeBearingError(const Pose2& x,
+                                  const Eigen::Vector2d& l,
+                                  const Eigen::Vector2d& z,
+                                  Eigen::Matrix<double, 2, 3>* J_e_x,
                                   Eigen::Matrix2d* J_e_l) {
   const Eigen::Vector2d d = l - x.translation();
   const double r2 = d.squaredNorm();
@@ -105,8 +116,8 @@ Eigen::VectorXd FactorError(const Factor& f, const Graph& graph) {
     case FactorType::kPrior:
       switch (f.prior_type) {
         case VariableType::kPose2:
-          return BetweenPose2Error(Pose2(), a.AsPose2(),
-                                   Pose2(f.measurement[0], f.measurement[1], f.measurement[2]));
+          return BetweenPose2Error(
+              Pose2(), a.AsPose2(), Pose2(f.measurement[0], f.measurement[1], f.measurement[2]));
         case VariableType::kPose3: {
           Variable zv = Variable::Uninitialized(0, VariableType::kPose3);
           zv.value = f.measurement;
@@ -120,7 +131,8 @@ Eigen::VectorXd FactorError(const Factor& f, const Graph& graph) {
       }
       break;
     case FactorType::kBetweenPose2:
-      return BetweenPose2Error(a.AsPose2(), graph.variable(f.keys[1]).AsPose2(),
+      return BetweenPose2Error(a.AsPose2(),
+                               graph.variable(f.keys[1]).AsPose2(),
                                Pose2(f.measurement[0], f.measurement[1], f.measurement[2]));
     case FactorType::kBetweenPose3: {
       Variable zv = Variable::Uninitialized(0, VariableType::kPose3);
@@ -128,17 +140,20 @@ Eigen::VectorXd FactorError(const Factor& f, const Graph& graph) {
       return BetweenPose3Error(a.AsPose3(), graph.variable(f.keys[1]).AsPose3(), zv.AsPose3());
     }
     case FactorType::kPosePoint2:
-      return PosePoint2Error(a.AsPose2(), graph.variable(f.keys[1]).AsPoint2(),
+      return PosePoint2Error(a.AsPose2(),
+                             graph.variable(f.keys[1]).AsPoint2(),
                              Eigen::Vector2d(f.measurement[0], f.measurement[1]));
     case FactorType::kPosePoint3: {
       auto it = graph.se3_offsets().find(f.offset_id);
       FULLSLAM_CHECK(it != graph.se3_offsets().end()) << "offset " << f.offset_id;
-      return PosePoint3Error(a.AsPose3(), graph.variable(f.keys[1]).AsPoint3(), it->second,
-                             Eigen::Vector3d(f.measurement[0], f.measurement[1],
-                                             f.measurement[2]));
+      return PosePoint3Error(a.AsPose3(),
+                             graph.variable(f.keys[1]).AsPoint3(),
+                             it->second,
+                             Eigen::Vector3d(f.measurement[0], f.measurement[1], f.measurement[2]));
     }
     case FactorType::kRangeBearing2:
-      return RangeBearingError(a.AsPose2(), graph.variable(f.keys[1]).AsPoint2(),
+      return RangeBearingError(a.AsPose2(),
+                               graph.variable(f.keys[1]).AsPoint2(),
                                Eigen::Vector2d(f.measurement[0], f.measurement[1]));
   }
   FULLSLAM_CHECK(false) << "unhandled factor type";

@@ -12,45 +12,60 @@ namespace fullslam {
 
 const char* ToString(VariableType type) {
   switch (type) {
-    case VariableType::kPose2: return "Pose2";
-    case VariableType::kPose3: return "Pose3";
-    case VariableType::kPoint2: return "Point2";
-    case VariableType::kPoint3: return "Point3";
+    case VariableType::kPose2:
+      return "Pose2";
+    case VariableType::kPose3:
+      return "Pose3";
+    case VariableType::kPoint2:
+      return "Point2";
+    case VariableType::kPoint3:
+      return "Point3";
   }
   return "unknown";
 }
 
 int AmbientSize(VariableType type) {
   switch (type) {
-    case VariableType::kPose2: return 3;
-    case VariableType::kPose3: return 7;
-    case VariableType::kPoint2: return 2;
-    case VariableType::kPoint3: return 3;
+    case VariableType::kPose2:
+      return 3;
+    case VariableType::kPose3:
+      return 7;
+    case VariableType::kPoint2:
+      return 2;
+    case VariableType::kPoint3:
+      return 3;
   }
   return 0;
 }
 
-int TangentSize(VariableType type) {
-  return type == VariableType::kPose3 ? 6 : AmbientSize(type);
-}
+int TangentSize(VariableType type) { return type == VariableType::kPose3 ? 6 : AmbientSize(type); }
 
 const char* ToString(FactorType type) {
   switch (type) {
-    case FactorType::kPrior: return "prior";
-    case FactorType::kBetweenPose2: return "between SE2";
-    case FactorType::kBetweenPose3: return "between SE3";
-    case FactorType::kPosePoint2: return "pose-point 2D";
-    case FactorType::kPosePoint3: return "pose-point 3D";
-    case FactorType::kRangeBearing2: return "range-bearing 2D";
+    case FactorType::kPrior:
+      return "prior";
+    case FactorType::kBetweenPose2:
+      return "between SE2";
+    case FactorType::kBetweenPose3:
+      return "between SE3";
+    case FactorType::kPosePoint2:
+      return "pose-point 2D";
+    case FactorType::kPosePoint3:
+      return "pose-point 3D";
+    case FactorType::kRangeBearing2:
+      return "range-bearing 2D";
   }
   return "unknown";
 }
 
 const char* ToString(RobustKernel kernel) {
   switch (kernel) {
-    case RobustKernel::kNone: return "none";
-    case RobustKernel::kHuber: return "huber";
-    case RobustKernel::kCauchy: return "cauchy";
+    case RobustKernel::kNone:
+      return "none";
+    case RobustKernel::kHuber:
+      return "huber";
+    case RobustKernel::kCauchy:
+      return "cauchy";
   }
   return "unknown";
 }
@@ -172,7 +187,9 @@ Factor Factor::BetweenPose3(Key from, Key to, const Pose3& z, const Matrix6d& in
   return f;
 }
 
-Factor Factor::PosePoint2(Key pose, Key point, const Eigen::Vector2d& z,
+Factor Factor::PosePoint2(Key pose,
+                          Key point,
+                          const Eigen::Vector2d& z,
                           const Eigen::Matrix2d& information) {
   Factor f = MakeFactor<2>(FactorType::kPosePoint2, pose, point, information);
   f.measurement[0] = z.x();
@@ -180,8 +197,11 @@ Factor Factor::PosePoint2(Key pose, Key point, const Eigen::Vector2d& z,
   return f;
 }
 
-Factor Factor::PosePoint3(Key pose, Key point, const Eigen::Vector3d& z,
-                          const Eigen::Matrix3d& information, int offset_id) {
+Factor Factor::PosePoint3(Key pose,
+                          Key point,
+                          const Eigen::Vector3d& z,
+                          const Eigen::Matrix3d& information,
+                          int offset_id) {
   Factor f = MakeFactor<3>(FactorType::kPosePoint3, pose, point, information);
   f.measurement[0] = z.x();
   f.measurement[1] = z.y();
@@ -190,8 +210,8 @@ Factor Factor::PosePoint3(Key pose, Key point, const Eigen::Vector3d& z,
   return f;
 }
 
-Factor Factor::RangeBearing2(Key pose, Key point, double range, double bearing_rad,
-                             const Eigen::Matrix2d& information) {
+Factor Factor::RangeBearing2(
+    Key pose, Key point, double range, double bearing_rad, const Eigen::Matrix2d& information) {
   Factor f = MakeFactor<2>(FactorType::kRangeBearing2, pose, point, information);
   f.measurement[0] = range;
   f.measurement[1] = bearing_rad;
@@ -344,9 +364,12 @@ std::string CheckInformation(const Eigen::MatrixXd& information) {
 
 bool TypeMatches(const Factor& f, int slot, VariableType type) {
   switch (f.type) {
-    case FactorType::kPrior: return type == f.prior_type;
-    case FactorType::kBetweenPose2: return type == VariableType::kPose2;
-    case FactorType::kBetweenPose3: return type == VariableType::kPose3;
+    case FactorType::kPrior:
+      return type == f.prior_type;
+    case FactorType::kBetweenPose2:
+      return type == VariableType::kPose2;
+    case FactorType::kBetweenPose3:
+      return type == VariableType::kPose3;
     case FactorType::kPosePoint2:
     case FactorType::kRangeBearing2:
       return type == (slot == 0 ? VariableType::kPose2 : VariableType::kPoint2);
@@ -367,8 +390,8 @@ ValidationReport Graph::Validate() const {
     } else if (v.has_estimate && v.type == VariableType::kPose3) {
       const double norm = Eigen::Vector4d(v.value[3], v.value[4], v.value[5], v.value[6]).norm();
       if (std::abs(norm - 1.0) > 1e-6) {
-        report.errors.push_back("variable " + std::to_string(v.id) +
-                                " has a quaternion of norm " + std::to_string(norm));
+        report.errors.push_back("variable " + std::to_string(v.id) + " has a quaternion of norm " +
+                                std::to_string(norm));
       }
     }
   }

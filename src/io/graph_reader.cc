@@ -49,12 +49,17 @@ void Tokenize(std::string_view line, std::vector<std::string_view>* tokens) {
 
 VariableType ExpectedType(const Factor& f, int slot) {
   switch (f.type) {
-    case FactorType::kPrior: return f.prior_type;
-    case FactorType::kBetweenPose2: return VariableType::kPose2;
-    case FactorType::kBetweenPose3: return VariableType::kPose3;
+    case FactorType::kPrior:
+      return f.prior_type;
+    case FactorType::kBetweenPose2:
+      return VariableType::kPose2;
+    case FactorType::kBetweenPose3:
+      return VariableType::kPose3;
     case FactorType::kPosePoint2:
-    case FactorType::kRangeBearing2: return slot == 0 ? VariableType::kPose2 : VariableType::kPoint2;
-    case FactorType::kPosePoint3: return slot == 0 ? VariableType::kPose3 : VariableType::kPoint3;
+    case FactorType::kRangeBearing2:
+      return slot == 0 ? VariableType::kPose2 : VariableType::kPoint2;
+    case FactorType::kPosePoint3:
+      return slot == 0 ? VariableType::kPose3 : VariableType::kPoint3;
   }
   return VariableType::kPose2;
 }
@@ -67,7 +72,8 @@ struct Mention {
 
 class Parser {
  public:
-  Parser(std::string name, const GraphReadOptions& options) : name_(std::move(name)), options_(options) {}
+  Parser(std::string name, const GraphReadOptions& options)
+      : name_(std::move(name)), options_(options) {}
 
   Status ParseLine(std::string_view raw, std::size_t line_number);
   void Reserve(std::size_t lines) {
@@ -278,8 +284,9 @@ Status Parser::ParsePoint(int dim) {
 }
 
 Status Parser::ParseEdgeSe2(bool toro) {
-  Status s = ExpectCount(12, toro ? "EDGE2 i j dx dy dtheta Ixx Ixy Iyy Itt Ixt Iyt"
-                                  : "EDGE_SE2 i j dx dy dtheta I11 I12 I13 I22 I23 I33");
+  Status s = ExpectCount(12,
+                         toro ? "EDGE2 i j dx dy dtheta Ixx Ixy Iyy Itt Ixt Iyt"
+                              : "EDGE_SE2 i j dx dy dtheta I11 I12 I13 I22 I23 I33");
   Key i = 0, j = 0;
   double z[3], w[6];
   if (s.ok()) s = ParseId(1, &i);
@@ -301,17 +308,18 @@ Status Parser::ParseEdgeSe2(bool toro) {
   if (toro) {
     if (edge2_order_ == 0) {
       const Eigen::Matrix3d t = toro_order();
-      const bool toro_pd = Eigen::LLT<Eigen::Matrix3d>(t).info() == Eigen::Success &&
-                           t.diagonal().minCoeff() > 0;
+      const bool toro_pd =
+          Eigen::LLT<Eigen::Matrix3d>(t).info() == Eigen::Success && t.diagonal().minCoeff() > 0;
       const Eigen::Matrix3d g = g2o_order();
-      const bool g2o_pd = Eigen::LLT<Eigen::Matrix3d>(g).info() == Eigen::Success &&
-                          g.diagonal().minCoeff() > 0;
+      const bool g2o_pd =
+          Eigen::LLT<Eigen::Matrix3d>(g).info() == Eigen::Success && g.diagonal().minCoeff() > 0;
       edge2_order_ = (!toro_pd && g2o_pd) ? 2 : 1;
       edge2_decided_line_ = line_;
       if (edge2_order_ == 2) {
-        doc_.notes.push_back("EDGE2 information read in g2o's order (I11 I12 I13 I22 I23 I33): "
-                             "in TORO's order the first EDGE2 (line " +
-                             std::to_string(line_) + ") is not positive definite");
+        doc_.notes.push_back(
+            "EDGE2 information read in g2o's order (I11 I12 I13 I22 I23 I33): "
+            "in TORO's order the first EDGE2 (line " +
+            std::to_string(line_) + ") is not positive definite");
       }
     }
     information = edge2_order_ == 1 ? toro_order() : g2o_order();
@@ -329,7 +337,8 @@ Status Parser::ParseEquiv() {
   if (!s.ok()) return s;
   Mentions(i, VariableType::kPose2);
   Mentions(j, VariableType::kPose2);
-  return AddFactor(Factor::BetweenPose2(i, j, Pose2(), kEquivInformation * Eigen::Matrix3d::Identity()), 1);
+  return AddFactor(
+      Factor::BetweenPose2(i, j, Pose2(), kEquivInformation * Eigen::Matrix3d::Identity()), 1);
 }
 
 Status Parser::ParseOdometry() {
@@ -362,7 +371,8 @@ Status Parser::ParseEdgeSe3Quat() {
   if (!s.ok()) return s;
   Mentions(i, VariableType::kPose3);
   Mentions(j, VariableType::kPose3);
-  return AddFactor(Factor::BetweenPose3(i, j, Pose3(q, Eigen::Vector3d(t[0], t[1], t[2])), information), 9);
+  return AddFactor(
+      Factor::BetweenPose3(i, j, Pose3(q, Eigen::Vector3d(t[0], t[1], t[2])), information), 9);
 }
 
 Status Parser::ParseEdge3() {
@@ -382,15 +392,19 @@ Status Parser::ParseEdge3() {
   Mentions(i, VariableType::kPose3);
   Mentions(j, VariableType::kPose3);
   return AddFactor(Factor::BetweenPose3(
-      i, j, Pose3::FromRollPitchYaw(Eigen::Vector3d(v[0], v[1], v[2]), v[3], v[4], v[5]),
-      information), 8);
+                       i,
+                       j,
+                       Pose3::FromRollPitchYaw(Eigen::Vector3d(v[0], v[1], v[2]), v[3], v[4], v[5]),
+                       information),
+                   8);
 }
 
 Status Parser::ParseEdgePoint2(const char* tag) {
   const std::string t(tag);
   const bool covariance = t == "LANDMARK";
-  Status s = ExpectCount(8, covariance ? "LANDMARK i l x y S11 S12 S22 (covariance)"
-                                       : (t + " i l x y I11 I12 I22").c_str());
+  Status s = ExpectCount(8,
+                         covariance ? "LANDMARK i l x y S11 S12 S22 (covariance)"
+                                    : (t + " i l x y I11 I12 I22").c_str());
   Key i = 0, l = 0;
   double z[2];
   Eigen::Matrix2d m, information;
@@ -422,8 +436,10 @@ Status Parser::ParseEdgeTrackXyz() {
   }
   Mentions(i, VariableType::kPose3);
   Mentions(l, VariableType::kPoint3, 1);
-  return AddFactor(Factor::PosePoint3(i, l, Eigen::Vector3d(z[0], z[1], z[2]), information,
-                               static_cast<int>(offset)), 6);
+  return AddFactor(
+      Factor::PosePoint3(
+          i, l, Eigen::Vector3d(z[0], z[1], z[2]), information, static_cast<int>(offset)),
+      6);
 }
 
 Status Parser::ParseBearingRange() {
@@ -479,7 +495,8 @@ Status Parser::ParsePrior(VariableType type) {
       if (s.ok()) s = ParseId(1, &id);
       if (s.ok()) s = ParseNumbers(2, 2, z);
       if (s.ok()) s = ParseUpperTriangle<2>(4, &information);
-      if (s.ok()) s = AddFactor(Factor::PriorPoint2(id, Eigen::Vector2d(z[0], z[1]), information), 3);
+      if (s.ok())
+        s = AddFactor(Factor::PriorPoint2(id, Eigen::Vector2d(z[0], z[1]), information), 3);
       break;
     }
     case VariableType::kPose3: {
@@ -492,7 +509,8 @@ Status Parser::ParsePrior(VariableType type) {
       if (s.ok()) s = ParseQuaternion(5, &q);
       if (s.ok()) s = ParseUpperTriangle<6>(9, &information);
       if (s.ok()) {
-        s = AddFactor(Factor::PriorPose3(id, Pose3(q, Eigen::Vector3d(t[0], t[1], t[2])), information), 8);
+        s = AddFactor(
+            Factor::PriorPose3(id, Pose3(q, Eigen::Vector3d(t[0], t[1], t[2])), information), 8);
       }
       break;
     }
@@ -563,30 +581,54 @@ Status Parser::ParseLine(std::string_view raw, std::size_t line_number) {
   }
   const std::string_view tag = tokens_[0];
   Status s;
-  if (tag == "VERTEX_SE2") s = ParseVertexSe2(false);
-  else if (tag == "VERTEX2") s = ParseVertexSe2(true);
-  else if (tag == "VERTEX_XY") s = ParsePoint(2);
-  else if (tag == "VERTEX_SE3:QUAT") s = ParseVertexSe3Quat();
-  else if (tag == "VERTEX3") s = ParseVertex3();
-  else if (tag == "VERTEX_TRACKXYZ") s = ParsePoint(3);
-  else if (tag == "EDGE_SE2") s = ParseEdgeSe2(false);
-  else if (tag == "EDGE2") s = ParseEdgeSe2(true);
-  else if (tag == "EQUIV") s = ParseEquiv();
-  else if (tag == "ODOMETRY") s = ParseOdometry();
-  else if (tag == "EDGE_SE3:QUAT") s = ParseEdgeSe3Quat();
-  else if (tag == "EDGE3") s = ParseEdge3();
-  else if (tag == "EDGE_SE2_XY") s = ParseEdgePoint2("EDGE_SE2_XY");
-  else if (tag == "LANDMARK2") s = ParseEdgePoint2("LANDMARK2");
-  else if (tag == "LANDMARK") s = ParseEdgePoint2("LANDMARK");
-  else if (tag == "EDGE_SE3_TRACKXYZ") s = ParseEdgeTrackXyz();
-  else if (tag == "BR") s = ParseBearingRange();
-  else if (tag == "EDGE_RANGE_BEARING_SE2_XY") s = ParseRangeBearing();
-  else if (tag == "EDGE_PRIOR_SE2") s = ParsePrior(VariableType::kPose2);
-  else if (tag == "EDGE_PRIOR_XY") s = ParsePrior(VariableType::kPoint2);
-  else if (tag == "EDGE_PRIOR_SE3:QUAT") s = ParsePrior(VariableType::kPose3);
-  else if (tag == "EDGE_PRIOR_XYZ") s = ParsePrior(VariableType::kPoint3);
-  else if (tag == "FIX") s = ParseFix();
-  else if (tag == "PARAMS_SE3OFFSET") s = ParseParams();
+  if (tag == "VERTEX_SE2")
+    s = ParseVertexSe2(false);
+  else if (tag == "VERTEX2")
+    s = ParseVertexSe2(true);
+  else if (tag == "VERTEX_XY")
+    s = ParsePoint(2);
+  else if (tag == "VERTEX_SE3:QUAT")
+    s = ParseVertexSe3Quat();
+  else if (tag == "VERTEX3")
+    s = ParseVertex3();
+  else if (tag == "VERTEX_TRACKXYZ")
+    s = ParsePoint(3);
+  else if (tag == "EDGE_SE2")
+    s = ParseEdgeSe2(false);
+  else if (tag == "EDGE2")
+    s = ParseEdgeSe2(true);
+  else if (tag == "EQUIV")
+    s = ParseEquiv();
+  else if (tag == "ODOMETRY")
+    s = ParseOdometry();
+  else if (tag == "EDGE_SE3:QUAT")
+    s = ParseEdgeSe3Quat();
+  else if (tag == "EDGE3")
+    s = ParseEdge3();
+  else if (tag == "EDGE_SE2_XY")
+    s = ParseEdgePoint2("EDGE_SE2_XY");
+  else if (tag == "LANDMARK2")
+    s = ParseEdgePoint2("LANDMARK2");
+  else if (tag == "LANDMARK")
+    s = ParseEdgePoint2("LANDMARK");
+  else if (tag == "EDGE_SE3_TRACKXYZ")
+    s = ParseEdgeTrackXyz();
+  else if (tag == "BR")
+    s = ParseBearingRange();
+  else if (tag == "EDGE_RANGE_BEARING_SE2_XY")
+    s = ParseRangeBearing();
+  else if (tag == "EDGE_PRIOR_SE2")
+    s = ParsePrior(VariableType::kPose2);
+  else if (tag == "EDGE_PRIOR_XY")
+    s = ParsePrior(VariableType::kPoint2);
+  else if (tag == "EDGE_PRIOR_SE3:QUAT")
+    s = ParsePrior(VariableType::kPose3);
+  else if (tag == "EDGE_PRIOR_XYZ")
+    s = ParsePrior(VariableType::kPoint3);
+  else if (tag == "FIX")
+    s = ParseFix();
+  else if (tag == "PARAMS_SE3OFFSET")
+    s = ParseParams();
   else if (options_.skip_unknown) {
     ++doc_.skipped_unknown;
     return Status::Ok();
@@ -619,8 +661,10 @@ Result<GraphDocument> Parser::Finish() {
     Key shift = 10;
     while (shift <= max_id) shift *= 10;
     doc_.landmark_id_shift = shift;
-    doc_.notes.push_back("point (landmark) ids collide with pose ids, so points have their own id "
-                         "space here: point l is vertex " + std::to_string(shift) + " + l");
+    doc_.notes.push_back(
+        "point (landmark) ids collide with pose ids, so points have their own id "
+        "space here: point l is vertex " +
+        std::to_string(shift) + " + l");
     for (auto& v : pending_) {
       if (!IsPose(v.type)) v.id += shift;
     }
@@ -649,7 +693,8 @@ Result<GraphDocument> Parser::Finish() {
   }
   std::sort(implicit.begin(), implicit.end());
   for (const auto& [line, id, type] : implicit) {
-    const bool declares_kind = IsPose(type) ? !pose_vertex_lines_.empty() : !point_vertex_lines_.empty();
+    const bool declares_kind =
+        IsPose(type) ? !pose_vertex_lines_.empty() : !point_vertex_lines_.empty();
     if (declares_kind) {
       return Status::ParseError(name_ + ":" + std::to_string(line) + ": edge refers to vertex " +
                                 std::to_string(id - (IsPose(type) ? 0 : doc_.landmark_id_shift)) +
@@ -697,8 +742,10 @@ Result<GraphDocument> Parser::Finish() {
 
 }  // namespace
 
-Result<GraphDocument> ReadGraph(std::istream& in, const std::string& name,
-                                const GraphReadOptions& options, std::size_t expected_lines) {
+Result<GraphDocument> ReadGraph(std::istream& in,
+                                const std::string& name,
+                                const GraphReadOptions& options,
+                                std::size_t expected_lines) {
   Parser parser(name, options);
   parser.Reserve(expected_lines);
   std::string line;
@@ -708,7 +755,8 @@ Result<GraphDocument> ReadGraph(std::istream& in, const std::string& name,
     Status s = parser.ParseLine(line, line_number);
     if (!s.ok()) return s;
   }
-  if (in.bad()) return Status::IoError(name + ": read failed after line " + std::to_string(line_number));
+  if (in.bad())
+    return Status::IoError(name + ": read failed after line " + std::to_string(line_number));
   if (line_number == 0) return Status::ParseError(name + ": file is empty");
   return parser.Finish();
 }

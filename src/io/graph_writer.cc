@@ -53,11 +53,15 @@ class LineWriter {
 
 void WriteVariable(const Variable& v, LineWriter* w) {
   switch (v.type) {
-    case VariableType::kPose2: w->Tag("VERTEX_SE2").Id(v.id).Numbers(v.value.data(), 3).End(); break;
+    case VariableType::kPose2:
+      w->Tag("VERTEX_SE2").Id(v.id).Numbers(v.value.data(), 3).End();
+      break;
     case VariableType::kPose3:
       w->Tag("VERTEX_SE3:QUAT").Id(v.id).Numbers(v.value.data(), 7).End();
       break;
-    case VariableType::kPoint2: w->Tag("VERTEX_XY").Id(v.id).Numbers(v.value.data(), 2).End(); break;
+    case VariableType::kPoint2:
+      w->Tag("VERTEX_XY").Id(v.id).Numbers(v.value.data(), 2).End();
+      break;
     case VariableType::kPoint3:
       w->Tag("VERTEX_TRACKXYZ").Id(v.id).Numbers(v.value.data(), 3).End();
       break;
@@ -71,17 +75,32 @@ void WriteFactor(const Factor& f, LineWriter* w) {
       w->Tag("EDGE_SE2").Id(f.keys[0]).Id(f.keys[1]).Numbers(z, 3).UpperTriangle(f.information, 3);
       break;
     case FactorType::kBetweenPose3:
-      w->Tag("EDGE_SE3:QUAT").Id(f.keys[0]).Id(f.keys[1]).Numbers(z, 7).UpperTriangle(f.information, 6);
+      w->Tag("EDGE_SE3:QUAT")
+          .Id(f.keys[0])
+          .Id(f.keys[1])
+          .Numbers(z, 7)
+          .UpperTriangle(f.information, 6);
       break;
     case FactorType::kPosePoint2:
-      w->Tag("EDGE_SE2_XY").Id(f.keys[0]).Id(f.keys[1]).Numbers(z, 2).UpperTriangle(f.information, 2);
+      w->Tag("EDGE_SE2_XY")
+          .Id(f.keys[0])
+          .Id(f.keys[1])
+          .Numbers(z, 2)
+          .UpperTriangle(f.information, 2);
       break;
     case FactorType::kPosePoint3:
-      w->Tag("EDGE_SE3_TRACKXYZ").Id(f.keys[0]).Id(f.keys[1]).Id(f.offset_id).Numbers(z, 3)
+      w->Tag("EDGE_SE3_TRACKXYZ")
+          .Id(f.keys[0])
+          .Id(f.keys[1])
+          .Id(f.offset_id)
+          .Numbers(z, 3)
           .UpperTriangle(f.information, 3);
       break;
     case FactorType::kRangeBearing2:
-      w->Tag("EDGE_RANGE_BEARING_SE2_XY").Id(f.keys[0]).Id(f.keys[1]).Numbers(z, 2)
+      w->Tag("EDGE_RANGE_BEARING_SE2_XY")
+          .Id(f.keys[0])
+          .Id(f.keys[1])
+          .Numbers(z, 2)
           .UpperTriangle(f.information, 2);
       break;
     case FactorType::kPrior:
@@ -145,8 +164,12 @@ Status WriteG2o(const GraphDocument& doc, std::ostream& out) {
   }
   for (const auto& line : doc.lines) {
     switch (line.kind) {
-      case GraphDocument::LineKind::kVariable: WriteVariable(graph.variables()[line.index], &w); break;
-      case GraphDocument::LineKind::kFactor: WriteFactor(graph.factors()[line.index], &w); break;
+      case GraphDocument::LineKind::kVariable:
+        WriteVariable(graph.variables()[line.index], &w);
+        break;
+      case GraphDocument::LineKind::kFactor:
+        WriteFactor(graph.factors()[line.index], &w);
+        break;
       case GraphDocument::LineKind::kFix:
         w.Tag("FIX");
         for (Key id : doc.fix_lines[line.index]) w.Id(id);
@@ -154,13 +177,19 @@ Status WriteG2o(const GraphDocument& doc, std::ostream& out) {
         break;
       case GraphDocument::LineKind::kParams: {
         const Pose3& p = graph.se3_offsets().at(static_cast<int>(line.index));
-        const double v[7] = {p.translation().x(), p.translation().y(), p.translation().z(),
-                             p.rotation().x(),    p.rotation().y(),    p.rotation().z(),
+        const double v[7] = {p.translation().x(),
+                             p.translation().y(),
+                             p.translation().z(),
+                             p.rotation().x(),
+                             p.rotation().y(),
+                             p.rotation().z(),
                              p.rotation().w()};
         w.Tag("PARAMS_SE3OFFSET").Id(static_cast<Key>(line.index)).Numbers(v, 7).End();
         break;
       }
-      case GraphDocument::LineKind::kVerbatim: out << doc.verbatim[line.index] << '\n'; break;
+      case GraphDocument::LineKind::kVerbatim:
+        out << doc.verbatim[line.index] << '\n';
+        break;
     }
   }
   if (!out) return Status::IoError("write failed");

@@ -35,7 +35,8 @@ TEST_P(GoldenDataset, ReachesReferenceChi2WithDefaultOptions) {
 }
 
 INSTANTIATE_TEST_SUITE_P(
-    Reference, GoldenDataset,
+    Reference,
+    GoldenDataset,
     ::testing::Values(Golden{"pose2d/carlone_via_cpl-slam/M3500.g2o", 137.912951},
                       Golden{"pose2d/se-sync/intel.g2o", 45.004696},
                       Golden{"pose2d/se-sync/MIT.g2o", 41.163269},

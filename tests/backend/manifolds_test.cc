@@ -10,14 +10,14 @@
 namespace fullslam::internal {
 namespace {
 
-using ceres::Matrix;
-using ceres::Vector;
 using ceres::HasCorrectMinusJacobianAt;
 using ceres::HasCorrectPlusJacobianAt;
 using ceres::HasCorrectRightMultiplyByPlusJacobianAt;
+using ceres::Matrix;
 using ceres::MinusPlusIsIdentityAt;
 using ceres::MinusPlusJacobianIsIdentityAt;
 using ceres::PlusMinusIsIdentityAt;
+using ceres::Vector;
 using ceres::XMinusXIsZeroAt;
 using ceres::XPlusZeroIsXAt;
 
@@ -36,8 +36,8 @@ TEST(Pose2Manifold, InvariantsHold) {
 
 TEST(Pose3Manifold, InvariantsHold) {
   Pose3Manifold manifold;
-  for (const Eigen::Vector3d& w : {Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(0.3, -0.2, 0.1),
-                                   Eigen::Vector3d(0, 2.5, 1.0)}) {
+  for (const Eigen::Vector3d& w :
+       {Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(0.3, -0.2, 0.1), Eigen::Vector3d(0, 2.5, 1.0)}) {
     const Eigen::Quaterniond q = QuaternionExp(w);
     const Eigen::Quaterniond qy = QuaternionExp(Eigen::Vector3d(-0.2, 0.1, 0.4));
     Vector x(7), delta(6), y(7);

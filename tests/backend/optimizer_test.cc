@@ -16,7 +16,9 @@ namespace {
 
 using ::testing::HasSubstr;
 
-std::string Fixture(const std::string& name) { return std::string(FULLSLAM_TEST_DATA_DIR) + "/" + name; }
+std::string Fixture(const std::string& name) {
+  return std::string(FULLSLAM_TEST_DATA_DIR) + "/" + name;
+}
 
 Graph ReadFixture(const std::string& name) {
   auto doc = ReadGraphFile(Fixture(name));
@@ -41,9 +43,8 @@ TEST(CostFunctions, EveryFactorTypeHasCorrectJacobians3d) {
   Matrix6d dense = Matrix6d::Identity() * 5;
   dense(0, 4) = dense(4, 0) = 1.0;
   dense(2, 3) = dense(3, 2) = -0.5;
-  g.AddFactor(Factor::BetweenPose3(2, 0, Pose3(QuaternionExp(Eigen::Vector3d(0.1, 0.2, 0.3)),
-                                               Eigen::Vector3d(1, 2, 3)),
-                                   dense));
+  g.AddFactor(Factor::BetweenPose3(
+      2, 0, Pose3(QuaternionExp(Eigen::Vector3d(0.1, 0.2, 0.3)), Eigen::Vector3d(1, 2, 3)), dense));
   g.AddFactor(Factor::PriorPose3(1, Pose3(), Matrix6d::Identity()));
   g.AddFactor(Factor::PriorPoint3(5, Eigen::Vector3d(1, 1, 1), Eigen::Matrix3d::Identity()));
   for (const Factor& f : g.factors()) EXPECT_TRUE(testing::JacobiansMatchNumeric(f, g));
@@ -76,8 +77,8 @@ TEST(Optimizer, ConsistentLoopOptimisesToZeroChi2) {
 }
 
 TEST(Optimizer, EveryMinimizerAndLinearSolverConverges) {
-  for (MinimizerType m : {MinimizerType::kGaussNewton, MinimizerType::kLevenbergMarquardt,
-                          MinimizerType::kDogleg}) {
+  for (MinimizerType m :
+       {MinimizerType::kGaussNewton, MinimizerType::kLevenbergMarquardt, MinimizerType::kDogleg}) {
     for (LinearSolverChoice l : {LinearSolverChoice::kCholmod, LinearSolverChoice::kSchur}) {
       Graph g = ReadFixture("loop2d.g2o");
       Optimizer::Options options;
@@ -157,8 +158,9 @@ int NullspaceDimension(const Graph& g, bool hold_first) {
   for (const auto& v : g.variables()) values.push_back(v.value);
   for (std::size_t i = 0; i < values.size(); ++i) {
     const auto type = g.variables()[i].type;
-    problem.AddParameterBlock(values[i].data(), AmbientSize(type),
-                              type == VariableType::kPose2 ? static_cast<ceres::Manifold*>(&m2)
+    problem.AddParameterBlock(values[i].data(),
+                              AmbientSize(type),
+                              type == VariableType::kPose2   ? static_cast<ceres::Manifold*>(&m2)
                               : type == VariableType::kPose3 ? static_cast<ceres::Manifold*>(&m3)
                                                              : nullptr);
   }
@@ -170,7 +172,8 @@ int NullspaceDimension(const Graph& g, bool hold_first) {
   };
   for (const auto& f : g.factors()) {
     std::vector<double*> blocks;
-    for (int s = 0; s < f.num_keys(); ++s) blocks.push_back(find(f.keys[static_cast<std::size_t>(s)]));
+    for (int s = 0; s < f.num_keys(); ++s)
+      blocks.push_back(find(f.keys[static_cast<std::size_t>(s)]));
     problem.AddResidualBlock(internal::MakeCostFunction(f, g).release(), nullptr, blocks);
   }
   if (hold_first) problem.SetParameterBlockConstant(values[0].data());
@@ -178,7 +181,9 @@ int NullspaceDimension(const Graph& g, bool hold_first) {
   problem.Evaluate(ceres::Problem::EvaluateOptions(), nullptr, nullptr, nullptr, &crs);
   Eigen::MatrixXd J = Eigen::MatrixXd::Zero(crs.num_rows, crs.num_cols);
   for (int r = 0; r < crs.num_rows; ++r) {
-    for (int k = crs.rows[static_cast<std::size_t>(r)]; k < crs.rows[static_cast<std::size_t>(r) + 1]; ++k) {
+    for (int k = crs.rows[static_cast<std::size_t>(r)];
+         k < crs.rows[static_cast<std::size_t>(r) + 1];
+         ++k) {
       J(r, crs.cols[static_cast<std::size_t>(k)]) = crs.values[static_cast<std::size_t>(k)];
     }
   }
@@ -249,10 +254,12 @@ TEST(Optimizer, OptionsValidateNamesTheField) {
 }
 
 TEST(Optimizer, StringsRoundTrip) {
-  for (auto m : {MinimizerType::kLevenbergMarquardt, MinimizerType::kDogleg, MinimizerType::kGaussNewton}) {
+  for (auto m :
+       {MinimizerType::kLevenbergMarquardt, MinimizerType::kDogleg, MinimizerType::kGaussNewton}) {
     EXPECT_EQ(*MinimizerTypeFromString(ToString(m)), m);
   }
-  for (auto l : {LinearSolverChoice::kAuto, LinearSolverChoice::kCholmod, LinearSolverChoice::kSchur}) {
+  for (auto l :
+       {LinearSolverChoice::kAuto, LinearSolverChoice::kCholmod, LinearSolverChoice::kSchur}) {
     EXPECT_EQ(*LinearSolverChoiceFromString(ToString(l)), l);
   }
   for (auto i : {InitMethod::kAuto, InitMethod::kFile, InitMethod::kSpanningTree}) {
@@ -276,7 +283,7 @@ TEST(Initialization, SpanningTreeRecoversConsistentGraphExactly) {
 TEST(Initialization, AutoKeepsTheBetterGuess) {
   Graph g = ReadFixture("loop2d.g2o");
   g.mutable_factors()[1].measurement[0] += 0.3;  // Inconsistent: the optimum has chi2 > 0.
-  ASSERT_TRUE(Optimizer().Optimize(&g).ok());  // File values now optimal.
+  ASSERT_TRUE(Optimizer().Optimize(&g).ok());    // File values now optimal.
   auto report = Initialize(&g, InitMethod::kAuto, ChooseGauge(g, {}));
   ASSERT_TRUE(report.ok());
   EXPECT_LE(report->file_chi2, report->spanning_tree_chi2);

@@ -12,8 +12,8 @@ using testing::MatricesNear;
 using testing::NumericJacobian;
 
 std::vector<Pose2> SamplePoses() {
-  std::vector<Pose2> poses = {Pose2(), Pose2(1e-8, -1e-8, 1e-8), Pose2(1, 2, kPi - 1e-9),
-                              Pose2(-3, 0.5, -kPi + 1e-9)};
+  std::vector<Pose2> poses = {
+      Pose2(), Pose2(1e-8, -1e-8, 1e-8), Pose2(1, 2, kPi - 1e-9), Pose2(-3, 0.5, -kPi + 1e-9)};
   testing::TestRng rng(7);
   for (int i = 0; i < 8; ++i) {
     poses.emplace_back(rng.Uniform(-10, 10), rng.Uniform(-10, 10), rng.Uniform(-kPi, kPi));
@@ -67,33 +67,57 @@ TEST(Pose2, JacobiansMatchNumeric) {
     const Pose2 a = poses[k], b = poses[k + 1];
     Pose2::Jacobian J_a, J_b, J_inv;
     a.Compose(b, &J_a, &J_b);
-    EXPECT_TRUE(MatricesNear(J_a, NumericJacobian([&](const Eigen::VectorXd& d) {
-      return Eigen::VectorXd(a.Plus(d).Compose(b).Minus(a.Compose(b)));
-    }, 3), JacobianTolerance()));
-    EXPECT_TRUE(MatricesNear(J_b, NumericJacobian([&](const Eigen::VectorXd& d) {
-      return Eigen::VectorXd(a.Compose(b.Plus(d)).Minus(a.Compose(b)));
-    }, 3), JacobianTolerance()));
+    EXPECT_TRUE(MatricesNear(J_a,
+                             NumericJacobian(
+                                 [&](const Eigen::VectorXd& d) {
+                                   return Eigen::VectorXd(a.Plus(d).Compose(b).Minus(a.Compose(b)));
+                                 },
+                                 3),
+                             JacobianTolerance()));
+    EXPECT_TRUE(MatricesNear(J_b,
+                             NumericJacobian(
+                                 [&](const Eigen::VectorXd& d) {
+                                   return Eigen::VectorXd(a.Compose(b.Plus(d)).Minus(a.Compose(b)));
+                                 },
+                                 3),
+                             JacobianTolerance()));
     a.Between(b, &J_a, &J_b);
-    EXPECT_TRUE(MatricesNear(J_a, NumericJacobian([&](const Eigen::VectorXd& d) {
-      return Eigen::VectorXd(a.Plus(d).Between(b).Minus(a.Between(b)));
-    }, 3), JacobianTolerance()));
-    EXPECT_TRUE(MatricesNear(J_b, NumericJacobian([&](const Eigen::VectorXd& d) {
-      return Eigen::VectorXd(a.Between(b.Plus(d)).Minus(a.Between(b)));
-    }, 3), JacobianTolerance()));
+    EXPECT_TRUE(MatricesNear(J_a,
+                             NumericJacobian(
+                                 [&](const Eigen::VectorXd& d) {
+                                   return Eigen::VectorXd(a.Plus(d).Between(b).Minus(a.Between(b)));
+                                 },
+                                 3),
+                             JacobianTolerance()));
+    EXPECT_TRUE(MatricesNear(J_b,
+                             NumericJacobian(
+                                 [&](const Eigen::VectorXd& d) {
+                                   return Eigen::VectorXd(a.Between(b.Plus(d)).Minus(a.Between(b)));
+                                 },
+                                 3),
+                             JacobianTolerance()));
     a.Inverse(&J_inv);
-    EXPECT_TRUE(MatricesNear(J_inv, NumericJacobian([&](const Eigen::VectorXd& d) {
-      return Eigen::VectorXd(a.Plus(d).Inverse().Minus(a.Inverse()));
-    }, 3), JacobianTolerance()));
+    EXPECT_TRUE(MatricesNear(J_inv,
+                             NumericJacobian(
+                                 [&](const Eigen::VectorXd& d) {
+                                   return Eigen::VectorXd(a.Plus(d).Inverse().Minus(a.Inverse()));
+                                 },
+                                 3),
+                             JacobianTolerance()));
     const Eigen::Vector2d p(b.x(), b.y());
     Eigen::Matrix<double, 2, 3> J_q_pose;
     Eigen::Matrix2d J_q_p;
     a.TransformTo(p, &J_q_pose, &J_q_p);
-    EXPECT_TRUE(MatricesNear(J_q_pose, NumericJacobian([&](const Eigen::VectorXd& d) {
-      return Eigen::VectorXd(a.Plus(d).TransformTo(p));
-    }, 3), JacobianTolerance()));
-    EXPECT_TRUE(MatricesNear(J_q_p, NumericJacobian([&](const Eigen::VectorXd& d) {
-      return Eigen::VectorXd(a.TransformTo(p + d));
-    }, 2), JacobianTolerance()));
+    EXPECT_TRUE(MatricesNear(
+        J_q_pose,
+        NumericJacobian(
+            [&](const Eigen::VectorXd& d) { return Eigen::VectorXd(a.Plus(d).TransformTo(p)); }, 3),
+        JacobianTolerance()));
+    EXPECT_TRUE(MatricesNear(
+        J_q_p,
+        NumericJacobian(
+            [&](const Eigen::VectorXd& d) { return Eigen::VectorXd(a.TransformTo(p + d)); }, 2),
+        JacobianTolerance()));
   }
 }
 

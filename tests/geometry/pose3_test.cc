@@ -10,10 +10,10 @@ namespace {
 using testing::MatricesNear;
 
 std::vector<Pose3> SamplePoses() {
-  std::vector<Pose3> poses = {Pose3(), Pose3(QuaternionExp(Eigen::Vector3d(1e-8, 0, -1e-8)),
-                                             Eigen::Vector3d(1e-8, 0, 0)),
-                              Pose3(QuaternionExp(Eigen::Vector3d(0, 0, 3.14159)),
-                                    Eigen::Vector3d(1, 2, 3))};
+  std::vector<Pose3> poses = {
+      Pose3(),
+      Pose3(QuaternionExp(Eigen::Vector3d(1e-8, 0, -1e-8)), Eigen::Vector3d(1e-8, 0, 0)),
+      Pose3(QuaternionExp(Eigen::Vector3d(0, 0, 3.14159)), Eigen::Vector3d(1, 2, 3))};
   testing::TestRng rng(11);
   for (int i = 0; i < 8; ++i) {
     const Eigen::Vector3d w(rng.Uniform(-2, 2), rng.Uniform(-2, 2), rng.Uniform(-2, 2));
@@ -24,8 +24,10 @@ std::vector<Pose3> SamplePoses() {
 }
 
 TEST(Quaternion, ExpLogRoundTrip) {
-  for (const Eigen::Vector3d& w : {Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(1e-9, 2e-9, 0),
-                                   Eigen::Vector3d(0.3, -0.2, 0.1), Eigen::Vector3d(0, 3.1, 0)}) {
+  for (const Eigen::Vector3d& w : {Eigen::Vector3d(0, 0, 0),
+                                   Eigen::Vector3d(1e-9, 2e-9, 0),
+                                   Eigen::Vector3d(0.3, -0.2, 0.1),
+                                   Eigen::Vector3d(0, 3.1, 0)}) {
     EXPECT_TRUE(MatricesNear(QuaternionLog(QuaternionExp(w)), w, 1e-12));
   }
 }
@@ -65,12 +67,16 @@ TEST(Pose3, TransformToJacobiansMatchNumeric) {
     Eigen::Matrix<double, 3, 6> J_pose;
     Eigen::Matrix3d J_p;
     a.TransformTo(p, &J_pose, &J_p);
-    EXPECT_TRUE(MatricesNear(J_pose, testing::NumericJacobian([&](const Eigen::VectorXd& d) {
-      return Eigen::VectorXd(a.Plus(d).TransformTo(p));
-    }, 6), testing::JacobianTolerance()));
-    EXPECT_TRUE(MatricesNear(J_p, testing::NumericJacobian([&](const Eigen::VectorXd& d) {
-      return Eigen::VectorXd(a.TransformTo(p + d));
-    }, 3), testing::JacobianTolerance()));
+    EXPECT_TRUE(MatricesNear(
+        J_pose,
+        testing::NumericJacobian(
+            [&](const Eigen::VectorXd& d) { return Eigen::VectorXd(a.Plus(d).TransformTo(p)); }, 6),
+        testing::JacobianTolerance()));
+    EXPECT_TRUE(MatricesNear(
+        J_p,
+        testing::NumericJacobian(
+            [&](const Eigen::VectorXd& d) { return Eigen::VectorXd(a.TransformTo(p + d)); }, 3),
+        testing::JacobianTolerance()));
   }
 }
 

@@ -12,8 +12,8 @@ using testing::MatricesNear;
 using testing::NumericJacobian;
 
 std::vector<Pose2> Poses2() {
-  std::vector<Pose2> poses = {Pose2(), Pose2(1e-8, 1e-8, -1e-8), Pose2(2, -1, kPi - 1e-7),
-                              Pose2(-1, 3, -kPi + 1e-7)};
+  std::vector<Pose2> poses = {
+      Pose2(), Pose2(1e-8, 1e-8, -1e-8), Pose2(2, -1, kPi - 1e-7), Pose2(-1, 3, -kPi + 1e-7)};
   testing::TestRng rng(3);
   for (int i = 0; i < 6; ++i) {
     poses.emplace_back(rng.Uniform(-5, 5), rng.Uniform(-5, 5), rng.Uniform(-kPi, kPi));
@@ -22,8 +22,8 @@ std::vector<Pose2> Poses2() {
 }
 
 std::vector<Pose3> Poses3() {
-  std::vector<Pose3> poses = {Pose3(), Pose3(QuaternionExp(Eigen::Vector3d(1e-8, -1e-8, 0)),
-                                             Eigen::Vector3d(0, 1e-8, 0))};
+  std::vector<Pose3> poses = {
+      Pose3(), Pose3(QuaternionExp(Eigen::Vector3d(1e-8, -1e-8, 0)), Eigen::Vector3d(0, 1e-8, 0))};
   testing::TestRng rng(5);
   for (int i = 0; i < 6; ++i) {
     poses.emplace_back(
@@ -52,12 +52,20 @@ TEST(BetweenPose2Error, JacobiansMatchNumeric) {
     const Pose2 z = a.Between(b).Plus(Eigen::Vector3d(0.1, -0.05, 0.02));
     Eigen::Matrix3d J_a, J_b;
     BetweenPose2Error(a, b, z, &J_a, &J_b);
-    EXPECT_TRUE(MatricesNear(J_a, NumericJacobian([&](const Eigen::VectorXd& d) {
-      return Eigen::VectorXd(BetweenPose2Error(a.Plus(d), b, z));
-    }, 3), JacobianTolerance()));
-    EXPECT_TRUE(MatricesNear(J_b, NumericJacobian([&](const Eigen::VectorXd& d) {
-      return Eigen::VectorXd(BetweenPose2Error(a, b.Plus(d), z));
-    }, 3), JacobianTolerance()));
+    EXPECT_TRUE(MatricesNear(J_a,
+                             NumericJacobian(
+                                 [&](const Eigen::VectorXd& d) {
+                                   return Eigen::VectorXd(BetweenPose2Error(a.Plus(d), b, z));
+                                 },
+                                 3),
+                             JacobianTolerance()));
+    EXPECT_TRUE(MatricesNear(J_b,
+                             NumericJacobian(
+                                 [&](const Eigen::VectorXd& d) {
+                                   return Eigen::VectorXd(BetweenPose2Error(a, b.Plus(d), z));
+                                 },
+                                 3),
+                             JacobianTolerance()));
   }
 }
 
@@ -81,12 +89,20 @@ TEST(BetweenPose3Error, JacobiansMatchNumeric) {
     for (const Pose3& z : {a.Between(b), a.Between(b).Plus(noise), poses[(k + 3) % poses.size()]}) {
       Matrix6d J_a, J_b;
       BetweenPose3Error(a, b, z, &J_a, &J_b);
-      EXPECT_TRUE(MatricesNear(J_a, NumericJacobian([&](const Eigen::VectorXd& d) {
-        return Eigen::VectorXd(BetweenPose3Error(a.Plus(d), b, z));
-      }, 6), JacobianTolerance()));
-      EXPECT_TRUE(MatricesNear(J_b, NumericJacobian([&](const Eigen::VectorXd& d) {
-        return Eigen::VectorXd(BetweenPose3Error(a, b.Plus(d), z));
-      }, 6), JacobianTolerance()));
+      EXPECT_TRUE(MatricesNear(J_a,
+                               NumericJacobian(
+                                   [&](const Eigen::VectorXd& d) {
+                                     return Eigen::VectorXd(BetweenPose3Error(a.Plus(d), b, z));
+                                   },
+                                   6),
+                               JacobianTolerance()));
+      EXPECT_TRUE(MatricesNear(J_b,
+                               NumericJacobian(
+                                   [&](const Eigen::VectorXd& d) {
+                                     return Eigen::VectorXd(BetweenPose3Error(a, b.Plus(d), z));
+                                   },
+                                   6),
+                               JacobianTolerance()));
     }
   }
 }
@@ -97,12 +113,19 @@ TEST(PosePoint2Error, JacobiansMatchNumeric) {
     Eigen::Matrix<double, 2, 3> J_x;
     Eigen::Matrix2d J_l;
     PosePoint2Error(x, l, z, &J_x, &J_l);
-    EXPECT_TRUE(MatricesNear(J_x, NumericJacobian([&](const Eigen::VectorXd& d) {
-      return Eigen::VectorXd(PosePoint2Error(x.Plus(d), l, z));
-    }, 3), JacobianTolerance()));
-    EXPECT_TRUE(MatricesNear(J_l, NumericJacobian([&](const Eigen::VectorXd& d) {
-      return Eigen::VectorXd(PosePoint2Error(x, l + d, z));
-    }, 2), JacobianTolerance()));
+    EXPECT_TRUE(MatricesNear(J_x,
+                             NumericJacobian(
+                                 [&](const Eigen::VectorXd& d) {
+                                   return Eigen::VectorXd(PosePoint2Error(x.Plus(d), l, z));
+                                 },
+                                 3),
+                             JacobianTolerance()));
+    EXPECT_TRUE(MatricesNear(
+        J_l,
+        NumericJacobian(
+            [&](const Eigen::VectorXd& d) { return Eigen::VectorXd(PosePoint2Error(x, l + d, z)); },
+            2),
+        JacobianTolerance()));
   }
 }
 
@@ -128,12 +151,20 @@ TEST(RangeBearingError, JacobiansMatchNumeric) {
     Eigen::Matrix<double, 2, 3> J_x;
     Eigen::Matrix2d J_l;
     RangeBearingError(x, l, z, &J_x, &J_l);
-    EXPECT_TRUE(MatricesNear(J_x, NumericJacobian([&](const Eigen::VectorXd& d) {
-      return Eigen::VectorXd(RangeBearingError(x.Plus(d), l, z));
-    }, 3), JacobianTolerance()));
-    EXPECT_TRUE(MatricesNear(J_l, NumericJacobian([&](const Eigen::VectorXd& d) {
-      return Eigen::VectorXd(RangeBearingError(x, l + d, z));
-    }, 2), JacobianTolerance()));
+    EXPECT_TRUE(MatricesNear(J_x,
+                             NumericJacobian(
+                                 [&](const Eigen::VectorXd& d) {
+                                   return Eigen::VectorXd(RangeBearingError(x.Plus(d), l, z));
+                                 },
+                                 3),
+                             JacobianTolerance()));
+    EXPECT_TRUE(MatricesNear(J_l,
+                             NumericJacobian(
+                                 [&](const Eigen::VectorXd& d) {
+                                   return Eigen::VectorXd(RangeBearingError(x, l + d, z));
+                                 },
+                                 2),
+                             JacobianTolerance()));
   }
 }
 
@@ -146,12 +177,20 @@ TEST(PosePoint3Error, JacobiansMatchNumeric) {
       Eigen::Matrix<double, 3, 6> J_x;
       Eigen::Matrix3d J_l;
       PosePoint3Error(x, l, o, z, &J_x, &J_l);
-      EXPECT_TRUE(MatricesNear(J_x, NumericJacobian([&](const Eigen::VectorXd& d) {
-        return Eigen::VectorXd(PosePoint3Error(x.Plus(d), l, o, z));
-      }, 6), JacobianTolerance()));
-      EXPECT_TRUE(MatricesNear(J_l, NumericJacobian([&](const Eigen::VectorXd& d) {
-        return Eigen::VectorXd(PosePoint3Error(x, l + d, o, z));
-      }, 3), JacobianTolerance()));
+      EXPECT_TRUE(MatricesNear(J_x,
+                               NumericJacobian(
+                                   [&](const Eigen::VectorXd& d) {
+                                     return Eigen::VectorXd(PosePoint3Error(x.Plus(d), l, o, z));
+                                   },
+                                   6),
+                               JacobianTolerance()));
+      EXPECT_TRUE(MatricesNear(J_l,
+                               NumericJacobian(
+                                   [&](const Eigen::VectorXd& d) {
+                                     return Eigen::VectorXd(PosePoint3Error(x, l + d, o, z));
+                                   },
+                                   3),
+                               JacobianTolerance()));
     }
   }
 }

@@ -13,7 +13,9 @@ namespace {
 
 using ::testing::HasSubstr;
 
-std::string Fixture(const std::string& name) { return std::string(FULLSLAM_TEST_DATA_DIR) + "/" + name; }
+std::string Fixture(const std::string& name) {
+  return std::string(FULLSLAM_TEST_DATA_DIR) + "/" + name;
+}
 
 Result<GraphDocument> ReadText(const std::string& text, const GraphReadOptions& options = {}) {
   std::istringstream in(text);
@@ -108,7 +110,8 @@ TEST(GraphIo, ToroOrderMatchesG2oOrder) {
 
 TEST(GraphIo, Edge2InG2oOrderIsDetectedAndSaid) {
   // w20000.txt: "3.16228 0 0 3.16228 0 5" is only positive definite in g2o order.
-  auto doc = ReadText("EDGE2 0 1 1 0 0 3.16228 0 0 3.16228 0 5\nEDGE2 1 2 1 0 0 3.16228 0 0 3.16228 0 5\n");
+  auto doc = ReadText(
+      "EDGE2 0 1 1 0 0 3.16228 0 0 3.16228 0 5\nEDGE2 1 2 1 0 0 3.16228 0 0 3.16228 0 5\n");
   ASSERT_TRUE(doc.ok()) << doc.status().ToString();
   EXPECT_DOUBLE_EQ(doc->graph.factors()[1].information(2, 2), 5.0);
   EXPECT_DOUBLE_EQ(doc->graph.factors()[1].information(1, 1), 3.16228);
@@ -154,7 +157,8 @@ TEST(GraphIo, Landmark2IdsThatCollideGetTheirOwnSpace) {
   EXPECT_EQ(doc->graph.variable(11).type, VariableType::kPoint2);
   EXPECT_EQ(doc->graph.variable(1).type, VariableType::kPose2);
   EXPECT_EQ(doc->graph.factors()[1].keys[1], 10);
-  EXPECT_THAT(doc->notes.back(), ::testing::AnyOf(HasSubstr("own id space"), HasSubstr("vertex line")));
+  EXPECT_THAT(doc->notes.back(),
+              ::testing::AnyOf(HasSubstr("own id space"), HasSubstr("vertex line")));
 }
 
 TEST(GraphIo, Landmark2WithoutCollisionKeepsIds) {
@@ -165,8 +169,8 @@ TEST(GraphIo, Landmark2WithoutCollisionKeepsIds) {
 }
 
 TEST(GraphIo, Edge3InformationIsConvertedToQuaternionError) {
-  auto doc = ReadText(
-      "EDGE3 0 1 1 0 0 0 0 0.1 10 0 0 0 0 0 10 0 0 0 0 10 0 0 0 100 0 0 100 0 25\n");
+  auto doc =
+      ReadText("EDGE3 0 1 1 0 0 0 0 0.1 10 0 0 0 0 0 10 0 0 0 0 10 0 0 0 100 0 0 100 0 25\n");
   ASSERT_TRUE(doc.ok()) << doc.status().ToString();
   const Factor& f = doc->graph.factors()[0];
   EXPECT_EQ(f.type, FactorType::kBetweenPose3);
@@ -218,7 +222,8 @@ TEST_P(GraphIoBadInput, IsAClearErrorWithFileAndLine) {
 }
 
 INSTANTIATE_TEST_SUITE_P(
-    Table, GraphIoBadInput,
+    Table,
+    GraphIoBadInput,
     ::testing::Values(BadInput{"empty.g2o", ": ", "file is empty"},
                       BadInput{"truncated.g2o", ":3:", "EDGE_SE2 needs 11 values, found 10"},
                       BadInput{"non_numeric.g2o", ":3:", "token 5 'zero': expected a number"},

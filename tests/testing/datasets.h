@@ -3,9 +3,9 @@
 #ifndef FULLSLAM_TESTS_TESTING_DATASETS_H_
 #define FULLSLAM_TESTS_TESTING_DATASETS_H_
 
+#include <sys/stat.h>
 #include <cstdlib>
 #include <string>
-#include <sys/stat.h>
 
 namespace fullslam::testing {
 
@@ -21,9 +21,9 @@ inline std::string DatasetsDir() {
   return dir;
 }
 
-#define FULLSLAM_SKIP_WITHOUT_DATASETS(dir)                                              \
-  if ((dir).empty())                                                                     \
-  GTEST_SKIP() << "shared datasets not found (set FULLSLAM_DATASETS or place them at "   \
+#define FULLSLAM_SKIP_WITHOUT_DATASETS(dir)                                            \
+  if ((dir).empty())                                                                   \
+  GTEST_SKIP() << "shared datasets not found (set FULLSLAM_DATASETS or place them at " \
                   "../shared/datasets); skipping"
 
 }  // namespace fullslam::testing

@@ -29,12 +29,13 @@ inline ::testing::AssertionResult JacobiansMatchNumeric(const Factor& factor, co
     } else if (v.type == VariableType::kPose3) {
       manifolds.push_back(std::make_unique<internal::Pose3Manifold>());
     } else {
-      manifolds.push_back(std::make_unique<ceres::EuclideanManifold<ceres::DYNAMIC>>(
-          AmbientSize(v.type)));
+      manifolds.push_back(
+          std::make_unique<ceres::EuclideanManifold<ceres::DYNAMIC>>(AmbientSize(v.type)));
     }
   }
   const int residuals = cost->num_residuals();
-  auto evaluate = [&](const std::vector<std::vector<double>>& x, Eigen::VectorXd* r,
+  auto evaluate = [&](const std::vector<std::vector<double>>& x,
+                      Eigen::VectorXd* r,
                       std::vector<Eigen::MatrixXd>* jacobians) {
     std::vector<const double*> params;
     for (const auto& block : x) params.push_back(block.data());
@@ -42,15 +43,16 @@ inline ::testing::AssertionResult JacobiansMatchNumeric(const Factor& factor, co
     std::vector<std::vector<double>> storage;
     std::vector<double*> jac_ptrs;
     if (jacobians != nullptr) {
-      for (const auto& block : x) storage.emplace_back(static_cast<std::size_t>(residuals) * block.size());
+      for (const auto& block : x)
+        storage.emplace_back(static_cast<std::size_t>(residuals) * block.size());
       for (auto& s : storage) jac_ptrs.push_back(s.data());
     }
     cost->Evaluate(params.data(), r->data(), jacobians != nullptr ? jac_ptrs.data() : nullptr);
     if (jacobians != nullptr) {
       for (std::size_t k = 0; k < x.size(); ++k) {
-        jacobians->push_back(Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic,
-                                                      Eigen::RowMajor>>(
-            storage[k].data(), residuals, static_cast<Eigen::Index>(x[k].size())));
+        jacobians->push_back(
+            Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(
+                storage[k].data(), residuals, static_cast<Eigen::Index>(x[k].size())));
       }
     }
   };

@@ -7,15 +7,17 @@
 #include <limits>
 #include <random>
 
-#include <Eigen/Core>
 #include <gtest/gtest.h>
+#include <Eigen/Core>
 
 namespace fullslam::testing {
 
 // A step of ε^(1/3) balances truncation and rounding for central differences.
 inline double NumericStep() { return std::cbrt(std::numeric_limits<double>::epsilon()); }
 // Agreement expected between analytic and central-difference Jacobians.
-inline double JacobianTolerance() { return 1e3 * std::sqrt(std::numeric_limits<double>::epsilon()); }
+inline double JacobianTolerance() {
+  return 1e3 * std::sqrt(std::numeric_limits<double>::epsilon());
+}
 
 // J(:, i) = (f(+h eᵢ) − f(−h eᵢ)) / 2h for f: tangent perturbation → error.
 template <typename F>
@@ -36,7 +38,8 @@ Eigen::MatrixXd NumericJacobian(F&& f, int tangent_dim) {
 
 // Relative (to max(1, ‖expected‖∞)) element-wise comparison.
 inline ::testing::AssertionResult MatricesNear(const Eigen::MatrixXd& actual,
-                                               const Eigen::MatrixXd& expected, double tolerance) {
+                                               const Eigen::MatrixXd& expected,
+                                               double tolerance) {
   if (actual.rows() != expected.rows() || actual.cols() != expected.cols()) {
     return ::testing::AssertionFailure() << "size " << actual.rows() << "x" << actual.cols()
                                          << " vs " << expected.rows() << "x" << expected.cols();
@@ -44,8 +47,10 @@ inline ::testing::AssertionResult MatricesNear(const Eigen::MatrixXd& actual,
   const double scale = std::max(1.0, expected.cwiseAbs().maxCoeff());
   const double error = (actual - expected).cwiseAbs().maxCoeff();
   if (error <= tolerance * scale) return ::testing::AssertionSuccess();
-  return ::testing::AssertionFailure() << "max difference " << error << " > " << tolerance * scale
-                                       << "\nactual:\n" << actual << "\nexpected:\n" << expected;
+  return ::testing::AssertionFailure()
+         << "max difference " << error << " > " << tolerance * scale << "\nactual:\n"
+         << actual << "\nexpected:\n"
+         << expected;
 }
 
 // Deterministic random numbers for the tests (fixed seeds only).

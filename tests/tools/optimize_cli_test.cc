@@ -32,7 +32,9 @@ RunResult RunCli(const std::string& args) {
   return result;
 }
 
-std::string Fixture(const std::string& name) { return std::string(FULLSLAM_TEST_DATA_DIR) + "/" + name; }
+std::string Fixture(const std::string& name) {
+  return std::string(FULLSLAM_TEST_DATA_DIR) + "/" + name;
+}
 
 bool Exists(const std::string& path) {
   struct stat info {};
@@ -45,15 +47,22 @@ TEST(OptimizeCli, WritesOutputAndJsonSummary) {
   const std::string out = TempPath("loop.g2o"), json = TempPath("loop.json");
   std::remove(out.c_str());
   std::remove(json.c_str());
-  const RunResult r = RunCli("optimize " + Fixture("loop2d.g2o") + " -o " + out + " --json " + json);
+  const RunResult r =
+      RunCli("optimize " + Fixture("loop2d.g2o") + " -o " + out + " --json " + json);
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_THAT(r.output, HasSubstr("iteration"));
   EXPECT_THAT(r.output, HasSubstr("converged: chi2"));
   ASSERT_TRUE(Exists(out));
   std::ifstream in(json);
   const nlohmann::json j = nlohmann::json::parse(in);
-  for (const char* key : {"initial_chi2", "final_chi2", "iterations", "time_s", "termination",
-                          "num_poses", "num_landmarks", "num_edges"}) {
+  for (const char* key : {"initial_chi2",
+                          "final_chi2",
+                          "iterations",
+                          "time_s",
+                          "termination",
+                          "num_poses",
+                          "num_landmarks",
+                          "num_edges"}) {
     EXPECT_TRUE(j.contains(key)) << key;
   }
   EXPECT_EQ(j["num_poses"], 4);
@@ -83,23 +92,25 @@ TEST_P(OptimizeCliBadInput, FailsClearlyAndWritesNothing) {
 }
 
 INSTANTIATE_TEST_SUITE_P(
-    Table, OptimizeCliBadInput,
-    ::testing::Values(BadCase{"empty.g2o", "empty.g2o: file is empty"},
-                      BadCase{"truncated.g2o", "truncated.g2o:3: EDGE_SE2 needs 11 values"},
-                      BadCase{"non_numeric.g2o", "non_numeric.g2o:3: token 5 'zero'"},
-                      BadCase{"nan.g2o", "nan.g2o:2: token 3 'nan'"},
-                      BadCase{"missing_vertex.g2o", "missing_vertex.g2o:4: edge refers to vertex 7"},
-                      BadCase{"duplicate_vertex.g2o", "duplicate_vertex.g2o:3: duplicate vertex id 1"},
-                      BadCase{"not_positive_definite.g2o",
-                              "not_positive_definite.g2o:3: information matrix"},
-                      BadCase{"unknown_tag.g2o", "unknown_tag.g2o:3: unknown tag 'EDGE_SE2X'"}),
+    Table,
+    OptimizeCliBadInput,
+    ::testing::Values(
+        BadCase{"empty.g2o", "empty.g2o: file is empty"},
+        BadCase{"truncated.g2o", "truncated.g2o:3: EDGE_SE2 needs 11 values"},
+        BadCase{"non_numeric.g2o", "non_numeric.g2o:3: token 5 'zero'"},
+        BadCase{"nan.g2o", "nan.g2o:2: token 3 'nan'"},
+        BadCase{"missing_vertex.g2o", "missing_vertex.g2o:4: edge refers to vertex 7"},
+        BadCase{"duplicate_vertex.g2o", "duplicate_vertex.g2o:3: duplicate vertex id 1"},
+        BadCase{"not_positive_definite.g2o", "not_positive_definite.g2o:3: information matrix"},
+        BadCase{"unknown_tag.g2o", "unknown_tag.g2o:3: unknown tag 'EDGE_SE2X'"}),
     [](const ::testing::TestParamInfo<BadCase>& info) {
       return info.param.fixture.substr(0, info.param.fixture.find('.'));
     });
 
 TEST(OptimizeCli, SkipUnknownSkipsAndSays) {
   const std::string out = TempPath("skip.g2o");
-  const RunResult r = RunCli("optimize " + Fixture("unknown_tag.g2o") + " -o " + out + " --skip-unknown");
+  const RunResult r =
+      RunCli("optimize " + Fixture("unknown_tag.g2o") + " -o " + out + " --skip-unknown");
   EXPECT_EQ(r.exit_code, 0) << r.output;
   EXPECT_THAT(r.output, HasSubstr("skipped 1 lines with unknown tags"));
 }
@@ -120,7 +131,8 @@ TEST(OptimizeCli, RefusesToOverwriteTheInput) {
 TEST(OptimizeCli, BadFlagValuesAreErrors) {
   EXPECT_NE(RunCli("optimize " + Fixture("loop2d.g2o") + " -o x.g2o --solver newton").exit_code, 0);
   EXPECT_NE(RunCli("optimize " + Fixture("loop2d.g2o") + " -o x.g2o --init magic").exit_code, 0);
-  const RunResult r = RunCli("optimize " + Fixture("loop2d.g2o") + " -o " + TempPath("f.g2o") + " --fix 77");
+  const RunResult r =
+      RunCli("optimize " + Fixture("loop2d.g2o") + " -o " + TempPath("f.g2o") + " --fix 77");
   EXPECT_NE(r.exit_code, 0);
   EXPECT_THAT(r.output, HasSubstr("--fix 77: no such vertex"));
   EXPECT_FALSE(Exists(TempPath("f.g2o")));

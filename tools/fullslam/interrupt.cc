@@ -1,8 +1,8 @@
 #include "fullslam/interrupt.h"
 
+#include <unistd.h>
 #include <atomic>
 #include <csignal>
-#include <unistd.h>
 
 namespace fullslam::tools {
 namespace {

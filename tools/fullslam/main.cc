@@ -2,19 +2,16 @@
 #include <malloc.h>
 
 #include <cstdio>
+#include <exception>
 #include <functional>
 
 #include <CLI/CLI.hpp>
 
 #include "fullslam/commands.h"
 
-int main(int argc, char** argv) {
-  // A batch program that builds large arrays once: serve them from the heap
-  // and keep freed memory, instead of fresh mmap'd pages that each fault in
-  // (measured on M3500: 5478 → 3931 page faults, 114 → 90 ms).
-  mallopt(M_MMAP_THRESHOLD, 1 << 30);
-  mallopt(M_TRIM_THRESHOLD, 1 << 30);
-  mallopt(M_TOP_PAD, 64 << 20);
+namespace {
+
+int Main(int argc, char** argv) {
   CLI::App app{"fullslam: graph-based full SLAM (Ceres + SuiteSparse) and its EKF baseline"};
   app.require_subcommand(1);
   app.set_version_flag("--version", "fullslam 0.1.0");
@@ -26,4 +23,24 @@ int main(int argc, char** argv) {
     return app.exit(e);
   }
   return run ? run() : 2;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  // A batch program that builds large arrays once: serve them from the heap
+  // and keep freed memory, instead of fresh mmap'd pages that each fault in
+  // (measured on M3500: 5478 → 3931 page faults, 114 → 90 ms).
+  mallopt(M_MMAP_THRESHOLD, 1 << 30);
+  mallopt(M_TRIM_THRESHOLD, 1 << 30);
+  mallopt(M_TOP_PAD, 64 << 20);
+  try {
+    return Main(argc, argv);
+  } catch (const std::exception& e) {
+    // Out of memory and the like: say so, exit non-zero, write nothing.
+    std::fprintf(stderr, "fullslam: error: %s\n", e.what());
+  } catch (...) {
+    std::fprintf(stderr, "fullslam: error: unknown exception\n");
+  }
+  return 1;
 }

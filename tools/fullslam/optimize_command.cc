@@ -95,8 +95,12 @@ int RunOptimize(const OptimizeArgs& args) {
   graph.ConnectedComponents(&num_components);
   auto init_report = Initialize(&graph, *init, gauge);
   if (!init_report.ok()) return Fail(init_report.status().message());
-  std::printf("read %s: %zu poses, %zu landmarks, %zu edges in %.3f s; %s\n", args.input.c_str(),
-              graph.NumPoses(), graph.NumLandmarks(), graph.factors().size(), read_s,
+  std::printf("read %s: %zu poses, %zu landmarks, %zu edges in %.3f s; %s\n",
+              args.input.c_str(),
+              graph.NumPoses(),
+              graph.NumLandmarks(),
+              graph.factors().size(),
+              read_s,
               init_report->BriefReport().c_str());
   if (num_components > 1) {
     std::printf("note: the graph has %d disconnected parts; each has its own gauge\n",
@@ -107,8 +111,12 @@ int RunOptimize(const OptimizeArgs& args) {
   options.callback = [&](const Optimizer::IterationReport& it) {
     if (!args.quiet) {
       std::printf("iteration %3d  chi2 %-16.10g step %-11.4g radius %-9.3g %s %.3f s\n",
-                  it.iteration, it.chi2, it.step_norm, it.trust_region_radius,
-                  it.step_accepted ? "accepted" : "rejected", it.time_s);
+                  it.iteration,
+                  it.chi2,
+                  it.step_norm,
+                  it.trust_region_radius,
+                  it.step_accepted ? "accepted" : "rejected",
+                  it.time_s);
       std::fflush(stdout);
     }
     return !Interrupted();
@@ -157,15 +165,16 @@ void AddOptimizeCommand(CLI::App* app, std::function<int()>* run) {
   cmd->add_option("--max-iterations", args->max_iterations, "Most solver iterations")
       ->check(CLI::NonNegativeNumber);
   cmd->add_option("--solver", args->solver, "Minimiser: gn (default), lm or dogleg");
-  cmd->add_option("--linear-solver", args->linear_solver,
-                  "Linear solver: auto (default), cholmod or schur");
+  cmd->add_option(
+      "--linear-solver", args->linear_solver, "Linear solver: auto (default), cholmod or schur");
   cmd->add_option("--init", args->init, "Initial guess: auto (default), file or spanning-tree");
   cmd->add_option("--fix", args->fix, "Hold this vertex constant (repeatable)");
   cmd->add_option("--json", args->json_path, "Write a JSON summary here");
   cmd->add_flag("--skip-unknown", args->skip_unknown, "Skip lines with unknown tags");
   cmd->add_option("--threads", args->threads, "Threads for Ceres")->check(CLI::PositiveNumber);
   cmd->add_flag("--quiet", args->quiet, "No per-iteration lines");
-  cmd->add_flag("--solver-report", args->solver_report,
+  cmd->add_flag("--solver-report",
+                args->solver_report,
                 "Print Ceres's full report (time per phase) after the solve");
   cmd->callback([run, args] { *run = [args] { return RunOptimize(*args); }; });
 }

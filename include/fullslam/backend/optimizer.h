@@ -43,12 +43,12 @@ const char* ToString(LinearSolverChoice choice);
 Result<LinearSolverChoice> LinearSolverChoiceFromString(const std::string& name);
 
 enum class Termination {
-  kNotRun,        // Optimize() was not called.
-  kConverged,     // A tolerance was met.
-  kNoConvergence, // The iteration limit was reached first; estimates written.
-  kFailure,       // Ceres failed or produced non-finite values; graph unchanged.
-  kUserAbort,     // The callback asked to stop; graph unchanged.
-  kInvalidGraph,  // Validation failed; nothing was solved.
+  kNotRun,         // Optimize() was not called.
+  kConverged,      // A tolerance was met.
+  kNoConvergence,  // The iteration limit was reached first; estimates written.
+  kFailure,        // Ceres failed or produced non-finite values; graph unchanged.
+  kUserAbort,      // The callback asked to stop; graph unchanged.
+  kInvalidGraph,   // Validation failed; nothing was solved.
 };
 const char* ToString(Termination termination);
 
@@ -56,11 +56,11 @@ class Optimizer {
  public:
   struct IterationReport {
     int iteration = 0;
-    double chi2 = 0.0;          // 2 × Ceres cost (robustified if kernels are on).
-    double step_norm = 0.0;     // ‖Δx‖ of this iteration.
+    double chi2 = 0.0;       // 2 × Ceres cost (robustified if kernels are on).
+    double step_norm = 0.0;  // ‖Δx‖ of this iteration.
     double trust_region_radius = 0.0;
     bool step_accepted = false;
-    double time_s = 0.0;        // Since the solve started.
+    double time_s = 0.0;  // Since the solve started.
   };
 
   struct Options {
@@ -100,7 +100,7 @@ class Optimizer {
     double solve_time_s = 0.0;  // Of which in Ceres's Solve().
     std::string linear_solver;  // As used: "SPARSE_NORMAL_CHOLESKY (SUITE_SPARSE)" …
     std::string minimizer;
-    std::vector<Key> gauge;     // Variables held constant to fix the gauge.
+    std::vector<Key> gauge;         // Variables held constant to fix the gauge.
     std::size_t num_variables = 0;  // Optimised (not fixed, touched).
     std::size_t num_residuals = 0;
     std::size_t num_factors = 0;

@@ -30,9 +30,12 @@ struct Voidify {
 
 }  // namespace fullslam::internal
 
-#define FULLSLAM_CHECK(condition)                  \
-  (condition) ? (void)0                            \
-              : ::fullslam::internal::Voidify() &  \
+// The expansion must end in a stream so that `<< values` can follow it.
+// NOLINTBEGIN(bugprone-macro-parentheses)
+#define FULLSLAM_CHECK(condition)                 \
+  (condition) ? (void)0                           \
+              : ::fullslam::internal::Voidify() & \
                     ::fullslam::internal::CheckFailure(__FILE__, __LINE__, #condition).stream()
+// NOLINTEND(bugprone-macro-parentheses)
 
 #endif  // FULLSLAM_COMMON_CHECK_H_

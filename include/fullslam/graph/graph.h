@@ -100,12 +100,17 @@ struct Factor {
 
   static Factor BetweenPose2(Key from, Key to, const Pose2& z, const Eigen::Matrix3d& information);
   static Factor BetweenPose3(Key from, Key to, const Pose3& z, const Matrix6d& information);
-  static Factor PosePoint2(Key pose, Key point, const Eigen::Vector2d& z,
+  static Factor PosePoint2(Key pose,
+                           Key point,
+                           const Eigen::Vector2d& z,
                            const Eigen::Matrix2d& information);
-  static Factor PosePoint3(Key pose, Key point, const Eigen::Vector3d& z,
-                           const Eigen::Matrix3d& information, int offset_id);
-  static Factor RangeBearing2(Key pose, Key point, double range, double bearing_rad,
-                              const Eigen::Matrix2d& information);
+  static Factor PosePoint3(Key pose,
+                           Key point,
+                           const Eigen::Vector3d& z,
+                           const Eigen::Matrix3d& information,
+                           int offset_id);
+  static Factor RangeBearing2(
+      Key pose, Key point, double range, double bearing_rad, const Eigen::Matrix2d& information);
   static Factor PriorPose2(Key key, const Pose2& z, const Eigen::Matrix3d& information);
   static Factor PriorPose3(Key key, const Pose3& z, const Matrix6d& information);
   static Factor PriorPoint2(Key key, const Eigen::Vector2d& z, const Eigen::Matrix2d& information);

@@ -78,7 +78,8 @@ struct GraphDocument {
 };
 
 // `expected_lines` is a capacity hint (0: none).
-Result<GraphDocument> ReadGraph(std::istream& in, const std::string& name,
+Result<GraphDocument> ReadGraph(std::istream& in,
+                                const std::string& name,
                                 const GraphReadOptions& options = {},
                                 std::size_t expected_lines = 0);
 Result<GraphDocument> ReadGraphFile(const std::string& path, const GraphReadOptions& options = {});

@@ -1,0 +1,23 @@
+# Fuzz targets. With FULLSLAM_FUZZ=ON (clang) they link libFuzzer; always they
+# are also built with replay_main.cc and replay their seeds and every past
+# crash (tests/fuzz/regressions/<target>/) under ctest.
+set(FULLSLAM_FUZZ_SEEDS ${PROJECT_SOURCE_DIR}/tests/data ${PROJECT_SOURCE_DIR}/data)
+
+function(fullslam_add_fuzzer name source)
+  add_executable(${name}_replay ${source} replay_main.cc)
+  target_link_libraries(${name}_replay PRIVATE fullslam::io)
+  fullslam_set_warnings(${name}_replay)
+  fullslam_set_sanitizers(${name}_replay)
+  add_test(NAME ${name}_replays_seeds_and_regressions
+           COMMAND ${name}_replay ${FULLSLAM_FUZZ_SEEDS}
+                   ${CMAKE_CURRENT_SOURCE_DIR}/regressions/${name})
+  if(FULLSLAM_FUZZ)
+    add_executable(${name} ${source})
+    target_link_libraries(${name} PRIVATE fullslam::io)
+    target_compile_options(${name} PRIVATE -fsanitize=fuzzer)
+    target_link_options(${name} PRIVATE -fsanitize=fuzzer)
+    fullslam_set_sanitizers(${name})
+  endif()
+endfunction()
+
+fullslam_add_fuzzer(graph_reader_fuzzer graph_reader_fuzzer.cc)

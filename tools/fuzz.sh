@@ -1,0 +1,35 @@
+#!/usr/bin/env bash
+# Builds the libFuzzer targets with clang (ASan + UBSan) in build-fuzz/ and
+# runs each for a bounded time, seeded from tests/data and data/. A crash,
+# hang (> 10 s per input) or broken property stops the target and its input
+# is saved in tests/fuzz/regressions/<target>/, where ctest replays it.
+#   tools/fuzz.sh [SECONDS_PER_TARGET=30]
+set -euo pipefail
+cd "$(dirname "$0")/.."
+seconds=${1:-30}
+build=build-fuzz
+if [[ ! -f $build/CMakeCache.txt ]]; then
+  CC=clang CXX=clang++ cmake -S . -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+    -DFULLSLAM_FUZZ=ON -DFULLSLAM_SANITIZERS="address;undefined" -DFULLSLAM_BUILD_TOOLS=OFF > /dev/null
+fi
+targets=(graph_reader_fuzzer)
+cmake --build "$build" --target "${targets[@]}" --parallel "$(nproc)" > "$build/fuzz-build.log"
+status=0
+for target in "${targets[@]}"; do
+  corpus=$(mktemp -d)
+  cp tests/data/* data/* "$corpus"/ 2>/dev/null || true
+  mkdir -p "tests/fuzz/regressions/$target"
+  log="$build/$target.log"
+  if "$build/tests/fuzz/$target" "$corpus" -max_total_time="$seconds" -timeout=10 \
+      -rss_limit_mb=2048 -max_len=4096 -print_final_stats=1 \
+      -artifact_prefix="tests/fuzz/regressions/$target/" > "$log" 2>&1; then
+    result=ok
+  else
+    result="FAILED (input saved under tests/fuzz/regressions/$target/)"
+    status=1
+  fi
+  runs=$(grep -o 'stat::number_of_executed_units: *[0-9]*' "$log" | grep -o '[0-9]*$' || echo ?)
+  echo "fuzz: $target: $runs executions in ${seconds} s: $result"
+  rm -rf "$corpus"
+done
+exit $status
