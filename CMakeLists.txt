@@ -54,7 +54,11 @@ fullslam_add_module(graph
   DEPS fullslam::geometry)
 fullslam_add_module(io
   SOURCES src/io/graph_reader.cc src/io/graph_writer.cc src/io/atomic_file.cc
+          src/io/sensor_log.cc src/io/log_graph.cc src/io/dataset_import.cc
   DEPS fullslam::graph)
+fullslam_add_module(sim
+  SOURCES src/sim/simulator.cc
+  DEPS fullslam::io)
 fullslam_add_module(backend
   SOURCES src/backend/optimizer.cc src/backend/initialization.cc
           src/backend/cost_functions.cc src/backend/manifolds.cc
@@ -64,7 +68,7 @@ fullslam_add_module(backend
 add_library(fullslam INTERFACE)
 add_library(fullslam::fullslam ALIAS fullslam)
 target_link_libraries(fullslam INTERFACE
-  fullslam::common fullslam::geometry fullslam::graph fullslam::io fullslam::backend)
+  fullslam::common fullslam::geometry fullslam::graph fullslam::io fullslam::sim fullslam::backend)
 set_target_properties(fullslam PROPERTIES EXPORT_NAME fullslam)
 install(TARGETS fullslam EXPORT fullslamTargets)
 install(DIRECTORY include/fullslam DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})

@@ -3,6 +3,8 @@ find_package(CLI11 REQUIRED)
 add_executable(fullslam_cli
   fullslam/main.cc
   fullslam/optimize_command.cc
+  fullslam/simulate_command.cc
+  fullslam/import_command.cc
   fullslam/interrupt.cc)
 set_target_properties(fullslam_cli PROPERTIES OUTPUT_NAME fullslam)
 target_link_libraries(fullslam_cli PRIVATE fullslam::fullslam CLI11::CLI11 nlohmann_json::nlohmann_json)

@@ -94,4 +94,28 @@ Eigen::Vector3d Pose2::Minus(const Pose2& other) const {
   return {x_ - other.x_, y_ - other.y_, WrapAngle(theta_ - other.theta_)};
 }
 
+Pose2 UnicycleIncrement(double v, double omega, double dt, Eigen::Matrix<double, 3, 2>* J_inc_u) {
+  const double theta = omega * dt;
+  double sx = 0, cy = 0, dsx = 0, dcy = 0;  // sin(θ)/ω, (1 − cos θ)/ω and their ∂/∂ω.
+  if (std::abs(theta) < 1e-4) {
+    // Taylor series to the order that keeps double precision at |θ| < 1e-4.
+    sx = dt * (1 - theta * theta / 6);
+    cy = dt * theta / 2 * (1 - theta * theta / 12);
+    dsx = -dt * dt * theta / 3;
+    dcy = dt * dt / 2 * (1 - theta * theta / 4);
+  } else {
+    const double s = std::sin(theta), c = std::cos(theta);
+    sx = s / omega;
+    cy = (1 - c) / omega;
+    dsx = (c * theta - s) / (omega * omega);
+    dcy = (s * theta - (1 - c)) / (omega * omega);
+  }
+  if (J_inc_u != nullptr) {
+    *J_inc_u << sx, v * dsx,  //
+        cy, v * dcy,          //
+        0, dt;
+  }
+  return Pose2(v * sx, v * cy, theta);
+}
+
 }  // namespace fullslam

@@ -14,6 +14,7 @@
 #include <Eigen/LU>
 
 #include "fullslam/io/graph_io.h"
+#include "io/text_parsing.h"
 
 namespace fullslam {
 namespace {
@@ -26,26 +27,6 @@ constexpr const char* kKnownTags =
 
 // Information of EQUIV's zero-motion constraint (graph_io.h).
 constexpr double kEquivInformation = 1e6;
-
-// Splits a line into whitespace-separated tokens (views into the line).
-void Tokenize(std::string_view line, std::vector<std::string_view>* tokens) {
-  tokens->clear();
-  std::size_t i = 0;
-  const std::size_t n = line.size();
-  while (i < n) {
-    while (i < n && (line[i] == ' ' || line[i] == '\t' || line[i] == '\r' || line[i] == '\v' ||
-                     line[i] == '\f')) {
-      ++i;
-    }
-    if (i == n) break;
-    const std::size_t start = i;
-    while (i < n && !(line[i] == ' ' || line[i] == '\t' || line[i] == '\r' || line[i] == '\v' ||
-                      line[i] == '\f')) {
-      ++i;
-    }
-    tokens->push_back(line.substr(start, i - start));
-  }
-}
 
 VariableType ExpectedType(const Factor& f, int slot) {
   switch (f.type) {
@@ -102,18 +83,12 @@ class Parser {
                  std::string(tokens_[count]) + "' after " + layout);
   }
   Status ParseId(std::size_t index, Key* out) const {
-    const std::string_view t = tokens_[index];
-    const auto [end, ec] = std::from_chars(t.data(), t.data() + t.size(), *out);
-    if (ec != std::errc() || end != t.data() + t.size()) return TokenError(index, "an integer id");
+    if (!internal::ParseInteger(tokens_[index], out)) return TokenError(index, "an integer id");
     return Status::Ok();
   }
   Status ParseNumber(std::size_t index, double* out) const {
-    std::string_view t = tokens_[index];
-    if (!t.empty() && t[0] == '+') t.remove_prefix(1);
-    const auto [end, ec] = std::from_chars(t.data(), t.data() + t.size(), *out);
-    if (ec == std::errc::result_out_of_range) return TokenError(index, "a number in double range");
-    if (ec != std::errc() || end != t.data() + t.size()) return TokenError(index, "a number");
-    if (!std::isfinite(*out)) return TokenError(index, "a finite number");
+    const internal::NumberError error = internal::ParseDouble(tokens_[index], out);
+    if (error != internal::NumberError::kNone) return TokenError(index, internal::Describe(error));
     return Status::Ok();
   }
   // Parses tokens [first, first + n) as numbers.
@@ -569,7 +544,7 @@ Status Parser::ParseParams() {
 
 Status Parser::ParseLine(std::string_view raw, std::size_t line_number) {
   line_ = line_number;
-  Tokenize(raw, &tokens_);
+  internal::Tokenize(raw, &tokens_);
   if (tokens_.empty() || tokens_[0][0] == '#') {
     std::string_view kept = raw;
     while (!kept.empty() && (kept.back() == '\r' || kept.back() == ' ' || kept.back() == '\t')) {

@@ -11,6 +11,8 @@ namespace fullslam::tools {
 
 // Adds `optimize` to `app`; `run` is set to the function that executes it.
 void AddOptimizeCommand(CLI::App* app, std::function<int()>* run);
+void AddSimulateCommand(CLI::App* app, std::function<int()>* run);
+void AddImportCommand(CLI::App* app, std::function<int()>* run);
 
 }  // namespace fullslam::tools
 

@@ -17,6 +17,8 @@ int Main(int argc, char** argv) {
   app.set_version_flag("--version", "fullslam 0.1.0");
   std::function<int()> run;
   fullslam::tools::AddOptimizeCommand(&app, &run);
+  fullslam::tools::AddSimulateCommand(&app, &run);
+  fullslam::tools::AddImportCommand(&app, &run);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

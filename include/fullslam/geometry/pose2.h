@@ -55,6 +55,15 @@ class Pose2 {
   double theta_ = 0.0;
 };
 
+// The motion of a unicycle driven at speed v [m/s] and turn rate ω [rad/s]
+// for dt [s], as an increment in its frame at the start:
+// (v sin(ωdt)/ω, v (1 − cos(ωdt))/ω, ωdt), with a series branch for small ωdt.
+// J_inc_u = ∂increment/∂(v, ω).
+Pose2 UnicycleIncrement(double v,
+                        double omega,
+                        double dt,
+                        Eigen::Matrix<double, 3, 2>* J_inc_u = nullptr);
+
 }  // namespace fullslam
 
 #endif  // FULLSLAM_GEOMETRY_POSE2_H_

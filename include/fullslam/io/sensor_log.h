@@ -1,0 +1,118 @@
+// fullslam/io/sensor_log.h
+//
+// The project's sensor-log format: plain text, one record per line, in time
+// order, with a version header. It carries what the front end consumes —
+// odometry (pose increments or velocity commands, with their noise) and
+// scans of range–bearing observations (with the sensor noise) — and, where
+// known, the truth: landmark positions, robot poses and the true landmark
+// behind each observation (used only for evaluation and the
+// known-correspondence mode, never by the association itself).
+//
+//   FULLSLAM_LOG 1                      first line, the format version
+//   NAME text…                          optional, free text
+//   START t x y θ                       optional initial pose (else the origin)
+//   LANDMARK id x y                     a true landmark position [m]
+//   TRUTH t x y θ                       the true pose at time t [s]
+//   POSITION t x y                      a reference position without heading
+//                                       (e.g. GPS), in its own frame
+//   ODOM t dx dy dθ Σ(6)                motion since the previous motion record,
+//                                       in the robot frame where it started;
+//                                       Σ its covariance, upper triangle
+//   VEL t v ω dt var_v var_ω            unicycle command v [m/s], ω [rad/s]
+//                                       applied over (t − dt, t]
+//   SCAN t n var_r var_φ                a scan at t with n observations, then
+//   OBS r φ id [descriptor]             n lines: range [m], bearing [rad] (0 ahead,
+//                                       counter-clockwise), the true landmark
+//                                       id (−1 a false detection, '-' unknown)
+//                                       and an optional descriptor (e.g. a tree
+//                                       diameter [m])
+//   # …                                 comment
+//
+// Times never go backwards. Reader errors name the file, the line and what
+// was expected; a failed read returns no log.
+#ifndef FULLSLAM_IO_SENSOR_LOG_H_
+#define FULLSLAM_IO_SENSOR_LOG_H_
+
+#include <iosfwd>
+#include <map>
+#include <optional>
+#include <string>
+#include <variant>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "fullslam/common/status.h"
+#include "fullslam/geometry/pose2.h"
+
+namespace fullslam {
+
+constexpr int kSensorLogVersion = 1;
+// Observation ids that are not landmarks.
+constexpr int kFalseDetection = -1;
+constexpr int kUnknownId = -2;
+
+struct OdometryRecord {
+  double time_s = 0.0;
+  Pose2 increment;  // In the robot frame at the start of the motion.
+  Eigen::Matrix3d covariance = Eigen::Matrix3d::Identity();
+};
+
+struct VelocityRecord {
+  double time_s = 0.0;
+  double v = 0.0;      // [m/s]
+  double omega = 0.0;  // [rad/s]
+  double dt_s = 0.0;   // Applied over (time_s − dt_s, time_s].
+  double var_v = 0.0;
+  double var_omega = 0.0;
+};
+
+struct Observation {
+  double range = 0.0;
+  double bearing_rad = 0.0;
+  int true_id = kUnknownId;
+  std::optional<double> descriptor;
+};
+
+struct ScanRecord {
+  double time_s = 0.0;
+  double var_range = 0.0;
+  double var_bearing = 0.0;
+  std::vector<Observation> observations;
+};
+
+struct TruthRecord {
+  double time_s = 0.0;
+  Pose2 pose;
+};
+
+struct PositionRecord {
+  double time_s = 0.0;
+  Eigen::Vector2d position = Eigen::Vector2d::Zero();
+};
+
+using LogRecord =
+    std::variant<OdometryRecord, VelocityRecord, ScanRecord, TruthRecord, PositionRecord>;
+double RecordTime(const LogRecord& record);
+
+struct SensorLog {
+  std::string name;
+  std::optional<Pose2> start;
+  std::optional<double> start_time_s;
+  std::map<int, Eigen::Vector2d> landmarks;  // Truth, where known.
+  std::vector<LogRecord> records;            // In time order.
+
+  std::size_t NumScans() const;
+  std::size_t NumObservations() const;
+  std::size_t NumMotions() const;  // ODOM + VEL records.
+};
+
+Result<SensorLog> ReadSensorLog(std::istream& in, const std::string& name);
+Result<SensorLog> ReadSensorLogFile(const std::string& path);
+Status WriteSensorLog(const SensorLog& log, std::ostream& out);
+// Atomic (AtomicFile).
+Status WriteSensorLogFile(const SensorLog& log, const std::string& path);
+
+}  // namespace fullslam
+
+#endif  // FULLSLAM_IO_SENSOR_LOG_H_

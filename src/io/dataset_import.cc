@@ -1,0 +1,382 @@
+#include "fullslam/io/dataset_import.h"
+
+#include <algorithm>
+#include <cmath>
+#include <fstream>
+#include <functional>
+#include <map>
+
+#include "io/text_parsing.h"
+
+namespace fullslam {
+namespace {
+
+struct Table {
+  std::vector<std::vector<double>> rows;
+  std::vector<std::size_t> lines;  // Source line of each row.
+};
+
+// A whitespace-separated numeric table: '#' lines and blank lines skipped,
+// CR line endings and trailing blanks accepted, at least `columns` numbers
+// per row (extra columns kept).
+Result<Table> ReadTable(const std::string& path, std::size_t columns) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return Status::IoError("cannot open '" + path + "' for reading");
+  Table table;
+  std::string line;
+  std::vector<std::string_view> tokens;
+  std::size_t n = 0;
+  while (std::getline(in, line)) {
+    ++n;
+    internal::Tokenize(line, &tokens);
+    if (tokens.empty() || tokens[0][0] == '#' || tokens[0][0] == '%') continue;
+    if (tokens.size() < columns) {
+      return Status::ParseError(path + ":" + std::to_string(n) + ": expected " +
+                                std::to_string(columns) + " columns, found " +
+                                std::to_string(tokens.size()));
+    }
+    std::vector<double> row(tokens.size());
+    for (std::size_t k = 0; k < tokens.size(); ++k) {
+      const internal::NumberError e = internal::ParseDouble(tokens[k], &row[k]);
+      if (e != internal::NumberError::kNone) {
+        return Status::ParseError(path + ":" + std::to_string(n) + ": column " +
+                                  std::to_string(k + 1) + " '" + std::string(tokens[k]) +
+                                  "': expected " + internal::Describe(e));
+      }
+    }
+    table.rows.push_back(std::move(row));
+    table.lines.push_back(n);
+  }
+  if (table.rows.empty()) return Status::ParseError(path + ": no data rows");
+  return table;
+}
+
+Status CheckTimeOrder(const Table& t, const std::string& path) {
+  for (std::size_t i = 1; i < t.rows.size(); ++i) {
+    if (t.rows[i][0] < t.rows[i - 1][0]) {
+      return Status::ParseError(path + ":" + std::to_string(t.lines[i]) + ": time goes backwards");
+    }
+  }
+  return Status::Ok();
+}
+
+// Merges commands (each holding from its time to the next) with scans:
+// emits motion(t0, t1, command index) for every interval, split at scan
+// times, and scan(scan index) in time order. No motion before the first
+// command.
+void Schedule(const std::vector<double>& command_times,
+              const std::vector<double>& scan_times,
+              const std::function<void(double, double, std::size_t)>& motion,
+              const std::function<void(std::size_t)>& scan) {
+  std::size_t c = 0, s = 0;
+  double now = command_times.empty() ? 0.0 : command_times.front();
+  bool started = false;
+  while (c < command_times.size() || s < scan_times.size()) {
+    const bool next_is_scan =
+        s < scan_times.size() && (c >= command_times.size() || scan_times[s] <= command_times[c]);
+    const double t = next_is_scan ? scan_times[s] : command_times[c];
+    if (started && t > now) motion(now, t, c - 1);
+    if (t > now || !started) now = std::max(now, t);
+    if (next_is_scan) {
+      scan(s++);
+    } else {
+      started = true;
+      ++c;
+    }
+  }
+}
+
+Eigen::Matrix3d PropagateCovariance(const std::function<Pose2(const Eigen::Vector2d&)>& f,
+                                    const Eigen::Vector2d& u,
+                                    const Eigen::Vector2d& sigma) {
+  // Central differences of the motion over the inputs (smooth, cheap).
+  Eigen::Matrix<double, 3, 2> J;
+  for (int k = 0; k < 2; ++k) {
+    Eigen::Vector2d d = Eigen::Vector2d::Zero();
+    d[k] = 1e-6 * std::max(1.0, std::abs(u[k]));
+    J.col(k) = f(u + d).Minus(f(u - d)) / (2 * d[k]);
+  }
+  Eigen::Matrix3d c = J * sigma.cwiseProduct(sigma).asDiagonal() * J.transpose();
+  c.diagonal().array() += 1e-12;
+  return c;
+}
+
+}  // namespace
+
+Result<SensorLog> ImportVictoriaPark(const std::string& dir,
+                                     const VictoriaParkOptions& o,
+                                     ImportReport* report) {
+  const std::string base = dir + "/rfs-slam_processed/";
+  auto inputs = ReadTable(base + "inputs.dat", 3);
+  if (!inputs.ok()) return inputs.status();
+  auto measurements = ReadTable(base + "measurements.dat", 4);
+  if (!measurements.ok()) return measurements.status();
+  auto gps = ReadTable(base + "gps.dat", 3);
+  if (!gps.ok()) return gps.status();
+  for (const auto& [t, p] : {std::pair{&*inputs, "inputs.dat"},
+                             {&*measurements, "measurements.dat"},
+                             {&*gps, "gps.dat"}}) {
+    if (Status s = CheckTimeOrder(*t, base + p); !s.ok()) return s;
+  }
+  SensorLog log;
+  log.name = "Victoria Park (ACFR), imported by fullslam import victoria-park";
+  log.start = Pose2();
+  log.start_time_s = inputs->rows.front()[0];
+  // Scans: measurements with one time stamp.
+  std::vector<double> scan_times;
+  std::vector<std::pair<std::size_t, std::size_t>> scan_rows;  // [begin, end)
+  for (std::size_t i = 0; i < measurements->rows.size();) {
+    std::size_t j = i;
+    while (j < measurements->rows.size() && measurements->rows[j][0] == measurements->rows[i][0])
+      ++j;
+    scan_times.push_back(measurements->rows[i][0]);
+    scan_rows.emplace_back(i, j);
+    i = j;
+  }
+  std::vector<double> command_times;
+  for (const auto& r : inputs->rows) command_times.push_back(r[0]);
+  auto increment = [&o](double dt) {
+    return [&o, dt](const Eigen::Vector2d& u) {
+      const double vc = u[0] / (1.0 - std::tan(u[1]) * o.H / o.L);
+      const double omega = vc * std::tan(u[1]) / o.L;
+      return Pose2(dt * (vc - omega * o.b), dt * omega * o.a, dt * omega);
+    };
+  };
+  std::size_t gps_index = 0;
+  auto flush_gps = [&](double until) {
+    while (gps_index < gps->rows.size() && gps->rows[gps_index][0] <= until) {
+      const auto& g = gps->rows[gps_index++];
+      if (g[0] >= log.start_time_s.value()) {
+        log.records.emplace_back(PositionRecord{g[0], Eigen::Vector2d(g[1], g[2])});
+      }
+    }
+  };
+  std::size_t early_scans = 0;
+  Schedule(
+      command_times,
+      scan_times,
+      [&](double t0, double t1, std::size_t c) {
+        flush_gps(t0);
+        const Eigen::Vector2d u(inputs->rows[c][1], inputs->rows[c][2]);
+        const auto f = increment(t1 - t0);
+        OdometryRecord r;
+        r.time_s = t1;
+        r.increment = f(u);
+        r.covariance = PropagateCovariance(f, u, Eigen::Vector2d(o.sigma_speed, o.sigma_steering));
+        log.records.emplace_back(r);
+      },
+      [&](std::size_t s) {
+        if (scan_times[s] < log.start_time_s.value()) {
+          ++early_scans;
+          return;
+        }
+        flush_gps(scan_times[s]);
+        ScanRecord scan;
+        scan.time_s = scan_times[s];
+        scan.var_range = o.sigma_range * o.sigma_range;
+        scan.var_bearing = o.sigma_bearing * o.sigma_bearing;
+        for (std::size_t i = scan_rows[s].first; i < scan_rows[s].second; ++i) {
+          const auto& m = measurements->rows[i];
+          Observation obs;
+          obs.range = m[1];
+          obs.bearing_rad = WrapAngle(m[2] - kPi / 2);
+          obs.true_id = kUnknownId;
+          obs.descriptor = m[3];
+          scan.observations.push_back(obs);
+        }
+        log.records.emplace_back(std::move(scan));
+      });
+  flush_gps(1e300);
+  if (report != nullptr) {
+    report->notes.push_back(std::to_string(inputs->rows.size()) + " inputs, " +
+                            std::to_string(scan_times.size()) + " scans with " +
+                            std::to_string(measurements->rows.size()) + " tree detections, " +
+                            std::to_string(gps->rows.size()) + " GPS fixes");
+    if (early_scans > 0) {
+      report->notes.push_back(std::to_string(early_scans) +
+                              " scans before the first input were dropped");
+    }
+  }
+  return log;
+}
+
+Result<SensorLog> ImportUtias(const std::string& dir, const UtiasOptions& o, ImportReport* report) {
+  if (o.robot < 1 || o.robot > 5) {
+    return Status::InvalidArgument("--robot " + std::to_string(o.robot) + ": expected 1..5");
+  }
+  const std::string robot = dir + "/Robot" + std::to_string(o.robot);
+  auto odometry = ReadTable(robot + "_Odometry.dat", 3);
+  if (!odometry.ok()) return odometry.status();
+  auto measurements = ReadTable(robot + "_Measurement.dat", 4);
+  if (!measurements.ok()) return measurements.status();
+  auto barcodes = ReadTable(dir + "/Barcodes.dat", 2);
+  if (!barcodes.ok()) return barcodes.status();
+  auto landmarks = ReadTable(dir + "/Landmark_Groundtruth.dat", 3);
+  if (!landmarks.ok()) return landmarks.status();
+  if (Status s = CheckTimeOrder(*odometry, robot + "_Odometry.dat"); !s.ok()) return s;
+  if (Status s = CheckTimeOrder(*measurements, robot + "_Measurement.dat"); !s.ok()) return s;
+  std::map<int, int> subject_of_barcode;
+  for (const auto& r : barcodes->rows) {
+    subject_of_barcode[static_cast<int>(r[1])] = static_cast<int>(r[0]);
+  }
+  SensorLog log;
+  log.name =
+      "UTIAS MRCLAM robot " + std::to_string(o.robot) + ", imported by fullslam import utias";
+  log.start = Pose2();
+  log.start_time_s = odometry->rows.front()[0];
+  for (const auto& r : landmarks->rows) {
+    log.landmarks.emplace(static_cast<int>(r[0]), Eigen::Vector2d(r[1], r[2]));
+  }
+  std::vector<double> scan_times;
+  std::vector<std::pair<std::size_t, std::size_t>> scan_rows;
+  for (std::size_t i = 0; i < measurements->rows.size();) {
+    std::size_t j = i;
+    while (j < measurements->rows.size() && measurements->rows[j][0] == measurements->rows[i][0])
+      ++j;
+    scan_times.push_back(measurements->rows[i][0]);
+    scan_rows.emplace_back(i, j);
+    i = j;
+  }
+  std::vector<double> command_times;
+  for (const auto& r : odometry->rows) command_times.push_back(r[0]);
+  std::size_t robots_seen = 0, unknown = 0, early = 0, kept = 0;
+  Schedule(
+      command_times,
+      scan_times,
+      [&](double t0, double t1, std::size_t c) {
+        log.records.emplace_back(VelocityRecord{t1,
+                                                odometry->rows[c][1],
+                                                odometry->rows[c][2],
+                                                t1 - t0,
+                                                o.sigma_v * o.sigma_v,
+                                                o.sigma_omega * o.sigma_omega});
+      },
+      [&](std::size_t s) {
+        if (scan_times[s] < log.start_time_s.value()) {
+          early += scan_rows[s].second - scan_rows[s].first;
+          return;
+        }
+        ScanRecord scan;
+        scan.time_s = scan_times[s];
+        scan.var_range = o.sigma_range * o.sigma_range;
+        scan.var_bearing = o.sigma_bearing * o.sigma_bearing;
+        for (std::size_t i = scan_rows[s].first; i < scan_rows[s].second; ++i) {
+          const auto& m = measurements->rows[i];
+          auto it = subject_of_barcode.find(static_cast<int>(m[1]));
+          if (it == subject_of_barcode.end()) {
+            ++unknown;
+            continue;
+          }
+          if (it->second <= 5) {
+            ++robots_seen;
+            continue;
+          }
+          Observation obs;
+          obs.range = m[2];
+          obs.bearing_rad = WrapAngle(m[3]);
+          obs.true_id = it->second;
+          scan.observations.push_back(obs);
+          ++kept;
+        }
+        if (!scan.observations.empty()) log.records.emplace_back(std::move(scan));
+      });
+  if (report != nullptr) {
+    report->notes.push_back(std::to_string(odometry->rows.size()) + " odometry rows, " +
+                            std::to_string(kept) + " landmark observations kept");
+    report->notes.push_back(std::to_string(robots_seen) +
+                            " observations of other robots dropped (subjects 1-5)");
+    report->notes.push_back(std::to_string(unknown) + " observations of unknown barcodes dropped");
+    report->notes.push_back(std::to_string(early) +
+                            " observations before the first odometry row dropped");
+  }
+  return log;
+}
+
+Result<SensorLog> ImportFreiburg(const std::string& dir,
+                                 const FreiburgOptions& o,
+                                 ImportReport* report) {
+  auto world = ReadTable(dir + "/world.dat", 3);
+  if (!world.ok()) return world.status();
+  const std::string path = dir + "/sensor_data.dat";
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return Status::IoError("cannot open '" + path + "' for reading");
+  SensorLog log;
+  log.name = "Freiburg EKF-SLAM simulation, imported by fullslam import freiburg";
+  log.start = Pose2();
+  log.start_time_s = 0.0;
+  for (const auto& r : world->rows)
+    log.landmarks.emplace(static_cast<int>(r[0]), Eigen::Vector2d(r[1], r[2]));
+  Eigen::Matrix3d covariance =
+      Eigen::Vector3d(
+          o.sigma_xy * o.sigma_xy, o.sigma_xy * o.sigma_xy, o.sigma_theta * o.sigma_theta)
+          .asDiagonal();
+  std::string line;
+  std::vector<std::string_view> tokens;
+  std::size_t n = 0, step = 0;
+  ScanRecord* scan = nullptr;
+  while (std::getline(in, line)) {
+    ++n;
+    internal::Tokenize(line, &tokens);
+    if (tokens.empty()) continue;
+    double v[3];
+    auto numbers = [&](std::size_t first) -> Status {
+      if (tokens.size() != first + 3) {
+        return Status::ParseError(path + ":" + std::to_string(n) + ": " + std::string(tokens[0]) +
+                                  " needs 3 values, found " +
+                                  std::to_string(tokens.size() - first));
+      }
+      for (std::size_t k = 0; k < 3; ++k) {
+        if (internal::ParseDouble(tokens[first + k], &v[k]) != internal::NumberError::kNone) {
+          return Status::ParseError(path + ":" + std::to_string(n) + ": token " +
+                                    std::to_string(first + k + 1) + " '" +
+                                    std::string(tokens[first + k]) + "': expected a number");
+        }
+      }
+      return Status::Ok();
+    };
+    if (tokens[0] == "ODOMETRY") {
+      if (Status s = numbers(1); !s.ok()) return s;
+      ++step;
+      OdometryRecord r;
+      r.time_s = static_cast<double>(step);
+      r.increment = Pose2(v[1] * std::cos(v[0]), v[1] * std::sin(v[0]), v[0] + v[2]);
+      r.covariance = covariance;
+      log.records.emplace_back(r);
+      ScanRecord empty;
+      empty.time_s = r.time_s;
+      empty.var_range = o.sigma_range * o.sigma_range;
+      empty.var_bearing = o.sigma_bearing * o.sigma_bearing;
+      log.records.emplace_back(std::move(empty));
+      scan = &std::get<ScanRecord>(log.records.back());
+    } else if (tokens[0] == "SENSOR") {
+      int id = 0;
+      double range = 0, bearing = 0;
+      if (tokens.size() != 4 || !internal::ParseInteger(tokens[1], &id) ||
+          internal::ParseDouble(tokens[2], &range) != internal::NumberError::kNone ||
+          internal::ParseDouble(tokens[3], &bearing) != internal::NumberError::kNone) {
+        return Status::ParseError(path + ":" + std::to_string(n) +
+                                  ": expected 'SENSOR id range bearing'");
+      }
+      if (scan == nullptr) {
+        return Status::ParseError(path + ":" + std::to_string(n) +
+                                  ": SENSOR before the first ODOMETRY");
+      }
+      Observation obs;
+      obs.range = range;
+      obs.bearing_rad = WrapAngle(bearing);
+      obs.true_id = id;
+      scan->observations.push_back(obs);
+    } else {
+      return Status::ParseError(path + ":" + std::to_string(n) + ": unknown record '" +
+                                std::string(tokens[0]) + "'; expected ODOMETRY or SENSOR");
+    }
+  }
+  if (report != nullptr) {
+    report->notes.push_back(std::to_string(step) + " steps, " +
+                            std::to_string(log.NumObservations()) + " observations of " +
+                            std::to_string(log.landmarks.size()) + " landmarks");
+  }
+  return log;
+}
+
+}  // namespace fullslam

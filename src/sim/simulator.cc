@@ -1,0 +1,336 @@
+#include "fullslam/sim/simulator.h"
+
+#include <algorithm>
+#include <cmath>
+#include <sstream>
+
+#include "sim/random.h"
+
+namespace fullslam {
+
+const char* ToString(WorldType world) {
+  switch (world) {
+    case WorldType::kUniform:
+      return "uniform";
+    case WorldType::kManhattan:
+      return "manhattan";
+    case WorldType::kVictoria:
+      return "victoria";
+  }
+  return "unknown";
+}
+
+Result<WorldType> WorldTypeFromString(const std::string& name) {
+  if (name == "uniform") return WorldType::kUniform;
+  if (name == "manhattan") return WorldType::kManhattan;
+  if (name == "victoria") return WorldType::kVictoria;
+  return Status::InvalidArgument("unknown world '" + name +
+                                 "'; expected one of uniform, manhattan, victoria");
+}
+
+const char* ToString(RouteType route) {
+  switch (route) {
+    case RouteType::kDefault:
+      return "default";
+    case RouteType::kLoop:
+      return "loop";
+    case RouteType::kFigureEight:
+      return "figure8";
+    case RouteType::kGridWalk:
+      return "grid";
+  }
+  return "unknown";
+}
+
+Result<RouteType> RouteTypeFromString(const std::string& name) {
+  if (name == "default") return RouteType::kDefault;
+  if (name == "loop") return RouteType::kLoop;
+  if (name == "figure8") return RouteType::kFigureEight;
+  if (name == "grid") return RouteType::kGridWalk;
+  return Status::InvalidArgument("unknown route '" + name +
+                                 "'; expected one of default, loop, figure8, grid");
+}
+
+Status Simulator::Options::Validate() const {
+  auto bad = [](const std::string& field, double value, const char* rule) {
+    std::ostringstream out;
+    out << field << " = " << value << " " << rule;
+    return Status::InvalidArgument(out.str());
+  };
+  if (steps < 0) return bad("steps", steps, "must be >= 0");
+  if (!(dt_s > 0)) return bad("dt_s", dt_s, "must be > 0");
+  if (!(speed > 0)) return bad("speed", speed, "must be > 0");
+  if (!(world_size >= 10)) return bad("world_size", world_size, "must be >= 10 m");
+  if (num_landmarks < 0) return bad("num_landmarks", num_landmarks, "must be >= 0");
+  if (!(odom_sigma_xy >= 0) || !(odom_sigma_theta >= 0)) {
+    return bad("odom_sigma", odom_sigma_xy, "must be >= 0");
+  }
+  if (!(range_sigma >= 0)) return bad("range_sigma", range_sigma, "must be >= 0");
+  if (!(bearing_sigma >= 0)) return bad("bearing_sigma", bearing_sigma, "must be >= 0");
+  if (!(max_range > 0)) return bad("max_range", max_range, "must be > 0");
+  if (!(field_of_view > 0 && field_of_view <= 2 * kPi)) {
+    return bad("field_of_view", field_of_view, "must be in (0, 2 pi]");
+  }
+  if (!(detection_probability >= 0 && detection_probability <= 1)) {
+    return bad("detection_probability", detection_probability, "must be in [0, 1]");
+  }
+  if (!(clutter_rate >= 0 && clutter_rate <= 100)) {
+    return bad("clutter_rate", clutter_rate, "must be in [0, 100]");
+  }
+  if (ambiguous_pairs < 0) return bad("ambiguous_pairs", ambiguous_pairs, "must be >= 0");
+  if (!(ambiguous_separation > 0)) {
+    return bad("ambiguous_separation", ambiguous_separation, "must be > 0");
+  }
+  return Status::Ok();
+}
+
+namespace {
+
+using internal::SimRandom;
+
+struct World {
+  std::vector<Eigen::Vector2d> landmarks;
+  std::vector<Eigen::Vector2d> waypoints;  // Followed in order, cyclically.
+};
+
+std::vector<Eigen::Vector2d> LoopRoute(double half) {
+  // A rounded rectangle, anticlockwise from its bottom edge.
+  std::vector<Eigen::Vector2d> w;
+  const double r = 0.3 * half;
+  const int per_corner = 4;
+  const Eigen::Vector2d centres[4] = {
+      {half - r, -half + r}, {half - r, half - r}, {-half + r, half - r}, {-half + r, -half + r}};
+  for (int c = 0; c < 4; ++c) {
+    for (int k = 0; k <= per_corner; ++k) {
+      const double a = -kPi / 2 + c * kPi / 2 + (kPi / 2) * k / per_corner;
+      w.push_back(centres[c] + r * Eigen::Vector2d(std::cos(a), std::sin(a)));
+    }
+  }
+  return w;
+}
+
+std::vector<Eigen::Vector2d> FigureEightRoute(double a) {
+  std::vector<Eigen::Vector2d> w;
+  const int n = 48;
+  for (int k = 1; k <= n; ++k) {
+    const double t = 2 * kPi * k / n;
+    w.emplace_back(a * std::sin(t), a * std::sin(t) * std::cos(t));
+  }
+  return w;
+}
+
+// A random walk over the intersections of a grid of streets `block` apart,
+// within ±half; `legs` intersections long.
+std::vector<Eigen::Vector2d> GridWalkRoute(double half, double block, int legs, SimRandom* rng) {
+  const int n = std::max(1, static_cast<int>(half / block));
+  int x = 0, y = 0, dx = 1, dy = 0;
+  std::vector<Eigen::Vector2d> w;
+  for (int leg = 0; leg < legs; ++leg) {
+    // Straight, left or right, never out of the grid, never straight back.
+    const int choice = rng->Index(4);  // 0,1 straight; 2 left; 3 right.
+    int ndx = dx, ndy = dy;
+    if (choice == 2) {
+      ndx = -dy;
+      ndy = dx;
+    } else if (choice == 3) {
+      ndx = dy;
+      ndy = -dx;
+    }
+    if (std::abs(x + ndx) > n || std::abs(y + ndy) > n) {
+      // Turn left until the move stays inside.
+      for (int turn = 0; turn < 4 && (std::abs(x + ndx) > n || std::abs(y + ndy) > n); ++turn) {
+        const int t = ndx;
+        ndx = -ndy;
+        ndy = t;
+      }
+    }
+    dx = ndx;
+    dy = ndy;
+    x += dx;
+    y += dy;
+    w.emplace_back(x * block, y * block);
+  }
+  return w;
+}
+
+World MakeWorld(const Simulator::Options& o, SimRandom* rng) {
+  World world;
+  const double half = o.world_size / 2;
+  switch (o.world) {
+    case WorldType::kUniform: {
+      const int n = o.num_landmarks > 0 ? o.num_landmarks : 100;
+      for (int i = 0; i < n; ++i) {
+        world.landmarks.emplace_back(rng->Uniform(-half, half), rng->Uniform(-half, half));
+      }
+      break;
+    }
+    case WorldType::kManhattan: {
+      // Building corners 4 m diagonally off every intersection of 20 m blocks.
+      const double block = 20.0;
+      const int n = std::max(1, static_cast<int>(half / block));
+      for (int i = -n; i <= n; ++i) {
+        for (int j = -n; j <= n; ++j) {
+          for (const auto& d : {Eigen::Vector2d(4, 4),
+                                Eigen::Vector2d(-4, 4),
+                                Eigen::Vector2d(-4, -4),
+                                Eigen::Vector2d(4, -4)}) {
+            world.landmarks.push_back(Eigen::Vector2d(i * block, j * block) + d);
+          }
+        }
+      }
+      if (o.num_landmarks > 0 && o.num_landmarks < static_cast<int>(world.landmarks.size())) {
+        world.landmarks.resize(static_cast<std::size_t>(o.num_landmarks));
+      }
+      break;
+    }
+    case WorldType::kVictoria: {
+      // A park twice the world size across: trees in Gaussian clumps.
+      const int n = o.num_landmarks > 0 ? o.num_landmarks : 300;
+      const int clumps = std::max(1, n / 20);
+      std::vector<Eigen::Vector2d> centres;
+      for (int c = 0; c < clumps; ++c) {
+        centres.emplace_back(rng->Uniform(-1.6 * half, 1.6 * half),
+                             rng->Uniform(-1.6 * half, 1.6 * half));
+      }
+      for (int i = 0; i < n; ++i) {
+        const Eigen::Vector2d& c = centres[static_cast<std::size_t>(rng->Index(clumps))];
+        world.landmarks.push_back(c + Eigen::Vector2d(rng->Normal(10.0), rng->Normal(10.0)));
+      }
+      break;
+    }
+  }
+  // Ambiguous twins.
+  const int originals = static_cast<int>(world.landmarks.size());
+  for (int k = 0; k < o.ambiguous_pairs && originals > 0; ++k) {
+    const Eigen::Vector2d base = world.landmarks[static_cast<std::size_t>(rng->Index(originals))];
+    const double a = rng->Uniform(0, 2 * kPi);
+    world.landmarks.push_back(base +
+                              o.ambiguous_separation * Eigen::Vector2d(std::cos(a), std::sin(a)));
+  }
+  RouteType route = o.route;
+  if (route == RouteType::kDefault) {
+    route = o.world == WorldType::kManhattan  ? RouteType::kGridWalk
+            : o.world == WorldType::kVictoria ? RouteType::kFigureEight
+                                              : RouteType::kLoop;
+  }
+  switch (route) {
+    case RouteType::kDefault:
+    case RouteType::kLoop:
+      world.waypoints = LoopRoute(0.35 * o.world_size);
+      break;
+    case RouteType::kFigureEight: {
+      const double scale = o.world == WorldType::kVictoria ? 1.4 * half : 0.8 * half;
+      world.waypoints = FigureEightRoute(scale);
+      // Victoria: alternate the figure eight with a lap around the park.
+      if (o.world == WorldType::kVictoria) {
+        for (const auto& p : LoopRoute(1.2 * half)) world.waypoints.push_back(p);
+      }
+      break;
+    }
+    case RouteType::kGridWalk: {
+      const double block = 20.0;
+      const int legs = std::max(8, static_cast<int>(o.steps * o.speed * o.dt_s / block) + 8);
+      world.waypoints = GridWalkRoute(half, block, legs, rng);
+      break;
+    }
+  }
+  return world;
+}
+
+ScanRecord Sense(
+    const Simulator::Options& o, const World& world, const Pose2& pose, double t, SimRandom* rng) {
+  ScanRecord scan;
+  scan.time_s = t;
+  // A zero sigma still needs a positive variance in the log: use a tiny one.
+  scan.var_range = std::max(o.range_sigma * o.range_sigma, 1e-12);
+  scan.var_bearing = std::max(o.bearing_sigma * o.bearing_sigma, 1e-12);
+  const bool full_circle = o.field_of_view >= 2 * kPi - 1e-12;
+  for (std::size_t id = 0; id < world.landmarks.size(); ++id) {
+    const Eigen::Vector2d d = world.landmarks[id] - pose.translation();
+    const double range = d.norm();
+    const double bearing = WrapAngle(std::atan2(d.y(), d.x()) - pose.theta());
+    if (range > o.max_range || (!full_circle && std::abs(bearing) > o.field_of_view / 2)) continue;
+    if (!rng->Bernoulli(o.detection_probability)) continue;
+    Observation obs;
+    obs.range = std::max(0.0, range + rng->Normal(o.range_sigma));
+    obs.bearing_rad = WrapAngle(bearing + rng->Normal(o.bearing_sigma));
+    obs.true_id = static_cast<int>(id);
+    scan.observations.push_back(obs);
+  }
+  const int clutter = rng->Poisson(o.clutter_rate);
+  for (int k = 0; k < clutter; ++k) {
+    Observation obs;
+    obs.range = rng->Uniform(0.5, o.max_range);
+    obs.bearing_rad = full_circle ? rng->Uniform(-kPi, kPi)
+                                  : rng->Uniform(-o.field_of_view / 2, o.field_of_view / 2);
+    obs.true_id = kFalseDetection;
+    scan.observations.push_back(obs);
+  }
+  // Shuffle (Fisher–Yates) so that the order says nothing about identity.
+  for (std::size_t i = scan.observations.size(); i > 1; --i) {
+    const auto j = static_cast<std::size_t>(rng->Index(static_cast<int>(i)));
+    std::swap(scan.observations[i - 1], scan.observations[j]);
+  }
+  return scan;
+}
+
+}  // namespace
+
+Result<SensorLog> Simulator::Run() const {
+  if (Status s = options_.Validate(); !s.ok()) return s;
+  const Options& o = options_;
+  SimRandom rng(o.seed);
+  const World world = MakeWorld(o, &rng);
+  SensorLog log;
+  std::ostringstream name;
+  name << "fullslam simulate --world " << ToString(o.world) << " --route " << ToString(o.route)
+       << " --steps " << o.steps << " --seed " << o.seed;
+  log.name = name.str();
+  for (std::size_t i = 0; i < world.landmarks.size(); ++i) {
+    log.landmarks.emplace(static_cast<int>(i), world.landmarks[i]);
+  }
+  // Start at the first waypoint's predecessor, heading to it: the route's start.
+  Pose2 pose;
+  {
+    const Eigen::Vector2d from = world.waypoints.back();
+    const Eigen::Vector2d to = world.waypoints.front();
+    pose = Pose2(from.x(), from.y(), std::atan2(to.y() - from.y(), to.x() - from.x()));
+  }
+  log.start = pose;
+  log.start_time_s = 0.0;
+  log.records.emplace_back(TruthRecord{0.0, pose});
+  log.records.emplace_back(Sense(o, world, pose, 0.0, &rng));
+  std::size_t target = 0;
+  const double max_omega = 0.6;  // [rad/s]
+  Eigen::Matrix3d covariance = Eigen::Vector3d(o.odom_sigma_xy * o.odom_sigma_xy,
+                                               o.odom_sigma_xy * o.odom_sigma_xy,
+                                               o.odom_sigma_theta * o.odom_sigma_theta)
+                                   .asDiagonal();
+  covariance.diagonal() = covariance.diagonal().cwiseMax(1e-12);
+  for (int step = 1; step <= o.steps; ++step) {
+    const double t = step * o.dt_s;
+    // Steer to the current waypoint; move on once close to it.
+    Eigen::Vector2d goal = world.waypoints[target];
+    if ((goal - pose.translation()).norm() < std::max(2.0, 2 * o.speed * o.dt_s)) {
+      target = (target + 1) % world.waypoints.size();
+      goal = world.waypoints[target];
+    }
+    const double error =
+        WrapAngle(std::atan2(goal.y() - pose.y(), goal.x() - pose.x()) - pose.theta());
+    const double omega = std::clamp(1.5 * error, -max_omega, max_omega);
+    const Pose2 increment = UnicycleIncrement(o.speed, omega, o.dt_s);
+    pose = pose * increment;
+    OdometryRecord odom;
+    odom.time_s = t;
+    odom.increment = Pose2(increment.x() + rng.Normal(o.odom_sigma_xy),
+                           increment.y() + rng.Normal(o.odom_sigma_xy),
+                           increment.theta() + rng.Normal(o.odom_sigma_theta));
+    odom.covariance = covariance;
+    log.records.emplace_back(odom);
+    log.records.emplace_back(TruthRecord{t, pose});
+    log.records.emplace_back(Sense(o, world, pose, t, &rng));
+  }
+  return log;
+}
+
+}  // namespace fullslam

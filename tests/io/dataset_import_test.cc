@@ -1,0 +1,171 @@
+// The imports checked against the data's own references (issue: simulator,
+// sensor-log format and the real range-bearing datasets). Skip without data.
+#include "fullslam/io/dataset_import.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include <Eigen/Geometry>
+
+#include <gtest/gtest.h>
+
+#include "testing/datasets.h"
+
+namespace fullslam {
+namespace {
+
+double Median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  return v.empty() ? NAN : v[v.size() / 2];
+}
+
+TEST(UtiasImport, PairDistancesMatchLandmarkGroundTruth) {
+  const std::string dir = testing::DatasetsDir();
+  FULLSLAM_SKIP_WITHOUT_DATASETS(dir);
+  ImportReport report;
+  UtiasOptions options;
+  auto log = ImportUtias(dir + "/range_bearing/mrclam/MRCLAM_Dataset1", options, &report);
+  ASSERT_TRUE(log.ok()) << log.status().ToString();
+  EXPECT_EQ(log->landmarks.size(), 15u);
+  // Observations within 0.1 s of each other see the robot in (nearly) one
+  // place: the law of cosines gives the landmarks' distance without any pose.
+  std::vector<std::pair<double, Observation>> obs;
+  for (const auto& r : log->records) {
+    if (const auto* s = std::get_if<ScanRecord>(&r)) {
+      for (const auto& o : s->observations) obs.emplace_back(s->time_s, o);
+    }
+  }
+  std::vector<double> errors;
+  for (std::size_t i = 0; i < obs.size(); ++i) {
+    for (std::size_t j = i + 1; j < obs.size() && obs[j].first - obs[i].first < 0.1; ++j) {
+      const Observation& a = obs[i].second;
+      const Observation& b = obs[j].second;
+      if (a.true_id == b.true_id) continue;
+      const double implied =
+          std::sqrt(a.range * a.range + b.range * b.range -
+                    2 * a.range * b.range * std::cos(a.bearing_rad - b.bearing_rad));
+      const double truth = (log->landmarks.at(a.true_id) - log->landmarks.at(b.true_id)).norm();
+      errors.push_back(std::abs(implied - truth));
+    }
+  }
+  ASSERT_GT(errors.size(), 100u);
+  const double median = Median(errors);
+  RecordProperty("pairs", static_cast<int>(errors.size()));
+  RecordProperty("median_error_m", std::to_string(median));
+  // Within the sensor noise: ~√2 · σ_r for a pair (σ_r ≈ 0.1 m).
+  EXPECT_LT(median, 0.2) << errors.size() << " pairs";
+}
+
+TEST(VictoriaParkImport, DeadReckoningStaysNearGpsOverTheFirstMinute) {
+  const std::string dir = testing::DatasetsDir();
+  FULLSLAM_SKIP_WITHOUT_DATASETS(dir);
+  ImportReport report;
+  auto log = ImportVictoriaPark(dir + "/landmark2d/victoria_park", VictoriaParkOptions(), &report);
+  ASSERT_TRUE(log.ok()) << log.status().ToString();
+  const double t0 = *log->start_time_s;
+  Pose2 pose = *log->start;
+  std::vector<Eigen::Vector2d> dr, gps;
+  for (const auto& r : log->records) {
+    if (RecordTime(r) > t0 + 60) break;
+    if (const auto* o = std::get_if<OdometryRecord>(&r)) pose = pose * o->increment;
+    if (const auto* p = std::get_if<PositionRecord>(&r)) {
+      dr.push_back(pose.translation());
+      gps.push_back(p->position);
+    }
+  }
+  ASSERT_GT(dr.size(), 100u);
+  // Rigid 2D fit of dead reckoning onto GPS (GPS has its own frame).
+  Eigen::Vector2d mean_d = Eigen::Vector2d::Zero(), mean_g = Eigen::Vector2d::Zero();
+  for (std::size_t i = 0; i < dr.size(); ++i) {
+    mean_d += dr[i];
+    mean_g += gps[i];
+  }
+  mean_d /= static_cast<double>(dr.size());
+  mean_g /= static_cast<double>(dr.size());
+  double sxx = 0, sxy = 0;
+  for (std::size_t i = 0; i < dr.size(); ++i) {
+    const Eigen::Vector2d a = dr[i] - mean_d, b = gps[i] - mean_g;
+    sxx += a.dot(b);
+    sxy += a.x() * b.y() - a.y() * b.x();
+  }
+  const double angle = std::atan2(sxy, sxx);
+  const Eigen::Matrix2d R = Eigen::Rotation2Dd(angle).toRotationMatrix();
+  double sum = 0, travelled = 0;
+  for (std::size_t i = 0; i < dr.size(); ++i) {
+    sum += (R * (dr[i] - mean_d) + mean_g - gps[i]).squaredNorm();
+    if (i > 0) travelled += (gps[i] - gps[i - 1]).norm();
+  }
+  const double rms = std::sqrt(sum / static_cast<double>(dr.size()));
+  RecordProperty("rms_m", std::to_string(rms));
+  RecordProperty("travelled_m", std::to_string(travelled));
+  EXPECT_GT(travelled, 50.0);
+  EXPECT_LT(rms, 0.05 * travelled) << "rms " << rms << " m over " << travelled << " m";
+}
+
+TEST(VictoriaParkImport, NearbyTreesAreReobservedConsistently) {
+  const std::string dir = testing::DatasetsDir();
+  FULLSLAM_SKIP_WITHOUT_DATASETS(dir);
+  auto log = ImportVictoriaPark(dir + "/landmark2d/victoria_park", VictoriaParkOptions(), nullptr);
+  ASSERT_TRUE(log.ok());
+  // Trees within 15 m, in consecutive scans less than 0.5 s apart, placed in
+  // the world by dead reckoning: each has a detection of the next scan close by.
+  Pose2 pose = *log->start;
+  std::vector<Eigen::Vector2d> previous;
+  double previous_time = -1;
+  std::vector<double> gaps;
+  for (const auto& r : log->records) {
+    if (const auto* o = std::get_if<OdometryRecord>(&r)) pose = pose * o->increment;
+    const auto* s = std::get_if<ScanRecord>(&r);
+    if (s == nullptr) continue;
+    std::vector<Eigen::Vector2d> now;
+    for (const auto& obs : s->observations) {
+      if (obs.range > 15) continue;
+      now.push_back(pose.TransformFrom(
+          obs.range * Eigen::Vector2d(std::cos(obs.bearing_rad), std::sin(obs.bearing_rad))));
+    }
+    if (s->time_s - previous_time < 0.5) {
+      for (const auto& p : previous) {
+        double best = 1e9;
+        for (const auto& q : now) best = std::min(best, (p - q).norm());
+        if (best < 1e8) gaps.push_back(best);
+      }
+    }
+    previous = now;
+    previous_time = s->time_s;
+  }
+  ASSERT_GT(gaps.size(), 1000u);
+  const double median = Median(gaps);
+  std::size_t within = 0;
+  for (double g : gaps) within += g < 1.0;
+  const double fraction = static_cast<double>(within) / static_cast<double>(gaps.size());
+  RecordProperty("median_gap_m", std::to_string(median));
+  RecordProperty("fraction_within_1m", std::to_string(fraction));
+  EXPECT_LT(median, 0.5);
+  EXPECT_GT(fraction, 0.8);
+}
+
+TEST(FreiburgImport, ReadsEveryStepWithKnownIds) {
+  const std::string dir = testing::DatasetsDir();
+  FULLSLAM_SKIP_WITHOUT_DATASETS(dir);
+  auto log =
+      ImportFreiburg(dir + "/range_bearing/freiburg_ekf_slam_sim", FreiburgOptions(), nullptr);
+  ASSERT_TRUE(log.ok()) << log.status().ToString();
+  EXPECT_EQ(log->NumMotions(), 331u);
+  EXPECT_EQ(log->landmarks.size(), 9u);
+  EXPECT_EQ(log->NumObservations(), 1212u);
+  for (const auto& r : log->records) {
+    if (const auto* s = std::get_if<ScanRecord>(&r)) {
+      for (const auto& o : s->observations) EXPECT_EQ(log->landmarks.count(o.true_id), 1u);
+    }
+  }
+}
+
+TEST(DatasetImport, MissingFilesAreClearErrors) {
+  auto log = ImportUtias("/nonexistent", UtiasOptions(), nullptr);
+  ASSERT_FALSE(log.ok());
+  EXPECT_NE(log.status().message().find("cannot open '/nonexistent/Robot1_Odometry.dat'"),
+            std::string::npos);
+}
+
+}  // namespace
+}  // namespace fullslam

@@ -1,0 +1,76 @@
+// fullslam import victoria-park|utias|freiburg DIR -o FILE.log
+#include <cstdio>
+#include <memory>
+#include <string>
+
+#include <CLI/CLI.hpp>
+
+#include "fullslam/commands.h"
+#include "fullslam/io/atomic_file.h"
+#include "fullslam/io/dataset_import.h"
+#include "fullslam/io/sensor_log.h"
+
+namespace fullslam::tools {
+namespace {
+
+struct ImportArgs {
+  std::string dataset;
+  std::string dir;
+  std::string output;
+  VictoriaParkOptions victoria;
+  UtiasOptions utias;
+  FreiburgOptions freiburg;
+};
+
+int RunImport(const ImportArgs& args) {
+  auto fail = [](const std::string& m) {
+    std::fprintf(stderr, "fullslam import: error: %s\n", m.c_str());
+    return 1;
+  };
+  AtomicFile out;
+  if (Status s = out.Open(args.output); !s.ok()) return fail(s.message());
+  ImportReport report;
+  Result<SensorLog> log = Status::InvalidArgument("unknown dataset '" + args.dataset +
+                                                  "'; expected victoria-park, utias or freiburg");
+  if (args.dataset == "victoria-park") {
+    log = ImportVictoriaPark(args.dir, args.victoria, &report);
+  } else if (args.dataset == "utias") {
+    log = ImportUtias(args.dir, args.utias, &report);
+  } else if (args.dataset == "freiburg") {
+    log = ImportFreiburg(args.dir, args.freiburg, &report);
+  }
+  if (!log.ok()) return fail(log.status().message());
+  if (Status s = WriteSensorLog(*log, out.stream()); !s.ok()) return fail(s.message());
+  if (Status s = out.Commit(); !s.ok()) return fail(s.message());
+  for (const auto& note : report.notes) std::printf("note: %s\n", note.c_str());
+  std::printf(
+      "imported %s: %zu motion records, %zu scans, %zu observations, %zu true landmarks -> %s\n",
+      args.dataset.c_str(),
+      log->NumMotions(),
+      log->NumScans(),
+      log->NumObservations(),
+      log->landmarks.size(),
+      args.output.c_str());
+  return 0;
+}
+
+}  // namespace
+
+void AddImportCommand(CLI::App* app, std::function<int()>* run) {
+  auto args = std::make_shared<ImportArgs>();
+  CLI::App* cmd =
+      app->add_subcommand("import", "Import a public range-bearing dataset as a sensor log");
+  cmd->add_option("dataset", args->dataset, "victoria-park, utias or freiburg")->required();
+  cmd->add_option("dir", args->dir, "The dataset's folder")->required();
+  cmd->add_option("-o,--output", args->output, "Output sensor log")->required();
+  cmd->add_option("--robot", args->utias.robot, "utias: robot number (1-5)");
+  cmd->add_option("--sigma-range", args->victoria.sigma_range, "victoria-park: range noise [m]");
+  cmd->add_option(
+      "--sigma-bearing", args->victoria.sigma_bearing, "victoria-park: bearing noise [rad]");
+  cmd->add_option("--sigma-speed", args->victoria.sigma_speed, "victoria-park: speed noise [m/s]");
+  cmd->add_option(
+      "--sigma-steering", args->victoria.sigma_steering, "victoria-park: steering noise [rad]");
+  cmd->callback([run, args] { *run = [args] { return RunImport(*args); }; });
+}
+
+}  // namespace fullslam::tools
