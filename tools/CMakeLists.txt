@@ -13,8 +13,3 @@ fullslam_set_warnings(fullslam_cli)
 fullslam_set_sanitizers(fullslam_cli)
 install(TARGETS fullslam_cli RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 
-# Generates data/demo_manhattan.g2o (the quick start's default data).
-add_executable(fullslam_make_demo_graph make_demo_graph.cc)
-target_link_libraries(fullslam_make_demo_graph PRIVATE fullslam::io)
-fullslam_set_warnings(fullslam_make_demo_graph)
-fullslam_set_sanitizers(fullslam_make_demo_graph)

@@ -7,8 +7,9 @@
 #   (non-interactive apt-get; through sudo when not root);
 # - configures and builds into build/ (Release unless CMAKE_BUILD_TYPE is set;
 #   FULLSLAM_WERROR=ON makes warnings errors, as CI does);
-# - runs the main job on the default data: optimises data/demo_manhattan.g2o
-#   into build/demo/ (optimised graph and JSON summary).
+# - runs the main job on the default data: optimises the simulated
+#   Manhattan run data/sim_manhattan.g2o into build/demo/ (optimised graph and
+#   JSON summary).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -28,6 +29,6 @@ fi
 cmake --build build --parallel "$(nproc)"
 
 mkdir -p build/demo
-build/tools/fullslam optimize data/demo_manhattan.g2o -o build/demo/demo_manhattan.optimized.g2o \
+build/tools/fullslam optimize data/sim_manhattan.g2o -o build/demo/sim_manhattan.optimized.g2o \
   --json build/demo/summary.json
 echo "quickstart: done; outputs in build/demo/. Next: ctest --test-dir build --output-on-failure"

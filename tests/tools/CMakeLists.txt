@@ -8,9 +8,7 @@ add_test(NAME consumer_find_package
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/consumer_test.sh ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR})
 set_tests_properties(consumer_find_package PROPERTIES TIMEOUT 300)
 
-# data/demo_manhattan.g2o is exactly what its generator writes.
-add_test(NAME demo_data_is_reproducible
-         COMMAND ${CMAKE_COMMAND} -DGENERATOR=$<TARGET_FILE:fullslam_make_demo_graph>
-                 -DEXPECTED=${PROJECT_SOURCE_DIR}/data/demo_manhattan.g2o
-                 -DOUTPUT=${CMAKE_CURRENT_BINARY_DIR}/demo_manhattan.regenerated.g2o
-                 -P ${CMAKE_CURRENT_SOURCE_DIR}/compare_generated.cmake)
+# data/ is exactly what data/make_data.sh writes (the simulator is seeded).
+add_test(NAME data_is_reproducible
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/data_reproducible_test.sh $<TARGET_FILE:fullslam_cli>
+                 ${PROJECT_SOURCE_DIR}/data)
