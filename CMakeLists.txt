@@ -47,7 +47,7 @@ endfunction()
 
 fullslam_add_module(common SOURCES src/common/status.cc src/common/check.cc)
 fullslam_add_module(geometry
-  SOURCES src/geometry/pose2.cc src/geometry/pose3.cc
+  SOURCES src/geometry/pose2.cc src/geometry/pose3.cc src/geometry/range_bearing.cc
   DEPS fullslam::common Eigen3::Eigen)
 fullslam_add_module(graph
   SOURCES src/graph/graph.cc src/graph/factor.cc
@@ -56,6 +56,15 @@ fullslam_add_module(io
   SOURCES src/io/graph_reader.cc src/io/graph_writer.cc src/io/atomic_file.cc
           src/io/sensor_log.cc src/io/log_graph.cc src/io/dataset_import.cc
   DEPS fullslam::graph)
+fullslam_add_module(ekf
+  SOURCES src/ekf/ekf_slam.cc
+  DEPS fullslam::geometry)
+fullslam_add_module(eval
+  SOURCES src/eval/metrics.cc
+  DEPS fullslam::common Eigen3::Eigen)
+fullslam_add_module(frontend
+  SOURCES src/frontend/association.cc src/frontend/ekf_frontend.cc src/frontend/run_metrics.cc
+  DEPS fullslam::ekf fullslam::io fullslam::eval)
 fullslam_add_module(sim
   SOURCES src/sim/simulator.cc
   DEPS fullslam::io)
@@ -68,7 +77,7 @@ fullslam_add_module(backend
 add_library(fullslam INTERFACE)
 add_library(fullslam::fullslam ALIAS fullslam)
 target_link_libraries(fullslam INTERFACE
-  fullslam::common fullslam::geometry fullslam::graph fullslam::io fullslam::sim fullslam::backend)
+  fullslam::common fullslam::geometry fullslam::graph fullslam::io fullslam::sim fullslam::ekf fullslam::frontend fullslam::eval fullslam::backend)
 set_target_properties(fullslam PROPERTIES EXPORT_NAME fullslam)
 install(TARGETS fullslam EXPORT fullslamTargets)
 install(DIRECTORY include/fullslam DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})

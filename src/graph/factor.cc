@@ -1,6 +1,7 @@
 #include <cmath>
 
 #include "fullslam/common/check.h"
+#include "fullslam/geometry/range_bearing.h"
 #include "fullslam/graph/factor_errors.h"
 
 namespace fullslam {
@@ -86,28 +87,11 @@ Eigen::Vector3d PosePoint3Error(const Pose3& x,
   return p - z;
 }
 
-Eigen::Vector2d RangeBearingError(const Pose2& x,
-                                  const Eigen::Vector2d& l,
-                                  const Eigen::Vector2d& z,
-                                  Eigen::Matrix<double, 2, 3>* J_e_x,
+Eigen::Vector2d RangeBearingError(const Pose2& x, const Eigen::Vector2d& l,
+                                  const Eigen::Vector2d& z, Eigen::Matrix<double, 2, 3>* J_e_x,
                                   Eigen::Matrix2d* J_e_l) {
-  const Eigen::Vector2d d = l - x.translation();
-  const double r2 = d.squaredNorm();
-  const double r = std::sqrt(r2);
-  const Eigen::Vector2d e(r - z.x(), WrapAngle(std::atan2(d.y(), d.x()) - x.theta() - z.y()));
-  if (J_e_x != nullptr || J_e_l != nullptr) {
-    Eigen::Matrix2d J_l = Eigen::Matrix2d::Zero();
-    if (r > 0.0) {
-      J_l << d.x() / r, d.y() / r,  //
-          -d.y() / r2, d.x() / r2;
-    }
-    if (J_e_l != nullptr) *J_e_l = J_l;
-    if (J_e_x != nullptr) {
-      J_e_x->leftCols<2>() = -J_l;
-      J_e_x->col(2) = Eigen::Vector2d(0.0, -1.0);
-    }
-  }
-  return e;
+  const Eigen::Vector2d h = ObserveRangeBearing(x, l, J_e_x, J_e_l);
+  return {h.x() - z.x(), WrapAngle(h.y() - z.y())};
 }
 
 Eigen::VectorXd FactorError(const Factor& f, const Graph& graph) {

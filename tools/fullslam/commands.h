@@ -13,6 +13,7 @@ namespace fullslam::tools {
 void AddOptimizeCommand(CLI::App* app, std::function<int()>* run);
 void AddSimulateCommand(CLI::App* app, std::function<int()>* run);
 void AddImportCommand(CLI::App* app, std::function<int()>* run);
+void AddEkfCommand(CLI::App* app, std::function<int()>* run);
 
 }  // namespace fullslam::tools
 

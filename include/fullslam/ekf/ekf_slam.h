@@ -1,0 +1,108 @@
+// fullslam/ekf/ekf_slam.h
+//
+// EKF-SLAM (DESIGN.md, "EKF-SLAM"): state x = [R, L₁ … Lₙ] with R = (x, y, θ)
+// and Lᵢ = (x, y), covariance P. What it promises:
+//  - prediction touches only R, P_RR and P_RM: O(n);
+//  - a correction needs only the R and Lᵢ columns of P for PHᵀ and applies
+//    P ← P − (PHᵀ) S⁻¹ (PHᵀ)ᵀ as the symmetric downdate P ← P − U Uᵀ with
+//    U = PHᵀ C⁻ᵀ, S = C Cᵀ: one pass over P, O(n²), and P stays exactly
+//    symmetric (every (i, j) and (j, i) are computed by the same operations);
+//  - map insertion appends L = g(R, z) with P_LL = G_R P_RR G_Rᵀ + G_z R G_zᵀ,
+//    P_Lx = G_R P_Rx: O(n);
+//  - never a dense Jacobian of the whole state nor an n×n product; memory
+//    O(n²); storage grows by doubling, so once the state has grown no step
+//    allocates on the heap;
+//  - First-Estimates Jacobians (Huang, Mourikis & Roumeliotis, 2010) as a
+//    runtime switch: the propagation Jacobian uses the propagated robot
+//    positions (t̂_{k+1|k} − t̂_{k|k−1}) and the measurement Jacobians the
+//    robot pose predicted for this scan and each landmark's first estimate,
+//    so the filter does not gain spurious information along the
+//    unobservable directions; innovations still use the current estimate.
+#ifndef FULLSLAM_EKF_EKF_SLAM_H_
+#define FULLSLAM_EKF_EKF_SLAM_H_
+
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "fullslam/geometry/pose2.h"
+
+namespace fullslam {
+
+class EkfSlam {
+ public:
+  struct Options {
+    // First-Estimates Jacobians (see above).
+    bool fej = false;
+  };
+
+  // The innovation of one observation against one landmark.
+  struct Innovation {
+    Eigen::Vector2d nu = Eigen::Vector2d::Zero();  // z − h(x̂), bearing wrapped.
+    Eigen::Matrix2d S = Eigen::Matrix2d::Zero();   // H P Hᵀ + R.
+    double mahalanobis2 = 0.0;                     // νᵀ S⁻¹ ν.
+  };
+
+  EkfSlam(const Pose2& start, const Eigen::Matrix3d& start_covariance, Options options);
+
+  // x_R ← x_R ⊕ u, u an increment in the robot frame with covariance Q.
+  void PredictOdometry(const Pose2& increment, const Eigen::Matrix3d& Q);
+  // Unicycle command (v, ω) for dt with variances on v and ω.
+  void PredictVelocity(double v, double omega, double dt, double var_v, double var_omega);
+  // Marks the start of a scan: FEJ linearises this scan's corrections at the
+  // robot pose predicted for it.
+  void BeginScan();
+
+  Innovation ComputeInnovation(int landmark, const Eigen::Vector2d& z,
+                               const Eigen::Matrix2d& R) const;
+  // Joint innovation of several (landmark, z) pairs: ν stacked, S (2m×2m).
+  void ComputeJointInnovation(const std::vector<int>& landmarks,
+                              const std::vector<Eigen::Vector2d>& z, const Eigen::Matrix2d& R,
+                              Eigen::VectorXd* nu, Eigen::MatrixXd* S) const;
+
+  // One correction; returns its innovation (NIS = mahalanobis2).
+  Innovation Update(int landmark, const Eigen::Vector2d& z, const Eigen::Matrix2d& R);
+  // All pairs at once (one pass over P for the whole scan).
+  void UpdateBatch(const std::vector<int>& landmarks, const std::vector<Eigen::Vector2d>& z,
+                   const Eigen::Matrix2d& R);
+  // Appends a landmark from observation z; returns its index.
+  int AddLandmark(const Eigen::Vector2d& z, const Eigen::Matrix2d& R);
+  // Removes landmark `index` (later indices shift down by one). O(n²).
+  void RemoveLandmark(int index);
+
+  Pose2 pose() const { return Pose2(x_[0], x_[1], x_[2]); }
+  Eigen::Matrix3d pose_covariance() const { return P_.topLeftCorner<3, 3>(); }
+  int num_landmarks() const { return (dim_ - 3) / 2; }
+  Eigen::Vector2d landmark(int i) const { return x_.segment<2>(3 + 2 * i); }
+  Eigen::Matrix2d landmark_covariance(int i) const { return P_.block<2, 2>(3 + 2 * i, 3 + 2 * i); }
+  // The full state and covariance (views of dimension 3 + 2n).
+  Eigen::VectorXd state() const { return x_.head(dim_); }
+  Eigen::MatrixXd covariance() const { return P_.topLeftCorner(dim_, dim_); }
+  // Largest |P(i,j) − P(j,i)|, for tests.
+  double Asymmetry() const;
+  const Options& options() const { return options_; }
+
+ private:
+  void Reserve(int dim);
+  // H_R (2×3) and H_L (2×2) of landmark i, at the current or first estimates.
+  void MeasurementJacobians(int landmark, Eigen::Matrix<double, 2, 3>* H_R,
+                            Eigen::Matrix2d* H_L) const;
+  // P ← P − U Uᵀ over the active block, column by column (symmetric).
+  void SymmetricDowndate(const Eigen::Ref<const Eigen::MatrixXd>& U);
+
+  Options options_;
+  int dim_ = 3;
+  Eigen::VectorXd x_;
+  Eigen::MatrixXd P_;  // Capacity × capacity; the active block is dim_ × dim_.
+  // First estimates (FEJ): landmark positions at insertion, robot positions.
+  Eigen::VectorXd first_landmarks_;
+  Eigen::Vector2d previous_predicted_position_ = Eigen::Vector2d::Zero();
+  Pose2 scan_pose_;  // The robot pose predicted for the current scan.
+  // Work space reused by every correction (no allocation per step).
+  Eigen::MatrixXd work_;  // Capacity × 2.
+  Eigen::MatrixXd work_batch_;
+};
+
+}  // namespace fullslam
+
+#endif  // FULLSLAM_EKF_EKF_SLAM_H_

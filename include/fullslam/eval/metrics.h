@@ -1,0 +1,68 @@
+// fullslam/eval/metrics.h
+//
+// Evaluation against ground truth: trajectory alignment (Umeyama's method
+// through Eigen::umeyama: SE2, SE3, or with scale Sim3), absolute trajectory
+// error (ATE: RMSE, mean, median, max of the aligned position errors),
+// landmark error after alignment, and chi-square consistency bounds (from
+// Boost.Math) for NEES/NIS averages.
+#ifndef FULLSLAM_EVAL_METRICS_H_
+#define FULLSLAM_EVAL_METRICS_H_
+
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+
+#include "fullslam/common/status.h"
+
+namespace fullslam {
+
+enum class AlignMode { kNone, kSe2, kSe3, kSim3 };
+const char* ToString(AlignMode mode);
+Result<AlignMode> AlignModeFromString(const std::string& name);
+
+struct TimedPosition {
+  double time_s = 0.0;
+  Eigen::Vector3d position = Eigen::Vector3d::Zero();  // z = 0 in 2D.
+};
+
+// x_gt ≈ scale · R x_est + t.
+struct Alignment {
+  Eigen::Matrix3d rotation = Eigen::Matrix3d::Identity();
+  Eigen::Vector3d translation = Eigen::Vector3d::Zero();
+  double scale = 1.0;
+  Eigen::Vector3d Apply(const Eigen::Vector3d& p) const { return scale * (rotation * p) + translation; }
+};
+
+// The alignment of `estimate` onto `truth` (paired point sets). kSe2 fits a
+// rotation about z and a translation in the plane.
+Result<Alignment> Align(const std::vector<Eigen::Vector3d>& estimate,
+                        const std::vector<Eigen::Vector3d>& truth, AlignMode mode);
+
+struct ErrorStats {
+  std::size_t count = 0;
+  double rmse = 0.0, mean = 0.0, median = 0.0, max = 0.0;
+};
+ErrorStats Summarize(std::vector<double> errors);
+
+// Pairs estimate and truth samples whose times differ by at most
+// `max_dt_s` (each truth sample with its nearest estimate).
+void AssociateByTime(const std::vector<TimedPosition>& estimate,
+                     const std::vector<TimedPosition>& truth, double max_dt_s,
+                     std::vector<Eigen::Vector3d>* est_out, std::vector<Eigen::Vector3d>* gt_out);
+
+// ATE of the associated, aligned positions.
+Result<ErrorStats> AbsoluteTrajectoryError(const std::vector<TimedPosition>& estimate,
+                                           const std::vector<TimedPosition>& truth,
+                                           AlignMode mode, double max_dt_s,
+                                           Alignment* alignment = nullptr);
+
+// Two-sided bounds for the average of `runs` chi-square values of `dof`
+// degrees of freedom at `probability` (0.95: the 95% interval):
+// [χ²_{runs·dof}((1−p)/2), χ²_{runs·dof}((1+p)/2)] / runs.
+std::pair<double, double> ChiSquareBounds(int dof, int runs, double probability);
+
+}  // namespace fullslam
+
+#endif  // FULLSLAM_EVAL_METRICS_H_

@@ -1,0 +1,60 @@
+// fullslam/frontend/association.h
+//
+// Data association of one scan's observations to the EKF's map landmarks.
+//  - Individual compatibility: D² = νᵀ S⁻¹ ν against the chi-square gate
+//    χ²₂(p_gate).
+//  - Nearest neighbour: each observation takes the compatible landmark of
+//    smallest D² (a landmark is given to at most one observation: the
+//    closer one wins).
+//  - JCBB (Neira & Tardós, 2001): branch and bound over the observations for
+//    the largest jointly compatible set (joint D² of the k pairs against
+//    χ²_{2k}(p_gate)), ties broken by the smaller joint D²; bounded by a node
+//    budget, after which the best set found is kept.
+// Every observation gets a decision: a landmark, "new" (D² beyond the
+// new-landmark gate χ²₂(p_new) for every landmark) or "ambiguous" (between
+// the gates: dropped, not guessed).
+#ifndef FULLSLAM_FRONTEND_ASSOCIATION_H_
+#define FULLSLAM_FRONTEND_ASSOCIATION_H_
+
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "fullslam/common/status.h"
+#include "fullslam/ekf/ekf_slam.h"
+
+namespace fullslam {
+
+enum class AssociationMethod { kKnown, kNearestNeighbour, kJcbb };
+const char* ToString(AssociationMethod method);
+Result<AssociationMethod> AssociationMethodFromString(const std::string& name);
+
+struct AssociationOptions {
+  double gate_probability = 0.99;         // Association gate χ²₂(p).
+  double new_landmark_probability = 0.9999;  // Beyond χ²₂(p) of every landmark: new.
+  long jcbb_node_budget = 200000;          // Branch-and-bound nodes per scan.
+};
+
+// Decision for one observation.
+constexpr int kNewLandmark = -1;
+constexpr int kAmbiguous = -2;
+
+struct AssociationResult {
+  std::vector<int> landmark;  // Per observation: an index, kNewLandmark or kAmbiguous.
+  long jcbb_nodes = 0;
+  bool jcbb_budget_exhausted = false;
+};
+
+// The chi-square quantile χ²_dof(p) (Boost.Math).
+double ChiSquareQuantile(double p, int dof);
+
+// `candidates`: the landmark indices that may be matched (confirmed and
+// tentative ones); z: (range, bearing) per observation.
+AssociationResult Associate(const EkfSlam& ekf, const std::vector<Eigen::Vector2d>& z,
+                            const Eigen::Matrix2d& R, const std::vector<int>& candidates,
+                            AssociationMethod method, const AssociationOptions& options);
+
+}  // namespace fullslam
+
+#endif  // FULLSLAM_FRONTEND_ASSOCIATION_H_

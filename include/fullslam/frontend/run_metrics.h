@@ -1,0 +1,43 @@
+// fullslam/frontend/run_metrics.h
+//
+// How well a front-end run did, against the log's truth where it has some:
+//  - ATE of the filter's trajectory (SE2-aligned) against TRUTH poses, or
+//    against POSITION records (GPS) when there is no TRUTH;
+//  - NEES of the robot pose at every TRUTH time (3 dof; no alignment: the
+//    filter starts at the log's START, the truth's frame) and of each final
+//    confirmed landmark with a true position (2 dof);
+//  - NIS of every correction (2 dof);
+//  - association precision (correct / made) and recall (correct / those that
+//    should have been made: observations of a true landmark already in the
+//    map), where the log has true ids. A landmark's identity is the true id
+//    of the observation that created it.
+#ifndef FULLSLAM_FRONTEND_RUN_METRICS_H_
+#define FULLSLAM_FRONTEND_RUN_METRICS_H_
+
+#include <optional>
+#include <vector>
+
+#include "fullslam/eval/metrics.h"
+#include "fullslam/frontend/ekf_frontend.h"
+
+namespace fullslam {
+
+struct RunMetrics {
+  std::optional<ErrorStats> ate;          // [m]
+  std::string ate_reference;              // "truth", "position" or "".
+  std::vector<std::pair<double, double>> nees_pose;  // (time, NEES).
+  std::optional<double> nees_pose_mean;
+  std::optional<double> nees_landmark_mean;
+  std::size_t nees_landmark_count = 0;
+  std::vector<double> nis;
+  std::optional<double> nis_mean;
+  std::optional<double> precision, recall;
+  std::size_t associations = 0, correct = 0, expected = 0;
+  std::size_t ambiguous = 0, created = 0;
+};
+
+RunMetrics EvaluateRun(const EkfFrontEnd& frontend, const SensorLog& log);
+
+}  // namespace fullslam
+
+#endif  // FULLSLAM_FRONTEND_RUN_METRICS_H_

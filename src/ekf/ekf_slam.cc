@@ -1,0 +1,222 @@
+#include "fullslam/ekf/ekf_slam.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include <Eigen/Cholesky>
+
+#include "fullslam/geometry/range_bearing.h"
+
+namespace fullslam {
+
+EkfSlam::EkfSlam(const Pose2& start, const Eigen::Matrix3d& start_covariance, Options options)
+    : options_(options), scan_pose_(start) {
+  Reserve(3 + 2 * 64);
+  x_.head<3>() = start.ToVector();
+  P_.topLeftCorner<3, 3>() = start_covariance;
+  previous_predicted_position_ = start.translation();
+}
+
+void EkfSlam::Reserve(int dim) {
+  const auto capacity = static_cast<int>(P_.rows());
+  if (dim <= capacity) return;
+  const int grown = std::max({dim, 2 * capacity, 16});
+  Eigen::MatrixXd P = Eigen::MatrixXd::Zero(grown, grown);
+  const int kept = std::min(dim_, capacity);
+  P.topLeftCorner(kept, kept) = P_.topLeftCorner(kept, kept);
+  P_.swap(P);
+  x_.conservativeResize(grown);
+  first_landmarks_.conservativeResize(grown);
+  work_.resize(grown, 2);
+}
+
+void EkfSlam::PredictOdometry(const Pose2& increment, const Eigen::Matrix3d& Q) {
+  Pose2::Jacobian F, G;
+  const Pose2 predicted = pose().Compose(increment, &F, &G);
+  if (options_.fej) {
+    // Φ from the propagated positions t̂_{k+1|k} − t̂_{k|k−1} (Huang et al. 2010, eq. 31).
+    F(0, 2) = -(predicted.y() - previous_predicted_position_.y());
+    F(1, 2) = predicted.x() - previous_predicted_position_.x();
+  }
+  previous_predicted_position_ = predicted.translation();
+  x_.head<3>() = predicted.ToVector();
+  const int n = dim_ - 3;
+  const Eigen::Matrix3d P_RR = P_.topLeftCorner<3, 3>();
+  P_.topLeftCorner<3, 3>() = F * P_RR * F.transpose() + G * Q * G.transpose();
+  if (n > 0) {
+    // P_RM ← F P_RM and its mirror P_MR: O(n).
+    P_.block(0, 3, 3, n) = F * P_.block(0, 3, 3, n);
+    P_.block(3, 0, n, 3) = P_.block(0, 3, 3, n).transpose();
+  }
+}
+
+void EkfSlam::PredictVelocity(double v, double omega, double dt, double var_v, double var_omega) {
+  Eigen::Matrix<double, 3, 2> J;
+  const Pose2 increment = UnicycleIncrement(v, omega, dt, &J);
+  PredictOdometry(increment, J * Eigen::Vector2d(var_v, var_omega).asDiagonal() * J.transpose());
+}
+
+void EkfSlam::BeginScan() { scan_pose_ = pose(); }
+
+void EkfSlam::MeasurementJacobians(int landmark, Eigen::Matrix<double, 2, 3>* H_R,
+                                   Eigen::Matrix2d* H_L) const {
+  const int l = 3 + 2 * landmark;
+  if (options_.fej) {
+    ObserveRangeBearing(scan_pose_, first_landmarks_.segment<2>(l), H_R, H_L);
+  } else {
+    ObserveRangeBearing(pose(), x_.segment<2>(l), H_R, H_L);
+  }
+}
+
+EkfSlam::Innovation EkfSlam::ComputeInnovation(int landmark, const Eigen::Vector2d& z,
+                                               const Eigen::Matrix2d& R) const {
+  const int l = 3 + 2 * landmark;
+  Innovation out;
+  const Eigen::Vector2d h = ObserveRangeBearing(pose(), x_.segment<2>(l));
+  out.nu = Eigen::Vector2d(z.x() - h.x(), WrapAngle(z.y() - h.y()));
+  Eigen::Matrix<double, 2, 3> H_R;
+  Eigen::Matrix2d H_L;
+  MeasurementJacobians(landmark, &H_R, &H_L);
+  const Eigen::Matrix2d cross = H_R * P_.block<3, 2>(0, l) * H_L.transpose();
+  out.S = H_R * P_.topLeftCorner<3, 3>() * H_R.transpose() + cross + cross.transpose() +
+          H_L * P_.block<2, 2>(l, l) * H_L.transpose() + R;
+  out.mahalanobis2 = out.nu.dot(out.S.ldlt().solve(out.nu));
+  return out;
+}
+
+void EkfSlam::ComputeJointInnovation(const std::vector<int>& landmarks,
+                                     const std::vector<Eigen::Vector2d>& z,
+                                     const Eigen::Matrix2d& R, Eigen::VectorXd* nu,
+                                     Eigen::MatrixXd* S) const {
+  const auto m = static_cast<int>(landmarks.size());
+  nu->resize(2 * m);
+  S->resize(2 * m, 2 * m);
+  std::vector<Eigen::Matrix<double, 2, 3>> H_R(static_cast<std::size_t>(m));
+  std::vector<Eigen::Matrix2d> H_L(static_cast<std::size_t>(m));
+  for (int a = 0; a < m; ++a) {
+    const auto ua = static_cast<std::size_t>(a);
+    const int l = 3 + 2 * landmarks[ua];
+    const Eigen::Vector2d h = ObserveRangeBearing(pose(), x_.segment<2>(l));
+    nu->segment<2>(2 * a) = Eigen::Vector2d(z[ua].x() - h.x(), WrapAngle(z[ua].y() - h.y()));
+    MeasurementJacobians(landmarks[ua], &H_R[ua], &H_L[ua]);
+  }
+  // S_ab = H_a P H_bᵀ from the robot and the two landmarks' blocks: O(m²).
+  for (int a = 0; a < m; ++a) {
+    const auto ua = static_cast<std::size_t>(a);
+    const int la = 3 + 2 * landmarks[ua];
+    for (int b = 0; b <= a; ++b) {
+      const auto ub = static_cast<std::size_t>(b);
+      const int lb = 3 + 2 * landmarks[ub];
+      const Eigen::Matrix2d block =
+          H_R[ua] * P_.topLeftCorner<3, 3>() * H_R[ub].transpose() +
+          H_R[ua] * P_.block<3, 2>(0, lb) * H_L[ub].transpose() +
+          H_L[ua] * P_.block<2, 3>(la, 0) * H_R[ub].transpose() +
+          H_L[ua] * P_.block<2, 2>(la, lb) * H_L[ub].transpose();
+      S->block<2, 2>(2 * a, 2 * b) = block;
+      S->block<2, 2>(2 * b, 2 * a) = block.transpose();
+    }
+    S->block<2, 2>(2 * a, 2 * a) += R;
+  }
+}
+
+void EkfSlam::SymmetricDowndate(const Eigen::Ref<const Eigen::MatrixXd>& U) {
+  // Column j of P loses Σ_k U(:,k) U(j,k). Element (i, j) and (j, i) see the
+  // same products in the same order, so P stays exactly symmetric.
+  const auto k = U.cols();
+  for (int j = 0; j < dim_; ++j) {
+    auto column = P_.col(j).head(dim_);
+    for (Eigen::Index c = 0; c < k; ++c) column -= U.col(c) * U(j, c);
+  }
+}
+
+EkfSlam::Innovation EkfSlam::Update(int landmark, const Eigen::Vector2d& z,
+                                    const Eigen::Matrix2d& R) {
+  const Innovation innovation = ComputeInnovation(landmark, z, R);
+  const int l = 3 + 2 * landmark;
+  Eigen::Matrix<double, 2, 3> H_R;
+  Eigen::Matrix2d H_L;
+  MeasurementJacobians(landmark, &H_R, &H_L);
+  // W = P Hᵀ from the R and L columns only: O(n).
+  auto W = work_.topRows(dim_);
+  W.noalias() = P_.block(0, 0, dim_, 3) * H_R.transpose();
+  W.noalias() += P_.block(0, l, dim_, 2) * H_L.transpose();
+  const Eigen::LLT<Eigen::Matrix2d> llt(innovation.S);
+  // x ← x + W S⁻¹ ν.
+  const Eigen::Vector2d s_nu = llt.solve(innovation.nu);
+  x_.head(dim_).noalias() += W * s_nu;
+  x_[2] = WrapAngle(x_[2]);
+  // U = W C⁻ᵀ (S = C Cᵀ), in place: P ← P − U Uᵀ = P − W S⁻¹ Wᵀ.
+  const Eigen::Matrix2d C_inv_t = llt.matrixL().solve(Eigen::Matrix2d::Identity()).transpose();
+  for (int i = 0; i < dim_; ++i) {
+    const Eigen::RowVector2d w = W.row(i);
+    W.row(i) = w * C_inv_t;
+  }
+  SymmetricDowndate(W);
+  return innovation;
+}
+
+void EkfSlam::UpdateBatch(const std::vector<int>& landmarks, const std::vector<Eigen::Vector2d>& z,
+                          const Eigen::Matrix2d& R) {
+  const auto m = static_cast<int>(landmarks.size());
+  if (m == 0) return;
+  Eigen::VectorXd nu;
+  Eigen::MatrixXd S;
+  ComputeJointInnovation(landmarks, z, R, &nu, &S);
+  if (work_batch_.rows() < P_.rows() || work_batch_.cols() < 2 * m) {
+    work_batch_.resize(P_.rows(), std::max<Eigen::Index>(2 * m, work_batch_.cols()));
+  }
+  auto W = work_batch_.block(0, 0, dim_, 2 * m);
+  for (int a = 0; a < m; ++a) {
+    const int l = 3 + 2 * landmarks[static_cast<std::size_t>(a)];
+    Eigen::Matrix<double, 2, 3> H_R;
+    Eigen::Matrix2d H_L;
+    MeasurementJacobians(landmarks[static_cast<std::size_t>(a)], &H_R, &H_L);
+    W.middleCols<2>(2 * a).noalias() = P_.block(0, 0, dim_, 3) * H_R.transpose();
+    W.middleCols<2>(2 * a).noalias() += P_.block(0, l, dim_, 2) * H_L.transpose();
+  }
+  const Eigen::LLT<Eigen::MatrixXd> llt(S);
+  x_.head(dim_).noalias() += W * llt.solve(nu);
+  x_[2] = WrapAngle(x_[2]);
+  // U = W C⁻ᵀ: solve C Uᵀ = Wᵀ.
+  const Eigen::MatrixXd U = llt.matrixL().solve(W.transpose()).transpose();
+  SymmetricDowndate(U);
+}
+
+int EkfSlam::AddLandmark(const Eigen::Vector2d& z, const Eigen::Matrix2d& R) {
+  Eigen::Matrix<double, 2, 3> G_R;
+  Eigen::Matrix2d G_z;
+  const Eigen::Vector2d l = InverseRangeBearing(pose(), z, &G_R, &G_z);
+  Reserve(dim_ + 2);
+  const int at = dim_;
+  x_.segment<2>(at) = l;
+  first_landmarks_.segment<2>(at) = l;
+  // P_Lx = G_R P_Rx (2 × dim): O(n).
+  P_.block(at, 0, 2, dim_) = G_R * P_.block(0, 0, 3, dim_);
+  P_.block(0, at, dim_, 2) = P_.block(at, 0, 2, dim_).transpose();
+  const Eigen::Matrix2d P_LL =
+      G_R * P_.topLeftCorner<3, 3>() * G_R.transpose() + G_z * R * G_z.transpose();
+  P_.block<2, 2>(at, at) = 0.5 * (P_LL + P_LL.transpose());
+  dim_ += 2;
+  return (at - 3) / 2;
+}
+
+void EkfSlam::RemoveLandmark(int index) {
+  const int l = 3 + 2 * index;
+  const int tail = dim_ - l - 2;
+  for (int j = l; j < l + tail; ++j) P_.col(j).head(dim_) = P_.col(j + 2).head(dim_);
+  for (int j = 0; j < dim_ - 2; ++j) {
+    for (int i = l; i < l + tail; ++i) P_(i, j) = P_(i + 2, j);
+  }
+  for (int i = l; i < l + tail; ++i) {
+    x_[i] = x_[i + 2];
+    first_landmarks_[i] = first_landmarks_[i + 2];
+  }
+  dim_ -= 2;
+}
+
+double EkfSlam::Asymmetry() const {
+  const auto P = P_.topLeftCorner(dim_, dim_);
+  return (P - P.transpose()).cwiseAbs().maxCoeff();
+}
+
+}  // namespace fullslam

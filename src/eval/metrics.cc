@@ -1,0 +1,132 @@
+#include "fullslam/eval/metrics.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include <Eigen/Geometry>
+#include <boost/math/distributions/chi_squared.hpp>
+
+namespace fullslam {
+
+const char* ToString(AlignMode mode) {
+  switch (mode) {
+    case AlignMode::kNone: return "none";
+    case AlignMode::kSe2: return "se2";
+    case AlignMode::kSe3: return "se3";
+    case AlignMode::kSim3: return "sim3";
+  }
+  return "unknown";
+}
+
+Result<AlignMode> AlignModeFromString(const std::string& name) {
+  if (name == "none") return AlignMode::kNone;
+  if (name == "se2") return AlignMode::kSe2;
+  if (name == "se3") return AlignMode::kSe3;
+  if (name == "sim3") return AlignMode::kSim3;
+  return Status::InvalidArgument("unknown alignment '" + name +
+                                 "'; expected one of none, se2, se3, sim3");
+}
+
+Result<Alignment> Align(const std::vector<Eigen::Vector3d>& estimate,
+                        const std::vector<Eigen::Vector3d>& truth, AlignMode mode) {
+  if (estimate.size() != truth.size()) {
+    return Status::InvalidArgument("alignment needs paired points: " +
+                                   std::to_string(estimate.size()) + " vs " +
+                                   std::to_string(truth.size()));
+  }
+  Alignment a;
+  if (mode == AlignMode::kNone) return a;
+  const int min_points = mode == AlignMode::kSe2 ? 2 : 3;
+  if (static_cast<int>(estimate.size()) < min_points) {
+    return Status::InvalidArgument("alignment needs at least " + std::to_string(min_points) +
+                                   " paired points, got " + std::to_string(estimate.size()));
+  }
+  const auto n = static_cast<Eigen::Index>(estimate.size());
+  if (mode == AlignMode::kSe2) {
+    // Planar points as 3D points with z = 0: the cross-covariance has rank 2
+    // = m − 1, for which Umeyama's rotation is unique, and it turns about z.
+    Eigen::Matrix3Xd src(3, n), dst(3, n);
+    for (Eigen::Index i = 0; i < n; ++i) {
+      src.col(i) << estimate[static_cast<std::size_t>(i)].head<2>(), 0.0;
+      dst.col(i) << truth[static_cast<std::size_t>(i)].head<2>(), 0.0;
+    }
+    const Eigen::Matrix4d T = Eigen::umeyama(src, dst, false);
+    a.rotation = T.topLeftCorner<3, 3>();
+    a.translation = T.topRightCorner<3, 1>();
+    return a;
+  }
+  Eigen::Matrix3Xd src(3, n), dst(3, n);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    src.col(i) = estimate[static_cast<std::size_t>(i)];
+    dst.col(i) = truth[static_cast<std::size_t>(i)];
+  }
+  const Eigen::Matrix4d T = Eigen::umeyama(src, dst, mode == AlignMode::kSim3);
+  a.scale = std::cbrt(T.topLeftCorner<3, 3>().determinant());
+  a.rotation = T.topLeftCorner<3, 3>() / a.scale;
+  a.translation = T.topRightCorner<3, 1>();
+  return a;
+}
+
+ErrorStats Summarize(std::vector<double> errors) {
+  ErrorStats s;
+  s.count = errors.size();
+  if (errors.empty()) return s;
+  double sum = 0, sum2 = 0;
+  for (double e : errors) {
+    sum += e;
+    sum2 += e * e;
+    s.max = std::max(s.max, e);
+  }
+  const auto n = static_cast<double>(errors.size());
+  s.mean = sum / n;
+  s.rmse = std::sqrt(sum2 / n);
+  std::sort(errors.begin(), errors.end());
+  const std::size_t mid = errors.size() / 2;
+  s.median = errors.size() % 2 == 1 ? errors[mid] : 0.5 * (errors[mid - 1] + errors[mid]);
+  return s;
+}
+
+void AssociateByTime(const std::vector<TimedPosition>& estimate,
+                     const std::vector<TimedPosition>& truth, double max_dt_s,
+                     std::vector<Eigen::Vector3d>* est_out, std::vector<Eigen::Vector3d>* gt_out) {
+  est_out->clear();
+  gt_out->clear();
+  if (estimate.empty()) return;
+  std::size_t j = 0;
+  for (const auto& g : truth) {
+    // Both are in time order: advance to the estimate nearest in time.
+    while (j + 1 < estimate.size() &&
+           std::abs(estimate[j + 1].time_s - g.time_s) <= std::abs(estimate[j].time_s - g.time_s)) {
+      ++j;
+    }
+    if (std::abs(estimate[j].time_s - g.time_s) <= max_dt_s) {
+      est_out->push_back(estimate[j].position);
+      gt_out->push_back(g.position);
+    }
+  }
+}
+
+Result<ErrorStats> AbsoluteTrajectoryError(const std::vector<TimedPosition>& estimate,
+                                           const std::vector<TimedPosition>& truth,
+                                           AlignMode mode, double max_dt_s,
+                                           Alignment* alignment) {
+  std::vector<Eigen::Vector3d> est, gt;
+  AssociateByTime(estimate, truth, max_dt_s, &est, &gt);
+  if (est.empty()) return Status::InvalidArgument("no estimate is close in time to the truth");
+  auto a = Align(est, gt, mode);
+  if (!a.ok()) return a.status();
+  if (alignment != nullptr) *alignment = *a;
+  std::vector<double> errors;
+  errors.reserve(est.size());
+  for (std::size_t i = 0; i < est.size(); ++i) errors.push_back((a->Apply(est[i]) - gt[i]).norm());
+  return Summarize(std::move(errors));
+}
+
+std::pair<double, double> ChiSquareBounds(int dof, int runs, double probability) {
+  const boost::math::chi_squared chi2(static_cast<double>(dof * runs));
+  const double lower = boost::math::quantile(chi2, (1.0 - probability) / 2.0);
+  const double upper = boost::math::quantile(chi2, (1.0 + probability) / 2.0);
+  return {lower / runs, upper / runs};
+}
+
+}  // namespace fullslam

@@ -1,0 +1,185 @@
+#include "fullslam/frontend/association.h"
+
+#include <algorithm>
+#include <limits>
+#include <tuple>
+
+#include <Eigen/Cholesky>
+#include <boost/math/distributions/chi_squared.hpp>
+
+namespace fullslam {
+
+const char* ToString(AssociationMethod method) {
+  switch (method) {
+    case AssociationMethod::kKnown: return "known";
+    case AssociationMethod::kNearestNeighbour: return "nn";
+    case AssociationMethod::kJcbb: return "jcbb";
+  }
+  return "unknown";
+}
+
+Result<AssociationMethod> AssociationMethodFromString(const std::string& name) {
+  if (name == "known") return AssociationMethod::kKnown;
+  if (name == "nn") return AssociationMethod::kNearestNeighbour;
+  if (name == "jcbb") return AssociationMethod::kJcbb;
+  return Status::InvalidArgument("unknown association '" + name +
+                                 "'; expected one of known, nn, jcbb");
+}
+
+double ChiSquareQuantile(double p, int dof) {
+  return boost::math::quantile(boost::math::chi_squared(dof), p);
+}
+
+namespace {
+
+struct Candidate {
+  int landmark;
+  double d2;
+};
+
+class Jcbb {
+ public:
+  Jcbb(const EkfSlam& ekf, const std::vector<Eigen::Vector2d>& z, const Eigen::Matrix2d& R,
+       const std::vector<int>& observations, const std::vector<std::vector<Candidate>>& compatible,
+       double gate_probability, long budget)
+      : ekf_(ekf),
+        z_(z),
+        R_(R),
+        observations_(observations),
+        compatible_(compatible),
+        gate_probability_(gate_probability),
+        budget_(budget) {
+    const auto k = observations.size();
+    gates_.resize(k + 1);
+    for (std::size_t n = 1; n <= k; ++n) {
+      gates_[n] = ChiSquareQuantile(gate_probability_, 2 * static_cast<int>(n));
+    }
+    current_.assign(k, kAmbiguous);
+    best_ = current_;
+  }
+
+  void Run() { Recurse(0, 0, 0.0); }
+  const std::vector<int>& best() const { return best_; }
+  long nodes() const { return nodes_; }
+  bool exhausted() const { return nodes_ >= budget_; }
+
+ private:
+  // Joint D² of the current hypothesis, or +inf when it is not jointly compatible.
+  double JointD2(std::size_t pairs) {
+    std::vector<int> landmarks;
+    std::vector<Eigen::Vector2d> zs;
+    for (std::size_t i = 0; i < current_.size(); ++i) {
+      if (current_[i] >= 0) {
+        landmarks.push_back(current_[i]);
+        zs.push_back(z_[static_cast<std::size_t>(observations_[i])]);
+      }
+    }
+    Eigen::VectorXd nu;
+    Eigen::MatrixXd S;
+    ekf_.ComputeJointInnovation(landmarks, zs, R_, &nu, &S);
+    const Eigen::LLT<Eigen::MatrixXd> llt(S);
+    if (llt.info() != Eigen::Success) return std::numeric_limits<double>::infinity();
+    const double d2 = nu.dot(llt.solve(nu));
+    return d2 < gates_[pairs] ? d2 : std::numeric_limits<double>::infinity();
+  }
+
+  void Recurse(std::size_t i, std::size_t pairs, double d2) {
+    if (++nodes_ >= budget_) return;
+    if (i == current_.size()) {
+      if (pairs > best_pairs_ || (pairs == best_pairs_ && d2 < best_d2_)) {
+        best_ = current_;
+        best_pairs_ = pairs;
+        best_d2_ = d2;
+      }
+      return;
+    }
+    for (const Candidate& c : compatible_[i]) {
+      if (std::find(current_.begin(), current_.end(), c.landmark) != current_.end()) continue;
+      current_[i] = c.landmark;
+      const double joint = JointD2(pairs + 1);
+      if (joint < std::numeric_limits<double>::infinity()) Recurse(i + 1, pairs + 1, joint);
+      current_[i] = kAmbiguous;
+      if (nodes_ >= budget_) return;
+    }
+    // Leave observation i unpaired only if the rest could still match the best.
+    if (pairs + (current_.size() - i - 1) >= best_pairs_) Recurse(i + 1, pairs, d2);
+  }
+
+  const EkfSlam& ekf_;
+  const std::vector<Eigen::Vector2d>& z_;
+  const Eigen::Matrix2d& R_;
+  const std::vector<int>& observations_;
+  const std::vector<std::vector<Candidate>>& compatible_;
+  double gate_probability_;
+  long budget_;
+  std::vector<double> gates_;
+  std::vector<int> current_, best_;
+  std::size_t best_pairs_ = 0;
+  double best_d2_ = std::numeric_limits<double>::infinity();
+  long nodes_ = 0;
+};
+
+}  // namespace
+
+AssociationResult Associate(const EkfSlam& ekf, const std::vector<Eigen::Vector2d>& z,
+                            const Eigen::Matrix2d& R, const std::vector<int>& candidates,
+                            AssociationMethod method, const AssociationOptions& options) {
+  AssociationResult result;
+  const std::size_t m = z.size();
+  result.landmark.assign(m, kNewLandmark);
+  const double gate = ChiSquareQuantile(options.gate_probability, 2);
+  const double new_gate = ChiSquareQuantile(options.new_landmark_probability, 2);
+  // Individual compatibility of every (observation, landmark) pair.
+  std::vector<std::vector<Candidate>> compatible(m);
+  for (std::size_t i = 0; i < m; ++i) {
+    double nearest = std::numeric_limits<double>::infinity();
+    for (int landmark : candidates) {
+      const double d2 = ekf.ComputeInnovation(landmark, z[i], R).mahalanobis2;
+      nearest = std::min(nearest, d2);
+      if (d2 < gate) compatible[i].push_back({landmark, d2});
+    }
+    std::sort(compatible[i].begin(), compatible[i].end(),
+              [](const Candidate& a, const Candidate& b) { return a.d2 < b.d2; });
+    result.landmark[i] = nearest > new_gate ? kNewLandmark : kAmbiguous;
+  }
+  if (method == AssociationMethod::kNearestNeighbour) {
+    // Globally greedy by D²: each landmark to at most one observation.
+    std::vector<std::tuple<double, std::size_t, int>> pairs;
+    for (std::size_t i = 0; i < m; ++i) {
+      for (const Candidate& c : compatible[i]) pairs.emplace_back(c.d2, i, c.landmark);
+    }
+    std::sort(pairs.begin(), pairs.end());
+    std::vector<char> taken_obs(m, 0);
+    std::vector<int> taken_landmarks;
+    for (const auto& [d2, i, landmark] : pairs) {
+      if (taken_obs[i] || std::find(taken_landmarks.begin(), taken_landmarks.end(), landmark) !=
+                              taken_landmarks.end()) {
+        continue;
+      }
+      taken_obs[i] = 1;
+      taken_landmarks.push_back(landmark);
+      result.landmark[i] = landmark;
+    }
+    return result;
+  }
+  // JCBB over the observations that have a compatible landmark.
+  std::vector<int> observations;
+  std::vector<std::vector<Candidate>> reduced;
+  for (std::size_t i = 0; i < m; ++i) {
+    if (!compatible[i].empty()) {
+      observations.push_back(static_cast<int>(i));
+      reduced.push_back(compatible[i]);
+    }
+  }
+  if (observations.empty()) return result;
+  Jcbb jcbb(ekf, z, R, observations, reduced, options.gate_probability, options.jcbb_node_budget);
+  jcbb.Run();
+  result.jcbb_nodes = jcbb.nodes();
+  result.jcbb_budget_exhausted = jcbb.exhausted();
+  for (std::size_t k = 0; k < observations.size(); ++k) {
+    result.landmark[static_cast<std::size_t>(observations[k])] = jcbb.best()[k];  // Unpaired: ambiguous.
+  }
+  return result;
+}
+
+}  // namespace fullslam

@@ -1,0 +1,94 @@
+#include "fullslam/frontend/run_metrics.h"
+
+#include <Eigen/Cholesky>
+
+namespace fullslam {
+
+RunMetrics EvaluateRun(const EkfFrontEnd& frontend, const SensorLog& log) {
+  RunMetrics m;
+  std::vector<TimedPosition> estimate, truth, positions;
+  for (const auto& e : frontend.trajectory()) {
+    estimate.push_back({e.time_s, Eigen::Vector3d(e.pose.x(), e.pose.y(), 0.0)});
+  }
+  // NEES of the pose at TRUTH times (exact time match).
+  std::size_t j = 0;
+  const auto& trajectory = frontend.trajectory();
+  double nees_sum = 0;
+  for (const auto& r : log.records) {
+    if (const auto* t = std::get_if<TruthRecord>(&r)) {
+      truth.push_back({t->time_s, Eigen::Vector3d(t->pose.x(), t->pose.y(), 0.0)});
+      while (j + 1 < trajectory.size() && trajectory[j].time_s < t->time_s) ++j;
+      if (j < trajectory.size() && trajectory[j].time_s == t->time_s) {
+        const Eigen::Vector3d e = trajectory[j].pose.Minus(t->pose);
+        const double nees = e.dot(trajectory[j].covariance.ldlt().solve(e));
+        m.nees_pose.emplace_back(t->time_s, nees);
+        nees_sum += nees;
+      }
+    } else if (const auto* p = std::get_if<PositionRecord>(&r)) {
+      positions.push_back({p->time_s, Eigen::Vector3d(p->position.x(), p->position.y(), 0.0)});
+    }
+  }
+  if (!m.nees_pose.empty()) m.nees_pose_mean = nees_sum / static_cast<double>(m.nees_pose.size());
+  if (!truth.empty()) {
+    auto ate = AbsoluteTrajectoryError(estimate, truth, AlignMode::kSe2, 1e-6);
+    if (ate.ok()) {
+      m.ate = *ate;
+      m.ate_reference = "truth";
+    }
+  } else if (!positions.empty()) {
+    auto ate = AbsoluteTrajectoryError(estimate, positions, AlignMode::kSe2, 0.05);
+    if (ate.ok()) {
+      m.ate = *ate;
+      m.ate_reference = "position";
+    }
+  }
+  // Landmark NEES of the final confirmed map.
+  const auto& landmarks = frontend.landmarks();
+  double landmark_sum = 0;
+  for (std::size_t k = 0; k < landmarks.size(); ++k) {
+    const auto& l = landmarks[k];
+    if (!l.confirmed || l.true_id < 0) continue;
+    auto it = log.landmarks.find(l.true_id);
+    if (it == log.landmarks.end()) continue;
+    const Eigen::Vector2d e = frontend.ekf().landmark(static_cast<int>(k)) - it->second;
+    landmark_sum += e.dot(frontend.ekf().landmark_covariance(static_cast<int>(k)).ldlt().solve(e));
+    ++m.nees_landmark_count;
+  }
+  if (m.nees_landmark_count > 0) {
+    m.nees_landmark_mean = landmark_sum / static_cast<double>(m.nees_landmark_count);
+  }
+  // NIS and association quality.
+  std::map<int, int> true_id_of_landmark;  // Stable id -> identity, over the whole run.
+  bool have_ids = false;
+  double nis_sum = 0;
+  for (const auto& scan : frontend.scans()) {
+    for (double nis : scan.nis) {
+      m.nis.push_back(nis);
+      nis_sum += nis;
+    }
+    for (const auto& d : scan.decisions) {
+      if (d.created) true_id_of_landmark[d.landmark_id] = d.true_id;
+    }
+    for (const auto& d : scan.decisions) {
+      if (d.true_id != kUnknownId) have_ids = true;
+      m.ambiguous += d.ambiguous ? 1 : 0;
+      m.created += d.created ? 1 : 0;
+      if (d.truth_in_map) ++m.expected;
+      if (d.landmark_id >= 0 && !d.created) {
+        ++m.associations;
+        auto it = true_id_of_landmark.find(d.landmark_id);
+        if (d.true_id >= 0 && it != true_id_of_landmark.end() && it->second == d.true_id) {
+          ++m.correct;
+        }
+      }
+    }
+  }
+  if (!m.nis.empty()) m.nis_mean = nis_sum / static_cast<double>(m.nis.size());
+  if (have_ids) {
+    if (m.associations > 0) m.precision = static_cast<double>(m.correct) / static_cast<double>(m.associations);
+    if (m.expected > 0) m.recall = static_cast<double>(m.correct) / static_cast<double>(m.expected);
+  }
+  return m;
+}
+
+}  // namespace fullslam
