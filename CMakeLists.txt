@@ -26,6 +26,7 @@ include(GNUInstallDirs)
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(Ceres 2.1 REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
+find_package(Boost 1.71 REQUIRED)  # Boost.Math (header-only): chi-square quantiles.
 
 # One small target per module (DESIGN.md); each links only what it may use.
 function(fullslam_add_module name)
@@ -61,10 +62,12 @@ fullslam_add_module(ekf
   DEPS fullslam::geometry)
 fullslam_add_module(eval
   SOURCES src/eval/metrics.cc
-  DEPS fullslam::common Eigen3::Eigen)
+  DEPS fullslam::common Eigen3::Eigen
+  PRIVATE_DEPS Boost::headers)
 fullslam_add_module(frontend
   SOURCES src/frontend/association.cc src/frontend/ekf_frontend.cc src/frontend/run_metrics.cc
-  DEPS fullslam::ekf fullslam::io fullslam::eval)
+  DEPS fullslam::ekf fullslam::io fullslam::eval
+  PRIVATE_DEPS Boost::headers)
 fullslam_add_module(sim
   SOURCES src/sim/simulator.cc
   DEPS fullslam::io)
@@ -96,6 +99,10 @@ install(FILES ${CMAKE_CURRENT_BINARY_DIR}/fullslamConfig.cmake
 
 if(FULLSLAM_BUILD_TOOLS)
   add_subdirectory(tools)
+endif()
+option(FULLSLAM_BUILD_BENCHMARKS "Build the Google Benchmark target fullslam_benchmarks" ON)
+if(FULLSLAM_BUILD_BENCHMARKS)
+  add_subdirectory(benchmarks)
 endif()
 if(FULLSLAM_BUILD_TESTS)
   enable_testing()

@@ -42,7 +42,8 @@ void EkfSlam::PredictOdometry(const Pose2& increment, const Eigen::Matrix3d& Q) 
   x_.head<3>() = predicted.ToVector();
   const int n = dim_ - 3;
   const Eigen::Matrix3d P_RR = P_.topLeftCorner<3, 3>();
-  P_.topLeftCorner<3, 3>() = F * P_RR * F.transpose() + G * Q * G.transpose();
+  const Eigen::Matrix3d P_RR_new = F * P_RR * F.transpose() + G * Q * G.transpose();
+  P_.topLeftCorner<3, 3>() = 0.5 * (P_RR_new + P_RR_new.transpose());  // Exactly symmetric.
   if (n > 0) {
     // P_RM ← F P_RM and its mirror P_MR: O(n).
     P_.block(0, 3, 3, n) = F * P_.block(0, 3, 3, n);
@@ -58,7 +59,8 @@ void EkfSlam::PredictVelocity(double v, double omega, double dt, double var_v, d
 
 void EkfSlam::BeginScan() { scan_pose_ = pose(); }
 
-void EkfSlam::MeasurementJacobians(int landmark, Eigen::Matrix<double, 2, 3>* H_R,
+void EkfSlam::MeasurementJacobians(int landmark,
+                                   Eigen::Matrix<double, 2, 3>* H_R,
                                    Eigen::Matrix2d* H_L) const {
   const int l = 3 + 2 * landmark;
   if (options_.fej) {
@@ -68,7 +70,8 @@ void EkfSlam::MeasurementJacobians(int landmark, Eigen::Matrix<double, 2, 3>* H_
   }
 }
 
-EkfSlam::Innovation EkfSlam::ComputeInnovation(int landmark, const Eigen::Vector2d& z,
+EkfSlam::Innovation EkfSlam::ComputeInnovation(int landmark,
+                                               const Eigen::Vector2d& z,
                                                const Eigen::Matrix2d& R) const {
   const int l = 3 + 2 * landmark;
   Innovation out;
@@ -86,7 +89,8 @@ EkfSlam::Innovation EkfSlam::ComputeInnovation(int landmark, const Eigen::Vector
 
 void EkfSlam::ComputeJointInnovation(const std::vector<int>& landmarks,
                                      const std::vector<Eigen::Vector2d>& z,
-                                     const Eigen::Matrix2d& R, Eigen::VectorXd* nu,
+                                     const Eigen::Matrix2d& R,
+                                     Eigen::VectorXd* nu,
                                      Eigen::MatrixXd* S) const {
   const auto m = static_cast<int>(landmarks.size());
   nu->resize(2 * m);
@@ -107,11 +111,10 @@ void EkfSlam::ComputeJointInnovation(const std::vector<int>& landmarks,
     for (int b = 0; b <= a; ++b) {
       const auto ub = static_cast<std::size_t>(b);
       const int lb = 3 + 2 * landmarks[ub];
-      const Eigen::Matrix2d block =
-          H_R[ua] * P_.topLeftCorner<3, 3>() * H_R[ub].transpose() +
-          H_R[ua] * P_.block<3, 2>(0, lb) * H_L[ub].transpose() +
-          H_L[ua] * P_.block<2, 3>(la, 0) * H_R[ub].transpose() +
-          H_L[ua] * P_.block<2, 2>(la, lb) * H_L[ub].transpose();
+      const Eigen::Matrix2d block = H_R[ua] * P_.topLeftCorner<3, 3>() * H_R[ub].transpose() +
+                                    H_R[ua] * P_.block<3, 2>(0, lb) * H_L[ub].transpose() +
+                                    H_L[ua] * P_.block<2, 3>(la, 0) * H_R[ub].transpose() +
+                                    H_L[ua] * P_.block<2, 2>(la, lb) * H_L[ub].transpose();
       S->block<2, 2>(2 * a, 2 * b) = block;
       S->block<2, 2>(2 * b, 2 * a) = block.transpose();
     }
@@ -122,14 +125,19 @@ void EkfSlam::ComputeJointInnovation(const std::vector<int>& landmarks,
 void EkfSlam::SymmetricDowndate(const Eigen::Ref<const Eigen::MatrixXd>& U) {
   // Column j of P loses Σ_k U(:,k) U(j,k). Element (i, j) and (j, i) see the
   // same products in the same order, so P stays exactly symmetric.
+  // Two columns of U per pass over P (one fused, vectorised expression), so
+  // a single correction streams P once.
   const auto k = U.cols();
   for (int j = 0; j < dim_; ++j) {
     auto column = P_.col(j).head(dim_);
-    for (Eigen::Index c = 0; c < k; ++c) column -= U.col(c) * U(j, c);
+    Eigen::Index c = 0;
+    for (; c + 1 < k; c += 2) column -= U.col(c) * U(j, c) + U.col(c + 1) * U(j, c + 1);
+    if (c < k) column -= U.col(c) * U(j, c);
   }
 }
 
-EkfSlam::Innovation EkfSlam::Update(int landmark, const Eigen::Vector2d& z,
+EkfSlam::Innovation EkfSlam::Update(int landmark,
+                                    const Eigen::Vector2d& z,
                                     const Eigen::Matrix2d& R) {
   const Innovation innovation = ComputeInnovation(landmark, z, R);
   const int l = 3 + 2 * landmark;
@@ -155,7 +163,8 @@ EkfSlam::Innovation EkfSlam::Update(int landmark, const Eigen::Vector2d& z,
   return innovation;
 }
 
-void EkfSlam::UpdateBatch(const std::vector<int>& landmarks, const std::vector<Eigen::Vector2d>& z,
+void EkfSlam::UpdateBatch(const std::vector<int>& landmarks,
+                          const std::vector<Eigen::Vector2d>& z,
                           const Eigen::Matrix2d& R) {
   const auto m = static_cast<int>(landmarks.size());
   if (m == 0) return;

@@ -10,10 +10,14 @@ namespace fullslam {
 
 const char* ToString(AlignMode mode) {
   switch (mode) {
-    case AlignMode::kNone: return "none";
-    case AlignMode::kSe2: return "se2";
-    case AlignMode::kSe3: return "se3";
-    case AlignMode::kSim3: return "sim3";
+    case AlignMode::kNone:
+      return "none";
+    case AlignMode::kSe2:
+      return "se2";
+    case AlignMode::kSe3:
+      return "se3";
+    case AlignMode::kSim3:
+      return "sim3";
   }
   return "unknown";
 }
@@ -28,11 +32,12 @@ Result<AlignMode> AlignModeFromString(const std::string& name) {
 }
 
 Result<Alignment> Align(const std::vector<Eigen::Vector3d>& estimate,
-                        const std::vector<Eigen::Vector3d>& truth, AlignMode mode) {
+                        const std::vector<Eigen::Vector3d>& truth,
+                        AlignMode mode) {
   if (estimate.size() != truth.size()) {
-    return Status::InvalidArgument("alignment needs paired points: " +
-                                   std::to_string(estimate.size()) + " vs " +
-                                   std::to_string(truth.size()));
+    return Status::InvalidArgument(
+        "alignment needs paired points: " + std::to_string(estimate.size()) + " vs " +
+        std::to_string(truth.size()));
   }
   Alignment a;
   if (mode == AlignMode::kNone) return a;
@@ -87,8 +92,10 @@ ErrorStats Summarize(std::vector<double> errors) {
 }
 
 void AssociateByTime(const std::vector<TimedPosition>& estimate,
-                     const std::vector<TimedPosition>& truth, double max_dt_s,
-                     std::vector<Eigen::Vector3d>* est_out, std::vector<Eigen::Vector3d>* gt_out) {
+                     const std::vector<TimedPosition>& truth,
+                     double max_dt_s,
+                     std::vector<Eigen::Vector3d>* est_out,
+                     std::vector<Eigen::Vector3d>* gt_out) {
   est_out->clear();
   gt_out->clear();
   if (estimate.empty()) return;
@@ -108,7 +115,8 @@ void AssociateByTime(const std::vector<TimedPosition>& estimate,
 
 Result<ErrorStats> AbsoluteTrajectoryError(const std::vector<TimedPosition>& estimate,
                                            const std::vector<TimedPosition>& truth,
-                                           AlignMode mode, double max_dt_s,
+                                           AlignMode mode,
+                                           double max_dt_s,
                                            Alignment* alignment) {
   std::vector<Eigen::Vector3d> est, gt;
   AssociateByTime(estimate, truth, max_dt_s, &est, &gt);

@@ -11,9 +11,12 @@ namespace fullslam {
 
 const char* ToString(AssociationMethod method) {
   switch (method) {
-    case AssociationMethod::kKnown: return "known";
-    case AssociationMethod::kNearestNeighbour: return "nn";
-    case AssociationMethod::kJcbb: return "jcbb";
+    case AssociationMethod::kKnown:
+      return "known";
+    case AssociationMethod::kNearestNeighbour:
+      return "nn";
+    case AssociationMethod::kJcbb:
+      return "jcbb";
   }
   return "unknown";
 }
@@ -39,9 +42,13 @@ struct Candidate {
 
 class Jcbb {
  public:
-  Jcbb(const EkfSlam& ekf, const std::vector<Eigen::Vector2d>& z, const Eigen::Matrix2d& R,
-       const std::vector<int>& observations, const std::vector<std::vector<Candidate>>& compatible,
-       double gate_probability, long budget)
+  Jcbb(const EkfSlam& ekf,
+       const std::vector<Eigen::Vector2d>& z,
+       const Eigen::Matrix2d& R,
+       const std::vector<int>& observations,
+       const std::vector<std::vector<Candidate>>& compatible,
+       double gate_probability,
+       long budget)
       : ekf_(ekf),
         z_(z),
         R_(R),
@@ -121,9 +128,12 @@ class Jcbb {
 
 }  // namespace
 
-AssociationResult Associate(const EkfSlam& ekf, const std::vector<Eigen::Vector2d>& z,
-                            const Eigen::Matrix2d& R, const std::vector<int>& candidates,
-                            AssociationMethod method, const AssociationOptions& options) {
+AssociationResult Associate(const EkfSlam& ekf,
+                            const std::vector<Eigen::Vector2d>& z,
+                            const Eigen::Matrix2d& R,
+                            const std::vector<int>& candidates,
+                            AssociationMethod method,
+                            const AssociationOptions& options) {
   AssociationResult result;
   const std::size_t m = z.size();
   result.landmark.assign(m, kNewLandmark);
@@ -138,7 +148,8 @@ AssociationResult Associate(const EkfSlam& ekf, const std::vector<Eigen::Vector2
       nearest = std::min(nearest, d2);
       if (d2 < gate) compatible[i].push_back({landmark, d2});
     }
-    std::sort(compatible[i].begin(), compatible[i].end(),
+    std::sort(compatible[i].begin(),
+              compatible[i].end(),
               [](const Candidate& a, const Candidate& b) { return a.d2 < b.d2; });
     result.landmark[i] = nearest > new_gate ? kNewLandmark : kAmbiguous;
   }
@@ -177,7 +188,8 @@ AssociationResult Associate(const EkfSlam& ekf, const std::vector<Eigen::Vector2
   result.jcbb_nodes = jcbb.nodes();
   result.jcbb_budget_exhausted = jcbb.exhausted();
   for (std::size_t k = 0; k < observations.size(); ++k) {
-    result.landmark[static_cast<std::size_t>(observations[k])] = jcbb.best()[k];  // Unpaired: ambiguous.
+    result.landmark[static_cast<std::size_t>(observations[k])] =
+        jcbb.best()[k];  // Unpaired: ambiguous.
   }
   return result;
 }

@@ -11,8 +11,8 @@ EkfFrontEnd::EkfFrontEnd(const SensorLog& log, Options options)
 }
 
 int EkfFrontEnd::num_confirmed() const {
-  return static_cast<int>(
-      std::count_if(landmarks_.begin(), landmarks_.end(), [](const Landmark& l) { return l.confirmed; }));
+  return static_cast<int>(std::count_if(
+      landmarks_.begin(), landmarks_.end(), [](const Landmark& l) { return l.confirmed; }));
 }
 
 void EkfFrontEnd::RecordPose(double time_s) {
@@ -62,8 +62,9 @@ Status EkfFrontEnd::ProcessScan(const ScanRecord& scan) {
     result.decisions[i].true_id = true_id;
     if (true_id >= 0) {
       result.decisions[i].truth_in_map =
-          std::any_of(landmarks_.begin(), landmarks_.end(),
-                      [true_id](const Landmark& l) { return l.true_id == true_id; });
+          std::any_of(landmarks_.begin(), landmarks_.end(), [true_id](const Landmark& l) {
+            return l.true_id == true_id;
+          });
     }
   }
   // Decide: a state index, kNewLandmark, or dropped.
@@ -72,8 +73,9 @@ Status EkfFrontEnd::ProcessScan(const ScanRecord& scan) {
     for (std::size_t i = 0; i < z.size(); ++i) {
       const int id = scan.observations[i].true_id;
       if (id == kUnknownId) {
-        return Status::InvalidArgument("known-correspondence mode needs true ids; the scan at t = " +
-                                       std::to_string(scan.time_s) + " s has an observation without one");
+        return Status::InvalidArgument(
+            "known-correspondence mode needs true ids; the scan at t = " +
+            std::to_string(scan.time_s) + " s has an observation without one");
       }
       if (id == kFalseDetection) {
         decision[i] = kAmbiguous;
@@ -134,7 +136,8 @@ Status EkfFrontEnd::ProcessScan(const ScanRecord& scan) {
     l.true_id = true_id;
     l.sightings = 1;
     l.created_scan = scan_index;
-    l.confirmed = options_.association == AssociationMethod::kKnown || options_.confirm_sightings <= 1;
+    l.confirmed =
+        options_.association == AssociationMethod::kKnown || options_.confirm_sightings <= 1;
     landmarks_.push_back(l);
     if (options_.association == AssociationMethod::kKnown) index_of_true_id_[true_id] = index;
     result.decisions[i].landmark_id = l.id;

@@ -85,7 +85,8 @@ RunMetrics EvaluateRun(const EkfFrontEnd& frontend, const SensorLog& log) {
   }
   if (!m.nis.empty()) m.nis_mean = nis_sum / static_cast<double>(m.nis.size());
   if (have_ids) {
-    if (m.associations > 0) m.precision = static_cast<double>(m.correct) / static_cast<double>(m.associations);
+    if (m.associations > 0)
+      m.precision = static_cast<double>(m.correct) / static_cast<double>(m.associations);
     if (m.expected > 0) m.recall = static_cast<double>(m.correct) / static_cast<double>(m.expected);
   }
   return m;

@@ -4,8 +4,10 @@
 
 namespace fullslam {
 
-Eigen::Vector2d ObserveRangeBearing(const Pose2& x, const Eigen::Vector2d& l,
-                                    Eigen::Matrix<double, 2, 3>* J_z_x, Eigen::Matrix2d* J_z_l) {
+Eigen::Vector2d ObserveRangeBearing(const Pose2& x,
+                                    const Eigen::Vector2d& l,
+                                    Eigen::Matrix<double, 2, 3>* J_z_x,
+                                    Eigen::Matrix2d* J_z_l) {
   const Eigen::Vector2d d = l - x.translation();
   const double r2 = d.squaredNorm();
   const double r = std::sqrt(r2);
@@ -25,8 +27,10 @@ Eigen::Vector2d ObserveRangeBearing(const Pose2& x, const Eigen::Vector2d& l,
   return {r, WrapAngle(std::atan2(d.y(), d.x()) - x.theta())};
 }
 
-Eigen::Vector2d InverseRangeBearing(const Pose2& x, const Eigen::Vector2d& z,
-                                    Eigen::Matrix<double, 2, 3>* J_l_x, Eigen::Matrix2d* J_l_z) {
+Eigen::Vector2d InverseRangeBearing(const Pose2& x,
+                                    const Eigen::Vector2d& z,
+                                    Eigen::Matrix<double, 2, 3>* J_l_x,
+                                    Eigen::Matrix2d* J_l_z) {
   const double angle = x.theta() + z.y();
   const double c = std::cos(angle), s = std::sin(angle);
   if (J_l_x != nullptr) {

@@ -87,8 +87,10 @@ Eigen::Vector3d PosePoint3Error(const Pose3& x,
   return p - z;
 }
 
-Eigen::Vector2d RangeBearingError(const Pose2& x, const Eigen::Vector2d& l,
-                                  const Eigen::Vector2d& z, Eigen::Matrix<double, 2, 3>* J_e_x,
+Eigen::Vector2d RangeBearingError(const Pose2& x,
+                                  const Eigen::Vector2d& l,
+                                  const Eigen::Vector2d& z,
+                                  Eigen::Matrix<double, 2, 3>* J_e_x,
                                   Eigen::Matrix2d* J_e_l) {
   const Eigen::Vector2d h = ObserveRangeBearing(x, l, J_e_x, J_e_l);
   return {h.x() - z.x(), WrapAngle(h.y() - z.y())};

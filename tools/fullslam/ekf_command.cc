@@ -14,8 +14,8 @@
 #include "fullslam/frontend/ekf_frontend.h"
 #include "fullslam/frontend/run_metrics.h"
 #include "fullslam/io/atomic_file.h"
-#include "fullslam/io/sensor_log.h"
 #include "fullslam/io/graph_io.h"
+#include "fullslam/io/sensor_log.h"
 
 namespace fullslam::tools {
 namespace {
@@ -36,7 +36,9 @@ int Fail(const std::string& message) {
 }
 
 // Optional numbers become JSON null.
-nlohmann::json Maybe(const std::optional<double>& v) { return v ? nlohmann::json(*v) : nlohmann::json(); }
+nlohmann::json Maybe(const std::optional<double>& v) {
+  return v ? nlohmann::json(*v) : nlohmann::json();
+}
 
 int RunEkf(const EkfArgs& args) {
   const auto start = std::chrono::steady_clock::now();
@@ -46,8 +48,10 @@ int RunEkf(const EkfArgs& args) {
     return Fail("cannot create output folder '" + args.output_dir + "'");
   }
   AtomicFile trajectory_file, map_file, series_file, summary_file;
-  for (auto [file, name] : {std::pair{&trajectory_file, "trajectory.tum"}, {&map_file, "map.txt"},
-                            {&series_file, "series.csv"}, {&summary_file, "summary.json"}}) {
+  for (auto [file, name] : {std::pair{&trajectory_file, "trajectory.tum"},
+                            {&map_file, "map.txt"},
+                            {&series_file, "series.csv"},
+                            {&summary_file, "summary.json"}}) {
     if (Status s = file->Open(args.output_dir + "/" + name); !s.ok()) return Fail(s.message());
   }
   auto log = ReadSensorLogFile(args.log);
@@ -61,15 +65,17 @@ int RunEkf(const EkfArgs& args) {
   EkfFrontEnd frontend(*log, options);
   const auto run_start = std::chrono::steady_clock::now();
   if (Status s = frontend.Run(*log); !s.ok()) return Fail(args.log + ": " + s.message());
-  const double run_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - run_start).count();
+  const double run_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - run_start).count();
   const RunMetrics metrics = EvaluateRun(frontend, *log);
 
   auto& tum = trajectory_file.stream();
   tum << "# timestamp tx ty tz qx qy qz qw (fullslam ekf " << args.association << ")\n";
   for (const auto& e : frontend.trajectory()) {
     const double h = 0.5 * e.pose.theta();
-    tum << FormatDouble(e.time_s) << ' ' << FormatDouble(e.pose.x()) << ' ' << FormatDouble(e.pose.y())
-        << " 0 0 0 " << FormatDouble(std::sin(h)) << ' ' << FormatDouble(std::cos(h)) << '\n';
+    tum << FormatDouble(e.time_s) << ' ' << FormatDouble(e.pose.x()) << ' '
+        << FormatDouble(e.pose.y()) << " 0 0 0 " << FormatDouble(std::sin(h)) << ' '
+        << FormatDouble(std::cos(h)) << '\n';
   }
   auto& map = map_file.stream();
   map << "# id x y cov_xx cov_xy cov_yy confirmed true_id\n";
@@ -83,7 +89,8 @@ int RunEkf(const EkfArgs& args) {
   }
   auto& series = series_file.stream();
   series << "time_s,nees_pose\n";
-  for (const auto& [t, nees] : metrics.nees_pose) series << FormatDouble(t) << ',' << FormatDouble(nees) << '\n';
+  for (const auto& [t, nees] : metrics.nees_pose)
+    series << FormatDouble(t) << ',' << FormatDouble(nees) << '\n';
 
   nlohmann::json j;
   j["log"] = args.log;
@@ -92,12 +99,15 @@ int RunEkf(const EkfArgs& args) {
   j["ate_rmse"] = metrics.ate ? nlohmann::json(metrics.ate->rmse) : nlohmann::json();
   j["ate_reference"] = metrics.ate_reference;
   if (metrics.ate) {
-    j["ate"] = {{"rmse", metrics.ate->rmse}, {"mean", metrics.ate->mean},
-                {"median", metrics.ate->median}, {"max", metrics.ate->max},
+    j["ate"] = {{"rmse", metrics.ate->rmse},
+                {"mean", metrics.ate->mean},
+                {"median", metrics.ate->median},
+                {"max", metrics.ate->max},
                 {"count", metrics.ate->count}};
   }
   j["landmarks"] = frontend.num_confirmed();
-  j["landmarks_tentative"] = static_cast<int>(frontend.landmarks().size()) - frontend.num_confirmed();
+  j["landmarks_tentative"] =
+      static_cast<int>(frontend.landmarks().size()) - frontend.num_confirmed();
   j["nees_pose_mean"] = Maybe(metrics.nees_pose_mean);
   j["nees_landmark_mean"] = Maybe(metrics.nees_landmark_mean);
   j["nis_mean"] = Maybe(metrics.nis_mean);
@@ -116,12 +126,20 @@ int RunEkf(const EkfArgs& args) {
   auto show = [](const std::optional<double>& v) {
     return v ? std::to_string(*v) : std::string("n/a");
   };
-  std::printf("ekf (%s%s): %zu scans in %.3f s; %d landmarks; ATE %s m; NEES pose %s, NIS %s; "
-              "precision %s, recall %s -> %s\n",
-              args.association.c_str(), args.fej ? ", FEJ" : "", frontend.scans().size(), run_s,
-              frontend.num_confirmed(), metrics.ate ? std::to_string(metrics.ate->rmse).c_str() : "n/a",
-              show(metrics.nees_pose_mean).c_str(), show(metrics.nis_mean).c_str(),
-              show(metrics.precision).c_str(), show(metrics.recall).c_str(), args.output_dir.c_str());
+  std::printf(
+      "ekf (%s%s): %zu scans in %.3f s; %d landmarks; ATE %s m; NEES pose %s, NIS %s; "
+      "precision %s, recall %s -> %s\n",
+      args.association.c_str(),
+      args.fej ? ", FEJ" : "",
+      frontend.scans().size(),
+      run_s,
+      frontend.num_confirmed(),
+      metrics.ate ? std::to_string(metrics.ate->rmse).c_str() : "n/a",
+      show(metrics.nees_pose_mean).c_str(),
+      show(metrics.nis_mean).c_str(),
+      show(metrics.precision).c_str(),
+      show(metrics.recall).c_str(),
+      args.output_dir.c_str());
   return 0;
 }
 

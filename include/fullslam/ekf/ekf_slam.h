@@ -53,17 +53,21 @@ class EkfSlam {
   // robot pose predicted for it.
   void BeginScan();
 
-  Innovation ComputeInnovation(int landmark, const Eigen::Vector2d& z,
+  Innovation ComputeInnovation(int landmark,
+                               const Eigen::Vector2d& z,
                                const Eigen::Matrix2d& R) const;
   // Joint innovation of several (landmark, z) pairs: ν stacked, S (2m×2m).
   void ComputeJointInnovation(const std::vector<int>& landmarks,
-                              const std::vector<Eigen::Vector2d>& z, const Eigen::Matrix2d& R,
-                              Eigen::VectorXd* nu, Eigen::MatrixXd* S) const;
+                              const std::vector<Eigen::Vector2d>& z,
+                              const Eigen::Matrix2d& R,
+                              Eigen::VectorXd* nu,
+                              Eigen::MatrixXd* S) const;
 
   // One correction; returns its innovation (NIS = mahalanobis2).
   Innovation Update(int landmark, const Eigen::Vector2d& z, const Eigen::Matrix2d& R);
   // All pairs at once (one pass over P for the whole scan).
-  void UpdateBatch(const std::vector<int>& landmarks, const std::vector<Eigen::Vector2d>& z,
+  void UpdateBatch(const std::vector<int>& landmarks,
+                   const std::vector<Eigen::Vector2d>& z,
                    const Eigen::Matrix2d& R);
   // Appends a landmark from observation z; returns its index.
   int AddLandmark(const Eigen::Vector2d& z, const Eigen::Matrix2d& R);
@@ -85,7 +89,8 @@ class EkfSlam {
  private:
   void Reserve(int dim);
   // H_R (2×3) and H_L (2×2) of landmark i, at the current or first estimates.
-  void MeasurementJacobians(int landmark, Eigen::Matrix<double, 2, 3>* H_R,
+  void MeasurementJacobians(int landmark,
+                            Eigen::Matrix<double, 2, 3>* H_R,
                             Eigen::Matrix2d* H_L) const;
   // P ← P − U Uᵀ over the active block, column by column (symmetric).
   void SymmetricDowndate(const Eigen::Ref<const Eigen::MatrixXd>& U);

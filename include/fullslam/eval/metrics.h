@@ -32,13 +32,16 @@ struct Alignment {
   Eigen::Matrix3d rotation = Eigen::Matrix3d::Identity();
   Eigen::Vector3d translation = Eigen::Vector3d::Zero();
   double scale = 1.0;
-  Eigen::Vector3d Apply(const Eigen::Vector3d& p) const { return scale * (rotation * p) + translation; }
+  Eigen::Vector3d Apply(const Eigen::Vector3d& p) const {
+    return scale * (rotation * p) + translation;
+  }
 };
 
 // The alignment of `estimate` onto `truth` (paired point sets). kSe2 fits a
 // rotation about z and a translation in the plane.
 Result<Alignment> Align(const std::vector<Eigen::Vector3d>& estimate,
-                        const std::vector<Eigen::Vector3d>& truth, AlignMode mode);
+                        const std::vector<Eigen::Vector3d>& truth,
+                        AlignMode mode);
 
 struct ErrorStats {
   std::size_t count = 0;
@@ -49,13 +52,16 @@ ErrorStats Summarize(std::vector<double> errors);
 // Pairs estimate and truth samples whose times differ by at most
 // `max_dt_s` (each truth sample with its nearest estimate).
 void AssociateByTime(const std::vector<TimedPosition>& estimate,
-                     const std::vector<TimedPosition>& truth, double max_dt_s,
-                     std::vector<Eigen::Vector3d>* est_out, std::vector<Eigen::Vector3d>* gt_out);
+                     const std::vector<TimedPosition>& truth,
+                     double max_dt_s,
+                     std::vector<Eigen::Vector3d>* est_out,
+                     std::vector<Eigen::Vector3d>* gt_out);
 
 // ATE of the associated, aligned positions.
 Result<ErrorStats> AbsoluteTrajectoryError(const std::vector<TimedPosition>& estimate,
                                            const std::vector<TimedPosition>& truth,
-                                           AlignMode mode, double max_dt_s,
+                                           AlignMode mode,
+                                           double max_dt_s,
                                            Alignment* alignment = nullptr);
 
 // Two-sided bounds for the average of `runs` chi-square values of `dof`

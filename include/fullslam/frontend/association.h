@@ -31,9 +31,9 @@ const char* ToString(AssociationMethod method);
 Result<AssociationMethod> AssociationMethodFromString(const std::string& name);
 
 struct AssociationOptions {
-  double gate_probability = 0.99;         // Association gate χ²₂(p).
+  double gate_probability = 0.99;            // Association gate χ²₂(p).
   double new_landmark_probability = 0.9999;  // Beyond χ²₂(p) of every landmark: new.
-  long jcbb_node_budget = 200000;          // Branch-and-bound nodes per scan.
+  long jcbb_node_budget = 200000;            // Branch-and-bound nodes per scan.
 };
 
 // Decision for one observation.
@@ -51,9 +51,12 @@ double ChiSquareQuantile(double p, int dof);
 
 // `candidates`: the landmark indices that may be matched (confirmed and
 // tentative ones); z: (range, bearing) per observation.
-AssociationResult Associate(const EkfSlam& ekf, const std::vector<Eigen::Vector2d>& z,
-                            const Eigen::Matrix2d& R, const std::vector<int>& candidates,
-                            AssociationMethod method, const AssociationOptions& options);
+AssociationResult Associate(const EkfSlam& ekf,
+                            const std::vector<Eigen::Vector2d>& z,
+                            const Eigen::Matrix2d& R,
+                            const std::vector<int>& candidates,
+                            AssociationMethod method,
+                            const AssociationOptions& options);
 
 }  // namespace fullslam
 

@@ -41,10 +41,10 @@ class EkfFrontEnd {
 
   // What the front end decided for one observation.
   struct Decision {
-    int landmark_id = -1;   // Stable id of the landmark it went to, or −1.
-    bool created = false;   // It created that landmark.
-    bool ambiguous = false; // Dropped: between the gates.
-    bool ignored = false;   // Dropped: a known false detection.
+    int landmark_id = -1;    // Stable id of the landmark it went to, or −1.
+    bool created = false;    // It created that landmark.
+    bool ambiguous = false;  // Dropped: between the gates.
+    bool ignored = false;    // Dropped: a known false detection.
     int true_id = kUnknownId;
     // For evaluation only (never used to decide): a landmark created from an
     // observation of the same true landmark was in the map at decision time.
@@ -53,9 +53,9 @@ class EkfFrontEnd {
 
   struct ScanResult {
     double time_s = 0.0;
-    std::vector<Decision> decisions;   // Per observation, in the scan's order.
-    std::vector<double> nis;           // Per correction: νᵀ S⁻¹ ν (2 dof).
-    std::vector<int> removed_ids;      // Tentative landmarks dropped after this scan.
+    std::vector<Decision> decisions;  // Per observation, in the scan's order.
+    std::vector<double> nis;          // Per correction: νᵀ S⁻¹ ν (2 dof).
+    std::vector<int> removed_ids;     // Tentative landmarks dropped after this scan.
   };
 
   struct PoseEstimate {
@@ -65,7 +65,7 @@ class EkfFrontEnd {
   };
 
   struct Landmark {
-    int id = -1;             // Stable id (the true id in known mode).
+    int id = -1;               // Stable id (the true id in known mode).
     int true_id = kUnknownId;  // The true id of the observation that created it.
     bool confirmed = false;
     int sightings = 0;

@@ -23,8 +23,8 @@
 namespace fullslam {
 
 struct RunMetrics {
-  std::optional<ErrorStats> ate;          // [m]
-  std::string ate_reference;              // "truth", "position" or "".
+  std::optional<ErrorStats> ate;                     // [m]
+  std::string ate_reference;                         // "truth", "position" or "".
   std::vector<std::pair<double, double>> nees_pose;  // (time, NEES).
   std::optional<double> nees_pose_mean;
   std::optional<double> nees_landmark_mean;

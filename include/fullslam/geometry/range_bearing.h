@@ -16,12 +16,14 @@
 namespace fullslam {
 
 // z = h(x, l). J_z_x: 2×3, J_z_l: 2×2.
-Eigen::Vector2d ObserveRangeBearing(const Pose2& x, const Eigen::Vector2d& l,
+Eigen::Vector2d ObserveRangeBearing(const Pose2& x,
+                                    const Eigen::Vector2d& l,
                                     Eigen::Matrix<double, 2, 3>* J_z_x = nullptr,
                                     Eigen::Matrix2d* J_z_l = nullptr);
 
 // l = g(x, z). J_l_x: 2×3, J_l_z: 2×2.
-Eigen::Vector2d InverseRangeBearing(const Pose2& x, const Eigen::Vector2d& z,
+Eigen::Vector2d InverseRangeBearing(const Pose2& x,
+                                    const Eigen::Vector2d& z,
                                     Eigen::Matrix<double, 2, 3>* J_l_x = nullptr,
                                     Eigen::Matrix2d* J_l_z = nullptr);
 

@@ -1,0 +1,5 @@
+# fullslam_benchmarks: Google Benchmark figures (built by default, not run by ctest).
+find_package(benchmark REQUIRED)
+add_executable(fullslam_benchmarks ekf_benchmark.cc)
+target_link_libraries(fullslam_benchmarks PRIVATE fullslam::fullslam benchmark::benchmark)
+fullslam_set_warnings(fullslam_benchmarks)

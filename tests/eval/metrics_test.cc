@@ -1,0 +1,85 @@
+#include "fullslam/eval/metrics.h"
+
+#include <cmath>
+
+#include <gtest/gtest.h>
+#include <Eigen/Geometry>
+
+#include "testing/numeric_jacobian.h"
+
+namespace fullslam {
+namespace {
+
+std::vector<Eigen::Vector3d> Points(int n, bool planar) {
+  testing::TestRng rng(5);
+  std::vector<Eigen::Vector3d> p;
+  for (int i = 0; i < n; ++i) {
+    p.emplace_back(rng.Uniform(-10, 10), rng.Uniform(-10, 10), planar ? 0.0 : rng.Uniform(-3, 3));
+  }
+  return p;
+}
+
+TEST(Align, RecoversAKnownRigidTransform) {
+  const auto est = Points(50, false);
+  const Eigen::Matrix3d R =
+      Eigen::AngleAxisd(0.7, Eigen::Vector3d(1, 2, 3).normalized()).toRotationMatrix();
+  const Eigen::Vector3d t(1, -2, 0.5);
+  std::vector<Eigen::Vector3d> gt;
+  for (const auto& p : est) gt.push_back(R * p + t);
+  auto a = Align(est, gt, AlignMode::kSe3);
+  ASSERT_TRUE(a.ok());
+  EXPECT_TRUE(testing::MatricesNear(a->rotation, R, 1e-9));
+  EXPECT_TRUE(testing::MatricesNear(a->translation, t, 1e-9));
+  EXPECT_NEAR(a->scale, 1.0, 1e-9);
+}
+
+TEST(Align, RecoversScaleForSim3AndPlanarMotionForSe2) {
+  const auto est = Points(40, false);
+  const Eigen::Matrix3d R = Eigen::AngleAxisd(-1.2, Eigen::Vector3d::UnitY()).toRotationMatrix();
+  std::vector<Eigen::Vector3d> gt;
+  for (const auto& p : est) gt.push_back(2.5 * (R * p) + Eigen::Vector3d(3, 0, 1));
+  auto a = Align(est, gt, AlignMode::kSim3);
+  ASSERT_TRUE(a.ok());
+  EXPECT_NEAR(a->scale, 2.5, 1e-9);
+  EXPECT_TRUE(testing::MatricesNear(a->rotation, R, 1e-9));
+  const auto planar = Points(30, true);
+  const Eigen::Matrix3d Rz = Eigen::AngleAxisd(2.0, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+  std::vector<Eigen::Vector3d> gt2;
+  for (const auto& p : planar) gt2.push_back(Rz * p + Eigen::Vector3d(-4, 7, 0));
+  auto b = Align(planar, gt2, AlignMode::kSe2);
+  ASSERT_TRUE(b.ok());
+  EXPECT_TRUE(testing::MatricesNear(b->rotation, Rz, 1e-9));
+  EXPECT_TRUE(testing::MatricesNear(b->translation, Eigen::Vector3d(-4, 7, 0), 1e-9));
+}
+
+TEST(Ate, OfATrajectoryAgainstItselfIsZero) {
+  std::vector<TimedPosition> traj;
+  const auto p = Points(20, true);
+  for (std::size_t i = 0; i < p.size(); ++i) traj.push_back({static_cast<double>(i), p[i]});
+  auto ate = AbsoluteTrajectoryError(traj, traj, AlignMode::kSe2, 1e-9);
+  ASSERT_TRUE(ate.ok());
+  EXPECT_NEAR(ate->rmse, 0.0, 1e-12);
+  EXPECT_EQ(ate->count, 20u);
+}
+
+TEST(Ate, WithoutAlignmentIsTheRmsOfAConstantOffset) {
+  std::vector<TimedPosition> a, b;
+  for (int i = 0; i < 10; ++i) {
+    a.push_back({1.0 * i, Eigen::Vector3d(i, 0, 0)});
+    b.push_back({1.0 * i, Eigen::Vector3d(i, 0.5, 0)});
+  }
+  auto ate = AbsoluteTrajectoryError(a, b, AlignMode::kNone, 1e-9);
+  ASSERT_TRUE(ate.ok());
+  EXPECT_NEAR(ate->rmse, 0.5, 1e-12);
+  EXPECT_NEAR(ate->median, 0.5, 1e-12);
+}
+
+TEST(ChiSquareBounds, MatchTabulatedValues) {
+  // χ²_60(0.025) = 40.48, χ²_60(0.975) = 83.30; divided by 30 runs.
+  const auto [lo, hi] = ChiSquareBounds(2, 30, 0.95);
+  EXPECT_NEAR(lo * 30, 40.4817, 1e-3);
+  EXPECT_NEAR(hi * 30, 83.2977, 1e-3);
+}
+
+}  // namespace
+}  // namespace fullslam

@@ -1,0 +1,144 @@
+#include "fullslam/frontend/ekf_frontend.h"
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include "fullslam/frontend/run_metrics.h"
+#include "fullslam/geometry/range_bearing.h"
+#include "fullslam/sim/simulator.h"
+
+namespace fullslam {
+namespace {
+
+SensorLog Simulate(const Simulator::Options& o) {
+  auto log = Simulator(o).Run();
+  EXPECT_TRUE(log.ok()) << log.status().ToString();
+  return *log;
+}
+
+RunMetrics RunFilter(const SensorLog& log, AssociationMethod method, bool fej = false) {
+  EkfFrontEnd::Options options;
+  options.association = method;
+  options.ekf.fej = fej;
+  EkfFrontEnd frontend(log, options);
+  EXPECT_TRUE(frontend.Run(log).ok());
+  return EvaluateRun(frontend, log);
+}
+
+TEST(Association, JcbbBeatsNearestNeighbourInAnAmbiguousScene) {
+  // Close landmark pairs, clutter and a poor odometry: the robot's error is
+  // common to every innovation, which individual gating ignores.
+  double nn = 0, jcbb = 0;
+  for (std::uint64_t seed : {1, 2, 3}) {
+    Simulator::Options o;
+    o.steps = 300;
+    o.seed = seed;
+    o.num_landmarks = 60;
+    o.odom_sigma_xy = 0.1;
+    o.odom_sigma_theta = 0.03;
+    o.ambiguous_pairs = 40;
+    o.ambiguous_separation = 1.0;
+    o.clutter_rate = 0.3;
+    const SensorLog log = Simulate(o);
+    nn += *RunFilter(log, AssociationMethod::kNearestNeighbour).precision / 3;
+    jcbb += *RunFilter(log, AssociationMethod::kJcbb).precision / 3;
+  }
+  RecordProperty("nn_precision", std::to_string(nn));
+  RecordProperty("jcbb_precision", std::to_string(jcbb));
+  EXPECT_GT(jcbb, 0.97);
+  EXPECT_LT(nn, 0.96);
+  EXPECT_GT(jcbb, nn + 0.02);
+}
+
+TEST(Association, ObservationBetweenTheGatesIsDroppedNotGuessed) {
+  EkfSlam ekf(Pose2(), 1e-8 * Eigen::Matrix3d::Identity(), EkfSlam::Options());
+  const Eigen::Matrix2d R = Eigen::Vector2d(0.01, 1e-4).asDiagonal();
+  ekf.AddLandmark(Eigen::Vector2d(10, 0), R);
+  AssociationOptions gates;
+  // D² = 0.1² / 0.02 (range only, innovation variance 2σ²) … choose offsets.
+  const double sigma = std::sqrt(0.02);  // Range innovation std (landmark + sensor).
+  const std::vector<Eigen::Vector2d> z = {{10 + 0.5 * sigma, 0},  // D² 0.25: match.
+                                          {10 + 3.5 * sigma, 0},  // D² 12.25: between gates.
+                                          {10 + 10 * sigma, 0}};  // D² 100: new.
+  for (auto method : {AssociationMethod::kNearestNeighbour, AssociationMethod::kJcbb}) {
+    const AssociationResult r = Associate(ekf, {z[0]}, R, {0}, method, gates);
+    EXPECT_EQ(r.landmark[0], 0);
+    EXPECT_EQ(Associate(ekf, {z[1]}, R, {0}, method, gates).landmark[0], kAmbiguous);
+    EXPECT_EQ(Associate(ekf, {z[2]}, R, {0}, method, gates).landmark[0], kNewLandmark);
+  }
+}
+
+TEST(Association, GatesComeFromTheChiSquareDistribution) {
+  EXPECT_NEAR(ChiSquareQuantile(0.95, 2), 5.991464547, 1e-8);
+  EXPECT_NEAR(ChiSquareQuantile(0.99, 2), 9.210340372, 1e-8);
+}
+
+TEST(EkfFrontEnd, KnownModeNeedsTrueIds) {
+  SensorLog log;
+  log.start = Pose2();
+  ScanRecord scan;
+  scan.var_range = 0.01;
+  scan.var_bearing = 0.001;
+  scan.observations.push_back({5, 0, kUnknownId, std::nullopt});
+  log.records.emplace_back(scan);
+  EkfFrontEnd::Options o;
+  o.association = AssociationMethod::kKnown;
+  EkfFrontEnd frontend(log, o);
+  EXPECT_THAT(frontend.Run(log).message(), ::testing::HasSubstr("needs true ids"));
+}
+
+TEST(EkfFrontEnd, TentativeClutterLandmarksAreRemoved) {
+  Simulator::Options o;
+  o.steps = 200;
+  o.clutter_rate = 1.0;
+  const SensorLog log = Simulate(o);
+  EkfFrontEnd::Options options;
+  options.association = AssociationMethod::kJcbb;
+  EkfFrontEnd frontend(log, options);
+  ASSERT_TRUE(frontend.Run(log).ok());
+  std::size_t removed = 0;
+  for (const auto& s : frontend.scans()) removed += s.removed_ids.size();
+  EXPECT_GT(removed, 100u);  // Most of the ~200 false detections.
+  for (const auto& l : frontend.landmarks()) {
+    if (l.confirmed) {
+      EXPECT_GE(l.true_id, 0) << "a confirmed landmark made of clutter";
+    }
+  }
+}
+
+TEST(EkfFrontEnd, AverageNeesOverMonteCarloRunsIsWithinItsBounds) {
+  // Known correspondences, short runs with mild non-linearity: the average
+  // pose NEES over 30 runs lies inside its two-sided 95% bounds.
+  const int runs = 30;
+  const int steps = 60;
+  std::vector<double> sum(static_cast<std::size_t>(steps + 1), 0.0);
+  for (int run = 0; run < runs; ++run) {
+    Simulator::Options o;
+    o.steps = steps;
+    o.seed = 1000 + static_cast<std::uint64_t>(run);
+    o.odom_sigma_xy = 0.02;
+    o.odom_sigma_theta = 0.002;
+    o.bearing_sigma = 0.005;
+    const SensorLog log = Simulate(o);
+    const RunMetrics m = RunFilter(log, AssociationMethod::kKnown);
+    ASSERT_EQ(m.nees_pose.size(), static_cast<std::size_t>(steps + 1));
+    for (std::size_t k = 0; k < m.nees_pose.size(); ++k) sum[k] += m.nees_pose[k].second / runs;
+  }
+  const auto [lower, upper] = ChiSquareBounds(3, runs, 0.95);
+  // Skip step 0 (the known start, covariance 1e-10).
+  int inside = 0;
+  double overall = 0;
+  for (int k = 1; k <= steps; ++k) {
+    const double v = sum[static_cast<std::size_t>(k)];
+    inside += v >= lower && v <= upper;
+    overall += v / steps;
+  }
+  RecordProperty("overall_average_nees", std::to_string(overall));
+  RecordProperty("fraction_inside", std::to_string(static_cast<double>(inside) / steps));
+  EXPECT_GT(overall, lower);
+  EXPECT_LT(overall, upper);
+  EXPECT_GE(inside, static_cast<int>(0.85 * steps));
+}
+
+}  // namespace
+}  // namespace fullslam
