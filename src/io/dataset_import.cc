@@ -151,12 +151,12 @@ Result<SensorLog> ImportVictoriaPark(const std::string& dir,
       }
     }
   };
-  std::size_t early_scans = 0;
+  std::size_t early_scans = 0, negative = 0;
   Schedule(
       command_times,
       scan_times,
       [&](double t0, double t1, std::size_t c) {
-        flush_gps(t0);
+        flush_gps(t1);
         const Eigen::Vector2d u(inputs->rows[c][1], inputs->rows[c][2]);
         const auto f = increment(t1 - t0);
         OdometryRecord r;
@@ -177,6 +177,10 @@ Result<SensorLog> ImportVictoriaPark(const std::string& dir,
         scan.var_bearing = o.sigma_bearing * o.sigma_bearing;
         for (std::size_t i = scan_rows[s].first; i < scan_rows[s].second; ++i) {
           const auto& m = measurements->rows[i];
+          if (m[1] < 0) {
+            ++negative;
+            continue;
+          }
           Observation obs;
           obs.range = m[1];
           obs.bearing_rad = WrapAngle(m[2] - kPi / 2);
@@ -192,6 +196,9 @@ Result<SensorLog> ImportVictoriaPark(const std::string& dir,
                             std::to_string(scan_times.size()) + " scans with " +
                             std::to_string(measurements->rows.size()) + " tree detections, " +
                             std::to_string(gps->rows.size()) + " GPS fixes");
+    if (negative > 0) {
+      report->notes.push_back(std::to_string(negative) + " detections with a negative range dropped");
+    }
     if (early_scans > 0) {
       report->notes.push_back(std::to_string(early_scans) +
                               " scans before the first input were dropped");
@@ -239,7 +246,7 @@ Result<SensorLog> ImportUtias(const std::string& dir, const UtiasOptions& o, Imp
   }
   std::vector<double> command_times;
   for (const auto& r : odometry->rows) command_times.push_back(r[0]);
-  std::size_t robots_seen = 0, unknown = 0, early = 0, kept = 0;
+  std::size_t robots_seen = 0, unknown = 0, early = 0, kept = 0, negative = 0;
   Schedule(
       command_times,
       scan_times,
@@ -271,6 +278,10 @@ Result<SensorLog> ImportUtias(const std::string& dir, const UtiasOptions& o, Imp
             ++robots_seen;
             continue;
           }
+          if (m[2] < 0) {
+            ++negative;
+            continue;
+          }
           Observation obs;
           obs.range = m[2];
           obs.bearing_rad = WrapAngle(m[3]);
@@ -286,6 +297,7 @@ Result<SensorLog> ImportUtias(const std::string& dir, const UtiasOptions& o, Imp
     report->notes.push_back(std::to_string(robots_seen) +
                             " observations of other robots dropped (subjects 1-5)");
     report->notes.push_back(std::to_string(unknown) + " observations of unknown barcodes dropped");
+    report->notes.push_back(std::to_string(negative) + " observations with a negative range dropped");
     report->notes.push_back(std::to_string(early) +
                             " observations before the first odometry row dropped");
   }
@@ -312,7 +324,7 @@ Result<SensorLog> ImportFreiburg(const std::string& dir,
           .asDiagonal();
   std::string line;
   std::vector<std::string_view> tokens;
-  std::size_t n = 0, step = 0;
+  std::size_t n = 0, step = 0, negative = 0;
   ScanRecord* scan = nullptr;
   while (std::getline(in, line)) {
     ++n;
@@ -360,6 +372,10 @@ Result<SensorLog> ImportFreiburg(const std::string& dir,
       if (scan == nullptr) {
         return Status::ParseError(path + ":" + std::to_string(n) +
                                   ": SENSOR before the first ODOMETRY");
+      }
+      if (range < 0) {  // Simulated noise past zero (a few in sensor_data.dat).
+        ++negative;
+        continue;
       }
       Observation obs;
       obs.range = range;
