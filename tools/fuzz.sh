@@ -12,7 +12,7 @@ if [[ ! -f $build/CMakeCache.txt ]]; then
   CC=clang CXX=clang++ cmake -S . -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
     -DFULLSLAM_FUZZ=ON -DFULLSLAM_SANITIZERS="address;undefined" -DFULLSLAM_BUILD_TOOLS=OFF > /dev/null
 fi
-targets=(graph_reader_fuzzer)
+targets=(graph_reader_fuzzer sensor_log_fuzzer)
 cmake --build "$build" --target "${targets[@]}" --parallel "$(nproc)" > "$build/fuzz-build.log"
 status=0
 for target in "${targets[@]}"; do

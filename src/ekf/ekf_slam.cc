@@ -154,11 +154,7 @@ EkfSlam::Innovation EkfSlam::Update(int landmark,
   x_.head(dim_).noalias() += W * s_nu;
   x_[2] = WrapAngle(x_[2]);
   // U = W C⁻ᵀ (S = C Cᵀ), in place: P ← P − U Uᵀ = P − W S⁻¹ Wᵀ.
-  const Eigen::Matrix2d C_inv_t = llt.matrixL().solve(Eigen::Matrix2d::Identity()).transpose();
-  for (int i = 0; i < dim_; ++i) {
-    const Eigen::RowVector2d w = W.row(i);
-    W.row(i) = w * C_inv_t;
-  }
+  llt.matrixU().solveInPlace<Eigen::OnTheRight>(W);
   SymmetricDowndate(W);
   return innovation;
 }
@@ -186,9 +182,9 @@ void EkfSlam::UpdateBatch(const std::vector<int>& landmarks,
   const Eigen::LLT<Eigen::MatrixXd> llt(S);
   x_.head(dim_).noalias() += W * llt.solve(nu);
   x_[2] = WrapAngle(x_[2]);
-  // U = W C⁻ᵀ: solve C Uᵀ = Wᵀ.
-  const Eigen::MatrixXd U = llt.matrixL().solve(W.transpose()).transpose();
-  SymmetricDowndate(U);
+  // U = W C⁻ᵀ in place (U Cᵀ = W), then P ← P − U Uᵀ.
+  llt.matrixU().solveInPlace<Eigen::OnTheRight>(W);
+  SymmetricDowndate(W);
 }
 
 int EkfSlam::AddLandmark(const Eigen::Vector2d& z, const Eigen::Matrix2d& R) {

@@ -197,7 +197,8 @@ Result<SensorLog> ImportVictoriaPark(const std::string& dir,
                             std::to_string(measurements->rows.size()) + " tree detections, " +
                             std::to_string(gps->rows.size()) + " GPS fixes");
     if (negative > 0) {
-      report->notes.push_back(std::to_string(negative) + " detections with a negative range dropped");
+      report->notes.push_back(std::to_string(negative) +
+                              " detections with a negative range dropped");
     }
     if (early_scans > 0) {
       report->notes.push_back(std::to_string(early_scans) +
@@ -297,7 +298,8 @@ Result<SensorLog> ImportUtias(const std::string& dir, const UtiasOptions& o, Imp
     report->notes.push_back(std::to_string(robots_seen) +
                             " observations of other robots dropped (subjects 1-5)");
     report->notes.push_back(std::to_string(unknown) + " observations of unknown barcodes dropped");
-    report->notes.push_back(std::to_string(negative) + " observations with a negative range dropped");
+    report->notes.push_back(std::to_string(negative) +
+                            " observations with a negative range dropped");
     report->notes.push_back(std::to_string(early) +
                             " observations before the first odometry row dropped");
   }

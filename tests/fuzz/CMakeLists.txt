@@ -21,3 +21,4 @@ function(fullslam_add_fuzzer name source)
 endfunction()
 
 fullslam_add_fuzzer(graph_reader_fuzzer graph_reader_fuzzer.cc)
+fullslam_add_fuzzer(sensor_log_fuzzer sensor_log_fuzzer.cc)

@@ -146,3 +146,124 @@ TEST(OptimizeCli, MissingInputIsAnError) {
 }
 
 }  // namespace
+
+namespace {
+
+std::string WriteFile(const std::string& name, const std::string& text) {
+  const std::string path = TempPath(name);
+  std::ofstream(path) << text;
+  return path;
+}
+
+TEST(OptimizeCliHostile, NonFiniteCostFailsAndWritesNothing) {
+  // Information so large that chi2 overflows to infinity.
+  const std::string in = WriteFile("overflow.g2o",
+                                   "VERTEX_SE2 0 0 0 0\nVERTEX_SE2 1 1e200 0 0\n"
+                                   "EDGE_SE2 0 1 1 0 0 1e300 0 0 1e300 0 1e300\n");
+  const std::string out = TempPath("overflow.out.g2o");
+  std::remove(out.c_str());
+  const RunResult r = RunCli("optimize " + in + " -o " + out + " --init file");
+  EXPECT_NE(r.exit_code, 0) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("no output written"));
+  EXPECT_FALSE(Exists(out));
+}
+
+TEST(OptimizeCliHostile, HugeCoordinatesOptimise) {
+  // The loop of loop2d.g2o moved 1e9 m away: still solved to chi2 ~ 0.
+  const std::string in = WriteFile(
+      "huge.g2o",
+      "VERTEX_SE2 0 1e9 1e9 0\nVERTEX_SE2 1 1000000001.1 1e9 1.5\n"
+      "VERTEX_SE2 2 1000000001 1000000001.2 3.0\nVERTEX_SE2 3 999999999.9 1000000000.9 -1.6\n"
+      "EDGE_SE2 0 1 1 0 1.5707963267948966 100 0 0 100 0 400\n"
+      "EDGE_SE2 1 2 1 0 1.5707963267948966 100 0 0 100 0 400\n"
+      "EDGE_SE2 2 3 1 0 1.5707963267948966 100 0 0 100 0 400\n"
+      "EDGE_SE2 3 0 1 0 1.5707963267948966 100 0 0 100 0 400\n");
+  const std::string out = TempPath("huge.out.g2o"), json = TempPath("huge.json");
+  const RunResult r = RunCli("optimize " + in + " -o " + out + " --json " + json + " --init file");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  std::ifstream j(json);
+  const nlohmann::json summary = nlohmann::json::parse(j);
+  // Positions near 1e9 carry ~1e-7 m of rounding: chi2 stays far below 1.
+  EXPECT_LT(summary["final_chi2"].get<double>(), 1e-3);
+}
+
+TEST(OptimizeCliHostile, DisconnectedPartsEachGetAGauge) {
+  const std::string in =
+      WriteFile("two_parts.g2o",
+                "EDGE_SE2 0 1 1 0 0 1 0 0 1 0 1\nEDGE_SE2 1 2 1 0 0 1 0 0 1 0 1\n"
+                "EDGE_SE2 10 11 1 0 0 1 0 0 1 0 1\n");
+  const RunResult r = RunCli("optimize " + in + " -o " + TempPath("two_parts.out.g2o"));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("2 disconnected parts; each has its own gauge"));
+}
+
+TEST(OptimizeCliHostile, LandmarkSeenOnceIsDeterminedByItsObservation) {
+  const std::string in =
+      WriteFile("seen_once.g2o",
+                "VERTEX_SE2 0 0 0 0\nVERTEX_SE2 1 1 0 0\nVERTEX_XY 5 2 3\n"
+                "EDGE_SE2 0 1 1 0 0 100 0 0 100 0 100\nEDGE_SE2_XY 1 5 1 1 10 0 10\n");
+  const std::string out = TempPath("seen_once.out.g2o");
+  const RunResult r = RunCli("optimize " + in + " -o " + out);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  std::ifstream o(out);
+  std::stringstream text;
+  text << o.rdbuf();
+  EXPECT_THAT(text.str(), HasSubstr("VERTEX_XY 5 2 1"));
+}
+
+TEST(OptimizeCliHostile, ZeroInformationIsAnError) {
+  const std::string in = WriteFile("zero_info.g2o", "EDGE_SE2 0 1 1 0 0 0 0 0 0 0 0\n");
+  const RunResult r = RunCli("optimize " + in + " -o " + TempPath("zero_info.out.g2o"));
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_THAT(r.output, HasSubstr("zero_info.g2o:1: information matrix"));
+}
+
+TEST(OptimizeCliHostile, InterruptLeavesCompleteOutputOrNone) {
+  // A long chain with loop closures; SIGINT shortly after the start. Either
+  // the run finished first (complete output, exit 0) or it stopped (no
+  // output, no temporary file, exit non-zero) — never a partial file.
+  std::string text;
+  const int n = 60000;
+  for (int i = 0; i + 1 < n; ++i) {
+    text += "EDGE_SE2 " + std::to_string(i) + " " + std::to_string(i + 1) +
+            " 1 0 0.01 100 0 0 100 0 1000\n";
+    if (i > 100 && i % 50 == 0) {
+      text += "EDGE_SE2 " + std::to_string(i) + " " + std::to_string(i - 100) +
+              " -99 3 0.2 1 0 0 1 0 10\n";
+    }
+  }
+  const std::string in = WriteFile("long.g2o", text);
+  const std::string out = TempPath("long.out.g2o");
+  std::remove(out.c_str());
+  const std::string command = "( " + std::string(FULLSLAM_CLI) + " optimize " + in + " -o " + out +
+                              " --quiet --max-iterations 1000 & pid=$!; sleep 0.3; kill -INT $pid; "
+                              "wait $pid; echo exit=$? ) 2>&1";
+  FILE* pipe = ::popen(command.c_str(), "r");
+  ASSERT_NE(pipe, nullptr);
+  std::string output;
+  char buffer[4096];
+  while (std::fgets(buffer, sizeof(buffer), pipe) != nullptr) output += buffer;
+  ::pclose(pipe);
+  const bool finished = output.find("exit=0") != std::string::npos;
+  if (finished) {
+    std::ifstream o(out);
+    std::size_t vertices = 0;
+    std::string line;
+    while (std::getline(o, line)) vertices += line.rfind("VERTEX_SE2", 0) == 0;
+    EXPECT_EQ(vertices, static_cast<std::size_t>(n)) << "complete output";
+  } else {
+    EXPECT_THAT(output, HasSubstr("interrupted; no output written"));
+    EXPECT_FALSE(Exists(out));
+  }
+  // No temporary file is ever left behind.
+  const std::string leftovers =
+      "ls " + ::testing::TempDir() + "/cli_long.out.g2o.tmp.* 2>/dev/null | wc -l";
+  FILE* ls = ::popen(leftovers.c_str(), "r");
+  ASSERT_NE(ls, nullptr);
+  int count = -1;
+  EXPECT_EQ(std::fscanf(ls, "%d", &count), 1);
+  ::pclose(ls);
+  EXPECT_EQ(count, 0);
+}
+
+}  // namespace

@@ -77,8 +77,10 @@ class Optimizer {
     double function_tolerance = 1e-6;
     // Stop when the largest gradient entry (scaled by Ceres) is below this.
     double gradient_tolerance = 1e-10;
-    // Stop when ‖Δx‖ ≤ tolerance · (‖x‖ + tolerance).
-    double parameter_tolerance = 1e-8;
+    // Stop when ‖Δx‖ ≤ tolerance · (‖x‖ + tolerance). Ceres makes this
+    // relative to ‖x‖, so far-off coordinates (1e9 m) would stop a solve
+    // after one step at Ceres's default 1e-8: keep it tiny.
+    double parameter_tolerance = 1e-14;
     // Extra variables to hold constant; with none, FIX lines and then the
     // smallest-id pose per unanchored part fix the gauge.
     std::vector<Key> fixed;
