@@ -42,7 +42,6 @@ inline NumberError ParseDouble(std::string_view token, double* out) {
 inline const char* Describe(NumberError error) {
   switch (error) {
     case NumberError::kNone:
-      return "a number";
     case NumberError::kNotANumber:
       return "a number";
     case NumberError::kOutOfRange:

@@ -103,7 +103,7 @@ std::vector<Eigen::Vector2d> LoopRoute(double half) {
   for (int c = 0; c < 4; ++c) {
     for (int k = 0; k <= per_corner; ++k) {
       const double a = -kPi / 2 + c * kPi / 2 + (kPi / 2) * k / per_corner;
-      w.push_back(centres[c] + r * Eigen::Vector2d(std::cos(a), std::sin(a)));
+      w.emplace_back(centres[c] + r * Eigen::Vector2d(std::cos(a), std::sin(a)));
     }
   }
   return w;
@@ -160,7 +160,10 @@ World MakeWorld(const Simulator::Options& o, SimRandom* rng) {
     case WorldType::kUniform: {
       const int n = o.num_landmarks > 0 ? o.num_landmarks : 100;
       for (int i = 0; i < n; ++i) {
-        world.landmarks.emplace_back(rng->Uniform(-half, half), rng->Uniform(-half, half));
+        // One draw per statement: argument evaluation order is unspecified.
+        const double x = rng->Uniform(-half, half);
+        const double y = rng->Uniform(-half, half);
+        world.landmarks.emplace_back(x, y);
       }
       break;
     }
@@ -174,7 +177,7 @@ World MakeWorld(const Simulator::Options& o, SimRandom* rng) {
                                 Eigen::Vector2d(-4, 4),
                                 Eigen::Vector2d(-4, -4),
                                 Eigen::Vector2d(4, -4)}) {
-            world.landmarks.push_back(Eigen::Vector2d(i * block, j * block) + d);
+            world.landmarks.emplace_back(Eigen::Vector2d(i * block, j * block) + d);
           }
         }
       }
@@ -188,13 +191,17 @@ World MakeWorld(const Simulator::Options& o, SimRandom* rng) {
       const int n = o.num_landmarks > 0 ? o.num_landmarks : 300;
       const int clumps = std::max(1, n / 20);
       std::vector<Eigen::Vector2d> centres;
+      centres.reserve(static_cast<std::size_t>(clumps));
       for (int c = 0; c < clumps; ++c) {
-        centres.emplace_back(rng->Uniform(-1.6 * half, 1.6 * half),
-                             rng->Uniform(-1.6 * half, 1.6 * half));
+        const double x = rng->Uniform(-1.6 * half, 1.6 * half);
+        const double y = rng->Uniform(-1.6 * half, 1.6 * half);
+        centres.emplace_back(x, y);
       }
       for (int i = 0; i < n; ++i) {
         const Eigen::Vector2d& c = centres[static_cast<std::size_t>(rng->Index(clumps))];
-        world.landmarks.push_back(c + Eigen::Vector2d(rng->Normal(10.0), rng->Normal(10.0)));
+        const double dx = rng->Normal(10.0);
+        const double dy = rng->Normal(10.0);
+        world.landmarks.emplace_back(c + Eigen::Vector2d(dx, dy));
       }
       break;
     }
@@ -204,8 +211,8 @@ World MakeWorld(const Simulator::Options& o, SimRandom* rng) {
   for (int k = 0; k < o.ambiguous_pairs && originals > 0; ++k) {
     const Eigen::Vector2d base = world.landmarks[static_cast<std::size_t>(rng->Index(originals))];
     const double a = rng->Uniform(0, 2 * kPi);
-    world.landmarks.push_back(base +
-                              o.ambiguous_separation * Eigen::Vector2d(std::cos(a), std::sin(a)));
+    world.landmarks.emplace_back(base + o.ambiguous_separation *
+                                            Eigen::Vector2d(std::cos(a), std::sin(a)));
   }
   RouteType route = o.route;
   if (route == RouteType::kDefault) {
@@ -322,9 +329,11 @@ Result<SensorLog> Simulator::Run() const {
     pose = pose * increment;
     OdometryRecord odom;
     odom.time_s = t;
-    odom.increment = Pose2(increment.x() + rng.Normal(o.odom_sigma_xy),
-                           increment.y() + rng.Normal(o.odom_sigma_xy),
-                           increment.theta() + rng.Normal(o.odom_sigma_theta));
+    const double noise_x = rng.Normal(o.odom_sigma_xy);
+    const double noise_y = rng.Normal(o.odom_sigma_xy);
+    const double noise_theta = rng.Normal(o.odom_sigma_theta);
+    odom.increment =
+        Pose2(increment.x() + noise_x, increment.y() + noise_y, increment.theta() + noise_theta);
     odom.covariance = covariance;
     log.records.emplace_back(odom);
     log.records.emplace_back(TruthRecord{t, pose});

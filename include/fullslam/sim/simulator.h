@@ -76,7 +76,7 @@ class Simulator {
     Status Validate() const;
   };
 
-  explicit Simulator(Options options) : options_(std::move(options)) {}
+  explicit Simulator(const Options& options) : options_(options) {}
 
   // The world, the route and the log of one run.
   Result<SensorLog> Run() const;
