@@ -61,9 +61,12 @@ fullslam_add_module(ekf
   SOURCES src/ekf/ekf_slam.cc
   DEPS fullslam::geometry)
 fullslam_add_module(eval
-  SOURCES src/eval/metrics.cc
+  SOURCES src/eval/metrics.cc src/eval/trajectory_file.cc
   DEPS fullslam::common Eigen3::Eigen
   PRIVATE_DEPS Boost::headers)
+fullslam_add_module(report
+  SOURCES src/report/svg_plot.cc
+  DEPS fullslam::eval fullslam::io)
 fullslam_add_module(frontend
   SOURCES src/frontend/association.cc src/frontend/ekf_frontend.cc src/frontend/run_metrics.cc
   DEPS fullslam::ekf fullslam::io fullslam::eval
@@ -80,7 +83,7 @@ fullslam_add_module(backend
 add_library(fullslam INTERFACE)
 add_library(fullslam::fullslam ALIAS fullslam)
 target_link_libraries(fullslam INTERFACE
-  fullslam::common fullslam::geometry fullslam::graph fullslam::io fullslam::sim fullslam::ekf fullslam::frontend fullslam::eval fullslam::backend)
+  fullslam::common fullslam::geometry fullslam::graph fullslam::io fullslam::sim fullslam::ekf fullslam::frontend fullslam::eval fullslam::report fullslam::backend)
 set_target_properties(fullslam PROPERTIES EXPORT_NAME fullslam)
 install(TARGETS fullslam EXPORT fullslamTargets)
 install(DIRECTORY include/fullslam DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})

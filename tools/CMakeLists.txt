@@ -6,6 +6,8 @@ add_executable(fullslam_cli
   fullslam/simulate_command.cc
   fullslam/import_command.cc
   fullslam/ekf_command.cc
+  fullslam/eval_command.cc
+  fullslam/plot_command.cc
   fullslam/interrupt.cc)
 set_target_properties(fullslam_cli PROPERTIES OUTPUT_NAME fullslam)
 target_link_libraries(fullslam_cli PRIVATE fullslam::fullslam CLI11::CLI11 nlohmann_json::nlohmann_json)

@@ -130,6 +130,45 @@ Result<ErrorStats> AbsoluteTrajectoryError(const std::vector<TimedPosition>& est
   return Summarize(std::move(errors));
 }
 
+Result<RpeStats> RelativePoseError(const std::vector<TimedPose>& estimate,
+                                   const std::vector<TimedPose>& truth,
+                                   int delta,
+                                   double max_dt_s) {
+  if (delta < 1) return Status::InvalidArgument("RPE delta must be >= 1 frame");
+  // Associate by time (each truth pose with its nearest estimate).
+  std::vector<std::pair<const TimedPose*, const TimedPose*>> pairs;
+  std::size_t j = 0;
+  for (const auto& g : truth) {
+    if (estimate.empty()) break;
+    while (j + 1 < estimate.size() &&
+           std::abs(estimate[j + 1].time_s - g.time_s) <= std::abs(estimate[j].time_s - g.time_s)) {
+      ++j;
+    }
+    if (std::abs(estimate[j].time_s - g.time_s) <= max_dt_s) pairs.emplace_back(&estimate[j], &g);
+  }
+  if (pairs.size() <= static_cast<std::size_t>(delta)) {
+    return Status::InvalidArgument("RPE needs more than " + std::to_string(delta) +
+                                   " associated poses, got " + std::to_string(pairs.size()));
+  }
+  std::vector<double> translation, rotation;
+  for (std::size_t i = 0; i + static_cast<std::size_t>(delta) < pairs.size(); ++i) {
+    const auto& [xi, gi] = pairs[i];
+    const auto& [xj, gj] = pairs[i + static_cast<std::size_t>(delta)];
+    const Eigen::Quaterniond dq_x = xi->rotation.conjugate() * xj->rotation;
+    const Eigen::Vector3d dt_x = xi->rotation.conjugate() * (xj->translation - xi->translation);
+    const Eigen::Quaterniond dq_g = gi->rotation.conjugate() * gj->rotation;
+    const Eigen::Vector3d dt_g = gi->rotation.conjugate() * (gj->translation - gi->translation);
+    const Eigen::Quaterniond q_e = dq_g.conjugate() * dq_x;
+    const Eigen::Vector3d t_e = dq_g.conjugate() * (dt_x - dt_g);
+    translation.push_back(t_e.norm());
+    rotation.push_back(Eigen::AngleAxisd(q_e.normalized()).angle());
+  }
+  RpeStats out;
+  out.translation = Summarize(std::move(translation));
+  out.rotation = Summarize(std::move(rotation));
+  return out;
+}
+
 std::pair<double, double> ChiSquareBounds(int dof, int runs, double probability) {
   const boost::math::chi_squared chi2(static_cast<double>(dof * runs));
   const double lower = boost::math::quantile(chi2, (1.0 - probability) / 2.0);

@@ -83,3 +83,43 @@ TEST(ChiSquareBounds, MatchTabulatedValues) {
 
 }  // namespace
 }  // namespace fullslam
+
+namespace fullslam {
+namespace {
+
+TimedPose Planar(double t, double x, double y, double yaw) {
+  TimedPose p;
+  p.time_s = t;
+  p.translation = Eigen::Vector3d(x, y, 0);
+  p.rotation = Eigen::Quaterniond(Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()));
+  return p;
+}
+
+TEST(Rpe, OnAConstructedDriftHasTheKnownValue) {
+  // Truth: straight, 1 m per frame. Estimate: 1.1 m per frame and a yaw
+  // drift of 0.01 rad per frame. Over 1 frame the relative motion error is
+  // R(−0)·((1.1 cos … ) …): the rotation error is 0.01 rad exactly, and the
+  // translation error is the chord |(1.1, 0) − (1, 0)| rotated, i.e. 0.1 m.
+  std::vector<TimedPose> truth, estimate;
+  double x = 0, y = 0, yaw = 0;
+  for (int i = 0; i < 50; ++i) {
+    truth.push_back(Planar(i, i, 0, 0));
+    estimate.push_back(Planar(i, x, y, yaw));
+    x += 1.1 * std::cos(yaw);
+    y += 1.1 * std::sin(yaw);
+    yaw += 0.01;
+  }
+  auto rpe = RelativePoseError(estimate, truth, 1, 1e-9);
+  ASSERT_TRUE(rpe.ok()) << rpe.status().ToString();
+  EXPECT_NEAR(rpe->rotation.mean, 0.01, 1e-12);
+  EXPECT_NEAR(rpe->rotation.max, 0.01, 1e-12);
+  EXPECT_NEAR(rpe->translation.mean, 0.1, 1e-12);
+  EXPECT_EQ(rpe->translation.count, 49u);
+  // Against itself: zero.
+  auto self = RelativePoseError(truth, truth, 5, 1e-9);
+  ASSERT_TRUE(self.ok());
+  EXPECT_NEAR(self->translation.max, 0.0, 1e-12);
+}
+
+}  // namespace
+}  // namespace fullslam

@@ -267,3 +267,38 @@ TEST(OptimizeCliHostile, InterruptLeavesCompleteOutputOrNone) {
 }
 
 }  // namespace
+
+namespace {
+
+TEST(EkfCli, WritesOutputsThatEvalAndPlotRead) {
+  const std::string dir = TempPath("ekf_out");
+  const std::string log = std::string(FULLSLAM_SOURCE_DIR) + "/data/sim_uniform.log";
+  RunResult r = RunCli("ekf " + log + " -o " + dir + " --association jcbb");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  std::ifstream s(dir + "/summary.json");
+  const nlohmann::json j = nlohmann::json::parse(s);
+  for (const char* key :
+       {"ate_rmse", "landmarks", "nees_pose_mean", "nis_mean", "precision", "recall", "time_s"}) {
+    EXPECT_TRUE(j.contains(key)) << key;
+  }
+  EXPECT_LT(j["ate_rmse"].get<double>(), 0.5);
+  EXPECT_GT(j["precision"].get<double>(), 0.99);
+  r = RunCli("eval " + dir + "/trajectory.tum " + dir + "/truth.tum --json " + dir + "/eval.json");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  std::ifstream e(dir + "/eval.json");
+  const nlohmann::json ev = nlohmann::json::parse(e);
+  EXPECT_NEAR(ev["ate_rmse"].get<double>(), j["ate_rmse"].get<double>(), 1e-9);
+  r = RunCli("plot " + dir);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_TRUE(Exists(dir + "/trajectory.svg"));
+  EXPECT_TRUE(Exists(dir + "/nees.svg"));
+}
+
+TEST(EkfCli, BadLogIsAClearError) {
+  const std::string bad = WriteFile("bad.log", "FULLSLAM_LOG 1\nTRUTH 2 0 0 0\nTRUTH 1 0 0 0\n");
+  const RunResult r = RunCli("ekf " + bad + " -o " + TempPath("ekf_bad"));
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_THAT(r.output, HasSubstr("bad.log:3: time goes backwards"));
+}
+
+}  // namespace

@@ -14,6 +14,8 @@ void AddOptimizeCommand(CLI::App* app, std::function<int()>* run);
 void AddSimulateCommand(CLI::App* app, std::function<int()>* run);
 void AddImportCommand(CLI::App* app, std::function<int()>* run);
 void AddEkfCommand(CLI::App* app, std::function<int()>* run);
+void AddEvalCommand(CLI::App* app, std::function<int()>* run);
+void AddPlotCommand(CLI::App* app, std::function<int()>* run);
 
 }  // namespace fullslam::tools
 

@@ -11,6 +11,7 @@
 #include <nlohmann/json.hpp>
 
 #include "fullslam/commands.h"
+#include "fullslam/eval/trajectory_file.h"
 #include "fullslam/frontend/ekf_frontend.h"
 #include "fullslam/frontend/run_metrics.h"
 #include "fullslam/io/atomic_file.h"
@@ -47,7 +48,7 @@ int RunEkf(const EkfArgs& args) {
   if (::mkdir(args.output_dir.c_str(), 0755) != 0 && errno != EEXIST) {
     return Fail("cannot create output folder '" + args.output_dir + "'");
   }
-  AtomicFile trajectory_file, map_file, series_file, summary_file;
+  AtomicFile trajectory_file, map_file, series_file, summary_file, truth_file, truth_map_file;
   for (auto [file, name] : {std::pair{&trajectory_file, "trajectory.tum"},
                             {&map_file, "map.txt"},
                             {&series_file, "series.csv"},
@@ -56,6 +57,37 @@ int RunEkf(const EkfArgs& args) {
   }
   auto log = ReadSensorLogFile(args.log);
   if (!log.ok()) return Fail(log.status().message());
+  // The truth beside the estimate, for `fullslam eval` and `fullslam plot`.
+  std::vector<TimedPose> truth;
+  for (const auto& r : log->records) {
+    if (const auto* t = std::get_if<TruthRecord>(&r)) {
+      TimedPose p;
+      p.time_s = t->time_s;
+      p.translation = Eigen::Vector3d(t->pose.x(), t->pose.y(), 0);
+      p.rotation = Eigen::Quaterniond(Eigen::AngleAxisd(t->pose.theta(), Eigen::Vector3d::UnitZ()));
+      truth.push_back(p);
+    } else if (const auto* g = std::get_if<PositionRecord>(&r)) {
+      TimedPose p;  // A position without heading: the identity rotation.
+      p.time_s = g->time_s;
+      p.translation = Eigen::Vector3d(g->position.x(), g->position.y(), 0);
+      truth.push_back(p);
+    }
+  }
+  if (!truth.empty()) {
+    if (Status s = truth_file.Open(args.output_dir + "/truth.tum"); !s.ok())
+      return Fail(s.message());
+    WriteTum(truth, truth_file.stream());
+  }
+  if (!log->landmarks.empty()) {
+    if (Status s = truth_map_file.Open(args.output_dir + "/truth_landmarks.txt"); !s.ok()) {
+      return Fail(s.message());
+    }
+    truth_map_file.stream() << "# id x y (truth)\n";
+    for (const auto& [id, p] : log->landmarks) {
+      truth_map_file.stream() << id << ' ' << FormatDouble(p.x()) << ' ' << FormatDouble(p.y())
+                              << '\n';
+    }
+  }
   EkfFrontEnd::Options options;
   options.association = *method;
   options.ekf.fej = args.fej;
@@ -71,12 +103,15 @@ int RunEkf(const EkfArgs& args) {
 
   auto& tum = trajectory_file.stream();
   tum << "# timestamp tx ty tz qx qy qz qw (fullslam ekf " << args.association << ")\n";
+  std::vector<TimedPose> poses;
   for (const auto& e : frontend.trajectory()) {
-    const double h = 0.5 * e.pose.theta();
-    tum << FormatDouble(e.time_s) << ' ' << FormatDouble(e.pose.x()) << ' '
-        << FormatDouble(e.pose.y()) << " 0 0 0 " << FormatDouble(std::sin(h)) << ' '
-        << FormatDouble(std::cos(h)) << '\n';
+    TimedPose p;
+    p.time_s = e.time_s;
+    p.translation = Eigen::Vector3d(e.pose.x(), e.pose.y(), 0);
+    p.rotation = Eigen::Quaterniond(Eigen::AngleAxisd(e.pose.theta(), Eigen::Vector3d::UnitZ()));
+    poses.push_back(p);
   }
+  WriteTum(poses, tum);
   auto& map = map_file.stream();
   map << "# id x y cov_xx cov_xy cov_yy confirmed true_id\n";
   for (std::size_t k = 0; k < frontend.landmarks().size(); ++k) {
@@ -122,6 +157,12 @@ int RunEkf(const EkfArgs& args) {
   summary_file.stream() << j.dump(2) << '\n';
   for (AtomicFile* f : {&trajectory_file, &map_file, &series_file, &summary_file}) {
     if (Status s = f->Commit(); !s.ok()) return Fail(s.message());
+  }
+  if (!truth.empty()) {
+    if (Status s = truth_file.Commit(); !s.ok()) return Fail(s.message());
+  }
+  if (!log->landmarks.empty()) {
+    if (Status s = truth_map_file.Commit(); !s.ok()) return Fail(s.message());
   }
   auto show = [](const std::optional<double>& v) {
     return v ? std::to_string(*v) : std::string("n/a");

@@ -20,6 +20,8 @@ int Main(int argc, char** argv) {
   fullslam::tools::AddSimulateCommand(&app, &run);
   fullslam::tools::AddImportCommand(&app, &run);
   fullslam::tools::AddEkfCommand(&app, &run);
+  fullslam::tools::AddEvalCommand(&app, &run);
+  fullslam::tools::AddPlotCommand(&app, &run);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

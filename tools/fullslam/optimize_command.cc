@@ -15,6 +15,7 @@
 #include "fullslam/interrupt.h"
 #include "fullslam/io/atomic_file.h"
 #include "fullslam/io/graph_io.h"
+#include "fullslam/report/svg_plot.h"
 
 namespace fullslam::tools {
 namespace {
@@ -32,7 +33,20 @@ struct OptimizeArgs {
   int threads = 1;
   bool quiet = false;
   bool solver_report = false;
+  std::string plot;
 };
+
+// Pose positions in file order and landmark positions (x–y; 3D projected).
+void Positions(const Graph& graph,
+               std::vector<Eigen::Vector2d>* poses,
+               std::vector<Eigen::Vector2d>* landmarks) {
+  poses->clear();
+  landmarks->clear();
+  for (const auto& v : graph.variables()) {
+    if (!v.has_estimate) continue;
+    (IsPose(v.type) ? poses : landmarks)->emplace_back(v.value[0], v.value[1]);
+  }
+}
 
 int Fail(const std::string& message) {
   std::fprintf(stderr, "fullslam optimize: error: %s\n", message.c_str());
@@ -65,6 +79,10 @@ int RunOptimize(const OptimizeArgs& args) {
   AtomicFile json_file;
   if (!args.json_path.empty()) {
     if (Status s = json_file.Open(args.json_path); !s.ok()) return Fail(s.message());
+  }
+  AtomicFile plot_file;
+  if (!args.plot.empty()) {
+    if (Status s = plot_file.Open(args.plot); !s.ok()) return Fail(s.message());
   }
 
   GraphReadOptions read_options;
@@ -107,6 +125,8 @@ int RunOptimize(const OptimizeArgs& args) {
                 num_components);
   }
 
+  std::vector<Eigen::Vector2d> poses_before, landmarks_before;
+  if (!args.plot.empty()) Positions(graph, &poses_before, &landmarks_before);
   InstallInterruptHandler();
   options.callback = [&](const Optimizer::IterationReport& it) {
     if (!args.quiet) {
@@ -131,6 +151,28 @@ int RunOptimize(const OptimizeArgs& args) {
   if (Status s = WriteG2o(doc, output.stream()); !s.ok()) return Fail(s.message());
   if (Status s = output.Commit(); !s.ok()) return Fail(s.message());
 
+  if (!args.plot.empty()) {
+    std::vector<Eigen::Vector2d> poses_after, landmarks_after;
+    Positions(graph, &poses_after, &landmarks_after);
+    SvgPlot::Options o;
+    char title[160];
+    std::snprintf(title,
+                  sizeof(title),
+                  "Before and after optimisation (chi2 %.6g -> %.6g)",
+                  summary.initial_chi2,
+                  summary.final_chi2);
+    o.title = title;
+    o.x_label = "x [m]";
+    o.y_label = "y [m]";
+    o.equal_aspect = true;
+    SvgPlot plot(o);
+    plot.AddLine("initial guess", poses_before, "#999999", 1.0, true);
+    plot.AddLine("optimised", poses_after, "#1f77b4", 1.5);
+    if (!landmarks_after.empty())
+      plot.AddPoints("optimised landmarks", landmarks_after, "#d62728", 2.0);
+    plot_file.stream() << plot.ToSvg();
+    if (Status s = plot_file.Commit(); !s.ok()) return Fail(s.message());
+  }
   const double total_s = since_start();
   if (args.solver_report) std::printf("%s\n", summary.solver_report.c_str());
   std::printf("%s\n", summary.BriefReport().c_str());
@@ -173,6 +215,7 @@ void AddOptimizeCommand(CLI::App* app, std::function<int()>* run) {
   cmd->add_flag("--skip-unknown", args->skip_unknown, "Skip lines with unknown tags");
   cmd->add_option("--threads", args->threads, "Threads for Ceres")->check(CLI::PositiveNumber);
   cmd->add_flag("--quiet", args->quiet, "No per-iteration lines");
+  cmd->add_option("--plot", args->plot, "Draw the graph before and after as SVG here");
   cmd->add_flag("--solver-report",
                 args->solver_report,
                 "Print Ceres's full report (time per phase) after the solve");

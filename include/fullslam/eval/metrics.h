@@ -64,6 +64,26 @@ Result<ErrorStats> AbsoluteTrajectoryError(const std::vector<TimedPosition>& est
                                            double max_dt_s,
                                            Alignment* alignment = nullptr);
 
+// A pose with its time stamp (2D poses as Pose3 about z).
+struct TimedPose {
+  double time_s = 0.0;
+  Eigen::Quaterniond rotation = Eigen::Quaterniond::Identity();
+  Eigen::Vector3d translation = Eigen::Vector3d::Zero();
+};
+
+struct RpeStats {
+  ErrorStats translation;  // [m] per `delta` frames.
+  ErrorStats rotation;     // [rad]
+};
+
+// Relative pose error over `delta` frames: for truth-associated pairs (i,
+// i + delta), E = (G_i⁻¹ G_j)⁻¹ (X_i⁻¹ X_j); translation ‖t_E‖, rotation
+// the angle of R_E. Needs no alignment (it is invariant to one).
+Result<RpeStats> RelativePoseError(const std::vector<TimedPose>& estimate,
+                                   const std::vector<TimedPose>& truth,
+                                   int delta,
+                                   double max_dt_s);
+
 // Two-sided bounds for the average of `runs` chi-square values of `dof`
 // degrees of freedom at `probability` (0.95: the 95% interval):
 // [χ²_{runs·dof}((1−p)/2), χ²_{runs·dof}((1+p)/2)] / runs.
