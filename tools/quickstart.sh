@@ -9,7 +9,8 @@
 #   FULLSLAM_WERROR=ON makes warnings errors, as CI does);
 # - runs the main job on the default data: optimises the simulated
 #   Manhattan run data/sim_manhattan.g2o into build/demo/ (optimised graph and
-#   JSON summary).
+#   JSON summary), and runs the EKF baseline on data/sim_uniform.log with its
+#   plots and HTML report (build/demo/ekf_sim_uniform/report.html).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -32,4 +33,7 @@ cmake --build build --parallel "$(nproc)"
 mkdir -p build/demo
 build/tools/fullslam optimize data/sim_manhattan.g2o -o build/demo/sim_manhattan.optimized.g2o \
   --json build/demo/summary.json
-echo "quickstart: done; outputs in build/demo/. Next: ctest --test-dir build --output-on-failure"
+# The EKF baseline on a simulated run, with its plots and HTML report.
+build/tools/fullslam ekf data/sim_uniform.log -o build/demo/ekf_sim_uniform --association jcbb
+build/tools/fullslam plot build/demo/ekf_sim_uniform
+echo "quickstart: done; outputs in build/demo/ (report: build/demo/ekf_sim_uniform/report.html). Next: ctest --test-dir build --output-on-failure"

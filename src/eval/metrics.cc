@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <tuple>
 
 #include <Eigen/Geometry>
 #include <boost/math/distributions/chi_squared.hpp>
@@ -174,6 +175,65 @@ std::pair<double, double> ChiSquareBounds(int dof, int runs, double probability)
   const double lower = boost::math::quantile(chi2, (1.0 - probability) / 2.0);
   const double upper = boost::math::quantile(chi2, (1.0 + probability) / 2.0);
   return {lower / runs, upper / runs};
+}
+
+MonteCarloSummary SummarizeMonteCarlo(const std::vector<std::vector<double>>& series,
+                                      int dof,
+                                      double probability) {
+  MonteCarloSummary out;
+  std::size_t steps = 0;
+  for (const auto& run : series) steps = std::max(steps, run.size());
+  out.average.assign(steps, 0.0);
+  out.runs.assign(steps, 0);
+  for (const auto& run : series) {
+    for (std::size_t k = 0; k < run.size(); ++k) {
+      out.average[k] += run[k];
+      ++out.runs[k];
+    }
+  }
+  const int total_runs = static_cast<int>(series.size());
+  if (total_runs == 0 || steps == 0) return out;
+  std::tie(out.lower, out.upper) = ChiSquareBounds(dof, total_runs, probability);
+  std::size_t inside = 0;
+  double sum = 0;
+  for (std::size_t k = 0; k < steps; ++k) {
+    out.average[k] /= out.runs[k];
+    const auto [lo, hi] = out.runs[k] == total_runs
+                              ? std::pair{out.lower, out.upper}
+                              : ChiSquareBounds(dof, out.runs[k], probability);
+    inside += out.average[k] >= lo && out.average[k] <= hi;
+    sum += out.average[k];
+  }
+  out.fraction_inside = static_cast<double>(inside) / static_cast<double>(steps);
+  out.overall_average = sum / static_cast<double>(steps);
+  return out;
+}
+
+LandmarkErrorStats LandmarkError(const std::vector<Eigen::Vector2d>& estimate,
+                                 const std::vector<Eigen::Vector2d>& truth,
+                                 const Alignment& alignment,
+                                 double max_distance) {
+  // Greedy by distance over all pairs: each landmark matched at most once.
+  std::vector<std::tuple<double, std::size_t, std::size_t>> pairs;
+  for (std::size_t i = 0; i < estimate.size(); ++i) {
+    const Eigen::Vector3d p = alignment.Apply(Eigen::Vector3d(estimate[i].x(), estimate[i].y(), 0));
+    for (std::size_t j = 0; j < truth.size(); ++j) {
+      const double d = (p.head<2>() - truth[j]).norm();
+      if (d <= max_distance) pairs.emplace_back(d, i, j);
+    }
+  }
+  std::sort(pairs.begin(), pairs.end());
+  std::vector<char> used_e(estimate.size(), 0), used_t(truth.size(), 0);
+  std::vector<double> errors;
+  for (const auto& [d, i, j] : pairs) {
+    if (used_e[i] || used_t[j]) continue;
+    used_e[i] = used_t[j] = 1;
+    errors.push_back(d);
+  }
+  LandmarkErrorStats out;
+  out.unmatched = estimate.size() - errors.size();
+  out.error = Summarize(std::move(errors));
+  return out;
 }
 
 }  // namespace fullslam

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <functional>
 #include <limits>
 #include <sstream>
 
@@ -170,9 +171,13 @@ std::string SvgPlot::ToSvg() const {
       << "\" text-anchor=\"middle\">" << Escape(options_.x_label) << "</text>\n"
       << "<text transform=\"translate(20," << top + h / 2
       << ") rotate(-90)\" text-anchor=\"middle\">" << Escape(options_.y_label) << "</text>\n";
-  // Series, clipped to the plot area.
-  out << "<defs><clipPath id=\"area\"><rect x=\"" << left << "\" y=\"" << top << "\" width=\"" << w
-      << "\" height=\"" << h << "\"/></clipPath></defs>\n<g clip-path=\"url(#area)\">\n";
+  // Series, clipped to the plot area; the clip id is unique to this plot so
+  // that several plots can share one HTML page.
+  const std::string clip_id =
+      "area-" + std::to_string(std::hash<std::string>()(options_.title + options_.y_label));
+  out << "<defs><clipPath id=\"" << clip_id << "\"><rect x=\"" << left << "\" y=\"" << top
+      << "\" width=\"" << w << "\" height=\"" << h << "\"/></clipPath></defs>\n<g clip-path=\"url(#"
+      << clip_id << ")\">\n";
   for (const auto& s : series_) {
     out << "<g class=\"series\" data-name=\"" << Escape(s.name) << "\">\n";
     switch (s.kind) {

@@ -123,3 +123,31 @@ TEST(Rpe, OnAConstructedDriftHasTheKnownValue) {
 
 }  // namespace
 }  // namespace fullslam
+
+namespace fullslam {
+namespace {
+
+TEST(MonteCarlo, SummaryAveragesRunsAndCountsStepsInsideTheBounds) {
+  // 50 runs of 3-dof values all equal to 3 (the expectation): every step is inside.
+  std::vector<std::vector<double>> series(50, std::vector<double>(20, 3.0));
+  series[0][5] = 3.0 + 50 * 10.0;  // One wild run at step 5: average 13, outside.
+  const MonteCarloSummary s = SummarizeMonteCarlo(series, 3);
+  ASSERT_EQ(s.average.size(), 20u);
+  EXPECT_NEAR(s.average[0], 3.0, 1e-12);
+  EXPECT_NEAR(s.average[5], 13.0, 1e-12);
+  EXPECT_NEAR(s.fraction_inside, 19.0 / 20.0, 1e-12);
+  EXPECT_LT(s.lower, 3.0);
+  EXPECT_GT(s.upper, 3.0);
+}
+
+TEST(LandmarkError, MatchesEachEstimateToOneTrueLandmark) {
+  const std::vector<Eigen::Vector2d> truth = {{0, 0}, {10, 0}, {0, 10}};
+  const std::vector<Eigen::Vector2d> estimate = {{0.1, 0}, {10, 0.2}, {50, 50}};
+  const LandmarkErrorStats s = LandmarkError(estimate, truth, Alignment(), 1.0);
+  EXPECT_EQ(s.error.count, 2u);
+  EXPECT_EQ(s.unmatched, 1u);
+  EXPECT_NEAR(s.error.max, 0.2, 1e-12);
+}
+
+}  // namespace
+}  // namespace fullslam

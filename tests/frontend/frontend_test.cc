@@ -111,7 +111,7 @@ TEST(EkfFrontEnd, AverageNeesOverMonteCarloRunsIsWithinItsBounds) {
   // pose NEES over 30 runs lies inside its two-sided 95% bounds.
   const int runs = 30;
   const int steps = 60;
-  std::vector<double> sum(static_cast<std::size_t>(steps + 1), 0.0);
+  std::vector<std::vector<double>> series;
   for (int run = 0; run < runs; ++run) {
     Simulator::Options o;
     o.steps = steps;
@@ -122,22 +122,17 @@ TEST(EkfFrontEnd, AverageNeesOverMonteCarloRunsIsWithinItsBounds) {
     const SensorLog log = Simulate(o);
     const RunMetrics m = RunFilter(log, AssociationMethod::kKnown);
     ASSERT_EQ(m.nees_pose.size(), static_cast<std::size_t>(steps + 1));
-    for (std::size_t k = 0; k < m.nees_pose.size(); ++k) sum[k] += m.nees_pose[k].second / runs;
+    // Skip step 0: the known start (covariance 1e-10).
+    std::vector<double> nees;
+    for (std::size_t k = 1; k < m.nees_pose.size(); ++k) nees.push_back(m.nees_pose[k].second);
+    series.push_back(std::move(nees));
   }
-  const auto [lower, upper] = ChiSquareBounds(3, runs, 0.95);
-  // Skip step 0 (the known start, covariance 1e-10).
-  int inside = 0;
-  double overall = 0;
-  for (int k = 1; k <= steps; ++k) {
-    const double v = sum[static_cast<std::size_t>(k)];
-    inside += v >= lower && v <= upper;
-    overall += v / steps;
-  }
-  RecordProperty("overall_average_nees", std::to_string(overall));
-  RecordProperty("fraction_inside", std::to_string(static_cast<double>(inside) / steps));
-  EXPECT_GT(overall, lower);
-  EXPECT_LT(overall, upper);
-  EXPECT_GE(inside, static_cast<int>(0.85 * steps));
+  const MonteCarloSummary s = SummarizeMonteCarlo(series, 3, 0.95);
+  RecordProperty("overall_average_nees", std::to_string(s.overall_average));
+  RecordProperty("fraction_inside", std::to_string(s.fraction_inside));
+  EXPECT_GT(s.overall_average, s.lower);
+  EXPECT_LT(s.overall_average, s.upper);
+  EXPECT_GE(s.fraction_inside, 0.85);
 }
 
 }  // namespace

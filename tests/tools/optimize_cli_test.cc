@@ -3,6 +3,7 @@
 #include <sys/wait.h>
 
 #include <cstdio>
+#include <cstdlib>
 #include <fstream>
 #include <sstream>
 #include <string>
@@ -299,6 +300,36 @@ TEST(EkfCli, BadLogIsAClearError) {
   const RunResult r = RunCli("ekf " + bad + " -o " + TempPath("ekf_bad"));
   EXPECT_NE(r.exit_code, 0);
   EXPECT_THAT(r.output, HasSubstr("bad.log:3: time goes backwards"));
+}
+
+}  // namespace
+
+namespace {
+
+TEST(ReportCli, HtmlReportOpensInHeadlessChromium) {
+  if (!Exists("/usr/bin/chromium")) GTEST_SKIP() << "chromium is not installed; skipping";
+  const std::string dir = TempPath("report_out");
+  const std::string log = std::string(FULLSLAM_SOURCE_DIR) + "/data/sim_uniform.log";
+  ASSERT_EQ(RunCli("ekf " + log + " -o " + dir + " --association known").exit_code, 0);
+  const RunResult plot = RunCli("plot " + dir);
+  ASSERT_EQ(plot.exit_code, 0) << plot.output;
+  std::ifstream html(dir + "/report.html");
+  std::stringstream text;
+  text << html.rdbuf();
+  EXPECT_THAT(text.str(), HasSubstr("<table id=\"summary\">"));
+  EXPECT_THAT(text.str(), HasSubstr("<svg"));
+  const std::string png = dir + "/report.png";
+  std::remove(png.c_str());
+  const std::string command =
+      "/usr/bin/chromium --headless --no-sandbox --disable-gpu --disable-quic --no-first-run "
+      "--disable-background-networking --disable-component-update --disable-sync "
+      "--user-data-dir=" +
+      dir + "/chromium-profile --window-size=1100,2400 --screenshot=" + png + " file://" + dir +
+      "/report.html > /dev/null 2>&1";
+  ASSERT_EQ(std::system(command.c_str()), 0);
+  struct stat info {};
+  ASSERT_EQ(::stat(png.c_str(), &info), 0) << "no screenshot";
+  EXPECT_GT(info.st_size, 20000) << "the screenshot looks empty";
 }
 
 }  // namespace

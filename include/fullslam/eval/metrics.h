@@ -89,6 +89,32 @@ Result<RpeStats> RelativePoseError(const std::vector<TimedPose>& estimate,
 // [χ²_{runs·dof}((1−p)/2), χ²_{runs·dof}((1+p)/2)] / runs.
 std::pair<double, double> ChiSquareBounds(int dof, int runs, double probability);
 
+// A Monte Carlo consistency summary: per step, the average over runs of a
+// chi-square statistic (NEES/NIS) and whether it lies in its two-sided
+// bounds for that many runs.
+struct MonteCarloSummary {
+  std::vector<double> average;      // Per step.
+  std::vector<int> runs;            // Runs that had the step.
+  double lower = 0.0, upper = 0.0;  // Bounds for the full run count.
+  double fraction_inside = 0.0;
+  double overall_average = 0.0;  // Of all steps.
+};
+// `series[r][k]`: run r, step k (runs may have different lengths).
+MonteCarloSummary SummarizeMonteCarlo(const std::vector<std::vector<double>>& series,
+                                      int dof,
+                                      double probability = 0.95);
+
+// Landmark error: each estimated landmark matched to the nearest true one
+// (after `alignment`), unique matches within `max_distance`.
+struct LandmarkErrorStats {
+  ErrorStats error;           // [m] over matched landmarks.
+  std::size_t unmatched = 0;  // Estimated landmarks with no true one close enough.
+};
+LandmarkErrorStats LandmarkError(const std::vector<Eigen::Vector2d>& estimate,
+                                 const std::vector<Eigen::Vector2d>& truth,
+                                 const Alignment& alignment,
+                                 double max_distance);
+
 }  // namespace fullslam
 
 #endif  // FULLSLAM_EVAL_METRICS_H_
