@@ -251,10 +251,10 @@ TEST(OptimizeCliHostile, InterruptLeavesCompleteOutputOrNone) {
     std::size_t vertices = 0;
     std::string line;
     while (std::getline(o, line)) vertices += line.rfind("VERTEX_SE2", 0) == 0;
-    EXPECT_EQ(vertices, static_cast<std::size_t>(n)) << "complete output";
+    EXPECT_EQ(vertices, static_cast<std::size_t>(n)) << "complete output\n" << output;
   } else {
-    EXPECT_THAT(output, HasSubstr("interrupted; no output written"));
-    EXPECT_FALSE(Exists(out));
+    EXPECT_THAT(output, HasSubstr("interrupted; no output written")) << output;
+    EXPECT_FALSE(Exists(out)) << output;
   }
   // No temporary file is ever left behind.
   const std::string leftovers =

@@ -54,6 +54,8 @@ int Fail(const std::string& message) {
 }
 
 int RunOptimize(const OptimizeArgs& args) {
+  // First of all: a Ctrl-C at any point must leave no partial output.
+  InstallInterruptHandler();
   const auto start = std::chrono::steady_clock::now();
   auto since_start = [&] {
     return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
@@ -91,6 +93,7 @@ int RunOptimize(const OptimizeArgs& args) {
   if (!document.ok()) return Fail(document.status().message());
   GraphDocument& doc = *document;
   const double read_s = since_start();
+  if (Interrupted()) return Fail("interrupted; no output written");
   for (const auto& note : doc.notes) std::printf("note: %s\n", note.c_str());
   if (doc.skipped_unknown > 0) {
     std::printf("note: skipped %zu lines with unknown tags\n", doc.skipped_unknown);
@@ -127,7 +130,7 @@ int RunOptimize(const OptimizeArgs& args) {
 
   std::vector<Eigen::Vector2d> poses_before, landmarks_before;
   if (!args.plot.empty()) Positions(graph, &poses_before, &landmarks_before);
-  InstallInterruptHandler();
+  if (Interrupted()) return Fail("interrupted; no output written");
   options.callback = [&](const Optimizer::IterationReport& it) {
     if (!args.quiet) {
       std::printf("iteration %3d  chi2 %-16.10g step %-11.4g radius %-9.3g %s %.3f s\n",
