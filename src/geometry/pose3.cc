@@ -1,6 +1,7 @@
 #include "fullslam/geometry/pose3.h"
 
 #include <cmath>
+#include <limits>
 
 #include "fullslam/common/check.h"
 
@@ -43,7 +44,8 @@ Pose3::Pose3(const Eigen::Quaterniond& rotation, const Eigen::Vector3d& translat
     : q_(rotation), t_(translation) {
   const double norm = q_.norm();
   FULLSLAM_CHECK(norm > 0.0 && std::isfinite(norm)) << "quaternion norm " << norm;
-  q_.coeffs() /= norm;
+  // Idempotent: a quaternion already unit to rounding is kept bit for bit.
+  if (std::abs(norm - 1.0) > 8 * std::numeric_limits<double>::epsilon()) q_.coeffs() /= norm;
 }
 
 Pose3 Pose3::FromRollPitchYaw(const Eigen::Vector3d& t, double roll, double pitch, double yaw) {

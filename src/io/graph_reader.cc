@@ -4,6 +4,7 @@
 #include <cmath>
 #include <fstream>
 #include <istream>
+#include <limits>
 #include <set>
 #include <string_view>
 #include <tuple>
@@ -139,7 +140,11 @@ class Parser {
     if (!(norm > 1e-12) || !std::isfinite(norm)) {
       return TokenError(first, "a quaternion qx qy qz qw of non-zero norm");
     }
-    *q = Eigen::Quaterniond(c[3] / norm, c[0] / norm, c[1] / norm, c[2] / norm);
+    // Normalise, but leave a quaternion that is unit to rounding as it is,
+    // so that read → write → read keeps every double.
+    const double scale =
+        std::abs(norm - 1.0) <= 8 * std::numeric_limits<double>::epsilon() ? 1.0 : norm;
+    *q = Eigen::Quaterniond(c[3] / scale, c[0] / scale, c[1] / scale, c[2] / scale);
     return Status::Ok();
   }
 

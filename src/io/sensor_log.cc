@@ -1,6 +1,7 @@
 // Reader and writer of the sensor-log format (sensor_log.h).
 #include "fullslam/io/sensor_log.h"
 
+#include <algorithm>
 #include <fstream>
 #include <istream>
 #include <ostream>
@@ -229,7 +230,9 @@ Status LogParser::Line(std::string_view raw, std::size_t line_number) {
     scan.time_s = v[0];
     scan.var_range = v[2];
     scan.var_bearing = v[3];
-    scan.observations.reserve(n);
+    // The count comes from the file: never reserve more than a scan could
+    // plausibly hold (a hostile count must not allocate gigabytes).
+    scan.observations.reserve(std::min<std::size_t>(n, 4096));
     log_.records.emplace_back(std::move(scan));
     pending_observations_ = n;
     scan_line_ = line_;
