@@ -12,12 +12,16 @@ if [[ ! -f $build/CMakeCache.txt ]]; then
   CC=clang CXX=clang++ cmake -S . -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
     -DFULLSLAM_FUZZ=ON -DFULLSLAM_SANITIZERS="address;undefined" -DFULLSLAM_BUILD_TOOLS=OFF > /dev/null
 fi
-targets=(graph_reader_fuzzer sensor_log_fuzzer)
+targets=(graph_reader_fuzzer toro_reader_fuzzer sensor_log_fuzzer)
 cmake --build "$build" --target "${targets[@]}" --parallel "$(nproc)" > "$build/fuzz-build.log"
 status=0
 for target in "${targets[@]}"; do
   corpus=$(mktemp -d)
-  cp tests/data/* data/* "$corpus"/ 2>/dev/null || true
+  if [[ $target == toro_reader_fuzzer ]]; then
+    cp tests/fuzz/toro_seeds/* "$corpus"/
+  else
+    cp tests/data/* data/* "$corpus"/ 2>/dev/null || true
+  fi
   mkdir -p "tests/fuzz/regressions/$target"
   log="$build/$target.log"
   if "$build/tests/fuzz/$target" "$corpus" -max_total_time="$seconds" -timeout=10 \

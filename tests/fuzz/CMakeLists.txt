@@ -4,12 +4,13 @@
 set(FULLSLAM_FUZZ_SEEDS ${PROJECT_SOURCE_DIR}/tests/data ${PROJECT_SOURCE_DIR}/data)
 
 function(fullslam_add_fuzzer name source)
+  set(seeds ${FULLSLAM_FUZZ_SEEDS} ${ARGN})
   add_executable(${name}_replay ${source} replay_main.cc)
   target_link_libraries(${name}_replay PRIVATE fullslam::io)
   fullslam_set_warnings(${name}_replay)
   fullslam_set_sanitizers(${name}_replay)
   add_test(NAME ${name}_replays_seeds_and_regressions
-           COMMAND ${name}_replay ${FULLSLAM_FUZZ_SEEDS}
+           COMMAND ${name}_replay ${seeds}
                    ${CMAKE_CURRENT_SOURCE_DIR}/regressions/${name})
   if(FULLSLAM_FUZZ)
     add_executable(${name} ${source})
@@ -21,4 +22,8 @@ function(fullslam_add_fuzzer name source)
 endfunction()
 
 fullslam_add_fuzzer(graph_reader_fuzzer graph_reader_fuzzer.cc)
+# The TORO dialects (VERTEX2/EDGE2 in both information orders, EQUIV,
+# VERTEX3/EDGE3) go through the same reader: the same target, seeded with
+# TORO files only, so the fuzzer explores those tags.
+fullslam_add_fuzzer(toro_reader_fuzzer graph_reader_fuzzer.cc ${CMAKE_CURRENT_SOURCE_DIR}/toro_seeds)
 fullslam_add_fuzzer(sensor_log_fuzzer sensor_log_fuzzer.cc)
