@@ -3,10 +3,20 @@
 # runs each for a bounded time, seeded from tests/data and data/. A crash,
 # hang (> 10 s per input) or broken property stops the target and its input
 # is saved in tests/fuzz/regressions/<target>/, where ctest replays it.
-#   tools/fuzz.sh [SECONDS_PER_TARGET=30]
+#   tools/fuzz.sh [SECONDS_PER_TARGET=30]   a time-bounded campaign
+#   tools/fuzz.sh --runs N                   N executions per target with a fixed
+#                                            seed: deterministic, as CI runs it
 set -euo pipefail
 cd "$(dirname "$0")/.."
-seconds=${1:-30}
+seconds=30
+limit=()
+if [[ ${1:-} == --runs ]]; then
+  limit=(-runs="$2" -seed=1)
+  seconds="(${2} runs)"
+else
+  seconds=${1:-30}
+  limit=(-max_total_time="$seconds")
+fi
 build=build-fuzz
 if [[ ! -f $build/CMakeCache.txt ]]; then
   CC=clang CXX=clang++ cmake -S . -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
@@ -24,7 +34,7 @@ for target in "${targets[@]}"; do
   fi
   mkdir -p "tests/fuzz/regressions/$target"
   log="$build/$target.log"
-  if "$build/tests/fuzz/$target" "$corpus" -max_total_time="$seconds" -timeout=10 \
+  if "$build/tests/fuzz/$target" "$corpus" "${limit[@]}" -timeout=10 \
       -rss_limit_mb=2048 -max_len=4096 -print_final_stats=1 \
       -artifact_prefix="tests/fuzz/regressions/$target/" > "$log" 2>&1; then
     result=ok
@@ -33,7 +43,7 @@ for target in "${targets[@]}"; do
     status=1
   fi
   runs=$(grep -o 'stat::number_of_executed_units: *[0-9]*' "$log" | grep -o '[0-9]*$' || echo ?)
-  echo "fuzz: $target: $runs executions in ${seconds} s: $result"
+  echo "fuzz: $target: $runs executions, limit $seconds: $result"
   rm -rf "$corpus"
 done
 exit $status

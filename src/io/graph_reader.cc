@@ -638,6 +638,13 @@ Result<GraphDocument> Parser::Finish() {
   }
   for (const auto& [id, line] : point_vertex_lines_) collide = collide || is_pose_id(id);
   if (collide) {
+    // The shift must stay representable: ids up to 10^17 leave room for it.
+    constexpr Key kLargestShiftableId = 100000000000000000;  // 1e17
+    if (max_id > kLargestShiftableId) {
+      return Status::ParseError(name_ + ": point ids collide with pose ids and ids up to " +
+                                std::to_string(max_id) +
+                                " leave no room for a separate point id space (limit 1e17)");
+    }
     Key shift = 10;
     while (shift <= max_id) shift *= 10;
     doc_.landmark_id_shift = shift;

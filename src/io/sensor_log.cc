@@ -158,6 +158,10 @@ Status LogParser::Line(std::string_view raw, std::size_t line_number) {
     log_.name = std::string(rest);
   } else if (tag == "START") {
     double v[4];
+    if (!log_.records.empty()) {
+      return Error("START must come before every timed record (it is the initial pose)");
+    }
+    if (log_.start) return Error("a second START line");
     s = Count(5, "START t x y theta");
     if (s.ok()) s = Numbers(1, 4, v);
     if (s.ok()) s = Time(v[0]);
