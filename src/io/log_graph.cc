@@ -10,14 +10,6 @@ namespace fullslam {
 Result<LogGraph> GraphFromLog(const SensorLog& log) {
   LogGraph out;
   Graph& graph = out.graph;
-  Key max_landmark = -1;
-  for (const auto& [id, p] : log.landmarks) max_landmark = std::max<Key>(max_landmark, id);
-  for (const auto& r : log.records) {
-    if (const auto* scan = std::get_if<ScanRecord>(&r)) {
-      for (const auto& obs : scan->observations)
-        max_landmark = std::max<Key>(max_landmark, obs.true_id);
-    }
-  }
   // Landmark ids above every pose id: a power of ten beyond the pose count.
   Key offset = 10;
   while (offset <= static_cast<Key>(log.NumMotions()) + 1) offset *= 10;

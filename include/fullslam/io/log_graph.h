@@ -24,8 +24,8 @@ struct LogGraph {
   std::vector<Pose2> true_poses;  // Per pose, where the log has TRUTH at its time.
 };
 
-// Fails when the log has observations without true ids and
-// `require_true_ids` is set, or motion records with zero covariance.
+// Observations without a true landmark id (false or unknown) are left out;
+// variances are floored at 1e-12 so that the information stays finite.
 Result<LogGraph> GraphFromLog(const SensorLog& log);
 
 }  // namespace fullslam
