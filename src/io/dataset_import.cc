@@ -60,6 +60,27 @@ Status CheckTimeOrder(const Table& t, const std::string& path) {
   return Status::Ok();
 }
 
+// Rows with one time stamp (column 0) form a group: its time and its rows
+// [begin, end).
+void GroupByTime(const Table& t,
+                 std::vector<double>* times,
+                 std::vector<std::pair<std::size_t, std::size_t>>* rows) {
+  for (std::size_t i = 0; i < t.rows.size();) {
+    std::size_t j = i;
+    while (j < t.rows.size() && t.rows[j][0] == t.rows[i][0]) ++j;
+    times->push_back(t.rows[i][0]);
+    rows->emplace_back(i, j);
+    i = j;
+  }
+}
+
+std::vector<double> Times(const Table& t) {
+  std::vector<double> times;
+  times.reserve(t.rows.size());
+  for (const auto& r : t.rows) times.push_back(r[0]);
+  return times;
+}
+
 // Merges commands (each holding from its time to the next) with scans:
 // emits motion(t0, t1, command index) for every interval, split at scan
 // times, and scan(scan index) in time order. No motion before the first
@@ -124,17 +145,9 @@ Result<SensorLog> ImportVictoriaPark(const std::string& dir,
   log.start_time_s = inputs->rows.front()[0];
   // Scans: measurements with one time stamp.
   std::vector<double> scan_times;
-  std::vector<std::pair<std::size_t, std::size_t>> scan_rows;  // [begin, end)
-  for (std::size_t i = 0; i < measurements->rows.size();) {
-    std::size_t j = i;
-    while (j < measurements->rows.size() && measurements->rows[j][0] == measurements->rows[i][0])
-      ++j;
-    scan_times.push_back(measurements->rows[i][0]);
-    scan_rows.emplace_back(i, j);
-    i = j;
-  }
-  std::vector<double> command_times;
-  for (const auto& r : inputs->rows) command_times.push_back(r[0]);
+  std::vector<std::pair<std::size_t, std::size_t>> scan_rows;
+  GroupByTime(*measurements, &scan_times, &scan_rows);
+  const std::vector<double> command_times = Times(*inputs);
   auto increment = [&o](double dt) {
     return [&o, dt](const Eigen::Vector2d& u) {
       const double vc = u[0] / (1.0 - std::tan(u[1]) * o.H / o.L);
@@ -237,16 +250,8 @@ Result<SensorLog> ImportUtias(const std::string& dir, const UtiasOptions& o, Imp
   }
   std::vector<double> scan_times;
   std::vector<std::pair<std::size_t, std::size_t>> scan_rows;
-  for (std::size_t i = 0; i < measurements->rows.size();) {
-    std::size_t j = i;
-    while (j < measurements->rows.size() && measurements->rows[j][0] == measurements->rows[i][0])
-      ++j;
-    scan_times.push_back(measurements->rows[i][0]);
-    scan_rows.emplace_back(i, j);
-    i = j;
-  }
-  std::vector<double> command_times;
-  for (const auto& r : odometry->rows) command_times.push_back(r[0]);
+  GroupByTime(*measurements, &scan_times, &scan_rows);
+  const std::vector<double> command_times = Times(*odometry);
   std::size_t robots_seen = 0, unknown = 0, early = 0, kept = 0, negative = 0;
   Schedule(
       command_times,
