@@ -75,8 +75,8 @@ fullslam_add_module(sim
   SOURCES src/sim/simulator.cc
   DEPS fullslam::io)
 fullslam_add_module(backend
-  SOURCES src/backend/optimizer.cc src/backend/initialization.cc
-          src/backend/cost_functions.cc src/backend/manifolds.cc
+  SOURCES src/backend/optimizer.cc src/backend/initialization.cc src/backend/mapper.cc
+          src/backend/solve.cc src/backend/cost_functions.cc src/backend/manifolds.cc
   DEPS fullslam::graph
   PRIVATE_DEPS Ceres::ceres nlohmann_json::nlohmann_json)
 

@@ -192,6 +192,23 @@ class PriorPointCost final : public ceres::SizedCostFunction<N, N> {
   Eigen::Matrix<double, N, N> u_;
 };
 
+// e = (pⱼ − pᵢ) − z: linear, Jacobians −U and U.
+class BetweenPoint2Cost final : public ceres::SizedCostFunction<2, 2, 2> {
+ public:
+  BetweenPoint2Cost(const Eigen::Vector2d& z, const Eigen::Matrix2d& u) : z_(z), u_(u) {}
+  bool Evaluate(double const* const* p, double* residuals, double** jacobians) const override {
+    const Eigen::Map<const Eigen::Vector2d> a(p[0]), b(p[1]);
+    Eigen::Map<Eigen::Vector2d>{residuals} = u_ * (b - a - z_);
+    if (jacobians != nullptr && jacobians[0] != nullptr) RowMajorMap<2, 2>{jacobians[0]} = -u_;
+    if (jacobians != nullptr && jacobians[1] != nullptr) RowMajorMap<2, 2>{jacobians[1]} = u_;
+    return true;
+  }
+
+ private:
+  Eigen::Vector2d z_;
+  Eigen::Matrix2d u_;
+};
+
 }  // namespace
 
 Eigen::MatrixXd SqrtInformation(const Factor& factor) {
@@ -215,6 +232,8 @@ std::unique_ptr<ceres::CostFunction> MakeCostFunction(const Factor& f, const Gra
       return std::make_unique<PosePoint2Cost<false>>(Eigen::Vector2d(z[0], z[1]), u);
     case FactorType::kRangeBearing2:
       return std::make_unique<PosePoint2Cost<true>>(Eigen::Vector2d(z[0], z[1]), u);
+    case FactorType::kBetweenPoint2:
+      return std::make_unique<BetweenPoint2Cost>(Eigen::Vector2d(z[0], z[1]), u);
     case FactorType::kPosePoint3:
       return std::make_unique<PosePoint3Cost>(
           Eigen::Vector3d(z[0], z[1], z[2]), graph.se3_offsets().at(f.offset_id), u);

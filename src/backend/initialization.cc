@@ -81,6 +81,11 @@ bool Propagate(const Factor& f, const Graph& graph, const Variable& source, Vari
       target->SetPoint3(sensor.TransformFrom(Eigen::Vector3d(z[0], z[1], z[2])));
       return true;
     }
+    case FactorType::kBetweenPoint2: {
+      const Eigen::Vector2d d(z[0], z[1]);
+      target->SetPoint2(source.AsPoint2() + (forward ? d : Eigen::Vector2d(-d)));
+      return true;
+    }
     case FactorType::kPrior:
       return false;
   }

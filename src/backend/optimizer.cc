@@ -12,6 +12,7 @@
 
 #include "backend/cost_functions.h"
 #include "backend/manifolds.h"
+#include "backend/solve.h"
 #include "fullslam/graph/factor_errors.h"
 
 namespace fullslam {
@@ -167,44 +168,6 @@ std::vector<Key> ChooseGauge(const Graph& graph, const std::vector<Key>& extra) 
   return gauge;
 }
 
-namespace {
-
-class CallbackAdapter final : public ceres::IterationCallback {
- public:
-  CallbackAdapter(const std::function<bool(const Optimizer::IterationReport&)>& callback,
-                  std::chrono::steady_clock::time_point start)
-      : callback_(callback), start_(start) {}
-  ceres::CallbackReturnType operator()(const ceres::IterationSummary& s) override {
-    Optimizer::IterationReport r;
-    r.iteration = s.iteration;
-    r.chi2 = 2.0 * s.cost;
-    r.step_norm = s.step_norm;
-    r.trust_region_radius = s.trust_region_radius;
-    r.step_accepted = s.step_is_successful;
-    r.time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
-    if (!std::isfinite(s.cost)) return ceres::SOLVER_ABORT;
-    return callback_(r) ? ceres::SOLVER_CONTINUE : ceres::SOLVER_ABORT;
-  }
-
- private:
-  const std::function<bool(const Optimizer::IterationReport&)>& callback_;
-  std::chrono::steady_clock::time_point start_;
-};
-
-ceres::LossFunction* MakeLoss(const RobustLoss& robust) {
-  switch (robust.kernel) {
-    case RobustKernel::kNone:
-      return nullptr;
-    case RobustKernel::kHuber:
-      return new ceres::HuberLoss(robust.scale);
-    case RobustKernel::kCauchy:
-      return new ceres::CauchyLoss(robust.scale);
-  }
-  return nullptr;
-}
-
-}  // namespace
-
 Optimizer::Summary Optimizer::Optimize(Graph* graph) const {
   const auto start = std::chrono::steady_clock::now();
   auto elapsed = [&] {
@@ -286,7 +249,7 @@ Optimizer::Summary Optimizer::Optimize(Graph* graph) const {
       blocks.push_back(block);
     }
     problem.AddResidualBlock(
-        internal::MakeCostFunction(f, *graph).release(), MakeLoss(f.robust), blocks);
+        internal::MakeCostFunction(f, *graph).release(), internal::MakeLoss(f.robust), blocks);
     ++summary.num_factors;
   }
   std::unordered_set<Key> constant(summary.gauge.begin(), summary.gauge.end());
@@ -302,98 +265,23 @@ Optimizer::Summary Optimizer::Optimize(Graph* graph) const {
   }
   summary.num_residuals = static_cast<std::size_t>(problem.NumResiduals());
 
-  ceres::Solver::Options solver;
-  solver.max_num_iterations = options_.max_iterations;
-  solver.num_threads = options_.num_threads;
-  solver.function_tolerance = options_.function_tolerance;
-  solver.gradient_tolerance = options_.gradient_tolerance;
-  solver.parameter_tolerance = options_.parameter_tolerance;
-  solver.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
-  solver.logging_type = ceres::SILENT;
-  solver.minimizer_progress_to_stdout = false;
-  switch (options_.minimizer) {
-    case MinimizerType::kLevenbergMarquardt:
-      solver.trust_region_strategy_type = ceres::LEVENBERG_MARQUARDT;
-      break;
-    case MinimizerType::kDogleg:
-      solver.trust_region_strategy_type = ceres::DOGLEG;
-      break;
-    case MinimizerType::kGaussNewton:
-      // A trust region so large that the LM damping (1/radius) vanishes:
-      // accepted steps are Gauss–Newton steps; a rejected one shrinks it.
-      solver.trust_region_strategy_type = ceres::LEVENBERG_MARQUARDT;
-      solver.initial_trust_region_radius = 1e12;
-      solver.max_trust_region_radius = 1e16;
-      break;
-  }
-  bool schur = options_.linear_solver == LinearSolverChoice::kSchur;
-  if (options_.linear_solver == LinearSolverChoice::kAuto) {
-    // Measured on Victoria Park (151 landmarks, 6969 poses): Schur 12.9 s,
-    // plain CHOLMOD 0.67 s. Schur pays off only when landmarks dominate.
-    schur = num_landmarks > num_poses;
-  }
-  if (schur && num_landmarks > 0) {
-    solver.linear_solver_type = ceres::SPARSE_SCHUR;
-    auto ordering = std::make_shared<ceres::ParameterBlockOrdering>();
+  std::vector<double*> landmark_blocks, pose_blocks;
+  const bool schur = internal::UseSchur(options_.linear_solver, num_poses, num_landmarks);
+  if (schur) {
     for (std::size_t i = 0; i < variables.size(); ++i) {
-      if (used[i])
-        ordering->AddElementToGroup(&parameters[offset[i]], IsPose(variables[i].type) ? 1 : 0);
+      if (used[i]) {
+        (IsPose(variables[i].type) ? pose_blocks : landmark_blocks)
+            .push_back(&parameters[offset[i]]);
+      }
     }
-    solver.linear_solver_ordering = ordering;
-    summary.linear_solver = "SPARSE_SCHUR (SUITE_SPARSE)";
-  } else {
-    solver.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
-    summary.linear_solver = "SPARSE_NORMAL_CHOLESKY (SUITE_SPARSE)";
   }
-  std::unique_ptr<CallbackAdapter> adapter;
-  const std::function<bool(const IterationReport&)> always = [](const IterationReport&) {
-    return true;
-  };
-  adapter =
-      std::make_unique<CallbackAdapter>(options_.callback ? options_.callback : always, start);
-  solver.callbacks.push_back(adapter.get());
-
-  std::string why;
-  if (!solver.IsValid(&why)) {
-    summary.termination = Termination::kFailure;
-    summary.message = "Ceres options: " + why;
-    summary.time_s = elapsed();
-    return summary;
-  }
-  ceres::Solver::Summary ceres_summary;
+  const ceres::Solver::Options solver =
+      internal::MakeSolverOptions(options_, schur, landmark_blocks, pose_blocks, &summary);
   if (summary.num_factors > 0 && summary.num_variables > 0) {
-    const auto solve_start = std::chrono::steady_clock::now();
-    ceres::Solve(solver, &problem, &ceres_summary);
-    summary.solve_time_s =
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - solve_start).count();
-    summary.iterations = static_cast<int>(ceres_summary.iterations.size()) - 1;
-    if (summary.iterations < 0) summary.iterations = 0;
-    switch (ceres_summary.termination_type) {
-      case ceres::CONVERGENCE:
-        summary.termination = Termination::kConverged;
-        break;
-      case ceres::NO_CONVERGENCE:
-        summary.termination = Termination::kNoConvergence;
-        break;
-      case ceres::USER_SUCCESS:
-        summary.termination = Termination::kConverged;
-        break;
-      case ceres::USER_FAILURE:
-        summary.termination = Termination::kUserAbort;
-        break;
-      case ceres::FAILURE:
-        summary.termination = Termination::kFailure;
-        break;
-    }
-    summary.message = ceres_summary.message;
-    summary.solver_report = ceres_summary.FullReport();
+    internal::RunCeres(options_, solver, &problem, start, &summary);
   } else {
     summary.termination = Termination::kConverged;
     summary.message = "nothing to optimise";
-  }
-  if (summary.termination == Termination::kUserAbort && !std::isfinite(ceres_summary.final_cost)) {
-    summary.termination = Termination::kFailure;
-    summary.message = "the cost became non-finite";
   }
   for (double p : parameters) {
     if (!std::isfinite(p)) {

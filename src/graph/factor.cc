@@ -137,6 +137,9 @@ Eigen::VectorXd FactorError(const Factor& f, const Graph& graph) {
                              it->second,
                              Eigen::Vector3d(f.measurement[0], f.measurement[1], f.measurement[2]));
     }
+    case FactorType::kBetweenPoint2:
+      return graph.variable(f.keys[1]).AsPoint2() - a.AsPoint2() -
+             Eigen::Vector2d(f.measurement[0], f.measurement[1]);
     case FactorType::kRangeBearing2:
       return RangeBearingError(a.AsPose2(),
                                graph.variable(f.keys[1]).AsPoint2(),

@@ -54,6 +54,8 @@ const char* ToString(FactorType type) {
       return "pose-point 3D";
     case FactorType::kRangeBearing2:
       return "range-bearing 2D";
+    case FactorType::kBetweenPoint2:
+      return "between XY";
   }
   return "unknown";
 }
@@ -192,6 +194,16 @@ Factor Factor::PosePoint2(Key pose,
                           const Eigen::Vector2d& z,
                           const Eigen::Matrix2d& information) {
   Factor f = MakeFactor<2>(FactorType::kPosePoint2, pose, point, information);
+  f.measurement[0] = z.x();
+  f.measurement[1] = z.y();
+  return f;
+}
+
+Factor Factor::BetweenPoint2(Key from,
+                             Key to,
+                             const Eigen::Vector2d& z,
+                             const Eigen::Matrix2d& information) {
+  Factor f = MakeFactor<2>(FactorType::kBetweenPoint2, from, to, information);
   f.measurement[0] = z.x();
   f.measurement[1] = z.y();
   return f;
@@ -375,11 +387,46 @@ bool TypeMatches(const Factor& f, int slot, VariableType type) {
       return type == (slot == 0 ? VariableType::kPose2 : VariableType::kPoint2);
     case FactorType::kPosePoint3:
       return type == (slot == 0 ? VariableType::kPose3 : VariableType::kPoint3);
+    case FactorType::kBetweenPoint2:
+      return type == VariableType::kPoint2;
   }
   return false;
 }
 
 }  // namespace
+
+void Graph::CheckFactor(const Factor& f,
+                        const std::string& label,
+                        std::vector<std::string>* errors) const {
+  const std::string name = label + " (" + ToString(f.type) + " " + std::to_string(f.keys[0]) +
+                           (f.num_keys() == 2 ? " " + std::to_string(f.keys[1]) : "") + ")";
+  for (int slot = 0; slot < f.num_keys(); ++slot) {
+    auto it = index_.find(f.keys[static_cast<std::size_t>(slot)]);
+    if (it == index_.end()) {
+      errors->push_back(name + " refers to missing variable " +
+                        std::to_string(f.keys[static_cast<std::size_t>(slot)]));
+      continue;
+    }
+    if (!TypeMatches(f, slot, variables_[it->second].type)) {
+      errors->push_back(name + " expects another type than variable " +
+                        std::to_string(variables_[it->second].id) + " (" +
+                        ToString(variables_[it->second].type) + ")");
+    }
+  }
+  if (f.num_keys() == 2 && f.keys[0] == f.keys[1]) {
+    errors->push_back(name + " connects a variable to itself");
+  }
+  if (!AllFinite(f.measurement.data(), 7))
+    errors->push_back(name + " has a non-finite measurement");
+  const std::string info_problem = CheckInformation(f.Information());
+  if (!info_problem.empty()) errors->push_back(name + ": " + info_problem);
+  if (f.type == FactorType::kPosePoint3 && se3_offsets_.count(f.offset_id) == 0) {
+    errors->push_back(name + " uses undefined PARAMS_SE3OFFSET " + std::to_string(f.offset_id));
+  }
+  if (f.robust.kernel != RobustKernel::kNone && !(f.robust.scale > 0.0)) {
+    errors->push_back(name + " has a robust kernel scale that is not positive");
+  }
+}
 
 ValidationReport Graph::Validate() const {
   ValidationReport report;
@@ -397,38 +444,11 @@ ValidationReport Graph::Validate() const {
   }
   for (std::size_t i = 0; i < factors_.size(); ++i) {
     const Factor& f = factors_[i];
-    const std::string name = "factor " + std::to_string(i) + " (" + ToString(f.type) + " " +
-                             std::to_string(f.keys[0]) +
-                             (f.num_keys() == 2 ? " " + std::to_string(f.keys[1]) : "") + ")";
     for (int slot = 0; slot < f.num_keys(); ++slot) {
       auto it = index_.find(f.keys[static_cast<std::size_t>(slot)]);
-      if (it == index_.end()) {
-        report.errors.push_back(name + " refers to missing variable " +
-                                std::to_string(f.keys[static_cast<std::size_t>(slot)]));
-        continue;
-      }
-      touched[it->second] = 1;
-      if (!TypeMatches(f, slot, variables_[it->second].type)) {
-        report.errors.push_back(name + " expects another type than variable " +
-                                std::to_string(variables_[it->second].id) + " (" +
-                                ToString(variables_[it->second].type) + ")");
-      }
+      if (it != index_.end()) touched[it->second] = 1;
     }
-    if (f.num_keys() == 2 && f.keys[0] == f.keys[1]) {
-      report.errors.push_back(name + " connects a variable to itself");
-    }
-    if (!AllFinite(f.measurement.data(), 7)) {
-      report.errors.push_back(name + " has a non-finite measurement");
-    }
-    const std::string info_problem = CheckInformation(f.Information());
-    if (!info_problem.empty()) report.errors.push_back(name + ": " + info_problem);
-    if (f.type == FactorType::kPosePoint3 && se3_offsets_.count(f.offset_id) == 0) {
-      report.errors.push_back(name + " uses undefined PARAMS_SE3OFFSET " +
-                              std::to_string(f.offset_id));
-    }
-    if (f.robust.kernel != RobustKernel::kNone && !(f.robust.scale > 0.0)) {
-      report.errors.push_back(name + " has a robust kernel scale that is not positive");
-    }
+    CheckFactor(f, "factor " + std::to_string(i), &report.errors);
   }
   for (std::size_t i = 0; i < variables_.size(); ++i) {
     if (!touched[i]) {

@@ -24,7 +24,7 @@ constexpr const char* kKnownTags =
     "VERTEX_SE2, VERTEX_XY, VERTEX_SE3:QUAT, VERTEX_TRACKXYZ, EDGE_SE2, EDGE_SE2_XY, "
     "EDGE_SE3:QUAT, EDGE_SE3_TRACKXYZ, PARAMS_SE3OFFSET, FIX, VERTEX2, EDGE2, EQUIV, VERTEX3, "
     "EDGE3, ODOMETRY, LANDMARK, LANDMARK2, BR, EDGE_RANGE_BEARING_SE2_XY, EDGE_PRIOR_SE2, "
-    "EDGE_PRIOR_XY, EDGE_PRIOR_SE3:QUAT, EDGE_PRIOR_XYZ";
+    "EDGE_PRIOR_XY, EDGE_PRIOR_SE3:QUAT, EDGE_PRIOR_XYZ, EDGE_XY_XY";
 
 // Information of EQUIV's zero-motion constraint (graph_io.h).
 constexpr double kEquivInformation = 1e6;
@@ -42,6 +42,8 @@ VariableType ExpectedType(const Factor& f, int slot) {
       return slot == 0 ? VariableType::kPose2 : VariableType::kPoint2;
     case FactorType::kPosePoint3:
       return slot == 0 ? VariableType::kPose3 : VariableType::kPoint3;
+    case FactorType::kBetweenPoint2:
+      return VariableType::kPoint2;
   }
   return VariableType::kPose2;
 }
@@ -395,6 +397,11 @@ Status Parser::ParseEdgePoint2(const char* tag) {
   if (s.ok() && covariance) s = CovarianceToInformation<2>(m, &information);
   if (!s.ok()) return s;
   if (!covariance) information = m;
+  if (t == "EDGE_XY_XY") {
+    Mentions(i, VariableType::kPoint2);
+    Mentions(l, VariableType::kPoint2, 1);
+    return AddFactor(Factor::BetweenPoint2(i, l, Eigen::Vector2d(z[0], z[1]), information), 4);
+  }
   Mentions(i, VariableType::kPose2);
   Mentions(l, VariableType::kPoint2, 1);
   return AddFactor(Factor::PosePoint2(i, l, Eigen::Vector2d(z[0], z[1]), information), 4);
@@ -587,6 +594,8 @@ Status Parser::ParseLine(std::string_view raw, std::size_t line_number) {
     s = ParseEdge3();
   else if (tag == "EDGE_SE2_XY")
     s = ParseEdgePoint2("EDGE_SE2_XY");
+  else if (tag == "EDGE_XY_XY")
+    s = ParseEdgePoint2("EDGE_XY_XY");
   else if (tag == "LANDMARK2")
     s = ParseEdgePoint2("LANDMARK2");
   else if (tag == "LANDMARK")

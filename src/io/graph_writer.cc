@@ -88,6 +88,13 @@ void WriteFactor(const Factor& f, LineWriter* w) {
           .Numbers(z, 2)
           .UpperTriangle(f.information, 2);
       break;
+    case FactorType::kBetweenPoint2:
+      w->Tag("EDGE_XY_XY")
+          .Id(f.keys[0])
+          .Id(f.keys[1])
+          .Numbers(z, 2)
+          .UpperTriangle(f.information, 2);
+      break;
     case FactorType::kPosePoint3:
       w->Tag("EDGE_SE3_TRACKXYZ")
           .Id(f.keys[0])

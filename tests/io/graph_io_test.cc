@@ -69,6 +69,21 @@ void ExpectRoundTrip(const std::string& path) {
 TEST(GraphIo, RoundTrip2dKeepsEveryDouble) { ExpectRoundTrip(Fixture("loop2d.g2o")); }
 TEST(GraphIo, RoundTrip3dKeepsEveryDouble) { ExpectRoundTrip(Fixture("loop3d.g2o")); }
 
+TEST(GraphIo, PointToPointEdgesRoundTrip) {
+  const std::string text =
+      "VERTEX_XY 1 0 0\nVERTEX_XY 2 1.5 -0.25\nEDGE_XY_XY 1 2 1.5 -0.25 4 0.5 2\n";
+  auto doc = ReadText(text);
+  ASSERT_TRUE(doc.ok()) << doc.status().ToString();
+  ASSERT_EQ(doc->graph.factors().size(), 1U);
+  EXPECT_EQ(doc->graph.factors()[0].type, FactorType::kBetweenPoint2);
+  EXPECT_EQ(doc->graph.factors()[0].information(0, 1), 0.5);
+  EXPECT_EQ(WriteText(*doc), text);
+  EXPECT_THAT(ReadText("VERTEX_SE2 1 0 0 0\nVERTEX_XY 2 0 0\nEDGE_XY_XY 1 2 1 1 1 0 1\n")
+                  .status()
+                  .message(),
+              HasSubstr("refers to vertex 1"));
+}
+
 TEST(GraphIo, WriteKeepsCommentsFixAndOrder) {
   auto doc = ReadGraphFile(Fixture("loop2d.g2o"));
   ASSERT_TRUE(doc.ok());

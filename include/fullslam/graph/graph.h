@@ -67,6 +67,7 @@ enum class FactorType {
   kPosePoint2,     // EDGE_SE2_XY: e = xᵢ⁻¹ ⊕ l − z.
   kPosePoint3,     // EDGE_SE3_TRACKXYZ: e = (xᵢ ⊕ offset)⁻¹ ⊕ l − z.
   kRangeBearing2,  // z = (r, φ): e = (‖l − t‖ − r, wrap(atan2(l − t) − θ − φ)).
+  kBetweenPoint2,  // EDGE_XY_XY: e = (pⱼ − pᵢ) − z; linear (GTSAM's BetweenFactor<Point2>).
 };
 const char* ToString(FactorType type);
 
@@ -109,6 +110,10 @@ struct Factor {
                            const Eigen::Vector3d& z,
                            const Eigen::Matrix3d& information,
                            int offset_id);
+  static Factor BetweenPoint2(Key from,
+                              Key to,
+                              const Eigen::Vector2d& z,
+                              const Eigen::Matrix2d& information);
   static Factor RangeBearing2(
       Key pose, Key point, double range, double bearing_rad, const Eigen::Matrix2d& information);
   static Factor PriorPose2(Key key, const Pose2& z, const Eigen::Matrix3d& information);
@@ -160,6 +165,11 @@ class Graph {
   // SE3 offset; warns of a variable no factor touches and of components
   // without a fixed variable.
   ValidationReport Validate() const;
+  // The factor checks of Validate() for one factor (against the variables
+  // now in the graph), each error prefixed with `label` and appended.
+  void CheckFactor(const Factor& factor,
+                   const std::string& label,
+                   std::vector<std::string>* errors) const;
 
  private:
   std::vector<Variable> variables_;

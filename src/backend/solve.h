@@ -1,0 +1,48 @@
+// What Optimizer and Mapper share about running Ceres: the loss for a
+// factor's robust kernel, the solver options from Optimizer::Options, the
+// linear-solver choice and one call of ceres::Solve with its outcome written
+// into an Optimizer::Summary.
+#ifndef FULLSLAM_SRC_BACKEND_SOLVE_H_
+#define FULLSLAM_SRC_BACKEND_SOLVE_H_
+
+#include <chrono>
+#include <cstddef>
+#include <vector>
+
+#include <ceres/ceres.h>
+
+#include "fullslam/backend/optimizer.h"
+
+namespace fullslam::internal {
+
+// The Ceres loss of `robust`, or nullptr for none (the caller's problem
+// takes ownership).
+ceres::LossFunction* MakeLoss(const RobustLoss& robust);
+
+// Whether to use sparse Schur (landmarks eliminated first) for `choice`.
+// kAuto: only when landmarks outnumber poses — measured on Victoria Park
+// (151 landmarks, 6969 poses): Schur 12.9 s, plain CHOLMOD 0.67 s.
+bool UseSchur(LinearSolverChoice choice, std::size_t num_poses, std::size_t num_landmarks);
+
+// Solver options from `options`, with the linear solver given by `schur`:
+// SPARSE_SCHUR with `landmarks` in the first elimination group and `poses`
+// in the second, else SPARSE_NORMAL_CHOLESKY; both with SuiteSparse.
+// Writes the linear solver's name into `summary`.
+ceres::Solver::Options MakeSolverOptions(const Optimizer::Options& options,
+                                         bool schur,
+                                         const std::vector<double*>& landmarks,
+                                         const std::vector<double*>& poses,
+                                         Optimizer::Summary* summary);
+
+// Runs ceres::Solve with `solver` (plus a callback that forwards to
+// options.callback and aborts on a non-finite cost) and fills termination,
+// message, iterations, solve_time_s and solver_report.
+void RunCeres(const Optimizer::Options& options,
+              ceres::Solver::Options solver,
+              ceres::Problem* problem,
+              std::chrono::steady_clock::time_point start,
+              Optimizer::Summary* summary);
+
+}  // namespace fullslam::internal
+
+#endif  // FULLSLAM_SRC_BACKEND_SOLVE_H_
