@@ -80,10 +80,14 @@ fullslam_add_module(backend
   DEPS fullslam::graph
   PRIVATE_DEPS Ceres::ceres nlohmann_json::nlohmann_json)
 
+fullslam_add_module(slam
+  SOURCES src/slam/online_slam.cc
+  DEPS fullslam::frontend fullslam::backend fullslam::eval)
+
 add_library(fullslam INTERFACE)
 add_library(fullslam::fullslam ALIAS fullslam)
 target_link_libraries(fullslam INTERFACE
-  fullslam::common fullslam::geometry fullslam::graph fullslam::io fullslam::sim fullslam::ekf fullslam::frontend fullslam::eval fullslam::report fullslam::backend)
+  fullslam::common fullslam::geometry fullslam::graph fullslam::io fullslam::sim fullslam::ekf fullslam::frontend fullslam::eval fullslam::report fullslam::backend fullslam::slam)
 set_target_properties(fullslam PROPERTIES EXPORT_NAME fullslam)
 install(TARGETS fullslam EXPORT fullslamTargets)
 install(DIRECTORY include/fullslam DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})

@@ -24,6 +24,7 @@ fullslam_add_test(report_test report/svg_plot_test.cc)
 fullslam_add_test(graph_test graph/graph_test.cc graph/factor_errors_test.cc)
 fullslam_add_test(io_test io/graph_io_test.cc io/sensor_log_test.cc io/dataset_import_test.cc)
 fullslam_add_test(sim_test sim/simulator_test.cc)
+fullslam_add_test(slam_test slam/online_slam_test.cc)
 fullslam_add_test(backend_test backend/optimizer_test.cc backend/manifolds_test.cc
                   backend/mapper_test.cc)
 target_include_directories(backend_test PRIVATE ${PROJECT_SOURCE_DIR}/src)

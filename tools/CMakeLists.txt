@@ -8,6 +8,9 @@ add_executable(fullslam_cli
   fullslam/ekf_command.cc
   fullslam/eval_command.cc
   fullslam/plot_command.cc
+  fullslam/run_command.cc
+  fullslam/consistency_command.cc
+  fullslam/run_outputs.cc
   fullslam/interrupt.cc)
 set_target_properties(fullslam_cli PROPERTIES OUTPUT_NAME fullslam)
 target_link_libraries(fullslam_cli PRIVATE fullslam::fullslam CLI11::CLI11 nlohmann_json::nlohmann_json)

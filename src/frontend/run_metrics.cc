@@ -4,9 +4,39 @@
 
 namespace fullslam {
 
+std::optional<ErrorStats> AteAgainstLog(const std::vector<TimedPosition>& estimate,
+                                        const SensorLog& log,
+                                        std::string* reference) {
+  std::vector<TimedPosition> truth, positions;
+  for (const auto& r : log.records) {
+    if (const auto* t = std::get_if<TruthRecord>(&r)) {
+      truth.push_back({t->time_s, Eigen::Vector3d(t->pose.x(), t->pose.y(), 0.0)});
+    } else if (const auto* p = std::get_if<PositionRecord>(&r)) {
+      positions.push_back({p->time_s, Eigen::Vector3d(p->position.x(), p->position.y(), 0.0)});
+    }
+  }
+  std::string used;
+  std::optional<ErrorStats> out;
+  if (!truth.empty()) {
+    auto ate = AbsoluteTrajectoryError(estimate, truth, AlignMode::kSe2, 1e-6);
+    if (ate.ok()) {
+      out = *ate;
+      used = "truth";
+    }
+  } else if (!positions.empty()) {
+    auto ate = AbsoluteTrajectoryError(estimate, positions, AlignMode::kSe2, 0.05);
+    if (ate.ok()) {
+      out = *ate;
+      used = "position";
+    }
+  }
+  if (reference != nullptr) *reference = used;
+  return out;
+}
+
 RunMetrics EvaluateRun(const EkfFrontEnd& frontend, const SensorLog& log) {
   RunMetrics m;
-  std::vector<TimedPosition> estimate, truth, positions;
+  std::vector<TimedPosition> estimate;
   for (const auto& e : frontend.trajectory()) {
     estimate.push_back({e.time_s, Eigen::Vector3d(e.pose.x(), e.pose.y(), 0.0)});
   }
@@ -16,7 +46,6 @@ RunMetrics EvaluateRun(const EkfFrontEnd& frontend, const SensorLog& log) {
   double nees_sum = 0;
   for (const auto& r : log.records) {
     if (const auto* t = std::get_if<TruthRecord>(&r)) {
-      truth.push_back({t->time_s, Eigen::Vector3d(t->pose.x(), t->pose.y(), 0.0)});
       while (j + 1 < trajectory.size() && trajectory[j].time_s < t->time_s) ++j;
       if (j < trajectory.size() && trajectory[j].time_s == t->time_s) {
         const Eigen::Vector3d e = trajectory[j].pose.Minus(t->pose);
@@ -24,24 +53,10 @@ RunMetrics EvaluateRun(const EkfFrontEnd& frontend, const SensorLog& log) {
         m.nees_pose.emplace_back(t->time_s, nees);
         nees_sum += nees;
       }
-    } else if (const auto* p = std::get_if<PositionRecord>(&r)) {
-      positions.push_back({p->time_s, Eigen::Vector3d(p->position.x(), p->position.y(), 0.0)});
     }
   }
   if (!m.nees_pose.empty()) m.nees_pose_mean = nees_sum / static_cast<double>(m.nees_pose.size());
-  if (!truth.empty()) {
-    auto ate = AbsoluteTrajectoryError(estimate, truth, AlignMode::kSe2, 1e-6);
-    if (ate.ok()) {
-      m.ate = *ate;
-      m.ate_reference = "truth";
-    }
-  } else if (!positions.empty()) {
-    auto ate = AbsoluteTrajectoryError(estimate, positions, AlignMode::kSe2, 0.05);
-    if (ate.ok()) {
-      m.ate = *ate;
-      m.ate_reference = "position";
-    }
-  }
+  m.ate = AteAgainstLog(estimate, log, &m.ate_reference);
   // Landmark NEES of the final confirmed map.
   const auto& landmarks = frontend.landmarks();
   double landmark_sum = 0;

@@ -16,6 +16,8 @@ void AddImportCommand(CLI::App* app, std::function<int()>* run);
 void AddEkfCommand(CLI::App* app, std::function<int()>* run);
 void AddEvalCommand(CLI::App* app, std::function<int()>* run);
 void AddPlotCommand(CLI::App* app, std::function<int()>* run);
+void AddRunCommand(CLI::App* app, std::function<int()>* run);
+void AddConsistencyCommand(CLI::App* app, std::function<int()>* run);
 
 }  // namespace fullslam::tools
 

@@ -1,6 +1,4 @@
 // fullslam ekf LOG -o OUTDIR: the EKF-SLAM baseline on a sensor log.
-#include <sys/stat.h>
-
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -17,6 +15,7 @@
 #include "fullslam/io/atomic_file.h"
 #include "fullslam/io/graph_io.h"
 #include "fullslam/io/sensor_log.h"
+#include "fullslam/run_outputs.h"
 
 namespace fullslam::tools {
 namespace {
@@ -36,58 +35,23 @@ int Fail(const std::string& message) {
   return 1;
 }
 
-// Optional numbers become JSON null.
-nlohmann::json Maybe(const std::optional<double>& v) {
-  return v ? nlohmann::json(*v) : nlohmann::json();
-}
-
 int RunEkf(const EkfArgs& args) {
   const auto start = std::chrono::steady_clock::now();
   auto method = AssociationMethodFromString(args.association);
   if (!method.ok()) return Fail(method.status().message());
-  if (::mkdir(args.output_dir.c_str(), 0755) != 0 && errno != EEXIST) {
-    return Fail("cannot create output folder '" + args.output_dir + "'");
-  }
-  AtomicFile trajectory_file, map_file, series_file, summary_file, truth_file, truth_map_file;
-  for (auto [file, name] : {std::pair{&trajectory_file, "trajectory.tum"},
-                            {&map_file, "map.txt"},
-                            {&series_file, "series.csv"},
-                            {&summary_file, "summary.json"}}) {
-    if (Status s = file->Open(args.output_dir + "/" + name); !s.ok()) return Fail(s.message());
+  OutputFolder out;
+  if (Status s = out.Create(args.output_dir); !s.ok()) return Fail(s.message());
+  // Open the outputs first, so an unwritable folder fails before any work.
+  auto trajectory_file = out.Open("trajectory.tum");
+  auto map_file = out.Open("map.txt");
+  auto series_file = out.Open("series.csv");
+  auto summary_file = out.Open("summary.json");
+  for (const auto* f : {&trajectory_file, &map_file, &series_file, &summary_file}) {
+    if (!f->ok()) return Fail(f->status().message());
   }
   auto log = ReadSensorLogFile(args.log);
   if (!log.ok()) return Fail(log.status().message());
-  // The truth beside the estimate, for `fullslam eval` and `fullslam plot`.
-  std::vector<TimedPose> truth;
-  for (const auto& r : log->records) {
-    if (const auto* t = std::get_if<TruthRecord>(&r)) {
-      TimedPose p;
-      p.time_s = t->time_s;
-      p.translation = Eigen::Vector3d(t->pose.x(), t->pose.y(), 0);
-      p.rotation = Eigen::Quaterniond(Eigen::AngleAxisd(t->pose.theta(), Eigen::Vector3d::UnitZ()));
-      truth.push_back(p);
-    } else if (const auto* g = std::get_if<PositionRecord>(&r)) {
-      TimedPose p;  // A position without heading: the identity rotation.
-      p.time_s = g->time_s;
-      p.translation = Eigen::Vector3d(g->position.x(), g->position.y(), 0);
-      truth.push_back(p);
-    }
-  }
-  if (!truth.empty()) {
-    if (Status s = truth_file.Open(args.output_dir + "/truth.tum"); !s.ok())
-      return Fail(s.message());
-    WriteTum(truth, truth_file.stream());
-  }
-  if (!log->landmarks.empty()) {
-    if (Status s = truth_map_file.Open(args.output_dir + "/truth_landmarks.txt"); !s.ok()) {
-      return Fail(s.message());
-    }
-    truth_map_file.stream() << "# id x y (truth)\n";
-    for (const auto& [id, p] : log->landmarks) {
-      truth_map_file.stream() << id << ' ' << FormatDouble(p.x()) << ' ' << FormatDouble(p.y())
-                              << '\n';
-    }
-  }
+  if (Status s = WriteTruth(*log, &out); !s.ok()) return Fail(s.message());
   EkfFrontEnd::Options options;
   options.association = *method;
   options.ekf.fej = args.fej;
@@ -101,69 +65,22 @@ int RunEkf(const EkfArgs& args) {
       std::chrono::duration<double>(std::chrono::steady_clock::now() - run_start).count();
   const RunMetrics metrics = EvaluateRun(frontend, *log);
 
-  auto& tum = trajectory_file.stream();
+  std::ostream& tum = *trajectory_file.value();
   tum << "# timestamp tx ty tz qx qy qz qw (fullslam ekf " << args.association << ")\n";
   std::vector<TimedPose> poses;
-  for (const auto& e : frontend.trajectory()) {
-    TimedPose p;
-    p.time_s = e.time_s;
-    p.translation = Eigen::Vector3d(e.pose.x(), e.pose.y(), 0);
-    p.rotation = Eigen::Quaterniond(Eigen::AngleAxisd(e.pose.theta(), Eigen::Vector3d::UnitZ()));
-    poses.push_back(p);
-  }
+  for (const auto& e : frontend.trajectory()) poses.push_back(ToTimedPose(e.time_s, e.pose));
   WriteTum(poses, tum);
-  auto& map = map_file.stream();
-  map << "# id x y cov_xx cov_xy cov_yy confirmed true_id\n";
-  for (std::size_t k = 0; k < frontend.landmarks().size(); ++k) {
-    const auto& l = frontend.landmarks()[k];
-    const Eigen::Vector2d p = frontend.ekf().landmark(static_cast<int>(k));
-    const Eigen::Matrix2d c = frontend.ekf().landmark_covariance(static_cast<int>(k));
-    map << l.id << ' ' << FormatDouble(p.x()) << ' ' << FormatDouble(p.y()) << ' '
-        << FormatDouble(c(0, 0)) << ' ' << FormatDouble(c(0, 1)) << ' ' << FormatDouble(c(1, 1))
-        << ' ' << (l.confirmed ? 1 : 0) << ' ' << l.true_id << '\n';
-  }
-  auto& series = series_file.stream();
-  series << "time_s,nees_pose\n";
-  for (const auto& [t, nees] : metrics.nees_pose)
-    series << FormatDouble(t) << ',' << FormatDouble(nees) << '\n';
+  WriteEkfMap(frontend, *map_file.value());
+  WriteNeesSeries(metrics, *series_file.value());
 
-  nlohmann::json j;
+  nlohmann::json j = EkfSummary(frontend, metrics);
   j["log"] = args.log;
   j["association"] = args.association;
   j["fej"] = args.fej;
-  j["ate_rmse"] = metrics.ate ? nlohmann::json(metrics.ate->rmse) : nlohmann::json();
-  j["ate_reference"] = metrics.ate_reference;
-  if (metrics.ate) {
-    j["ate"] = {{"rmse", metrics.ate->rmse},
-                {"mean", metrics.ate->mean},
-                {"median", metrics.ate->median},
-                {"max", metrics.ate->max},
-                {"count", metrics.ate->count}};
-  }
-  j["landmarks"] = frontend.num_confirmed();
-  j["landmarks_tentative"] =
-      static_cast<int>(frontend.landmarks().size()) - frontend.num_confirmed();
-  j["nees_pose_mean"] = Maybe(metrics.nees_pose_mean);
-  j["nees_landmark_mean"] = Maybe(metrics.nees_landmark_mean);
-  j["nis_mean"] = Maybe(metrics.nis_mean);
-  j["precision"] = Maybe(metrics.precision);
-  j["recall"] = Maybe(metrics.recall);
-  j["associations"] = metrics.associations;
-  j["ambiguous_dropped"] = metrics.ambiguous;
-  j["scans"] = frontend.scans().size();
-  j["jcbb_budget_exhausted_scans"] = frontend.jcbb_budget_exhaustions();
   j["run_time_s"] = run_s;
   j["time_s"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  summary_file.stream() << j.dump(2) << '\n';
-  for (AtomicFile* f : {&trajectory_file, &map_file, &series_file, &summary_file}) {
-    if (Status s = f->Commit(); !s.ok()) return Fail(s.message());
-  }
-  if (!truth.empty()) {
-    if (Status s = truth_file.Commit(); !s.ok()) return Fail(s.message());
-  }
-  if (!log->landmarks.empty()) {
-    if (Status s = truth_map_file.Commit(); !s.ok()) return Fail(s.message());
-  }
+  *summary_file.value() << j.dump(2) << '\n';
+  if (Status s = out.Commit(); !s.ok()) return Fail(s.message());
   auto show = [](const std::optional<double>& v) {
     return v ? std::to_string(*v) : std::string("n/a");
   };

@@ -20,6 +20,8 @@ int Main(int argc, char** argv) {
   fullslam::tools::AddSimulateCommand(&app, &run);
   fullslam::tools::AddImportCommand(&app, &run);
   fullslam::tools::AddEkfCommand(&app, &run);
+  fullslam::tools::AddRunCommand(&app, &run);
+  fullslam::tools::AddConsistencyCommand(&app, &run);
   fullslam::tools::AddEvalCommand(&app, &run);
   fullslam::tools::AddPlotCommand(&app, &run);
   try {

@@ -38,6 +38,14 @@ struct RunMetrics {
 
 RunMetrics EvaluateRun(const EkfFrontEnd& frontend, const SensorLog& log);
 
+// ATE (SE2-aligned) of `estimate` against the log's TRUTH poses (times
+// matched to 1 µs), or against its POSITION records (GPS; 50 ms) when it has
+// no truth; `reference` gets "truth", "position" or "". The one definition
+// the EKF, the graph and dead reckoning are all measured with.
+std::optional<ErrorStats> AteAgainstLog(const std::vector<TimedPosition>& estimate,
+                                        const SensorLog& log,
+                                        std::string* reference = nullptr);
+
 }  // namespace fullslam
 
 #endif  // FULLSLAM_FRONTEND_RUN_METRICS_H_

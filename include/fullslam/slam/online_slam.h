@@ -1,0 +1,116 @@
+// fullslam/slam/online_slam.h
+//
+// OnlineSlam: the whole data flow of DESIGN.md in one running system.
+// For each log record the EKF front end predicts, associates and corrects
+// (ekf_frontend.h); every decision also becomes a factor in a pose–landmark
+// graph that a Mapper (mapper.h) solves every `solve_every` motion steps and
+// at the end, warm-started. What it promises:
+//  - one pose per motion record (ODOM or VEL; pose 0 at the log's START),
+//    joined by an SE2 odometry factor with the EKF's own motion increment
+//    and covariance (VEL: the unicycle increment, J diag(σ²v, σ²ω) Jᵀ);
+//  - every observation the front end associated with a landmark becomes a
+//    range–bearing factor on the pose current at the scan, with
+//    R = diag(σ²r, σ²φ) of the scan; a landmark's factors enter the graph
+//    when the front end confirms it (those of its tentative sightings are
+//    kept until then) and are dropped with it if it is removed;
+//  - the graph uses exactly the front end's associations, so the EKF and
+//    graph estimates are comparable; the EKF runs on untouched by the graph;
+//  - new poses start at the odometry chained off the last optimised pose.
+// Pose ids are step numbers; landmark ids are landmark_id_offset() + the
+// front end's stable landmark id.
+#ifndef FULLSLAM_SLAM_ONLINE_SLAM_H_
+#define FULLSLAM_SLAM_ONLINE_SLAM_H_
+
+#include <functional>
+#include <map>
+#include <optional>
+#include <vector>
+
+#include "fullslam/backend/mapper.h"
+#include "fullslam/common/status.h"
+#include "fullslam/eval/metrics.h"
+#include "fullslam/frontend/ekf_frontend.h"
+#include "fullslam/io/sensor_log.h"
+
+namespace fullslam {
+
+class OnlineSlam {
+ public:
+  struct Options {
+    EkfFrontEnd::Options frontend;
+    // Minimiser, linear solver, tolerances for each periodic solve.
+    Optimizer::Options solver;
+    // Solve the graph every this many motion steps (0: only at the end).
+    int solve_every = 100;
+    // Keep the Ceres problem between solves (see Mapper::Options).
+    bool keep_problem = true;
+    // After every solve, the marginal covariance of the newest pose (for
+    // NEES against the truth); costs a covariance computation per solve.
+    bool marginals = false;
+
+    Status Validate() const;
+  };
+
+  // One periodic (or the final) solve.
+  struct SolveRecord {
+    int step = 0;  // Motion steps processed.
+    double log_time_s = 0.0;
+    std::size_t poses = 0, landmarks = 0, factors = 0;
+    Optimizer::Summary summary;
+    Key newest_pose = 0;
+    Pose2 newest_estimate;
+    std::optional<Eigen::Matrix3d> newest_covariance;  // With Options::marginals.
+  };
+
+  OnlineSlam(const SensorLog& log, Options options);
+
+  // Processes one record, in log order; solves when one is due.
+  Status Process(const LogRecord& record);
+  // The final solve (call once, after the last record).
+  Status Finish();
+  // Every record, then Finish(). `progress(done, total)` is called after
+  // each record when given.
+  Status Run(const SensorLog& log,
+             const std::function<void(std::size_t, std::size_t)>& progress = {});
+
+  const EkfFrontEnd& frontend() const { return frontend_; }
+  const Mapper& mapper() const { return mapper_; }
+  Mapper& mutable_mapper() { return mapper_; }
+  const std::vector<SolveRecord>& solves() const { return solves_; }
+  Key landmark_id_offset() const { return landmark_offset_; }
+
+  // The graph's trajectory (time of each pose's motion record) and the
+  // odometry-only one, and the graph's landmarks by front-end id.
+  std::vector<TimedPose> GraphTrajectory() const;
+  std::vector<TimedPose> DeadReckoning() const;
+  std::map<int, Eigen::Vector2d> GraphLandmarks() const;
+
+ private:
+  struct PendingFactor {
+    Key pose;
+    double range, bearing;
+    Eigen::Matrix2d information;
+  };
+
+  Status AddMotion(double time_s, const Pose2& increment, const Eigen::Matrix3d& covariance);
+  Status AddScanFactors(const ScanRecord& scan);
+  Status SolveNow();
+
+  Options options_;
+  EkfFrontEnd frontend_;
+  Mapper mapper_;
+  Key landmark_offset_ = 10;
+  Key current_pose_ = 0;
+  int steps_since_solve_ = 0;
+  std::vector<double> pose_times_;
+  std::vector<Pose2> dead_reckoning_;
+  // Landmarks in the graph, and factors of landmarks not yet confirmed.
+  std::map<int, bool> in_graph_;
+  std::map<int, std::vector<PendingFactor>> pending_;
+  std::vector<SolveRecord> solves_;
+  bool finished_ = false;
+};
+
+}  // namespace fullslam
+
+#endif  // FULLSLAM_SLAM_ONLINE_SLAM_H_

@@ -1,0 +1,187 @@
+#include "fullslam/slam/online_slam.h"
+
+#include <algorithm>
+#include <unordered_map>
+
+namespace fullslam {
+
+Status OnlineSlam::Options::Validate() const {
+  if (solve_every < 0) {
+    return Status::InvalidArgument("solve_every = " + std::to_string(solve_every) +
+                                   " must be >= 0");
+  }
+  return solver.Validate();
+}
+
+namespace {
+
+Mapper::Options MapperOptions(const OnlineSlam::Options& options) {
+  Mapper::Options m;
+  m.solver = options.solver;
+  m.solve_every = 0;  // OnlineSlam schedules the solves itself (in motion steps).
+  m.keep_problem = options.keep_problem;
+  return m;
+}
+
+TimedPose ToTimedPose(double time_s, const Pose2& pose) {
+  TimedPose p;
+  p.time_s = time_s;
+  p.translation = Eigen::Vector3d(pose.x(), pose.y(), 0.0);
+  p.rotation = Eigen::Quaterniond(Eigen::AngleAxisd(pose.theta(), Eigen::Vector3d::UnitZ()));
+  return p;
+}
+
+}  // namespace
+
+OnlineSlam::OnlineSlam(const SensorLog& log, Options options)
+    : options_(std::move(options)),
+      frontend_(log, options_.frontend),
+      mapper_(MapperOptions(options_)) {
+  while (landmark_offset_ <= static_cast<Key>(log.NumMotions()) + 1) landmark_offset_ *= 10;
+  const Pose2 start = log.start.value_or(Pose2());
+  (void)mapper_.AddPose(0, start);  // Held by the gauge (smallest id).
+  pose_times_.push_back(log.start_time_s.value_or(0.0));
+  dead_reckoning_.push_back(start);
+}
+
+Status OnlineSlam::Process(const LogRecord& record) {
+  if (finished_) return Status::InvalidArgument("OnlineSlam::Process after Finish");
+  if (Status s = frontend_.Process(record); !s.ok()) return s;
+  if (const auto* o = std::get_if<OdometryRecord>(&record)) {
+    return AddMotion(o->time_s, o->increment, o->covariance);
+  }
+  if (const auto* v = std::get_if<VelocityRecord>(&record)) {
+    Eigen::Matrix<double, 3, 2> J;
+    const Pose2 increment = UnicycleIncrement(v->v, v->omega, v->dt_s, &J);
+    const Eigen::Matrix3d covariance =
+        J * Eigen::Vector2d(v->var_v, v->var_omega).asDiagonal() * J.transpose();
+    return AddMotion(v->time_s, increment, covariance);
+  }
+  if (const auto* scan = std::get_if<ScanRecord>(&record)) return AddScanFactors(*scan);
+  return Status::Ok();
+}
+
+Status OnlineSlam::AddMotion(double time_s,
+                             const Pose2& increment,
+                             const Eigen::Matrix3d& covariance) {
+  if (options_.solve_every > 0 && steps_since_solve_ >= options_.solve_every) {
+    if (Status s = SolveNow(); !s.ok()) return s;
+  }
+  // A motion with (near) zero variance, e.g. standing still with a
+  // variance-free model, would give an infinite information: floor it as
+  // the log-to-graph conversion does.
+  const Eigen::Matrix3d information = (covariance + 1e-12 * Eigen::Matrix3d::Identity()).inverse();
+  const Key next = current_pose_ + 1;
+  auto added = mapper_.AddOdometry(current_pose_, next, increment, information);
+  if (!added.ok()) return added.status();
+  current_pose_ = next;
+  pose_times_.push_back(time_s);
+  dead_reckoning_.push_back(dead_reckoning_.back() * increment);
+  ++steps_since_solve_;
+  return Status::Ok();
+}
+
+Status OnlineSlam::AddScanFactors(const ScanRecord& scan) {
+  const auto& result = frontend_.scans().back();
+  const Eigen::Matrix2d information =
+      Eigen::Vector2d(1.0 / scan.var_range, 1.0 / scan.var_bearing).asDiagonal();
+  for (std::size_t i = 0; i < result.decisions.size(); ++i) {
+    const int id = result.decisions[i].landmark_id;
+    if (id < 0) continue;
+    pending_[id].push_back(
+        {current_pose_, scan.observations[i].range, scan.observations[i].bearing_rad, information});
+  }
+  for (int id : result.removed_ids) pending_.erase(id);
+  if (pending_.empty()) return Status::Ok();
+  // Move the factors of confirmed landmarks into the graph.
+  std::unordered_map<int, bool> confirmed;
+  for (const auto& l : frontend_.landmarks()) confirmed.emplace(l.id, l.confirmed);
+  for (auto it = pending_.begin(); it != pending_.end();) {
+    auto c = confirmed.find(it->first);
+    if (c == confirmed.end()) {  // Gone from the filter without a removal note.
+      it = pending_.erase(it);
+      continue;
+    }
+    if (!c->second) {
+      ++it;
+      continue;
+    }
+    const Key landmark = landmark_offset_ + it->first;
+    for (const PendingFactor& f : it->second) {
+      auto added = mapper_.AddRangeBearing(f.pose, landmark, f.range, f.bearing, f.information);
+      if (!added.ok()) return added.status();
+    }
+    in_graph_[it->first] = true;
+    it = pending_.erase(it);
+  }
+  return Status::Ok();
+}
+
+Status OnlineSlam::SolveNow() {
+  SolveRecord record;
+  record.summary = mapper_.Solve();
+  steps_since_solve_ = 0;
+  if (!record.summary.ok()) {
+    return Status::SolverFailure("solve at step " + std::to_string(current_pose_) +
+                                 " failed: " + record.summary.BriefReport());
+  }
+  record.step = static_cast<int>(current_pose_);
+  record.log_time_s = pose_times_.back();
+  record.poses = static_cast<std::size_t>(current_pose_) + 1;
+  record.landmarks = in_graph_.size();
+  record.factors = record.summary.num_factors;
+  record.newest_pose = current_pose_;
+  record.newest_estimate = mapper_.Pose2Estimate(current_pose_).value();
+  if (options_.marginals && current_pose_ > 0) {
+    auto covariance = mapper_.Marginal(current_pose_);
+    if (!covariance.ok()) return covariance.status();
+    record.newest_covariance = Eigen::Matrix3d(covariance.value());
+  }
+  solves_.push_back(std::move(record));
+  return Status::Ok();
+}
+
+Status OnlineSlam::Finish() {
+  if (finished_) return Status::Ok();
+  finished_ = true;
+  return SolveNow();
+}
+
+Status OnlineSlam::Run(const SensorLog& log,
+                       const std::function<void(std::size_t, std::size_t)>& progress) {
+  const std::size_t total = log.records.size();
+  for (std::size_t i = 0; i < total; ++i) {
+    if (Status s = Process(log.records[i]); !s.ok()) return s;
+    if (progress) progress(i + 1, total);
+  }
+  return Finish();
+}
+
+std::vector<TimedPose> OnlineSlam::GraphTrajectory() const {
+  std::vector<TimedPose> out;
+  out.reserve(pose_times_.size());
+  for (std::size_t k = 0; k < pose_times_.size(); ++k) {
+    out.push_back(
+        ToTimedPose(pose_times_[k], mapper_.graph().variable(static_cast<Key>(k)).AsPose2()));
+  }
+  return out;
+}
+
+std::vector<TimedPose> OnlineSlam::DeadReckoning() const {
+  std::vector<TimedPose> out;
+  out.reserve(pose_times_.size());
+  for (std::size_t k = 0; k < pose_times_.size(); ++k) {
+    out.push_back(ToTimedPose(pose_times_[k], dead_reckoning_[k]));
+  }
+  return out;
+}
+
+std::map<int, Eigen::Vector2d> OnlineSlam::GraphLandmarks() const {
+  std::map<int, Eigen::Vector2d> out;
+  for (const auto& [id, yes] : in_graph_) {
+    if (yes) out[id] = mapper_.graph().variable(landmark_offset_ + id).AsPoint2();
+  }
+  return out;
+}
+
+}  // namespace fullslam

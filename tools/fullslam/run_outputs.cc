@@ -1,0 +1,125 @@
+#include "fullslam/run_outputs.h"
+
+#include <sys/stat.h>
+
+#include <cerrno>
+
+#include "fullslam/eval/trajectory_file.h"
+#include "fullslam/io/graph_io.h"
+
+namespace fullslam::tools {
+
+Status OutputFolder::Create(const std::string& dir) {
+  dir_ = dir;
+  if (::mkdir(dir.c_str(), 0755) != 0 && errno != EEXIST) {
+    return Status::IoError("cannot create output folder '" + dir + "'");
+  }
+  return Status::Ok();
+}
+
+Result<std::ostream*> OutputFolder::Open(const std::string& name) {
+  files_.emplace_back();
+  if (Status s = files_.back().Open(dir_ + "/" + name); !s.ok()) return s;
+  return static_cast<std::ostream*>(&files_.back().stream());
+}
+
+Status OutputFolder::Commit() {
+  for (AtomicFile& f : files_) {
+    if (Status s = f.Commit(); !s.ok()) return s;
+  }
+  files_.clear();
+  return Status::Ok();
+}
+
+TimedPose ToTimedPose(double time_s, const Pose2& pose) {
+  TimedPose p;
+  p.time_s = time_s;
+  p.translation = Eigen::Vector3d(pose.x(), pose.y(), 0);
+  p.rotation = Eigen::Quaterniond(Eigen::AngleAxisd(pose.theta(), Eigen::Vector3d::UnitZ()));
+  return p;
+}
+
+std::vector<TimedPose> ReferencePoses(const SensorLog& log) {
+  std::vector<TimedPose> truth;
+  for (const auto& r : log.records) {
+    if (const auto* t = std::get_if<TruthRecord>(&r)) {
+      truth.push_back(ToTimedPose(t->time_s, t->pose));
+    } else if (const auto* g = std::get_if<PositionRecord>(&r)) {
+      TimedPose p;  // A position without heading: the identity rotation.
+      p.time_s = g->time_s;
+      p.translation = Eigen::Vector3d(g->position.x(), g->position.y(), 0);
+      truth.push_back(p);
+    }
+  }
+  return truth;
+}
+
+Status WriteTruth(const SensorLog& log, OutputFolder* out) {
+  const std::vector<TimedPose> truth = ReferencePoses(log);
+  if (!truth.empty()) {
+    auto file = out->Open("truth.tum");
+    if (!file.ok()) return file.status();
+    WriteTum(truth, *file.value());
+  }
+  if (!log.landmarks.empty()) {
+    auto file = out->Open("truth_landmarks.txt");
+    if (!file.ok()) return file.status();
+    std::ostream& o = *file.value();
+    o << "# id x y (truth)\n";
+    for (const auto& [id, p] : log.landmarks) {
+      o << id << ' ' << FormatDouble(p.x()) << ' ' << FormatDouble(p.y()) << '\n';
+    }
+  }
+  return Status::Ok();
+}
+
+void WriteEkfMap(const EkfFrontEnd& frontend, std::ostream& map) {
+  map << "# id x y cov_xx cov_xy cov_yy confirmed true_id\n";
+  for (std::size_t k = 0; k < frontend.landmarks().size(); ++k) {
+    const auto& l = frontend.landmarks()[k];
+    const Eigen::Vector2d p = frontend.ekf().landmark(static_cast<int>(k));
+    const Eigen::Matrix2d c = frontend.ekf().landmark_covariance(static_cast<int>(k));
+    map << l.id << ' ' << FormatDouble(p.x()) << ' ' << FormatDouble(p.y()) << ' '
+        << FormatDouble(c(0, 0)) << ' ' << FormatDouble(c(0, 1)) << ' ' << FormatDouble(c(1, 1))
+        << ' ' << (l.confirmed ? 1 : 0) << ' ' << l.true_id << '\n';
+  }
+}
+
+void WriteNeesSeries(const RunMetrics& metrics, std::ostream& series) {
+  series << "time_s,nees_pose\n";
+  for (const auto& [t, nees] : metrics.nees_pose) {
+    series << FormatDouble(t) << ',' << FormatDouble(nees) << '\n';
+  }
+}
+
+nlohmann::json Maybe(const std::optional<double>& v) {
+  return v ? nlohmann::json(*v) : nlohmann::json();
+}
+
+nlohmann::json EkfSummary(const EkfFrontEnd& frontend, const RunMetrics& metrics) {
+  nlohmann::json j;
+  j["ate_rmse"] = metrics.ate ? nlohmann::json(metrics.ate->rmse) : nlohmann::json();
+  j["ate_reference"] = metrics.ate_reference;
+  if (metrics.ate) {
+    j["ate"] = {{"rmse", metrics.ate->rmse},
+                {"mean", metrics.ate->mean},
+                {"median", metrics.ate->median},
+                {"max", metrics.ate->max},
+                {"count", metrics.ate->count}};
+  }
+  j["landmarks"] = frontend.num_confirmed();
+  j["landmarks_tentative"] =
+      static_cast<int>(frontend.landmarks().size()) - frontend.num_confirmed();
+  j["nees_pose_mean"] = Maybe(metrics.nees_pose_mean);
+  j["nees_landmark_mean"] = Maybe(metrics.nees_landmark_mean);
+  j["nis_mean"] = Maybe(metrics.nis_mean);
+  j["precision"] = Maybe(metrics.precision);
+  j["recall"] = Maybe(metrics.recall);
+  j["associations"] = metrics.associations;
+  j["ambiguous_dropped"] = metrics.ambiguous;
+  j["scans"] = frontend.scans().size();
+  j["jcbb_budget_exhausted_scans"] = frontend.jcbb_budget_exhaustions();
+  return j;
+}
+
+}  // namespace fullslam::tools

@@ -1,0 +1,55 @@
+// What `ekf`, `run` and `consistency` write alike: an output folder whose
+// files appear together at the end (or not at all), the truth beside the
+// estimates, the EKF's map and its summary block.
+#ifndef FULLSLAM_TOOLS_RUN_OUTPUTS_H_
+#define FULLSLAM_TOOLS_RUN_OUTPUTS_H_
+
+#include <deque>
+#include <optional>
+#include <ostream>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "fullslam/eval/metrics.h"
+#include "fullslam/frontend/ekf_frontend.h"
+#include "fullslam/frontend/run_metrics.h"
+#include "fullslam/io/atomic_file.h"
+#include "fullslam/io/sensor_log.h"
+
+namespace fullslam::tools {
+
+// Files in one folder, each written to a temporary and renamed on Commit().
+class OutputFolder {
+ public:
+  // Creates the folder if needed.
+  Status Create(const std::string& dir);
+  // Opens `name` in the folder; the stream is valid until Commit().
+  Result<std::ostream*> Open(const std::string& name);
+  Status Commit();
+  const std::string& dir() const { return dir_; }
+
+ private:
+  std::string dir_;
+  std::deque<AtomicFile> files_;
+};
+
+// A 2D pose as a TUM pose (rotation about z).
+TimedPose ToTimedPose(double time_s, const Pose2& pose);
+// The log's TRUTH poses, else its POSITION records (identity rotation).
+std::vector<TimedPose> ReferencePoses(const SensorLog& log);
+// Writes truth.tum and truth_landmarks.txt where the log has them.
+Status WriteTruth(const SensorLog& log, OutputFolder* out);
+// "# id x y cov_xx cov_xy cov_yy confirmed true_id" per EKF landmark.
+void WriteEkfMap(const EkfFrontEnd& frontend, std::ostream& out);
+// "time_s,nees_pose" per truth time.
+void WriteNeesSeries(const RunMetrics& metrics, std::ostream& out);
+// The EKF's figures: ate_rmse, ate{...}, landmarks, NEES, NIS, precision…
+nlohmann::json EkfSummary(const EkfFrontEnd& frontend, const RunMetrics& metrics);
+// Optional numbers become JSON null.
+nlohmann::json Maybe(const std::optional<double>& v);
+
+}  // namespace fullslam::tools
+
+#endif  // FULLSLAM_TOOLS_RUN_OUTPUTS_H_
