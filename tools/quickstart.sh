@@ -7,10 +7,12 @@
 #   (non-interactive apt-get; through sudo when not root);
 # - configures and builds into build/ (Release unless CMAKE_BUILD_TYPE is set;
 #   FULLSLAM_WERROR=ON makes warnings errors, as CI does);
-# - runs the main job on the default data: optimises the simulated
-#   Manhattan run data/sim_manhattan.g2o into build/demo/ (optimised graph and
-#   JSON summary), and runs the EKF baseline on data/sim_uniform.log with its
-#   plots and HTML report (build/demo/ekf_sim_uniform/report.html).
+# - runs the main job on the default data: online full SLAM (`fullslam run`:
+#   EKF front end, graph solved every 100 steps) on data/sim_uniform.log,
+#   printing its summary and writing both trajectories, both maps, the final
+#   graph, summary.json, the plots and the HTML report into build/demo/run/;
+#   then optimises the simulated Manhattan graph data/sim_manhattan.g2o
+#   (build/demo/sim_manhattan.optimized.g2o and its JSON summary).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -31,9 +33,10 @@ fi
 cmake --build build --parallel "$(nproc)"
 
 mkdir -p build/demo
+# The main job: online full SLAM on the default simulated log, its plots and report.
+build/tools/fullslam run data/sim_uniform.log -o build/demo/run --association jcbb --solve-every 100
+build/tools/fullslam plot build/demo/run
+# The offline optimiser on a simulated pose-landmark graph.
 build/tools/fullslam optimize data/sim_manhattan.g2o -o build/demo/sim_manhattan.optimized.g2o \
   --json build/demo/summary.json
-# The EKF baseline on a simulated run, with its plots and HTML report.
-build/tools/fullslam ekf data/sim_uniform.log -o build/demo/ekf_sim_uniform --association jcbb
-build/tools/fullslam plot build/demo/ekf_sim_uniform
-echo "quickstart: done; outputs in build/demo/ (report: build/demo/ekf_sim_uniform/report.html). Next: ctest --test-dir build --output-on-failure"
+echo "quickstart: done; outputs in build/demo/ (report: build/demo/run/report.html). Next: ctest --test-dir build --output-on-failure"

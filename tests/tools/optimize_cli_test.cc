@@ -306,11 +306,90 @@ TEST(EkfCli, BadLogIsAClearError) {
 
 namespace {
 
+nlohmann::json ReadJsonFile(const std::string& path) {
+  std::ifstream in(path);
+  return nlohmann::json::parse(in);
+}
+
+TEST(RunCli, WritesBothEstimatesTheGraphAndASummary) {
+  const std::string dir = TempPath("run_out");
+  const std::string log = std::string(FULLSLAM_SOURCE_DIR) + "/data/sim_uniform.log";
+  RunResult r = RunCli("run " + log + " -o " + dir + " --association jcbb --solve-every 100");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("ATE vs truth"));
+  EXPECT_THAT(r.output, HasSubstr("100%"));  // Progress lines (not a terminal).
+  const nlohmann::json j = ReadJsonFile(dir + "/summary.json");
+  for (const char* key : {"solves", "time_s", "realtime_factor", "log_duration_s"}) {
+    EXPECT_TRUE(j.contains(key)) << key;
+  }
+  const double graph_ate = j["graph"]["ate_rmse"].get<double>();
+  const double ekf_ate = j["ekf"]["ate_rmse"].get<double>();
+  EXPECT_LE(graph_ate, ekf_ate);
+  EXPECT_LT(ekf_ate, j["odometry"]["ate_rmse"].get<double>());
+  EXPECT_EQ(j["graph"]["landmarks"].get<int>(), j["ekf"]["landmarks"].get<int>());
+  EXPECT_EQ(j["solves"].get<int>(), 5);  // Every 100 of 500 steps, the last one at the end.
+  EXPECT_TRUE(j["solve_time_s"].contains("total"));
+  EXPECT_TRUE(j["solve_time_s"].contains("last"));
+  // The graph file is a g2o file the optimiser reads; the trajectory evaluates.
+  r = RunCli("optimize " + dir + "/graph.g2o -o " + dir + "/reopt.g2o --quiet");
+  EXPECT_EQ(r.exit_code, 0) << r.output;
+  r = RunCli("eval " + dir + "/graph_trajectory.tum " + dir + "/truth.tum --json " + dir +
+             "/eval.json");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NEAR(ReadJsonFile(dir + "/eval.json")["ate_rmse"].get<double>(), graph_ate, 1e-9);
+  r = RunCli("plot " + dir);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  for (const char* svg : {"trajectory.svg", "nees.svg", "solve_time.svg", "report.html"}) {
+    EXPECT_TRUE(Exists(dir + "/" + svg)) << svg;
+  }
+  std::ifstream t(dir + "/trajectory.svg");
+  std::stringstream text;
+  text << t.rdbuf();
+  EXPECT_THAT(text.str(), HasSubstr("graph (full SLAM)"));
+  EXPECT_THAT(text.str(), HasSubstr("odometry only"));
+}
+
+TEST(RunCli, BadInputIsAClearErrorAndWritesNothing) {
+  const std::string bad = WriteFile(
+      "bad_run.log", "FULLSLAM_LOG 1\nODOM 1 1 0 0 1 0 0 1 0 1\nODOM 0.5 1 0 0 1 0 0 1 0 1\n");
+  const std::string dir = TempPath("run_bad");
+  RunResult r = RunCli("run " + bad + " -o " + dir);
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_THAT(r.output, HasSubstr("bad_run.log:3"));
+  EXPECT_FALSE(Exists(dir + "/summary.json"));
+  EXPECT_FALSE(Exists(dir + "/graph.g2o"));
+  r = RunCli("run " + bad + " -o " + dir + " --solve-every -3");
+  EXPECT_NE(r.exit_code, 0);
+  r = RunCli("run " + bad + " -o " + dir + " --association magic");
+  EXPECT_THAT(r.output, HasSubstr("magic"));
+}
+
+TEST(ConsistencyCli, WritesBothEstimatorsNeesWithBounds) {
+  const std::string dir = TempPath("consistency_out");
+  RunResult r =
+      RunCli("consistency --world uniform --runs 3 --seed 4 --steps 60 --solve-every 10 -o " + dir);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const nlohmann::json j = ReadJsonFile(dir + "/consistency.json");
+  for (const char* who : {"ekf", "graph"}) {
+    const auto& s = j["pose_nees"][who];
+    EXPECT_EQ(s["average"].size(), 6U) << who;
+    EXPECT_LT(s["lower"].get<double>(), 3.0);
+    EXPECT_GT(s["upper"].get<double>(), 3.0);
+    EXPECT_GT(s["overall_average"].get<double>(), 0.5) << who;
+    EXPECT_LT(s["overall_average"].get<double>(), 10.0) << who;
+  }
+  EXPECT_GT(j["landmark_nees"]["count"].get<int>(), 10);
+  r = RunCli("plot " + dir);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_TRUE(Exists(dir + "/nees.svg"));
+  EXPECT_TRUE(Exists(dir + "/report.html"));
+}
+
 TEST(ReportCli, HtmlReportOpensInHeadlessChromium) {
   if (!Exists("/usr/bin/chromium")) GTEST_SKIP() << "chromium is not installed; skipping";
   const std::string dir = TempPath("report_out");
   const std::string log = std::string(FULLSLAM_SOURCE_DIR) + "/data/sim_uniform.log";
-  ASSERT_EQ(RunCli("ekf " + log + " -o " + dir + " --association known").exit_code, 0);
+  ASSERT_EQ(RunCli("run " + log + " -o " + dir + " --association known").exit_code, 0);
   const RunResult plot = RunCli("plot " + dir);
   ASSERT_EQ(plot.exit_code, 0) << plot.output;
   std::ifstream html(dir + "/report.html");
