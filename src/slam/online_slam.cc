@@ -42,6 +42,7 @@ OnlineSlam::OnlineSlam(const SensorLog& log, Options options)
   (void)mapper_.AddPose(0, start);  // Held by the gauge (smallest id).
   pose_times_.push_back(log.start_time_s.value_or(0.0));
   dead_reckoning_.push_back(start);
+  dead_reckoning_motion_ = start;
 }
 
 Status OnlineSlam::Process(const LogRecord& record) {
@@ -57,26 +58,49 @@ Status OnlineSlam::Process(const LogRecord& record) {
         J * Eigen::Vector2d(v->var_v, v->var_omega).asDiagonal() * J.transpose();
     return AddMotion(v->time_s, increment, covariance);
   }
-  if (const auto* scan = std::get_if<ScanRecord>(&record)) return AddScanFactors(*scan);
+  if (const auto* scan = std::get_if<ScanRecord>(&record)) {
+    if (Status s = FlushMotion(); !s.ok()) return s;
+    return AddScanFactors(*scan);
+  }
   return Status::Ok();
 }
 
 Status OnlineSlam::AddMotion(double time_s,
                              const Pose2& increment,
                              const Eigen::Matrix3d& covariance) {
+  if (!motion_pending_) {
+    pending_increment_ = increment;
+    pending_covariance_ = covariance;
+  } else {
+    // Σ ← J_a Σ J_aᵀ + J_b Σ_b J_bᵀ for the composition a ⊕ b.
+    Pose2::Jacobian J_a, J_b;
+    pending_increment_ = pending_increment_.Compose(increment, &J_a, &J_b);
+    pending_covariance_ =
+        J_a * pending_covariance_ * J_a.transpose() + J_b * covariance * J_b.transpose();
+  }
+  motion_pending_ = true;
+  pending_time_s_ = time_s;
+  dead_reckoning_motion_ = dead_reckoning_motion_ * increment;
+  return options_.pose_per_motion ? FlushMotion() : Status::Ok();
+}
+
+Status OnlineSlam::FlushMotion() {
+  if (!motion_pending_) return Status::Ok();
   if (options_.solve_every > 0 && steps_since_solve_ >= options_.solve_every) {
     if (Status s = SolveNow(); !s.ok()) return s;
   }
   // A motion with (near) zero variance, e.g. standing still with a
   // variance-free model, would give an infinite information: floor it as
   // the log-to-graph conversion does.
-  const Eigen::Matrix3d information = (covariance + 1e-12 * Eigen::Matrix3d::Identity()).inverse();
+  const Eigen::Matrix3d information =
+      (pending_covariance_ + 1e-12 * Eigen::Matrix3d::Identity()).inverse();
   const Key next = current_pose_ + 1;
-  auto added = mapper_.AddOdometry(current_pose_, next, increment, information);
+  auto added = mapper_.AddOdometry(current_pose_, next, pending_increment_, information);
   if (!added.ok()) return added.status();
   current_pose_ = next;
-  pose_times_.push_back(time_s);
-  dead_reckoning_.push_back(dead_reckoning_.back() * increment);
+  pose_times_.push_back(pending_time_s_);
+  dead_reckoning_.push_back(dead_reckoning_motion_);
+  motion_pending_ = false;
   ++steps_since_solve_;
   return Status::Ok();
 }
@@ -144,6 +168,7 @@ Status OnlineSlam::SolveNow() {
 Status OnlineSlam::Finish() {
   if (finished_) return Status::Ok();
   finished_ = true;
+  if (Status s = FlushMotion(); !s.ok()) return s;
   return SolveNow();
 }
 

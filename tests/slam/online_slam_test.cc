@@ -79,5 +79,51 @@ TEST(OnlineSlam, MarginalsGiveAPoseNeesPerSolve) {
   EXPECT_FALSE(slam.Process(log.records.front()).ok());  // After Finish().
 }
 
+TEST(OnlineSlam, MotionsBetweenScansAreComposedIntoOnePose) {
+  // Three ODOM records per scan; the composed increment is exact and its
+  // covariance the first-order propagation.
+  SensorLog log;
+  log.start = Pose2();
+  log.start_time_s = 0.0;
+  const Eigen::Matrix3d q = Eigen::Vector3d(1e-4, 1e-4, 1e-5).asDiagonal();
+  double t = 0;
+  for (int scan = 0; scan < 4; ++scan) {
+    for (int k = 0; k < 3; ++k) {
+      t += 0.1;
+      log.records.emplace_back(OdometryRecord{t, Pose2(0.1, 0.0, 0.05), q});
+    }
+    ScanRecord s;
+    s.time_s = t;
+    s.var_range = 0.01;
+    s.var_bearing = 1e-4;
+    log.records.emplace_back(s);
+  }
+  t += 0.1;
+  log.records.emplace_back(OdometryRecord{t, Pose2(0.1, 0.0, 0.05), q});  // After the last scan.
+  OnlineSlam::Options options;
+  options.frontend.association = AssociationMethod::kKnown;
+  OnlineSlam slam(log, options);
+  ASSERT_TRUE(slam.Run(log).ok());
+  EXPECT_EQ(slam.GraphTrajectory().size(), 6U);  // Start, 4 scans, the trailing motion.
+  const Factor& first = slam.mapper().graph().factors()[0];
+  Pose2::Jacobian J_a, J_b;
+  const Pose2 two = Pose2(0.1, 0, 0.05).Compose(Pose2(0.1, 0, 0.05), &J_a, &J_b);
+  Eigen::Matrix3d cov2 = J_a * q * J_a.transpose() + J_b * q * J_b.transpose();
+  Pose2::Jacobian K_a, K_b;
+  const Pose2 three = two.Compose(Pose2(0.1, 0, 0.05), &K_a, &K_b);
+  const Eigen::Matrix3d cov3 = K_a * cov2 * K_a.transpose() + K_b * q * K_b.transpose();
+  EXPECT_NEAR(first.measurement[0], three.x(), 1e-15);
+  EXPECT_NEAR(first.measurement[1], three.y(), 1e-15);
+  EXPECT_NEAR(first.measurement[2], three.theta(), 1e-15);
+  const Eigen::Matrix3d expected = (cov3 + 1e-12 * Eigen::Matrix3d::Identity()).inverse();
+  EXPECT_LT((first.Information() - expected).norm(), 1e-9 * expected.norm());
+  EXPECT_NEAR(slam.GraphTrajectory().back().time_s, t, 1e-12);
+
+  options.pose_per_motion = true;
+  OnlineSlam per_motion(log, options);
+  ASSERT_TRUE(per_motion.Run(log).ok());
+  EXPECT_EQ(per_motion.GraphTrajectory().size(), 14U);
+}
+
 }  // namespace
 }  // namespace fullslam

@@ -5,9 +5,13 @@
 // (ekf_frontend.h); every decision also becomes a factor in a pose–landmark
 // graph that a Mapper (mapper.h) solves every `solve_every` motion steps and
 // at the end, warm-started. What it promises:
-//  - one pose per motion record (ODOM or VEL; pose 0 at the log's START),
-//    joined by an SE2 odometry factor with the EKF's own motion increment
-//    and covariance (VEL: the unicycle increment, J diag(σ²v, σ²ω) Jᵀ);
+//  - one pose per scan (pose 0 at the log's START): the motion records
+//    (ODOM or VEL) since the last pose are composed into one SE2 odometry
+//    factor, with the EKF's own increments and covariances (VEL: the
+//    unicycle increment, J diag(σ²v, σ²ω) Jᵀ) propagated through the
+//    composition; motion after the last scan gets a pose of its own at the
+//    end. Logs with a scan after every motion (the simulator's) get a pose
+//    per motion record. Options::pose_per_motion gives that for any log;
 //  - every observation the front end associated with a landmark becomes a
 //    range–bearing factor on the pose current at the scan, with
 //    R = diag(σ²r, σ²φ) of the scan; a landmark's factors enter the graph
@@ -40,8 +44,11 @@ class OnlineSlam {
     EkfFrontEnd::Options frontend;
     // Minimiser, linear solver, tolerances for each periodic solve.
     Optimizer::Options solver;
-    // Solve the graph every this many motion steps (0: only at the end).
+    // Solve the graph every this many new poses (0: only at the end).
     int solve_every = 100;
+    // A pose per motion record instead of per scan (Victoria Park has 10
+    // motion records per scan: 69k poses instead of 7k).
+    bool pose_per_motion = false;
     // Keep the Ceres problem between solves (see Mapper::Options).
     bool keep_problem = true;
     // After every solve, the marginal covariance of the newest pose (for
@@ -93,6 +100,8 @@ class OnlineSlam {
   };
 
   Status AddMotion(double time_s, const Pose2& increment, const Eigen::Matrix3d& covariance);
+  // Adds the composed motion since the last pose as a new pose, if any.
+  Status FlushMotion();
   Status AddScanFactors(const ScanRecord& scan);
   Status SolveNow();
 
@@ -102,8 +111,14 @@ class OnlineSlam {
   Key landmark_offset_ = 10;
   Key current_pose_ = 0;
   int steps_since_solve_ = 0;
+  // Motion since the newest pose, composed: increment, covariance, time.
+  bool motion_pending_ = false;
+  Pose2 pending_increment_;
+  Eigen::Matrix3d pending_covariance_ = Eigen::Matrix3d::Zero();
+  double pending_time_s_ = 0.0;
   std::vector<double> pose_times_;
-  std::vector<Pose2> dead_reckoning_;
+  std::vector<Pose2> dead_reckoning_;  // Per pose.
+  Pose2 dead_reckoning_motion_;        // After every motion record.
   // Landmarks in the graph, and factors of landmarks not yet confirmed.
   std::map<int, bool> in_graph_;
   std::map<int, std::vector<PendingFactor>> pending_;
