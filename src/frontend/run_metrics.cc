@@ -6,7 +6,8 @@ namespace fullslam {
 
 std::optional<ErrorStats> AteAgainstLog(const std::vector<TimedPosition>& estimate,
                                         const SensorLog& log,
-                                        std::string* reference) {
+                                        std::string* reference,
+                                        Alignment* alignment) {
   std::vector<TimedPosition> truth, positions;
   for (const auto& r : log.records) {
     if (const auto* t = std::get_if<TruthRecord>(&r)) {
@@ -18,13 +19,13 @@ std::optional<ErrorStats> AteAgainstLog(const std::vector<TimedPosition>& estima
   std::string used;
   std::optional<ErrorStats> out;
   if (!truth.empty()) {
-    auto ate = AbsoluteTrajectoryError(estimate, truth, AlignMode::kSe2, 1e-6);
+    auto ate = AbsoluteTrajectoryError(estimate, truth, AlignMode::kSe2, 1e-6, alignment);
     if (ate.ok()) {
       out = *ate;
       used = "truth";
     }
   } else if (!positions.empty()) {
-    auto ate = AbsoluteTrajectoryError(estimate, positions, AlignMode::kSe2, 0.05);
+    auto ate = AbsoluteTrajectoryError(estimate, positions, AlignMode::kSe2, 0.05, alignment);
     if (ate.ok()) {
       out = *ate;
       used = "position";
@@ -32,6 +33,32 @@ std::optional<ErrorStats> AteAgainstLog(const std::vector<TimedPosition>& estima
   }
   if (reference != nullptr) *reference = used;
   return out;
+}
+
+std::optional<ErrorStats> MapErrorAgainstLog(const std::map<int, Eigen::Vector2d>& landmarks,
+                                             const SensorLog& log,
+                                             const Alignment* alignment) {
+  std::vector<Eigen::Vector3d> estimate, truth;
+  for (const auto& [true_id, l] : landmarks) {
+    auto it = log.landmarks.find(true_id);
+    if (it == log.landmarks.end()) continue;
+    estimate.emplace_back(l.x(), l.y(), 0.0);
+    truth.emplace_back(it->second.x(), it->second.y(), 0.0);
+  }
+  if (estimate.empty()) return std::nullopt;
+  Alignment a;
+  if (alignment != nullptr) {
+    a = *alignment;
+  } else {
+    auto fitted = Align(estimate, truth, AlignMode::kSe2);
+    if (!fitted.ok()) return std::nullopt;
+    a = *fitted;
+  }
+  std::vector<double> errors;
+  for (std::size_t i = 0; i < estimate.size(); ++i) {
+    errors.push_back((a.Apply(estimate[i]) - truth[i]).norm());
+  }
+  return Summarize(std::move(errors));
 }
 
 RunMetrics EvaluateRun(const EkfFrontEnd& frontend, const SensorLog& log) {

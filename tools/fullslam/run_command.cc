@@ -222,7 +222,30 @@ int RunOnline(const RunArgs& args) {
   WriteNeesSeries(metrics, stream(7));
 
   std::string reference;
-  const auto graph_ate = AteAgainstLog(Positions(graph_poses), *log, &reference);
+  Alignment graph_alignment, ekf_alignment;
+  const auto graph_ate = AteAgainstLog(Positions(graph_poses), *log, &reference, &graph_alignment);
+  const bool trajectory_aligned =
+      AteAgainstLog(Positions(ekf_poses), *log, nullptr, &ekf_alignment).has_value() &&
+      graph_ate.has_value();
+  // Map error by true identity (each landmark's creating observation).
+  std::map<int, Eigen::Vector2d> ekf_by_truth, graph_by_truth;
+  std::map<int, int> true_id_of;
+  const auto& ekf_landmarks = slam.frontend().landmarks();
+  for (std::size_t i = 0; i < ekf_landmarks.size(); ++i) {
+    const auto& l = ekf_landmarks[i];
+    true_id_of[l.id] = l.true_id;
+    if (l.confirmed && l.true_id >= 0) {
+      ekf_by_truth.emplace(l.true_id, slam.frontend().ekf().landmark(static_cast<int>(i)));
+    }
+  }
+  for (const auto& [id, p] : graph_landmarks) {
+    auto t = true_id_of.find(id);
+    if (t != true_id_of.end() && t->second >= 0) graph_by_truth.emplace(t->second, p);
+  }
+  const auto ekf_map_error =
+      MapErrorAgainstLog(ekf_by_truth, *log, trajectory_aligned ? &ekf_alignment : nullptr);
+  const auto graph_map_error =
+      MapErrorAgainstLog(graph_by_truth, *log, trajectory_aligned ? &graph_alignment : nullptr);
   const auto odometry_ate = AteAgainstLog(Positions(odometry_poses), *log);
   double solve_total = 0.0;
   for (const auto& s : slam.solves()) solve_total += s.summary.time_s;
@@ -246,17 +269,20 @@ int RunOnline(const RunArgs& args) {
                  {"max_iterations", args.max_iterations},
                  {"keep_problem", !args.rebuild}};
   j["ekf"] = EkfSummary(slam.frontend(), metrics);
+  j["ekf"]["map_error"] = AteJson(ekf_map_error);
   j["graph"] = {{"ate_rmse", graph_ate ? nlohmann::json(graph_ate->rmse) : nlohmann::json()},
                 {"ate", AteJson(graph_ate)},
                 {"landmarks", graph_landmarks.size()},
                 {"poses", graph_poses.size()},
                 {"factors", slam.mapper().graph().factors().size()},
                 {"final_chi2", last.summary.final_chi2},
+                {"map_error", AteJson(graph_map_error)},
                 {"landmark_covariance_time_s", covariance_s}};
   j["odometry"] = {
       {"ate_rmse", odometry_ate ? nlohmann::json(odometry_ate->rmse) : nlohmann::json()},
       {"ate", AteJson(odometry_ate)}};
   j["ate_reference"] = reference;
+  j["map_alignment"] = trajectory_aligned ? "trajectory" : "landmarks";
   j["solves"] = slam.solves().size();
   j["solve_time_s"] = {
       {"total", solve_total}, {"last", last.summary.time_s}, {"last_poses", last.poses}};
@@ -274,7 +300,8 @@ int RunOnline(const RunArgs& args) {
   std::printf(
       "run (%s, solve every %d): %d steps, %zu scans in %.3f s (%.0fx real time); "
       "%zu solves, %.3f s solving (last %.3f s at %zu poses)\n"
-      "  ATE vs %s [m]: graph %s, EKF %s, odometry %s; landmarks: graph %zu, EKF %d -> %s\n",
+      "  ATE vs %s [m]: graph %s, EKF %s, odometry %s; landmarks: graph %zu, EKF %d; map error "
+      "[m]: graph %s, EKF %s -> %s\n",
       args.association.c_str(),
       args.solve_every,
       steps,
@@ -291,6 +318,8 @@ int RunOnline(const RunArgs& args) {
       show(odometry_ate).c_str(),
       graph_landmarks.size(),
       slam.frontend().num_confirmed(),
+      show(graph_map_error).c_str(),
+      show(ekf_map_error).c_str(),
       args.output_dir.c_str());
   return 0;
 }

@@ -44,7 +44,17 @@ RunMetrics EvaluateRun(const EkfFrontEnd& frontend, const SensorLog& log);
 // the EKF, the graph and dead reckoning are all measured with.
 std::optional<ErrorStats> AteAgainstLog(const std::vector<TimedPosition>& estimate,
                                         const SensorLog& log,
-                                        std::string* reference = nullptr);
+                                        std::string* reference = nullptr,
+                                        Alignment* alignment = nullptr);
+
+// Map error of landmarks whose true id is known: ‖A(l) − l_true‖ over
+// `landmarks` (true id → estimate) that the log has a true position for. A
+// is `alignment` (the trajectory's, from AteAgainstLog) or, when null (a
+// log without trajectory truth, e.g. UTIAS here), the SE2 alignment of the
+// matched landmarks themselves.
+std::optional<ErrorStats> MapErrorAgainstLog(const std::map<int, Eigen::Vector2d>& landmarks,
+                                             const SensorLog& log,
+                                             const Alignment* alignment);
 
 }  // namespace fullslam
 
