@@ -331,7 +331,7 @@ Mapper::~Mapper() = default;
 Mapper::Mapper(Mapper&&) noexcept = default;
 Mapper& Mapper::operator=(Mapper&&) noexcept = default;
 
-Result<Mapper> Mapper::FromGraph(Graph graph, Options options) {
+Result<Mapper> Mapper::FromGraph(const Graph& graph, Options options) {
   if (Status s = options.Validate(); !s.ok()) return s;
   const ValidationReport report = graph.Validate();
   if (!report.ok()) return Status::InvalidGraph(report.ToString(5));

@@ -276,8 +276,7 @@ int RunPlot(const std::string& dir) {
     if (!j.ok()) return fail(j.status().message());
     summary = *j;
   }
-  const std::string reference_kind =
-      is_run ? summary.value("ate_reference", "") : summary.value("ate_reference", "");
+  const std::string reference_kind = summary.value("ate_reference", "");
   SvgPlot::Options o;
   o.title = "Trajectories and map: " + (name.empty() ? dir : name);
   o.x_label = "x [m]";

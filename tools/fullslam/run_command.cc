@@ -169,22 +169,29 @@ int RunOnline(const RunArgs& args) {
   // Graph landmark covariances (one Ceres Covariance over all of them).
   const std::map<int, Eigen::Vector2d> graph_landmarks = slam.GraphLandmarks();
   std::vector<Key> landmark_keys;
-  for (const auto& [id, p] : graph_landmarks)
+  landmark_keys.reserve(graph_landmarks.size());
+  for (const auto& [id, p] : graph_landmarks) {
     landmark_keys.push_back(slam.landmark_id_offset() + id);
+  }
   std::vector<Eigen::MatrixXd> landmark_covariances;
   double covariance_s = 0.0;
   if (!args.no_covariances && !landmark_keys.empty()) {
     const auto covariance_start = std::chrono::steady_clock::now();
     auto c = slam.mutable_mapper().Marginals(landmark_keys);
-    if (c.ok()) landmark_covariances = std::move(c).value();
     covariance_s = Seconds(covariance_start);
-    if (!c.ok()) std::fprintf(stderr, "fullslam run: note: %s\n", c.status().message().c_str());
+    if (c.ok()) {
+      landmark_covariances = std::move(c).value();
+    } else {
+      std::fprintf(stderr, "fullslam run: note: %s\n", c.status().message().c_str());
+    }
   }
 
   // Trajectories.
   std::vector<TimedPose> ekf_poses;
-  for (const auto& e : slam.frontend().trajectory())
+  ekf_poses.reserve(slam.frontend().trajectory().size());
+  for (const auto& e : slam.frontend().trajectory()) {
     ekf_poses.push_back(ToTimedPose(e.time_s, e.pose));
+  }
   const std::vector<TimedPose> graph_poses = slam.GraphTrajectory();
   const std::vector<TimedPose> odometry_poses = slam.DeadReckoning();
   stream(0) << "# timestamp tx ty tz qx qy qz qw (fullslam run: EKF " << args.association << ")\n";

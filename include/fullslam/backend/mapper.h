@@ -58,7 +58,7 @@ class Mapper {
   Mapper();
   explicit Mapper(Options options);
   // Starts from an existing graph (every variable must have an estimate).
-  static Result<Mapper> FromGraph(Graph graph, Options options);
+  static Result<Mapper> FromGraph(const Graph& graph, Options options);
   ~Mapper();
   Mapper(Mapper&&) noexcept;
   Mapper& operator=(Mapper&&) noexcept;
