@@ -76,9 +76,10 @@ fullslam_add_module(sim
   DEPS fullslam::io)
 fullslam_add_module(backend
   SOURCES src/backend/optimizer.cc src/backend/initialization.cc src/backend/mapper.cc
-          src/backend/solve.cc src/backend/cost_functions.cc src/backend/manifolds.cc
+          src/backend/solve.cc src/backend/outliers.cc src/backend/chordal.cc src/backend/cost_functions.cc
+          src/backend/manifolds.cc
   DEPS fullslam::graph
-  PRIVATE_DEPS Ceres::ceres nlohmann_json::nlohmann_json)
+  PRIVATE_DEPS Ceres::ceres nlohmann_json::nlohmann_json Boost::headers)
 
 fullslam_add_module(slam
   SOURCES src/slam/online_slam.cc

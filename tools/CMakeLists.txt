@@ -10,6 +10,7 @@ add_executable(fullslam_cli
   fullslam/plot_command.cc
   fullslam/run_command.cc
   fullslam/consistency_command.cc
+  fullslam/corrupt_command.cc
   fullslam/run_outputs.cc
   fullslam/interrupt.cc)
 set_target_properties(fullslam_cli PROPERTIES OUTPUT_NAME fullslam)

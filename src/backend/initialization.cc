@@ -6,6 +6,7 @@
 #include <unordered_map>
 #include <unordered_set>
 
+#include "backend/propagate.h"
 #include "fullslam/graph/factor_errors.h"
 
 namespace fullslam {
@@ -18,6 +19,10 @@ const char* ToString(InitMethod method) {
       return "file";
     case InitMethod::kSpanningTree:
       return "spanning-tree";
+    case InitMethod::kOdometry:
+      return "odometry";
+    case InitMethod::kChordal:
+      return "chordal";
   }
   return "unknown";
 }
@@ -26,8 +31,10 @@ Result<InitMethod> InitMethodFromString(const std::string& name) {
   if (name == "auto") return InitMethod::kAuto;
   if (name == "file") return InitMethod::kFile;
   if (name == "spanning-tree") return InitMethod::kSpanningTree;
+  if (name == "odometry") return InitMethod::kOdometry;
+  if (name == "chordal") return InitMethod::kChordal;
   return Status::InvalidArgument("unknown initialisation '" + name +
-                                 "'; expected one of auto, file, spanning-tree");
+                                 "'; expected one of auto, file, spanning-tree, odometry, chordal");
 }
 
 std::string InitReport::BriefReport() const {
@@ -38,6 +45,7 @@ std::string InitReport::BriefReport() const {
   else
     out << " (file: incomplete";
   if (spanning_tree_chi2 >= 0) out << ", spanning-tree chi2 " << spanning_tree_chi2;
+  if (chordal_chi2 >= 0) out << ", chordal chi2 " << chordal_chi2;
   out << ")";
   if (unreached > 0) out << "; " << unreached << " variables not reached by the tree";
   return out.str();
@@ -49,7 +57,10 @@ Pose3 Pose3From(const std::array<double, 7>& v) {
   return Pose3(Eigen::Quaterniond(v[6], v[3], v[4], v[5]), Eigen::Vector3d(v[0], v[1], v[2]));
 }
 
-// Sets `target` from `source` through factor `f` when f determines it.
+}  // namespace
+
+namespace internal {
+
 bool Propagate(const Factor& f, const Graph& graph, const Variable& source, Variable* target) {
   const double* z = f.measurement.data();
   const bool forward = f.keys[0] == source.id;
@@ -92,9 +103,14 @@ bool Propagate(const Factor& f, const Graph& graph, const Variable& source, Vari
   return false;
 }
 
-}  // namespace
+}  // namespace internal
 
-std::size_t InitializeSpanningTree(Graph* graph, const std::vector<Key>& roots) {
+using internal::Propagate;
+
+std::size_t InitializeSpanningTree(Graph* graph,
+                                   const std::vector<Key>& roots,
+                                   bool odometry_first,
+                                   std::vector<Key>* all_roots) {
   auto& variables = graph->mutable_variables();
   std::unordered_map<Key, std::size_t> index;
   index.reserve(variables.size());
@@ -115,6 +131,7 @@ std::size_t InitializeSpanningTree(Graph* graph, const std::vector<Key>& roots) 
   auto add_root = [&](std::size_t i) {
     if (reached[i]) return;
     reached[i] = 1;
+    if (all_roots != nullptr && IsPose(variables[i].type)) all_roots->push_back(variables[i].id);
     if (!variables[i].has_estimate) {
       Variable fresh = Variable::Uninitialized(variables[i].id, variables[i].type);
       fresh.fixed = variables[i].fixed;
@@ -137,20 +154,29 @@ std::size_t InitializeSpanningTree(Graph* graph, const std::vector<Key>& roots) 
     add_root(it->second);
   }
   auto run = [&] {
-    // Poses first (between factors), breadth-first; then landmarks from
-    // their first observation by a reached pose.
-    while (!queue.empty()) {
-      const std::size_t i = queue.front();
-      queue.pop_front();
-      for (std::size_t k : adjacent[i]) {
-        const Factor& f = factors[k];
-        if (f.type != FactorType::kBetweenPose2 && f.type != FactorType::kBetweenPose3) continue;
-        const Key other = f.keys[0] == variables[i].id ? f.keys[1] : f.keys[0];
-        const std::size_t j = index.at(other);
-        if (reached[j]) continue;
-        if (Propagate(f, *graph, variables[i], &variables[j])) {
-          reached[j] = 1;
-          queue.push_back(j);
+    // Poses first (between factors), breadth-first — with odometry_first,
+    // over odometry only, then again over every between factor; then
+    // landmarks from their first observation by a reached pose.
+    for (int phase = odometry_first ? 0 : 1; phase < 2; ++phase) {
+      if (phase == 1 && odometry_first) {
+        for (std::size_t i = 0; i < variables.size(); ++i) {
+          if (reached[i] && IsPose(variables[i].type)) queue.push_back(i);
+        }
+      }
+      while (!queue.empty()) {
+        const std::size_t i = queue.front();
+        queue.pop_front();
+        for (std::size_t k : adjacent[i]) {
+          const Factor& f = factors[k];
+          if (f.type != FactorType::kBetweenPose2 && f.type != FactorType::kBetweenPose3) continue;
+          if (phase == 0 && f.IsLoopClosure()) continue;
+          const Key other = f.keys[0] == variables[i].id ? f.keys[1] : f.keys[0];
+          const std::size_t j = index.at(other);
+          if (reached[j]) continue;
+          if (Propagate(f, *graph, variables[i], &variables[j])) {
+            reached[j] = 1;
+            queue.push_back(j);
+          }
         }
       }
     }
@@ -198,18 +224,42 @@ Result<InitReport> Initialize(Graph* graph, InitMethod method, const std::vector
     report.chosen = InitMethod::kFile;
     return report;
   }
+  if (method == InitMethod::kOdometry || method == InitMethod::kChordal) {
+    if (method == InitMethod::kOdometry) {
+      report.unreached = InitializeSpanningTree(graph, gauge, true);
+      report.spanning_tree_chi2 = TotalChi2(*graph);
+    } else {
+      if (Status s = InitializeChordal(graph, gauge); !s.ok()) return s;
+      report.chordal_chi2 = TotalChi2(*graph);
+    }
+    report.chosen = method;
+    return report;
+  }
   // Only the values change: keep them, not a copy of the whole graph.
   std::vector<Variable> file_values = graph->variables();
   report.unreached = InitializeSpanningTree(graph, gauge);
   report.spanning_tree_chi2 = TotalChi2(*graph);
-  const bool use_tree = method == InitMethod::kSpanningTree || !complete ||
-                        !(report.file_chi2 <= report.spanning_tree_chi2);
-  if (use_tree) {
+  if (method == InitMethod::kSpanningTree) {
     report.chosen = InitMethod::kSpanningTree;
-  } else {
+    return report;
+  }
+  if (complete && report.file_chi2 <= report.spanning_tree_chi2) {
     graph->mutable_variables() = std::move(file_values);
     report.chosen = InitMethod::kFile;
+    return report;
   }
+  // The file lacks values or is worse than the tree: try chordal too.
+  std::vector<Variable> tree_values = graph->variables();
+  Graph& g = *graph;
+  if (InitializeChordal(&g, gauge).ok()) {
+    report.chordal_chi2 = TotalChi2(g);
+    if (report.chordal_chi2 < report.spanning_tree_chi2) {
+      report.chosen = InitMethod::kChordal;
+      return report;
+    }
+  }
+  graph->mutable_variables() = std::move(tree_values);
+  report.chosen = InitMethod::kSpanningTree;
   return report;
 }
 

@@ -4,14 +4,17 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <deque>
 #include <memory>
 #include <unordered_set>
 
 #include <ceres/ceres.h>
+#include <boost/math/distributions/chi_squared.hpp>
 #include <nlohmann/json.hpp>
 
 #include "backend/cost_functions.h"
 #include "backend/manifolds.h"
+#include "backend/outliers.h"
 #include "backend/solve.h"
 #include "fullslam/graph/factor_errors.h"
 
@@ -56,6 +59,29 @@ Result<LinearSolverChoice> LinearSolverChoiceFromString(const std::string& name)
                                  "'; expected one of auto, cholmod, schur");
 }
 
+const char* ToString(OutlierMethod method) {
+  switch (method) {
+    case OutlierMethod::kNone:
+      return "none";
+    case OutlierMethod::kSwitchable:
+      return "switchable";
+    case OutlierMethod::kDcs:
+      return "dcs";
+    case OutlierMethod::kGnc:
+      return "gnc";
+  }
+  return "unknown";
+}
+
+Result<OutlierMethod> OutlierMethodFromString(const std::string& name) {
+  if (name == "none") return OutlierMethod::kNone;
+  if (name == "switchable") return OutlierMethod::kSwitchable;
+  if (name == "dcs") return OutlierMethod::kDcs;
+  if (name == "gnc") return OutlierMethod::kGnc;
+  return Status::InvalidArgument("unknown outlier method '" + name +
+                                 "'; expected one of none, switchable, dcs, gnc");
+}
+
 const char* ToString(Termination termination) {
   switch (termination) {
     case Termination::kNotRun:
@@ -86,6 +112,13 @@ Status Optimizer::Options::Validate() const {
   if (!(function_tolerance >= 0.0) || !(gradient_tolerance >= 0.0) ||
       !(parameter_tolerance >= 0.0)) {
     return Status::InvalidArgument("tolerances must be >= 0");
+  }
+  if (!(inlier_probability > 0.0 && inlier_probability < 1.0)) {
+    return Status::InvalidArgument("inlier_probability must be in (0, 1)");
+  }
+  if (!(dcs_phi > 0.0) || !(switch_sigma > 0.0) || !(gnc_mu_factor > 1.0) || gnc_max_rounds < 1) {
+    return Status::InvalidArgument(
+        "dcs_phi and switch_sigma must be > 0, gnc_mu_factor > 1, gnc_max_rounds >= 1");
   }
   return Status::Ok();
 }
@@ -126,6 +159,11 @@ std::string Optimizer::Summary::ToJson() const {
   j["num_variables"] = num_variables;
   j["num_residuals"] = num_residuals;
   j["num_factors"] = num_factors;
+  j["outlier_method"] = outlier_method;
+  j["loop_closures"] = loop_closures.size();
+  j["outliers"] = num_outliers;
+  j["final_inlier_chi2"] = final_inlier_chi2;
+  j["outlier_rounds"] = outlier_rounds;
   return j.dump(2);
 }
 
@@ -229,7 +267,19 @@ Optimizer::Summary Optimizer::Optimize(Graph* graph) const {
   ceres::Problem problem(problem_options);
   std::vector<char> used(variables.size(), 0);
   std::vector<double*> blocks;
-  for (const auto& f : graph->factors()) {
+  // Outlier handling: per loop closure its factor, residual block, switch
+  // or GNC weight.
+  struct Loop {
+    std::size_t factor;
+    ceres::ResidualBlockId residual;
+    internal::WeightLoss* weight = nullptr;  // GNC.
+    double* switch_value = nullptr;          // Switchable constraints.
+  };
+  std::vector<Loop> loops;
+  std::deque<double> switches;  // Stable addresses.
+  const auto& factors = graph->factors();
+  for (std::size_t k = 0; k < factors.size(); ++k) {
+    const Factor& f = factors[k];
     if (!f.enabled) continue;
     blocks.clear();
     for (int slot = 0; slot < f.num_keys(); ++slot) {
@@ -248,9 +298,44 @@ Optimizer::Summary Optimizer::Optimize(Graph* graph) const {
       }
       blocks.push_back(block);
     }
-    problem.AddResidualBlock(
-        internal::MakeCostFunction(f, *graph).release(), internal::MakeLoss(f.robust), blocks);
     ++summary.num_factors;
+    if (!f.IsLoopClosure()) {
+      problem.AddResidualBlock(
+          internal::MakeCostFunction(f, *graph).release(), internal::MakeLoss(f.robust), blocks);
+      continue;
+    }
+    Loop loop{k, nullptr};
+    switch (options_.outliers) {
+      case OutlierMethod::kNone:
+        loop.residual = problem.AddResidualBlock(
+            internal::MakeCostFunction(f, *graph).release(), internal::MakeLoss(f.robust), blocks);
+        break;
+      case OutlierMethod::kDcs:
+        loop.residual = problem.AddResidualBlock(internal::MakeCostFunction(f, *graph).release(),
+                                                 new internal::DcsLoss(options_.dcs_phi),
+                                                 blocks);
+        break;
+      case OutlierMethod::kGnc: {
+        auto* weight = new internal::WeightLoss();
+        loop.weight = weight;
+        loop.residual = problem.AddResidualBlock(
+            internal::MakeCostFunction(f, *graph).release(), weight, blocks);
+        break;
+      }
+      case OutlierMethod::kSwitchable: {
+        switches.push_back(1.0);
+        double* s = &switches.back();
+        loop.switch_value = s;
+        blocks.push_back(s);
+        loop.residual = problem.AddResidualBlock(
+            new internal::SwitchedCost(internal::MakeCostFunction(f, *graph)), nullptr, blocks);
+        problem.AddResidualBlock(new internal::SwitchPriorCost(options_.switch_sigma), nullptr, s);
+        problem.SetParameterLowerBound(s, 0, 0.0);
+        problem.SetParameterUpperBound(s, 0, 1.0);
+        break;
+      }
+    }
+    loops.push_back(loop);
   }
   std::unordered_set<Key> constant(summary.gauge.begin(), summary.gauge.end());
   std::size_t num_landmarks = 0, num_poses = 0;
@@ -274,14 +359,93 @@ Optimizer::Summary Optimizer::Optimize(Graph* graph) const {
             .push_back(&parameters[offset[i]]);
       }
     }
+    for (double& s : switches) pose_blocks.push_back(&s);
   }
   const ceres::Solver::Options solver =
       internal::MakeSolverOptions(options_, schur, landmark_blocks, pose_blocks, &summary);
+  summary.outlier_method = ToString(options_.outliers);
+  // χ² of a loop closure at the current parameters, without loss or switch.
+  auto loop_chi2 = [&](const Loop& loop) {
+    const Factor& f = factors[loop.factor];
+    std::vector<double*> ptrs;
+    for (int slot = 0; slot < f.num_keys(); ++slot) {
+      ptrs.push_back(&parameters[offset[index.at(f.keys[static_cast<std::size_t>(slot)])]]);
+    }
+    const auto cost = internal::MakeCostFunction(f, *graph);
+    std::vector<double> r(static_cast<std::size_t>(cost->num_residuals()));
+    cost->Evaluate(ptrs.data(), r.data(), nullptr);
+    double chi2 = 0.0;
+    for (double v : r) chi2 += v * v;
+    return chi2;
+  };
+  auto inlier_bound = [&](const Factor& f) {
+    return boost::math::quantile(boost::math::chi_squared(f.dim), options_.inlier_probability);
+  };
   if (summary.num_factors > 0 && summary.num_variables > 0) {
-    internal::RunCeres(options_, solver, &problem, start, &summary);
+    const bool gnc = options_.outliers == OutlierMethod::kGnc && !loops.empty();
+    if (!gnc) {
+      internal::RunCeres(options_, solver, &problem, start, &summary);
+    } else {
+      summary.termination = Termination::kConverged;
+    }
+    if (gnc) {
+      // Graduated non-convexity, from the initial guess (not from the least
+      // squares solution, which false loops distort: measured on M3500 with
+      // 100 of them, precision 0.27 from LS, 0.39 from the odometry guess):
+      // rounds of weights from the convex surrogate towards TLS.
+      double max_ratio = 0.0;  // Largest χ² relative to its bound.
+      for (const Loop& loop : loops) {
+        max_ratio = std::max(max_ratio, loop_chi2(loop) / inlier_bound(factors[loop.factor]));
+      }
+      double mu = internal::GncInitialMu(max_ratio, 1.0);
+      int total_iterations = summary.iterations;
+      while (mu > 0.0 && summary.outlier_rounds < options_.gnc_max_rounds) {
+        double change = 0.0;
+        bool binary = true;
+        for (Loop& loop : loops) {
+          const double ratio = loop_chi2(loop) / inlier_bound(factors[loop.factor]);
+          const double w = internal::GncTlsWeight(ratio, 1.0, mu);
+          change = std::max(change, std::abs(w - loop.weight->weight()));
+          binary = binary && (w < 1e-6 || w > 1.0 - 1e-6);
+          loop.weight->set_weight(w);
+        }
+        ++summary.outlier_rounds;
+        internal::RunCeres(options_, solver, &problem, start, &summary);
+        total_iterations += summary.iterations;
+        if (!summary.ok()) break;
+        if (binary && change < 1e-6) break;
+        mu *= options_.gnc_mu_factor;
+      }
+      summary.iterations = total_iterations;
+    }
   } else {
     summary.termination = Termination::kConverged;
     summary.message = "nothing to optimise";
+  }
+  for (const Loop& loop : loops) {
+    Summary::LoopClosure c;
+    c.factor = loop.factor;
+    c.chi2 = loop_chi2(loop);
+    const double bound = inlier_bound(factors[loop.factor]);
+    switch (options_.outliers) {
+      case OutlierMethod::kNone:
+        c.inlier = c.chi2 <= bound;
+        break;
+      case OutlierMethod::kDcs:
+        c.weight = internal::DcsLoss::Weight(c.chi2, options_.dcs_phi);
+        c.inlier = c.chi2 <= bound;
+        break;
+      case OutlierMethod::kGnc:
+        c.weight = loop.weight->weight();
+        c.inlier = c.weight >= 0.5;
+        break;
+      case OutlierMethod::kSwitchable:
+        c.weight = *loop.switch_value;
+        c.inlier = c.weight >= 0.5;
+        break;
+    }
+    summary.num_outliers += c.inlier ? 0 : 1;
+    summary.loop_closures.push_back(c);
   }
   for (double p : parameters) {
     if (!std::isfinite(p)) {
@@ -302,6 +466,10 @@ Optimizer::Summary Optimizer::Optimize(Graph* graph) const {
     std::copy_n(&parameters[offset[i]], AmbientSize(variables[i].type), variables[i].value.data());
   }
   summary.final_chi2 = TotalChi2(*graph);
+  summary.final_inlier_chi2 = summary.final_chi2;
+  for (const auto& c : summary.loop_closures) {
+    if (!c.inlier) summary.final_inlier_chi2 -= c.chi2;
+  }
   if (!std::isfinite(summary.final_chi2)) {
     for (std::size_t i = 0; i < variables.size(); ++i) variables[i].value = backup[i];
     summary.termination = Termination::kFailure;

@@ -39,6 +39,12 @@ ceres::LossFunction* MakeLoss(const RobustLoss& robust) {
       return new ceres::HuberLoss(robust.scale);
     case RobustKernel::kCauchy:
       return new ceres::CauchyLoss(robust.scale);
+    case RobustKernel::kSoftLOne:
+      return new ceres::SoftLOneLoss(robust.scale);
+    case RobustKernel::kArctan:
+      return new ceres::ArctanLoss(robust.scale);
+    case RobustKernel::kTukey:
+      return new ceres::TukeyLoss(robust.scale);
   }
   return nullptr;
 }

@@ -68,6 +68,12 @@ const char* ToString(RobustKernel kernel) {
       return "huber";
     case RobustKernel::kCauchy:
       return "cauchy";
+    case RobustKernel::kSoftLOne:
+      return "soft_l1";
+    case RobustKernel::kArctan:
+      return "arctan";
+    case RobustKernel::kTukey:
+      return "tukey";
   }
   return "unknown";
 }
@@ -76,8 +82,11 @@ Result<RobustKernel> RobustKernelFromString(const std::string& name) {
   if (name == "none") return RobustKernel::kNone;
   if (name == "huber") return RobustKernel::kHuber;
   if (name == "cauchy") return RobustKernel::kCauchy;
+  if (name == "soft_l1") return RobustKernel::kSoftLOne;
+  if (name == "arctan") return RobustKernel::kArctan;
+  if (name == "tukey") return RobustKernel::kTukey;
   return Status::InvalidArgument("unknown robust kernel '" + name +
-                                 "'; expected one of none, huber, cauchy");
+                                 "'; expected one of none, huber, cauchy, soft_l1, arctan, tukey");
 }
 
 // ---------------------------------------------------------------- Variable

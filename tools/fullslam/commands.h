@@ -18,6 +18,7 @@ void AddEvalCommand(CLI::App* app, std::function<int()>* run);
 void AddPlotCommand(CLI::App* app, std::function<int()>* run);
 void AddRunCommand(CLI::App* app, std::function<int()>* run);
 void AddConsistencyCommand(CLI::App* app, std::function<int()>* run);
+void AddCorruptCommand(CLI::App* app, std::function<int()>* run);
 
 }  // namespace fullslam::tools
 

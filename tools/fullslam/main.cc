@@ -22,6 +22,7 @@ int Main(int argc, char** argv) {
   fullslam::tools::AddEkfCommand(&app, &run);
   fullslam::tools::AddRunCommand(&app, &run);
   fullslam::tools::AddConsistencyCommand(&app, &run);
+  fullslam::tools::AddCorruptCommand(&app, &run);
   fullslam::tools::AddEvalCommand(&app, &run);
   fullslam::tools::AddPlotCommand(&app, &run);
   try {

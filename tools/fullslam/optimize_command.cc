@@ -1,8 +1,13 @@
 // fullslam optimize IN -o OUT: read a graph file, optimise it, write it back.
 #include <chrono>
+#include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <fstream>
 #include <memory>
+#include <optional>
+#include <set>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -34,6 +39,12 @@ struct OptimizeArgs {
   bool quiet = false;
   bool solver_report = false;
   std::string plot;
+  std::string robust;  // KERNEL[:SCALE]
+  std::string robust_on = "loops";
+  std::string outliers = "none";
+  std::string classification;  // One loop closure per line.
+  bool drop_outliers = false;
+  std::string true_outliers;  // "i j" per false loop closure, for precision/recall.
 };
 
 // Pose positions in file order and landmark positions (x–y; 3D projected).
@@ -71,6 +82,44 @@ int RunOptimize(const OptimizeArgs& args) {
   options.linear_solver = *linear;
   auto init = InitMethodFromString(args.init);
   if (!init.ok()) return Fail(init.status().message());
+  auto outlier_method = OutlierMethodFromString(args.outliers);
+  if (!outlier_method.ok()) return Fail(outlier_method.status().message());
+  options.outliers = *outlier_method;
+  RobustLoss robust;
+  if (!args.robust.empty()) {
+    const std::size_t colon = args.robust.find(':');
+    auto kernel = RobustKernelFromString(args.robust.substr(0, colon));
+    if (!kernel.ok()) return Fail("--robust: " + kernel.status().message());
+    robust.kernel = *kernel;
+    if (colon != std::string::npos) {
+      const std::string text = args.robust.substr(colon + 1);
+      char* end = nullptr;
+      robust.scale = std::strtod(text.c_str(), &end);
+      if (text.empty() || *end != '\0' || !(robust.scale > 0.0) || !std::isfinite(robust.scale)) {
+        return Fail("--robust: scale '" + text + "' is not a positive number");
+      }
+    }
+  }
+  if (args.robust_on != "loops" && args.robust_on != "all") {
+    return Fail("--robust-on: expected loops or all, not '" + args.robust_on + "'");
+  }
+  std::vector<std::pair<Key, Key>> true_outliers;
+  if (!args.true_outliers.empty()) {
+    std::ifstream in(args.true_outliers);
+    if (!in) return Fail("cannot open '" + args.true_outliers + "' for reading");
+    std::string line;
+    std::size_t n = 0;
+    while (std::getline(in, line)) {
+      ++n;
+      if (line.empty() || line[0] == '#') continue;
+      std::istringstream fields(line);
+      Key a = 0, b = 0;
+      if (!(fields >> a >> b)) {
+        return Fail(args.true_outliers + ":" + std::to_string(n) + ": expected 'i j'");
+      }
+      true_outliers.emplace_back(a, b);
+    }
+  }
   if (Status s = options.Validate(); !s.ok()) return Fail(s.message());
   if (args.output == args.input) return Fail("the output must not overwrite the input");
 
@@ -85,6 +134,10 @@ int RunOptimize(const OptimizeArgs& args) {
   AtomicFile plot_file;
   if (!args.plot.empty()) {
     if (Status s = plot_file.Open(args.plot); !s.ok()) return Fail(s.message());
+  }
+  AtomicFile classification_file;
+  if (!args.classification.empty()) {
+    if (Status s = classification_file.Open(args.classification); !s.ok()) return Fail(s.message());
   }
 
   GraphReadOptions read_options;
@@ -110,6 +163,11 @@ int RunOptimize(const OptimizeArgs& args) {
   if (untouched > 0) {
     std::printf("note: %zu vertices are not touched by any edge; they keep their values\n",
                 untouched);
+  }
+  if (robust.kernel != RobustKernel::kNone) {
+    for (Factor& f : graph.mutable_factors()) {
+      if (args.robust_on == "all" || f.IsLoopClosure()) f.robust = robust;
+    }
   }
   const std::vector<Key> gauge = ChooseGauge(graph, options.fixed);
   int num_components = 0;
@@ -151,8 +209,46 @@ int RunOptimize(const OptimizeArgs& args) {
     return Fail(std::string("optimisation failed (") + ToString(summary.termination) +
                 "): " + summary.message + "; no output written");
   }
+  // Loop-closure classification, against the known false ones if given.
+  std::set<std::pair<Key, Key>> false_loops;
+  for (const auto& [a, b] : true_outliers) {
+    false_loops.emplace(std::min(a, b), std::max(a, b));
+  }
+  std::size_t true_positive = 0, false_positive = 0, false_negative = 0;
+  std::set<std::size_t> rejected;
+  if (!args.classification.empty()) {
+    classification_file.stream() << "# factor_index from to chi2 weight inlier|outlier ("
+                                 << args.outliers << ")\n";
+  }
+  for (const auto& c : summary.loop_closures) {
+    const Factor& f = graph.factors()[c.factor];
+    const bool is_false =
+        false_loops.count({std::min(f.keys[0], f.keys[1]), std::max(f.keys[0], f.keys[1])}) != 0;
+    if (!c.inlier) rejected.insert(c.factor);
+    true_positive += !c.inlier && is_false;
+    false_positive += !c.inlier && !is_false;
+    false_negative += c.inlier && is_false;
+    if (!args.classification.empty()) {
+      classification_file.stream()
+          << c.factor << ' ' << f.keys[0] << ' ' << f.keys[1] << ' ' << FormatDouble(c.chi2) << ' '
+          << FormatDouble(c.weight) << ' ' << (c.inlier ? "inlier" : "outlier") << '\n';
+    }
+  }
+  if (args.drop_outliers && !rejected.empty()) {
+    std::vector<GraphDocument::Line> kept;
+    for (const auto& line : doc.lines) {
+      if (line.kind == GraphDocument::LineKind::kFactor && rejected.count(line.index) != 0) {
+        continue;
+      }
+      kept.push_back(line);
+    }
+    doc.lines = std::move(kept);
+  }
   if (Status s = WriteG2o(doc, output.stream()); !s.ok()) return Fail(s.message());
   if (Status s = output.Commit(); !s.ok()) return Fail(s.message());
+  if (!args.classification.empty()) {
+    if (Status s = classification_file.Commit(); !s.ok()) return Fail(s.message());
+  }
 
   if (!args.plot.empty()) {
     std::vector<Eigen::Vector2d> poses_after, landmarks_after;
@@ -179,6 +275,29 @@ int RunOptimize(const OptimizeArgs& args) {
   const double total_s = since_start();
   if (args.solver_report) std::printf("%s\n", summary.solver_report.c_str());
   std::printf("%s\n", summary.BriefReport().c_str());
+  std::optional<double> precision, recall;
+  if (!summary.loop_closures.empty()) {
+    std::printf("loop closures (%s): %zu, %zu rejected as outliers; chi2 without them %.9g",
+                args.outliers.c_str(),
+                summary.loop_closures.size(),
+                summary.num_outliers,
+                summary.final_inlier_chi2);
+    if (!args.true_outliers.empty()) {
+      if (true_positive + false_positive > 0) {
+        precision = static_cast<double>(true_positive) /
+                    static_cast<double>(true_positive + false_positive);
+      }
+      if (true_positive + false_negative > 0) {
+        recall = static_cast<double>(true_positive) /
+                 static_cast<double>(true_positive + false_negative);
+      }
+      std::printf("; against %zu known false ones: precision %s, recall %s",
+                  false_loops.size(),
+                  precision ? std::to_string(*precision).c_str() : "n/a",
+                  recall ? std::to_string(*recall).c_str() : "n/a");
+    }
+    std::printf("\n");
+  }
   std::printf("wrote %s (total %.3f s)\n", args.output.c_str(), total_s);
   if (!args.json_path.empty()) {
     nlohmann::json j = nlohmann::json::parse(summary.ToJson());
@@ -193,6 +312,13 @@ int RunOptimize(const OptimizeArgs& args) {
     j["read_time_s"] = read_s;
     j["total_time_s"] = total_s;
     j["notes"] = doc.notes;
+    j["robust"] = args.robust.empty() ? "none" : args.robust;
+    j["robust_on"] = args.robust_on;
+    if (!args.true_outliers.empty()) {
+      j["true_outliers"] = false_loops.size();
+      j["outlier_precision"] = precision ? nlohmann::json(*precision) : nlohmann::json();
+      j["outlier_recall"] = recall ? nlohmann::json(*recall) : nlohmann::json();
+    }
     json_file.stream() << j.dump(2) << "\n";
     if (Status s = json_file.Commit(); !s.ok()) return Fail(s.message());
   }
@@ -219,6 +345,22 @@ void AddOptimizeCommand(CLI::App* app, std::function<int()>* run) {
   cmd->add_option("--threads", args->threads, "Threads for Ceres")->check(CLI::PositiveNumber);
   cmd->add_flag("--quiet", args->quiet, "No per-iteration lines");
   cmd->add_option("--plot", args->plot, "Draw the graph before and after as SVG here");
+  cmd->add_option("--robust",
+                  args->robust,
+                  "Robust kernel KERNEL[:SCALE]: huber, cauchy, soft_l1, arctan, tukey (scale in "
+                  "whitened units, default 1)");
+  cmd->add_option("--robust-on", args->robust_on, "Where the kernel goes: loops (default) or all");
+  cmd->add_option(
+      "--outliers", args->outliers, "False loop closures: none (default), switchable, dcs or gnc");
+  cmd->add_option("--classification",
+                  args->classification,
+                  "Write each loop closure's inlier/outlier verdict here");
+  cmd->add_flag(
+      "--drop-outliers", args->drop_outliers, "Leave rejected loop closures out of the output");
+  cmd->add_option(
+      "--true-outliers",
+      args->true_outliers,
+      "File of known false loop closures ('i j' per line): report precision and recall");
   cmd->add_flag("--solver-report",
                 args->solver_report,
                 "Print Ceres's full report (time per phase) after the solve");

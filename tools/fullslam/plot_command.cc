@@ -270,10 +270,12 @@ int RunPlot(const std::string& dir) {
     std::printf("wrote %s/report.html\n", dir.c_str());
     return 0;
   }
-  nlohmann::json summary;
-  if (Exists(dir + "/summary.json")) {
+  nlohmann::json summary = nlohmann::json::object();
+  const bool has_summary = Exists(dir + "/summary.json");
+  if (has_summary) {
     auto j = ReadJson(dir + "/summary.json");
     if (!j.ok()) return fail(j.status().message());
+    if (!j->is_object()) return fail(dir + "/summary.json: expected a JSON object");
     summary = *j;
   }
   const std::string reference_kind = summary.value("ate_reference", "");
@@ -361,6 +363,10 @@ int RunPlot(const std::string& dir) {
     time_plot.AddPoints("of which in ceres::Solve", ceres, "#1f77b4", 2.0);
     if (Status s = time_plot.WriteFile(dir + "/solve_time.svg"); !s.ok()) return fail(s.message());
     std::printf("wrote %s/solve_time.svg\n", dir.c_str());
+  }
+  if (!has_summary) {
+    std::printf("no summary.json in %s: no report written\n", dir.c_str());
+    return 0;
   }
   if (Status s = WriteReport(dir, "summary.json"); !s.ok()) return fail(s.message());
   std::printf("wrote %s/report.html\n", dir.c_str());

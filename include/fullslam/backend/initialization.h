@@ -7,8 +7,12 @@
 //    (x_j = x_i ⊕ z forwards, x_i = x_j ⊕ z⁻¹ backwards); each landmark from
 //    its first observation by a reached pose (inverse sensor model); a
 //    variable with a prior and no estimate starts at the prior.
-//  - kAuto: the one of the two with the lower χ² (spanning tree when the file
-//    lacks values).
+//  - kOdometry: the poses chained along the odometry (between factors of
+//    consecutive ids), loop closures only for what odometry cannot reach.
+//  - kChordal: InitializeChordal below.
+//  - kAuto: the file's values when they are complete and no worse (χ²) than
+//    the spanning tree's; otherwise the lower-χ² of the spanning tree and
+//    chordal (so chordal costs nothing on files with good values).
 #ifndef FULLSLAM_BACKEND_INITIALIZATION_H_
 #define FULLSLAM_BACKEND_INITIALIZATION_H_
 
@@ -20,7 +24,7 @@
 
 namespace fullslam {
 
-enum class InitMethod { kAuto, kFile, kSpanningTree };
+enum class InitMethod { kAuto, kFile, kSpanningTree, kOdometry, kChordal };
 const char* ToString(InitMethod method);
 Result<InitMethod> InitMethodFromString(const std::string& name);
 
@@ -28,6 +32,7 @@ struct InitReport {
   InitMethod chosen = InitMethod::kFile;
   double file_chi2 = -1.0;           // −1 when the file lacked values.
   double spanning_tree_chi2 = -1.0;  // −1 when not computed.
+  double chordal_chi2 = -1.0;        // −1 when not computed.
   std::size_t unreached = 0;         // Variables the tree did not reach.
   std::string BriefReport() const;
 };
@@ -38,7 +43,23 @@ Result<InitReport> Initialize(Graph* graph, InitMethod method, const std::vector
 
 // The spanning-tree guess alone, overwriting estimates of all non-root
 // variables it reaches. Returns the number of variables it could not reach.
-std::size_t InitializeSpanningTree(Graph* graph, const std::vector<Key>& roots);
+// With `odometry_first` the tree grows over odometry (between factors of
+// consecutive ids) before loop closures; `all_roots` gets every pose the
+// tree grew from (the given roots and those of parts they do not reach).
+std::size_t InitializeSpanningTree(Graph* graph,
+                                   const std::vector<Key>& roots,
+                                   bool odometry_first = false,
+                                   std::vector<Key>* all_roots = nullptr);
+
+// Chordal initialisation of the poses (landmarks then from their first
+// observation): the rotations first, by linear least squares — 2D: the
+// headings, with each measured relative heading unwrapped against the
+// odometry tree (LAGO, Carlone et al. 2014); 3D: the chordal relaxation
+// R_j ≈ R_i Z_ij over the 9 entries of every rotation, each then projected
+// onto SO(3) — then the translations by linear least squares given them.
+// Rotations are weighted by the information's rotation block, translations
+// by its translation block. `roots` are held at their values.
+Status InitializeChordal(Graph* graph, const std::vector<Key>& roots);
 
 }  // namespace fullslam
 

@@ -52,6 +52,23 @@ enum class Termination {
 };
 const char* ToString(Termination termination);
 
+// How loop closures (Factor::IsLoopClosure) that may be false are handled.
+enum class OutlierMethod {
+  kNone,        // "none": least squares (with any per-factor robust kernel).
+  kSwitchable,  // "switchable": switchable constraints (Sünderhauf & Protzel
+                // 2012): a switch s ∈ [0, 1] per loop scales its residual,
+                // with a prior (1 − s)/σ; an outlier when s < 0.5.
+  kDcs,         // "dcs": dynamic covariance scaling (Agarwal et al. 2013),
+                // w = min(1, 2Φ/(Φ + χ²)); an outlier when its final χ² exceeds
+                // the inlier bound.
+  kGnc,         // "gnc": graduated non-convexity with the truncated least
+                // squares cost (Yang et al. 2020): re-solves with weights
+                // that go from convex (μ small) to TLS (μ → ∞), μ ×1.4 per
+                // round; an outlier when its weight ends below 0.5.
+};
+const char* ToString(OutlierMethod method);
+Result<OutlierMethod> OutlierMethodFromString(const std::string& name);
+
 class Optimizer {
  public:
   struct IterationReport {
@@ -88,6 +105,17 @@ class Optimizer {
     // graph is then left unchanged).
     std::function<bool(const IterationReport&)> callback;
 
+    // Outlier-aware loop closures (see OutlierMethod) and their settings.
+    OutlierMethod outliers = OutlierMethod::kNone;
+    // A loop closure is an inlier when its χ² is below the chi-square
+    // quantile of this probability for its dimension (GNC's c̄², and the
+    // classification of "none" and "dcs").
+    double inlier_probability = 0.99;
+    double dcs_phi = 1.0;        // Φ of DCS.
+    double switch_sigma = 1.0;   // σ of the switch prior.
+    int gnc_max_rounds = 100;    // GNC re-solves at most.
+    double gnc_mu_factor = 1.4;  // μ ← factor · μ per round.
+
     // Names the field, value and rule when an option is out of range.
     Status Validate() const;
   };
@@ -102,6 +130,7 @@ class Optimizer {
     double solve_time_s = 0.0;  // Of which in Ceres's Solve().
     std::string linear_solver;  // As used: "SPARSE_NORMAL_CHOLESKY (SUITE_SPARSE)" …
     std::string minimizer;
+    std::string outlier_method = "none";
     std::vector<Key> gauge;         // Variables held constant to fix the gauge.
     std::size_t num_variables = 0;  // Optimised (not fixed, touched).
     std::size_t num_residuals = 0;
@@ -109,6 +138,18 @@ class Optimizer {
     // Ceres's FullReport(): where the time went (preprocessing, Jacobians,
     // linear solver). Empty when Ceres did not run.
     std::string solver_report;
+
+    // Each enabled loop closure after the solve (empty when there are none).
+    struct LoopClosure {
+      std::size_t factor = 0;  // Index in graph.factors().
+      double chi2 = 0.0;       // Unweighted eᵀΩe at the solution.
+      double weight = 1.0;     // Switch value, DCS or GNC weight (1: plain).
+      bool inlier = true;
+    };
+    std::vector<LoopClosure> loop_closures;
+    std::size_t num_outliers = 0;    // Loop closures classified outliers.
+    double final_inlier_chi2 = 0.0;  // final_chi2 without the outliers' terms.
+    int outlier_rounds = 0;          // GNC rounds run.
 
     bool ok() const {
       return termination == Termination::kConverged || termination == Termination::kNoConvergence;

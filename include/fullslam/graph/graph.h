@@ -71,7 +71,9 @@ enum class FactorType {
 };
 const char* ToString(FactorType type);
 
-enum class RobustKernel { kNone, kHuber, kCauchy };
+// The robust kernels Ceres provides (loss_function.h), by their Ceres names:
+// huber, cauchy, soft_l1, arctan, tukey.
+enum class RobustKernel { kNone, kHuber, kCauchy, kSoftLOne, kArctan, kTukey };
 const char* ToString(RobustKernel kernel);
 Result<RobustKernel> RobustKernelFromString(const std::string& name);
 
@@ -97,6 +99,12 @@ struct Factor {
   int dim = 3;
 
   int num_keys() const { return type == FactorType::kPrior ? 1 : 2; }
+  // A between factor (SE2/SE3) whose poses are not consecutive ids: what
+  // loop-closing pipelines add, and what outlier methods may reject.
+  bool IsLoopClosure() const {
+    return (type == FactorType::kBetweenPose2 || type == FactorType::kBetweenPose3) &&
+           keys[1] - keys[0] != 1 && keys[0] - keys[1] != 1;
+  }
   Eigen::MatrixXd Information() const { return information.topLeftCorner(dim, dim); }
 
   static Factor BetweenPose2(Key from, Key to, const Pose2& z, const Eigen::Matrix3d& information);
