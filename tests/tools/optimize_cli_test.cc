@@ -2,11 +2,14 @@
 #include <sys/stat.h>
 #include <sys/wait.h>
 
+#include <array>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
 #include <sstream>
 #include <string>
+#include <vector>
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
@@ -383,6 +386,84 @@ TEST(ConsistencyCli, WritesBothEstimatorsNeesWithBounds) {
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_TRUE(Exists(dir + "/nees.svg"));
   EXPECT_TRUE(Exists(dir + "/report.html"));
+}
+
+// A noise-free grid walk with loop closures to the pose 40 steps back.
+std::string GridWalkG2o() {
+  std::ostringstream text;
+  double x = 0, y = 0, th = 0;
+  std::vector<std::array<double, 3>> poses;
+  for (int i = 0; i < 100; ++i) {
+    poses.push_back({x, y, th});
+    text << "VERTEX_SE2 " << i << ' ' << x << ' ' << y << ' ' << th << '\n';
+    x += std::cos(th);
+    y += std::sin(th);
+    if (i % 10 == 9) th = std::remainder(th + M_PI / 2, 2 * M_PI);
+  }
+  auto between = [&](int a, int b) {
+    const auto& p = poses[static_cast<std::size_t>(a)];
+    const auto& q = poses[static_cast<std::size_t>(b)];
+    const double c = std::cos(p[2]), s = std::sin(p[2]);
+    const double dx = q[0] - p[0], dy = q[1] - p[1];
+    text << "EDGE_SE2 " << a << ' ' << b << ' ' << c * dx + s * dy << ' ' << -s * dx + c * dy << ' '
+         << std::remainder(q[2] - p[2], 2 * M_PI) << " 100 0 0 100 0 1000\n";
+  };
+  for (int i = 1; i < 100; ++i) between(i - 1, i);
+  for (int i = 40; i < 100; i += 3) between(i - 40, i);
+  return text.str();
+}
+
+TEST(OptimizeCliOutliers, CorruptThenRejectWithEveryMethod) {
+  const std::string clean = WriteFile("grid.g2o", GridWalkG2o());
+  const std::string corrupted = TempPath("grid_corrupt.g2o");
+  const std::string labels = TempPath("grid_corrupt.labels");
+  RunResult r =
+      RunCli("corrupt " + clean + " -o " + corrupted + " --outliers 5 --seed 2 --labels " + labels);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  for (const char* method : {"switchable", "dcs", "gnc"}) {
+    const std::string out = TempPath(std::string("grid_") + method + ".g2o");
+    const std::string json = out + ".json", classes = out + ".txt";
+    r = RunCli("optimize " + corrupted + " -o " + out + " --quiet --outliers " + method +
+               " --true-outliers " + labels + " --classification " + classes + " --json " + json +
+               " --drop-outliers");
+    ASSERT_EQ(r.exit_code, 0) << r.output;
+    const nlohmann::json j = ReadJsonFile(json);
+    EXPECT_EQ(j["outliers"].get<int>(), 5) << method;
+    EXPECT_EQ(j["outlier_precision"].get<double>(), 1.0) << method;
+    EXPECT_EQ(j["outlier_recall"].get<double>(), 1.0) << method;
+    std::ifstream c(classes);
+    std::string line;
+    int outliers = 0, lines = 0;
+    while (std::getline(c, line)) {
+      if (line[0] == '#') continue;
+      ++lines;
+      outliers += line.find("outlier") != std::string::npos;
+    }
+    EXPECT_EQ(outliers, 5);
+    EXPECT_EQ(lines, 20 + 5);  // Every loop closure, one line each.
+    // The rejected edges are left out of the output; it still optimises.
+    std::ifstream o(out);
+    std::stringstream text;
+    text << o.rdbuf();
+    std::size_t edges = 0;
+    for (std::size_t at = text.str().find("EDGE_SE2"); at != std::string::npos;
+         at = text.str().find("EDGE_SE2", at + 1)) {
+      ++edges;
+    }
+    EXPECT_EQ(edges, 99U + 20U);
+  }
+  r = RunCli("optimize " + corrupted + " -o " + TempPath("grid_huber.g2o") +
+             " --quiet --robust huber:2 --robust-on all");
+  EXPECT_EQ(r.exit_code, 0) << r.output;
+  r = RunCli("optimize " + corrupted + " -o " + TempPath("x.g2o") + " --robust huber:-1");
+  EXPECT_THAT(r.output, HasSubstr("not a positive number"));
+  r = RunCli("optimize " + corrupted + " -o " + TempPath("x.g2o") + " --robust welsch");
+  EXPECT_THAT(r.output, HasSubstr("unknown robust kernel"));
+  r = RunCli("optimize " + corrupted + " -o " + TempPath("x.g2o") + " --outliers ransac");
+  EXPECT_THAT(r.output, HasSubstr("unknown outlier method"));
+  r = RunCli("optimize " + corrupted + " -o " + TempPath("x.g2o") + " --init chordal --quiet");
+  EXPECT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("initial guess: chordal"));
 }
 
 TEST(ReportCli, HtmlReportOpensInHeadlessChromium) {
