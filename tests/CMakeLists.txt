@@ -36,3 +36,8 @@ if(FULLSLAM_BUILD_TOOLS)
 endif()
 
 add_subdirectory(fuzz)
+
+if(TARGET fullslam_loop_closing)
+  # The example must run and close its loop (it exits 1 otherwise).
+  add_test(NAME example_loop_closing COMMAND fullslam_loop_closing)
+endif()

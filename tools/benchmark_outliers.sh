@@ -4,7 +4,8 @@
 # squares, a Cauchy kernel on the loops, DCS, switchable constraints and
 # GNC; one row each: precision and recall of the rejected loops against the
 # added ones, and the ATE to the outlier-free optimum as a percentage of
-# the trajectory's extent (bounding-box diagonal; the target is < 1%).
+# the trajectory's extent (bounding-box diagonal; the target is < 1%); every
+# solve starts from --init chordal.
 #
 # usage: tools/benchmark_outliers.sh [--bin build/tools/fullslam] [--data DIR]
 #                                   [--counts "10 100 1000"] [--graphs "pose2d/se-sync/intel.g2o ..."]
@@ -28,7 +29,7 @@ if [[ ! -d $data ]]; then
 fi
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
-json_field() { python3 -c "import json,sys; v=json.load(open(sys.argv[1])).get(sys.argv[2]); print('-' if v is None else (f'{v:.3f}' if isinstance(v,float) else v))" "$1" "$2"; }
+json_field() { python3 -c "import json,sys; v=json.load(open(sys.argv[1])).get(sys.argv[2]); print('-' if v is None else (f'{v:.4g}' if isinstance(v,float) else v))" "$1" "$2"; }
 extent() {  # Bounding-box diagonal of the poses of a g2o file.
   awk '$1 ~ /^VERTEX_SE2|^VERTEX_SE3/ {x=$3; y=$4; z=($1 ~ /SE3/)?$5:0;
        if (n++ == 0) {ax=bx=x; ay=by=y; az=bz=z}
@@ -43,8 +44,10 @@ for g in $graphs; do
   for n in $counts; do
     "$bin" corrupt "$data/$g" -o "$work/c.g2o" --outliers "$n" --seed 1 --labels "$work/c.labels" > /dev/null
     for method in none cauchy dcs switchable gnc; do
-      flags=(--outliers "$method")
-      [[ $method == cauchy ]] && flags=(--robust cauchy:1 --robust-on loops)
+      # From the chordal guess (whose linear problems are themselves solved
+      # with GNC over the loops when an outlier method is on).
+      flags=(--outliers "$method" --init chordal)
+      [[ $method == cauchy ]] && flags=(--robust cauchy:1 --robust-on loops --init chordal)
       start=$(date +%s.%N)
       if ! "$bin" optimize "$work/c.g2o" -o "$work/o.g2o" --quiet "${flags[@]}" \
            --true-outliers "$work/c.labels" --json "$work/o.json" > /dev/null 2>&1; then

@@ -10,7 +10,9 @@
 
 #include <Eigen/Dense>
 #include <Eigen/SparseCholesky>
+#include <boost/math/distributions/chi_squared.hpp>
 
+#include "backend/outliers.h"
 #include "backend/propagate.h"
 #include "fullslam/backend/initialization.h"
 #include "fullslam/geometry/angle.h"
@@ -94,19 +96,80 @@ Eigen::Matrix3d ProjectToRotation(const Eigen::Matrix3d& M) {
   return svd.matrixU() * D * svd.matrixV().transpose();
 }
 
+double ChiSquare99(int dof) { return boost::math::quantile(boost::math::chi_squared(dof), 0.99); }
+
 // A positive weight from an information block (its mean diagonal).
 double ScalarWeight(const Eigen::MatrixXd& block) {
   const double w = block.trace() / static_cast<double>(block.rows());
   return w > 0.0 ? w : 1.0;
 }
 
+// One edge's rows of a linear problem: Σ_k A_k x_k ≈ b with weight W.
+struct EdgeRows {
+  std::vector<std::pair<std::size_t, Eigen::MatrixXd>> terms;
+  Eigen::VectorXd b;
+  Eigen::MatrixXd W;
+  bool loop = false;  // A loop closure (odometry is always trusted).
+};
+
+double EdgeChi2(const EdgeRows& e, const std::vector<Eigen::VectorXd>& x) {
+  Eigen::VectorXd r = -e.b;
+  for (const auto& [v, A] : e.terms) r += A * x[v];
+  return r.dot(e.W * r);
+}
+
+// Solves the weighted linear least squares over `edges`; with `robust`, the
+// loop closures' weights follow graduated non-convexity with the truncated
+// least-squares cost (outliers.h), bound `cbar2`: on a linear problem every
+// round is solved exactly, so GNC's convex start is reached from anywhere.
+bool SolveEdges(int dim,
+                const std::vector<char>& fixed,
+                const std::vector<Eigen::VectorXd>& values,
+                const std::vector<EdgeRows>& edges,
+                bool robust,
+                double cbar2,
+                std::vector<Eigen::VectorXd>* out) {
+  std::vector<double> weight(edges.size(), 1.0);
+  auto solve = [&] {
+    LinearLeastSquares problem(dim, fixed, values);
+    for (std::size_t k = 0; k < edges.size(); ++k) {
+      if (weight[k] > 0.0) problem.Add(edges[k].terms, edges[k].b, weight[k] * edges[k].W);
+    }
+    return problem.Solve(out);
+  };
+  if (!solve()) return false;
+  if (!robust) return true;
+  double max_ratio = 0.0;
+  for (const EdgeRows& e : edges) {
+    if (e.loop) max_ratio = std::max(max_ratio, EdgeChi2(e, *out) / cbar2);
+  }
+  double mu = internal::GncInitialMu(max_ratio, 1.0);
+  for (int round = 0; mu > 0.0 && round < 1000; ++round) {
+    double change = 0.0;
+    bool binary = true;
+    for (std::size_t k = 0; k < edges.size(); ++k) {
+      if (!edges[k].loop) continue;
+      const double w = internal::GncTlsWeight(EdgeChi2(edges[k], *out) / cbar2, 1.0, mu);
+      change = std::max(change, std::abs(w - weight[k]));
+      binary = binary && (w < 1e-6 || w > 1.0 - 1e-6);
+      weight[k] = w;
+    }
+    if (!solve()) return false;
+    if (binary && change < 1e-9) break;
+    mu *= 1.4;
+  }
+  return true;
+}
+
 }  // namespace
 
-Status InitializeChordal(Graph* graph, const std::vector<Key>& roots) {
+Status InitializeChordal(Graph* graph, const std::vector<Key>& roots, bool robust) {
   // Headings for unwrapping, values for parts the roots do not reach, and
   // every pose a part grows from: the odometry-first spanning tree.
   std::vector<Key> all_roots;
-  InitializeSpanningTree(graph, roots, false, &all_roots);
+  // Robust: over odometry first, so that false loops do not set the
+  // headings the measured ones are unwrapped against.
+  InitializeSpanningTree(graph, roots, robust, &all_roots);
   auto& variables = graph->mutable_variables();
   std::vector<std::size_t> poses;
   std::unordered_map<Key, std::size_t> pose_index;
@@ -140,32 +203,36 @@ Status InitializeChordal(Graph* graph, const std::vector<Key>& roots) {
     // Headings: θ_b − θ_a = z_θ + 2πk, k from the tree's headings.
     std::vector<Eigen::VectorXd> theta(n, Eigen::VectorXd(1));
     for (std::size_t p = 0; p < n; ++p) theta[p][0] = variables[poses[p]].value[2];
-    LinearLeastSquares rotations(1, fixed, theta);
     const Eigen::MatrixXd minus = -Eigen::MatrixXd::Identity(1, 1);
     const Eigen::MatrixXd plus = Eigen::MatrixXd::Identity(1, 1);
+    std::vector<EdgeRows> rows;
     for (const Edge& e : edges) {
       const double z = e.f->measurement[2];
       const double k = std::round((theta[e.b][0] - theta[e.a][0] - z) / (2 * kPi));
-      rotations.Add(
-          {{e.a, minus}, {e.b, plus}},
-          Eigen::VectorXd::Constant(1, z + 2 * kPi * k),
-          Eigen::MatrixXd::Constant(1, 1, ScalarWeight(e.f->information.block(2, 2, 1, 1))));
+      rows.push_back(
+          {{{e.a, minus}, {e.b, plus}},
+           Eigen::VectorXd::Constant(1, z + 2 * kPi * k),
+           Eigen::MatrixXd::Constant(1, 1, ScalarWeight(e.f->information.block(2, 2, 1, 1))),
+           e.f->IsLoopClosure()});
     }
-    if (!rotations.Solve(&theta)) return Status::SolverFailure("chordal: singular heading system");
+    if (!SolveEdges(1, fixed, theta, rows, robust, ChiSquare99(1), &theta)) {
+      return Status::SolverFailure("chordal: singular heading system");
+    }
     // Translations: t_b − t_a = R(θ_a) z_t, weighted by R Ω_t Rᵀ.
     std::vector<Eigen::VectorXd> t(n, Eigen::VectorXd(2));
     for (std::size_t p = 0; p < n; ++p) {
       t[p] << variables[poses[p]].value[0], variables[poses[p]].value[1];
     }
-    LinearLeastSquares translations(2, fixed, t);
-    const Eigen::MatrixXd I2 = Eigen::Matrix2d::Identity();
+    const Eigen::MatrixXd identity2 = Eigen::Matrix2d::Identity();
+    std::vector<EdgeRows> translation_rows;
     for (const Edge& e : edges) {
       const Eigen::Matrix2d R = Eigen::Rotation2Dd(theta[e.a][0]).toRotationMatrix();
       const Eigen::Vector2d z(e.f->measurement[0], e.f->measurement[1]);
       const Eigen::Matrix2d W = R * e.f->information.topLeftCorner<2, 2>() * R.transpose();
-      translations.Add({{e.a, -I2}, {e.b, I2}}, R * z, W);
+      translation_rows.push_back(
+          {{{e.a, -identity2}, {e.b, identity2}}, R * z, W, e.f->IsLoopClosure()});
     }
-    if (!translations.Solve(&t))
+    if (!SolveEdges(2, fixed, t, translation_rows, robust, ChiSquare99(2), &t))
       return Status::SolverFailure("chordal: singular translation system");
     for (std::size_t p = 0; p < n; ++p) {
       if (!fixed[p]) variables[poses[p]].SetPose2(Pose2(t[p][0], t[p][1], theta[p][0]));
@@ -177,8 +244,8 @@ Status InitializeChordal(Graph* graph, const std::vector<Key>& roots) {
       const Eigen::Matrix3d R = variables[poses[p]].AsPose3().rotation().toRotationMatrix();
       r[p] = Eigen::Map<const Eigen::VectorXd>(R.data(), 9);
     }
-    LinearLeastSquares rotations(9, fixed, r);
-    const Eigen::MatrixXd I9 = Eigen::MatrixXd::Identity(9, 9);
+    const Eigen::MatrixXd identity9 = Eigen::MatrixXd::Identity(9, 9);
+    std::vector<EdgeRows> rotation_rows;
     for (const Edge& e : edges) {
       const Eigen::Quaterniond q(
           e.f->measurement[6], e.f->measurement[3], e.f->measurement[4], e.f->measurement[5]);
@@ -190,9 +257,14 @@ Status InitializeChordal(Graph* graph, const std::vector<Key>& roots) {
       }
       // The rotation block of g2o's (t, q.vec) error is in half-angle units.
       const double w = ScalarWeight(e.f->information.block(3, 3, 3, 3)) / 4.0;
-      rotations.Add({{e.a, -K}, {e.b, I9}}, Eigen::VectorXd::Zero(9), w * I9);
+      // ‖R_b − R_a Z‖²_F ≈ 2‖δθ‖²: half of it weighs like a 3-dof χ².
+      rotation_rows.push_back({{{e.a, -K}, {e.b, identity9}},
+                               Eigen::VectorXd::Zero(9),
+                               0.5 * w * identity9,
+                               e.f->IsLoopClosure()});
     }
-    if (!rotations.Solve(&r)) return Status::SolverFailure("chordal: singular rotation system");
+    if (!SolveEdges(9, fixed, r, rotation_rows, robust, ChiSquare99(3), &r))
+      return Status::SolverFailure("chordal: singular rotation system");
     std::vector<Eigen::Matrix3d> R(n);
     for (std::size_t p = 0; p < n; ++p) {
       R[p] = fixed[p] ? variables[poses[p]].AsPose3().rotation().toRotationMatrix()
@@ -203,15 +275,16 @@ Status InitializeChordal(Graph* graph, const std::vector<Key>& roots) {
       t[p] = Eigen::Vector3d(
           variables[poses[p]].value[0], variables[poses[p]].value[1], variables[poses[p]].value[2]);
     }
-    LinearLeastSquares translations(3, fixed, t);
-    const Eigen::MatrixXd I3 = Eigen::Matrix3d::Identity();
+    const Eigen::MatrixXd identity3 = Eigen::Matrix3d::Identity();
+    std::vector<EdgeRows> translation_rows;
     for (const Edge& e : edges) {
       const Eigen::Vector3d z(e.f->measurement[0], e.f->measurement[1], e.f->measurement[2]);
       const Eigen::Matrix3d W =
           R[e.a] * e.f->information.topLeftCorner<3, 3>() * R[e.a].transpose();
-      translations.Add({{e.a, -I3}, {e.b, I3}}, R[e.a] * z, W);
+      translation_rows.push_back(
+          {{{e.a, -identity3}, {e.b, identity3}}, R[e.a] * z, W, e.f->IsLoopClosure()});
     }
-    if (!translations.Solve(&t))
+    if (!SolveEdges(3, fixed, t, translation_rows, robust, ChiSquare99(3), &t))
       return Status::SolverFailure("chordal: singular translation system");
     for (std::size_t p = 0; p < n; ++p) {
       if (!fixed[p]) {

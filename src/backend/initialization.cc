@@ -211,7 +211,10 @@ std::size_t InitializeSpanningTree(Graph* graph,
   return unreached;
 }
 
-Result<InitReport> Initialize(Graph* graph, InitMethod method, const std::vector<Key>& gauge) {
+Result<InitReport> Initialize(Graph* graph,
+                              InitMethod method,
+                              const std::vector<Key>& gauge,
+                              bool robust_chordal) {
   InitReport report;
   bool complete = true;
   for (const auto& v : graph->variables()) complete = complete && v.has_estimate;
@@ -229,7 +232,7 @@ Result<InitReport> Initialize(Graph* graph, InitMethod method, const std::vector
       report.unreached = InitializeSpanningTree(graph, gauge, true);
       report.spanning_tree_chi2 = TotalChi2(*graph);
     } else {
-      if (Status s = InitializeChordal(graph, gauge); !s.ok()) return s;
+      if (Status s = InitializeChordal(graph, gauge, robust_chordal); !s.ok()) return s;
       report.chordal_chi2 = TotalChi2(*graph);
     }
     report.chosen = method;
@@ -251,7 +254,7 @@ Result<InitReport> Initialize(Graph* graph, InitMethod method, const std::vector
   // The file lacks values or is worse than the tree: try chordal too.
   std::vector<Variable> tree_values = graph->variables();
   Graph& g = *graph;
-  if (InitializeChordal(&g, gauge).ok()) {
+  if (InitializeChordal(&g, gauge, robust_chordal).ok()) {
     report.chordal_chi2 = TotalChi2(g);
     if (report.chordal_chi2 < report.spanning_tree_chi2) {
       report.chosen = InitMethod::kChordal;

@@ -368,6 +368,7 @@ Optimizer::Summary Optimizer::Optimize(Graph* graph) const {
   auto loop_chi2 = [&](const Loop& loop) {
     const Factor& f = factors[loop.factor];
     std::vector<double*> ptrs;
+    ptrs.reserve(2);
     for (int slot = 0; slot < f.num_keys(); ++slot) {
       ptrs.push_back(&parameters[offset[index.at(f.keys[static_cast<std::size_t>(slot)])]]);
     }

@@ -172,7 +172,9 @@ int RunOptimize(const OptimizeArgs& args) {
   const std::vector<Key> gauge = ChooseGauge(graph, options.fixed);
   int num_components = 0;
   graph.ConnectedComponents(&num_components);
-  auto init_report = Initialize(&graph, *init, gauge);
+  // With an outlier method, the chordal guess weighs loop closures by GNC too.
+  auto init_report =
+      Initialize(&graph, *init, gauge, options.outliers != OutlierMethod::kNone);
   if (!init_report.ok()) return Fail(init_report.status().message());
   std::printf("read %s: %zu poses, %zu landmarks, %zu edges in %.3f s; %s\n",
               args.input.c_str(),

@@ -38,8 +38,11 @@ struct InitReport {
 };
 
 // Sets every variable's estimate by `method`; `gauge` roots the tree
-// (ChooseGauge in optimizer.h).
-Result<InitReport> Initialize(Graph* graph, InitMethod method, const std::vector<Key>& gauge);
+// (ChooseGauge in optimizer.h). `robust_chordal`: see InitializeChordal.
+Result<InitReport> Initialize(Graph* graph,
+                              InitMethod method,
+                              const std::vector<Key>& gauge,
+                              bool robust_chordal = false);
 
 // The spanning-tree guess alone, overwriting estimates of all non-root
 // variables it reaches. Returns the number of variables it could not reach.
@@ -58,8 +61,11 @@ std::size_t InitializeSpanningTree(Graph* graph,
 // R_j ≈ R_i Z_ij over the 9 entries of every rotation, each then projected
 // onto SO(3) — then the translations by linear least squares given them.
 // Rotations are weighted by the information's rotation block, translations
-// by its translation block. `roots` are held at their values.
-Status InitializeChordal(Graph* graph, const std::vector<Key>& roots);
+// by its translation block. `roots` are held at their values. With
+// `robust`, each of the linear problems weighs the loop closures by
+// graduated non-convexity with the truncated least-squares cost (bound: the
+// 99% chi-square quantile), so false loop closures do not bend the guess.
+Status InitializeChordal(Graph* graph, const std::vector<Key>& roots, bool robust = false);
 
 }  // namespace fullslam
 
