@@ -27,6 +27,7 @@ struct EkfArgs {
   bool fej = false;
   bool sequential = false;
   double gate = 0.99;
+  double new_gate = 0.9999;
   int confirm = 3;
 };
 
@@ -57,6 +58,7 @@ int RunEkf(const EkfArgs& args) {
   options.ekf.fej = args.fej;
   options.batch_update = !args.sequential;
   options.gates.gate_probability = args.gate;
+  options.gates.new_landmark_probability = args.new_gate;
   options.confirm_sightings = args.confirm;
   EkfFrontEnd frontend(*log, options);
   const auto run_start = std::chrono::steady_clock::now();
@@ -112,6 +114,9 @@ void AddEkfCommand(CLI::App* app, std::function<int()>* run) {
   cmd->add_flag("--fej", args->fej, "First-Estimates Jacobians");
   cmd->add_flag("--sequential", args->sequential, "One correction per observation, not per scan");
   cmd->add_option("--gate", args->gate, "Association gate probability (chi-square)");
+  cmd->add_option("--new-gate",
+                  args->new_gate,
+                  "A new landmark only beyond this chi-square probability of every landmark (0.9999)");
   cmd->add_option("--confirm", args->confirm, "Sightings that confirm a tentative landmark");
   cmd->callback([run, args] { *run = [args] { return RunEkf(*args); }; });
 }

@@ -172,9 +172,11 @@ int RunOptimize(const OptimizeArgs& args) {
   const std::vector<Key> gauge = ChooseGauge(graph, options.fixed);
   int num_components = 0;
   graph.ConnectedComponents(&num_components);
-  // With an outlier method, the chordal guess weighs loop closures by GNC too.
-  auto init_report =
-      Initialize(&graph, *init, gauge, options.outliers != OutlierMethod::kNone);
+  // With an outlier method or a kernel on the loops, the chordal guess
+  // weighs loop closures by GNC too.
+  const bool robust_guess = options.outliers != OutlierMethod::kNone ||
+                            (robust.kernel != RobustKernel::kNone && args.robust_on == "loops");
+  auto init_report = Initialize(&graph, *init, gauge, robust_guess);
   if (!init_report.ok()) return Fail(init_report.status().message());
   std::printf("read %s: %zu poses, %zu landmarks, %zu edges in %.3f s; %s\n",
               args.input.c_str(),

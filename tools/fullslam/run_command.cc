@@ -28,6 +28,7 @@ struct RunArgs {
   int solve_every = 100;
   bool fej = false;
   double gate = 0.99;
+  double new_gate = 0.9999;
   int confirm = 3;
   std::string solver = "gn";
   std::string linear_solver = "auto";
@@ -110,6 +111,7 @@ int RunOnline(const RunArgs& args) {
   options.frontend.association = *method;
   options.frontend.ekf.fej = args.fej;
   options.frontend.gates.gate_probability = args.gate;
+  options.frontend.gates.new_landmark_probability = args.new_gate;
   options.frontend.confirm_sightings = args.confirm;
   auto minimizer = MinimizerTypeFromString(args.solver);
   if (!minimizer.ok()) return Fail(minimizer.status().message());
@@ -346,6 +348,9 @@ void AddRunCommand(CLI::App* app, std::function<int()>* run) {
   cmd->add_option("--association", args->association, "known, nn or jcbb (default)");
   cmd->add_flag("--fej", args->fej, "First-Estimates Jacobians in the EKF");
   cmd->add_option("--gate", args->gate, "Association gate probability (chi-square)");
+  cmd->add_option("--new-gate",
+                  args->new_gate,
+                  "A new landmark only beyond this chi-square probability of every landmark (0.9999)");
   cmd->add_option("--confirm", args->confirm, "Sightings that confirm a tentative landmark");
   cmd->add_option("--solver", args->solver, "gn (default), lm or dogleg");
   cmd->add_option("--linear-solver", args->linear_solver, "auto (default), cholmod or schur");
