@@ -5,6 +5,7 @@
 // problems are small (one or nine unknowns per pose for the rotations,
 // two or three for the translations).
 #include <cmath>
+#include <functional>
 #include <unordered_map>
 #include <vector>
 
@@ -128,7 +129,8 @@ bool SolveEdges(int dim,
                 const std::vector<EdgeRows>& edges,
                 bool robust,
                 double cbar2,
-                std::vector<Eigen::VectorXd>* out) {
+                std::vector<Eigen::VectorXd>* out,
+                const std::function<Eigen::VectorXd(const Eigen::VectorXd&)>& project = {}) {
   std::vector<double> weight(edges.size(), 1.0);
   auto solve = [&] {
     LinearLeastSquares problem(dim, fixed, values);
@@ -137,11 +139,21 @@ bool SolveEdges(int dim,
     }
     return problem.Solve(out);
   };
+  // Residuals are taken at the projected solution (3D: on SO(3); the
+  // relaxation alone can shrink rotations towards 0 and hide outliers).
+  std::vector<Eigen::VectorXd> at;
+  auto evaluate_at = [&] {
+    at = *out;
+    if (project) {
+      for (auto& v : at) v = project(v);
+    }
+  };
   if (!solve()) return false;
   if (!robust) return true;
+  evaluate_at();
   double max_ratio = 0.0;
   for (const EdgeRows& e : edges) {
-    if (e.loop) max_ratio = std::max(max_ratio, EdgeChi2(e, *out) / cbar2);
+    if (e.loop) max_ratio = std::max(max_ratio, EdgeChi2(e, at) / cbar2);
   }
   double mu = internal::GncInitialMu(max_ratio, 1.0);
   for (int round = 0; mu > 0.0 && round < 1000; ++round) {
@@ -149,12 +161,13 @@ bool SolveEdges(int dim,
     bool binary = true;
     for (std::size_t k = 0; k < edges.size(); ++k) {
       if (!edges[k].loop) continue;
-      const double w = internal::GncTlsWeight(EdgeChi2(edges[k], *out) / cbar2, 1.0, mu);
+      const double w = internal::GncTlsWeight(EdgeChi2(edges[k], at) / cbar2, 1.0, mu);
       change = std::max(change, std::abs(w - weight[k]));
       binary = binary && (w < 1e-6 || w > 1.0 - 1e-6);
       weight[k] = w;
     }
     if (!solve()) return false;
+    evaluate_at();
     if (binary && change < 1e-9) break;
     mu *= 1.4;
   }
@@ -263,7 +276,11 @@ Status InitializeChordal(Graph* graph, const std::vector<Key>& roots, bool robus
                                0.5 * w * identity9,
                                e.f->IsLoopClosure()});
     }
-    if (!SolveEdges(9, fixed, r, rotation_rows, robust, ChiSquare99(3), &r))
+    auto to_rotation = [](const Eigen::VectorXd& v) {
+      const Eigen::Matrix3d R = ProjectToRotation(Eigen::Map<const Eigen::Matrix3d>(v.data()));
+      return Eigen::VectorXd(Eigen::Map<const Eigen::VectorXd>(R.data(), 9));
+    };
+    if (!SolveEdges(9, fixed, r, rotation_rows, robust, ChiSquare99(3), &r, to_rotation))
       return Status::SolverFailure("chordal: singular rotation system");
     std::vector<Eigen::Matrix3d> R(n);
     for (std::size_t p = 0; p < n; ++p) {

@@ -45,8 +45,10 @@ class Mapper {
   struct Options {
     // Minimiser, linear solver, tolerances, threads, fixed variables.
     Optimizer::Options solver;
-    // Solve by itself after every `solve_every` poses added (0: only when
-    // Solve() is called).
+    // Solve by itself every `solve_every` poses (0: only when Solve() is
+    // called): adding a pose when that many were added since the last solve
+    // solves first, so the earlier poses' observations are all in and the
+    // new pose chains off optimised estimates.
     int solve_every = 0;
     // Keep the Ceres problem between solves (true) or build it anew for
     // every solve (false: Optimizer's way, kept to measure against).
