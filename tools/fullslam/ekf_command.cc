@@ -114,9 +114,10 @@ void AddEkfCommand(CLI::App* app, std::function<int()>* run) {
   cmd->add_flag("--fej", args->fej, "First-Estimates Jacobians");
   cmd->add_flag("--sequential", args->sequential, "One correction per observation, not per scan");
   cmd->add_option("--gate", args->gate, "Association gate probability (chi-square)");
-  cmd->add_option("--new-gate",
-                  args->new_gate,
-                  "A new landmark only beyond this chi-square probability of every landmark (0.9999)");
+  cmd->add_option(
+      "--new-gate",
+      args->new_gate,
+      "A new landmark only beyond this chi-square probability of every landmark (0.9999)");
   cmd->add_option("--confirm", args->confirm, "Sightings that confirm a tentative landmark");
   cmd->callback([run, args] { *run = [args] { return RunEkf(*args); }; });
 }

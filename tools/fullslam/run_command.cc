@@ -348,9 +348,10 @@ void AddRunCommand(CLI::App* app, std::function<int()>* run) {
   cmd->add_option("--association", args->association, "known, nn or jcbb (default)");
   cmd->add_flag("--fej", args->fej, "First-Estimates Jacobians in the EKF");
   cmd->add_option("--gate", args->gate, "Association gate probability (chi-square)");
-  cmd->add_option("--new-gate",
-                  args->new_gate,
-                  "A new landmark only beyond this chi-square probability of every landmark (0.9999)");
+  cmd->add_option(
+      "--new-gate",
+      args->new_gate,
+      "A new landmark only beyond this chi-square probability of every landmark (0.9999)");
   cmd->add_option("--confirm", args->confirm, "Sightings that confirm a tentative landmark");
   cmd->add_option("--solver", args->solver, "gn (default), lm or dogleg");
   cmd->add_option("--linear-solver", args->linear_solver, "auto (default), cholmod or schur");
