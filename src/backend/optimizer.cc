@@ -398,7 +398,9 @@ Optimizer::Summary Optimizer::Optimize(Graph* graph) const {
       for (const Loop& loop : loops) {
         max_ratio = std::max(max_ratio, loop_chi2(loop) / inlier_bound(factors[loop.factor]));
       }
-      double mu = internal::GncInitialMu(max_ratio, 1.0);
+      // A trusted guess (robust chordal) starts GNC at its TLS end: the
+      // weights are the inlier test at the guess, μ so large they stay 0/1.
+      double mu = options_.gnc_trust_initial_guess ? 1e9 : internal::GncInitialMu(max_ratio, 1.0);
       int total_iterations = summary.iterations;
       while (mu > 0.0 && summary.outlier_rounds < options_.gnc_max_rounds) {
         double change = 0.0;

@@ -177,6 +177,10 @@ int RunOptimize(const OptimizeArgs& args) {
   const bool robust_guess = options.outliers != OutlierMethod::kNone ||
                             (robust.kernel != RobustKernel::kNone && args.robust_on == "loops");
   auto init_report = Initialize(&graph, *init, gauge, robust_guess);
+  // A robust chordal guess is trusted by GNC (optimizer.h).
+  if (init_report.ok() && init_report->chosen == InitMethod::kChordal && robust_guess) {
+    options.gnc_trust_initial_guess = true;
+  }
   if (!init_report.ok()) return Fail(init_report.status().message());
   std::printf("read %s: %zu poses, %zu landmarks, %zu edges in %.3f s; %s\n",
               args.input.c_str(),

@@ -111,9 +111,14 @@ class Optimizer {
     // quantile of this probability for its dimension (GNC's c̄², and the
     // classification of "none" and "dcs").
     double inlier_probability = 0.99;
-    double dcs_phi = 1.0;        // Φ of DCS.
-    double switch_sigma = 1.0;   // σ of the switch prior.
-    int gnc_max_rounds = 100;    // GNC re-solves at most.
+    double dcs_phi = 1.0;       // Φ of DCS.
+    double switch_sigma = 1.0;  // σ of the switch prior.
+    int gnc_max_rounds = 100;   // GNC re-solves at most.
+    // GNC starts at its TLS end (μ huge: weights = the inlier test at the
+    // initial guess, re-tested after each solve) instead of the convex
+    // surrogate: for a guess that false loops did not bend (the robust
+    // chordal guess, initialization.h; `fullslam optimize` sets it then).
+    bool gnc_trust_initial_guess = false;
     double gnc_mu_factor = 1.4;  // μ ← factor · μ per round.
 
     // Names the field, value and rule when an option is out of range.
