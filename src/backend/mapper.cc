@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cmath>
 #include <deque>
+#include <functional>
 #include <string>
 #include <unordered_set>
 
@@ -131,6 +132,11 @@ struct Mapper::Impl {
   Result<FactorId> AddFactor(const Factor& f);
   Status CheckKnown(Key id, VariableType type) const;
   Status MaybeScheduledSolve(Key new_pose);
+  Result<FactorId> AddIntroducing(const Factor& f,
+                                  Key known,
+                                  Key fresh,
+                                  VariableType type,
+                                  const std::function<Variable()>& place);
   Result<Eigen::MatrixXd> Covariance(const std::vector<Key>& ids, bool joint);
 };
 
@@ -261,6 +267,31 @@ Status Mapper::Impl::MaybeScheduledSolve(Key new_pose) {
     scheduled = true;
   }
   return Status::Ok();
+}
+
+// Adds `f`, which may introduce variable `fresh` (of `type`, placed by
+// `place` from the known one): the factor is checked against a placeholder
+// first, so an error changes nothing; a new pose first runs a due solve, so
+// it is placed from optimised estimates.
+Result<FactorId> Mapper::Impl::AddIntroducing(const Factor& f,
+                                              Key known,
+                                              Key fresh,
+                                              VariableType type,
+                                              const std::function<Variable()>& place) {
+  if (!graph.HasVariable(fresh)) {
+    std::vector<std::string> errors;
+    Graph probe;
+    probe.AddVariable(graph.variable(known));
+    probe.AddVariable(Variable::Uninitialized(fresh, type));
+    probe.CheckFactor(f, "factor", &errors);
+    if (!errors.empty()) return Status::InvalidArgument(errors.front());
+    if (IsPose(type)) {
+      if (Status s = MaybeScheduledSolve(fresh); !s.ok()) return s;
+    }
+    if (Status s = AddVariable(place()); !s.ok()) return s;
+    if (IsPose(type)) ++poses_since_solve;
+  }
+  return AddFactor(f);
 }
 
 Result<Eigen::MatrixXd> Mapper::Impl::Covariance(const std::vector<Key>& ids, bool joint) {
@@ -394,24 +425,10 @@ Result<FactorId> Mapper::AddOdometry(Key from,
                                      const Pose2& z,
                                      const Eigen::Matrix3d& information) {
   if (Status s = impl_->CheckKnown(from, VariableType::kPose2); !s.ok()) return s;
-  const Factor f = Factor::BetweenPose2(from, to, z, information);
-  if (!impl_->graph.HasVariable(to)) {
-    std::vector<std::string> errors;
-    Graph probe;  // Check the factor before adding `to`, so an error changes nothing.
-    probe.AddVariable(impl_->graph.variable(from));
-    probe.AddVariable(Variable::FromPose2(to, Pose2()));
-    probe.CheckFactor(f, "odometry", &errors);
-    if (!errors.empty()) return Status::InvalidArgument(errors.front());
-    // Solve first when one is due, so `to` chains off the optimised `from`.
-    if (Status s = impl_->MaybeScheduledSolve(to); !s.ok()) return s;
-    if (Status s =
-            impl_->AddVariable(Variable::FromPose2(to, impl_->graph.variable(from).AsPose2() * z));
-        !s.ok()) {
-      return s;
-    }
-    ++impl_->poses_since_solve;
-  }
-  return impl_->AddFactor(f);
+  return impl_->AddIntroducing(
+      Factor::BetweenPose2(from, to, z, information), from, to, VariableType::kPose2, [&] {
+        return Variable::FromPose2(to, impl_->graph.variable(from).AsPose2() * z);
+      });
 }
 
 Result<FactorId> Mapper::AddOdometry(Key from,
@@ -419,23 +436,10 @@ Result<FactorId> Mapper::AddOdometry(Key from,
                                      const Pose3& z,
                                      const Matrix6d& information) {
   if (Status s = impl_->CheckKnown(from, VariableType::kPose3); !s.ok()) return s;
-  const Factor f = Factor::BetweenPose3(from, to, z, information);
-  if (!impl_->graph.HasVariable(to)) {
-    std::vector<std::string> errors;
-    Graph probe;
-    probe.AddVariable(impl_->graph.variable(from));
-    probe.AddVariable(Variable::FromPose3(to, Pose3()));
-    probe.CheckFactor(f, "odometry", &errors);
-    if (!errors.empty()) return Status::InvalidArgument(errors.front());
-    if (Status s = impl_->MaybeScheduledSolve(to); !s.ok()) return s;
-    if (Status s =
-            impl_->AddVariable(Variable::FromPose3(to, impl_->graph.variable(from).AsPose3() * z));
-        !s.ok()) {
-      return s;
-    }
-    ++impl_->poses_since_solve;
-  }
-  return impl_->AddFactor(f);
+  return impl_->AddIntroducing(
+      Factor::BetweenPose3(from, to, z, information), from, to, VariableType::kPose3, [&] {
+        return Variable::FromPose3(to, impl_->graph.variable(from).AsPose3() * z);
+      });
 }
 
 Result<FactorId> Mapper::AddLoopClosure(
@@ -461,18 +465,11 @@ Result<FactorId> Mapper::AddRangeBearing(Key pose,
   if (Status s = impl_->CheckKnown(pose, VariableType::kPose2); !s.ok()) return s;
   Factor f = Factor::RangeBearing2(pose, point, range, bearing_rad, information);
   f.robust = robust;
-  if (!impl_->graph.HasVariable(point)) {
-    std::vector<std::string> errors;
-    Graph probe;
-    probe.AddVariable(impl_->graph.variable(pose));
-    probe.AddVariable(Variable::FromPoint2(point, Eigen::Vector2d::Zero()));
-    probe.CheckFactor(f, "range-bearing", &errors);
-    if (!errors.empty()) return Status::InvalidArgument(errors.front());
-    const Eigen::Vector2d l = InverseRangeBearing(impl_->graph.variable(pose).AsPose2(),
-                                                  Eigen::Vector2d(range, bearing_rad));
-    if (Status s = AddPoint2(point, l); !s.ok()) return s;
-  }
-  return impl_->AddFactor(f);
+  return impl_->AddIntroducing(f, pose, point, VariableType::kPoint2, [&] {
+    return Variable::FromPoint2(point,
+                                InverseRangeBearing(impl_->graph.variable(pose).AsPose2(),
+                                                    Eigen::Vector2d(range, bearing_rad)));
+  });
 }
 
 Status Mapper::SetFactorEnabled(FactorId id, bool enabled) {

@@ -9,6 +9,14 @@
 
 namespace fullslam {
 
+TimedPose TimedPose2d(double time_s, double x, double y, double theta_rad) {
+  TimedPose p;
+  p.time_s = time_s;
+  p.translation = Eigen::Vector3d(x, y, 0.0);
+  p.rotation = Eigen::Quaterniond(Eigen::AngleAxisd(theta_rad, Eigen::Vector3d::UnitZ()));
+  return p;
+}
+
 const char* ToString(AlignMode mode) {
   switch (mode) {
     case AlignMode::kNone:

@@ -32,11 +32,7 @@ Status OutputFolder::Commit() {
 }
 
 TimedPose ToTimedPose(double time_s, const Pose2& pose) {
-  TimedPose p;
-  p.time_s = time_s;
-  p.translation = Eigen::Vector3d(pose.x(), pose.y(), 0);
-  p.rotation = Eigen::Quaterniond(Eigen::AngleAxisd(pose.theta(), Eigen::Vector3d::UnitZ()));
-  return p;
+  return TimedPose2d(time_s, pose.x(), pose.y(), pose.theta());
 }
 
 std::vector<TimedPose> ReferencePoses(const SensorLog& log) {

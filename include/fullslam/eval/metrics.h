@@ -71,6 +71,9 @@ struct TimedPose {
   Eigen::Vector3d translation = Eigen::Vector3d::Zero();
 };
 
+// A 2D pose (x, y, θ) as a TimedPose: a rotation by θ about z.
+TimedPose TimedPose2d(double time_s, double x, double y, double theta_rad);
+
 struct RpeStats {
   ErrorStats translation;  // [m] per `delta` frames.
   ErrorStats rotation;     // [rad]
