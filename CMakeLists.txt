@@ -69,10 +69,11 @@ fullslam_add_module(report
   DEPS fullslam::eval fullslam::io)
 fullslam_add_module(frontend
   SOURCES src/frontend/association.cc src/frontend/ekf_frontend.cc src/frontend/run_metrics.cc
+          src/frontend/extraction.cc
   DEPS fullslam::ekf fullslam::io fullslam::eval
   PRIVATE_DEPS Boost::headers)
 fullslam_add_module(sim
-  SOURCES src/sim/simulator.cc
+  SOURCES src/sim/simulator.cc src/sim/raycast.cc
   DEPS fullslam::io)
 fullslam_add_module(backend
   SOURCES src/backend/optimizer.cc src/backend/initialization.cc src/backend/mapper.cc

@@ -18,7 +18,7 @@ endfunction()
 
 fullslam_add_test(geometry_test geometry/pose2_test.cc geometry/pose3_test.cc geometry/range_bearing_test.cc)
 fullslam_add_test(ekf_test ekf/ekf_slam_test.cc)
-fullslam_add_test(frontend_test frontend/frontend_test.cc)
+fullslam_add_test(frontend_test frontend/frontend_test.cc frontend/extraction_test.cc)
 fullslam_add_test(eval_test eval/metrics_test.cc)
 fullslam_add_test(report_test report/svg_plot_test.cc)
 fullslam_add_test(graph_test graph/graph_test.cc graph/factor_errors_test.cc)

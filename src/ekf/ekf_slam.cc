@@ -89,7 +89,7 @@ EkfSlam::Innovation EkfSlam::ComputeInnovation(int landmark,
 
 void EkfSlam::ComputeJointInnovation(const std::vector<int>& landmarks,
                                      const std::vector<Eigen::Vector2d>& z,
-                                     const Eigen::Matrix2d& R,
+                                     const std::vector<Eigen::Matrix2d>& R,
                                      Eigen::VectorXd* nu,
                                      Eigen::MatrixXd* S) const {
   const auto m = static_cast<int>(landmarks.size());
@@ -118,7 +118,7 @@ void EkfSlam::ComputeJointInnovation(const std::vector<int>& landmarks,
       S->block<2, 2>(2 * a, 2 * b) = block;
       S->block<2, 2>(2 * b, 2 * a) = block.transpose();
     }
-    S->block<2, 2>(2 * a, 2 * a) += R;
+    S->block<2, 2>(2 * a, 2 * a) += R[ua];
   }
 }
 
@@ -161,7 +161,7 @@ EkfSlam::Innovation EkfSlam::Update(int landmark,
 
 void EkfSlam::UpdateBatch(const std::vector<int>& landmarks,
                           const std::vector<Eigen::Vector2d>& z,
-                          const Eigen::Matrix2d& R) {
+                          const std::vector<Eigen::Matrix2d>& R) {
   const auto m = static_cast<int>(landmarks.size());
   if (m == 0) return;
   Eigen::VectorXd nu;

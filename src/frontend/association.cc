@@ -44,7 +44,7 @@ class Jcbb {
  public:
   Jcbb(const EkfSlam& ekf,
        const std::vector<Eigen::Vector2d>& z,
-       const Eigen::Matrix2d& R,
+       const std::vector<Eigen::Matrix2d>& R,
        const std::vector<int>& observations,
        const std::vector<std::vector<Candidate>>& compatible,
        double gate_probability,
@@ -75,15 +75,17 @@ class Jcbb {
   double JointD2(std::size_t pairs) {
     std::vector<int> landmarks;
     std::vector<Eigen::Vector2d> zs;
+    std::vector<Eigen::Matrix2d> Rs;
     for (std::size_t i = 0; i < current_.size(); ++i) {
       if (current_[i] >= 0) {
         landmarks.push_back(current_[i]);
         zs.push_back(z_[static_cast<std::size_t>(observations_[i])]);
+        Rs.push_back(R_[static_cast<std::size_t>(observations_[i])]);
       }
     }
     Eigen::VectorXd nu;
     Eigen::MatrixXd S;
-    ekf_.ComputeJointInnovation(landmarks, zs, R_, &nu, &S);
+    ekf_.ComputeJointInnovation(landmarks, zs, Rs, &nu, &S);
     const Eigen::LLT<Eigen::MatrixXd> llt(S);
     if (llt.info() != Eigen::Success) return std::numeric_limits<double>::infinity();
     const double d2 = nu.dot(llt.solve(nu));
@@ -114,7 +116,7 @@ class Jcbb {
 
   const EkfSlam& ekf_;
   const std::vector<Eigen::Vector2d>& z_;
-  const Eigen::Matrix2d& R_;
+  const std::vector<Eigen::Matrix2d>& R_;
   const std::vector<int>& observations_;
   const std::vector<std::vector<Candidate>>& compatible_;
   double gate_probability_;
@@ -130,7 +132,7 @@ class Jcbb {
 
 AssociationResult Associate(const EkfSlam& ekf,
                             const std::vector<Eigen::Vector2d>& z,
-                            const Eigen::Matrix2d& R,
+                            const std::vector<Eigen::Matrix2d>& R,
                             const std::vector<int>& candidates,
                             AssociationMethod method,
                             const AssociationOptions& options) {
@@ -144,7 +146,7 @@ AssociationResult Associate(const EkfSlam& ekf,
   for (std::size_t i = 0; i < m; ++i) {
     double nearest = std::numeric_limits<double>::infinity();
     for (int landmark : candidates) {
-      const double d2 = ekf.ComputeInnovation(landmark, z[i], R).mahalanobis2;
+      const double d2 = ekf.ComputeInnovation(landmark, z[i], R[i]).mahalanobis2;
       nearest = std::min(nearest, d2);
       if (d2 < gate) compatible[i].push_back({landmark, d2});
     }

@@ -53,11 +53,13 @@ Status EkfFrontEnd::ProcessScan(const ScanRecord& scan) {
   ScanResult result;
   result.time_s = scan.time_s;
   result.decisions.resize(scan.observations.size());
-  const Eigen::Matrix2d R = Eigen::Vector2d(scan.var_range, scan.var_bearing).asDiagonal();
   std::vector<Eigen::Vector2d> z;
+  std::vector<Eigen::Matrix2d> R;
   z.reserve(scan.observations.size());
+  R.reserve(scan.observations.size());
   for (std::size_t i = 0; i < scan.observations.size(); ++i) {
     z.emplace_back(scan.observations[i].range, scan.observations[i].bearing_rad);
+    R.push_back(scan.Covariance(i));
     const int true_id = scan.observations[i].true_id;
     result.decisions[i].true_id = true_id;
     if (true_id >= 0) {
@@ -97,10 +99,12 @@ Status EkfFrontEnd::ProcessScan(const ScanRecord& scan) {
   // Correct with the associated observations.
   std::vector<int> update_landmarks;
   std::vector<Eigen::Vector2d> update_z;
+  std::vector<Eigen::Matrix2d> update_R;
   for (std::size_t i = 0; i < z.size(); ++i) {
     if (decision[i] >= 0) {
       update_landmarks.push_back(decision[i]);
       update_z.push_back(z[i]);
+      update_R.push_back(R[i]);
       Landmark& l = landmarks_[static_cast<std::size_t>(decision[i])];
       result.decisions[i].landmark_id = l.id;
       ++l.sightings;
@@ -110,13 +114,14 @@ Status EkfFrontEnd::ProcessScan(const ScanRecord& scan) {
     }
   }
   for (std::size_t k = 0; k < update_landmarks.size(); ++k) {
-    result.nis.push_back(ekf_.ComputeInnovation(update_landmarks[k], update_z[k], R).mahalanobis2);
+    result.nis.push_back(
+        ekf_.ComputeInnovation(update_landmarks[k], update_z[k], update_R[k]).mahalanobis2);
   }
   if (options_.batch_update) {
-    ekf_.UpdateBatch(update_landmarks, update_z, R);
+    ekf_.UpdateBatch(update_landmarks, update_z, update_R);
   } else {
     for (std::size_t k = 0; k < update_landmarks.size(); ++k) {
-      ekf_.Update(update_landmarks[k], update_z[k], R);
+      ekf_.Update(update_landmarks[k], update_z[k], update_R[k]);
     }
   }
   // Insert new landmarks.
@@ -130,7 +135,7 @@ Status EkfFrontEnd::ProcessScan(const ScanRecord& scan) {
         continue;
       }
     }
-    const int index = ekf_.AddLandmark(z[i], R);
+    const int index = ekf_.AddLandmark(z[i], R[i]);
     Landmark l;
     l.id = options_.association == AssociationMethod::kKnown ? true_id : next_id_++;
     l.true_id = true_id;

@@ -48,14 +48,14 @@ Result<LogGraph> GraphFromLog(const SensorLog& log) {
       covariance = J * Eigen::Vector2d(v->var_v, v->var_omega).asDiagonal() * J.transpose();
       time = v->time_s;
     } else if (const auto* scan = std::get_if<ScanRecord>(&r)) {
-      for (const auto& obs : scan->observations) {
+      for (std::size_t i = 0; i < scan->observations.size(); ++i) {
+        const Observation& obs = scan->observations[i];
         if (obs.true_id < 0) continue;
         const double c = std::cos(obs.bearing_rad), s = std::sin(obs.bearing_rad);
         const Eigen::Vector2d z(obs.range * c, obs.range * s);
         Eigen::Matrix2d J;
         J << c, -obs.range * s, s, obs.range * c;
-        Eigen::Matrix2d cov =
-            J * Eigen::Vector2d(scan->var_range, scan->var_bearing).asDiagonal() * J.transpose();
+        Eigen::Matrix2d cov = J * scan->Covariance(i) * J.transpose();
         cov += 1e-12 * Eigen::Matrix2d::Identity();  // A landmark at range 0 has no bearing.
         const Key landmark = offset + obs.true_id;
         if (!landmark_seen[landmark]) {

@@ -23,6 +23,18 @@ std::size_t SensorLog::NumScans() const {
   return n;
 }
 
+std::size_t SensorLog::NumLaserScans() const {
+  std::size_t n = 0;
+  for (const auto& r : records) n += std::holds_alternative<LaserScanRecord>(r) ? 1 : 0;
+  return n;
+}
+
+Eigen::Matrix2d ScanRecord::Covariance(std::size_t i) const {
+  const Observation& obs = observations[i];
+  if (obs.covariance) return *obs.covariance;
+  return Eigen::Vector2d(var_range, var_bearing).asDiagonal();
+}
+
 std::size_t SensorLog::NumObservations() const {
   std::size_t n = 0;
   for (const auto& r : records) {
@@ -84,6 +96,7 @@ class LogParser {
     return Status::Ok();
   }
   Status Observation();
+  Status LaserScan();
 
   std::string name_;
   std::size_t line_ = 0;
@@ -96,9 +109,10 @@ class LogParser {
 };
 
 Status LogParser::Observation() {
-  if (tokens_.size() != 4 && tokens_.size() != 5) {
-    return Error("OBS needs 3 or 4 values, found " + std::to_string(tokens_.size() - 1) +
-                 "; expected 'OBS range bearing id [descriptor]'");
+  if (tokens_.size() != 4 && tokens_.size() != 5 && tokens_.size() != 8) {
+    return Error("OBS needs 3, 4 or 7 values, found " + std::to_string(tokens_.size() - 1) +
+                 "; expected 'OBS range bearing id [descriptor]' or 'OBS range bearing id "
+                 "descriptor|- c_rr c_rb c_bb'");
   }
   fullslam::Observation obs;
   Status s = Number(1, &obs.range);
@@ -111,14 +125,78 @@ Status LogParser::Observation() {
     return Error("token 4 '" + std::string(tokens_[3]) +
                  "': expected a landmark id >= 0, -1 (false detection) or '-' (unknown) (OBS)");
   }
-  if (tokens_.size() == 5) {
+  if (tokens_.size() >= 5 && !(tokens_.size() == 8 && tokens_[4] == "-")) {
     double d = 0;
     s = Number(4, &d);
     if (!s.ok()) return s;
     obs.descriptor = d;
   }
+  if (tokens_.size() == 8) {
+    double c[3];
+    s = Numbers(5, 3, c);
+    if (!s.ok()) return s;
+    Eigen::Matrix2d covariance;
+    covariance << c[0], c[1], c[1], c[2];
+    // Positive definite: both leading minors positive.
+    if (!(c[0] > 0.0 && c[0] * c[2] - c[1] * c[1] > 0.0)) {
+      return Error("OBS covariance (" + std::string(tokens_[5]) + " " + std::string(tokens_[6]) +
+                   " " + std::string(tokens_[7]) + ") is not positive definite");
+    }
+    obs.covariance = covariance;
+  }
   std::get<ScanRecord>(log_.records.back()).observations.push_back(obs);
   --pending_observations_;
+  return Status::Ok();
+}
+
+Status LogParser::LaserScan() {
+  constexpr const char* kLayout =
+      "LASER t n angle_min angle_increment max_range var_range r1 ... rn";
+  if (tokens_.size() < 7) {
+    return Error("LASER needs at least 6 values, found " + std::to_string(tokens_.size() - 1) +
+                 "; expected '" + kLayout + "'");
+  }
+  std::size_t n = 0;
+  if (!internal::ParseInteger(tokens_[2], &n)) {
+    return Error("token 3 '" + std::string(tokens_[2]) + "': expected a count of beams (LASER)");
+  }
+  if (tokens_.size() - 7 != n) {
+    return Error("LASER announces " + std::to_string(n) + " readings, found " +
+                 std::to_string(tokens_.size() - 7) + "; expected '" + kLayout + "'");
+  }
+  LaserScanRecord scan;
+  Status s = Number(1, &scan.time_s);
+  if (s.ok()) s = Number(3, &scan.angle_min_rad);
+  if (s.ok()) s = Number(4, &scan.angle_increment_rad);
+  if (s.ok()) s = Number(5, &scan.max_range);
+  if (s.ok()) s = Number(6, &scan.var_range);
+  if (!s.ok()) return s;
+  if (!(scan.angle_increment_rad > 0.0 && scan.max_range > 0.0 && scan.var_range > 0.0)) {
+    return Error("LASER angle_increment, max_range and var_range must be positive");
+  }
+  if (n > 0 && !(static_cast<double>(n - 1) * scan.angle_increment_rad <= 2 * kPi + 1e-9)) {
+    return Error("LASER beams span more than a full turn (" + std::to_string(n) + " beams of " +
+                 std::string(tokens_[4]) + " rad)");
+  }
+  scan.ranges.resize(n);
+  for (std::size_t k = 0; k < n; ++k) {
+    const std::size_t at = 7 + k;
+    if (tokens_[at] == "-") {
+      scan.ranges[k] = std::numeric_limits<double>::infinity();
+      continue;
+    }
+    s = Number(at, &scan.ranges[k]);
+    if (s.ok()) s = NonNegative(at, scan.ranges[k]);
+    if (!s.ok()) return s;
+    if (scan.ranges[k] > scan.max_range) {
+      return Error("token " + std::to_string(at + 1) + " '" + std::string(tokens_[at]) +
+                   "': a reading beyond max_range " + std::string(tokens_[5]) +
+                   " (write '-' for no return) (LASER)");
+    }
+  }
+  s = Time(scan.time_s);
+  if (!s.ok()) return s;
+  log_.records.emplace_back(std::move(scan));
   return Status::Ok();
 }
 
@@ -240,11 +318,14 @@ Status LogParser::Line(std::string_view raw, std::size_t line_number) {
     log_.records.emplace_back(std::move(scan));
     pending_observations_ = n;
     scan_line_ = line_;
+  } else if (tag == "LASER") {
+    return LaserScan();
   } else if (tag == "OBS") {
     return Error("OBS outside a SCAN (or more OBS lines than the SCAN's count)");
   } else {
-    return Error("unknown record type '" + std::string(tag) +
-                 "'; expected one of NAME, START, LANDMARK, TRUTH, POSITION, ODOM, VEL, SCAN, OBS");
+    return Error(
+        "unknown record type '" + std::string(tag) +
+        "'; expected one of NAME, START, LANDMARK, TRUTH, POSITION, ODOM, VEL, SCAN, OBS, LASER");
   }
   return s;
 }
@@ -332,7 +413,29 @@ Status WriteSensorLog(const SensorLog& log, std::ostream& out) {
         } else {
           out << ' ' << obs.true_id;
         }
-        if (obs.descriptor) WriteNumbers(out, {*obs.descriptor});
+        if (obs.covariance) {
+          if (obs.descriptor) {
+            WriteNumbers(out, {*obs.descriptor});
+          } else {
+            out << " -";
+          }
+          const Eigen::Matrix2d& c = *obs.covariance;
+          WriteNumbers(out, {c(0, 0), c(0, 1), c(1, 1)});
+        } else if (obs.descriptor) {
+          WriteNumbers(out, {*obs.descriptor});
+        }
+      }
+    } else if (const auto* laser = std::get_if<LaserScanRecord>(&record)) {
+      out << "LASER " << FormatDouble(laser->time_s) << ' ' << laser->ranges.size();
+      WriteNumbers(
+          out,
+          {laser->angle_min_rad, laser->angle_increment_rad, laser->max_range, laser->var_range});
+      for (double r : laser->ranges) {
+        if (LaserScanRecord::IsReturn(r)) {
+          WriteNumbers(out, {r});
+        } else {
+          out << " -";
+        }
       }
     }
     out << '\n';

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <sstream>
 
 #include "sim/random.h"
@@ -81,6 +82,12 @@ Status Simulator::Options::Validate() const {
   if (!(ambiguous_separation > 0)) {
     return bad("ambiguous_separation", ambiguous_separation, "must be > 0");
   }
+  if (!(laser_resolution >= 1e-4 && laser_resolution <= 0.2)) {
+    return bad("laser_resolution", laser_resolution, "must be in [1e-4, 0.2] rad");
+  }
+  if (!(laser_range_sigma >= 0)) {
+    return bad("laser_range_sigma", laser_range_sigma, "must be >= 0");
+  }
   return Status::Ok();
 }
 
@@ -91,7 +98,36 @@ using internal::SimRandom;
 struct World {
   std::vector<Eigen::Vector2d> landmarks;
   std::vector<Eigen::Vector2d> waypoints;  // Followed in order, cyclically.
+  World2d geometry;
 };
+
+constexpr double kPoleRadius = 0.15;  // [m]
+
+// Manhattan buildings: the 12 m squares between the streets of 20 m blocks,
+// whose corners are the landmarks 4 m diagonally off each intersection.
+void AddBuildings(int n, double block, int num_landmarks, World2d* geometry) {
+  // Landmark id of corner k (0: (+4,+4), 1: (−4,+4), 2: (−4,−4), 3: (+4,−4))
+  // of intersection (i, j), as MakeWorld numbers them; −1 outside the grid.
+  auto corner = [&](int i, int j, int k) {
+    if (std::abs(i) > n || std::abs(j) > n) return -1;
+    const int id = (((i + n) * (2 * n + 1)) + (j + n)) * 4 + k;
+    return id < num_landmarks ? id : -1;
+  };
+  const double inset = 4.0;
+  for (int i = -n - 1; i <= n; ++i) {
+    for (int j = -n - 1; j <= n; ++j) {
+      const Eigen::Vector2d lo(i * block + inset, j * block + inset);
+      const Eigen::Vector2d hi((i + 1) * block - inset, (j + 1) * block - inset);
+      const Eigen::Vector2d bl = lo, br(hi.x(), lo.y()), tr = hi, tl(lo.x(), hi.y());
+      const int c_bl = corner(i, j, 0), c_br = corner(i + 1, j, 1);
+      const int c_tr = corner(i + 1, j + 1, 2), c_tl = corner(i, j + 1, 3);
+      geometry->walls.push_back({bl, br, c_bl, c_br});
+      geometry->walls.push_back({br, tr, c_br, c_tr});
+      geometry->walls.push_back({tr, tl, c_tr, c_tl});
+      geometry->walls.push_back({tl, bl, c_tl, c_bl});
+    }
+  }
+}
 
 std::vector<Eigen::Vector2d> LoopRoute(double half) {
   // A rounded rectangle, anticlockwise from its bottom edge.
@@ -184,6 +220,7 @@ World MakeWorld(const Simulator::Options& o, SimRandom* rng) {
       if (o.num_landmarks > 0 && o.num_landmarks < static_cast<int>(world.landmarks.size())) {
         world.landmarks.resize(static_cast<std::size_t>(o.num_landmarks));
       }
+      AddBuildings(n, block, static_cast<int>(world.landmarks.size()), &world.geometry);
       break;
     }
     case WorldType::kVictoria: {
@@ -206,6 +243,18 @@ World MakeWorld(const Simulator::Options& o, SimRandom* rng) {
       break;
     }
   }
+  // Trees and poles. Their diameters come from a stream of their own, so that
+  // the world and the noise stay those of a run without scans.
+  {
+    SimRandom shape_rng(o.seed ^ 0x9E3779B97F4A7C15ULL);
+    if (o.world != WorldType::kManhattan) {
+      for (std::size_t i = 0; i < world.landmarks.size(); ++i) {
+        const double radius =
+            o.world == WorldType::kVictoria ? 0.5 * shape_rng.Uniform(0.2, 0.8) : kPoleRadius;
+        world.geometry.circles.push_back({world.landmarks[i], radius, static_cast<int>(i)});
+      }
+    }
+  }
   // Ambiguous twins.
   const int originals = static_cast<int>(world.landmarks.size());
   for (int k = 0; k < o.ambiguous_pairs && originals > 0; ++k) {
@@ -213,6 +262,8 @@ World MakeWorld(const Simulator::Options& o, SimRandom* rng) {
     const double a = rng->Uniform(0, 2 * kPi);
     world.landmarks.emplace_back(base + o.ambiguous_separation *
                                             Eigen::Vector2d(std::cos(a), std::sin(a)));
+    world.geometry.circles.push_back(
+        {world.landmarks.back(), kPoleRadius, static_cast<int>(world.landmarks.size()) - 1});
   }
   RouteType route = o.route;
   if (route == RouteType::kDefault) {
@@ -281,7 +332,43 @@ ScanRecord Sense(
   return scan;
 }
 
+// A laser scan with range noise; readings pushed past the maximum range
+// become no-returns.
+LaserScanRecord SenseLaser(const Simulator::Options& o,
+                           const World2d& geometry,
+                           const LaserOptions& laser,
+                           const Pose2& pose,
+                           double t,
+                           SimRandom* rng) {
+  LaserScanRecord scan = CastScan(geometry, pose, laser, t);
+  for (double& r : scan.ranges) {
+    if (!LaserScanRecord::IsReturn(r)) continue;
+    r = std::max(0.0, r + rng->Normal(o.laser_range_sigma));
+    if (r > laser.max_range) r = std::numeric_limits<double>::infinity();
+  }
+  return scan;
+}
+
 }  // namespace
+
+LaserOptions Simulator::Laser() const {
+  LaserOptions laser;
+  const double fov = options_.field_of_view;
+  const bool full_circle = fov >= 2 * kPi - 1e-12;
+  laser.angle_increment_rad = options_.laser_resolution;
+  const double span = full_circle ? 2 * kPi - options_.laser_resolution : fov;
+  laser.beams = static_cast<int>(std::floor(span / options_.laser_resolution + 1e-9)) + 1;
+  laser.angle_min_rad = full_circle ? -kPi : -fov / 2;
+  laser.max_range = options_.max_range;
+  laser.range_sigma = options_.laser_range_sigma;
+  return laser;
+}
+
+Result<World2d> Simulator::Geometry() const {
+  if (Status s = options_.Validate(); !s.ok()) return s;
+  SimRandom rng(options_.seed);
+  return MakeWorld(options_, &rng).geometry;
+}
 
 Result<SensorLog> Simulator::Run() const {
   if (Status s = options_.Validate(); !s.ok()) return s;
@@ -291,7 +378,7 @@ Result<SensorLog> Simulator::Run() const {
   SensorLog log;
   std::ostringstream name;
   name << "fullslam simulate --world " << ToString(o.world) << " --route " << ToString(o.route)
-       << " --steps " << o.steps << " --seed " << o.seed;
+       << " --steps " << o.steps << " --seed " << o.seed << (o.scans ? " --scans" : "");
   log.name = name.str();
   for (std::size_t i = 0; i < world.landmarks.size(); ++i) {
     log.landmarks.emplace(static_cast<int>(i), world.landmarks[i]);
@@ -305,8 +392,20 @@ Result<SensorLog> Simulator::Run() const {
   }
   log.start = pose;
   log.start_time_s = 0.0;
+  SimRandom laser_rng(o.seed ^ 0xD1B54A32D192ED03ULL);
+  const LaserOptions laser = Laser();
+  // One scan: observations, or (with `scans`) a laser scan; the observations
+  // are drawn either way so that both runs share their random numbers.
+  auto sense = [&](const Pose2& at, double t) {
+    ScanRecord observations = Sense(o, world, at, t, &rng);
+    if (o.scans) {
+      log.records.emplace_back(SenseLaser(o, world.geometry, laser, at, t, &laser_rng));
+    } else {
+      log.records.emplace_back(std::move(observations));
+    }
+  };
   log.records.emplace_back(TruthRecord{0.0, pose});
-  log.records.emplace_back(Sense(o, world, pose, 0.0, &rng));
+  sense(pose, 0.0);
   std::size_t target = 0;
   const double max_omega = 0.6;  // [rad/s]
   Eigen::Matrix3d covariance = Eigen::Vector3d(o.odom_sigma_xy * o.odom_sigma_xy,
@@ -337,7 +436,7 @@ Result<SensorLog> Simulator::Run() const {
     odom.covariance = covariance;
     log.records.emplace_back(odom);
     log.records.emplace_back(TruthRecord{t, pose});
-    log.records.emplace_back(Sense(o, world, pose, t, &rng));
+    sense(pose, t);
   }
   return log;
 }

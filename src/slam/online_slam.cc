@@ -103,13 +103,13 @@ Status OnlineSlam::FlushMotion() {
 
 Status OnlineSlam::AddScanFactors(const ScanRecord& scan) {
   const auto& result = frontend_.scans().back();
-  const Eigen::Matrix2d information =
-      Eigen::Vector2d(1.0 / scan.var_range, 1.0 / scan.var_bearing).asDiagonal();
   for (std::size_t i = 0; i < result.decisions.size(); ++i) {
     const int id = result.decisions[i].landmark_id;
     if (id < 0) continue;
-    pending_[id].push_back(
-        {current_pose_, scan.observations[i].range, scan.observations[i].bearing_rad, information});
+    pending_[id].push_back({current_pose_,
+                            scan.observations[i].range,
+                            scan.observations[i].bearing_rad,
+                            scan.Covariance(i).inverse()});
   }
   for (int id : result.removed_ids) pending_.erase(id);
   if (pending_.empty()) return Status::Ok();

@@ -60,7 +60,7 @@ TEST(EkfSlam, CovarianceStaysExactlySymmetric) {
       if (step % 2 == 0) {
         ekf.Update(l, z, kR);
       } else {
-        ekf.UpdateBatch({l}, {z}, kR);
+        ekf.UpdateBatch({l}, {z}, {kR});
       }
     }
   }
@@ -80,7 +80,7 @@ TEST(EkfSlam, WithFirstEstimatesSequentialAndBatchUpdatesAgree) {
   }
   const std::vector<Eigen::Vector2d> z = {{5.1, 0.25}, {6.6, -0.55}, {3.8, 1.1}};
   for (int l = 0; l < 3; ++l) a.Update(l, z[static_cast<std::size_t>(l)], kR);
-  b.UpdateBatch({0, 1, 2}, z, kR);
+  b.UpdateBatch({0, 1, 2}, z, {kR, kR, kR});
   EXPECT_TRUE(testing::MatricesNear(a.covariance(), b.covariance(), 1e-12));
   EXPECT_TRUE(testing::MatricesNear(a.state(), b.state(), 1e-3));
 }

@@ -61,10 +61,10 @@ TEST(Association, ObservationBetweenTheGatesIsDroppedNotGuessed) {
                                           {10 + 3.5 * sigma, 0},  // D² 12.25: between gates.
                                           {10 + 10 * sigma, 0}};  // D² 100: new.
   for (auto method : {AssociationMethod::kNearestNeighbour, AssociationMethod::kJcbb}) {
-    const AssociationResult r = Associate(ekf, {z[0]}, R, {0}, method, gates);
+    const AssociationResult r = Associate(ekf, {z[0]}, {R}, {0}, method, gates);
     EXPECT_EQ(r.landmark[0], 0);
-    EXPECT_EQ(Associate(ekf, {z[1]}, R, {0}, method, gates).landmark[0], kAmbiguous);
-    EXPECT_EQ(Associate(ekf, {z[2]}, R, {0}, method, gates).landmark[0], kNewLandmark);
+    EXPECT_EQ(Associate(ekf, {z[1]}, {R}, {0}, method, gates).landmark[0], kAmbiguous);
+    EXPECT_EQ(Associate(ekf, {z[2]}, {R}, {0}, method, gates).landmark[0], kNewLandmark);
   }
 }
 
@@ -79,7 +79,7 @@ TEST(EkfFrontEnd, KnownModeNeedsTrueIds) {
   ScanRecord scan;
   scan.var_range = 0.01;
   scan.var_bearing = 0.001;
-  scan.observations.push_back({5, 0, kUnknownId, std::nullopt});
+  scan.observations.push_back({5, 0, kUnknownId, std::nullopt, std::nullopt});
   log.records.emplace_back(scan);
   EkfFrontEnd::Options o;
   o.association = AssociationMethod::kKnown;

@@ -29,7 +29,7 @@ TEST(SensorLog, RoundTripKeepsEveryRecordAndDouble) {
   scan.time_s = 1002;
   scan.var_range = 0.01;
   scan.var_bearing = 0.001;
-  scan.observations.push_back({5.0, 0.1, kUnknownId, 0.35});
+  scan.observations.push_back({5.0, 0.1, kUnknownId, 0.35, std::nullopt});
   log->records.emplace_back(scan);
   std::ostringstream first;
   ASSERT_TRUE(WriteSensorLog(*log, first).ok());

@@ -59,7 +59,7 @@ int RunSimulate(SimulateArgs args) {
               ToString(args.options.world),
               log->NumMotions(),
               log->landmarks.size(),
-              log->NumScans(),
+              log->NumScans() + log->NumLaserScans(),
               log->NumObservations(),
               args.output.c_str(),
               args.g2o.empty() ? "" : ", ",
@@ -105,6 +105,14 @@ void AddSimulateCommand(CLI::App* app, std::function<int()>* run) {
   cmd->add_option("--ambiguous-separation",
                   o.ambiguous_separation,
                   "Distance between the landmarks of an ambiguous pair [m]");
+  cmd->add_flag("--scans",
+                o.scans,
+                "Record raw laser scans (LASER records, ray-cast in the world's geometry) "
+                "instead of observations; `fullslam extract` turns them into observations");
+  cmd->add_option("--laser-resolution",
+                  o.laser_resolution,
+                  "Angle between laser beams [rad] (default 0.5 deg)");
+  cmd->add_option("--laser-sigma", o.laser_range_sigma, "Laser range noise [m]");
   cmd->callback([run, args] { *run = [args] { return RunSimulate(*args); }; });
 }
 

@@ -56,19 +56,20 @@ class EkfSlam {
   Innovation ComputeInnovation(int landmark,
                                const Eigen::Vector2d& z,
                                const Eigen::Matrix2d& R) const;
-  // Joint innovation of several (landmark, z) pairs: ν stacked, S (2m×2m).
+  // Joint innovation of several (landmark, z, R) triples: ν stacked, S (2m×2m).
   void ComputeJointInnovation(const std::vector<int>& landmarks,
                               const std::vector<Eigen::Vector2d>& z,
-                              const Eigen::Matrix2d& R,
+                              const std::vector<Eigen::Matrix2d>& R,
                               Eigen::VectorXd* nu,
                               Eigen::MatrixXd* S) const;
 
   // One correction; returns its innovation (NIS = mahalanobis2).
   Innovation Update(int landmark, const Eigen::Vector2d& z, const Eigen::Matrix2d& R);
-  // All pairs at once (one pass over P for the whole scan).
+  // All pairs at once (one pass over P for the whole scan); R[a] is the
+  // covariance of z[a].
   void UpdateBatch(const std::vector<int>& landmarks,
                    const std::vector<Eigen::Vector2d>& z,
-                   const Eigen::Matrix2d& R);
+                   const std::vector<Eigen::Matrix2d>& R);
   // Appends a landmark from observation z; returns its index.
   int AddLandmark(const Eigen::Vector2d& z, const Eigen::Matrix2d& R);
   // Removes landmark `index` (later indices shift down by one). O(n²).

@@ -50,10 +50,10 @@ struct AssociationResult {
 double ChiSquareQuantile(double p, int dof);
 
 // `candidates`: the landmark indices that may be matched (confirmed and
-// tentative ones); z: (range, bearing) per observation.
+// tentative ones); z: (range, bearing) per observation, R its covariance.
 AssociationResult Associate(const EkfSlam& ekf,
                             const std::vector<Eigen::Vector2d>& z,
-                            const Eigen::Matrix2d& R,
+                            const std::vector<Eigen::Matrix2d>& R,
                             const std::vector<int>& candidates,
                             AssociationMethod method,
                             const AssociationOptions& options);

@@ -26,6 +26,14 @@
 //                                       id (−1 a false detection, '-' unknown)
 //                                       and an optional descriptor (e.g. a tree
 //                                       diameter [m])
+//   OBS r φ id descriptor|- crr crφ cφφ  the same with the observation's own
+//                                       2×2 (range, bearing) covariance, which
+//                                       then replaces the scan's variances (a
+//                                       landmark extractor writes these)
+//   LASER t n a₀ δa max var_r r₁ … rₙ    a raw range scan: n beams at bearings
+//                                       a₀ + k·δa [rad], readings [m] with
+//                                       variance var_r; '-' marks a beam with no
+//                                       return (max range, max [m])
 //   # …                                 comment
 //
 // Times never go backwards. Reader errors name the file, the line and what
@@ -34,6 +42,7 @@
 #define FULLSLAM_IO_SENSOR_LOG_H_
 
 #include <iosfwd>
+#include <limits>
 #include <map>
 #include <optional>
 #include <string>
@@ -72,6 +81,9 @@ struct Observation {
   double bearing_rad = 0.0;
   int true_id = kUnknownId;
   std::optional<double> descriptor;
+  // The observation's own (range, bearing) covariance; without it the scan's
+  // diag(var_range, var_bearing).
+  std::optional<Eigen::Matrix2d> covariance;
 };
 
 struct ScanRecord {
@@ -79,6 +91,25 @@ struct ScanRecord {
   double var_range = 0.0;
   double var_bearing = 0.0;
   std::vector<Observation> observations;
+
+  // The (range, bearing) covariance of observation i.
+  Eigen::Matrix2d Covariance(std::size_t i) const;
+};
+
+// A raw range scan (a laser's), before landmark extraction.
+struct LaserScanRecord {
+  double time_s = 0.0;
+  double angle_min_rad = 0.0;        // Bearing of beam 0 (0 ahead, counter-clockwise).
+  double angle_increment_rad = 0.0;  // Between consecutive beams (> 0).
+  double max_range = 0.0;            // [m]
+  double var_range = 0.0;            // Range noise variance [m²].
+  // One reading per beam [m]; +∞ where the beam had no return.
+  std::vector<double> ranges;
+
+  double Bearing(std::size_t beam) const {
+    return angle_min_rad + static_cast<double>(beam) * angle_increment_rad;
+  }
+  static bool IsReturn(double range) { return range < std::numeric_limits<double>::infinity(); }
 };
 
 struct TruthRecord {
@@ -91,8 +122,12 @@ struct PositionRecord {
   Eigen::Vector2d position = Eigen::Vector2d::Zero();
 };
 
-using LogRecord =
-    std::variant<OdometryRecord, VelocityRecord, ScanRecord, TruthRecord, PositionRecord>;
+using LogRecord = std::variant<OdometryRecord,
+                               VelocityRecord,
+                               ScanRecord,
+                               TruthRecord,
+                               PositionRecord,
+                               LaserScanRecord>;
 double RecordTime(const LogRecord& record);
 
 struct SensorLog {
@@ -102,7 +137,8 @@ struct SensorLog {
   std::map<int, Eigen::Vector2d> landmarks;  // Truth, where known.
   std::vector<LogRecord> records;            // In time order.
 
-  std::size_t NumScans() const;
+  std::size_t NumScans() const;       // SCAN records.
+  std::size_t NumLaserScans() const;  // LASER records.
   std::size_t NumObservations() const;
   std::size_t NumMotions() const;  // ODOM + VEL records.
 };

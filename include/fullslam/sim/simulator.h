@@ -14,6 +14,15 @@
 // measured with Gaussian range and bearing noise; false detections arrive as
 // a Poisson number per scan, uniform in range and field of view. The true
 // landmark behind each observation is recorded (−1 for a false one).
+//
+// With `scans` the robot carries a laser instead: each step records a raw
+// LASER scan ray-cast in the world's geometry (raycast.h) with Gaussian range
+// noise, and no SCAN observations — those come from landmark extraction.
+// The geometry: uniform-world landmarks are poles (circles of 0.3 m
+// diameter), Victoria-world landmarks trees (circles of 0.2–0.8 m diameter),
+// Manhattan-world landmarks the corners of 12 m square buildings (walls as
+// segments); ambiguous twins are poles. The world, the route and the
+// odometry are the same as without `scans` for the same seed.
 #ifndef FULLSLAM_SIM_SIMULATOR_H_
 #define FULLSLAM_SIM_SIMULATOR_H_
 
@@ -26,6 +35,7 @@
 #include "fullslam/common/status.h"
 #include "fullslam/geometry/pose2.h"
 #include "fullslam/io/sensor_log.h"
+#include "fullslam/sim/raycast.h"
 
 namespace fullslam {
 
@@ -72,6 +82,11 @@ class Simulator {
     // ambiguous on demand (0 pairs: none).
     int ambiguous_pairs = 0;
     double ambiguous_separation = 0.5;  // [m]
+    // Raw laser scans instead of observations (see above): beams
+    // `laser_resolution` apart over the field of view, out to max_range.
+    bool scans = false;
+    double laser_resolution = 0.5 * kPi / 180;  // [rad]
+    double laser_range_sigma = 0.02;            // [m]
     // Names the field, the value and the rule when one is out of range.
     Status Validate() const;
   };
@@ -80,6 +95,10 @@ class Simulator {
 
   // The world, the route and the log of one run.
   Result<SensorLog> Run() const;
+  // The world's geometry for ray casting (the same for every call).
+  Result<World2d> Geometry() const;
+  // The laser the `scans` option uses.
+  LaserOptions Laser() const;
 
  private:
   Options options_;
