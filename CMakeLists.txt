@@ -26,7 +26,8 @@ include(GNUInstallDirs)
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(Ceres 2.1 REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
-find_package(Boost 1.71 REQUIRED)  # Boost.Math (header-only): chi-square quantiles.
+find_package(Boost 1.71 REQUIRED)
+find_package(ZLIB REQUIRED)  # Gzipped CARMEN logs.  # Boost.Math (header-only): chi-square quantiles.
 
 # One small target per module (DESIGN.md); each links only what it may use.
 function(fullslam_add_module name)
@@ -56,7 +57,8 @@ fullslam_add_module(graph
 fullslam_add_module(io
   SOURCES src/io/graph_reader.cc src/io/graph_writer.cc src/io/atomic_file.cc
           src/io/sensor_log.cc src/io/log_graph.cc src/io/dataset_import.cc
-  DEPS fullslam::graph)
+  DEPS fullslam::graph
+  PRIVATE_DEPS ZLIB::ZLIB)
 fullslam_add_module(ekf
   SOURCES src/ekf/ekf_slam.cc
   DEPS fullslam::geometry)

@@ -5,6 +5,7 @@ add_executable(fullslam_cli
   fullslam/optimize_command.cc
   fullslam/simulate_command.cc
   fullslam/import_command.cc
+  fullslam/extract_command.cc
   fullslam/ekf_command.cc
   fullslam/eval_command.cc
   fullslam/plot_command.cc

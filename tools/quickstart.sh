@@ -19,7 +19,7 @@ cd "$(dirname "$0")/.."
 packages=(build-essential cmake ninja-build pkg-config
           libceres-dev libsuitesparse-dev libeigen3-dev libgoogle-glog-dev libgflags-dev
           libgtest-dev libgmock-dev libbenchmark-dev libcli11-dev nlohmann-json3-dev
-          libboost-math-dev)
+          libboost-math-dev zlib1g-dev)
 tools/install_packages.sh "${packages[@]}"
 
 generator=()

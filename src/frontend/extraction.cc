@@ -343,8 +343,8 @@ std::vector<ExtractedLandmark> ExtractTrees(const LaserScanRecord& scan,
     beams.reserve(c.count);
     for (std::size_t k = 0; k < c.count; ++k) {
       const std::size_t beam = segmenter.Beam(c, k);
-      beams.push_back(BeamDirection(scan, beam));
-      points.push_back(segmenter.Range(beam) * beams.back());
+      beams.emplace_back(BeamDirection(scan, beam));
+      points.emplace_back(segmenter.Range(beam) * beams.back());
     }
     const double chord = (points.back() - points.front()).norm();
     if (chord > 2 * options.max_diameter) continue;  // Too wide to be a trunk.
@@ -376,8 +376,8 @@ LineExtraction ExtractLines(const LaserScanRecord& scan, const LineOptions& opti
   for (std::size_t k = 0; k < scan.ranges.size(); ++k) {
     const double r = scan.ranges[k];
     if (!LaserScanRecord::IsReturn(r) || r < options.min_range) continue;
-    beams.push_back(BeamDirection(scan, k));
-    points.push_back(r * beams.back());
+    beams.emplace_back(BeamDirection(scan, k));
+    points.emplace_back(r * beams.back());
   }
   std::vector<std::size_t> remaining(points.size());
   for (std::size_t i = 0; i < remaining.size(); ++i) remaining[i] = i;

@@ -6,6 +6,8 @@
 #include <functional>
 #include <map>
 
+#include <zlib.h>
+
 #include "io/text_parsing.h"
 
 namespace fullslam {
@@ -398,6 +400,227 @@ Result<SensorLog> ImportFreiburg(const std::string& dir,
     report->notes.push_back(std::to_string(step) + " steps, " +
                             std::to_string(log.NumObservations()) + " observations of " +
                             std::to_string(log.landmarks.size()) + " landmarks");
+  }
+  return log;
+}
+
+namespace {
+
+// Reads a gzipped or plain text file line by line (zlib reads both).
+class GzLines {
+ public:
+  explicit GzLines(const std::string& path) : file_(gzopen(path.c_str(), "rb")) {}
+  ~GzLines() {
+    if (file_) gzclose(file_);
+  }
+  GzLines(const GzLines&) = delete;
+  GzLines& operator=(const GzLines&) = delete;
+  bool ok() const { return file_ != nullptr; }
+  // False at the end; *error set on a read error.
+  bool Next(std::string* line, bool* error) {
+    line->clear();
+    char buffer[8192];
+    while (gzgets(file_, buffer, sizeof buffer)) {
+      line->append(buffer);
+      if (!line->empty() && line->back() == '\n') {
+        line->pop_back();
+        return true;
+      }
+    }
+    int code = 0;
+    gzerror(file_, &code);
+    *error = code != Z_OK && code != Z_STREAM_END;
+    return !line->empty() && !*error;
+  }
+
+ private:
+  gzFile file_;
+};
+
+}  // namespace
+
+Result<SensorLog> ImportCarmen(const std::string& path,
+                               const CarmenOptions& options,
+                               ImportReport* report) {
+  GzLines in(path);
+  if (!in.ok()) return Status::IoError("cannot open '" + path + "' for reading");
+  struct Message {
+    double time = 0.0;
+    bool laser = false;
+    bool anchor = false;  // An ODOM that re-anchors the odometry at the last scan's pose.
+    Pose2 pose;           // Odometry (ODOM) or corrected (FLASER) pose.
+    std::vector<double> ranges;
+  };
+  std::vector<Message> messages;
+  std::map<std::string, int> skipped;
+  std::string line;
+  std::vector<std::string_view> tokens;
+  std::size_t n = 0;
+  bool error = false;
+  while (in.Next(&line, &error)) {
+    ++n;
+    internal::Tokenize(line, &tokens);
+    if (tokens.empty()) continue;
+    auto fail = [&](const std::string& what) {
+      return Status::ParseError(path + ":" + std::to_string(n) + ": " + what);
+    };
+    auto number = [&](std::size_t i, double* out) {
+      const internal::NumberError e = internal::ParseDouble(tokens[i], out);
+      if (e == internal::NumberError::kNone) return Status::Ok();
+      return fail("token " + std::to_string(i + 1) + " '" + std::string(tokens[i]) +
+                  "': expected " + internal::Describe(e) + " (" + std::string(tokens[0]) + ")");
+    };
+    const std::string_view tag = tokens[0];
+    Message m;
+    if (tag == "ODOM") {
+      if (tokens.size() < 10) {
+        return fail("ODOM needs 9 values, found " + std::to_string(tokens.size() - 1) +
+                    "; expected 'ODOM x y theta tv rv accel timestamp host logger_timestamp'");
+      }
+      double v[4];
+      for (std::size_t i = 1; i <= 3; ++i) {
+        if (Status s = number(i, &v[i - 1]); !s.ok()) return s;
+      }
+      if (Status s = number(7, &v[3]); !s.ok()) return s;
+      m.pose = Pose2(v[0], v[1], v[2]);
+      m.time = v[3];
+      // The corrected logs restart the odometry at each scan's corrected pose
+      // with an ODOM right after the FLASER (stamped 0): a jump, not motion.
+      if (!messages.empty() && messages.back().laser) {
+        const Pose2& at = messages.back().pose;
+        m.anchor = (at.translation() - m.pose.translation()).norm() < 1e-6 &&
+                   std::abs(WrapAngle(at.theta() - m.pose.theta())) < 1e-6;
+      }
+    } else if (tag == "FLASER") {
+      std::size_t beams = 0;
+      if (tokens.size() < 2 || !internal::ParseInteger(tokens[1], &beams) || beams < 2 ||
+          beams > 100000) {
+        return fail("FLASER: expected a beam count >= 2 as token 2");
+      }
+      if (tokens.size() < beams + 11) {
+        return fail("FLASER with " + std::to_string(beams) + " beams needs " +
+                    std::to_string(beams + 10) + " values, found " +
+                    std::to_string(tokens.size() - 1) +
+                    "; expected 'FLASER n r1..rn x y theta odom_x odom_y odom_theta timestamp "
+                    "host logger_timestamp'");
+      }
+      m.laser = true;
+      m.ranges.resize(beams);
+      for (std::size_t k = 0; k < beams; ++k) {
+        if (Status s = number(2 + k, &m.ranges[k]); !s.ok()) return s;
+        if (m.ranges[k] < 0)
+          return fail("FLASER reading " + std::to_string(k + 1) + " is negative");
+        if (m.ranges[k] >= options.max_range) m.ranges[k] = std::numeric_limits<double>::infinity();
+      }
+      double v[4];
+      for (std::size_t i = 0; i < 3; ++i) {
+        if (Status s = number(2 + beams + i, &v[i]); !s.ok()) return s;
+      }
+      if (Status s = number(2 + beams + 6, &v[3]); !s.ok()) return s;
+      m.pose = Pose2(v[0], v[1], v[2]);
+      m.time = v[3];
+    } else {
+      ++skipped[tag[0] == '#' ? std::string("comment") : std::string(tag)];
+      continue;
+    }
+    messages.push_back(std::move(m));
+  }
+  if (error) return Status::IoError(path + ": read failed (a damaged gzip stream?)");
+  const auto first_laser =
+      std::find_if(messages.begin(), messages.end(), [](const Message& m) { return m.laser; });
+  if (first_laser == messages.end()) return Status::ParseError(path + ": no FLASER message");
+  // The file's order is the messages' order; stamps that go backwards (IPC
+  // jitter, CSAIL's zeros) are held at the latest stamp so far.
+  std::size_t held = 0;
+  for (std::size_t i = 1; i < messages.size(); ++i) {
+    if (messages[i].time < messages[i - 1].time) {
+      messages[i].time = messages[i - 1].time;
+      held += messages[i].anchor ? 0 : 1;
+    }
+  }
+  if (held > 0) {
+    report->notes.push_back(std::to_string(held) +
+                            " timestamps went backwards and were held at the latest one "
+                            "(messages kept in file order)");
+  }
+  // Coarse stamps: spread each run of equal times up to the next distinct one.
+  std::size_t spread = 0;
+  for (std::size_t i = 0; i < messages.size();) {
+    std::size_t j = i + 1;
+    while (j < messages.size() && messages[j].time == messages[i].time) ++j;
+    if (j - i > 1 && j < messages.size()) {
+      const double t0 = messages[i].time, t1 = messages[j].time;
+      for (std::size_t k = i; k < j; ++k) {
+        messages[k].time = t0 + (t1 - t0) * static_cast<double>(k - i) / static_cast<double>(j - i);
+      }
+      spread += j - i;
+    }
+    i = j;
+  }
+  if (spread > 0) {
+    report->notes.push_back(std::to_string(spread) + " of " + std::to_string(messages.size()) +
+                            " messages share their timestamp with others (held stamps, or "
+                            "stamps printed too coarsely); each such run is spread evenly up to "
+                            "the next stamp");
+  }
+  SensorLog log;
+  log.name = "CARMEN log " + path;
+  log.start = first_laser->pose;
+  log.start_time_s = first_laser->time;
+  std::optional<Pose2> odometry;
+  std::size_t dropped_odometry = 0, anchors = 0;
+  const double sr2 = options.sigma_range * options.sigma_range;
+  for (auto it = messages.begin(); it != messages.end(); ++it) {
+    const bool started = it >= first_laser;
+    if (!it->laser) {
+      if (!started) {
+        ++dropped_odometry;
+        odometry = it->pose;  // The odometry pose at the start.
+        continue;
+      }
+      if (it->anchor) {
+        ++anchors;
+        odometry = it->pose;
+        continue;
+      }
+      if (odometry) {
+        OdometryRecord o;
+        o.time_s = it->time;
+        o.increment = odometry->Inverse() * it->pose;
+        const double d = o.increment.translation().norm();
+        const double sxy = options.xy_per_m * d + options.xy_floor;
+        const double sth = options.theta_per_rad * std::abs(o.increment.theta()) +
+                           options.theta_per_m * d + options.theta_floor;
+        o.covariance = Eigen::Vector3d(sxy * sxy, sxy * sxy, sth * sth).asDiagonal();
+        log.records.emplace_back(o);
+      }
+      odometry = it->pose;
+      continue;
+    }
+    const std::size_t beams = it->ranges.size();
+    LaserScanRecord scan;
+    scan.time_s = it->time;
+    scan.angle_increment_rad = beams % 2 == 1 ? options.fov / static_cast<double>(beams - 1)
+                                              : options.fov / static_cast<double>(beams);
+    scan.angle_min_rad = -options.fov / 2;
+    scan.max_range = options.max_range;
+    scan.var_range = sr2;
+    scan.ranges = it->ranges;
+    log.records.emplace_back(TruthRecord{it->time, it->pose});
+    log.records.emplace_back(std::move(scan));
+  }
+  if (anchors > 0) {
+    report->notes.push_back(std::to_string(anchors) +
+                            " ODOM messages restart the odometry at a scan's corrected pose "
+                            "(the corrected logs' re-anchoring): taken as a new origin, not as "
+                            "motion");
+  }
+  if (dropped_odometry > 0) {
+    report->notes.push_back(std::to_string(dropped_odometry) +
+                            " ODOM messages before the first scan dropped");
+  }
+  for (const auto& [tag, count] : skipped) {
+    report->notes.push_back("skipped " + std::to_string(count) + " " + tag + " lines");
   }
   return log;
 }

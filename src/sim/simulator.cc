@@ -116,9 +116,9 @@ void AddBuildings(int n, double block, int num_landmarks, World2d* geometry) {
   const double inset = 4.0;
   for (int i = -n - 1; i <= n; ++i) {
     for (int j = -n - 1; j <= n; ++j) {
-      const Eigen::Vector2d lo(i * block + inset, j * block + inset);
-      const Eigen::Vector2d hi((i + 1) * block - inset, (j + 1) * block - inset);
-      const Eigen::Vector2d bl = lo, br(hi.x(), lo.y()), tr = hi, tl(lo.x(), hi.y());
+      const Eigen::Vector2d bl(i * block + inset, j * block + inset);
+      const Eigen::Vector2d tr((i + 1) * block - inset, (j + 1) * block - inset);
+      const Eigen::Vector2d br(tr.x(), bl.y()), tl(bl.x(), tr.y());
       const int c_bl = corner(i, j, 0), c_br = corner(i + 1, j, 1);
       const int c_tr = corner(i + 1, j + 1, 2), c_tl = corner(i, j + 1, 3);
       geometry->walls.push_back({bl, br, c_bl, c_br});

@@ -55,6 +55,9 @@ Status OnlineSlam::Process(const LogRecord& record) {
     return AddMotion(v->time_s, increment, covariance);
   }
   if (const auto* scan = std::get_if<ScanRecord>(&record)) {
+    // The pose is the robot's at the scan (logs whose odometry and scans are
+    // not stamped together, e.g. CARMEN's, stamp it with the scan's time).
+    if (motion_pending_) pending_time_s_ = std::max(pending_time_s_, scan->time_s);
     if (Status s = FlushMotion(); !s.ok()) return s;
     return AddScanFactors(*scan);
   }

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <fstream>
 #include <sstream>
 
 #include <Eigen/Geometry>
@@ -172,6 +173,101 @@ TEST(FreiburgImport, ReadsEveryStepWithKnownIds) {
       for (const auto& o : s->observations) EXPECT_EQ(log->landmarks.count(o.true_id), 1u);
     }
   }
+}
+
+// A small CARMEN log in the corrected logs' shape: odometry, a scan, the
+// re-anchoring ODOM stamped 0 at the scan's corrected pose, more odometry.
+TEST(CarmenImport, ReadsScansTruthAndOdometryWithoutTheReanchoringJumps) {
+  const std::string path = ::testing::TempDir() + "/small_carmen.log";
+  {
+    std::ofstream out(path);
+    out << "# message formats\nPARAM robot_frontlaser_offset 0.0 nohost 0\n"
+           "ODOM 0 0 0 0 0 0 0.5 pippo 0.5\n"
+           "ODOM 1 0 0 0 0 0 1.0 pippo 1.0\n"
+           "FLASER 3 1.5 81.83 2.5 5 6 0.1 5 6 0.1 1.0 pippo 1.0\n"
+           "ODOM 5 6 0.1 0 0 0 0 pippo 0\n"
+           "NEFF 15\n"
+           "ODOM 5.5 6 0.1 0 0 0 0.9 pippo 0.9\n"  // Stamp jitter: held at 1.0.
+           "ODOM 6 6 0.1 0 0 0 1.5 pippo 1.5\n"
+           "FLASER 3 1 2 3 6.2 6.1 0.12 6.2 6.1 0.12 2.0 pippo 2.0\n";
+  }
+  ImportReport report;
+  auto log = ImportCarmen(path, CarmenOptions(), &report);
+  ASSERT_TRUE(log.ok()) << log.status().ToString();
+  ExpectReadsBack(*log);
+  EXPECT_EQ(log->NumLaserScans(), 2u);
+  ASSERT_TRUE(log->start.has_value());
+  EXPECT_DOUBLE_EQ(log->start->x(), 5.0);
+  // Two increments (5 → 5.5 → 6 along the x axis rotated by 0.1), none for the anchor.
+  std::vector<OdometryRecord> odometry;
+  std::vector<LaserScanRecord> scans;
+  std::vector<double> times;
+  for (const auto& r : log->records) {
+    times.push_back(RecordTime(r));
+    if (const auto* o = std::get_if<OdometryRecord>(&r)) odometry.push_back(*o);
+    if (const auto* s = std::get_if<LaserScanRecord>(&r)) scans.push_back(*s);
+  }
+  EXPECT_TRUE(std::is_sorted(times.begin(), times.end()));
+  ASSERT_EQ(odometry.size(), 2u);
+  EXPECT_NEAR(odometry[0].increment.x(), 0.5 * std::cos(0.1), 1e-12);
+  EXPECT_NEAR(odometry[0].increment.y(), -0.5 * std::sin(0.1), 1e-12);
+  EXPECT_GT(odometry[0].covariance(0, 0), 0.0);
+  ASSERT_EQ(scans.size(), 2u);
+  EXPECT_FALSE(LaserScanRecord::IsReturn(scans[0].ranges[1]));  // 81.83: no return.
+  EXPECT_DOUBLE_EQ(scans[0].angle_min_rad, -kPi / 2);
+  EXPECT_DOUBLE_EQ(scans[0].angle_increment_rad, kPi / 2);  // 3 beams over 180°.
+  const std::string notes = [&] {
+    std::string all;
+    for (const auto& n : report.notes) all += n + "\n";
+    return all;
+  }();
+  EXPECT_NE(notes.find("1 ODOM messages restart the odometry"), std::string::npos) << notes;
+  EXPECT_NE(notes.find("1 timestamps went backwards"), std::string::npos) << notes;
+}
+
+TEST(CarmenImport, BadLinesNameFileAndLine) {
+  const std::string path = ::testing::TempDir() + "/bad_carmen.log";
+  {
+    std::ofstream out(path);
+    out << "ODOM 0 0 0 0 0 0 0.5 pippo 0.5\nFLASER 3 1 2 3 0 0\n";
+  }
+  auto log = ImportCarmen(path, CarmenOptions(), nullptr);
+  ASSERT_FALSE(log.ok());
+  EXPECT_NE(log.status().message().find(path + ":2: FLASER with 3 beams needs 13 values"),
+            std::string::npos)
+      << log.status().ToString();
+  EXPECT_FALSE(ImportCarmen("/nonexistent.log.gz", CarmenOptions(), nullptr).ok());
+}
+
+// The real Intel log: every scan, odometry that is its own (not the
+// corrections), within Intel's known odometry quality.
+TEST(CarmenImport, IntelOdometryIsRawOdometry) {
+  const std::string dir = testing::DatasetsDir();
+  FULLSLAM_SKIP_WITHOUT_DATASETS(dir);
+  ImportReport report;
+  auto log = ImportCarmen(dir + "/laser2d/intel-corrected.log.gz", CarmenOptions(), &report);
+  ASSERT_TRUE(log.ok()) << log.status().ToString();
+  EXPECT_EQ(log->NumLaserScans(), 910u);
+  // Odometry composed between scans against the corrected poses.
+  Pose2 motion, previous;
+  bool have = false;
+  std::vector<double> translation_errors;
+  for (const auto& r : log->records) {
+    if (const auto* o = std::get_if<OdometryRecord>(&r)) motion = motion * o->increment;
+    if (const auto* t = std::get_if<TruthRecord>(&r)) {
+      if (have) {
+        const Pose2 truth = previous.Inverse() * t->pose;
+        translation_errors.push_back((truth.translation() - motion.translation()).norm());
+      }
+      previous = t->pose;
+      motion = Pose2();
+      have = true;
+    }
+  }
+  ASSERT_EQ(translation_errors.size(), 909u);
+  const double median = Median(translation_errors);
+  EXPECT_GT(median, 0.01);  // Not the corrections themselves…
+  EXPECT_LT(median, 0.1);   // …but close to them: 5 cm per 0.55 m step.
 }
 
 TEST(DatasetImport, MissingFilesAreClearErrors) {

@@ -17,6 +17,20 @@ Result<SensorLog> Read(const std::string& text) {
   return ReadSensorLog(in, "test.log");
 }
 
+// Writes the log, reads it back and writes it again: the two texts must be
+// identical. Returns the text.
+std::string ExpectWriteReadWriteIdentical(const SensorLog& log) {
+  std::ostringstream first;
+  EXPECT_TRUE(WriteSensorLog(log, first).ok());
+  auto back = Read(first.str());
+  EXPECT_TRUE(back.ok()) << back.status().ToString();
+  if (!back.ok()) return first.str();
+  std::ostringstream second;
+  EXPECT_TRUE(WriteSensorLog(*back, second).ok());
+  EXPECT_EQ(first.str(), second.str());
+  return first.str();
+}
+
 TEST(SensorLog, RoundTripKeepsEveryRecordAndDouble) {
   Simulator::Options o;
   o.steps = 50;
@@ -31,13 +45,8 @@ TEST(SensorLog, RoundTripKeepsEveryRecordAndDouble) {
   scan.var_bearing = 0.001;
   scan.observations.push_back({5.0, 0.1, kUnknownId, 0.35, std::nullopt});
   log->records.emplace_back(scan);
-  std::ostringstream first;
-  ASSERT_TRUE(WriteSensorLog(*log, first).ok());
-  auto back = Read(first.str());
-  ASSERT_TRUE(back.ok()) << back.status().ToString();
-  std::ostringstream second;
-  ASSERT_TRUE(WriteSensorLog(*back, second).ok());
-  EXPECT_EQ(first.str(), second.str());
+  auto back = Read(ExpectWriteReadWriteIdentical(*log));
+  ASSERT_TRUE(back.ok());
   EXPECT_EQ(back->records.size(), log->records.size());
   EXPECT_EQ(back->landmarks, log->landmarks);
   const auto& last = std::get<ScanRecord>(back->records.back());
@@ -89,8 +98,54 @@ INSTANTIATE_TEST_SUITE_P(
         BadLog{"NanNumber",
                "FULLSLAM_LOG 1\nTRUTH 1 nan 0 0\n",
                "test.log:2: token 3 'nan': expected a finite number"},
+        BadLog{"LaserCount",
+               "FULLSLAM_LOG 1\nLASER 1 3 -1 0.5 10 0.01 1 2\n",
+               "test.log:2: LASER announces 3 readings, found 2"},
+        BadLog{"LaserBeyondMax",
+               "FULLSLAM_LOG 1\nLASER 1 2 -1 0.5 10 0.01 1 12\n",
+               "test.log:2: token 9 '12': a reading beyond max_range 10"},
+        BadLog{"LaserZeroIncrement",
+               "FULLSLAM_LOG 1\nLASER 1 2 -1 0 10 0.01 1 2\n",
+               "LASER angle_increment, max_range and var_range must be positive"},
+        BadLog{"LaserMoreThanATurn",
+               "FULLSLAM_LOG 1\nLASER 1 3 -1 4 10 0.01 1 2 3\n",
+               "LASER beams span more than a full turn"},
+        BadLog{"ObsCovarianceNotPd",
+               "FULLSLAM_LOG 1\nSCAN 1 1 0.01 0.01\nOBS 1 0 - - 0.01 0.2 0.01\n",
+               "test.log:3: OBS covariance (0.01 0.2 0.01) is not positive definite"},
+        BadLog{"ObsSixValues",
+               "FULLSLAM_LOG 1\nSCAN 1 1 0.01 0.01\nOBS 1 0 - - 0.01 0\n",
+               "test.log:3: OBS needs 3, 4 or 7 values, found 6"},
         BadLog{"Empty", "", "empty log"}),
     [](const ::testing::TestParamInfo<BadLog>& info) { return info.param.name; });
+
+TEST(SensorLog, LaserScansAndObservationCovariancesRoundTrip) {
+  auto log = Read(
+      "FULLSLAM_LOG 1\n"
+      "LASER 1.5 4 -1.5 0.25 30 0.0004 1.25 - 29.5 0\n"
+      "SCAN 1.5 3 0.01 0.001\n"
+      "OBS 2 0.5 - 0.4 0.01 0.001 0.002\n"
+      "OBS 3 -0.5 7 - 0.02 0 0.003\n"
+      "OBS 4 0 -1\n");
+  ASSERT_TRUE(log.ok()) << log.status().ToString();
+  EXPECT_EQ(log->NumLaserScans(), 1u);
+  const auto& laser = std::get<LaserScanRecord>(log->records[0]);
+  ASSERT_EQ(laser.ranges.size(), 4u);
+  EXPECT_FALSE(LaserScanRecord::IsReturn(laser.ranges[1]));
+  EXPECT_DOUBLE_EQ(laser.Bearing(3), -0.75);
+  EXPECT_DOUBLE_EQ(laser.ranges[2], 29.5);
+  const auto& scan = std::get<ScanRecord>(log->records[1]);
+  EXPECT_DOUBLE_EQ(*scan.observations[0].descriptor, 0.4);
+  EXPECT_DOUBLE_EQ(scan.Covariance(0)(0, 1), 0.001);
+  EXPECT_FALSE(scan.observations[1].descriptor.has_value());
+  EXPECT_EQ(scan.observations[1].true_id, 7);
+  EXPECT_DOUBLE_EQ(scan.Covariance(1)(1, 1), 0.003);
+  EXPECT_FALSE(scan.observations[2].covariance.has_value());
+  EXPECT_DOUBLE_EQ(scan.Covariance(2)(1, 1), 0.001);  // The scan's variances.
+  const std::string first = ExpectWriteReadWriteIdentical(*log);
+  EXPECT_NE(first.find("LASER 1.5 4 -1.5 0.25 30 4e-04 1.25 - 29.5 0\n"), std::string::npos)
+      << first;
+}
 
 TEST(SensorLog, CommentsAndCrlfAreAccepted) {
   auto log = Read("FULLSLAM_LOG 1\r\n# comment\r\nTRUTH 1 2 3 0.5  \r\n");

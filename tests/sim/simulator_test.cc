@@ -1,6 +1,7 @@
 #include "fullslam/sim/simulator.h"
 
 #include <cmath>
+#include <map>
 #include <sstream>
 
 #include <gmock/gmock.h>
@@ -187,6 +188,71 @@ TEST(Simulator, NoiseFreeG2oExportOptimisesToZeroAndRecoversTruth) {
     if (v != nullptr) {
       EXPECT_LT((v->AsPoint2() - p).norm(), 1e-5);
     }
+  }
+}
+
+// With scans the run is the same run: the same world, route and odometry,
+// LASER records in place of SCAN records.
+TEST(Simulator, ScansKeepTheWorldRouteAndOdometry) {
+  for (WorldType world : {WorldType::kUniform, WorldType::kManhattan, WorldType::kVictoria}) {
+    Simulator::Options o;
+    o.world = world;
+    o.steps = 60;
+    o.seed = 11;
+    auto points = Simulator(o).Run();
+    o.scans = true;
+    auto scans = Simulator(o).Run();
+    ASSERT_TRUE(points.ok() && scans.ok());
+    EXPECT_EQ(points->landmarks, scans->landmarks);
+    ASSERT_EQ(points->records.size(), scans->records.size());
+    for (std::size_t i = 0; i < points->records.size(); ++i) {
+      const auto& a = points->records[i];
+      const auto& b = scans->records[i];
+      if (std::holds_alternative<ScanRecord>(a)) {
+        const auto* laser = std::get_if<LaserScanRecord>(&b);
+        ASSERT_NE(laser, nullptr);
+        EXPECT_EQ(laser->ranges.size(), 720u);  // 0.5° over the full circle.
+      } else if (const auto* o1 = std::get_if<OdometryRecord>(&a)) {
+        EXPECT_EQ(o1->increment.x(), std::get<OdometryRecord>(b).increment.x());
+      } else if (const auto* t1 = std::get_if<TruthRecord>(&a)) {
+        EXPECT_EQ(t1->pose.theta(), std::get<TruthRecord>(b).pose.theta());
+      }
+    }
+    EXPECT_EQ(scans->NumLaserScans(), 61u);
+  }
+}
+
+// The geometry stands for the landmarks: circles centred on them, or
+// building corners at wall ends.
+TEST(Simulator, GeometryMatchesTheLandmarks) {
+  Simulator::Options o;
+  o.world = WorldType::kManhattan;
+  o.steps = 10;
+  auto log = Simulator(o).Run();
+  auto geometry = Simulator(o).Geometry();
+  ASSERT_TRUE(log.ok() && geometry.ok());
+  std::map<int, int> ends;  // Landmark → wall ends at it.
+  for (const auto& w : geometry->walls) {
+    if (w.corner_a >= 0) {
+      EXPECT_LT((w.a - log->landmarks.at(w.corner_a)).norm(), 1e-12);
+      ++ends[w.corner_a];
+    }
+    if (w.corner_b >= 0) {
+      EXPECT_LT((w.b - log->landmarks.at(w.corner_b)).norm(), 1e-12);
+      ++ends[w.corner_b];
+    }
+  }
+  EXPECT_EQ(ends.size(), log->landmarks.size());
+  for (const auto& [id, count] : ends) EXPECT_EQ(count, 2) << id;  // Two walls meet at a corner.
+  o.world = WorldType::kVictoria;
+  geometry = Simulator(o).Geometry();
+  log = Simulator(o).Run();
+  ASSERT_TRUE(log.ok() && geometry.ok());
+  ASSERT_EQ(geometry->circles.size(), log->landmarks.size());
+  for (const auto& c : geometry->circles) {
+    EXPECT_EQ(c.centre, log->landmarks.at(c.landmark_id));
+    EXPECT_GE(2 * c.radius, 0.2);
+    EXPECT_LE(2 * c.radius, 0.8);
   }
 }
 

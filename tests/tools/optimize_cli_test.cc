@@ -15,6 +15,8 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
+#include "fullslam/io/sensor_log.h"
+
 namespace {
 
 using ::testing::HasSubstr;
@@ -350,6 +352,42 @@ TEST(RunCli, WritesBothEstimatesTheGraphAndASummary) {
   text << t.rdbuf();
   EXPECT_THAT(text.str(), HasSubstr("graph (full SLAM)"));
   EXPECT_THAT(text.str(), HasSubstr("odometry only"));
+}
+
+// Raw scans all the way: simulate laser scans, extract trees, run the pipeline.
+TEST(ExtractCli, SimulatedScansToExtractedTreesToTheOnlinePipeline) {
+  const std::string raw = TempPath("scans.log"), obs = TempPath("trees.log");
+  const std::string dir = TempPath("run_trees");
+  RunResult r = RunCli("simulate --world victoria --steps 300 --seed 4 --scans -o " + raw);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  r = RunCli("extract " + raw + " --method trees -o " + obs);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("301 scans"));
+  EXPECT_THAT(r.output, HasSubstr("ms per scan"));
+  EXPECT_THAT(r.output, HasSubstr("precision 1.000"));  // Every tree within 1 m of a true one.
+  auto log = fullslam::ReadSensorLogFile(obs);
+  ASSERT_TRUE(log.ok()) << log.status().ToString();
+  EXPECT_EQ(log->NumLaserScans(), 0u);
+  EXPECT_EQ(log->NumScans(), 301u);
+  EXPECT_GT(log->NumObservations(), 1000u);
+  r = RunCli("run " + obs + " -o " + dir + " --association jcbb --solve-every 100");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const nlohmann::json j = ReadJsonFile(dir + "/summary.json");
+  EXPECT_LT(j["graph"]["ate_rmse"].get<double>(), j["odometry"]["ate_rmse"].get<double>());
+  EXPECT_LT(j["ekf"]["ate_rmse"].get<double>(), j["odometry"]["ate_rmse"].get<double>());
+  // Lines on the Manhattan world give corners; a log without scans is an error.
+  r = RunCli("simulate --world manhattan --steps 100 --seed 2 --scans -o " + raw);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  r = RunCli("extract " + raw + " --method lines -o " + obs);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("precision 1.000"));
+  const std::string none = TempPath("no_scans.out.log");
+  r = RunCli("extract " + std::string(FULLSLAM_SOURCE_DIR) + "/data/sim_uniform.log -o " + none);
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_THAT(r.output, HasSubstr("no LASER records"));
+  EXPECT_FALSE(Exists(none));
+  r = RunCli("extract " + raw + " --method hough -o " + none);
+  EXPECT_THAT(r.output, HasSubstr("unknown extraction method 'hough'"));
 }
 
 TEST(RunCli, BadInputIsAClearErrorAndWritesNothing) {

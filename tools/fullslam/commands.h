@@ -19,6 +19,7 @@ void AddPlotCommand(CLI::App* app, std::function<int()>* run);
 void AddRunCommand(CLI::App* app, std::function<int()>* run);
 void AddConsistencyCommand(CLI::App* app, std::function<int()>* run);
 void AddCorruptCommand(CLI::App* app, std::function<int()>* run);
+void AddExtractCommand(CLI::App* app, std::function<int()>* run);
 
 }  // namespace fullslam::tools
 

@@ -1,4 +1,5 @@
 // fullslam import victoria-park|utias|freiburg DIR -o FILE.log
+// fullslam import carmen FILE[.gz] -o FILE.log
 #include <cstdio>
 #include <memory>
 #include <string>
@@ -20,6 +21,7 @@ struct ImportArgs {
   VictoriaParkOptions victoria;
   UtiasOptions utias;
   FreiburgOptions freiburg;
+  CarmenOptions carmen;
 };
 
 int RunImport(const ImportArgs& args) {
@@ -31,13 +33,16 @@ int RunImport(const ImportArgs& args) {
   if (Status s = out.Open(args.output); !s.ok()) return fail(s.message());
   ImportReport report;
   Result<SensorLog> log = Status::InvalidArgument("unknown dataset '" + args.dataset +
-                                                  "'; expected victoria-park, utias or freiburg");
+                                                  "'; expected victoria-park, utias, freiburg "
+                                                  "or carmen");
   if (args.dataset == "victoria-park") {
     log = ImportVictoriaPark(args.dir, args.victoria, &report);
   } else if (args.dataset == "utias") {
     log = ImportUtias(args.dir, args.utias, &report);
   } else if (args.dataset == "freiburg") {
     log = ImportFreiburg(args.dir, args.freiburg, &report);
+  } else if (args.dataset == "carmen") {
+    log = ImportCarmen(args.dir, args.carmen, &report);
   }
   if (!log.ok()) return fail(log.status().message());
   if (Status s = WriteSensorLog(*log, out.stream()); !s.ok()) return fail(s.message());
@@ -47,7 +52,7 @@ int RunImport(const ImportArgs& args) {
       "imported %s: %zu motion records, %zu scans, %zu observations, %zu true landmarks -> %s\n",
       args.dataset.c_str(),
       log->NumMotions(),
-      log->NumScans(),
+      log->NumScans() + log->NumLaserScans(),
       log->NumObservations(),
       log->landmarks.size(),
       args.output.c_str());
@@ -60,8 +65,9 @@ void AddImportCommand(CLI::App* app, std::function<int()>* run) {
   auto args = std::make_shared<ImportArgs>();
   CLI::App* cmd =
       app->add_subcommand("import", "Import a public range-bearing dataset as a sensor log");
-  cmd->add_option("dataset", args->dataset, "victoria-park, utias or freiburg")->required();
-  cmd->add_option("dir", args->dir, "The dataset's folder")->required();
+  cmd->add_option("dataset", args->dataset, "victoria-park, utias, freiburg or carmen")->required();
+  cmd->add_option("dir", args->dir, "The dataset's folder (carmen: the log file, gzipped or not)")
+      ->required();
   cmd->add_option("-o,--output", args->output, "Output sensor log")->required();
   cmd->add_option("--robot", args->utias.robot, "utias: robot number (1-5)");
   cmd->add_option("--sigma-range", args->victoria.sigma_range, "victoria-park: range noise [m]");
@@ -70,6 +76,15 @@ void AddImportCommand(CLI::App* app, std::function<int()>* run) {
   cmd->add_option("--sigma-speed", args->victoria.sigma_speed, "victoria-park: speed noise [m/s]");
   cmd->add_option(
       "--sigma-steering", args->victoria.sigma_steering, "victoria-park: steering noise [rad]");
+  cmd->add_option("--laser-sigma", args->carmen.sigma_range, "carmen: laser range noise [m]");
+  cmd->add_option(
+      "--max-range", args->carmen.max_range, "carmen: readings at or beyond are no returns [m]");
+  cmd->add_option("--odom-xy-per-m",
+                  args->carmen.xy_per_m,
+                  "carmen: odometry translation noise per metre moved");
+  cmd->add_option("--odom-theta-per-rad",
+                  args->carmen.theta_per_rad,
+                  "carmen: odometry heading noise per radian turned");
   cmd->callback([run, args] { *run = [args] { return RunImport(*args); }; });
 }
 

@@ -19,6 +19,7 @@ int Main(int argc, char** argv) {
   fullslam::tools::AddOptimizeCommand(&app, &run);
   fullslam::tools::AddSimulateCommand(&app, &run);
   fullslam::tools::AddImportCommand(&app, &run);
+  fullslam::tools::AddExtractCommand(&app, &run);
   fullslam::tools::AddEkfCommand(&app, &run);
   fullslam::tools::AddRunCommand(&app, &run);
   fullslam::tools::AddConsistencyCommand(&app, &run);

@@ -29,6 +29,25 @@
 //   (t cos r1, t sin r1, r1 + r2), one step per second; SENSOR id range
 //   bearing lines are that step's scan with known ids; world.dat gives the
 //   landmarks.
+// CARMEN logs (laser2d/*-corrected.log.gz; gzipped or plain, read with
+//   zlib): ODOM x y θ tv rv accel t host t_logger becomes an ODOM increment
+//   between consecutive odometry poses, with covariance diag(σ_xy², σ_xy²,
+//   σ_θ²), σ_xy = xy_per_m·d + xy_floor, σ_θ = theta_per_rad·|Δθ| +
+//   theta_per_m·d + theta_floor (d the distance moved); FLASER n r₁…rₙ x y θ
+//   ox oy oθ t host t_logger becomes a LASER scan (n beams over `fov`
+//   centred ahead: spacing fov/(n−1) for odd n — 361 over 180° —, fov/n for
+//   even n — 180 at 1° —; readings ≥ max_range are no returns) and a TRUTH
+//   record with the (scan-matched, "corrected") pose x y θ. The log starts at
+//   the first scan, at its corrected pose; odometry before it is dropped.
+//   These corrected logs restart the odometry after every scan with an ODOM
+//   (stamped 0) that repeats the scan's corrected pose: that message is a new
+//   origin for the increments, never motion — otherwise the odometry would
+//   carry the corrections.
+//   Times are the IPC timestamps, in file order (a stamp that goes backwards
+//   is held at the latest one); where a log prints them too coarsely to
+//   tell messages apart (CSAIL: "1.13486e+09", 10 s steps) each run of equal
+//   stamps is spread evenly up to the next stamp, and the report says so.
+//   PARAM, SYNC, NEFF and comments are skipped (counted).
 #ifndef FULLSLAM_IO_DATASET_IMPORT_H_
 #define FULLSLAM_IO_DATASET_IMPORT_H_
 
@@ -75,6 +94,22 @@ struct FreiburgOptions {
 Result<SensorLog> ImportFreiburg(const std::string& dir,
                                  const FreiburgOptions& options,
                                  ImportReport* report);
+
+struct CarmenOptions {
+  double max_range = 80.0;              // Readings at or beyond are no returns [m].
+  double fov = 3.14159265358979323846;  // Of a FLASER scan [rad].
+  double sigma_range = 0.03;            // Laser range noise [m].
+  // Odometry noise, from Intel's odometry against its corrected poses between
+  // scans (mean errors 5.9 cm and 2.7° per ~0.55 m, 18° step).
+  double xy_per_m = 0.1;    // Translation noise per metre moved.
+  double xy_floor = 0.002;  // [m]
+  double theta_per_rad = 0.15;
+  double theta_per_m = 0.02;   // [rad/m]
+  double theta_floor = 0.002;  // [rad]
+};
+Result<SensorLog> ImportCarmen(const std::string& path,
+                               const CarmenOptions& options,
+                               ImportReport* report);
 
 }  // namespace fullslam
 
