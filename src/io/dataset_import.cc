@@ -442,6 +442,8 @@ class GzLines {
 Result<SensorLog> ImportCarmen(const std::string& path,
                                const CarmenOptions& options,
                                ImportReport* report) {
+  ImportReport unused;
+  if (report == nullptr) report = &unused;
   GzLines in(path);
   if (!in.ok()) return Status::IoError("cannot open '" + path + "' for reading");
   struct Message {

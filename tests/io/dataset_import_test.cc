@@ -223,6 +223,7 @@ TEST(CarmenImport, ReadsScansTruthAndOdometryWithoutTheReanchoringJumps) {
   }();
   EXPECT_NE(notes.find("1 ODOM messages restart the odometry"), std::string::npos) << notes;
   EXPECT_NE(notes.find("1 timestamps went backwards"), std::string::npos) << notes;
+  EXPECT_TRUE(ImportCarmen(path, CarmenOptions(), nullptr).ok());  // The report is optional.
 }
 
 TEST(CarmenImport, BadLinesNameFileAndLine) {
