@@ -99,12 +99,12 @@ Status EkfFrontEnd::ProcessScan(const ScanRecord& scan) {
   // Correct with the associated observations.
   std::vector<int> update_landmarks;
   std::vector<Eigen::Vector2d> update_z;
-  std::vector<Eigen::Matrix2d> update_R;
+  std::vector<Eigen::Matrix2d> update_noise;
   for (std::size_t i = 0; i < z.size(); ++i) {
     if (decision[i] >= 0) {
       update_landmarks.push_back(decision[i]);
       update_z.push_back(z[i]);
-      update_R.push_back(R[i]);
+      update_noise.push_back(R[i]);
       Landmark& l = landmarks_[static_cast<std::size_t>(decision[i])];
       result.decisions[i].landmark_id = l.id;
       ++l.sightings;
@@ -115,13 +115,13 @@ Status EkfFrontEnd::ProcessScan(const ScanRecord& scan) {
   }
   for (std::size_t k = 0; k < update_landmarks.size(); ++k) {
     result.nis.push_back(
-        ekf_.ComputeInnovation(update_landmarks[k], update_z[k], update_R[k]).mahalanobis2);
+        ekf_.ComputeInnovation(update_landmarks[k], update_z[k], update_noise[k]).mahalanobis2);
   }
   if (options_.batch_update) {
-    ekf_.UpdateBatch(update_landmarks, update_z, update_R);
+    ekf_.UpdateBatch(update_landmarks, update_z, update_noise);
   } else {
     for (std::size_t k = 0; k < update_landmarks.size(); ++k) {
-      ekf_.Update(update_landmarks[k], update_z[k], update_R[k]);
+      ekf_.Update(update_landmarks[k], update_z[k], update_noise[k]);
     }
   }
   // Insert new landmarks.
