@@ -2,8 +2,9 @@
 // (2D headings unwrapped against the odometry tree, as LAGO; 3D the chordal
 // relaxation then a projection onto SO(3)), then translations by linear
 // least squares. Eigen's sparse LDLᵀ solves the normal equations; the
-// problems are small (one or nine unknowns per pose for the rotations,
-// two or three for the translations).
+// problems are small (one unknown per pose for the 2D headings, three with
+// three right-hand sides for the 3D rotations, two or three for the
+// translations).
 #include <cmath>
 #include <functional>
 #include <unordered_map>
@@ -21,22 +22,24 @@
 namespace fullslam {
 namespace {
 
-// Σ (A x − b)ᵀ W (A x − b) over blocks of rows; variables of `dim` entries
-// each, some held at given values.
+// Σ tr((A X − B)ᵀ W (A X − B)) over blocks of rows; variables X of `dim`
+// rows and m columns each (m right-hand sides sharing one matrix: the 3D
+// rotation rows), some held at given values.
 class LinearLeastSquares {
  public:
-  LinearLeastSquares(int dim, std::vector<char> fixed, std::vector<Eigen::VectorXd> values)
+  LinearLeastSquares(int dim, std::vector<char> fixed, std::vector<Eigen::MatrixXd> values)
       : dim_(dim), fixed_(std::move(fixed)), values_(std::move(values)) {
     free_index_.assign(fixed_.size(), -1);
     for (std::size_t i = 0; i < fixed_.size(); ++i) {
       if (!fixed_[i]) free_index_[i] = num_free_++;
     }
-    g_ = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(num_free_) * dim_);
+    const Eigen::Index columns = values_.empty() ? 1 : values_.front().cols();
+    g_ = Eigen::MatrixXd::Zero(static_cast<Eigen::Index>(num_free_) * dim_, columns);
   }
 
-  // Rows Σ_k A_k x_{v_k} = b with weight W.
+  // Rows Σ_k A_k X_k = B with weight W.
   void Add(const std::vector<std::pair<std::size_t, Eigen::MatrixXd>>& terms,
-           Eigen::VectorXd b,
+           Eigen::MatrixXd b,
            const Eigen::MatrixXd& W) {
     std::vector<std::pair<int, const Eigen::MatrixXd*>> free;
     for (const auto& [v, A] : terms) {
@@ -47,7 +50,7 @@ class LinearLeastSquares {
       }
     }
     for (const auto& [ri, Ai] : free) {
-      g_.segment(static_cast<Eigen::Index>(ri) * dim_, dim_) += Ai->transpose() * W * b;
+      g_.middleRows(static_cast<Eigen::Index>(ri) * dim_, dim_) += Ai->transpose() * W * b;
       for (const auto& [ci, Aj] : free) {
         const Eigen::MatrixXd block = Ai->transpose() * W * *Aj;
         for (int r = 0; r < dim_; ++r) {
@@ -62,7 +65,7 @@ class LinearLeastSquares {
 
   // The solution per variable (fixed ones keep their values); false when
   // the system is singular (a part without a fixed variable).
-  bool Solve(std::vector<Eigen::VectorXd>* out) const {
+  bool Solve(std::vector<Eigen::MatrixXd>* out) const {
     const auto n = static_cast<Eigen::Index>(num_free_) * dim_;
     *out = values_;
     if (n == 0) return true;
@@ -70,11 +73,11 @@ class LinearLeastSquares {
     H.setFromTriplets(triplets_.begin(), triplets_.end());
     Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> ldlt(H);
     if (ldlt.info() != Eigen::Success) return false;
-    const Eigen::VectorXd x = ldlt.solve(g_);
+    const Eigen::MatrixXd x = ldlt.solve(g_);
     if (ldlt.info() != Eigen::Success || !x.allFinite()) return false;
     for (std::size_t i = 0; i < fixed_.size(); ++i) {
       if (!fixed_[i]) {
-        (*out)[i] = x.segment(static_cast<Eigen::Index>(free_index_[i]) * dim_, dim_);
+        (*out)[i] = x.middleRows(static_cast<Eigen::Index>(free_index_[i]) * dim_, dim_);
       }
     }
     return true;
@@ -83,11 +86,11 @@ class LinearLeastSquares {
  private:
   int dim_;
   std::vector<char> fixed_;
-  std::vector<Eigen::VectorXd> values_;
+  std::vector<Eigen::MatrixXd> values_;
   std::vector<int> free_index_;
   int num_free_ = 0;
   std::vector<Eigen::Triplet<double>> triplets_;
-  Eigen::VectorXd g_;
+  Eigen::MatrixXd g_;
 };
 
 Eigen::Matrix3d ProjectToRotation(const Eigen::Matrix3d& M) {
@@ -108,15 +111,15 @@ double ScalarWeight(const Eigen::MatrixXd& block) {
 // One edge's rows of a linear problem: Σ_k A_k x_k ≈ b with weight W.
 struct EdgeRows {
   std::vector<std::pair<std::size_t, Eigen::MatrixXd>> terms;
-  Eigen::VectorXd b;
+  Eigen::MatrixXd b;  // One column per right-hand side.
   Eigen::MatrixXd W;
   bool loop = false;  // A loop closure (odometry is always trusted).
 };
 
-double EdgeChi2(const EdgeRows& e, const std::vector<Eigen::VectorXd>& x) {
-  Eigen::VectorXd r = -e.b;
+double EdgeChi2(const EdgeRows& e, const std::vector<Eigen::MatrixXd>& x) {
+  Eigen::MatrixXd r = -e.b;
   for (const auto& [v, A] : e.terms) r += A * x[v];
-  return r.dot(e.W * r);
+  return (r.transpose() * e.W * r).trace();
 }
 
 // Solves the weighted linear least squares over `edges`; with `robust`, the
@@ -125,12 +128,12 @@ double EdgeChi2(const EdgeRows& e, const std::vector<Eigen::VectorXd>& x) {
 // round is solved exactly, so GNC's convex start is reached from anywhere.
 bool SolveEdges(int dim,
                 const std::vector<char>& fixed,
-                const std::vector<Eigen::VectorXd>& values,
+                const std::vector<Eigen::MatrixXd>& values,
                 const std::vector<EdgeRows>& edges,
                 bool robust,
                 double cbar2,
-                std::vector<Eigen::VectorXd>* out,
-                const std::function<Eigen::VectorXd(const Eigen::VectorXd&)>& project = {}) {
+                std::vector<Eigen::MatrixXd>* out,
+                const std::function<Eigen::MatrixXd(const Eigen::MatrixXd&)>& project = {}) {
   std::vector<double> weight(edges.size(), 1.0);
   auto solve = [&] {
     LinearLeastSquares problem(dim, fixed, values);
@@ -141,7 +144,7 @@ bool SolveEdges(int dim,
   };
   // Residuals are taken at the projected solution (3D: on SO(3); the
   // relaxation alone can shrink rotations towards 0 and hide outliers).
-  std::vector<Eigen::VectorXd> at;
+  std::vector<Eigen::MatrixXd> at;
   auto evaluate_at = [&] {
     at = *out;
     if (project) {
@@ -214,17 +217,17 @@ Status InitializeChordal(Graph* graph, const std::vector<Key>& roots, bool robus
   const std::size_t n = poses.size();
   if (is_2d) {
     // Headings: θ_b − θ_a = z_θ + 2πk, k from the tree's headings.
-    std::vector<Eigen::VectorXd> theta(n, Eigen::VectorXd(1));
-    for (std::size_t p = 0; p < n; ++p) theta[p][0] = variables[poses[p]].value[2];
+    std::vector<Eigen::MatrixXd> theta(n, Eigen::MatrixXd(1, 1));
+    for (std::size_t p = 0; p < n; ++p) theta[p](0, 0) = variables[poses[p]].value[2];
     const Eigen::MatrixXd minus = -Eigen::MatrixXd::Identity(1, 1);
     const Eigen::MatrixXd plus = Eigen::MatrixXd::Identity(1, 1);
     std::vector<EdgeRows> rows;
     for (const Edge& e : edges) {
       const double z = e.f->measurement[2];
-      const double k = std::round((theta[e.b][0] - theta[e.a][0] - z) / (2 * kPi));
+      const double k = std::round((theta[e.b](0, 0) - theta[e.a](0, 0) - z) / (2 * kPi));
       rows.push_back(
           {{{e.a, minus}, {e.b, plus}},
-           Eigen::VectorXd::Constant(1, z + 2 * kPi * k),
+           Eigen::MatrixXd::Constant(1, 1, z + 2 * kPi * k),
            Eigen::MatrixXd::Constant(1, 1, ScalarWeight(e.f->information.block(2, 2, 1, 1))),
            e.f->IsLoopClosure()});
     }
@@ -232,14 +235,14 @@ Status InitializeChordal(Graph* graph, const std::vector<Key>& roots, bool robus
       return Status::SolverFailure("chordal: singular heading system");
     }
     // Translations: t_b − t_a = R(θ_a) z_t, weighted by R Ω_t Rᵀ.
-    std::vector<Eigen::VectorXd> t(n, Eigen::VectorXd(2));
+    std::vector<Eigen::MatrixXd> t(n, Eigen::MatrixXd(2, 1));
     for (std::size_t p = 0; p < n; ++p) {
       t[p] << variables[poses[p]].value[0], variables[poses[p]].value[1];
     }
     const Eigen::MatrixXd identity2 = Eigen::Matrix2d::Identity();
     std::vector<EdgeRows> translation_rows;
     for (const Edge& e : edges) {
-      const Eigen::Matrix2d R = Eigen::Rotation2Dd(theta[e.a][0]).toRotationMatrix();
+      const Eigen::Matrix2d R = Eigen::Rotation2Dd(theta[e.a](0, 0)).toRotationMatrix();
       const Eigen::Vector2d z(e.f->measurement[0], e.f->measurement[1]);
       const Eigen::Matrix2d W = R * e.f->information.topLeftCorner<2, 2>() * R.transpose();
       translation_rows.push_back(
@@ -248,51 +251,49 @@ Status InitializeChordal(Graph* graph, const std::vector<Key>& roots, bool robus
     if (!SolveEdges(2, fixed, t, translation_rows, robust, ChiSquare99(2), &t))
       return Status::SolverFailure("chordal: singular translation system");
     for (std::size_t p = 0; p < n; ++p) {
-      if (!fixed[p]) variables[poses[p]].SetPose2(Pose2(t[p][0], t[p][1], theta[p][0]));
+      if (!fixed[p]) {
+        variables[poses[p]].SetPose2(Pose2(t[p](0, 0), t[p](1, 0), theta[p](0, 0)));
+      }
     }
   } else {
-    // Rotations: vec(R_b) − (Zᵀ ⊗ I) vec(R_a) = 0 (column-major vec).
-    std::vector<Eigen::VectorXd> r(n, Eigen::VectorXd(9));
+    // Rotations: R_b = R_a Z row by row — row k of R_b (as a column, r_bk)
+    // equals Zᵀ r_ak: one 3-unknown-per-pose system with the three rows as
+    // its right-hand sides (the chordal relaxation of ‖R_b − R_a Z‖²_F with
+    // a scalar weight is exactly that, I₃ ⊗ one matrix). Each pose's
+    // unknown is Rᵀ (its columns are R's rows).
+    std::vector<Eigen::MatrixXd> r(n, Eigen::MatrixXd(3, 3));
     for (std::size_t p = 0; p < n; ++p) {
-      const Eigen::Matrix3d R = variables[poses[p]].AsPose3().rotation().toRotationMatrix();
-      r[p] = Eigen::Map<const Eigen::VectorXd>(R.data(), 9);
+      r[p] = variables[poses[p]].AsPose3().rotation().toRotationMatrix().transpose();
     }
-    const Eigen::MatrixXd identity9 = Eigen::MatrixXd::Identity(9, 9);
+    const Eigen::MatrixXd identity3 = Eigen::Matrix3d::Identity();
     std::vector<EdgeRows> rotation_rows;
     for (const Edge& e : edges) {
       const Eigen::Quaterniond q(
           e.f->measurement[6], e.f->measurement[3], e.f->measurement[4], e.f->measurement[5]);
       const Eigen::Matrix3d Z = q.normalized().toRotationMatrix();
-      Eigen::MatrixXd K = Eigen::MatrixXd::Zero(9, 9);  // Zᵀ ⊗ I₃.
-      for (int i = 0; i < 3; ++i) {
-        for (int j = 0; j < 3; ++j)
-          K.block<3, 3>(3 * i, 3 * j) = Z(j, i) * Eigen::Matrix3d::Identity();
-      }
       // The rotation block of g2o's (t, q.vec) error is in half-angle units.
       const double w = ScalarWeight(e.f->information.block(3, 3, 3, 3)) / 4.0;
       // ‖R_b − R_a Z‖²_F ≈ 2‖δθ‖²: half of it weighs like a 3-dof χ².
-      rotation_rows.push_back({{{e.a, -K}, {e.b, identity9}},
-                               Eigen::VectorXd::Zero(9),
-                               0.5 * w * identity9,
+      rotation_rows.push_back({{{e.a, -Eigen::MatrixXd(Z.transpose())}, {e.b, identity3}},
+                               Eigen::MatrixXd::Zero(3, 3),
+                               0.5 * w * identity3,
                                e.f->IsLoopClosure()});
     }
-    auto to_rotation = [](const Eigen::VectorXd& v) {
-      const Eigen::Matrix3d R = ProjectToRotation(Eigen::Map<const Eigen::Matrix3d>(v.data()));
-      return Eigen::VectorXd(Eigen::Map<const Eigen::VectorXd>(R.data(), 9));
+    auto to_rotation = [](const Eigen::MatrixXd& v) {
+      return Eigen::MatrixXd(ProjectToRotation(Eigen::Matrix3d(v.transpose())).transpose());
     };
-    if (!SolveEdges(9, fixed, r, rotation_rows, robust, ChiSquare99(3), &r, to_rotation))
+    if (!SolveEdges(3, fixed, r, rotation_rows, robust, ChiSquare99(3), &r, to_rotation))
       return Status::SolverFailure("chordal: singular rotation system");
     std::vector<Eigen::Matrix3d> R(n);
     for (std::size_t p = 0; p < n; ++p) {
       R[p] = fixed[p] ? variables[poses[p]].AsPose3().rotation().toRotationMatrix()
-                      : ProjectToRotation(Eigen::Map<const Eigen::Matrix3d>(r[p].data()));
+                      : ProjectToRotation(Eigen::Matrix3d(r[p].transpose()));
     }
-    std::vector<Eigen::VectorXd> t(n, Eigen::VectorXd(3));
+    std::vector<Eigen::MatrixXd> t(n, Eigen::MatrixXd(3, 1));
     for (std::size_t p = 0; p < n; ++p) {
       t[p] = Eigen::Vector3d(
           variables[poses[p]].value[0], variables[poses[p]].value[1], variables[poses[p]].value[2]);
     }
-    const Eigen::MatrixXd identity3 = Eigen::Matrix3d::Identity();
     std::vector<EdgeRows> translation_rows;
     for (const Edge& e : edges) {
       const Eigen::Vector3d z(e.f->measurement[0], e.f->measurement[1], e.f->measurement[2]);
@@ -305,7 +306,7 @@ Status InitializeChordal(Graph* graph, const std::vector<Key>& roots, bool robus
       return Status::SolverFailure("chordal: singular translation system");
     for (std::size_t p = 0; p < n; ++p) {
       if (!fixed[p]) {
-        variables[poses[p]].SetPose3(Pose3(Eigen::Quaterniond(R[p]), Eigen::Vector3d(t[p])));
+        variables[poses[p]].SetPose3(Pose3(Eigen::Quaterniond(R[p]), Eigen::Vector3d(t[p].col(0))));
       }
     }
   }

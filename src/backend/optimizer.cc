@@ -116,12 +116,66 @@ Status Optimizer::Options::Validate() const {
   if (!(inlier_probability > 0.0 && inlier_probability < 1.0)) {
     return Status::InvalidArgument("inlier_probability must be in (0, 1)");
   }
-  if (!(dcs_phi > 0.0) || !(switch_sigma > 0.0) || !(gnc_mu_factor > 1.0) || gnc_max_rounds < 1) {
+  if (!(dcs_phi > 0.0) || !(switch_sigma > 0.0) || !(gnc_mu_factor > 1.0) || gnc_max_rounds < 1 ||
+      !(gnc_verify_probability > 0.0 && gnc_verify_probability < 1.0) || gnc_verify_rounds < 0) {
     return Status::InvalidArgument(
-        "dcs_phi and switch_sigma must be > 0, gnc_mu_factor > 1, gnc_max_rounds >= 1");
+        "dcs_phi and switch_sigma must be > 0, gnc_mu_factor > 1, gnc_max_rounds >= 1, "
+        "gnc_verify_probability in (0, 1), gnc_verify_rounds >= 0");
   }
   return Status::Ok();
 }
+
+namespace {
+
+// The deletion χ² of a between factor at the current parameters: rᵀ S⁻¹ r
+// with S = I − J Σ Jᵀ (r and J whitened, J in the tangent spaces, Σ the
+// joint marginal of its two poses): the χ² its removal takes off the
+// optimum's cost (to first order). +0 when S is singular (a bridge: nothing
+// else constrains the pair, so nothing contradicts it).
+double DeletionChi2(const Factor& f,
+                    const Graph& graph,
+                    const std::vector<double>& parameters,
+                    const std::vector<std::size_t>& offset,
+                    const std::unordered_map<Key, std::size_t>& index,
+                    const ceres::Covariance& covariance) {
+  const auto cost = internal::MakeCostFunction(f, graph);
+  const int m = cost->num_residuals();
+  const std::size_t ia = index.at(f.keys[0]), ib = index.at(f.keys[1]);
+  const double* x[2] = {&parameters[offset[ia]], &parameters[offset[ib]]};
+  const VariableType type = graph.variables()[ia].type;
+  const int ambient = AmbientSize(type), tangent = TangentSize(type);
+  using RowMajor = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+  RowMajor ja(m, ambient), jb(m, ambient);
+  double* jacobians[2] = {ja.data(), jb.data()};
+  Eigen::VectorXd r(m);
+  if (!cost->Evaluate(x, r.data(), jacobians)) return 0.0;
+  internal::Pose2Manifold pose2;
+  internal::Pose3Manifold pose3;
+  const ceres::Manifold& manifold =
+      type == VariableType::kPose3 ? static_cast<const ceres::Manifold&>(pose3) : pose2;
+  Eigen::MatrixXd J(m, 2 * tangent);
+  for (int k = 0; k < 2; ++k) {
+    RowMajor plus(ambient, tangent);
+    if (!manifold.PlusJacobian(x[k], plus.data())) return 0.0;
+    J.middleCols(k * tangent, tangent) = (k == 0 ? ja : jb) * plus;
+  }
+  Eigen::MatrixXd sigma(2 * tangent, 2 * tangent);
+  RowMajor block(tangent, tangent);
+  for (int a = 0; a < 2; ++a) {
+    for (int b = a; b < 2; ++b) {
+      if (!covariance.GetCovarianceBlockInTangentSpace(x[a], x[b], block.data())) return 0.0;
+      sigma.block(a * tangent, b * tangent, tangent, tangent) = block;
+      if (a != b) sigma.block(b * tangent, a * tangent, tangent, tangent) = block.transpose();
+    }
+  }
+  const Eigen::MatrixXd S = Eigen::MatrixXd::Identity(m, m) - J * sigma * J.transpose();
+  const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(S);
+  if (!(eig.eigenvalues().minCoeff() > 1e-6)) return 0.0;
+  return r.dot(eig.eigenvectors() * eig.eigenvalues().cwiseInverse().asDiagonal() *
+               eig.eigenvectors().transpose() * r);
+}
+
+}  // namespace
 
 Optimizer::Optimizer() : Optimizer(Options()) {}
 Optimizer::Optimizer(Options options) : options_(std::move(options)) {}
@@ -164,6 +218,7 @@ std::string Optimizer::Summary::ToJson() const {
   j["outliers"] = num_outliers;
   j["final_inlier_chi2"] = final_inlier_chi2;
   j["outlier_rounds"] = outlier_rounds;
+  j["outlier_verify_rejections"] = outlier_verify_rejections;
   return j.dump(2);
 }
 
@@ -261,8 +316,16 @@ Optimizer::Summary Optimizer::Optimize(Graph* graph) const {
 
   internal::Pose2Manifold pose2_manifold;
   internal::Pose3Manifold pose3_manifold;
+  // Losses are ours, so that a GNC weight outlives its residual block when
+  // the verification below removes a rejected loop from the problem.
+  std::vector<std::unique_ptr<ceres::LossFunction>> losses;
+  auto own = [&losses](ceres::LossFunction* loss) {
+    if (loss != nullptr) losses.emplace_back(loss);
+    return loss;
+  };
   ceres::Problem::Options problem_options;
   problem_options.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  problem_options.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
   problem_options.enable_fast_removal = false;
   ceres::Problem problem(problem_options);
   std::vector<char> used(variables.size(), 0);
@@ -300,23 +363,26 @@ Optimizer::Summary Optimizer::Optimize(Graph* graph) const {
     }
     ++summary.num_factors;
     if (!f.IsLoopClosure()) {
-      problem.AddResidualBlock(
-          internal::MakeCostFunction(f, *graph).release(), internal::MakeLoss(f.robust), blocks);
+      problem.AddResidualBlock(internal::MakeCostFunction(f, *graph).release(),
+                               own(internal::MakeLoss(f.robust)),
+                               blocks);
       continue;
     }
     Loop loop{k, nullptr};
     switch (options_.outliers) {
       case OutlierMethod::kNone:
-        loop.residual = problem.AddResidualBlock(
-            internal::MakeCostFunction(f, *graph).release(), internal::MakeLoss(f.robust), blocks);
+        loop.residual = problem.AddResidualBlock(internal::MakeCostFunction(f, *graph).release(),
+                                                 own(internal::MakeLoss(f.robust)),
+                                                 blocks);
         break;
       case OutlierMethod::kDcs:
         loop.residual = problem.AddResidualBlock(internal::MakeCostFunction(f, *graph).release(),
-                                                 new internal::DcsLoss(options_.dcs_phi),
+                                                 own(new internal::DcsLoss(options_.dcs_phi)),
                                                  blocks);
         break;
       case OutlierMethod::kGnc: {
         auto* weight = new internal::WeightLoss();
+        own(weight);
         loop.weight = weight;
         loop.residual = problem.AddResidualBlock(
             internal::MakeCostFunction(f, *graph).release(), weight, blocks);
@@ -382,6 +448,9 @@ Optimizer::Summary Optimizer::Optimize(Graph* graph) const {
   auto inlier_bound = [&](const Factor& f) {
     return boost::math::quantile(boost::math::chi_squared(f.dim), options_.inlier_probability);
   };
+  auto verify_bound = [&](const Factor& f) {
+    return boost::math::quantile(boost::math::chi_squared(f.dim), options_.gnc_verify_probability);
+  };
   if (summary.num_factors > 0 && summary.num_variables > 0) {
     const bool gnc = options_.outliers == OutlierMethod::kGnc && !loops.empty();
     if (!gnc) {
@@ -418,6 +487,57 @@ Optimizer::Summary Optimizer::Optimize(Graph* graph) const {
         if (!summary.ok()) break;
         if (binary && change < 1e-6) break;
         mu *= options_.gnc_mu_factor;
+      }
+      // GNC can end in a local minimum of the TLS cost where a false loop
+      // is accepted because the solution bent to fit it. One-flip search on
+      // TLS: a loop's deletion χ² (the χ² its removal takes off the whole
+      // cost, rᵀ(I − J Σ Jᵀ)⁻¹r in whitened units, Σ the poses' joint
+      // marginal) above the verification bound means rejecting it lowers
+      // the TLS cost: reject the worst such loop, re-solve, repeat.
+      // Rejected loops leave the problem first: their (zero-weight) blocks
+      // would only fill the covariance's factorisation.
+      for (int pass = 0; summary.ok() && pass < options_.gnc_verify_rounds; ++pass) {
+        std::vector<const Loop*> accepted;
+        std::vector<std::pair<const double*, const double*>> pairs;
+        for (Loop& loop : loops) {
+          if (loop.weight->weight() < 0.5) {
+            if (loop.residual != nullptr) problem.RemoveResidualBlock(loop.residual);
+            loop.residual = nullptr;
+            continue;
+          }
+          const Factor& f = factors[loop.factor];
+          const double* a = &parameters[offset[index.at(f.keys[0])]];
+          const double* b = &parameters[offset[index.at(f.keys[1])]];
+          accepted.push_back(&loop);
+          pairs.emplace_back(a, a);
+          pairs.emplace_back(b, b);
+          pairs.emplace_back(a, b);
+        }
+        if (accepted.empty()) break;
+        std::sort(pairs.begin(), pairs.end());
+        pairs.erase(std::unique(pairs.begin(), pairs.end()), pairs.end());
+        ceres::Covariance::Options covariance_options;
+        covariance_options.algorithm_type = ceres::SPARSE_QR;
+        covariance_options.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
+        covariance_options.num_threads = options_.num_threads;
+        ceres::Covariance covariance(covariance_options);
+        if (!covariance.Compute(pairs, &problem)) break;  // Keep GNC's answer.
+        const Loop* worst = nullptr;
+        double worst_excess = 0.0;
+        for (const Loop* loop : accepted) {
+          const Factor& f = factors[loop->factor];
+          const double chi2 = DeletionChi2(f, *graph, parameters, offset, index, covariance);
+          const double excess = chi2 / verify_bound(f);
+          if (excess > 1.0 && excess > worst_excess) {
+            worst = loop;
+            worst_excess = excess;
+          }
+        }
+        if (worst == nullptr) break;
+        worst->weight->set_weight(0.0);
+        ++summary.outlier_verify_rejections;
+        internal::RunCeres(options_, solver, &problem, start, &summary);
+        total_iterations += summary.iterations;
       }
       summary.iterations = total_iterations;
     }

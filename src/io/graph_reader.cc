@@ -171,6 +171,19 @@ class Parser {
   // Adds `f` after checking its information matrix (read from the line's
   // tokens starting at `info_token`) is symmetric positive definite.
   Status AddFactor(const Factor& f, std::size_t info_token) {
+    // (Pose–point factors may share an id before the point ids are moved to
+    // their own space; only same-kind edges can be self-edges.)
+    const bool same_kind = f.type == FactorType::kBetweenPose2 ||
+                           f.type == FactorType::kBetweenPose3 ||
+                           f.type == FactorType::kBetweenPoint2;
+    if (same_kind && f.keys[0] == f.keys[1]) {
+      if (options_.skip_self_edges) {
+        ++doc_.skipped_self_edges;
+        return Status::Ok();
+      }
+      return Error("an edge from vertex " + std::to_string(f.keys[0]) +
+                   " to itself; expected two different vertices (or pass --skip-self-edges)");
+    }
     const Eigen::MatrixXd information = f.Information();
     Eigen::LLT<Eigen::MatrixXd> llt(information);
     if (llt.info() != Eigen::Success || !(information.diagonal().minCoeff() > 0.0)) {

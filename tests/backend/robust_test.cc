@@ -87,6 +87,41 @@ TEST_P(OutlierMethods, RejectAGrossFalseLoopClosure) {
               1e-6 * (1 + s.final_inlier_chi2));
 }
 
+// A false loop that the guess has already bent the graph to fit: GNC from
+// that (trusted) guess keeps it — a local minimum of the TLS cost — and the
+// verification's deletion χ² (≈ 3² / 0.29 ≈ 31 here: what dropping it would
+// take off the cost, above the 0.9999 bound of 21.1) rejects it.
+TEST(OutlierMethods, GncVerificationRejectsAFalseLoopTheGuessWasBentTo) {
+  Graph graph;
+  const Eigen::Matrix3d odometry = Eigen::Vector3d(100, 100, 1000).asDiagonal();
+  for (int i = 0; i < 30; ++i) {
+    ASSERT_TRUE(graph.AddVariable(Variable::FromPose2(i, Pose2(i, 0, 0))).ok());
+    if (i > 0) graph.AddFactor(Factor::BetweenPose2(i - 1, i, Pose2(1, 0, 0), odometry));
+  }
+  // The only loop: 3 m too long, and confident.
+  graph.AddFactor(Factor::BetweenPose2(0, 29, Pose2(32, 0, 0), 1e4 * Eigen::Matrix3d::Identity()));
+  ASSERT_TRUE(Optimizer().Optimize(&graph).ok());  // The guess: least squares, bent.
+  ASSERT_GT(graph.variable(29).AsPose2().x(), 31.5);
+  for (int rounds : {0, 10}) {
+    Graph g = graph;
+    Optimizer::Options options;
+    options.outliers = OutlierMethod::kGnc;
+    options.gnc_trust_initial_guess = true;
+    options.gnc_verify_rounds = rounds;
+    const Optimizer::Summary s = Optimizer(options).Optimize(&g);
+    ASSERT_TRUE(s.ok()) << s.message;
+    ASSERT_EQ(s.loop_closures.size(), 1u);
+    if (rounds == 0) {
+      EXPECT_TRUE(s.loop_closures[0].inlier);  // GNC alone keeps it…
+      EXPECT_GT(g.variable(29).AsPose2().x(), 31.5);
+    } else {
+      EXPECT_FALSE(s.loop_closures[0].inlier);  // …the verification does not.
+      EXPECT_EQ(s.outlier_verify_rejections, 1);
+      EXPECT_NEAR(g.variable(29).AsPose2().x(), 29.0, 1e-6);
+    }
+  }
+}
+
 TEST(OutlierMethods, PlainLeastSquaresIsPulledByTheFalseLoop) {
   std::vector<Pose2> truth;
   Graph graph = GridWalk2d(120, 0.01, &truth);

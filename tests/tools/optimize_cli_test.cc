@@ -108,7 +108,8 @@ INSTANTIATE_TEST_SUITE_P(
         BadCase{"missing_vertex.g2o", "missing_vertex.g2o:4: edge refers to vertex 7"},
         BadCase{"duplicate_vertex.g2o", "duplicate_vertex.g2o:3: duplicate vertex id 1"},
         BadCase{"not_positive_definite.g2o", "not_positive_definite.g2o:3: information matrix"},
-        BadCase{"unknown_tag.g2o", "unknown_tag.g2o:3: unknown tag 'EDGE_SE2X'"}),
+        BadCase{"unknown_tag.g2o", "unknown_tag.g2o:3: unknown tag 'EDGE_SE2X'"},
+        BadCase{"self_edge.g2o", "self_edge.g2o:8: an edge from vertex 1 to itself"}),
     [](const ::testing::TestParamInfo<BadCase>& info) {
       return info.param.fixture.substr(0, info.param.fixture.find('.'));
     });
@@ -119,6 +120,15 @@ TEST(OptimizeCli, SkipUnknownSkipsAndSays) {
       RunCli("optimize " + Fixture("unknown_tag.g2o") + " -o " + out + " --skip-unknown");
   EXPECT_EQ(r.exit_code, 0) << r.output;
   EXPECT_THAT(r.output, HasSubstr("skipped 1 lines with unknown tags"));
+}
+
+TEST(OptimizeCli, SkipSelfEdgesSkipsAndSays) {
+  const std::string out = TempPath("self_edge.out.g2o");
+  const RunResult r =
+      RunCli("optimize " + Fixture("self_edge.g2o") + " -o " + out + " --skip-self-edges");
+  EXPECT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("skipped 1 edges from a vertex to itself"));
+  EXPECT_TRUE(Exists(out));
 }
 
 TEST(OptimizeCli, UnwritableOutputFailsBeforeAnyWork) {

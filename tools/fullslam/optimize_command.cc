@@ -35,6 +35,7 @@ struct OptimizeArgs {
   std::string init = "auto";
   std::vector<Key> fix;
   bool skip_unknown = false;
+  bool skip_self_edges = false;
   int threads = 1;
   bool quiet = false;
   bool solver_report = false;
@@ -142,6 +143,7 @@ int RunOptimize(const OptimizeArgs& args) {
 
   GraphReadOptions read_options;
   read_options.skip_unknown = args.skip_unknown;
+  read_options.skip_self_edges = args.skip_self_edges;
   auto document = ReadGraphFile(args.input, read_options);
   if (!document.ok()) return Fail(document.status().message());
   GraphDocument& doc = *document;
@@ -150,6 +152,9 @@ int RunOptimize(const OptimizeArgs& args) {
   for (const auto& note : doc.notes) std::printf("note: %s\n", note.c_str());
   if (doc.skipped_unknown > 0) {
     std::printf("note: skipped %zu lines with unknown tags\n", doc.skipped_unknown);
+  }
+  if (doc.skipped_self_edges > 0) {
+    std::printf("note: skipped %zu edges from a vertex to itself\n", doc.skipped_self_edges);
   }
   Graph& graph = doc.graph;
   for (Key id : args.fix) {
@@ -350,6 +355,9 @@ void AddOptimizeCommand(CLI::App* app, std::function<int()>* run) {
   cmd->add_option("--fix", args->fix, "Hold this vertex constant (repeatable)");
   cmd->add_option("--json", args->json_path, "Write a JSON summary here");
   cmd->add_flag("--skip-unknown", args->skip_unknown, "Skip lines with unknown tags");
+  cmd->add_flag("--skip-self-edges",
+                args->skip_self_edges,
+                "Skip edges from a vertex to itself (else they are an error)");
   cmd->add_option("--threads", args->threads, "Threads for Ceres")->check(CLI::PositiveNumber);
   cmd->add_flag("--quiet", args->quiet, "No per-iteration lines");
   cmd->add_option("--plot", args->plot, "Draw the graph before and after as SVG here");

@@ -120,6 +120,13 @@ class Optimizer {
     // chordal guess, initialization.h; `fullslam optimize` sets it then).
     bool gnc_trust_initial_guess = false;
     double gnc_mu_factor = 1.4;  // μ ← factor · μ per round.
+    // After GNC: reject, one at a time, accepted loops whose deletion χ²
+    // (what removing them takes off the cost, from the joint marginal of
+    // their poses) exceeds this quantile — each such flip lowers the TLS
+    // cost — re-solving after each, at most `gnc_verify_rounds` times
+    // (0: no verification).
+    double gnc_verify_probability = 0.9999;
+    int gnc_verify_rounds = 10;
 
     // Names the field, value and rule when an option is out of range.
     Status Validate() const;
@@ -152,9 +159,10 @@ class Optimizer {
       bool inlier = true;
     };
     std::vector<LoopClosure> loop_closures;
-    std::size_t num_outliers = 0;    // Loop closures classified outliers.
-    double final_inlier_chi2 = 0.0;  // final_chi2 without the outliers' terms.
-    int outlier_rounds = 0;          // GNC rounds run.
+    std::size_t num_outliers = 0;       // Loop closures classified outliers.
+    double final_inlier_chi2 = 0.0;     // final_chi2 without the outliers' terms.
+    int outlier_rounds = 0;             // GNC rounds run.
+    int outlier_verify_rejections = 0;  // Loops the GNC verification rejected.
 
     bool ok() const {
       return termination == Termination::kConverged || termination == Termination::kNoConvergence;

@@ -52,6 +52,10 @@ namespace fullslam {
 struct GraphReadOptions {
   // Unknown tags are an error; with this set they are skipped and counted.
   bool skip_unknown = false;
+  // An edge from a vertex to itself is an error (it constrains nothing: its
+  // error is a constant); with this set such edges are skipped and counted
+  // (RRR's NewCollege graph has nine).
+  bool skip_self_edges = false;
 };
 
 // A graph plus the layout of the file it came from, so that writing it back
@@ -70,6 +74,7 @@ struct GraphDocument {
   // What the reader decided that the user should know (one sentence each).
   std::vector<std::string> notes;
   std::size_t skipped_unknown = 0;
+  std::size_t skipped_self_edges = 0;
   std::map<std::string, std::size_t> tag_counts;
   // Non-zero when LANDMARK2 landmark ids were shifted by this amount.
   Key landmark_id_shift = 0;
