@@ -80,7 +80,7 @@ fullslam_add_module(sim
 fullslam_add_module(backend
   SOURCES src/backend/optimizer.cc src/backend/initialization.cc src/backend/mapper.cc
           src/backend/solve.cc src/backend/outliers.cc src/backend/chordal.cc src/backend/cost_functions.cc
-          src/backend/manifolds.cc
+          src/backend/manifolds.cc src/backend/selected_inverse.cc
   DEPS fullslam::graph
   PRIVATE_DEPS Ceres::ceres nlohmann_json::nlohmann_json Boost::headers)
 

@@ -26,7 +26,7 @@ fullslam_add_test(io_test io/graph_io_test.cc io/sensor_log_test.cc io/dataset_i
 fullslam_add_test(sim_test sim/simulator_test.cc)
 fullslam_add_test(slam_test slam/online_slam_test.cc)
 fullslam_add_test(backend_test backend/optimizer_test.cc backend/manifolds_test.cc
-                  backend/mapper_test.cc backend/robust_test.cc)
+                  backend/mapper_test.cc backend/robust_test.cc backend/selected_inverse_test.cc)
 target_include_directories(backend_test PRIVATE ${PROJECT_SOURCE_DIR}/src)
 target_link_libraries(backend_test PRIVATE Ceres::ceres)
 fullslam_add_test(datasets_test backend/datasets_test.cc)

@@ -9,10 +9,12 @@
 #
 # usage: tools/benchmark_outliers.sh [--bin build/tools/fullslam] [--data DIR]
 #                                   [--counts "10 100 1000"] [--graphs "pose2d/se-sync/intel.g2o ..."]
+#                                   [--methods "none cauchy dcs switchable gnc"]
 set -euo pipefail
 bin=build/tools/fullslam
 data=${FULLSLAM_DATASETS:-$(cd "$(dirname "$0")/../.." && pwd)/shared/datasets}
 counts="10 100 1000"
+methods="none cauchy dcs switchable gnc"
 graphs="pose2d/se-sync/intel.g2o pose2d/carlone_via_cpl-slam/M3500.g2o pose3d/se-sync/sphere2500.g2o"
 while [[ $# -gt 0 ]]; do
   case $1 in
@@ -20,6 +22,7 @@ while [[ $# -gt 0 ]]; do
     --data) data=$2; shift 2 ;;
     --counts) counts=$2; shift 2 ;;
     --graphs) graphs=$2; shift 2 ;;
+    --methods) methods=$2; shift 2 ;;
     *) echo "unknown argument $1" >&2; exit 2 ;;
   esac
 done
@@ -43,7 +46,7 @@ for g in $graphs; do
   ext=$(extent "$work/ref.g2o")
   for n in $counts; do
     "$bin" corrupt "$data/$g" -o "$work/c.g2o" --outliers "$n" --seed 1 --labels "$work/c.labels" > /dev/null
-    for method in none cauchy dcs switchable gnc; do
+    for method in $methods; do
       # From the chordal guess (whose linear problems are themselves solved
       # with GNC over the loops when an outlier method is on).
       flags=(--outliers "$method" --init chordal)

@@ -5,7 +5,10 @@
 #include <cmath>
 #include <cstdio>
 #include <deque>
+#include <functional>
 #include <memory>
+#include <optional>
+#include <unordered_map>
 #include <unordered_set>
 
 #include <ceres/ceres.h>
@@ -15,6 +18,7 @@
 #include "backend/cost_functions.h"
 #include "backend/manifolds.h"
 #include "backend/outliers.h"
+#include "backend/selected_inverse.h"
 #include "backend/solve.h"
 #include "fullslam/graph/factor_errors.h"
 
@@ -127,6 +131,62 @@ Status Optimizer::Options::Validate() const {
 
 namespace {
 
+// Σ(a, b) (na × nb, row-major) of two parameter blocks in their tangent
+// spaces; zero for a constant block; false when not available.
+using CovarianceBlock = std::function<bool(const double*, const double*, int, int, double*)>;
+
+// The marginal covariance blocks of the problem's variables that share a
+// residual block (and each variable's own): the Gauss–Newton information
+// JᵀJ at the current values (losses applied; constant blocks held, their
+// covariance zero), inverted on its pattern by the selected inverse.
+std::optional<CovarianceBlock> MarginalBlocks(ceres::Problem* problem) {
+  std::vector<double*> all;
+  problem->GetParameterBlocks(&all);
+  std::vector<double*> free;
+  auto column = std::make_shared<std::unordered_map<const double*, std::pair<int, int>>>();
+  int columns = 0;
+  for (double* block : all) {
+    if (problem->IsParameterBlockConstant(block)) continue;
+    const int size = problem->ParameterBlockTangentSize(block);
+    free.push_back(block);
+    column->emplace(block, std::make_pair(columns, size));
+    columns += size;
+  }
+  ceres::Problem::EvaluateOptions evaluate;
+  evaluate.parameter_blocks = free;
+  evaluate.apply_loss_function = true;
+  ceres::CRSMatrix crs;
+  if (!problem->Evaluate(evaluate, nullptr, nullptr, nullptr, &crs)) return std::nullopt;
+  const Eigen::Map<const Eigen::SparseMatrix<double, Eigen::RowMajor>> J(
+      crs.num_rows,
+      crs.num_cols,
+      static_cast<Eigen::Index>(crs.values.size()),
+      crs.rows.data(),
+      crs.cols.data(),
+      crs.values.data());
+  const Eigen::SparseMatrix<double> H = Eigen::SparseMatrix<double>(J.transpose()) * J;
+  auto inverse = std::make_shared<internal::SelectedInverse>();
+  if (!inverse->Compute(H)) return std::nullopt;
+  return CovarianceBlock(
+      [column, inverse](const double* a, const double* b, int na, int nb, double* out) {
+        const auto ia = column->find(a), ib = column->find(b);
+        if (ia == column->end() || ib == column->end()) {  // A constant block.
+          std::fill(out, out + na * nb, 0.0);
+          return true;
+        }
+        if (ia->second.second != na || ib->second.second != nb) return false;
+        const int ca = ia->second.first, cb = ib->second.first;
+        for (int u = 0; u < na; ++u) {
+          for (int v = 0; v < nb; ++v) {
+            const auto z = inverse->Get(ca + u, cb + v);
+            if (!z) return false;
+            out[u * nb + v] = *z;
+          }
+        }
+        return true;
+      });
+}
+
 // The deletion χ² of a between factor at the current parameters: rᵀ S⁻¹ r
 // with S = I − J Σ Jᵀ (r and J whitened, J in the tangent spaces, Σ the
 // joint marginal of its two poses): the χ² its removal takes off the
@@ -137,7 +197,7 @@ double DeletionChi2(const Factor& f,
                     const std::vector<double>& parameters,
                     const std::vector<std::size_t>& offset,
                     const std::unordered_map<Key, std::size_t>& index,
-                    const ceres::Covariance& covariance) {
+                    const CovarianceBlock& covariance) {
   const auto cost = internal::MakeCostFunction(f, graph);
   const int m = cost->num_residuals();
   const std::size_t ia = index.at(f.keys[0]), ib = index.at(f.keys[1]);
@@ -163,7 +223,7 @@ double DeletionChi2(const Factor& f,
   RowMajor block(tangent, tangent);
   for (int a = 0; a < 2; ++a) {
     for (int b = a; b < 2; ++b) {
-      if (!covariance.GetCovarianceBlockInTangentSpace(x[a], x[b], block.data())) return 0.0;
+      if (!covariance(x[a], x[b], tangent, tangent, block.data())) return 0.0;
       sigma.block(a * tangent, b * tangent, tangent, tangent) = block;
       if (a != b) sigma.block(b * tangent, a * tangent, tangent, tangent) = block.transpose();
     }
@@ -219,6 +279,7 @@ std::string Optimizer::Summary::ToJson() const {
   j["final_inlier_chi2"] = final_inlier_chi2;
   j["outlier_rounds"] = outlier_rounds;
   j["outlier_verify_rejections"] = outlier_verify_rejections;
+  j["final_tls_cost"] = final_tls_cost;
   return j.dump(2);
 }
 
@@ -480,6 +541,20 @@ Optimizer::Summary Optimizer::Optimize(Graph* graph) const {
           change = std::max(change, std::abs(w - loop.weight->weight()));
           binary = binary && (w < 1e-6 || w > 1.0 - 1e-6);
           loop.weight->set_weight(w);
+          // A loop at weight 0 leaves the problem (its block would only add
+          // fill to every factorisation: 1000 false loops make sphere2500's
+          // dense) and comes back if a later round gives it weight again.
+          if (w == 0.0 && loop.residual != nullptr) {
+            problem.RemoveResidualBlock(loop.residual);
+            loop.residual = nullptr;
+          } else if (w > 0.0 && loop.residual == nullptr) {
+            const Factor& f = factors[loop.factor];
+            loop.residual =
+                problem.AddResidualBlock(internal::MakeCostFunction(f, *graph).release(),
+                                         loop.weight,
+                                         {&parameters[offset[index.at(f.keys[0])]],
+                                          &parameters[offset[index.at(f.keys[1])]]});
+          }
         }
         ++summary.outlier_rounds;
         internal::RunCeres(options_, solver, &problem, start, &summary);
@@ -498,35 +573,22 @@ Optimizer::Summary Optimizer::Optimize(Graph* graph) const {
       // would only fill the covariance's factorisation.
       for (int pass = 0; summary.ok() && pass < options_.gnc_verify_rounds; ++pass) {
         std::vector<const Loop*> accepted;
-        std::vector<std::pair<const double*, const double*>> pairs;
         for (Loop& loop : loops) {
           if (loop.weight->weight() < 0.5) {
             if (loop.residual != nullptr) problem.RemoveResidualBlock(loop.residual);
             loop.residual = nullptr;
-            continue;
+          } else {
+            accepted.push_back(&loop);
           }
-          const Factor& f = factors[loop.factor];
-          const double* a = &parameters[offset[index.at(f.keys[0])]];
-          const double* b = &parameters[offset[index.at(f.keys[1])]];
-          accepted.push_back(&loop);
-          pairs.emplace_back(a, a);
-          pairs.emplace_back(b, b);
-          pairs.emplace_back(a, b);
         }
         if (accepted.empty()) break;
-        std::sort(pairs.begin(), pairs.end());
-        pairs.erase(std::unique(pairs.begin(), pairs.end()), pairs.end());
-        ceres::Covariance::Options covariance_options;
-        covariance_options.algorithm_type = ceres::SPARSE_QR;
-        covariance_options.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
-        covariance_options.num_threads = options_.num_threads;
-        ceres::Covariance covariance(covariance_options);
-        if (!covariance.Compute(pairs, &problem)) break;  // Keep GNC's answer.
+        const auto covariance = MarginalBlocks(&problem);
+        if (!covariance) break;  // Keep GNC's answer.
         const Loop* worst = nullptr;
         double worst_excess = 0.0;
         for (const Loop* loop : accepted) {
           const Factor& f = factors[loop->factor];
-          const double chi2 = DeletionChi2(f, *graph, parameters, offset, index, covariance);
+          const double chi2 = DeletionChi2(f, *graph, parameters, offset, index, *covariance);
           const double excess = chi2 / verify_bound(f);
           if (excess > 1.0 && excess > worst_excess) {
             worst = loop;
@@ -590,8 +652,11 @@ Optimizer::Summary Optimizer::Optimize(Graph* graph) const {
   }
   summary.final_chi2 = TotalChi2(*graph);
   summary.final_inlier_chi2 = summary.final_chi2;
+  summary.final_tls_cost = summary.final_chi2;
   for (const auto& c : summary.loop_closures) {
-    if (!c.inlier) summary.final_inlier_chi2 -= c.chi2;
+    if (c.inlier) continue;
+    summary.final_inlier_chi2 -= c.chi2;
+    summary.final_tls_cost += inlier_bound(factors[c.factor]) - c.chi2;
   }
   if (!std::isfinite(summary.final_chi2)) {
     for (std::size_t i = 0; i < variables.size(); ++i) variables[i].value = backup[i];

@@ -43,6 +43,7 @@ struct OptimizeArgs {
   std::string robust;  // KERNEL[:SCALE]
   std::string robust_on = "loops";
   std::string outliers = "none";
+  int gnc_verify_rounds = Optimizer::Options().gnc_verify_rounds;
   std::string classification;  // One loop closure per line.
   bool drop_outliers = false;
   std::string true_outliers;  // "i j" per false loop closure, for precision/recall.
@@ -86,6 +87,7 @@ int RunOptimize(const OptimizeArgs& args) {
   auto outlier_method = OutlierMethodFromString(args.outliers);
   if (!outlier_method.ok()) return Fail(outlier_method.status().message());
   options.outliers = *outlier_method;
+  options.gnc_verify_rounds = args.gnc_verify_rounds;
   RobustLoss robust;
   if (!args.robust.empty()) {
     const std::size_t colon = args.robust.find(':');
@@ -368,6 +370,11 @@ void AddOptimizeCommand(CLI::App* app, std::function<int()>* run) {
   cmd->add_option("--robust-on", args->robust_on, "Where the kernel goes: loops (default) or all");
   cmd->add_option(
       "--outliers", args->outliers, "False loop closures: none (default), switchable, dcs or gnc");
+  cmd->add_option("--gnc-verify-rounds",
+                  args->gnc_verify_rounds,
+                  "gnc: loops the verification may reject after GNC, one per re-solve "
+                  "(deletion chi2 from the poses' joint marginal; 0: none)")
+      ->check(CLI::NonNegativeNumber);
   cmd->add_option("--classification",
                   args->classification,
                   "Write each loop closure's inlier/outlier verdict here");

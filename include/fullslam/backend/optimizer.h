@@ -159,8 +159,11 @@ class Optimizer {
       bool inlier = true;
     };
     std::vector<LoopClosure> loop_closures;
-    std::size_t num_outliers = 0;       // Loop closures classified outliers.
-    double final_inlier_chi2 = 0.0;     // final_chi2 without the outliers' terms.
+    std::size_t num_outliers = 0;    // Loop closures classified outliers.
+    double final_inlier_chi2 = 0.0;  // final_chi2 without the outliers' terms.
+    // The truncated-least-squares cost: final_inlier_chi2 plus, per outlier,
+    // its inlier bound (what GNC minimises; compares two robust solutions).
+    double final_tls_cost = 0.0;
     int outlier_rounds = 0;             // GNC rounds run.
     int outlier_verify_rejections = 0;  // Loops the GNC verification rejected.
 
