@@ -398,6 +398,12 @@ TEST(ExtractCli, SimulatedScansToExtractedTreesToTheOnlinePipeline) {
   EXPECT_FALSE(Exists(none));
   r = RunCli("extract " + raw + " --method hough -o " + none);
   EXPECT_THAT(r.output, HasSubstr("unknown extraction method 'hough'"));
+  // Raw scans straight into the pipeline: a clear error naming the fix.
+  r = RunCli("run " + raw + " -o " + TempPath("run_raw"));
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_THAT(r.output, HasSubstr("raw LASER scans and no observations; extract landmarks"));
+  r = RunCli("ekf " + raw + " -o " + TempPath("ekf_raw"));
+  EXPECT_THAT(r.output, HasSubstr("fullslam extract"));
 }
 
 TEST(RunCli, BadInputIsAClearErrorAndWritesNothing) {

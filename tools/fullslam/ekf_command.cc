@@ -52,6 +52,7 @@ int RunEkf(const EkfArgs& args) {
   }
   auto log = ReadSensorLogFile(args.log);
   if (!log.ok()) return Fail(log.status().message());
+  if (Status s = CheckHasObservations(*log, args.log); !s.ok()) return Fail(s.message());
   if (Status s = WriteTruth(*log, &out); !s.ok()) return Fail(s.message());
   EkfFrontEnd::Options options;
   options.association = *method;

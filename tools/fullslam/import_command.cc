@@ -63,8 +63,8 @@ int RunImport(const ImportArgs& args) {
 
 void AddImportCommand(CLI::App* app, std::function<int()>* run) {
   auto args = std::make_shared<ImportArgs>();
-  CLI::App* cmd =
-      app->add_subcommand("import", "Import a public range-bearing dataset as a sensor log");
+  CLI::App* cmd = app->add_subcommand(
+      "import", "Import a public dataset (range-bearing or CARMEN laser) as a sensor log");
   cmd->add_option("dataset", args->dataset, "victoria-park, utias, freiburg or carmen")->required();
   cmd->add_option("dir", args->dir, "The dataset's folder (carmen: the log file, gzipped or not)")
       ->required();

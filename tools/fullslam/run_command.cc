@@ -144,6 +144,7 @@ int RunOnline(const RunArgs& args) {
 
   auto log = ReadSensorLogFile(args.log);
   if (!log.ok()) return Fail(log.status().message());
+  if (Status s = CheckHasObservations(*log, args.log); !s.ok()) return Fail(s.message());
   if (Status s = WriteTruth(*log, &out); !s.ok()) return Fail(s.message());
 
   OnlineSlam slam(*log, options);

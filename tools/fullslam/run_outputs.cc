@@ -50,6 +50,14 @@ std::vector<TimedPose> ReferencePoses(const SensorLog& log) {
   return truth;
 }
 
+Status CheckHasObservations(const SensorLog& log, const std::string& path) {
+  if (log.NumLaserScans() == 0 || log.NumScans() > 0) return Status::Ok();
+  return Status::InvalidArgument(path + ": " + std::to_string(log.NumLaserScans()) +
+                                 " raw LASER scans and no observations; extract landmarks "
+                                 "first: fullslam extract " +
+                                 path + " --method spike|trees|lines -o OBS.log");
+}
+
 Status WriteTruth(const SensorLog& log, OutputFolder* out) {
   const std::vector<TimedPose> truth = ReferencePoses(log);
   if (!truth.empty()) {

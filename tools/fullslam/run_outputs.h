@@ -41,6 +41,9 @@ TimedPose ToTimedPose(double time_s, const Pose2& pose);
 std::vector<TimedPose> ReferencePoses(const SensorLog& log);
 // Writes truth.tum and truth_landmarks.txt where the log has them.
 Status WriteTruth(const SensorLog& log, OutputFolder* out);
+// An error for a log of raw LASER scans without observations (they come
+// from `fullslam extract`).
+Status CheckHasObservations(const SensorLog& log, const std::string& path);
 // "# id x y cov_xx cov_xy cov_yy confirmed true_id" per EKF landmark.
 void WriteEkfMap(const EkfFrontEnd& frontend, std::ostream& out);
 // "time_s,nees_pose" per truth time.
