@@ -63,6 +63,20 @@ Result<LinearSolverChoice> LinearSolverChoiceFromString(const std::string& name)
                                  "'; expected one of auto, cholmod, schur");
 }
 
+double TlsCost(const Graph& graph, double inlier_probability) {
+  double cost = 0.0;
+  for (const Factor& f : graph.factors()) {
+    if (!f.enabled) continue;
+    const double chi2 = FactorChi2(f, graph);
+    cost +=
+        f.IsLoopClosure()
+            ? std::min(chi2,
+                       boost::math::quantile(boost::math::chi_squared(f.dim), inlier_probability))
+            : chi2;
+  }
+  return cost;
+}
+
 const char* ToString(OutlierMethod method) {
   switch (method) {
     case OutlierMethod::kNone:

@@ -1,6 +1,7 @@
 #include "fullslam/graph/graph.h"
 
 #include <cmath>
+#include <cstdlib>
 #include <numeric>
 #include <sstream>
 
@@ -87,6 +88,23 @@ Result<RobustKernel> RobustKernelFromString(const std::string& name) {
   if (name == "tukey") return RobustKernel::kTukey;
   return Status::InvalidArgument("unknown robust kernel '" + name +
                                  "'; expected one of none, huber, cauchy, soft_l1, arctan, tukey");
+}
+
+Result<RobustLoss> RobustLossFromString(const std::string& spec) {
+  const std::size_t colon = spec.find(':');
+  auto kernel = RobustKernelFromString(spec.substr(0, colon));
+  if (!kernel.ok()) return kernel.status();
+  RobustLoss robust;
+  robust.kernel = *kernel;
+  if (colon != std::string::npos) {
+    const std::string text = spec.substr(colon + 1);
+    char* end = nullptr;
+    robust.scale = std::strtod(text.c_str(), &end);
+    if (text.empty() || *end != '\0' || !(robust.scale > 0.0) || !std::isfinite(robust.scale)) {
+      return Status::InvalidArgument("scale '" + text + "' is not a positive number");
+    }
+  }
+  return robust;
 }
 
 // ---------------------------------------------------------------- Variable

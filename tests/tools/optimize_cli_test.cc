@@ -154,6 +154,40 @@ TEST(OptimizeCli, BadFlagValuesAreErrors) {
   EXPECT_FALSE(Exists(TempPath("f.g2o")));
 }
 
+TEST(EvalCli, AlignsIn3dWhereTheTrajectoryLeavesThePlane) {
+  // The estimate is the truth rolled by 0.3 rad and moved: an SE(3)
+  // alignment undoes it exactly, an SE(2) one cannot.
+  const std::string truth = TempPath("eval3d_truth.tum");
+  const std::string estimate = TempPath("eval3d_estimate.tum");
+  std::ofstream t(truth), e(estimate);
+  const double c = std::cos(0.3), s = std::sin(0.3);
+  for (int i = 0; i < 20; ++i) {
+    const double x = i, y = std::sin(0.5 * i), z = 0.1 * i;
+    t << i << ' ' << x << ' ' << y << ' ' << z << " 0 0 0 1\n";
+    e << i << ' ' << x + 1 << ' ' << c * y - s * z << ' ' << s * y + c * z + 2 << " 0 0 0 1\n";
+  }
+  t.close();
+  e.close();
+  auto ate = [&](const std::string& flags) {
+    const std::string json = TempPath("eval3d.json");
+    const RunResult r = RunCli("eval " + estimate + " " + truth + " --json " + json + flags);
+    EXPECT_EQ(r.exit_code, 0) << r.output;
+    std::ifstream in(json);
+    const nlohmann::json j = nlohmann::json::parse(in);
+    return std::make_pair(j["align"].get<std::string>(), j["ate_rmse"].get<double>());
+  };
+  const auto [mode, error] = ate("");
+  EXPECT_EQ(mode, "se3");
+  EXPECT_LT(error, 1e-5);  // The files' 6-digit precision.
+  const auto [mode2d, error2d] = ate(" --align se2");
+  EXPECT_EQ(mode2d, "se2");
+  EXPECT_GT(error2d, 0.1);
+  RunResult r;
+  r = RunCli("eval " + Fixture("loop2d.g2o") + " " + Fixture("loop2d.g2o"));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("alignment se2"));
+}
+
 TEST(OptimizeCli, MissingInputIsAnError) {
   const RunResult r = RunCli("optimize /nonexistent/in.g2o -o " + TempPath("m.g2o"));
   EXPECT_NE(r.exit_code, 0);

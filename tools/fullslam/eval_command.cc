@@ -1,4 +1,5 @@
 // fullslam eval EST GT: ATE and RPE of a trajectory against a reference.
+#include <algorithm>
 #include <cstdio>
 #include <memory>
 #include <string>
@@ -16,7 +17,7 @@ namespace fullslam::tools {
 namespace {
 
 struct EvalArgs {
-  std::string estimate, truth, align = "se2", json;
+  std::string estimate, truth, align = "auto", json;
   int rpe_delta = 1;
   double max_dt = 0.01;
 };
@@ -59,8 +60,11 @@ int RunEval(const EvalArgs& args) {
     std::fprintf(stderr, "fullslam eval: error: %s\n", m.c_str());
     return 1;
   };
-  auto mode = AlignModeFromString(args.align);
-  if (!mode.ok()) return fail(mode.status().message());
+  Result<AlignMode> mode = AlignMode::kSe2;
+  if (args.align != "auto") {
+    mode = AlignModeFromString(args.align);
+    if (!mode.ok()) return fail(mode.status().message() + " (or auto)");
+  }
   AtomicFile json_file;
   if (!args.json.empty()) {
     if (Status s = json_file.Open(args.json); !s.ok()) return fail(s.message());
@@ -69,6 +73,13 @@ int RunEval(const EvalArgs& args) {
   if (!est.ok()) return fail(est.status().message());
   auto gt = ReadTrajectory(args.truth);
   if (!gt.ok()) return fail(gt.status().message());
+  // auto: se3 where either trajectory leaves the plane (a z or a roll/pitch).
+  auto planar = [](const std::vector<TimedPose>& p) {
+    return std::all_of(p.begin(), p.end(), [](const TimedPose& x) {
+      return x.translation.z() == 0 && x.rotation.x() == 0 && x.rotation.y() == 0;
+    });
+  };
+  if (args.align == "auto" && !(planar(*est) && planar(*gt))) mode = AlignMode::kSe3;
   auto positions = [](const std::vector<TimedPose>& p) {
     std::vector<TimedPosition> out;
     out.reserve(p.size());
@@ -105,7 +116,7 @@ int RunEval(const EvalArgs& args) {
     nlohmann::json j;
     j["estimate"] = args.estimate;
     j["truth"] = args.truth;
-    j["align"] = args.align;
+    j["align"] = ToString(*mode);
     j["scale"] = alignment.scale;
     j["ate"] = stats(*ate);
     j["ate_rmse"] = ate->rmse;
@@ -127,7 +138,10 @@ void AddEvalCommand(CLI::App* app, std::function<int()>* run) {
   CLI::App* cmd = app->add_subcommand("eval", "ATE and RPE of a trajectory against a reference");
   cmd->add_option("estimate", args->estimate, "Estimated trajectory (TUM, or .g2o)")->required();
   cmd->add_option("truth", args->truth, "Reference trajectory (TUM, or .g2o)")->required();
-  cmd->add_option("--align", args->align, "se2 (default), se3, sim3 or none");
+  cmd->add_option(
+      "--align",
+      args->align,
+      "auto (default: se3 where a trajectory leaves the plane, else se2), se2, se3, sim3 or none");
   cmd->add_option("--json", args->json, "Write the figures as JSON here");
   cmd->add_option("--rpe-delta", args->rpe_delta, "RPE over this many frames")
       ->check(CLI::PositiveNumber);

@@ -90,18 +90,9 @@ int RunOptimize(const OptimizeArgs& args) {
   options.gnc_verify_rounds = args.gnc_verify_rounds;
   RobustLoss robust;
   if (!args.robust.empty()) {
-    const std::size_t colon = args.robust.find(':');
-    auto kernel = RobustKernelFromString(args.robust.substr(0, colon));
-    if (!kernel.ok()) return Fail("--robust: " + kernel.status().message());
-    robust.kernel = *kernel;
-    if (colon != std::string::npos) {
-      const std::string text = args.robust.substr(colon + 1);
-      char* end = nullptr;
-      robust.scale = std::strtod(text.c_str(), &end);
-      if (text.empty() || *end != '\0' || !(robust.scale > 0.0) || !std::isfinite(robust.scale)) {
-        return Fail("--robust: scale '" + text + "' is not a positive number");
-      }
-    }
+    auto parsed = RobustLossFromString(args.robust);
+    if (!parsed.ok()) return Fail("--robust: " + parsed.status().message());
+    robust = *parsed;
   }
   if (args.robust_on != "loops" && args.robust_on != "all") {
     return Fail("--robust-on: expected loops or all, not '" + args.robust_on + "'");
@@ -184,11 +175,35 @@ int RunOptimize(const OptimizeArgs& args) {
   const bool robust_guess = options.outliers != OutlierMethod::kNone ||
                             (robust.kernel != RobustKernel::kNone && args.robust_on == "loops");
   auto init_report = Initialize(&graph, *init, gauge, robust_guess);
-  // A robust chordal guess is trusted by GNC (optimizer.h).
-  if (init_report.ok() && init_report->chosen == InitMethod::kChordal && robust_guess) {
-    options.gnc_trust_initial_guess = true;
-  }
   if (!init_report.ok()) return Fail(init_report.status().message());
+  // A robust chordal guess is trusted by GNC (optimizer.h) — unless the
+  // false loops corrupted it (sphere2500 with 1000): then GNC starts from
+  // its convex surrogate at the odometry chain. Of the two guesses, the one
+  // with the lower TLS cost is taken.
+  std::string gnc_start_note;
+  if (init_report->chosen == InitMethod::kChordal && robust_guess) {
+    options.gnc_trust_initial_guess = true;
+    if (options.outliers == OutlierMethod::kGnc) {
+      Graph odometry = graph;
+      auto chained = Initialize(&odometry, InitMethod::kOdometry, gauge, true);
+      const double chordal_cost = TlsCost(graph, options.inlier_probability);
+      const double odometry_cost =
+          chained.ok() ? TlsCost(odometry, options.inlier_probability) : chordal_cost;
+      if (odometry_cost < chordal_cost) {
+        graph = std::move(odometry);
+        options.gnc_trust_initial_guess = false;
+      }
+      char text[200];
+      std::snprintf(text,
+                    sizeof text,
+                    "gnc starts from the %s (TLS cost of the guess: chordal %.6g, odometry %.6g)",
+                    options.gnc_trust_initial_guess ? "robust chordal guess, trusted"
+                                                    : "odometry chain, convex surrogate",
+                    chordal_cost,
+                    odometry_cost);
+      gnc_start_note = text;
+    }
+  }
   std::printf("read %s: %zu poses, %zu landmarks, %zu edges in %.3f s; %s\n",
               args.input.c_str(),
               graph.NumPoses(),
@@ -200,6 +215,7 @@ int RunOptimize(const OptimizeArgs& args) {
     std::printf("note: the graph has %d disconnected parts; each has its own gauge\n",
                 num_components);
   }
+  if (!gnc_start_note.empty()) std::printf("note: %s\n", gnc_start_note.c_str());
 
   std::vector<Eigen::Vector2d> poses_before, landmarks_before;
   if (!args.plot.empty()) Positions(graph, &poses_before, &landmarks_before);

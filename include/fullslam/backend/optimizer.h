@@ -69,6 +69,12 @@ enum class OutlierMethod {
 const char* ToString(OutlierMethod method);
 Result<OutlierMethod> OutlierMethodFromString(const std::string& name);
 
+// The truncated-least-squares cost of the graph's current values: the χ² of
+// every factor, a loop closure's capped at the chi-square quantile of
+// `inlier_probability` for its dimension (what GNC minimises; compares two
+// guesses or two solutions).
+double TlsCost(const Graph& graph, double inlier_probability = 0.99);
+
 class Optimizer {
  public:
   struct IterationReport {

@@ -81,6 +81,9 @@ struct RobustLoss {
   RobustKernel kernel = RobustKernel::kNone;
   double scale = 1.0;  // In whitened units (√χ²).
 };
+// "KERNEL" or "KERNEL:SCALE" (e.g. "cauchy:1"); the scale must be a positive
+// finite number.
+Result<RobustLoss> RobustLossFromString(const std::string& spec);
 
 struct Factor {
   FactorType type = FactorType::kBetweenPose2;
