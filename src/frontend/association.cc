@@ -1,11 +1,15 @@
 #include "fullslam/frontend/association.h"
 
 #include <algorithm>
+#include <cmath>
 #include <limits>
 #include <tuple>
 
 #include <Eigen/Cholesky>
+#include <Eigen/LU>
 #include <boost/math/distributions/chi_squared.hpp>
+
+#include "fullslam/geometry/angle.h"
 
 namespace fullslam {
 
@@ -128,6 +132,59 @@ class Jcbb {
   long nodes_ = 0;
 };
 
+// The support test: drops, one at a time and the weakest first, every pairing
+// whose likelihood given the others falls below `support_ratio` times the
+// density of a landmark not in the map at its range. Returns the number dropped.
+int DropUnsupportedPairings(const EkfSlam& ekf,
+                            const std::vector<Eigen::Vector2d>& z,
+                            const std::vector<Eigen::Matrix2d>& R,
+                            const AssociationOptions& options,
+                            std::vector<int>* landmark) {
+  int dropped = 0;
+  for (;;) {
+    std::vector<std::size_t> paired;
+    std::vector<int> landmarks;
+    std::vector<Eigen::Vector2d> zs;
+    std::vector<Eigen::Matrix2d> Rs;
+    for (std::size_t i = 0; i < landmark->size(); ++i) {
+      if ((*landmark)[i] < 0) continue;
+      paired.push_back(i);
+      landmarks.push_back((*landmark)[i]);
+      zs.push_back(z[i]);
+      Rs.push_back(R[i]);
+    }
+    if (paired.empty()) return dropped;
+    Eigen::VectorXd nu;
+    Eigen::MatrixXd S;
+    ekf.ComputeJointInnovation(landmarks, zs, Rs, &nu, &S);
+    const Eigen::LDLT<Eigen::MatrixXd> ldlt(S);
+    const Eigen::MatrixXd information = ldlt.solve(Eigen::MatrixXd::Identity(S.rows(), S.cols()));
+    const Eigen::VectorXd whitened = information * nu;
+    double weakest = std::numeric_limits<double>::infinity();
+    std::size_t weakest_k = 0;
+    for (std::size_t k = 0; k < paired.size(); ++k) {
+      // Pairing k given the others: N(ν_k − E[ν_k | rest]; 0, Λ_kk⁻¹), with
+      // ν_k − E[ν_k | rest] = Λ_kk⁻¹ (Λν)_k.
+      const auto b = static_cast<Eigen::Index>(2 * k);
+      const Eigen::Matrix2d lambda = information.block<2, 2>(b, b);
+      const Eigen::Vector2d w = whitened.segment<2>(b);
+      const double d2 = w.dot(lambda.ldlt().solve(w));
+      const double log_likelihood =
+          -0.5 * d2 + 0.5 * std::log(lambda.determinant()) - std::log(2.0 * kPi);
+      // A landmark not in the map: `unmapped_density` per m² is r of it per m·rad.
+      const double range = std::max(z[paired[k]](0), 1e-3);
+      const double log_ratio = log_likelihood - std::log(options.unmapped_density * range);
+      if (!(log_ratio >= weakest)) {
+        weakest = log_ratio;
+        weakest_k = k;
+      }
+    }
+    if (weakest >= std::log(options.support_ratio)) return dropped;
+    (*landmark)[paired[weakest_k]] = kAmbiguous;
+    ++dropped;
+  }
+}
+
 }  // namespace
 
 AssociationResult Associate(const EkfSlam& ekf,
@@ -173,6 +230,9 @@ AssociationResult Associate(const EkfSlam& ekf,
       taken_landmarks.push_back(landmark);
       result.landmark[i] = landmark;
     }
+    if (options.unmapped_density > 0) {
+      result.unsupported = DropUnsupportedPairings(ekf, z, R, options, &result.landmark);
+    }
     return result;
   }
   // JCBB over the observations that have a compatible landmark.
@@ -192,6 +252,9 @@ AssociationResult Associate(const EkfSlam& ekf,
   for (std::size_t k = 0; k < observations.size(); ++k) {
     result.landmark[static_cast<std::size_t>(observations[k])] =
         jcbb.best()[k];  // Unpaired: ambiguous.
+  }
+  if (options.unmapped_density > 0) {
+    result.unsupported = DropUnsupportedPairings(ekf, z, R, options, &result.landmark);
   }
   return result;
 }

@@ -94,6 +94,7 @@ Status EkfFrontEnd::ProcessScan(const ScanRecord& scan) {
     const AssociationResult a =
         Associate(ekf_, z, R, candidates, options_.association, options_.gates);
     jcbb_exhaustions_ += a.jcbb_budget_exhausted ? 1 : 0;
+    unsupported_ += a.unsupported;
     decision = a.landmark;
   }
   // Correct with the associated observations.

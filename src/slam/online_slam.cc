@@ -131,7 +131,8 @@ Status OnlineSlam::AddScanFactors(const ScanRecord& scan) {
     }
     const Key landmark = landmark_offset_ + it->first;
     for (const PendingFactor& f : it->second) {
-      auto added = mapper_.AddRangeBearing(f.pose, landmark, f.range, f.bearing, f.information);
+      auto added = mapper_.AddRangeBearing(
+          f.pose, landmark, f.range, f.bearing, f.information, options_.landmark_robust);
       if (!added.ok()) return added.status();
     }
     in_graph_[it->first] = true;

@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include "fullslam/frontend/run_metrics.h"
+#include "fullslam/geometry/angle.h"
 #include "fullslam/geometry/range_bearing.h"
 #include "fullslam/sim/simulator.h"
 
@@ -16,10 +17,14 @@ SensorLog Simulate(const Simulator::Options& o) {
   return *log;
 }
 
-RunMetrics RunFilter(const SensorLog& log, AssociationMethod method, bool fej = false) {
+RunMetrics RunFilter(const SensorLog& log,
+                     AssociationMethod method,
+                     bool fej = false,
+                     double unmapped_density = AssociationOptions().unmapped_density) {
   EkfFrontEnd::Options options;
   options.association = method;
   options.ekf.fej = fej;
+  options.gates.unmapped_density = unmapped_density;
   EkfFrontEnd frontend(log, options);
   EXPECT_TRUE(frontend.Run(log).ok());
   return EvaluateRun(frontend, log);
@@ -27,7 +32,8 @@ RunMetrics RunFilter(const SensorLog& log, AssociationMethod method, bool fej = 
 
 TEST(Association, JcbbBeatsNearestNeighbourInAnAmbiguousScene) {
   // Close landmark pairs, clutter and a poor odometry: the robot's error is
-  // common to every innovation, which individual gating ignores.
+  // common to every innovation, which individual gating ignores. The
+  // methods alone, without the support test (which lifts NN to 0.98 here).
   double nn = 0, jcbb = 0;
   for (std::uint64_t seed : {1, 2, 3}) {
     Simulator::Options o;
@@ -40,8 +46,8 @@ TEST(Association, JcbbBeatsNearestNeighbourInAnAmbiguousScene) {
     o.ambiguous_separation = 1.0;
     o.clutter_rate = 0.3;
     const SensorLog log = Simulate(o);
-    nn += *RunFilter(log, AssociationMethod::kNearestNeighbour).precision / 3;
-    jcbb += *RunFilter(log, AssociationMethod::kJcbb).precision / 3;
+    nn += *RunFilter(log, AssociationMethod::kNearestNeighbour, false, 0.0).precision / 3;
+    jcbb += *RunFilter(log, AssociationMethod::kJcbb, false, 0.0).precision / 3;
   }
   RecordProperty("nn_precision", std::to_string(nn));
   RecordProperty("jcbb_precision", std::to_string(jcbb));
@@ -66,6 +72,63 @@ TEST(Association, ObservationBetweenTheGatesIsDroppedNotGuessed) {
     EXPECT_EQ(Associate(ekf, {z[1]}, {R}, {0}, method, gates).landmark[0], kAmbiguous);
     EXPECT_EQ(Associate(ekf, {z[2]}, {R}, {0}, method, gates).landmark[0], kNewLandmark);
   }
+}
+
+// A filter that has driven blind: pose σ ≈ 3 m, one landmark mapped 10 m ahead.
+EkfSlam LostFilter(double position_sigma) {
+  Eigen::Matrix3d P =
+      Eigen::Vector3d(position_sigma * position_sigma, position_sigma * position_sigma, 1e-4)
+          .asDiagonal();
+  EkfSlam ekf(Pose2(), 1e-10 * Eigen::Matrix3d::Identity(), EkfSlam::Options());
+  const Eigen::Matrix2d R = Eigen::Vector2d(0.01, 1e-4).asDiagonal();
+  // Sighted (range, bearing) at (10, 0) and (0, 10) while the pose was known …
+  ekf.AddLandmark(Eigen::Vector2d(10, 0), R);
+  ekf.AddLandmark(Eigen::Vector2d(10, kPi / 2), R);
+  ekf.PredictOdometry(Pose2(), P);  // … then the pose lost its way.
+  return ekf;
+}
+
+TEST(Association, SupportTestDropsALonePairingUnderALargePoseUncertainty) {
+  const Eigen::Matrix2d R = Eigen::Vector2d(0.01, 1e-4).asDiagonal();
+  AssociationOptions options;
+  options.unmapped_density = 0.1;
+  // 4.5 m off the landmark: inside its 99% gate when σ = 3 m, yet an
+  // unmapped tree is the likelier explanation.
+  const std::vector<Eigen::Vector2d> z = {{14.5, 0}};
+  for (auto method : {AssociationMethod::kNearestNeighbour, AssociationMethod::kJcbb}) {
+    const EkfSlam lost = LostFilter(3.0);
+    AssociationOptions off = options;
+    off.unmapped_density = 0;
+    EXPECT_EQ(Associate(lost, z, {R}, {0, 1}, method, off).landmark[0], 0);
+    const AssociationResult r = Associate(lost, z, {R}, {0, 1}, method, options);
+    EXPECT_EQ(r.landmark[0], kAmbiguous) << ToString(method);
+    EXPECT_EQ(r.unsupported, 1);
+    // A well-localised filter keeps a close pairing.
+    const EkfSlam found = LostFilter(0.05);
+    EXPECT_EQ(Associate(found, {{10.05, 0}}, {R}, {0, 1}, method, options).landmark[0], 0);
+  }
+}
+
+TEST(Association, SupportTestKeepsPairingsThatBackEachOther) {
+  // Same lost filter; both landmarks seen, each shifted by the same 2.5 m
+  // pose error: given one, the other is sharp, and both are kept.
+  const Eigen::Matrix2d R = Eigen::Vector2d(0.01, 1e-4).asDiagonal();
+  const EkfSlam lost = LostFilter(3.0);
+  const Eigen::Vector2d shift(-2.5, 0);  // The robot is 2.5 m further along x.
+  std::vector<Eigen::Vector2d> z;
+  for (const Eigen::Vector2d& l : {Eigen::Vector2d(10, 0), Eigen::Vector2d(0, 10)}) {
+    const Eigen::Vector2d d = l + shift;
+    z.emplace_back(d.norm(), std::atan2(d.y(), d.x()));
+  }
+  AssociationOptions options;
+  options.unmapped_density = 0.1;
+  const AssociationResult r = Associate(lost, z, {R, R}, {0, 1}, AssociationMethod::kJcbb, options);
+  EXPECT_EQ(r.landmark[0], 0);
+  EXPECT_EQ(r.landmark[1], 1);
+  EXPECT_EQ(r.unsupported, 0);
+  // Each alone is dropped.
+  EXPECT_EQ(Associate(lost, {z[0]}, {R}, {0, 1}, AssociationMethod::kJcbb, options).landmark[0],
+            kAmbiguous);
 }
 
 TEST(Association, GatesComeFromTheChiSquareDistribution) {

@@ -25,15 +25,17 @@ std::vector<TimedPosition> Positions(const std::vector<TimedPose>& poses) {
 }
 
 TEST(OnlineSlam, GraphBeatsTheEkfWithTheSameAssociations) {
-  const SensorLog log = Simulate(300, 11);
+  // 500 steps: the route closes its loop, so smoothing has something to
+  // gain (over 300 steps of pure exploration the two are a statistical tie).
+  const SensorLog log = Simulate(500, 11);
   for (AssociationMethod method : {AssociationMethod::kKnown, AssociationMethod::kJcbb}) {
     OnlineSlam::Options options;
     options.frontend.association = method;
     options.solve_every = 50;
     OnlineSlam slam(log, options);
     ASSERT_TRUE(slam.Run(log).ok());
-    EXPECT_EQ(slam.solves().size(), 6U);  // After steps 50 … 250, and the final one.
-    EXPECT_EQ(slam.solves().back().poses, 301U);
+    EXPECT_EQ(slam.solves().size(), 10U);  // After steps 50 … 450, and the final one.
+    EXPECT_EQ(slam.solves().back().poses, 501U);
     const auto ekf = EvaluateRun(slam.frontend(), log).ate;
     const auto graph = AteAgainstLog(Positions(slam.GraphTrajectory()), log);
     const auto odometry = AteAgainstLog(Positions(slam.DeadReckoning()), log);

@@ -24,10 +24,11 @@ struct EkfArgs {
   std::string log;
   std::string output_dir;
   std::string association = "jcbb";
-  bool fej = false;
+  bool fej = true;
   bool sequential = false;
   double gate = 0.99;
   double new_gate = 0.9999;
+  double unmapped_density = 0.1;
   int confirm = 3;
 };
 
@@ -60,6 +61,7 @@ int RunEkf(const EkfArgs& args) {
   options.batch_update = !args.sequential;
   options.gates.gate_probability = args.gate;
   options.gates.new_landmark_probability = args.new_gate;
+  options.gates.unmapped_density = args.unmapped_density;
   options.confirm_sightings = args.confirm;
   EkfFrontEnd frontend(*log, options);
   const auto run_start = std::chrono::steady_clock::now();
@@ -112,13 +114,19 @@ void AddEkfCommand(CLI::App* app, std::function<int()>* run) {
   cmd->add_option("log", args->log, "Sensor log (fullslam format)")->required();
   cmd->add_option("-o,--output", args->output_dir, "Output folder")->required();
   cmd->add_option("--association", args->association, "known, nn or jcbb (default)");
-  cmd->add_flag("--fej", args->fej, "First-Estimates Jacobians");
+  cmd->add_flag(
+      "--fej,!--no-fej", args->fej, "First-Estimates Jacobians (default on; --no-fej: off)");
   cmd->add_flag("--sequential", args->sequential, "One correction per observation, not per scan");
   cmd->add_option("--gate", args->gate, "Association gate probability (chi-square)");
   cmd->add_option(
       "--new-gate",
       args->new_gate,
       "A new landmark only beyond this chi-square probability of every landmark (0.9999)");
+  cmd->add_option("--unmapped-density",
+                  args->unmapped_density,
+                  "Landmarks per m^2 not in the map, for the association's support test "
+                  "(0.1; 0 turns it off)")
+      ->check(CLI::NonNegativeNumber);
   cmd->add_option("--confirm", args->confirm, "Sightings that confirm a tentative landmark");
   cmd->callback([run, args] { *run = [args] { return RunEkf(*args); }; });
 }

@@ -26,9 +26,11 @@ struct RunArgs {
   std::string output_dir;
   std::string association = "jcbb";
   int solve_every = 100;
-  bool fej = false;
+  bool fej = true;
   double gate = 0.99;
   double new_gate = 0.9999;
+  double unmapped_density = 0.1;
+  std::string robust;  // KERNEL[:SCALE] on the range–bearing factors.
   int confirm = 3;
   std::string solver = "gn";
   std::string linear_solver = "auto";
@@ -112,6 +114,12 @@ int RunOnline(const RunArgs& args) {
   options.frontend.ekf.fej = args.fej;
   options.frontend.gates.gate_probability = args.gate;
   options.frontend.gates.new_landmark_probability = args.new_gate;
+  options.frontend.gates.unmapped_density = args.unmapped_density;
+  if (!args.robust.empty()) {
+    auto robust = RobustLossFromString(args.robust);
+    if (!robust.ok()) return Fail("--robust: " + robust.status().message());
+    options.landmark_robust = *robust;
+  }
   options.frontend.confirm_sightings = args.confirm;
   auto minimizer = MinimizerTypeFromString(args.solver);
   if (!minimizer.ok()) return Fail(minimizer.status().message());
@@ -273,6 +281,9 @@ int RunOnline(const RunArgs& args) {
                  {"association", args.association},
                  {"fej", args.fej},
                  {"gate", args.gate},
+                 {"new_gate", args.new_gate},
+                 {"unmapped_density", args.unmapped_density},
+                 {"robust", args.robust.empty() ? "none" : args.robust},
                  {"confirm", args.confirm},
                  {"solver", args.solver},
                  {"linear_solver", args.linear_solver},
@@ -347,12 +358,23 @@ void AddRunCommand(CLI::App* app, std::function<int()>* run) {
                   "Solve the graph every K motion steps (0: at the end only)")
       ->check(CLI::NonNegativeNumber);
   cmd->add_option("--association", args->association, "known, nn or jcbb (default)");
-  cmd->add_flag("--fej", args->fej, "First-Estimates Jacobians in the EKF");
+  cmd->add_flag("--fej,!--no-fej",
+                args->fej,
+                "First-Estimates Jacobians in the EKF (default on; --no-fej: off)");
   cmd->add_option("--gate", args->gate, "Association gate probability (chi-square)");
   cmd->add_option(
       "--new-gate",
       args->new_gate,
       "A new landmark only beyond this chi-square probability of every landmark (0.9999)");
+  cmd->add_option("--robust",
+                  args->robust,
+                  "Kernel on the graph's range-bearing factors, KERNEL[:SCALE]: huber, cauchy, "
+                  "soft_l1, arctan, tukey (default none)");
+  cmd->add_option("--unmapped-density",
+                  args->unmapped_density,
+                  "Landmarks per m^2 not in the map, for the association's support test "
+                  "(0.1; 0 turns it off)")
+      ->check(CLI::NonNegativeNumber);
   cmd->add_option("--confirm", args->confirm, "Sightings that confirm a tentative landmark");
   cmd->add_option("--solver", args->solver, "gn (default), lm or dogleg");
   cmd->add_option("--linear-solver", args->linear_solver, "auto (default), cholmod or schur");

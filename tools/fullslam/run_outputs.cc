@@ -123,6 +123,7 @@ nlohmann::json EkfSummary(const EkfFrontEnd& frontend, const RunMetrics& metrics
   j["ambiguous_dropped"] = metrics.ambiguous;
   j["scans"] = frontend.scans().size();
   j["jcbb_budget_exhausted_scans"] = frontend.jcbb_budget_exhaustions();
+  j["unsupported_pairings_dropped"] = frontend.unsupported_pairings();
   return j;
 }
 

@@ -34,6 +34,15 @@ struct AssociationOptions {
   double gate_probability = 0.99;            // Association gate χ²₂(p).
   double new_landmark_probability = 0.9999;  // Beyond χ²₂(p) of every landmark: new.
   long jcbb_node_budget = 200000;            // Branch-and-bound nodes per scan.
+  // The support test (after NN or JCBB): a pairing is kept only if its
+  // likelihood given the scan's other pairings, N(ν_i | ν_rest; S), is at
+  // least `support_ratio` times the density of a landmark that is not in the
+  // map — `unmapped_density` per m², r·ρ per m·rad at range r. Under a large
+  // pose uncertainty a lone pairing is weak evidence (any tree in a gate of
+  // metres matches) and is dropped; a pairing backed by others is sharp and
+  // kept. 0 turns the test off.
+  double unmapped_density = 0.1;  // [1/m²]
+  double support_ratio = 1.0;
 };
 
 // Decision for one observation.
@@ -44,6 +53,7 @@ struct AssociationResult {
   std::vector<int> landmark;  // Per observation: an index, kNewLandmark or kAmbiguous.
   long jcbb_nodes = 0;
   bool jcbb_budget_exhausted = false;
+  int unsupported = 0;  // Pairings dropped by the support test (now kAmbiguous).
 };
 
 // The chi-square quantile χ²_dof(p) (Boost.Math).

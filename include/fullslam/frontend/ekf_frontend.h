@@ -85,6 +85,8 @@ class EkfFrontEnd {
   const std::vector<ScanResult>& scans() const { return scans_; }
   int num_confirmed() const;
   long jcbb_budget_exhaustions() const { return jcbb_exhaustions_; }
+  // Pairings dropped by the association's support test (association.h).
+  long unsupported_pairings() const { return unsupported_; }
 
  private:
   Status ProcessScan(const ScanRecord& scan);
@@ -98,6 +100,7 @@ class EkfFrontEnd {
   std::vector<PoseEstimate> trajectory_;
   std::vector<ScanResult> scans_;
   long jcbb_exhaustions_ = 0;
+  long unsupported_ = 0;
 };
 
 }  // namespace fullslam

@@ -54,6 +54,9 @@ class OnlineSlam {
     // After every solve, the marginal covariance of the newest pose (for
     // NEES against the truth); costs a covariance computation per solve.
     bool marginals = false;
+    // Kernel on every range–bearing factor (none by default): bounds what a
+    // wrong association of the front end can pull on the graph.
+    RobustLoss landmark_robust;
 
     Status Validate() const;
   };
