@@ -552,6 +552,24 @@ TEST(OptimizeCliOutliers, CorruptThenRejectWithEveryMethod) {
   r = RunCli("optimize " + corrupted + " -o " + TempPath("x.g2o") + " --init chordal --quiet");
   EXPECT_EQ(r.exit_code, 0) << r.output;
   EXPECT_THAT(r.output, HasSubstr("initial guess: chordal"));
+  // GNC from the chordal guess solves from both starts and keeps the lower
+  // final TLS cost, which the JSON summary reports.
+  const std::string json = TempPath("grid_two_starts.json");
+  r = RunCli("optimize " + corrupted + " -o " + TempPath("x.g2o") +
+             " --init chordal --quiet --outliers gnc --json " + json);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("gnc from two starts"));
+  const std::size_t at = r.output.find("gnc final TLS cost: first start ");
+  ASSERT_NE(at, std::string::npos) << r.output;
+  double first = 0, second = 0;
+  ASSERT_EQ(std::sscanf(r.output.c_str() + at,
+                        "gnc final TLS cost: first start %lf, second %lf",
+                        &first,
+                        &second),
+            2);
+  EXPECT_NEAR(ReadJsonFile(json)["final_tls_cost"].get<double>(),
+              std::min(first, second),
+              1e-6 * std::max(1.0, std::min(first, second)));
 }
 
 TEST(ReportCli, HtmlReportOpensInHeadlessChromium) {

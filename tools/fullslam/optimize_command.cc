@@ -4,11 +4,13 @@
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
+#include <limits>
 #include <memory>
 #include <optional>
 #include <set>
 #include <sstream>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <CLI/CLI.hpp>
@@ -44,6 +46,7 @@ struct OptimizeArgs {
   std::string robust_on = "loops";
   std::string outliers = "none";
   int gnc_verify_rounds = Optimizer::Options().gnc_verify_rounds;
+  int gnc_starts = 2;
   std::string classification;  // One loop closure per line.
   bool drop_outliers = false;
   std::string true_outliers;  // "i j" per false loop closure, for precision/recall.
@@ -176,32 +179,39 @@ int RunOptimize(const OptimizeArgs& args) {
                             (robust.kernel != RobustKernel::kNone && args.robust_on == "loops");
   auto init_report = Initialize(&graph, *init, gauge, robust_guess);
   if (!init_report.ok()) return Fail(init_report.status().message());
-  // A robust chordal guess is trusted by GNC (optimizer.h) — unless the
-  // false loops corrupted it (sphere2500 with 1000): then GNC starts from
-  // its convex surrogate at the odometry chain. Of the two guesses, the one
-  // with the lower TLS cost is taken.
+  // A robust chordal guess is trusted by GNC (optimizer.h). With GNC it is
+  // one of two starts: the false loops can corrupt that guess (sphere2500
+  // with 1000) or its inlier test can lock out true loops (KITTI 05), and
+  // GNC's convex surrogate from the odometry chain then does better. Both
+  // are solved — the guess with the lower TLS cost first — and the solution
+  // with the lower final TLS cost (what GNC minimises) is kept.
   std::string gnc_start_note;
+  std::optional<Graph> second_start;
+  Optimizer::Options second_options = options;
   if (init_report->chosen == InitMethod::kChordal && robust_guess) {
     options.gnc_trust_initial_guess = true;
-    if (options.outliers == OutlierMethod::kGnc) {
+    if (options.outliers == OutlierMethod::kGnc && args.gnc_starts == 2) {
       Graph odometry = graph;
-      auto chained = Initialize(&odometry, InitMethod::kOdometry, gauge, true);
-      const double chordal_cost = TlsCost(graph, options.inlier_probability);
-      const double odometry_cost =
-          chained.ok() ? TlsCost(odometry, options.inlier_probability) : chordal_cost;
-      if (odometry_cost < chordal_cost) {
-        graph = std::move(odometry);
-        options.gnc_trust_initial_guess = false;
+      if (Initialize(&odometry, InitMethod::kOdometry, gauge, true).ok()) {
+        const double chordal_cost = TlsCost(graph, options.inlier_probability);
+        const double odometry_cost = TlsCost(odometry, options.inlier_probability);
+        second_options.gnc_trust_initial_guess = false;
+        if (odometry_cost < chordal_cost) {
+          std::swap(graph, odometry);
+          std::swap(options.gnc_trust_initial_guess, second_options.gnc_trust_initial_guess);
+        }
+        second_start = std::move(odometry);
+        char text[200];
+        std::snprintf(text,
+                      sizeof text,
+                      "gnc from two starts, the %s first (TLS cost of the guess: chordal %.6g, "
+                      "odometry %.6g)",
+                      options.gnc_trust_initial_guess ? "robust chordal guess (trusted)"
+                                                      : "odometry chain (convex surrogate)",
+                      chordal_cost,
+                      odometry_cost);
+        gnc_start_note = text;
       }
-      char text[200];
-      std::snprintf(text,
-                    sizeof text,
-                    "gnc starts from the %s (TLS cost of the guess: chordal %.6g, odometry %.6g)",
-                    options.gnc_trust_initial_guess ? "robust chordal guess, trusted"
-                                                    : "odometry chain, convex surrogate",
-                    chordal_cost,
-                    odometry_cost);
-      gnc_start_note = text;
     }
   }
   std::printf("read %s: %zu poses, %zu landmarks, %zu edges in %.3f s; %s\n",
@@ -233,8 +243,24 @@ int RunOptimize(const OptimizeArgs& args) {
     }
     return !Interrupted();
   };
-  const Optimizer optimizer(options);
-  const Optimizer::Summary summary = optimizer.Optimize(&graph);
+  Optimizer::Summary summary = Optimizer(options).Optimize(&graph);
+  if (second_start && summary.ok() && !Interrupted()) {
+    if (!args.quiet) std::printf("gnc, second start:\n");
+    std::vector<Eigen::Vector2d> second_before, second_landmarks;
+    if (!args.plot.empty()) Positions(*second_start, &second_before, &second_landmarks);
+    Optimizer::Summary second = Optimizer(second_options).Optimize(&*second_start);
+    const bool take_second = second.ok() && second.final_tls_cost < summary.final_tls_cost;
+    std::printf("note: gnc final TLS cost: first start %.9g, second %.9g; kept the %s\n",
+                summary.final_tls_cost,
+                second.ok() ? second.final_tls_cost : std::numeric_limits<double>::infinity(),
+                take_second ? "second" : "first");
+    if (take_second) {
+      graph = std::move(*second_start);
+      summary = std::move(second);
+      poses_before = std::move(second_before);
+      landmarks_before = std::move(second_landmarks);
+    }
+  }
   if (Interrupted()) return Fail("interrupted; no output written");
   if (!summary.ok()) {
     return Fail(std::string("optimisation failed (") + ToString(summary.termination) +
@@ -386,6 +412,12 @@ void AddOptimizeCommand(CLI::App* app, std::function<int()>* run) {
   cmd->add_option("--robust-on", args->robust_on, "Where the kernel goes: loops (default) or all");
   cmd->add_option(
       "--outliers", args->outliers, "False loop closures: none (default), switchable, dcs or gnc");
+  cmd->add_option(
+         "--gnc-starts",
+         args->gnc_starts,
+         "GNC from a chordal guess: 2 (default) solves from it and from the odometry chain "
+         "and keeps the lower TLS cost; 1 only from the chordal guess (faster)")
+      ->check(CLI::Range(1, 2));
   cmd->add_option("--gnc-verify-rounds",
                   args->gnc_verify_rounds,
                   "gnc: loops the verification may reject after GNC, one per re-solve "
