@@ -12,5 +12,5 @@ out=${2:-$(dirname "$0")}
   -o "$out/sim_manhattan.log" --g2o "$out/sim_manhattan.g2o" > /dev/null
 "$bin" simulate --world victoria --steps 1000 --seed 3 --speed 2 --detection-probability 0.9 \
   --clutter 0.2 -o "$out/sim_victoria.log" --g2o "$out/sim_victoria.g2o" > /dev/null
-"$bin" simulate --world uniform --steps 400 --seed 4 --ambiguous-pairs 10 --clutter 0.5 \
+"$bin" simulate --world uniform --steps 500 --seed 4 --ambiguous-pairs 10 --clutter 0.5 \
   -o "$out/sim_ambiguous.log" > /dev/null
