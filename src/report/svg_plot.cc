@@ -189,19 +189,39 @@ std::string SvgPlot::ToSvg() const {
       case Series::Kind::kLine: {
         out << "<polyline fill=\"none\" stroke=\"" << s.color << "\" stroke-width=\"" << s.width
             << "\"" << (s.dashed ? " stroke-dasharray=\"6 4\"" : "") << " points=\"";
+        // Points closer than half a pixel to the last one written add
+        // nothing visible (a 7000-pose run: megabytes); the last is kept.
+        double last_x = std::numeric_limits<double>::quiet_NaN(), last_y = last_x;
+        auto finite_left = static_cast<std::size_t>(
+            std::count_if(s.points.begin(), s.points.end(), [](const Eigen::Vector2d& p) {
+              return std::isfinite(p.x()) && std::isfinite(p.y());
+            }));
         for (const auto& p : s.points) {
-          if (std::isfinite(p.x()) && std::isfinite(p.y()))
-            out << X(p.x()) << ',' << Y(p.y()) << ' ';
+          if (!std::isfinite(p.x()) || !std::isfinite(p.y())) continue;
+          const double px = X(p.x()), py = Y(p.y());
+          --finite_left;
+          if (finite_left > 0 && std::hypot(px - last_x, py - last_y) < 0.5) continue;
+          out << px << ',' << py << ' ';
+          last_x = px;
+          last_y = py;
         }
         out << "\"/>\n";
         break;
       }
-      case Series::Kind::kPoints:
+      case Series::Kind::kPoints: {
+        // A point within half a pixel of the one before it (a dense GPS
+        // track) is not drawn again.
+        double last_x = std::numeric_limits<double>::quiet_NaN(), last_y = last_x;
         for (const auto& p : s.points) {
-          out << "<circle cx=\"" << X(p.x()) << "\" cy=\"" << Y(p.y()) << "\" r=\"" << s.radius
-              << "\" fill=\"" << s.color << "\"/>\n";
+          const double px = X(p.x()), py = Y(p.y());
+          if (std::hypot(px - last_x, py - last_y) < 0.5) continue;
+          out << "<circle cx=\"" << px << "\" cy=\"" << py << "\" r=\"" << s.radius << "\" fill=\""
+              << s.color << "\"/>\n";
+          last_x = px;
+          last_y = py;
         }
         break;
+      }
       case Series::Kind::kEllipses:
         for (std::size_t i = 0; i < s.points.size(); ++i) {
           Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> eig(s.covariances[i]);

@@ -1,5 +1,7 @@
 #include "fullslam/report/svg_plot.h"
 
+#include <algorithm>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -31,6 +33,35 @@ bool WellFormed(const std::string& xml) {
     }
   }
   return stack.empty();
+}
+
+TEST(SvgPlot, ThinsALinesPointsToThePixelButKeepsItsShape) {
+  // 20000 points out along x and back along y = 1: the plot is a few
+  // hundred pixels wide, so most points fall within half a pixel of the
+  // last one written; the turn and both ends stay.
+  std::vector<Eigen::Vector2d> points;
+  for (int i = 0; i <= 10000; ++i) points.emplace_back(i * 1e-4, 0.0);
+  for (int i = 10000; i >= 0; --i) points.emplace_back(i * 1e-4, 1.0);
+  SvgPlot plot{SvgPlot::Options()};
+  plot.AddLine("dense", points, "#000000");
+  const std::string svg = plot.ToSvg();
+  const std::size_t begin = svg.find("points=\"") + 8;
+  const std::string list = svg.substr(begin, svg.find('"', begin) - begin);
+  std::vector<std::pair<double, double>> written;
+  std::istringstream in(list);
+  double x = 0, y = 0;
+  char comma = 0;
+  while (in >> x >> comma >> y) written.emplace_back(x, y);
+  EXPECT_LT(written.size(), 4000U);
+  EXPECT_GT(written.size(), 100U);
+  // Ends: the first point (0, 0) and the last (0, 1) are both at the left edge.
+  EXPECT_NEAR(written.front().first, written.back().first, 1e-6);
+  EXPECT_NE(written.front().second, written.back().second);
+  // The far end of the out leg (x = 1) is reached.
+  double right = 0;
+  for (const auto& p : written) right = std::max(right, p.first);
+  EXPECT_GT(right - written.front().first, 100.0);
+  EXPECT_TRUE(WellFormed(svg));
 }
 
 TEST(SvgPlot, WritesWellFormedSvgWithEverySeries) {
