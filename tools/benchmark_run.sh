@@ -1,0 +1,57 @@
+#!/usr/bin/env bash
+# Online full SLAM against the EKF (`fullslam run`, solve every 100 poses):
+# one row per log and association — ATE of the graph, the EKF and dead
+# reckoning (against the truth, or GPS for Victoria Park; the landmark map
+# error for UTIAS, whose shared copy has no robot truth), the landmark
+# counts, the support test's dropped pairings and the real-time factor.
+# Logs: data/sim_*.log, a 5000-step Victoria-like simulation, and the real
+# Victoria Park and UTIAS MR.CLAM 1 logs where ../shared/datasets has them.
+#
+# usage: tools/benchmark_run.sh [--bin build/tools/fullslam] [--data DIR] [-- EXTRA RUN FLAGS]
+set -euo pipefail
+bin=build/tools/fullslam
+data=${FULLSLAM_DATASETS:-$(cd "$(dirname "$0")/../.." && pwd)/shared/datasets}
+extra=()
+while [[ $# -gt 0 ]]; do
+  case $1 in
+    --bin) bin=$2; shift 2 ;;
+    --data) data=$2; shift 2 ;;
+    --) shift; extra=("$@"); break ;;
+    *) echo "unknown argument $1" >&2; exit 2 ;;
+  esac
+done
+work=$(mktemp -d)
+trap 'rm -rf "$work"' EXIT
+row() {  # row NAME LOG ASSOCIATION METRIC(ate|map)
+  if ! "$bin" run "$2" -o "$work/out" --quiet --association "$3" "${extra[@]}" > /dev/null 2> "$work/err"; then
+    printf '| %s | %s | failed: %s |\n' "$1" "$3" "$(tail -1 "$work/err")"; return
+  fi
+  python3 - "$work/out/summary.json" "$1" "$3" "$4" <<'PY'
+import json, sys
+j = json.load(open(sys.argv[1])); name, assoc, metric = sys.argv[2:5]
+e, g = j["ekf"], j["graph"]
+def f(v): return "–" if v is None else f"{v:.4g}"
+if metric == "map":
+    ge, ee, oe = g["map_error"]["rmse"], e["map_error"]["rmse"], None
+else:
+    ge, ee, oe = g["ate_rmse"], e["ate_rmse"], j["odometry"]["ate_rmse"]
+print(f"| {name} | {assoc} | {f(ge)} | {f(ee)} | {f(oe)} | {g['landmarks']} | "
+      f"{e.get('unsupported_pairings_dropped', 0)} | {j['realtime_factor']:.0f}× |")
+PY
+}
+printf '| log | association | graph | EKF | odometry | landmarks | unsupported dropped | × real time |\n|---|---|---|---|---|---|---|---|\n'
+for log in data/sim_uniform.log data/sim_manhattan.log data/sim_victoria.log data/sim_ambiguous.log; do
+  for a in known jcbb; do row "$log" "$log" "$a" ate; done
+done
+"$bin" simulate --world victoria --steps 5000 --seed 7 -o "$work/vic5000.log" > /dev/null
+for a in known jcbb; do row "vic5000 (simulate --world victoria --steps 5000 --seed 7)" "$work/vic5000.log" "$a" ate; done
+if [[ -d $data/landmark2d/victoria_park ]]; then
+  "$bin" import victoria-park "$data/landmark2d/victoria_park" -o "$work/vp.log" > /dev/null
+  row "Victoria Park (vs GPS)" "$work/vp.log" jcbb ate
+else
+  echo "Victoria Park: datasets not found at '$data' (set FULLSLAM_DATASETS or --data); skipped" >&2
+fi
+if [[ -d $data/range_bearing/mrclam/MRCLAM_Dataset1 ]]; then
+  "$bin" import utias "$data/range_bearing/mrclam/MRCLAM_Dataset1" --robot 1 -o "$work/utias1.log" > /dev/null
+  for a in known jcbb; do row "UTIAS MR.CLAM 1 robot 1 (map error)" "$work/utias1.log" "$a" map; done
+fi
