@@ -154,7 +154,10 @@ Result<SensorLog> ImportVictoriaPark(const std::string& dir,
     return [&o, dt](const Eigen::Vector2d& u) {
       const double vc = u[0] / (1.0 - std::tan(u[1]) * o.H / o.L);
       const double omega = vc * std::tan(u[1]) / o.L;
-      return Pose2(dt * (vc - omega * o.b), dt * omega * o.a, dt * omega);
+      // The laser sits L + a ahead of the rear axle (info.txt's car drawing
+      // measures a from the front axle; Guivant & Nebot's model uses 3.78 m)
+      // and b to the left.
+      return Pose2(dt * (vc - omega * o.b), dt * omega * (o.L + o.a), dt * omega);
     };
   };
   std::size_t gps_index = 0;

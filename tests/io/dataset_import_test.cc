@@ -158,6 +158,68 @@ TEST(VictoriaParkImport, NearbyTreesAreReobservedConsistently) {
   EXPECT_GT(fraction, 0.8);
 }
 
+// Trees within 15 m placed in the world by dead reckoning from two scans
+// 1–4 s apart across a turn (> 0.3 rad): the median gap from each tree of the
+// first scan to the nearest of the second. A wrong laser offset shows here
+// (the laser's path is then off by an amount that turns with the heading),
+// not between consecutive scans.
+double MedianGapAcrossTurns(const SensorLog& log) {
+  struct Scan {
+    double time_s;
+    Pose2 pose;
+    std::vector<Eigen::Vector2d> trees;
+  };
+  std::vector<Scan> scans;
+  Pose2 pose = *log.start;
+  for (const auto& r : log.records) {
+    if (const auto* o = std::get_if<OdometryRecord>(&r)) pose = pose * o->increment;
+    const auto* s = std::get_if<ScanRecord>(&r);
+    if (s == nullptr) continue;
+    Scan scan{s->time_s, pose, {}};
+    for (const auto& obs : s->observations) {
+      if (obs.range > 15) continue;
+      scan.trees.push_back(pose.TransformFrom(
+          obs.range * Eigen::Vector2d(std::cos(obs.bearing_rad), std::sin(obs.bearing_rad))));
+    }
+    scans.push_back(std::move(scan));
+  }
+  std::vector<double> gaps;
+  for (std::size_t i = 0; i < scans.size(); i += 5) {
+    for (std::size_t j = i + 1; j < scans.size() && scans[j].time_s - scans[i].time_s < 4; ++j) {
+      if (scans[j].time_s - scans[i].time_s < 1) continue;
+      if (std::abs(WrapAngle(scans[j].pose.theta() - scans[i].pose.theta())) < 0.3) continue;
+      for (const auto& p : scans[i].trees) {
+        double best = 1e9;
+        for (const auto& q : scans[j].trees) best = std::min(best, (p - q).norm());
+        if (best < 5) gaps.push_back(best);
+      }
+      break;
+    }
+  }
+  EXPECT_GT(gaps.size(), 200u);
+  return Median(gaps);
+}
+
+TEST(VictoriaParkImport, TreesStayPutAcrossTurns) {
+  const std::string dir = testing::DatasetsDir();
+  FULLSLAM_SKIP_WITHOUT_DATASETS(dir);
+  auto log = ImportVictoriaPark(dir + "/landmark2d/victoria_park", VictoriaParkOptions(), nullptr);
+  ASSERT_TRUE(log.ok());
+  // The laser at a = 0.95 m from the rear axle (the import before
+  // 2026-12-15) instead of L + a = 3.78 m.
+  VictoriaParkOptions front;
+  front.a = 0.95 - front.L;
+  auto wrong = ImportVictoriaPark(dir + "/landmark2d/victoria_park", front, nullptr);
+  ASSERT_TRUE(wrong.ok());
+  const double right_gap = MedianGapAcrossTurns(*log);
+  const double wrong_gap = MedianGapAcrossTurns(*wrong);
+  RecordProperty("median_gap_m", std::to_string(right_gap));
+  RecordProperty("median_gap_front_offset_m", std::to_string(wrong_gap));
+  // Measured: 0.25 m against 1.13 m.
+  EXPECT_LT(right_gap, 0.5);
+  EXPECT_LT(right_gap, 0.5 * wrong_gap) << right_gap << " vs " << wrong_gap;
+}
+
 TEST(FreiburgImport, ReadsEveryStepWithKnownIds) {
   const std::string dir = testing::DatasetsDir();
   FULLSLAM_SKIP_WITHOUT_DATASETS(dir);

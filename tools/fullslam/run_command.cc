@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstdio>
 #include <memory>
+#include <set>
 #include <string>
 
 #include <CLI/CLI.hpp>
@@ -242,9 +243,22 @@ int RunOnline(const RunArgs& args) {
   std::string reference;
   Alignment graph_alignment, ekf_alignment;
   const auto graph_ate = AteAgainstLog(Positions(graph_poses), *log, &reference, &graph_alignment);
-  const bool trajectory_aligned =
-      AteAgainstLog(Positions(ekf_poses), *log, nullptr, &ekf_alignment).has_value() &&
-      graph_ate.has_value();
+  // The three trajectories are scored at the graph's pose times (one per
+  // scan), so that each is paired with the same reference samples: the EKF
+  // and dead reckoning also have a pose per motion record (Victoria Park: 10
+  // per scan), which would pair them with GPS fixes the graph never sees.
+  const auto at_graph_times = [&graph_poses](const std::vector<TimedPose>& poses) {
+    std::set<double> times;
+    for (const auto& p : graph_poses) times.insert(p.time_s);
+    std::vector<TimedPose> out;
+    for (const auto& p : poses) {
+      if (times.count(p.time_s) != 0) out.push_back(p);
+    }
+    return out;
+  };
+  const auto ekf_ate =
+      AteAgainstLog(Positions(at_graph_times(ekf_poses)), *log, nullptr, &ekf_alignment);
+  const bool trajectory_aligned = ekf_ate.has_value() && graph_ate.has_value();
   // Map error by true identity (each landmark's creating observation).
   std::map<int, Eigen::Vector2d> ekf_by_truth, graph_by_truth;
   std::map<int, int> true_id_of;
@@ -264,7 +278,7 @@ int RunOnline(const RunArgs& args) {
       MapErrorAgainstLog(ekf_by_truth, *log, trajectory_aligned ? &ekf_alignment : nullptr);
   const auto graph_map_error =
       MapErrorAgainstLog(graph_by_truth, *log, trajectory_aligned ? &graph_alignment : nullptr);
-  const auto odometry_ate = AteAgainstLog(Positions(odometry_poses), *log);
+  const auto odometry_ate = AteAgainstLog(Positions(at_graph_times(odometry_poses)), *log);
   double solve_total = 0.0;
   for (const auto& s : slam.solves()) solve_total += s.summary.time_s;
   const auto& last = slam.solves().back();
@@ -290,6 +304,10 @@ int RunOnline(const RunArgs& args) {
                  {"max_iterations", args.max_iterations},
                  {"keep_problem", !args.rebuild}};
   j["ekf"] = EkfSummary(slam.frontend(), metrics);
+  // At the graph's pose times (above); `ate_all_poses`: over every EKF pose.
+  j["ekf"]["ate_all_poses"] = j["ekf"]["ate"];
+  j["ekf"]["ate_rmse"] = ekf_ate ? nlohmann::json(ekf_ate->rmse) : nlohmann::json();
+  j["ekf"]["ate"] = AteJson(ekf_ate);
   j["ekf"]["map_error"] = AteJson(ekf_map_error);
   j["graph"] = {{"ate_rmse", graph_ate ? nlohmann::json(graph_ate->rmse) : nlohmann::json()},
                 {"ate", AteJson(graph_ate)},
@@ -335,7 +353,7 @@ int RunOnline(const RunArgs& args) {
       last.poses,
       reference.empty() ? "nothing" : reference.c_str(),
       show(graph_ate).c_str(),
-      show(metrics.ate).c_str(),
+      show(ekf_ate).c_str(),
       show(odometry_ate).c_str(),
       graph_landmarks.size(),
       slam.frontend().num_confirmed(),

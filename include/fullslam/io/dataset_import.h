@@ -9,8 +9,12 @@
 //   scanner's right, tree diameter [m]), gps.dat (time [s], x, y [m]). The
 //   robot pose is the laser's: with the Ackermann model of the ACFR
 //   documentation (info.txt: a, b, H, L), v_c = v_e / (1 − tan α · H/L),
-//   ω = v_c tan α / L, and the laser at (a, b) in the vehicle frame moves by
-//   dt·(v_c − ω b, ω a, ω) in its own frame. Each input holds until the next;
+//   ω = v_c tan α / L, and the laser at (L + a, b) from the rear axle (the
+//   drawing measures a from the front axle: 3.78 m, as in Guivant & Nebot)
+//   moves by dt·(v_c − ω b, ω (L + a), ω) in its own frame — with a alone
+//   (0.95 m) the laser's path is off by up to 2·2.83 m between headings and
+//   JCBB maps trees several times over (1349 landmarks, 31.5 m from GPS,
+//   against 378 and 3.5 m). Each input holds until the next;
 //   an interval is split at every scan time so that a scan sees the pose at
 //   its own time. Bearings become forward-x (φ − π/2). Odometry covariance
 //   carries σ_v, σ_α through the model's Jacobian. GPS becomes POSITION
