@@ -158,6 +158,7 @@ int DropUnsupportedPairings(const EkfSlam& ekf,
     Eigen::MatrixXd S;
     ekf.ComputeJointInnovation(landmarks, zs, Rs, &nu, &S);
     const Eigen::LDLT<Eigen::MatrixXd> ldlt(S);
+    if (ldlt.info() != Eigen::Success || !ldlt.isPositive()) return dropped;  // Keep as is.
     const Eigen::MatrixXd information = ldlt.solve(Eigen::MatrixXd::Identity(S.rows(), S.cols()));
     const Eigen::VectorXd whitened = information * nu;
     double weakest = std::numeric_limits<double>::infinity();
