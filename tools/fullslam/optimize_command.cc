@@ -187,7 +187,7 @@ int RunOptimize(const OptimizeArgs& args) {
   // with the lower final TLS cost (what GNC minimises) is kept.
   std::string gnc_start_note;
   std::optional<Graph> second_start;
-  Optimizer::Options second_options = options;
+  bool second_trusts_its_guess = false;
   if (init_report->chosen == InitMethod::kChordal && robust_guess) {
     options.gnc_trust_initial_guess = true;
     if (options.outliers == OutlierMethod::kGnc && args.gnc_starts == 2) {
@@ -195,10 +195,9 @@ int RunOptimize(const OptimizeArgs& args) {
       if (Initialize(&odometry, InitMethod::kOdometry, gauge, true).ok()) {
         const double chordal_cost = TlsCost(graph, options.inlier_probability);
         const double odometry_cost = TlsCost(odometry, options.inlier_probability);
-        second_options.gnc_trust_initial_guess = false;
         if (odometry_cost < chordal_cost) {
           std::swap(graph, odometry);
-          std::swap(options.gnc_trust_initial_guess, second_options.gnc_trust_initial_guess);
+          std::swap(options.gnc_trust_initial_guess, second_trusts_its_guess);
         }
         second_start = std::move(odometry);
         char text[200];
@@ -248,6 +247,9 @@ int RunOptimize(const OptimizeArgs& args) {
     if (!args.quiet) std::printf("gnc, second start:\n");
     std::vector<Eigen::Vector2d> second_before, second_landmarks;
     if (!args.plot.empty()) Positions(*second_start, &second_before, &second_landmarks);
+    // The same options (progress, Ctrl-C) but for the guess it trusts.
+    Optimizer::Options second_options = options;
+    second_options.gnc_trust_initial_guess = second_trusts_its_guess;
     Optimizer::Summary second = Optimizer(second_options).Optimize(&*second_start);
     const bool take_second = second.ok() && second.final_tls_cost < summary.final_tls_cost;
     std::printf("note: gnc final TLS cost: first start %.9g, second %.9g; kept the %s\n",

@@ -247,12 +247,12 @@ int RunOnline(const RunArgs& args) {
   // scan), so that each is paired with the same reference samples: the EKF
   // and dead reckoning also have a pose per motion record (Victoria Park: 10
   // per scan), which would pair them with GPS fixes the graph never sees.
-  const auto at_graph_times = [&graph_poses](const std::vector<TimedPose>& poses) {
-    std::set<double> times;
-    for (const auto& p : graph_poses) times.insert(p.time_s);
+  std::set<double> graph_times;
+  for (const auto& p : graph_poses) graph_times.insert(p.time_s);
+  const auto at_graph_times = [&graph_times](const std::vector<TimedPose>& poses) {
     std::vector<TimedPose> out;
     for (const auto& p : poses) {
-      if (times.count(p.time_s) != 0) out.push_back(p);
+      if (graph_times.count(p.time_s) != 0) out.push_back(p);
     }
     return out;
   };
