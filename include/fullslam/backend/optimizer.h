@@ -167,8 +167,12 @@ class Optimizer {
     std::vector<LoopClosure> loop_closures;
     std::size_t num_outliers = 0;    // Loop closures classified outliers.
     double final_inlier_chi2 = 0.0;  // final_chi2 without the outliers' terms.
-    // The truncated-least-squares cost: final_inlier_chi2 plus, per outlier,
-    // its inlier bound (what GNC minimises; compares two robust solutions).
+    // The truncated-least-squares cost of the classification:
+    // final_inlier_chi2 plus, per outlier, its inlier bound (what GNC
+    // minimises; compares two robust solutions). TlsCost() below is the
+    // same function of the values alone (each loop capped at its bound,
+    // whatever its verdict): equal when every inlier is within its bound
+    // and every outlier beyond it.
     double final_tls_cost = 0.0;
     int outlier_rounds = 0;             // GNC rounds run.
     int outlier_verify_rejections = 0;  // Loops the GNC verification rejected.
