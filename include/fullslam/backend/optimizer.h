@@ -169,7 +169,7 @@ class Optimizer {
     double final_inlier_chi2 = 0.0;  // final_chi2 without the outliers' terms.
     // The truncated-least-squares cost of the classification:
     // final_inlier_chi2 plus, per outlier, its inlier bound (what GNC
-    // minimises; compares two robust solutions). TlsCost() below is the
+    // minimises; compares two robust solutions). TlsCost() (above) is the
     // same function of the values alone (each loop capped at its bound,
     // whatever its verdict): equal when every inlier is within its bound
     // and every outlier beyond it.
