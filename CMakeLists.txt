@@ -52,7 +52,7 @@ fullslam_add_module(geometry
   SOURCES src/geometry/pose2.cc src/geometry/pose3.cc src/geometry/range_bearing.cc
   DEPS fullslam::common Eigen3::Eigen)
 fullslam_add_module(graph
-  SOURCES src/graph/graph.cc src/graph/factor.cc
+  SOURCES src/graph/graph.cc src/graph/factor.cc src/graph/custom_factor.cc
   DEPS fullslam::geometry)
 fullslam_add_module(io
   SOURCES src/io/graph_reader.cc src/io/graph_writer.cc src/io/atomic_file.cc
@@ -80,7 +80,7 @@ fullslam_add_module(sim
 fullslam_add_module(backend
   SOURCES src/backend/optimizer.cc src/backend/initialization.cc src/backend/mapper.cc
           src/backend/solve.cc src/backend/outliers.cc src/backend/chordal.cc src/backend/cost_functions.cc
-          src/backend/manifolds.cc src/backend/selected_inverse.cc
+          src/backend/manifolds.cc src/backend/selected_inverse.cc src/backend/problem.cc
   DEPS fullslam::graph
   PRIVATE_DEPS Ceres::ceres nlohmann_json::nlohmann_json Boost::headers)
 

@@ -18,7 +18,8 @@ int main() {
   (void)graph.AddVariable(Variable::FromPose2(2, Pose2(0.4, 0.9, -2.0)));
   graph.AddFactor(Factor::BetweenPose2(0, 1, step, information));
   graph.AddFactor(Factor::BetweenPose2(1, 2, step, information));
-  graph.AddFactor(Factor::BetweenPose2(2, 0, step, information));  // Loop closure.
+  graph.AddFactor(
+      Factor::BetweenPose2(2, 0, step, information, fullslam::FactorRole::kLoopClosure));
   const fullslam::Optimizer::Summary summary = fullslam::Optimizer().Optimize(&graph);
   std::printf("%s\n", summary.BriefReport().c_str());
   const Pose2 p = graph.variable(2).AsPose2();

@@ -122,7 +122,7 @@ double EdgeChi2(const EdgeRows& e, const std::vector<Eigen::MatrixXd>& x) {
   return (r.transpose() * e.W * r).trace();
 }
 
-// Solves the weighted linear least squares over `edges`; with `robust`, the
+// Solves the weighted linear least squares over `edges`; with a `schedule`, the
 // loop closures' weights follow graduated non-convexity with the truncated
 // least-squares cost (outliers.h), bound `cbar2`: on a linear problem every
 // round is solved exactly, so GNC's convex start is reached from anywhere.
@@ -130,7 +130,7 @@ bool SolveEdges(int dim,
                 const std::vector<char>& fixed,
                 const std::vector<Eigen::MatrixXd>& values,
                 const std::vector<EdgeRows>& edges,
-                bool robust,
+                const GncSchedule* schedule,
                 double cbar2,
                 std::vector<Eigen::MatrixXd>* out,
                 const std::function<Eigen::MatrixXd(const Eigen::MatrixXd&)>& project = {}) {
@@ -152,40 +152,37 @@ bool SolveEdges(int dim,
     }
   };
   if (!solve()) return false;
-  if (!robust) return true;
+  if (schedule == nullptr) return true;
   evaluate_at();
   double max_ratio = 0.0;
   for (const EdgeRows& e : edges) {
     if (e.loop) max_ratio = std::max(max_ratio, EdgeChi2(e, at) / cbar2);
   }
-  double mu = internal::GncInitialMu(max_ratio, 1.0);
-  for (int round = 0; mu > 0.0 && round < 1000; ++round) {
-    double change = 0.0;
-    bool binary = true;
+  internal::GncRound gnc(*schedule, max_ratio, /*trusted=*/false);
+  while (gnc.Running()) {
     for (std::size_t k = 0; k < edges.size(); ++k) {
-      if (!edges[k].loop) continue;
-      const double w = internal::GncTlsWeight(EdgeChi2(edges[k], at) / cbar2, 1.0, mu);
-      change = std::max(change, std::abs(w - weight[k]));
-      binary = binary && (w < 1e-6 || w > 1.0 - 1e-6);
-      weight[k] = w;
+      if (edges[k].loop) weight[k] = gnc.Weight(weight[k], EdgeChi2(edges[k], at) / cbar2);
     }
     if (!solve()) return false;
     evaluate_at();
-    if (binary && change < 1e-9) break;
-    mu *= 1.4;
+    if (gnc.Settled()) break;
   }
   return true;
 }
 
 }  // namespace
 
-Status InitializeChordal(Graph* graph, const std::vector<Key>& roots, bool robust) {
+Status InitializeChordal(Graph* graph,
+                         const std::vector<Key>& roots,
+                         bool robust,
+                         const GncSchedule& schedule) {
   // Headings for unwrapping, values for parts the roots do not reach, and
   // every pose a part grows from: the odometry-first spanning tree.
   std::vector<Key> all_roots;
   // Robust: over odometry first, so that false loops do not set the
   // headings the measured ones are unwrapped against.
   InitializeSpanningTree(graph, roots, robust, &all_roots);
+  const GncSchedule* gnc = robust ? &schedule : nullptr;
   auto& variables = graph->mutable_variables();
   std::vector<std::size_t> poses;
   std::unordered_map<Key, std::size_t> pose_index;
@@ -231,7 +228,7 @@ Status InitializeChordal(Graph* graph, const std::vector<Key>& roots, bool robus
            Eigen::MatrixXd::Constant(1, 1, ScalarWeight(e.f->information.block(2, 2, 1, 1))),
            e.f->IsLoopClosure()});
     }
-    if (!SolveEdges(1, fixed, theta, rows, robust, ChiSquare99(1), &theta)) {
+    if (!SolveEdges(1, fixed, theta, rows, gnc, ChiSquare99(1), &theta)) {
       return Status::SolverFailure("chordal: singular heading system");
     }
     // Translations: t_b − t_a = R(θ_a) z_t, weighted by R Ω_t Rᵀ.
@@ -248,7 +245,7 @@ Status InitializeChordal(Graph* graph, const std::vector<Key>& roots, bool robus
       translation_rows.push_back(
           {{{e.a, -identity2}, {e.b, identity2}}, R * z, W, e.f->IsLoopClosure()});
     }
-    if (!SolveEdges(2, fixed, t, translation_rows, robust, ChiSquare99(2), &t))
+    if (!SolveEdges(2, fixed, t, translation_rows, gnc, ChiSquare99(2), &t))
       return Status::SolverFailure("chordal: singular translation system");
     for (std::size_t p = 0; p < n; ++p) {
       if (!fixed[p]) {
@@ -282,7 +279,7 @@ Status InitializeChordal(Graph* graph, const std::vector<Key>& roots, bool robus
     auto to_rotation = [](const Eigen::MatrixXd& v) {
       return Eigen::MatrixXd(ProjectToRotation(Eigen::Matrix3d(v.transpose())).transpose());
     };
-    if (!SolveEdges(3, fixed, r, rotation_rows, robust, ChiSquare99(3), &r, to_rotation))
+    if (!SolveEdges(3, fixed, r, rotation_rows, gnc, ChiSquare99(3), &r, to_rotation))
       return Status::SolverFailure("chordal: singular rotation system");
     std::vector<Eigen::Matrix3d> R(n);
     for (std::size_t p = 0; p < n; ++p) {
@@ -302,7 +299,7 @@ Status InitializeChordal(Graph* graph, const std::vector<Key>& roots, bool robus
       translation_rows.push_back(
           {{{e.a, -identity3}, {e.b, identity3}}, R[e.a] * z, W, e.f->IsLoopClosure()});
     }
-    if (!SolveEdges(3, fixed, t, translation_rows, robust, ChiSquare99(3), &t))
+    if (!SolveEdges(3, fixed, t, translation_rows, gnc, ChiSquare99(3), &t))
       return Status::SolverFailure("chordal: singular translation system");
     for (std::size_t p = 0; p < n; ++p) {
       if (!fixed[p]) {

@@ -1,10 +1,14 @@
 #include "backend/cost_functions.h"
 
+#include <memory>
+#include <vector>
+
 #include <ceres/sized_cost_function.h>
 #include <Eigen/Cholesky>
 
 #include "backend/manifolds.h"
 #include "fullslam/common/check.h"
+#include "fullslam/graph/custom_factor.h"
 #include "fullslam/graph/factor_errors.h"
 
 namespace fullslam::internal {
@@ -209,6 +213,49 @@ class BetweenPoint2Cost final : public ceres::SizedCostFunction<2, 2, 2> {
   Eigen::Matrix2d u_;
 };
 
+// A user's CustomFactor (custom_factor.h): its tangent Jacobians lifted to
+// the ambient parameters Ceres differentiates by (Pose3: δθ through the
+// quaternion's left inverse, manifolds.h; the rest are the identity).
+class CustomCost final : public ceres::CostFunction {
+ public:
+  explicit CustomCost(std::shared_ptr<const CustomFactor> custom) : custom_(std::move(custom)) {
+    set_num_residuals(custom_->residual_dim());
+    for (VariableType type : custom_->types()) {
+      mutable_parameter_block_sizes()->push_back(AmbientSize(type));
+    }
+  }
+  bool Evaluate(double const* const* p, double* residuals, double** jacobians) const override {
+    const auto& types = custom_->types();
+    const int m = custom_->residual_dim();
+    if (jacobians == nullptr) return custom_->Evaluate(p, residuals, nullptr);
+    std::vector<Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>> tangent(
+        types.size());
+    std::vector<double*> out(types.size(), nullptr);
+    for (std::size_t k = 0; k < types.size(); ++k) {
+      if (jacobians[k] == nullptr) continue;
+      tangent[k].setZero(m, TangentSize(types[k]));
+      out[k] = tangent[k].data();
+    }
+    if (!custom_->Evaluate(p, residuals, out.data())) return false;
+    for (std::size_t k = 0; k < types.size(); ++k) {
+      if (jacobians[k] == nullptr) continue;
+      const int ambient = AmbientSize(types[k]);
+      Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>> J(
+          jacobians[k], m, ambient);
+      if (types[k] == VariableType::kPose3) {
+        J.leftCols(3) = tangent[k].leftCols(3);
+        J.rightCols(4) = tangent[k].rightCols(3) * QuaternionLiftJacobian(p[k] + 3);
+      } else {
+        J = tangent[k];
+      }
+    }
+    return true;
+  }
+
+ private:
+  std::shared_ptr<const CustomFactor> custom_;
+};
+
 }  // namespace
 
 Eigen::MatrixXd SqrtInformation(const Factor& factor) {
@@ -221,6 +268,7 @@ Eigen::MatrixXd SqrtInformation(const Factor& factor) {
 }
 
 std::unique_ptr<ceres::CostFunction> MakeCostFunction(const Factor& f, const Graph& graph) {
+  if (f.type == FactorType::kCustom) return std::make_unique<CustomCost>(f.custom);
   const Eigen::MatrixXd u = SqrtInformation(f);
   const double* z = f.measurement.data();
   switch (f.type) {
@@ -248,6 +296,9 @@ std::unique_ptr<ceres::CostFunction> MakeCostFunction(const Factor& f, const Gra
         case VariableType::kPoint3:
           return std::make_unique<PriorPointCost<3>>(Eigen::Vector3d(z[0], z[1], z[2]), u);
       }
+      break;
+    case FactorType::kCustom:
+      break;
   }
   FULLSLAM_CHECK(false) << "unhandled factor type";
   return nullptr;

@@ -98,6 +98,7 @@ bool Propagate(const Factor& f, const Graph& graph, const Variable& source, Vari
       return true;
     }
     case FactorType::kPrior:
+    case FactorType::kCustom:  // Its measurement model is the user's: nothing to invert.
       return false;
   }
   return false;
@@ -214,7 +215,8 @@ std::size_t InitializeSpanningTree(Graph* graph,
 Result<InitReport> Initialize(Graph* graph,
                               InitMethod method,
                               const std::vector<Key>& gauge,
-                              bool robust_chordal) {
+                              bool robust_chordal,
+                              const GncSchedule& schedule) {
   InitReport report;
   bool complete = true;
   for (const auto& v : graph->variables()) complete = complete && v.has_estimate;
@@ -232,7 +234,7 @@ Result<InitReport> Initialize(Graph* graph,
       report.unreached = InitializeSpanningTree(graph, gauge, true);
       report.spanning_tree_chi2 = TotalChi2(*graph);
     } else {
-      if (Status s = InitializeChordal(graph, gauge, robust_chordal); !s.ok()) return s;
+      if (Status s = InitializeChordal(graph, gauge, robust_chordal, schedule); !s.ok()) return s;
       report.chordal_chi2 = TotalChi2(*graph);
     }
     report.chosen = method;
@@ -254,7 +256,7 @@ Result<InitReport> Initialize(Graph* graph,
   // The file lacks values or is worse than the tree: try chordal too.
   std::vector<Variable> tree_values = graph->variables();
   Graph& g = *graph;
-  if (InitializeChordal(&g, gauge, robust_chordal).ok()) {
+  if (InitializeChordal(&g, gauge, robust_chordal, schedule).ok()) {
     report.chordal_chi2 = TotalChi2(g);
     if (report.chordal_chi2 < report.spanning_tree_chi2) {
       report.chosen = InitMethod::kChordal;

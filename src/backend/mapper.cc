@@ -3,18 +3,12 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
-#include <deque>
 #include <functional>
 #include <string>
-#include <unordered_set>
 
-#include <ceres/ceres.h>
-
-#include "backend/cost_functions.h"
-#include "backend/manifolds.h"
-#include "backend/solve.h"
+#include "backend/problem.h"
 #include "fullslam/geometry/range_bearing.h"
-#include "fullslam/graph/factor_errors.h"
+#include "fullslam/graph/custom_factor.h"
 
 namespace fullslam {
 
@@ -27,104 +21,31 @@ Status Mapper::Options::Validate() const {
 }
 
 struct Mapper::Impl {
-  explicit Impl(Options o) : options(std::move(o)) {}
+  explicit Impl(Options o) : options(std::move(o)), status(options.Validate()) {}
 
   Options options;
+  Status status;  // Of the options, checked once.
   Graph graph;
-  // Parameter storage, parallel to graph.variables(): a deque so blocks
-  // keep their addresses as variables are added. Equal to the graph's
-  // values except during a solve.
-  std::deque<std::array<double, 7>> values;
-  std::vector<int> active;     // Per variable: enabled factors in the problem on it.
-  std::vector<char> constant;  // Per variable: held constant in the problem.
-  std::vector<char> removed;   // Per factor: RemoveFactor() was called.
-  std::vector<ceres::ResidualBlockId> residual;  // Per factor; nullptr when out.
-  // Declared before the problem so they outlive it.
-  internal::Pose2Manifold pose2_manifold;
-  internal::Pose3Manifold pose3_manifold;
-  std::unique_ptr<ceres::Problem> problem;
+  std::vector<char> removed;  // Per factor: RemoveFactor() was called.
+  // The engine on `graph` (problem.h), kept between solves (keep_problem).
+  std::unique_ptr<internal::SolveEngine> engine;
   int poses_since_solve = 0;
   std::vector<Optimizer::Summary> solves;
   bool scheduled = false;
 
-  std::size_t IndexOf(Key id) const {
-    return static_cast<std::size_t>(graph.FindVariable(id) - graph.variables().data());
-  }
-  double* Block(std::size_t i) { return values[i].data(); }
-
-  void NewProblem() {
-    ceres::Problem::Options problem_options;
-    problem_options.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
-    problem_options.enable_fast_removal = true;
-    problem = std::make_unique<ceres::Problem>(problem_options);
-    active.assign(graph.variables().size(), 0);
-    constant.assign(graph.variables().size(), 0);
-    residual.assign(graph.factors().size(), nullptr);
-    for (FactorId k = 0; k < graph.factors().size(); ++k) {
-      if (graph.factors()[k].enabled) AddResidual(k);
+  internal::SolveEngine& Engine() {
+    if (!engine || !options.keep_problem) {
+      engine = std::make_unique<internal::SolveEngine>(&graph, options.solver, true);
     }
+    return *engine;
   }
-
-  void AddResidual(FactorId k) {
-    const Factor& f = graph.factors()[k];
-    std::vector<double*> blocks;
-    for (int slot = 0; slot < f.num_keys(); ++slot) {
-      const std::size_t i = IndexOf(f.keys[static_cast<std::size_t>(slot)]);
-      if (active[i]++ == 0) {
-        const VariableType type = graph.variables()[i].type;
-        if (type == VariableType::kPose2) {
-          problem->AddParameterBlock(Block(i), 3, &pose2_manifold);
-        } else if (type == VariableType::kPose3) {
-          problem->AddParameterBlock(Block(i), 7, &pose3_manifold);
-        } else {
-          problem->AddParameterBlock(Block(i), AmbientSize(type));
-        }
-        constant[i] = 0;
-      }
-      blocks.push_back(Block(i));
-    }
-    residual[k] = problem->AddResidualBlock(
-        internal::MakeCostFunction(f, graph).release(), internal::MakeLoss(f.robust), blocks);
-  }
-
-  // Takes factor k out of the problem, and any variable it leaves without
-  // factors (a block without residuals would make covariances singular).
-  void RemoveResidual(FactorId k) {
-    problem->RemoveResidualBlock(residual[k]);
-    residual[k] = nullptr;
-    const Factor& f = graph.factors()[k];
-    for (int slot = 0; slot < f.num_keys(); ++slot) {
-      const std::size_t i = IndexOf(f.keys[static_cast<std::size_t>(slot)]);
-      if (--active[i] == 0) problem->RemoveParameterBlock(Block(i));
-    }
-  }
-
-  // Holds the gauge (optimizer.h) constant and frees everything else.
-  std::vector<Key> UpdateGauge() {
-    std::vector<Key> gauge = ChooseGauge(graph, options.solver.fixed);
-    std::unordered_set<Key> hold(gauge.begin(), gauge.end());
-    const auto& variables = graph.variables();
-    for (std::size_t i = 0; i < variables.size(); ++i) {
-      if (active[i] == 0) continue;
-      const char want = hold.count(variables[i].id) != 0 ? 1 : 0;
-      if (want == constant[i]) continue;
-      if (want) {
-        problem->SetParameterBlockConstant(Block(i));
-      } else {
-        problem->SetParameterBlockVariable(Block(i));
-      }
-      constant[i] = want;
-    }
-    return gauge;
-  }
-
-  void CopyValuesToGraph() {
-    auto& variables = graph.mutable_variables();
-    for (std::size_t i = 0; i < variables.size(); ++i) variables[i].value = values[i];
-  }
-  void CopyGraphToValues() {
-    const auto& variables = graph.variables();
-    for (std::size_t i = 0; i < variables.size(); ++i) values[i] = variables[i].value;
+  // For covariances: a new engine has no outlier state of its own, so it
+  // takes the loop closures' verdicts from the inlier test at the estimates.
+  internal::SolveEngine& CovarianceEngine() {
+    const bool fresh = !engine || !options.keep_problem;
+    internal::SolveEngine& e = Engine();
+    if (fresh) e.ClassifyLoopsAtCurrentValues();
+    return e;
   }
 
   Optimizer::Summary Solve();
@@ -137,13 +58,17 @@ struct Mapper::Impl {
                                   Key fresh,
                                   VariableType type,
                                   const std::function<Variable()>& place);
-  Result<Eigen::MatrixXd> Covariance(const std::vector<Key>& ids, bool joint);
 };
 
 Optimizer::Summary Mapper::Impl::Solve() {
   const auto start = std::chrono::steady_clock::now();
   Optimizer::Summary summary;
   summary.minimizer = ToString(options.solver.minimizer);
+  if (!status.ok()) {
+    summary.termination = Termination::kInvalidOptions;
+    summary.message = status.message();
+    return summary;
+  }
   for (Key id : options.solver.fixed) {
     if (!graph.HasVariable(id)) {
       summary.termination = Termination::kInvalidGraph;
@@ -152,58 +77,7 @@ Optimizer::Summary Mapper::Impl::Solve() {
       return summary;
     }
   }
-  if (!options.keep_problem || !problem) NewProblem();
-  summary.gauge = UpdateGauge();
-  summary.initial_chi2 = TotalChi2(graph);
-  std::vector<double*> landmark_blocks, pose_blocks;
-  const auto& variables = graph.variables();
-  for (std::size_t i = 0; i < variables.size(); ++i) {
-    if (active[i] == 0 || constant[i]) continue;
-    ++summary.num_variables;
-    (IsPose(variables[i].type) ? pose_blocks : landmark_blocks).push_back(Block(i));
-  }
-  summary.num_factors = static_cast<std::size_t>(problem->NumResidualBlocks());
-  summary.num_residuals = static_cast<std::size_t>(problem->NumResiduals());
-  const bool schur =
-      internal::UseSchur(options.solver.linear_solver, pose_blocks.size(), landmark_blocks.size());
-  const ceres::Solver::Options solver =
-      internal::MakeSolverOptions(options.solver, schur, landmark_blocks, pose_blocks, &summary);
-  if (summary.num_factors > 0 && summary.num_variables > 0) {
-    internal::RunCeres(options.solver, solver, problem.get(), start, &summary);
-  } else {
-    summary.termination = Termination::kConverged;
-    summary.message = "nothing to optimise";
-  }
-  bool finite = true;
-  for (std::size_t i = 0; i < values.size() && finite; ++i) {
-    for (int d = 0; d < AmbientSize(variables[i].type); ++d) {
-      finite = finite && std::isfinite(values[i][static_cast<std::size_t>(d)]);
-    }
-  }
-  if (!finite && summary.ok()) {
-    summary.termination = Termination::kFailure;
-    summary.message = "the solution has non-finite values";
-  }
-  if (summary.ok()) {
-    std::vector<std::array<double, 7>> backup;
-    backup.reserve(variables.size());
-    for (const auto& v : variables) backup.push_back(v.value);
-    CopyValuesToGraph();
-    summary.final_chi2 = TotalChi2(graph);
-    if (!std::isfinite(summary.final_chi2)) {
-      auto& vars = graph.mutable_variables();
-      for (std::size_t i = 0; i < vars.size(); ++i) vars[i].value = backup[i];
-      summary.termination = Termination::kFailure;
-      summary.message = "the final chi2 is not finite";
-    }
-  }
-  if (!summary.ok()) {
-    // Ceres wrote into the blocks; the graph still holds the last good
-    // estimates: put them back.
-    CopyGraphToValues();
-    summary.final_chi2 = summary.initial_chi2;
-  }
-  summary.time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  summary = Engine().Solve(start);
   solves.push_back(summary);
   poses_since_solve = 0;
   return summary;
@@ -226,11 +100,7 @@ Status Mapper::Impl::AddVariable(const Variable& v) {
                                      " has a quaternion of norm " + std::to_string(norm));
     }
   }
-  if (Status s = graph.AddVariable(v); !s.ok()) return s;
-  values.push_back(v.value);
-  active.push_back(0);
-  constant.push_back(0);
-  return Status::Ok();
+  return graph.AddVariable(v);
 }
 
 Result<FactorId> Mapper::Impl::AddFactor(const Factor& f) {
@@ -238,9 +108,7 @@ Result<FactorId> Mapper::Impl::AddFactor(const Factor& f) {
   graph.CheckFactor(f, "factor " + std::to_string(graph.factors().size()), &errors);
   if (!errors.empty()) return Status::InvalidArgument(errors.front());
   const FactorId k = graph.AddFactor(f);
-  residual.push_back(nullptr);
   removed.push_back(0);
-  if (f.enabled && problem) AddResidual(k);
   return k;
 }
 
@@ -281,8 +149,9 @@ Result<FactorId> Mapper::Impl::AddIntroducing(const Factor& f,
   if (!graph.HasVariable(fresh)) {
     std::vector<std::string> errors;
     Graph probe;
-    probe.AddVariable(graph.variable(known));
-    probe.AddVariable(Variable::Uninitialized(fresh, type));
+    // Two distinct ids into an empty graph: these cannot fail.
+    (void)probe.AddVariable(graph.variable(known));
+    (void)probe.AddVariable(Variable::Uninitialized(fresh, type));
     probe.CheckFactor(f, "factor", &errors);
     if (!errors.empty()) return Status::InvalidArgument(errors.front());
     if (IsPose(type)) {
@@ -294,70 +163,17 @@ Result<FactorId> Mapper::Impl::AddIntroducing(const Factor& f,
   return AddFactor(f);
 }
 
-Result<Eigen::MatrixXd> Mapper::Impl::Covariance(const std::vector<Key>& ids, bool joint) {
-  if (ids.empty()) return Status::InvalidArgument("no variables given");
-  if (!options.keep_problem || !problem) NewProblem();
-  UpdateGauge();
-  std::vector<std::size_t> index;
-  std::vector<int> dims;
-  int total = 0;
-  for (Key id : ids) {
-    const Variable* v = graph.FindVariable(id);
-    if (v == nullptr)
-      return Status::InvalidArgument("variable " + std::to_string(id) + " is unknown");
-    const std::size_t i = IndexOf(id);
-    if (active[i] == 0) {
-      return Status::InvalidArgument("variable " + std::to_string(id) +
-                                     " is in no enabled factor: its covariance is not defined");
-    }
-    index.push_back(i);
-    dims.push_back(TangentSize(v->type));
-    total += dims.back();
-  }
-  std::vector<std::pair<const double*, const double*>> pairs;
-  for (std::size_t a = 0; a < index.size(); ++a) {
-    for (std::size_t b = a; b < (joint ? index.size() : a + 1); ++b) {
-      const std::pair<const double*, const double*> pair(Block(index[a]), Block(index[b]));
-      if (std::find(pairs.begin(), pairs.end(), pair) == pairs.end()) pairs.push_back(pair);
-    }
-  }
-  ceres::Covariance::Options covariance_options;
-  covariance_options.algorithm_type = ceres::SPARSE_QR;
-  covariance_options.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
-  covariance_options.num_threads = options.solver.num_threads;
-  ceres::Covariance covariance(covariance_options);
-  if (!covariance.Compute(pairs, problem.get())) {
-    return Status::SolverFailure(
-        "the covariance could not be computed: the problem is rank deficient (is every "
-        "variable constrained and the gauge fixed?)");
-  }
-  // Joint: the full matrix, blocks in the order given; marginals: the
-  // diagonal blocks side by side (rows = the largest tangent size).
-  Eigen::MatrixXd out;
-  if (joint) {
-    out.setZero(total, total);
-  } else {
-    out.setZero(*std::max_element(dims.begin(), dims.end()), total);
-  }
-  std::vector<int> start(index.size(), 0);
-  for (std::size_t a = 1; a < index.size(); ++a) start[a] = start[a - 1] + dims[a - 1];
-  using RowMajor = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
-  for (std::size_t a = 0; a < index.size(); ++a) {
-    for (std::size_t b = a; b < (joint ? index.size() : a + 1); ++b) {
-      RowMajor block(dims[a], dims[b]);
-      covariance.GetCovarianceBlockInTangentSpace(Block(index[a]), Block(index[b]), block.data());
-      const int row = joint ? start[a] : 0;
-      out.block(row, start[b], dims[a], dims[b]) = block;
-      if (joint && a != b) out.block(start[b], start[a], dims[b], dims[a]) = block.transpose();
-    }
-  }
-  return out;
-}
-
 // ---- Mapper.
 
 Mapper::Mapper() : Mapper(Options()) {}
 Mapper::Mapper(Options options) : impl_(std::make_unique<Impl>(std::move(options))) {}
+
+Result<Mapper> Mapper::Create(Options options) {
+  if (Status s = options.Validate(); !s.ok()) return s;
+  return Mapper(std::move(options));
+}
+
+const Status& Mapper::status() const { return impl_->status; }
 Mapper::~Mapper() = default;
 Mapper::Mapper(Mapper&&) noexcept = default;
 Mapper& Mapper::operator=(Mapper&&) noexcept = default;
@@ -444,14 +260,14 @@ Result<FactorId> Mapper::AddOdometry(Key from,
 
 Result<FactorId> Mapper::AddLoopClosure(
     Key from, Key to, const Pose2& z, const Eigen::Matrix3d& information, RobustLoss robust) {
-  Factor f = Factor::BetweenPose2(from, to, z, information);
+  Factor f = Factor::BetweenPose2(from, to, z, information, FactorRole::kLoopClosure);
   f.robust = robust;
   return impl_->AddFactor(f);
 }
 
 Result<FactorId> Mapper::AddLoopClosure(
     Key from, Key to, const Pose3& z, const Matrix6d& information, RobustLoss robust) {
-  Factor f = Factor::BetweenPose3(from, to, z, information);
+  Factor f = Factor::BetweenPose3(from, to, z, information, FactorRole::kLoopClosure);
   f.robust = robust;
   return impl_->AddFactor(f);
 }
@@ -472,6 +288,15 @@ Result<FactorId> Mapper::AddRangeBearing(Key pose,
   });
 }
 
+Result<FactorId> Mapper::AddCustomFactor(std::shared_ptr<const CustomFactor> factor,
+                                         FactorRole role,
+                                         RobustLoss robust) {
+  if (factor == nullptr) return Status::InvalidArgument("AddCustomFactor: no factor given");
+  Factor f = Factor::Custom(std::move(factor), role);
+  f.robust = robust;
+  return impl_->AddFactor(f);
+}
+
 Status Mapper::SetFactorEnabled(FactorId id, bool enabled) {
   Impl& m = *impl_;
   if (id >= m.graph.factors().size()) {
@@ -480,16 +305,8 @@ Status Mapper::SetFactorEnabled(FactorId id, bool enabled) {
   if (m.removed[id]) {
     return Status::InvalidArgument("factor " + std::to_string(id) + " was removed");
   }
-  Factor& f = m.graph.mutable_factors()[id];
-  if (f.enabled == enabled) return Status::Ok();
-  f.enabled = enabled;
-  if (m.problem) {
-    if (enabled) {
-      m.AddResidual(id);
-    } else {
-      m.RemoveResidual(id);
-    }
-  }
+  // The engine follows at the next solve or covariance.
+  m.graph.mutable_factors()[id].enabled = enabled;
   return Status::Ok();
 }
 
@@ -499,15 +316,7 @@ Status Mapper::RemoveFactor(FactorId id) {
   return Status::Ok();
 }
 
-Optimizer::Summary Mapper::Solve() {
-  if (Status s = impl_->options.Validate(); !s.ok()) {
-    Optimizer::Summary summary;
-    summary.termination = Termination::kInvalidGraph;
-    summary.message = s.message();
-    return summary;
-  }
-  return impl_->Solve();
-}
+Optimizer::Summary Mapper::Solve() { return impl_->Solve(); }
 
 const std::vector<Optimizer::Summary>& Mapper::solves() const { return impl_->solves; }
 
@@ -537,23 +346,21 @@ Result<Eigen::Vector3d> Mapper::Point3Estimate(Key id) const {
   return impl_->graph.variable(id).AsPoint3();
 }
 
-Result<Eigen::MatrixXd> Mapper::Marginal(Key id) { return impl_->Covariance({id}, false); }
+Result<Eigen::MatrixXd> Mapper::Marginal(Key id) {
+  if (!impl_->status.ok()) return impl_->status;
+  return impl_->CovarianceEngine().Covariance({id}, false);
+}
 
 Result<std::vector<Eigen::MatrixXd>> Mapper::Marginals(const std::vector<Key>& ids) {
-  Result<Eigen::MatrixXd> side_by_side = impl_->Covariance(ids, false);
+  if (!impl_->status.ok()) return impl_->status;
+  Result<Eigen::MatrixXd> side_by_side = impl_->CovarianceEngine().Covariance(ids, false);
   if (!side_by_side.ok()) return side_by_side.status();
-  std::vector<Eigen::MatrixXd> out;
-  int column = 0;
-  for (Key id : ids) {
-    const int d = TangentSize(impl_->graph.variable(id).type);
-    out.emplace_back(side_by_side.value().block(0, column, d, d));
-    column += d;
-  }
-  return out;
+  return internal::SplitDiagonalBlocks(impl_->graph, ids, *side_by_side);
 }
 
 Result<Eigen::MatrixXd> Mapper::JointMarginal(const std::vector<Key>& ids) {
-  return impl_->Covariance(ids, true);
+  if (!impl_->status.ok()) return impl_->status;
+  return impl_->CovarianceEngine().Covariance(ids, true);
 }
 
 }  // namespace fullslam

@@ -35,6 +35,25 @@ double GncInitialMu(double max_chi2, double cbar2) {
   return denominator > 0.0 ? cbar2 / denominator : -1.0;
 }
 
+GncRound::GncRound(const GncSchedule& schedule, double max_ratio, bool trusted)
+    : schedule_(schedule), mu_(trusted ? 1e9 : GncInitialMu(max_ratio, 1.0)) {}
+
+double GncRound::Weight(double old, double ratio) {
+  const double w = GncTlsWeight(ratio, 1.0, mu_);
+  change_ = std::max(change_, std::abs(w - old));
+  binary_ = binary_ && (w < 1e-6 || w > 1.0 - 1e-6);
+  return w;
+}
+
+bool GncRound::Settled() {
+  ++rounds_;
+  const bool settled = binary_ && change_ < schedule_.weight_tolerance;
+  change_ = 0.0;
+  binary_ = true;
+  if (!settled) mu_ *= schedule_.mu_factor;
+  return settled;
+}
+
 SwitchedCost::SwitchedCost(std::unique_ptr<ceres::CostFunction> inner) : inner_(std::move(inner)) {
   *mutable_parameter_block_sizes() = inner_->parameter_block_sizes();
   mutable_parameter_block_sizes()->push_back(1);

@@ -9,6 +9,8 @@
 
 #include <ceres/ceres.h>
 
+#include "fullslam/backend/optimizer.h"
+
 namespace fullslam::internal {
 
 // Dynamic covariance scaling (Agarwal et al., ICRA 2013): the residual is
@@ -40,6 +42,35 @@ class WeightLoss final : public ceres::LossFunction {
 double GncTlsWeight(double chi2, double cbar2, double mu);
 // μ₀ = c̄² / (2 max χ² − c̄²) (non-positive: every residual is an inlier).
 double GncInitialMu(double max_chi2, double cbar2);
+
+// The one GNC outer loop of the library (the solver's and the robust
+// chordal guess's), on a GncSchedule (optimizer.h): μ from the convex
+// surrogate (or huge, at the TLS end, for a trusted start), weights of each
+// round from the residuals at the last solution, μ ← factor · μ until the
+// weights are binary and settled.
+//   GncRound gnc(schedule, max_ratio, trusted);
+//   while (gnc.Running()) { for each loop: w = gnc.Weight(w, ratio); solve;
+//                           if (gnc.Settled()) break; }
+class GncRound {
+ public:
+  // `max_ratio`: the largest χ²/c̄² at the start.
+  GncRound(const GncSchedule& schedule, double max_ratio, bool trusted);
+  bool Running() const { return mu_ > 0.0 && rounds_ < schedule_.max_rounds; }
+  // The new weight of a residual at χ²/c̄² = `ratio` that had `old` (tracks
+  // the round's largest change and whether every weight is binary).
+  double Weight(double old, double ratio);
+  // Ends the round: true when its weights were binary and changed less than
+  // the tolerance (stop), else μ grows and the next round starts.
+  bool Settled();
+  int rounds() const { return rounds_; }
+
+ private:
+  GncSchedule schedule_;
+  double mu_;
+  int rounds_ = 0;
+  double change_ = 0.0;
+  bool binary_ = true;
+};
 
 // Switchable constraints (Sünderhauf & Protzel, IROS 2012): the residual of
 // `inner` scaled by a switch s ∈ [0, 1], its last parameter block.

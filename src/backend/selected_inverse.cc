@@ -3,12 +3,12 @@
 #include <algorithm>
 #include <vector>
 
-#include <Eigen/SparseCholesky>
 
 namespace fullslam::internal {
 
 bool SelectedInverse::Compute(const Eigen::SparseMatrix<double>& H) {
-  Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>, Eigen::Lower, Eigen::AMDOrdering<int>> ldlt(H);
+  ldlt_ = std::make_shared<Ldlt>(H);
+  const Ldlt& ldlt = *ldlt_;
   if (ldlt.info() != Eigen::Success) return false;
   const Eigen::VectorXd D = ldlt.vectorD();
   if (!(D.minCoeff() > 0.0)) return false;
@@ -69,6 +69,12 @@ bool SelectedInverse::Compute(const Eigen::SparseMatrix<double>& H) {
   }
   permutation_ = ldlt.permutationP().indices();
   return true;
+}
+
+Eigen::VectorXd SelectedInverse::Column(Eigen::Index c) const {
+  Eigen::VectorXd e = Eigen::VectorXd::Zero(Z_.rows());
+  e[c] = 1.0;
+  return ldlt_->solve(e);
 }
 
 std::optional<double> SelectedInverse::Get(Eigen::Index r, Eigen::Index c) const {

@@ -1,7 +1,10 @@
 #include <cmath>
+#include <limits>
+#include <vector>
 
 #include "fullslam/common/check.h"
 #include "fullslam/geometry/range_bearing.h"
+#include "fullslam/graph/custom_factor.h"
 #include "fullslam/graph/factor_errors.h"
 
 namespace fullslam {
@@ -96,7 +99,25 @@ Eigen::Vector2d RangeBearingError(const Pose2& x,
   return {h.x() - z.x(), WrapAngle(h.y() - z.y())};
 }
 
+namespace {
+
+// A custom factor's whitened residual at the graph's values.
+Eigen::VectorXd CustomResidual(const Factor& f, const Graph& graph) {
+  std::vector<const double*> values;
+  for (int slot = 0; slot < f.num_keys(); ++slot) {
+    values.push_back(graph.variable(f.key(slot)).value.data());
+  }
+  Eigen::VectorXd r(f.custom->residual_dim());
+  if (!f.custom->Evaluate(values.data(), r.data(), nullptr)) {
+    r.setConstant(std::numeric_limits<double>::quiet_NaN());
+  }
+  return r;
+}
+
+}  // namespace
+
 Eigen::VectorXd FactorError(const Factor& f, const Graph& graph) {
+  if (f.type == FactorType::kCustom) return CustomResidual(f, graph);
   const Variable& a = graph.variable(f.keys[0]);
   switch (f.type) {
     case FactorType::kPrior:
@@ -144,6 +165,8 @@ Eigen::VectorXd FactorError(const Factor& f, const Graph& graph) {
       return RangeBearingError(a.AsPose2(),
                                graph.variable(f.keys[1]).AsPoint2(),
                                Eigen::Vector2d(f.measurement[0], f.measurement[1]));
+    case FactorType::kCustom:
+      break;
   }
   FULLSLAM_CHECK(false) << "unhandled factor type";
   return {};
@@ -151,6 +174,7 @@ Eigen::VectorXd FactorError(const Factor& f, const Graph& graph) {
 
 double FactorChi2(const Factor& factor, const Graph& graph) {
   const Eigen::VectorXd e = FactorError(factor, graph);
+  if (factor.type == FactorType::kCustom) return e.squaredNorm();
   return e.dot(factor.Information() * e);
 }
 
@@ -160,7 +184,7 @@ double TotalChi2(const Graph& graph) {
     if (!f.enabled) continue;
     bool ready = true;
     for (int slot = 0; slot < f.num_keys(); ++slot) {
-      const Variable* v = graph.FindVariable(f.keys[static_cast<std::size_t>(slot)]);
+      const Variable* v = graph.FindVariable(f.key(slot));
       ready = ready && v != nullptr && v->has_estimate;
     }
     if (ready) chi2 += FactorChi2(f, graph);

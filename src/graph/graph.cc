@@ -8,6 +8,7 @@
 #include <Eigen/Cholesky>
 
 #include "fullslam/common/check.h"
+#include "fullslam/graph/custom_factor.h"
 
 namespace fullslam {
 
@@ -57,8 +58,39 @@ const char* ToString(FactorType type) {
       return "range-bearing 2D";
     case FactorType::kBetweenPoint2:
       return "between XY";
+    case FactorType::kCustom:
+      return "custom";
   }
   return "unknown";
+}
+
+const char* ToString(FactorRole role) {
+  switch (role) {
+    case FactorRole::kOdometry:
+      return "odometry";
+    case FactorRole::kLoopClosure:
+      return "loop_closure";
+    case FactorRole::kLandmark:
+      return "landmark";
+    case FactorRole::kPrior:
+      return "prior";
+    case FactorRole::kOther:
+      return "other";
+  }
+  return "unknown";
+}
+
+Result<FactorRole> FactorRoleFromString(const std::string& name) {
+  for (FactorRole role : {FactorRole::kOdometry,
+                          FactorRole::kLoopClosure,
+                          FactorRole::kLandmark,
+                          FactorRole::kPrior,
+                          FactorRole::kOther}) {
+    if (name == ToString(role)) return role;
+  }
+  return Status::InvalidArgument("unknown factor role '" + name +
+                                 "'; expected one of odometry, loop_closure, landmark, prior, "
+                                 "other");
 }
 
 const char* ToString(RobustKernel kernel) {
@@ -184,11 +216,48 @@ void Variable::SetPoint3(const Eigen::Vector3d& point) {
 
 // ------------------------------------------------------------------ Factor
 
+int Factor::num_keys() const {
+  // A custom factor without its CustomFactor (a caller bug Validate names) has none.
+  if (type == FactorType::kCustom) return custom ? static_cast<int>(custom->keys().size()) : 0;
+  return type == FactorType::kPrior ? 1 : 2;
+}
+
+Key Factor::key(int slot) const {
+  FULLSLAM_CHECK(slot >= 0 && slot < num_keys()) << "slot " << slot << " of " << num_keys();
+  if (type == FactorType::kCustom) return custom->keys()[static_cast<std::size_t>(slot)];
+  return keys[static_cast<std::size_t>(slot)];
+}
+
+Eigen::MatrixXd Factor::Information() const {
+  if (type == FactorType::kCustom) return Eigen::MatrixXd::Identity(dim, dim);
+  return information.topLeftCorner(dim, dim);
+}
+
 namespace {
+// The role a factory gives each type; between factors take theirs as an argument.
+FactorRole DefaultRole(FactorType type) {
+  switch (type) {
+    case FactorType::kPrior:
+      return FactorRole::kPrior;
+    case FactorType::kPosePoint2:
+    case FactorType::kPosePoint3:
+    case FactorType::kRangeBearing2:
+      return FactorRole::kLandmark;
+    case FactorType::kBetweenPose2:
+    case FactorType::kBetweenPose3:
+      return FactorRole::kOdometry;
+    case FactorType::kBetweenPoint2:
+    case FactorType::kCustom:
+      return FactorRole::kOther;
+  }
+  return FactorRole::kOther;
+}
+
 template <int N>
 Factor MakeFactor(FactorType type, Key a, Key b, const Eigen::Matrix<double, N, N>& information) {
   Factor f;
   f.type = type;
+  f.role = DefaultRole(type);
   f.keys = {a, b};
   f.dim = N;
   f.information.topLeftCorner<N, N>() = information;
@@ -202,17 +271,33 @@ void StorePose3(const Pose3& z, std::array<double, 7>* out) {
 }
 }  // namespace
 
-Factor Factor::BetweenPose2(Key from, Key to, const Pose2& z, const Eigen::Matrix3d& information) {
+Factor Factor::BetweenPose2(
+    Key from, Key to, const Pose2& z, const Eigen::Matrix3d& information, FactorRole role) {
   Factor f = MakeFactor<3>(FactorType::kBetweenPose2, from, to, information);
+  f.role = role;
   f.measurement[0] = z.x();
   f.measurement[1] = z.y();
   f.measurement[2] = z.theta();
   return f;
 }
 
-Factor Factor::BetweenPose3(Key from, Key to, const Pose3& z, const Matrix6d& information) {
+Factor Factor::BetweenPose3(
+    Key from, Key to, const Pose3& z, const Matrix6d& information, FactorRole role) {
   Factor f = MakeFactor<6>(FactorType::kBetweenPose3, from, to, information);
+  f.role = role;
   StorePose3(z, &f.measurement);
+  return f;
+}
+
+Factor Factor::Custom(std::shared_ptr<const CustomFactor> custom, FactorRole role) {
+  FULLSLAM_CHECK(custom != nullptr) << "Factor::Custom needs a factor";
+  Factor f;
+  f.type = FactorType::kCustom;
+  f.role = role;
+  f.dim = custom->residual_dim();
+  const auto& keys = custom->keys();
+  f.keys = {keys[0], keys.size() > 1 ? keys[1] : keys[0]};
+  f.custom = std::move(custom);
   return f;
 }
 
@@ -359,12 +444,16 @@ std::vector<int> Graph::ConnectedComponents(int* num_components) const {
     return a;
   };
   for (const auto& f : factors_) {
-    if (!f.enabled || f.num_keys() < 2) continue;
-    auto a = index_.find(f.keys[0]);
-    auto b = index_.find(f.keys[1]);
-    if (a == index_.end() || b == index_.end()) continue;
-    const std::size_t ra = find(a->second), rb = find(b->second);
-    if (ra != rb) parent[std::max(ra, rb)] = std::min(ra, rb);
+    if (!f.enabled) continue;
+    if (f.num_keys() == 0) continue;
+    auto a = index_.find(f.key(0));
+    if (a == index_.end()) continue;
+    for (int slot = 1; slot < f.num_keys(); ++slot) {
+      auto b = index_.find(f.key(slot));
+      if (b == index_.end()) continue;
+      const std::size_t ra = find(a->second), rb = find(b->second);
+      if (ra != rb) parent[std::max(ra, rb)] = std::min(ra, rb);
+    }
   }
   std::vector<int> component(n, -1);
   std::vector<int> root_label(n, -1);
@@ -416,6 +505,8 @@ bool TypeMatches(const Factor& f, int slot, VariableType type) {
       return type == (slot == 0 ? VariableType::kPose3 : VariableType::kPoint3);
     case FactorType::kBetweenPoint2:
       return type == VariableType::kPoint2;
+    case FactorType::kCustom:
+      return type == f.custom->types()[static_cast<std::size_t>(slot)];
   }
   return false;
 }
@@ -425,13 +516,17 @@ bool TypeMatches(const Factor& f, int slot, VariableType type) {
 void Graph::CheckFactor(const Factor& f,
                         const std::string& label,
                         std::vector<std::string>* errors) const {
-  const std::string name = label + " (" + ToString(f.type) + " " + std::to_string(f.keys[0]) +
-                           (f.num_keys() == 2 ? " " + std::to_string(f.keys[1]) : "") + ")";
+  if (f.type == FactorType::kCustom && f.custom == nullptr) {
+    errors->push_back(label + " (custom) has no CustomFactor");
+    return;
+  }
+  std::string name = label + " (" + ToString(f.type);
+  for (int slot = 0; slot < f.num_keys(); ++slot) name += " " + std::to_string(f.key(slot));
+  name += ")";
   for (int slot = 0; slot < f.num_keys(); ++slot) {
-    auto it = index_.find(f.keys[static_cast<std::size_t>(slot)]);
+    auto it = index_.find(f.key(slot));
     if (it == index_.end()) {
-      errors->push_back(name + " refers to missing variable " +
-                        std::to_string(f.keys[static_cast<std::size_t>(slot)]));
+      errors->push_back(name + " refers to missing variable " + std::to_string(f.key(slot)));
       continue;
     }
     if (!TypeMatches(f, slot, variables_[it->second].type)) {
@@ -440,13 +535,17 @@ void Graph::CheckFactor(const Factor& f,
                         ToString(variables_[it->second].type) + ")");
     }
   }
-  if (f.num_keys() == 2 && f.keys[0] == f.keys[1]) {
-    errors->push_back(name + " connects a variable to itself");
+  for (int a = 0; a < f.num_keys(); ++a) {
+    for (int b = a + 1; b < f.num_keys(); ++b) {
+      if (f.key(a) == f.key(b)) errors->push_back(name + " connects a variable to itself");
+    }
   }
-  if (!AllFinite(f.measurement.data(), 7))
-    errors->push_back(name + " has a non-finite measurement");
-  const std::string info_problem = CheckInformation(f.Information());
-  if (!info_problem.empty()) errors->push_back(name + ": " + info_problem);
+  if (f.type != FactorType::kCustom) {
+    if (!AllFinite(f.measurement.data(), 7))
+      errors->push_back(name + " has a non-finite measurement");
+    const std::string info_problem = CheckInformation(f.Information());
+    if (!info_problem.empty()) errors->push_back(name + ": " + info_problem);
+  }
   if (f.type == FactorType::kPosePoint3 && se3_offsets_.count(f.offset_id) == 0) {
     errors->push_back(name + " uses undefined PARAMS_SE3OFFSET " + std::to_string(f.offset_id));
   }
@@ -472,7 +571,7 @@ ValidationReport Graph::Validate() const {
   for (std::size_t i = 0; i < factors_.size(); ++i) {
     const Factor& f = factors_[i];
     for (int slot = 0; slot < f.num_keys(); ++slot) {
-      auto it = index_.find(f.keys[static_cast<std::size_t>(slot)]);
+      auto it = index_.find(f.key(slot));
       if (it != index_.end()) touched[it->second] = 1;
     }
     CheckFactor(f, "factor " + std::to_string(i), &report.errors);

@@ -15,6 +15,8 @@
 #include <Eigen/LU>
 
 #include "fullslam/io/graph_io.h"
+
+#include "fullslam/graph/custom_factor.h"
 #include "io/text_parsing.h"
 
 namespace fullslam {
@@ -44,6 +46,8 @@ VariableType ExpectedType(const Factor& f, int slot) {
       return slot == 0 ? VariableType::kPose3 : VariableType::kPoint3;
     case FactorType::kBetweenPoint2:
       return VariableType::kPoint2;
+    case FactorType::kCustom:  // The readers make none.
+      return f.custom->types()[static_cast<std::size_t>(slot)];
   }
   return VariableType::kPose2;
 }
@@ -194,7 +198,14 @@ class Parser {
     }
     doc_.lines.push_back({GraphDocument::LineKind::kFactor, doc_.graph.factors().size()});
     factor_lines_.push_back(line_);
-    doc_.graph.AddFactor(f);
+    const std::size_t k = doc_.graph.AddFactor(f);
+    // The files do not say what an edge is: a pose–pose edge between
+    // consecutive ids is odometry, any other a loop closure (graph_io.h).
+    if (f.type == FactorType::kBetweenPose2 || f.type == FactorType::kBetweenPose3) {
+      const bool consecutive = f.keys[1] - f.keys[0] == 1 || f.keys[0] - f.keys[1] == 1;
+      doc_.graph.mutable_factors()[k].role =
+          consecutive ? FactorRole::kOdometry : FactorRole::kLoopClosure;
+    }
     return Status::Ok();
   }
 

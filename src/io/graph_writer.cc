@@ -71,6 +71,8 @@ void WriteVariable(const Variable& v, LineWriter* w) {
 void WriteFactor(const Factor& f, LineWriter* w) {
   const double* z = f.measurement.data();
   switch (f.type) {
+    case FactorType::kCustom:  // Refused by WriteG2o before any line.
+      break;
     case FactorType::kBetweenPose2:
       w->Tag("EDGE_SE2").Id(f.keys[0]).Id(f.keys[1]).Numbers(z, 3).UpperTriangle(f.information, 3);
       break;
@@ -159,8 +161,16 @@ GraphDocument DocumentFromGraph(Graph graph) {
 }
 
 Status WriteG2o(const GraphDocument& doc, std::ostream& out) {
-  LineWriter w(out);
   const Graph& graph = doc.graph;
+  // Checked before the first line, so a refused graph writes nothing.
+  for (const auto& line : doc.lines) {
+    if (line.kind == GraphDocument::LineKind::kFactor &&
+        graph.factors()[line.index].type == FactorType::kCustom) {
+      return Status::InvalidArgument("factor " + std::to_string(line.index) +
+                                     " is a custom factor: the g2o format has no line for it");
+    }
+  }
+  LineWriter w(out);
   std::vector<char> has_line(graph.variables().size(), 0);
   for (const auto& line : doc.lines) {
     if (line.kind == GraphDocument::LineKind::kVariable) has_line[line.index] = 1;

@@ -40,7 +40,7 @@ Graph GridWalk2d(int n, double noise, std::vector<Pose2>* truth, unsigned seed =
   for (int i = 40; i < n; i += 3) {
     const Pose2 d =
         (*truth)[static_cast<std::size_t>(i - 40)].Between((*truth)[static_cast<std::size_t>(i)]);
-    graph.AddFactor(Factor::BetweenPose2(i - 40, i, d, info));
+    graph.AddFactor(Factor::BetweenPose2(i - 40, i, d, info, FactorRole::kLoopClosure));
   }
   return graph;
 }
@@ -61,8 +61,12 @@ TEST_P(OutlierMethods, RejectAGrossFalseLoopClosure) {
   Graph graph = GridWalk2d(120, 0.01, &truth);
   Graph clean = graph;
   // One gross false loop closure: "pose 100 is 1 m ahead of pose 5".
-  const std::size_t false_loop = graph.AddFactor(Factor::BetweenPose2(
-      5, 100, Pose2(1.0, 0.0, 0.0), Eigen::Vector3d(100, 100, 1000).asDiagonal()));
+  const std::size_t false_loop =
+      graph.AddFactor(Factor::BetweenPose2(5,
+                                           100,
+                                           Pose2(1.0, 0.0, 0.0),
+                                           Eigen::Vector3d(100, 100, 1000).asDiagonal(),
+                                           FactorRole::kLoopClosure));
   Optimizer::Options options;
   options.outliers = GetParam();
   const Optimizer::Summary s = Optimizer(options).Optimize(&graph);
@@ -99,7 +103,8 @@ TEST(OutlierMethods, GncVerificationRejectsAFalseLoopTheGuessWasBentTo) {
     if (i > 0) graph.AddFactor(Factor::BetweenPose2(i - 1, i, Pose2(1, 0, 0), odometry));
   }
   // The only loop: 3 m too long, and confident.
-  graph.AddFactor(Factor::BetweenPose2(0, 29, Pose2(32, 0, 0), 1e4 * Eigen::Matrix3d::Identity()));
+  graph.AddFactor(Factor::BetweenPose2(
+      0, 29, Pose2(32, 0, 0), 1e4 * Eigen::Matrix3d::Identity(), FactorRole::kLoopClosure));
   ASSERT_TRUE(Optimizer().Optimize(&graph).ok());  // The guess: least squares, bent.
   ASSERT_GT(graph.variable(29).AsPose2().x(), 31.5);
   for (int rounds : {0, 10}) {
@@ -107,6 +112,7 @@ TEST(OutlierMethods, GncVerificationRejectsAFalseLoopTheGuessWasBentTo) {
     Optimizer::Options options;
     options.outliers = OutlierMethod::kGnc;
     options.gnc_trust_initial_guess = true;
+    options.gnc_starts = 1;  // The bent guess alone (a second start would undo the bend).
     options.gnc_verify_rounds = rounds;
     const Optimizer::Summary s = Optimizer(options).Optimize(&g);
     ASSERT_TRUE(s.ok()) << s.message;
@@ -128,7 +134,8 @@ TEST(OutlierMethods, TlsCostCapsOnlyTheLoopClosures) {
   for (int i = 0; i < 3; ++i) ASSERT_TRUE(graph.AddVariable(Variable::FromPose2(i, Pose2())).ok());
   graph.AddFactor(Factor::BetweenPose2(0, 1, Pose2(2, 0, 0), information));   // χ² 4
   graph.AddFactor(Factor::BetweenPose2(1, 2, Pose2(0, 3, 0), information));   // χ² 9
-  graph.AddFactor(Factor::BetweenPose2(0, 2, Pose2(10, 0, 0), information));  // loop, χ² 100
+  graph.AddFactor(Factor::BetweenPose2(
+      0, 2, Pose2(10, 0, 0), information, FactorRole::kLoopClosure));  // χ² 100
   const double bound = 11.344866730144373;                                    // χ²₃(0.99).
   EXPECT_NEAR(TlsCost(graph), 4 + 9 + bound, 1e-9);
   EXPECT_NEAR(TotalChi2(graph), 113, 1e-9);
@@ -137,8 +144,11 @@ TEST(OutlierMethods, TlsCostCapsOnlyTheLoopClosures) {
 TEST(OutlierMethods, PlainLeastSquaresIsPulledByTheFalseLoop) {
   std::vector<Pose2> truth;
   Graph graph = GridWalk2d(120, 0.01, &truth);
-  graph.AddFactor(Factor::BetweenPose2(
-      5, 100, Pose2(1.0, 0.0, 0.0), Eigen::Vector3d(100, 100, 1000).asDiagonal()));
+  graph.AddFactor(Factor::BetweenPose2(5,
+                                       100,
+                                       Pose2(1.0, 0.0, 0.0),
+                                       Eigen::Vector3d(100, 100, 1000).asDiagonal(),
+                                       FactorRole::kLoopClosure));
   const Optimizer::Summary s = Optimizer().Optimize(&graph);
   ASSERT_TRUE(s.ok());
   EXPECT_GT(MaxTranslationError(graph, truth), 1.0);  // What the methods above avoid.
@@ -220,7 +230,8 @@ TEST(Initialization, ChordalRecoversExactRotationsOnANoiseFree3dGraph) {
         i - 5,
         i,
         truth[static_cast<std::size_t>(i - 5)].Between(truth[static_cast<std::size_t>(i)]),
-        info));
+        info,
+        FactorRole::kLoopClosure));
   }
   auto report = Initialize(&graph, InitMethod::kChordal, {0});
   ASSERT_TRUE(report.ok()) << report.status().ToString();
@@ -238,7 +249,8 @@ TEST(Initialization, OdometryChainsConsecutivePosesBeforeLoops) {
   // place pose 45 through it; the odometry chain does not.
   graph.mutable_factors().insert(
       graph.mutable_factors().begin(),
-      Factor::BetweenPose2(0, 45, Pose2(50, 50, 1), Eigen::Matrix3d::Identity()));
+      Factor::BetweenPose2(
+          0, 45, Pose2(50, 50, 1), Eigen::Matrix3d::Identity(), FactorRole::kLoopClosure));
   auto report = Initialize(&graph, InitMethod::kOdometry, {0});
   ASSERT_TRUE(report.ok());
   EXPECT_LT(MaxTranslationError(graph, truth), 1e-9);

@@ -79,10 +79,14 @@ int RunCorrupt(const CorruptArgs& args) {
     if (is_3d) {
       Eigen::Quaterniond q(gauss(rng), gauss(rng), gauss(rng), gauss(rng));  // Uniform on SO(3).
       q.normalize();
-      f = Factor::BetweenPose3(a, b, Pose3(q, t), reference.information);
+      f = Factor::BetweenPose3(
+          a, b, Pose3(q, t), reference.information, FactorRole::kLoopClosure);
     } else {
-      f = Factor::BetweenPose2(
-          a, b, Pose2(t.x(), t.y(), M_PI * unit(rng)), reference.information.topLeftCorner<3, 3>());
+      f = Factor::BetweenPose2(a,
+                               b,
+                               Pose2(t.x(), t.y(), M_PI * unit(rng)),
+                               reference.information.topLeftCorner<3, 3>(),
+                               FactorRole::kLoopClosure);
     }
     const std::size_t index = graph.AddFactor(f);
     doc.lines.push_back({GraphDocument::LineKind::kFactor, index});

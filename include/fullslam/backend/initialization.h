@@ -7,8 +7,8 @@
 //    (x_j = x_i ⊕ z forwards, x_i = x_j ⊕ z⁻¹ backwards); each landmark from
 //    its first observation by a reached pose (inverse sensor model); a
 //    variable with a prior and no estimate starts at the prior.
-//  - kOdometry: the poses chained along the odometry (between factors of
-//    consecutive ids), loop closures only for what odometry cannot reach.
+//  - kOdometry: the poses chained along the odometry (between factors whose
+//    role is odometry), loop closures only for what odometry cannot reach.
 //  - kChordal: InitializeChordal below.
 //  - kAuto: the file's values when they are complete and no worse (χ²) than
 //    the spanning tree's; otherwise the lower-χ² of the spanning tree and
@@ -19,6 +19,7 @@
 #include <string>
 #include <vector>
 
+#include "fullslam/backend/optimizer.h"
 #include "fullslam/common/status.h"
 #include "fullslam/graph/graph.h"
 
@@ -38,16 +39,18 @@ struct InitReport {
 };
 
 // Sets every variable's estimate by `method`; `gauge` roots the tree
-// (ChooseGauge in optimizer.h). `robust_chordal`: see InitializeChordal.
+// (ChooseGauge in optimizer.h). `robust_chordal`, `schedule`: see
+// InitializeChordal.
 Result<InitReport> Initialize(Graph* graph,
                               InitMethod method,
                               const std::vector<Key>& gauge,
-                              bool robust_chordal = false);
+                              bool robust_chordal = false,
+                              const GncSchedule& schedule = GncSchedule());
 
 // The spanning-tree guess alone, overwriting estimates of all non-root
 // variables it reaches. Returns the number of variables it could not reach.
-// With `odometry_first` the tree grows over odometry (between factors of
-// consecutive ids) before loop closures; `all_roots` gets every pose the
+// With `odometry_first` the tree grows over odometry (between factors that
+// are not loop closures) before loop closures; `all_roots` gets every pose the
 // tree grew from (the given roots and those of parts they do not reach).
 std::size_t InitializeSpanningTree(Graph* graph,
                                    const std::vector<Key>& roots,
@@ -64,8 +67,13 @@ std::size_t InitializeSpanningTree(Graph* graph,
 // by its translation block. `roots` are held at their values. With
 // `robust`, each of the linear problems weighs the loop closures by
 // graduated non-convexity with the truncated least-squares cost (bound: the
-// 99% chi-square quantile), so false loop closures do not bend the guess.
-Status InitializeChordal(Graph* graph, const std::vector<Key>& roots, bool robust = false);
+// 99% chi-square quantile) on `schedule` — the solver's schedule type, one
+// GNC loop for both (outliers.h) — so false loop closures do not bend the
+// guess. Loop closures are the factors whose role says so (graph.h).
+Status InitializeChordal(Graph* graph,
+                         const std::vector<Key>& roots,
+                         bool robust = false,
+                         const GncSchedule& schedule = GncSchedule());
 
 }  // namespace fullslam
 

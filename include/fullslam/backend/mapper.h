@@ -10,17 +10,26 @@
 //  - a pose added by AddOdometry starts at the odometry chained off the
 //    current estimate of the pose it follows; a landmark first seen by
 //    AddRangeBearing starts at the inverse range–bearing of that sighting;
-//  - the cost, manifolds and gauge are Optimizer's (optimizer.h): the
+//  - the engine is Optimizer's (optimizer.h; one implementation,
+//    src/backend/problem.h): the same cost, manifolds, gauge (the
 //    smallest-id pose of each part without a fixed variable or a prior is
-//    held, so a pipeline need not fix anything;
+//    held, so a pipeline need not fix anything), every outlier method of
+//    Options::solver.outliers on the loop closures (AddLoopClosure, or any
+//    factor whose role is kLoopClosure) with its state kept between solves
+//    (GNC weights, switch values), and the same marginal covariances;
 //  - every call checks its input (keys, types, finite values, SPD
 //    information) and on an error changes nothing;
+//  - options are checked when the Mapper is built: status() says what is
+//    wrong, and Solve() then returns Termination::kInvalidOptions;
 //  - a failed solve leaves every estimate as it was;
-//  - covariances are Ceres's Covariance (SPARSE_QR with SuiteSparse) of the
-//    tangent at the current estimate, with the gauge's variables held
-//    (their covariance is zero): Pose2 (x, y, θ); Pose3 (δt in the world
-//    frame, δθ on the right, pose3.h); points in the world frame.
+//  - covariances: Optimizer::Marginals (a selected inverse of JᵀJ at the
+//    current estimate, the gauge's variables held: their covariance is
+//    zero), tangent layout Pose2 (x, y, θ); Pose3 (δt in the world frame,
+//    δθ on the right, pose3.h); points in the world frame. Loop closures
+//    the last solve's outlier method switched off are left out.
 // Factor ids are indices into graph().factors(); they never change.
+// Thread-safety: none; one Mapper, one thread at a time (a solve may use
+// Options::solver.num_threads inside). Different Mappers are independent.
 // Ceres stays behind this header: no Ceres type appears in it.
 #ifndef FULLSLAM_BACKEND_MAPPER_H_
 #define FULLSLAM_BACKEND_MAPPER_H_
@@ -58,7 +67,10 @@ class Mapper {
   };
 
   Mapper();
+  // Keeps the options as given; status() says whether they are valid.
   explicit Mapper(Options options);
+  // The same, or the options' error at once.
+  static Result<Mapper> Create(Options options);
   // Starts from an existing graph (every variable must have an estimate).
   static Result<Mapper> FromGraph(const Graph& graph, Options options);
   ~Mapper();
@@ -66,6 +78,9 @@ class Mapper {
   Mapper& operator=(Mapper&&) noexcept;
   Mapper(const Mapper&) = delete;
   Mapper& operator=(const Mapper&) = delete;
+
+  // OK, or what is wrong with the options (then nothing is solved).
+  const Status& status() const;
 
   // ---- Variables. Fail on a duplicate id or a non-finite value.
   Status AddPose(Key id, const Pose2& initial);
@@ -86,8 +101,8 @@ class Mapper {
                                const Pose2& z,
                                const Eigen::Matrix3d& information);
   Result<FactorId> AddOdometry(Key from, Key to, const Pose3& z, const Matrix6d& information);
-  // A loop closure between two poses already added, with an optional
-  // robust kernel.
+  // A loop closure between two poses already added (role kLoopClosure: the
+  // outlier method may reject it), with an optional robust kernel.
   Result<FactorId> AddLoopClosure(
       Key from, Key to, const Pose2& z, const Eigen::Matrix3d& information, RobustLoss robust = {});
   Result<FactorId> AddLoopClosure(
@@ -100,7 +115,11 @@ class Mapper {
                                    double bearing_rad,
                                    const Eigen::Matrix2d& information,
                                    RobustLoss robust = {});
-  // Takes a factor out of the solve (true) or puts it back (false).
+  // A user-defined residual (custom_factor.h) on variables already added.
+  Result<FactorId> AddCustomFactor(std::shared_ptr<const CustomFactor> factor,
+                                   FactorRole role = FactorRole::kOther,
+                                   RobustLoss robust = {});
+  // Puts a factor in the solve (true) or takes it out (false).
   Status SetFactorEnabled(FactorId id, bool enabled);
   // Disables the factor for good: it stays in graph() (disabled) and cannot
   // be enabled again.

@@ -10,7 +10,16 @@
 //    pose with the smallest id is held constant (as g2o holds its first
 //    vertex). A graph with a free gauge is never handed to Ceres;
 //  - the graph is only changed when the solve succeeds: on a failure (NaN,
-//    divergence, interruption) the graph keeps its input values.
+//    divergence, interruption) the graph keeps its input values;
+//  - outlier methods act on the factors whose role is kLoopClosure (graph.h);
+//  - options are checked when the Optimizer is built: invalid ones make
+//    every Optimize() return Termination::kInvalidOptions naming the field
+//    and the value (status() says so at once).
+// Optimizer and Mapper (mapper.h) share one engine (src/backend/problem.h):
+// the same cost, gauge, outlier methods and marginal covariances.
+// Thread-safety: an Optimizer is immutable after construction; Optimize()
+// on different graphs may run concurrently; one graph must not be touched
+// while it is optimised.
 // Ceres stays behind this header: no Ceres type appears in it.
 #ifndef FULLSLAM_BACKEND_OPTIMIZER_H_
 #define FULLSLAM_BACKEND_OPTIMIZER_H_
@@ -49,6 +58,7 @@ enum class Termination {
   kFailure,        // Ceres failed or produced non-finite values; graph unchanged.
   kUserAbort,      // The callback asked to stop; graph unchanged.
   kInvalidGraph,   // Validation failed; nothing was solved.
+  kInvalidOptions, // The options are out of range (the message names which).
 };
 const char* ToString(Termination termination);
 
@@ -69,6 +79,16 @@ enum class OutlierMethod {
 const char* ToString(OutlierMethod method);
 Result<OutlierMethod> OutlierMethodFromString(const std::string& name);
 
+// The schedule of graduated non-convexity — one for every GNC loop of the
+// library: the solver's outer loop and the robust chordal guess.
+struct GncSchedule {
+  double mu_factor = 1.4;  // μ ← factor · μ per round (> 1).
+  int max_rounds = 100;    // Rounds at most (≥ 1).
+  // Settled when every weight is within 1e-6 of 0 or 1 and none changed by
+  // this much in the last round (> 0).
+  double weight_tolerance = 1e-6;
+};
+
 // The truncated-least-squares cost of the graph's current values: the χ² of
 // every factor, a loop closure's capped at the chi-square quantile of
 // `inlier_probability` for its dimension (what GNC minimises; compares two
@@ -84,6 +104,7 @@ class Optimizer {
     double trust_region_radius = 0.0;
     bool step_accepted = false;
     double time_s = 0.0;  // Since the solve started.
+    int start = 0;        // GNC from two starts: 0 the first, 1 the second.
   };
 
   struct Options {
@@ -119,13 +140,18 @@ class Optimizer {
     double inlier_probability = 0.99;
     double dcs_phi = 1.0;       // Φ of DCS.
     double switch_sigma = 1.0;  // σ of the switch prior.
-    int gnc_max_rounds = 100;   // GNC re-solves at most.
+    GncSchedule gnc_schedule;   // GNC's rounds (and the robust chordal guess's).
     // GNC starts at its TLS end (μ huge: weights = the inlier test at the
     // initial guess, re-tested after each solve) instead of the convex
     // surrogate: for a guess that false loops did not bend (the robust
     // chordal guess, initialization.h; `fullslam optimize` sets it then).
     bool gnc_trust_initial_guess = false;
-    double gnc_mu_factor = 1.4;  // μ ← factor · μ per round.
+    // With a trusted guess, GNC solves from 2 starts: the guess (trusted)
+    // and the odometry chain (the convex surrogate) — the false loops can
+    // corrupt the guess, or its inlier test lock out true loops — the one
+    // with the lower TLS cost first; the solution with the lower final TLS
+    // cost (what GNC minimises) is kept. 1: the guess alone.
+    int gnc_starts = 2;
     // After GNC: reject, one at a time, accepted loops whose deletion χ²
     // (what removing them takes off the cost, from the joint marginal of
     // their poses) exceeds this quantile — each such flip lowers the TLS
@@ -176,6 +202,15 @@ class Optimizer {
     double final_tls_cost = 0.0;
     int outlier_rounds = 0;             // GNC rounds run.
     int outlier_verify_rejections = 0;  // Loops the GNC verification rejected.
+    // GNC from two starts (Options::gnc_starts): the TLS cost of each guess
+    // and of each solution, in the order solved, and which was kept (-1:
+    // one start).
+    std::vector<double> gnc_start_guess_tls;
+    std::vector<double> gnc_start_final_tls;
+    int gnc_start_kept = -1;
+    // What a user should know about how the solve went (one line each):
+    // the two GNC starts, for instance.
+    std::vector<std::string> notes;
 
     bool ok() const {
       return termination == Termination::kConverged || termination == Termination::kNoConvergence;
@@ -187,17 +222,41 @@ class Optimizer {
   };
 
   Optimizer();
+  // Validates `options` (status() says the result).
   explicit Optimizer(Options options);
+
+  // OK, or what is wrong with the options (then Optimize() does nothing).
+  const Status& status() const { return status_; }
 
   // Solves `graph` in place: every variable must have an estimate
   // (initialization.h gives them one). Returns the summary; estimates are
   // written back only when summary.ok().
   Summary Optimize(Graph* graph) const;
 
+  // Marginal covariances at the graph's current values (usually after
+  // Optimize), with the gauge held (its variables' covariance is zero): the
+  // Gauss–Newton information JᵀJ (robust weights applied, loop closures
+  // that the outlier method has not switched off included) inverted on its
+  // sparsity pattern by one sparse factorisation (a selected inverse), each
+  // off-pattern entry by a solve. Tangent layout: Pose2 (x, y, θ); Pose3
+  // (δt in the world frame, δθ on the right, pose3.h); points the world
+  // frame. With GNC the factors weighed are those GNC would keep at these
+  // values (its TLS inlier test). Mapper::Marginals is the same function.
+  Result<std::vector<Eigen::MatrixXd>> Marginals(const Graph& graph,
+                                                 const std::vector<Key>& ids) const;
+  // The joint covariance of `ids`, blocks in the order given.
+  Result<Eigen::MatrixXd> JointMarginal(const Graph& graph, const std::vector<Key>& ids) const;
+
   const Options& options() const { return options_; }
 
  private:
+  Summary OptimizeFromTwoStarts(Graph* graph) const;
+  Result<Eigen::MatrixXd> JointOrDiagonal(const Graph& graph,
+                                          const std::vector<Key>& ids,
+                                          bool joint) const;
+
   Options options_;
+  Status status_;
 };
 
 // The gauge Optimizer would pick: `extra` plus fixed variables, then the

@@ -3,12 +3,18 @@
 // Status and Result<T>: how every public operation that can fail on user
 // input (files, options, flags) reports the failure. A Status carries a code
 // and a human message; the message already names the file, line, token and
-// what was expected where those apply (DESIGN.md, "Errors and results").
-// Nothing here aborts or prints.
+// what was expected where those apply (docs/design.md, "Errors").
+// Both are [[nodiscard]]: a Status or Result that is ignored does not
+// compile under the project's warnings. Reading the value of a Result that
+// holds an error is a caller bug: value(), * and -> abort with the error's
+// message (FULLSLAM_CHECK), never dereference an empty optional.
+// Thread-safety: values; const access from many threads is safe.
 #ifndef FULLSLAM_COMMON_STATUS_H_
 #define FULLSLAM_COMMON_STATUS_H_
 
 #include <optional>
+
+#include "fullslam/common/check.h"
 #include <string>
 #include <utility>
 
@@ -26,7 +32,7 @@ enum class StatusCode {
 
 const char* ToString(StatusCode code);
 
-class Status {
+class [[nodiscard]] Status {
  public:
   Status() = default;  // OK.
   Status(StatusCode code, std::string message) : code_(code), message_(std::move(message)) {}
@@ -64,22 +70,35 @@ class Status {
 
 // A value or the Status that explains why there is none.
 template <typename T>
-class Result {
+class [[nodiscard]] Result {
  public:
   Result(T value) : value_(std::move(value)) {}          // NOLINT: implicit by design.
-  Result(Status status) : status_(std::move(status)) {}  // NOLINT
+  // An error; an OK status carries no value, so it is a caller bug here.
+  Result(Status status) : status_(std::move(status)) {  // NOLINT
+    FULLSLAM_CHECK(!status_.ok()) << "Result built from an OK Status without a value";
+  }
 
   bool ok() const { return status_.ok(); }
   const Status& status() const { return status_; }
-  const T& value() const& { return *value_; }
-  T& value() & { return *value_; }
-  T&& value() && { return std::move(*value_); }
-  const T& operator*() const& { return *value_; }
-  T& operator*() & { return *value_; }
-  const T* operator->() const { return &*value_; }
-  T* operator->() { return &*value_; }
+  // The value; aborts with the error's message when there is none.
+  const T& value() const& { return Checked(); }
+  T& value() & { return Checked(); }
+  T&& value() && { return std::move(Checked()); }
+  const T& operator*() const& { return Checked(); }
+  T& operator*() & { return Checked(); }
+  const T* operator->() const { return &Checked(); }
+  T* operator->() { return &Checked(); }
 
  private:
+  const T& Checked() const {
+    FULLSLAM_CHECK(value_.has_value()) << "Result::value() on an error: " << status_.ToString();
+    return *value_;
+  }
+  T& Checked() {
+    FULLSLAM_CHECK(value_.has_value()) << "Result::value() on an error: " << status_.ToString();
+    return *value_;
+  }
+
   Status status_;
   std::optional<T> value_;
 };

@@ -58,7 +58,8 @@ Eigen::Vector2d RangeBearingError(const Pose2& x,
                                   Eigen::Matrix2d* J_e_l = nullptr);
 
 // The unwhitened error of `factor` at the graph's current values (its
-// variables must exist and have estimates) and χ² = eᵀ Ω e.
+// variables must exist and have estimates) and χ² = eᵀ Ω e. A custom factor's
+// error is its whitened residual (NaN where it cannot be evaluated), χ² = ‖r‖².
 Eigen::VectorXd FactorError(const Factor& factor, const Graph& graph);
 double FactorChi2(const Factor& factor, const Graph& graph);
 // Σ χ² over enabled factors whose variables all have estimates.

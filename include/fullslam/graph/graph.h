@@ -3,15 +3,21 @@
 // The factor graph: plain data. Variables (Pose2, Pose3, Point2, Point3)
 // keyed by integer id, each with a value, a fixed flag and whether it has an
 // estimate yet; factors (prior, between SE2/SE3, pose–point 2D/3D,
-// range–bearing 2D), each with its measurement and information matrix.
+// range–bearing 2D, and user-defined ones: custom_factor.h), each with its
+// measurement, information matrix and role (what it is: odometry, loop
+// closure, landmark sighting, prior — outlier methods act on loop closures
+// only, by role, never by id arithmetic).
 // Solvers read a Graph and write estimates back; nothing here knows about
 // Ceres. Validate() names everything wrong with a graph before a solver sees it.
+// Thread-safety: plain data; concurrent const access is safe, any mutation
+// needs exclusive access.
 #ifndef FULLSLAM_GRAPH_GRAPH_H_
 #define FULLSLAM_GRAPH_GRAPH_H_
 
 #include <array>
 #include <cstdint>
 #include <map>
+#include <memory>
 #include <string>
 #include <unordered_map>
 #include <vector>
@@ -68,8 +74,25 @@ enum class FactorType {
   kPosePoint3,     // EDGE_SE3_TRACKXYZ: e = (xᵢ ⊕ offset)⁻¹ ⊕ l − z.
   kRangeBearing2,  // z = (r, φ): e = (‖l − t‖ − r, wrap(atan2(l − t) − θ − φ)).
   kBetweenPoint2,  // EDGE_XY_XY: e = (pⱼ − pᵢ) − z; linear (GTSAM's BetweenFactor<Point2>).
+  kCustom,         // User-defined (custom_factor.h): its own whitened residual.
 };
 const char* ToString(FactorType type);
+
+// What a factor is, as the code that made it knows: the readers (graph_io.h
+// states the rule for files that do not say), Mapper's AddOdometry /
+// AddLoopClosure / AddRangeBearing, the factory functions below. Outlier
+// methods (optimizer.h) act on kLoopClosure factors only.
+enum class FactorRole {
+  kOdometry,     // "odometry": the chain of motion between successive poses.
+  kLoopClosure,  // "loop_closure": a pose–pose constraint that may be false.
+  kLandmark,     // "landmark": a pose–landmark sighting.
+  kPrior,        // "prior": an absolute constraint on one variable.
+  kOther,        // "other": anything else (point–point, custom factors).
+};
+const char* ToString(FactorRole role);
+Result<FactorRole> FactorRoleFromString(const std::string& name);
+
+class CustomFactor;
 
 // The robust kernels Ceres provides (loss_function.h), by their Ceres names:
 // huber, cauchy, soft_l1, arctan, tukey.
@@ -95,23 +118,38 @@ struct Factor {
   int offset_id = -1;  // kPosePoint3: the PARAMS_SE3OFFSET id.
   RobustLoss robust;
   bool enabled = true;  // Disabled factors stay in the graph, unused.
+  FactorRole role = FactorRole::kOdometry;
+  // kCustom: the user's residual; its keys() are the factor's (keys above
+  // then hold the first two of them, for code that only reads those).
+  std::shared_ptr<const CustomFactor> custom;
 
   // For a prior: the type of the variable it constrains.
   VariableType prior_type = VariableType::kPose2;
   // Residual dimension (3 SE2, 6 SE3, 2 or 3 points, 2 range–bearing).
   int dim = 3;
 
-  int num_keys() const { return type == FactorType::kPrior ? 1 : 2; }
-  // A between factor (SE2/SE3) whose poses are not consecutive ids: what
-  // loop-closing pipelines add, and what outlier methods may reject.
-  bool IsLoopClosure() const {
-    return (type == FactorType::kBetweenPose2 || type == FactorType::kBetweenPose3) &&
-           keys[1] - keys[0] != 1 && keys[0] - keys[1] != 1;
-  }
-  Eigen::MatrixXd Information() const { return information.topLeftCorner(dim, dim); }
+  int num_keys() const;
+  // The variable in `slot` (0 ≤ slot < num_keys()).
+  Key key(int slot) const;
+  // What outlier methods may reject: role == kLoopClosure.
+  bool IsLoopClosure() const { return role == FactorRole::kLoopClosure; }
+  // Ω (dim × dim); the identity for a custom factor (its residual is whitened).
+  Eigen::MatrixXd Information() const;
 
-  static Factor BetweenPose2(Key from, Key to, const Pose2& z, const Eigen::Matrix3d& information);
-  static Factor BetweenPose3(Key from, Key to, const Pose3& z, const Matrix6d& information);
+  // Between factors; `role` says whether it is odometry or a loop closure.
+  static Factor BetweenPose2(Key from,
+                             Key to,
+                             const Pose2& z,
+                             const Eigen::Matrix3d& information,
+                             FactorRole role = FactorRole::kOdometry);
+  static Factor BetweenPose3(Key from,
+                             Key to,
+                             const Pose3& z,
+                             const Matrix6d& information,
+                             FactorRole role = FactorRole::kOdometry);
+  // A user-defined residual (custom_factor.h), role kOther unless set.
+  static Factor Custom(std::shared_ptr<const CustomFactor> custom,
+                       FactorRole role = FactorRole::kOther);
   static Factor PosePoint2(Key pose,
                            Key point,
                            const Eigen::Vector2d& z,

@@ -27,6 +27,12 @@
 //   fullslam: EDGE_RANGE_BEARING_SE2_XY i l range bearing Ω(3),
 //          EDGE_PRIOR_SE2 id x y θ Ω(6), EDGE_PRIOR_XY id x y Ω(3),
 //          EDGE_PRIOR_SE3:QUAT id x y z qx qy qz qw Ω(21), EDGE_PRIOR_XYZ id x y z Ω(6)
+// Factor roles (graph.h): these formats do not say what an edge is, so the
+// reader applies one rule — a pose–pose edge (EDGE_SE2, EDGE_SE3:QUAT,
+// EDGE2, EDGE3, EQUIV, ODOMETRY) between ids that differ by one is odometry,
+// every other pose–pose edge a loop closure; pose–landmark edges are
+// landmark sightings, EDGE_PRIOR_* priors, EDGE_XY_XY "other". A pipeline
+// that knows better sets Factor::role itself (or adds through Mapper).
 // Lines starting with '#' and blank lines are kept; CR line endings and
 // trailing whitespace are accepted. Variables that only edges mention are
 // created without an estimate (an initialiser gives them one).

@@ -1,0 +1,629 @@
+#include "backend/problem.h"
+
+#include <algorithm>
+#include <cmath>
+#include <string>
+#include <unordered_map>
+#include <unordered_set>
+#include <utility>
+
+#include <boost/math/distributions/chi_squared.hpp>
+#include <Eigen/Eigenvalues>
+#include <Eigen/SparseCore>
+
+#include "backend/cost_functions.h"
+#include "backend/selected_inverse.h"
+#include "backend/solve.h"
+#include "fullslam/graph/factor_errors.h"
+
+namespace fullslam::internal {
+
+struct SolveEngine::Slot {
+  ceres::ResidualBlockId residual = nullptr;
+  ceres::ResidualBlockId switch_prior = nullptr;
+  // Owned here (the problem does not take losses), so that a GNC weight
+  // outlives its residual block when the loop leaves the problem.
+  std::unique_ptr<ceres::LossFunction> loss;
+  WeightLoss* gnc = nullptr;      // GNC: the weight, inside `loss`.
+  double* switch_value = nullptr;  // Switchable constraints.
+  bool gnc_out = false;            // GNC: out of the problem at weight 0.
+};
+
+// Σ(a, b) of two parameter blocks in their tangent spaces, from one
+// selected inverse of JᵀJ; zero for a constant block.
+class SolveEngine::MarginalTable {
+ public:
+  std::unordered_map<const double*, std::pair<int, int>> column;  // Block → (first, size).
+  SelectedInverse inverse;
+
+  // Writes the na × nb block (row-major) into `out`; false when a block is
+  // not in the problem with these sizes.
+  bool Get(const double* a, const double* b, int na, int nb, double* out) const {
+    const auto ia = column.find(a), ib = column.find(b);
+    if (ia == column.end() || ib == column.end()) {  // A constant block.
+      std::fill(out, out + na * nb, 0.0);
+      return true;
+    }
+    if (ia->second.second != na || ib->second.second != nb) return false;
+    const int ca = ia->second.first, cb = ib->second.first;
+    for (int v = 0; v < nb; ++v) {
+      bool on_pattern = true;
+      for (int u = 0; u < na && on_pattern; ++u) {
+        const auto z = inverse.Get(ca + u, cb + v);
+        on_pattern = z.has_value();
+        if (z) out[u * nb + v] = *z;
+      }
+      if (on_pattern) continue;
+      const Eigen::VectorXd x = inverse.Column(cb + v);  // Far apart: one solve.
+      for (int u = 0; u < na; ++u) out[u * nb + v] = x[ca + u];
+    }
+    return true;
+  }
+};
+
+SolveEngine::SolveEngine(Graph* graph, const Optimizer::Options& options, bool fast_removal)
+    : graph_(graph), options_(options), user_callback_(options.callback) {
+  ceres::Problem::Options problem_options;
+  problem_options.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  problem_options.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  problem_options.enable_fast_removal = fast_removal;
+  problem_ = std::make_unique<ceres::Problem>(problem_options);
+}
+
+std::size_t SolveEngine::IndexOf(Key id) const {
+  return static_cast<std::size_t>(graph_->FindVariable(id) - graph_->variables().data());
+}
+
+SolveEngine::~SolveEngine() {
+  // The problem refers to losses and manifolds owned here: it goes first.
+  problem_.reset();
+}
+
+// ---------------------------------------------------------------- problem
+
+void SolveEngine::Sync() {
+  const auto& variables = graph_->variables();
+  while (values_.size() < variables.size()) {
+    values_.push_back(variables[values_.size()].value);
+    active_.push_back(0);
+    constant_.push_back(0);
+  }
+  const auto& factors = graph_->factors();
+  slots_.resize(factors.size());
+  for (std::size_t k = 0; k < factors.size(); ++k) {
+    const bool want = factors[k].enabled && !slots_[k].gnc_out;
+    const bool have = slots_[k].residual != nullptr;
+    if (want && !have) AddResidual(k);
+    if (!want && have) RemoveResidual(k);
+  }
+}
+
+void SolveEngine::AddParameter(std::size_t i) {
+  double* block = values_[i].data();
+  switch (graph_->variables()[i].type) {
+    case VariableType::kPose2:
+      problem_->AddParameterBlock(block, 3, &pose2_manifold_);
+      break;
+    case VariableType::kPose3:
+      problem_->AddParameterBlock(block, 7, &pose3_manifold_);
+      break;
+    case VariableType::kPoint2:
+    case VariableType::kPoint3:
+      problem_->AddParameterBlock(block, AmbientSize(graph_->variables()[i].type));
+      break;
+  }
+  if (constant_[i]) problem_->SetParameterBlockConstant(block);
+}
+
+// The factor's parameter blocks, each added to the problem on first use.
+std::vector<double*> SolveEngine::Blocks(std::size_t k) {
+  const Factor& f = graph_->factors()[k];
+  std::vector<double*> blocks;
+  for (int slot = 0; slot < f.num_keys(); ++slot) {
+    const std::size_t i = IndexOf(f.key(slot));
+    if (active_[i]++ == 0) AddParameter(i);
+    blocks.push_back(values_[i].data());
+  }
+  return blocks;
+}
+
+void SolveEngine::AddResidual(std::size_t k) {
+  const Factor& f = graph_->factors()[k];
+  Slot& slot = slots_[k];
+  std::vector<double*> blocks = Blocks(k);
+  std::unique_ptr<ceres::CostFunction> cost = MakeCostFunction(f, *graph_);
+  const OutlierMethod method = f.IsLoopClosure() ? options_.outliers : OutlierMethod::kNone;
+  switch (method) {
+    case OutlierMethod::kNone:
+      if (!slot.loss) slot.loss.reset(MakeLoss(f.robust));
+      break;
+    case OutlierMethod::kDcs:
+      if (!slot.loss) slot.loss = std::make_unique<DcsLoss>(options_.dcs_phi);
+      break;
+    case OutlierMethod::kGnc:
+      if (!slot.loss) {
+        auto weight = std::make_unique<WeightLoss>();
+        slot.gnc = weight.get();
+        slot.loss = std::move(weight);
+      }
+      break;
+    case OutlierMethod::kSwitchable: {
+      if (slot.switch_value == nullptr) {
+        switches_.push_back(1.0);
+        slot.switch_value = &switches_.back();
+      }
+      double* s = slot.switch_value;
+      blocks.push_back(s);
+      slot.residual =
+          problem_->AddResidualBlock(new SwitchedCost(std::move(cost)), nullptr, blocks);
+      slot.switch_prior =
+          problem_->AddResidualBlock(new SwitchPriorCost(options_.switch_sigma), nullptr, s);
+      problem_->SetParameterLowerBound(s, 0, 0.0);
+      problem_->SetParameterUpperBound(s, 0, 1.0);
+      return;
+    }
+  }
+  slot.residual = problem_->AddResidualBlock(cost.release(), slot.loss.get(), blocks);
+}
+
+// Takes factor k out of the problem, and any variable it leaves without
+// residuals (a block without any would make JᵀJ singular).
+void SolveEngine::RemoveResidual(std::size_t k) {
+  Slot& slot = slots_[k];
+  problem_->RemoveResidualBlock(slot.residual);
+  slot.residual = nullptr;
+  if (slot.switch_prior != nullptr) {
+    problem_->RemoveResidualBlock(slot.switch_prior);
+    problem_->RemoveParameterBlock(slot.switch_value);
+    slot.switch_prior = nullptr;
+  }
+  const Factor& f = graph_->factors()[k];
+  for (int s = 0; s < f.num_keys(); ++s) {
+    const std::size_t i = IndexOf(f.key(s));
+    if (--active_[i] == 0) problem_->RemoveParameterBlock(values_[i].data());
+  }
+}
+
+// Holds the gauge (optimizer.h, ChooseGauge) constant and frees the rest.
+std::vector<Key> SolveEngine::UpdateGauge() {
+  std::vector<Key> gauge = ChooseGauge(*graph_, options_.fixed);
+  const std::unordered_set<Key> hold(gauge.begin(), gauge.end());
+  const auto& variables = graph_->variables();
+  for (std::size_t i = 0; i < variables.size(); ++i) {
+    const char want = hold.count(variables[i].id) != 0 ? 1 : 0;
+    if (active_[i] > 0 && want != constant_[i]) {
+      if (want) {
+        problem_->SetParameterBlockConstant(values_[i].data());
+      } else {
+        problem_->SetParameterBlockVariable(values_[i].data());
+      }
+    }
+    constant_[i] = want;
+  }
+  return gauge;
+}
+
+void SolveEngine::CopyGraphToValues() {
+  const auto& variables = graph_->variables();
+  for (std::size_t i = 0; i < variables.size(); ++i) values_[i] = variables[i].value;
+}
+
+bool SolveEngine::ValuesFinite() const {
+  const auto& variables = graph_->variables();
+  for (std::size_t i = 0; i < variables.size(); ++i) {
+    for (int d = 0; d < AmbientSize(variables[i].type); ++d) {
+      if (!std::isfinite(values_[i][static_cast<std::size_t>(d)])) return false;
+    }
+  }
+  return true;
+}
+
+// χ² of factor k at the engine's values, without loss, weight or switch.
+double SolveEngine::Chi2AtValues(std::size_t k) const {
+  const Factor& f = graph_->factors()[k];
+  std::vector<const double*> blocks;
+  for (int slot = 0; slot < f.num_keys(); ++slot) {
+    blocks.push_back(values_[IndexOf(f.key(slot))].data());
+  }
+  const auto cost = MakeCostFunction(f, *graph_);
+  std::vector<double> r(static_cast<std::size_t>(cost->num_residuals()));
+  if (!cost->Evaluate(blocks.data(), r.data(), nullptr)) return HUGE_VAL;
+  double chi2 = 0.0;
+  for (double v : r) chi2 += v * v;
+  return chi2;
+}
+
+double SolveEngine::InlierBound(std::size_t k) const {
+  return boost::math::quantile(boost::math::chi_squared(graph_->factors()[k].dim),
+                               options_.inlier_probability);
+}
+
+// ------------------------------------------------------------------ solve
+
+ceres::Solver::Options SolveEngine::SolverOptions(Optimizer::Summary* summary) {
+  std::vector<double*> landmark_blocks, pose_blocks;
+  std::size_t poses = 0, landmarks = 0;
+  const auto& variables = graph_->variables();
+  for (std::size_t i = 0; i < variables.size(); ++i) {
+    if (active_[i] == 0) continue;
+    const bool pose = IsPose(variables[i].type);
+    (pose ? pose_blocks : landmark_blocks).push_back(values_[i].data());
+    if (constant_[i]) continue;
+    ++summary->num_variables;
+    (pose ? poses : landmarks) += 1;
+  }
+  for (const Slot& slot : slots_) {
+    if (slot.switch_prior != nullptr) pose_blocks.push_back(slot.switch_value);
+  }
+  const bool schur = UseSchur(options_.linear_solver, poses, landmarks);
+  if (!schur) landmark_blocks.clear();
+  return MakeSolverOptions(options_, schur, landmark_blocks, pose_blocks, summary);
+}
+
+Optimizer::Summary SolveEngine::Solve(std::chrono::steady_clock::time_point start,
+                                      int start_index) {
+  Optimizer::Summary summary;
+  summary.minimizer = ToString(options_.minimizer);
+  summary.outlier_method = ToString(options_.outliers);
+  // Progress reports say which GNC start they belong to.
+  if (user_callback_) {
+    options_.callback = [this, start_index](const Optimizer::IterationReport& report) {
+      Optimizer::IterationReport tagged = report;
+      tagged.start = start_index;
+      return user_callback_(tagged);
+    };
+  }
+  Sync();
+  CopyGraphToValues();
+  summary.gauge = UpdateGauge();
+  summary.initial_chi2 = TotalChi2(*graph_);
+  bool any_loop = false;
+  for (const Factor& f : graph_->factors()) {
+    if (!f.enabled) continue;
+    ++summary.num_factors;
+    any_loop = any_loop || f.IsLoopClosure();
+  }
+  summary.num_residuals = static_cast<std::size_t>(problem_->NumResiduals());
+  const ceres::Solver::Options solver = SolverOptions(&summary);
+  if (summary.num_factors > 0 && summary.num_variables > 0) {
+    if (options_.outliers == OutlierMethod::kGnc && any_loop) {
+      RunGnc(solver, start, &summary);
+    } else {
+      RunCeres(options_, solver, problem_.get(), start, &summary);
+    }
+  } else {
+    summary.termination = Termination::kConverged;
+    summary.message = "nothing to optimise";
+  }
+  ClassifyLoops(&summary);
+  WriteBack(&summary);
+  summary.time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return summary;
+}
+
+void SolveEngine::SetGncWeight(std::size_t k, double weight) {
+  Slot& slot = slots_[k];
+  slot.gnc->set_weight(weight);
+  // A loop at weight 0 leaves the problem (its block would only add fill
+  // to every factorisation: 1000 false loops make sphere2500's dense) and
+  // comes back if a later round gives it weight again.
+  if (weight == 0.0 && slot.residual != nullptr) {
+    RemoveResidual(k);
+    slot.gnc_out = true;
+  } else if (weight > 0.0 && slot.gnc_out) {
+    slot.gnc_out = false;
+    if (graph_->factors()[k].enabled) AddResidual(k);
+  }
+}
+
+// Graduated non-convexity from the current values (not from the least
+// squares solution, which false loops distort: measured on M3500 with 100
+// of them, precision 0.27 from LS, 0.39 from the odometry guess): rounds of
+// weights from the convex surrogate towards TLS; then the verification.
+void SolveEngine::RunGnc(const ceres::Solver::Options& solver,
+                         std::chrono::steady_clock::time_point start,
+                         Optimizer::Summary* summary) {
+  const auto& factors = graph_->factors();
+  auto max_ratio = [&] {
+    double ratio = 0.0;
+    for (std::size_t k = 0; k < factors.size(); ++k) {
+      if (factors[k].enabled && factors[k].IsLoopClosure()) {
+        ratio = std::max(ratio, Chi2AtValues(k) / InlierBound(k));
+      }
+    }
+    return ratio;
+  };
+  summary->termination = Termination::kConverged;
+  int iterations = 0;
+  GncRound gnc(options_.gnc_schedule, max_ratio(), options_.gnc_trust_initial_guess);
+  if (!gnc.Running()) {
+    // Every loop is well inside its bound at the start: least squares
+    // first, then GNC from that solution (its residuals may have grown).
+    for (std::size_t k = 0; k < factors.size(); ++k) {
+      if (slots_[k].gnc != nullptr) SetGncWeight(k, 1.0);
+    }
+    RunCeres(options_, solver, problem_.get(), start, summary);
+    iterations += summary->iterations;
+    gnc = GncRound(options_.gnc_schedule, max_ratio(), false);
+  }
+  while (summary->ok() && gnc.Running()) {
+    for (std::size_t k = 0; k < factors.size(); ++k) {
+      if (!factors[k].enabled || slots_[k].gnc == nullptr) continue;
+      SetGncWeight(k, gnc.Weight(slots_[k].gnc->weight(), Chi2AtValues(k) / InlierBound(k)));
+    }
+    ++summary->outlier_rounds;
+    RunCeres(options_, solver, problem_.get(), start, summary);
+    iterations += summary->iterations;
+    if (!summary->ok() || gnc.Settled()) break;
+  }
+  summary->iterations = iterations;
+  VerifyGnc(solver, start, summary);
+}
+
+// GNC can end in a local minimum of the TLS cost where a false loop is
+// accepted because the solution bent to fit it. One-flip search on TLS: a
+// loop's deletion χ² (the χ² its removal takes off the whole cost,
+// rᵀ(I − J Σ Jᵀ)⁻¹r in whitened units, Σ the poses' joint marginal) above
+// the verification bound means rejecting it lowers the TLS cost: reject the
+// worst such loop, re-solve, repeat. Rejected loops leave the problem
+// first: their (zero-weight) blocks would only fill the factorisation.
+void SolveEngine::VerifyGnc(const ceres::Solver::Options& solver,
+                            std::chrono::steady_clock::time_point start,
+                            Optimizer::Summary* summary) {
+  const auto& factors = graph_->factors();
+  for (int pass = 0; summary->ok() && pass < options_.gnc_verify_rounds; ++pass) {
+    std::vector<std::size_t> accepted;
+    for (std::size_t k = 0; k < factors.size(); ++k) {
+      Slot& slot = slots_[k];
+      if (!factors[k].enabled || slot.gnc == nullptr) continue;
+      if (slot.gnc->weight() >= 0.5) {
+        accepted.push_back(k);
+      } else if (slot.residual != nullptr) {
+        RemoveResidual(k);
+        slot.gnc_out = true;
+      }
+    }
+    if (accepted.empty()) break;
+    const std::unique_ptr<MarginalTable> marginals = Marginals();
+    if (!marginals) break;  // Keep GNC's answer.
+    std::size_t worst = factors.size();
+    double worst_excess = 0.0;
+    for (std::size_t k : accepted) {
+      const double bound = boost::math::quantile(boost::math::chi_squared(factors[k].dim),
+                                                 options_.gnc_verify_probability);
+      const double excess = DeletionChi2(k, *marginals) / bound;
+      if (excess > 1.0 && excess > worst_excess) {
+        worst = k;
+        worst_excess = excess;
+      }
+    }
+    if (worst == factors.size()) break;
+    slots_[worst].gnc->set_weight(0.0);
+    ++summary->outlier_verify_rejections;
+    const int before = summary->iterations;
+    RunCeres(options_, solver, problem_.get(), start, summary);
+    summary->iterations += before;
+  }
+}
+
+void SolveEngine::ClassifyLoops(Optimizer::Summary* summary) {
+  const auto& factors = graph_->factors();
+  for (std::size_t k = 0; k < factors.size(); ++k) {
+    if (!factors[k].enabled || !factors[k].IsLoopClosure()) continue;
+    Optimizer::Summary::LoopClosure c;
+    c.factor = k;
+    c.chi2 = Chi2AtValues(k);
+    const bool within = c.chi2 <= InlierBound(k);
+    switch (options_.outliers) {
+      case OutlierMethod::kNone:
+        c.inlier = within;
+        break;
+      case OutlierMethod::kDcs:
+        c.weight = DcsLoss::Weight(c.chi2, options_.dcs_phi);
+        c.inlier = within;
+        break;
+      case OutlierMethod::kGnc:
+        c.weight = slots_[k].gnc != nullptr ? slots_[k].gnc->weight() : 1.0;
+        c.inlier = c.weight >= 0.5;
+        break;
+      case OutlierMethod::kSwitchable:
+        c.weight = slots_[k].switch_value != nullptr ? *slots_[k].switch_value : 1.0;
+        c.inlier = c.weight >= 0.5;
+        break;
+    }
+    summary->num_outliers += c.inlier ? 0 : 1;
+    summary->loop_closures.push_back(c);
+  }
+}
+
+// The estimates go into the graph only when the solve succeeded and they
+// and their χ² are finite; otherwise the graph keeps its values.
+void SolveEngine::WriteBack(Optimizer::Summary* summary) {
+  if (!ValuesFinite()) {
+    summary->termination = Termination::kFailure;
+    summary->message = "the solution has non-finite values";
+  }
+  auto& variables = graph_->mutable_variables();
+  if (summary->ok()) {
+    std::vector<std::array<double, 7>> backup;
+    backup.reserve(variables.size());
+    for (std::size_t i = 0; i < variables.size(); ++i) {
+      backup.push_back(variables[i].value);
+      variables[i].value = values_[i];
+    }
+    summary->final_chi2 = TotalChi2(*graph_);
+    if (!std::isfinite(summary->final_chi2)) {
+      for (std::size_t i = 0; i < variables.size(); ++i) variables[i].value = backup[i];
+      summary->termination = Termination::kFailure;
+      summary->message = "the final chi2 is not finite";
+    }
+  }
+  if (!summary->ok()) {
+    CopyGraphToValues();
+    summary->final_chi2 = summary->initial_chi2;
+    return;
+  }
+  summary->final_inlier_chi2 = summary->final_chi2;
+  summary->final_tls_cost = summary->final_chi2;
+  for (const auto& c : summary->loop_closures) {
+    if (c.inlier) continue;
+    summary->final_inlier_chi2 -= c.chi2;
+    summary->final_tls_cost += InlierBound(c.factor) - c.chi2;
+  }
+}
+
+// -------------------------------------------------------------- marginals
+
+// The Gauss–Newton information JᵀJ at the current values (losses applied;
+// constant blocks held, their covariance zero), inverted on its pattern.
+std::unique_ptr<SolveEngine::MarginalTable> SolveEngine::Marginals() {
+  std::vector<double*> all;
+  problem_->GetParameterBlocks(&all);
+  std::vector<double*> free;
+  auto table = std::make_unique<MarginalTable>();
+  int columns = 0;
+  for (double* block : all) {
+    if (problem_->IsParameterBlockConstant(block)) continue;
+    const int size = problem_->ParameterBlockTangentSize(block);
+    free.push_back(block);
+    table->column.emplace(block, std::make_pair(columns, size));
+    columns += size;
+  }
+  ceres::Problem::EvaluateOptions evaluate;
+  evaluate.parameter_blocks = free;
+  evaluate.apply_loss_function = true;
+  evaluate.num_threads = options_.num_threads;
+  ceres::CRSMatrix crs;
+  if (!problem_->Evaluate(evaluate, nullptr, nullptr, nullptr, &crs)) return nullptr;
+  const Eigen::Map<const Eigen::SparseMatrix<double, Eigen::RowMajor>> J(
+      crs.num_rows,
+      crs.num_cols,
+      static_cast<Eigen::Index>(crs.values.size()),
+      crs.rows.data(),
+      crs.cols.data(),
+      crs.values.data());
+  const Eigen::SparseMatrix<double> H = Eigen::SparseMatrix<double>(J.transpose()) * J;
+  if (!table->inverse.Compute(H)) return nullptr;
+  return table;
+}
+
+// The deletion χ² of loop closure k at the current values: rᵀ S⁻¹ r with
+// S = I − J Σ Jᵀ (r and J whitened, J in the tangent spaces, Σ the joint
+// marginal of its two poses): the χ² its removal takes off the optimum's
+// cost (to first order). +0 when S is singular (a bridge: nothing else
+// constrains the pair, so nothing contradicts it).
+double SolveEngine::DeletionChi2(std::size_t k, const MarginalTable& marginals) {
+  const Factor& f = graph_->factors()[k];
+  const auto cost = MakeCostFunction(f, *graph_);
+  const int m = cost->num_residuals();
+  const double* x[2] = {values_[IndexOf(f.keys[0])].data(), values_[IndexOf(f.keys[1])].data()};
+  const VariableType type = graph_->variable(f.keys[0]).type;
+  const int ambient = AmbientSize(type), tangent = TangentSize(type);
+  using RowMajor = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+  RowMajor ja(m, ambient), jb(m, ambient);
+  double* jacobians[2] = {ja.data(), jb.data()};
+  Eigen::VectorXd r(m);
+  if (!cost->Evaluate(x, r.data(), jacobians)) return 0.0;
+  const ceres::Manifold& manifold = type == VariableType::kPose3
+                                        ? static_cast<const ceres::Manifold&>(pose3_manifold_)
+                                        : pose2_manifold_;
+  Eigen::MatrixXd J(m, 2 * tangent);
+  for (int s = 0; s < 2; ++s) {
+    RowMajor plus(ambient, tangent);
+    if (!manifold.PlusJacobian(x[s], plus.data())) return 0.0;
+    J.middleCols(s * tangent, tangent) = (s == 0 ? ja : jb) * plus;
+  }
+  Eigen::MatrixXd sigma(2 * tangent, 2 * tangent);
+  RowMajor block(tangent, tangent);
+  for (int a = 0; a < 2; ++a) {
+    for (int b = a; b < 2; ++b) {
+      if (!marginals.Get(x[a], x[b], tangent, tangent, block.data())) return 0.0;
+      sigma.block(a * tangent, b * tangent, tangent, tangent) = block;
+      if (a != b) sigma.block(b * tangent, a * tangent, tangent, tangent) = block.transpose();
+    }
+  }
+  const Eigen::MatrixXd S = Eigen::MatrixXd::Identity(m, m) - J * sigma * J.transpose();
+  const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(S);
+  if (!(eig.eigenvalues().minCoeff() > 1e-6)) return 0.0;
+  return r.dot(eig.eigenvectors() * eig.eigenvalues().cwiseInverse().asDiagonal() *
+               eig.eigenvectors().transpose() * r);
+}
+
+void SolveEngine::ClassifyLoopsAtCurrentValues() {
+  Sync();
+  CopyGraphToValues();
+  const auto& factors = graph_->factors();
+  for (std::size_t k = 0; k < factors.size(); ++k) {
+    if (!factors[k].enabled || !factors[k].IsLoopClosure()) continue;
+    const double inlier = Chi2AtValues(k) <= InlierBound(k) ? 1.0 : 0.0;
+    if (slots_[k].gnc != nullptr) SetGncWeight(k, inlier);
+    if (slots_[k].switch_value != nullptr) *slots_[k].switch_value = inlier;
+  }
+}
+
+Result<Eigen::MatrixXd> SolveEngine::Covariance(const std::vector<Key>& ids, bool joint) {
+  if (ids.empty()) return Status::InvalidArgument("no variables given");
+  Sync();
+  CopyGraphToValues();
+  UpdateGauge();
+  std::vector<double*> blocks;
+  std::vector<int> dims;
+  for (Key id : ids) {
+    const Variable* v = graph_->FindVariable(id);
+    if (v == nullptr) {
+      return Status::InvalidArgument("variable " + std::to_string(id) + " is unknown");
+    }
+    const auto i = static_cast<std::size_t>(v - graph_->variables().data());
+    if (active_[i] == 0) {
+      return Status::InvalidArgument("variable " + std::to_string(id) +
+                                     " is in no enabled factor: its covariance is not defined");
+    }
+    blocks.push_back(values_[i].data());
+    dims.push_back(TangentSize(v->type));
+  }
+  const std::unique_ptr<MarginalTable> table = Marginals();
+  if (!table) {
+    return Status::SolverFailure(
+        "the covariance could not be computed: the problem is rank deficient (is every "
+        "variable constrained and the gauge fixed?)");
+  }
+  std::vector<int> first(ids.size(), 0);
+  for (std::size_t a = 1; a < ids.size(); ++a) first[a] = first[a - 1] + dims[a - 1];
+  const int total = first.back() + dims.back();
+  // Joint: the full matrix; marginals: the diagonal blocks side by side.
+  Eigen::MatrixXd out;
+  if (joint) {
+    out.setZero(total, total);
+  } else {
+    out.setZero(*std::max_element(dims.begin(), dims.end()), total);
+  }
+  using RowMajor = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+  for (std::size_t a = 0; a < ids.size(); ++a) {
+    for (std::size_t b = a; b < (joint ? ids.size() : a + 1); ++b) {
+      RowMajor block(dims[a], dims[b]);
+      if (!table->Get(blocks[a], blocks[b], dims[a], dims[b], block.data())) {
+        return Status::SolverFailure("covariance block of variables " + std::to_string(ids[a]) +
+                                     " and " + std::to_string(ids[b]) + " is not available");
+      }
+      const int row = joint ? first[a] : 0;
+      out.block(row, first[b], dims[a], dims[b]) = block;
+      if (joint && a != b) out.block(first[b], first[a], dims[b], dims[a]) = block.transpose();
+    }
+  }
+  return out;
+}
+
+std::vector<Eigen::MatrixXd> SplitDiagonalBlocks(const Graph& graph,
+                                                 const std::vector<Key>& ids,
+                                                 const Eigen::MatrixXd& side_by_side) {
+  std::vector<Eigen::MatrixXd> out;
+  int column = 0;
+  for (Key id : ids) {
+    const int d = TangentSize(graph.variable(id).type);
+    out.emplace_back(side_by_side.block(0, column, d, d));
+    column += d;
+  }
+  return out;
+}
+
+}  // namespace fullslam::internal

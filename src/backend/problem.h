@@ -1,0 +1,119 @@
+// The one solve engine behind Optimizer and Mapper: a Ceres problem kept in
+// step with a Graph. It owns
+//  - the parameter storage (one block per variable, parallel to
+//    graph.variables(); a failed solve leaves the graph's values as they were),
+//  - the Ceres problem with one residual block per enabled factor (and per
+//    switch prior), grown and shrunk as the graph changes (Sync),
+//  - the gauge (ChooseGauge), the Schur grouping, the finiteness check and
+//    the rollback,
+//  - the outlier methods on loop closures (none / switchable / DCS / GNC
+//    with its verification), their state kept between solves (GNC weights,
+//    switch values),
+//  - the one marginal-covariance path: JᵀJ at the current values inverted
+//    on its pattern (selected_inverse.h), off-pattern entries by solves.
+// The graph may gain variables and factors and have factors enabled or
+// disabled between calls; variables are never removed, factors never
+// change otherwise.
+// Thread-safety: none; one engine, one thread (Ceres may use more inside).
+#ifndef FULLSLAM_SRC_BACKEND_PROBLEM_H_
+#define FULLSLAM_SRC_BACKEND_PROBLEM_H_
+
+#include <array>
+#include <chrono>
+#include <cstddef>
+#include <deque>
+#include <functional>
+#include <memory>
+#include <vector>
+
+#include <ceres/ceres.h>
+#include <Eigen/Core>
+
+#include "backend/manifolds.h"
+#include "backend/outliers.h"
+#include "fullslam/backend/optimizer.h"
+#include "fullslam/graph/graph.h"
+
+namespace fullslam::internal {
+
+class SelectedInverse;
+
+class SolveEngine {
+ public:
+  // `graph` must outlive the engine. `fast_removal`: Ceres's
+  // enable_fast_removal (memory for quick removals: for Mapper, whose
+  // factors come and go; Optimizer builds once).
+  SolveEngine(Graph* graph, const Optimizer::Options& options, bool fast_removal);
+  ~SolveEngine();
+  SolveEngine(const SolveEngine&) = delete;
+  SolveEngine& operator=(const SolveEngine&) = delete;
+
+  // Solves the enabled factors from the graph's current values and writes
+  // the estimates back when the summary is ok(). The graph must be valid
+  // and every variable have an estimate. `start`: when the caller's clock
+  // started (IterationReport::time_s, Summary::time_s count from it).
+  Optimizer::Summary Solve(std::chrono::steady_clock::time_point start, int start_index = 0);
+
+  // Covariances at the graph's current values: joint (the full matrix,
+  // blocks in the order of `ids`) or the diagonal blocks side by side
+  // (rows: the largest tangent size). See Optimizer::Marginals.
+  Result<Eigen::MatrixXd> Covariance(const std::vector<Key>& ids, bool joint);
+
+  // Sets each loop closure's GNC weight or switch from the inlier test at
+  // the graph's values (a fresh engine asked for covariances after a solve
+  // by another one).
+  void ClassifyLoopsAtCurrentValues();
+
+ private:
+  struct Slot;  // Per factor: residual, loss, outlier state.
+  class MarginalTable;
+
+  void Sync();
+  std::size_t IndexOf(Key id) const;
+  void AddParameter(std::size_t i);
+  void AddResidual(std::size_t k);
+  void RemoveResidual(std::size_t k);
+  std::vector<Key> UpdateGauge();
+  void CopyGraphToValues();
+  bool ValuesFinite() const;
+  double Chi2AtValues(std::size_t k) const;
+  double InlierBound(std::size_t k) const;
+  std::vector<double*> Blocks(std::size_t k);
+
+  ceres::Solver::Options SolverOptions(Optimizer::Summary* summary);
+  void RunGnc(const ceres::Solver::Options& solver,
+              std::chrono::steady_clock::time_point start,
+              Optimizer::Summary* summary);
+  void VerifyGnc(const ceres::Solver::Options& solver,
+                 std::chrono::steady_clock::time_point start,
+                 Optimizer::Summary* summary);
+  void SetGncWeight(std::size_t k, double weight);
+  void ClassifyLoops(Optimizer::Summary* summary);
+  void WriteBack(Optimizer::Summary* summary);
+  std::unique_ptr<MarginalTable> Marginals();
+  double DeletionChi2(std::size_t k, const MarginalTable& marginals);
+
+  Graph* graph_;
+  Optimizer::Options options_;
+  std::function<bool(const Optimizer::IterationReport&)> user_callback_;
+  Pose2Manifold pose2_manifold_;
+  Pose3Manifold pose3_manifold_;
+  // Parameter blocks parallel to graph_->variables() (a deque: stable
+  // addresses as variables are added).
+  std::deque<std::array<double, 7>> values_;
+  std::vector<int> active_;     // Per variable: residual blocks in the problem on it.
+  std::vector<char> constant_;  // Per variable: held constant.
+  std::vector<Slot> slots_;     // Per factor.
+  std::deque<double> switches_;  // Switch values (stable addresses).
+  std::unique_ptr<ceres::Problem> problem_;
+};
+
+// The diagonal blocks side by side (SolveEngine::Covariance, joint =
+// false) as one matrix per variable.
+std::vector<Eigen::MatrixXd> SplitDiagonalBlocks(const Graph& graph,
+                                                 const std::vector<Key>& ids,
+                                                 const Eigen::MatrixXd& side_by_side);
+
+}  // namespace fullslam::internal
+
+#endif  // FULLSLAM_SRC_BACKEND_PROBLEM_H_
