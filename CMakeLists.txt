@@ -1,7 +1,8 @@
 cmake_minimum_required(VERSION 3.16)
 project(fullslam VERSION 0.1.0 LANGUAGES CXX)
 
-# Release only when no build type was given; never force it (STYLE.md).
+# Release only when no build type was given; never force it (docs/design.md, "Code style
+# and checks").
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
 endif()
@@ -29,7 +30,7 @@ find_package(nlohmann_json 3 REQUIRED)
 find_package(Boost 1.71 REQUIRED)
 find_package(ZLIB REQUIRED)  # Gzipped CARMEN logs.  # Boost.Math (header-only): chi-square quantiles.
 
-# One small target per module (DESIGN.md); each links only what it may use.
+# One small target per module (docs/design.md, "Modules"); each links only what it may use.
 function(fullslam_add_module name)
   cmake_parse_arguments(ARG "" "" "SOURCES;DEPS;PRIVATE_DEPS" ${ARGN})
   add_library(fullslam_${name} ${ARG_SOURCES})

@@ -1,5 +1,5 @@
 // Numeric Jacobians for the tests: central differences along x ⊞ ±h·eᵢ,
-// tolerances that scale with √ε (STYLE.md, "Tests").
+// tolerances that scale with √ε (docs/design.md, "Code style and checks", Tests).
 #ifndef FULLSLAM_TESTS_TESTING_NUMERIC_JACOBIAN_H_
 #define FULLSLAM_TESTS_TESTING_NUMERIC_JACOBIAN_H_
 

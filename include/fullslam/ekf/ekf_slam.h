@@ -1,6 +1,6 @@
 // fullslam/ekf/ekf_slam.h
 //
-// EKF-SLAM (DESIGN.md, "EKF-SLAM"): state x = [R, L₁ … Lₙ] with R = (x, y, θ)
+// EKF-SLAM (docs/design.md, "Conventions"): state x = [R, L₁ … Lₙ] with R = (x, y, θ)
 // and Lᵢ = (x, y), covariance P. What it promises:
 //  - prediction touches only R, P_RR and P_RM: O(n);
 //  - a correction needs only the R and Lᵢ columns of P for PHᵀ and applies

@@ -1,7 +1,7 @@
 // fullslam/geometry/angle.h
 //
-// Angle wrapping. WrapAngle maps any finite angle to (-pi, pi] (DESIGN.md,
-// "Poses"); innovations and residuals wrap before any product.
+// Angle wrapping. WrapAngle maps any finite angle to (-pi, pi] (docs/design.md,
+// "Conventions"); innovations and residuals wrap before any product.
 #ifndef FULLSLAM_GEOMETRY_ANGLE_H_
 #define FULLSLAM_GEOMETRY_ANGLE_H_
 

@@ -1,6 +1,6 @@
 // fullslam/geometry/range_bearing.h
 //
-// The range–bearing sensor model of DESIGN.md and its inverse, with analytic
+// The range–bearing sensor model (docs/design.md, "Conventions") and its inverse, with analytic
 // Jacobians in the Pose2 tangent (pose2.h):
 //   h(x, l) = (‖l − t‖, wrap(atan2(l_y − y, l_x − x) − θ))
 //   g(x, z) = t + r (cos(θ + φ), sin(θ + φ))         (map insertion)

@@ -1,8 +1,8 @@
 // fullslam/graph/factor_errors.h
 //
 // The error of each factor type, with its analytic Jacobians in the tangent
-// of pose2.h / pose3.h. These are g2o's own error definitions (DESIGN.md,
-// "g2o compatibility"), so χ² computed here compares directly with g2o's.
+// of pose2.h / pose3.h. These are g2o's own error definitions (docs/design.md,
+// "Conventions"), so χ² computed here compares directly with g2o's.
 // The back end whitens them (r = U e, UᵀU = Ω); FactorChi2 gives eᵀ Ω e.
 #ifndef FULLSLAM_GRAPH_FACTOR_ERRORS_H_
 #define FULLSLAM_GRAPH_FACTOR_ERRORS_H_

@@ -23,7 +23,7 @@
 //   GTSAM: BR i l bearing range σ_bearing σ_range
 //   CPL-SLAM: LANDMARK2 i l x y Ω(3); landmark ids live in their own name
 //          space: when they collide with pose ids they are shifted by a power
-//          of ten above every pose id (DESIGN.md) and the document says so
+//          of ten above every pose id (docs/formats.md) and the document says so
 //   fullslam: EDGE_RANGE_BEARING_SE2_XY i l range bearing Ω(3),
 //          EDGE_PRIOR_SE2 id x y θ Ω(6), EDGE_PRIOR_XY id x y Ω(3),
 //          EDGE_PRIOR_SE3:QUAT id x y z qx qy qz qw Ω(21), EDGE_PRIOR_XYZ id x y z Ω(6)

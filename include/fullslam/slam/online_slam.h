@@ -1,6 +1,7 @@
 // fullslam/slam/online_slam.h
 //
-// OnlineSlam: the whole data flow of DESIGN.md in one running system.
+// OnlineSlam: the whole data flow of docs/design.md ("One observation, from a log line
+// to an estimate") in one running system.
 // For each log record the EKF front end predicts, associates and corrects
 // (ekf_frontend.h); every decision also becomes a factor in a pose–landmark
 // graph that a Mapper (mapper.h) solves every `solve_every` motion steps and
