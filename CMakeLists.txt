@@ -62,18 +62,20 @@ fullslam_add_module(io
 fullslam_add_module(ekf
   SOURCES src/ekf/ekf_slam.cc
   DEPS fullslam::geometry)
-fullslam_add_module(eval
-  SOURCES src/eval/metrics.cc src/eval/trajectory_file.cc
-  DEPS fullslam::common Eigen3::Eigen
-  PRIVATE_DEPS Boost::headers)
-fullslam_add_module(report
-  SOURCES src/report/svg_plot.cc
-  DEPS fullslam::eval fullslam::io)
 fullslam_add_module(frontend
-  SOURCES src/frontend/association.cc src/frontend/ekf_frontend.cc src/frontend/run_metrics.cc
-          src/frontend/extraction.cc
-  DEPS fullslam::ekf fullslam::io fullslam::eval
+  SOURCES src/frontend/association.cc src/frontend/ekf_frontend.cc src/frontend/extraction.cc
+  DEPS fullslam::ekf fullslam::io
   PRIVATE_DEPS Boost::headers)
+# Evaluation sits above what it evaluates: run_metrics scores a front end's run.
+fullslam_add_module(eval
+  SOURCES src/eval/metrics.cc src/eval/trajectory_file.cc src/eval/outlier_eval.cc
+          src/eval/run_metrics.cc
+  DEPS fullslam::common Eigen3::Eigen fullslam::graph fullslam::frontend
+  PRIVATE_DEPS Boost::headers nlohmann_json::nlohmann_json)
+fullslam_add_module(report
+  SOURCES src/report/svg_plot.cc src/report/html_report.cc
+  DEPS fullslam::eval fullslam::io
+  PRIVATE_DEPS nlohmann_json::nlohmann_json)
 fullslam_add_module(sim
   SOURCES src/sim/simulator.cc src/sim/raycast.cc
   DEPS fullslam::io)
@@ -85,8 +87,9 @@ fullslam_add_module(backend
   PRIVATE_DEPS Ceres::ceres nlohmann_json::nlohmann_json Boost::headers)
 
 fullslam_add_module(slam
-  SOURCES src/slam/online_slam.cc
-  DEPS fullslam::frontend fullslam::backend fullslam::eval)
+  SOURCES src/slam/online_slam.cc src/slam/run_evaluation.cc src/slam/consistency.cc
+  DEPS fullslam::frontend fullslam::backend fullslam::eval fullslam::sim
+  PRIVATE_DEPS nlohmann_json::nlohmann_json)
 
 add_library(fullslam INTERFACE)
 add_library(fullslam::fullslam ALIAS fullslam)

@@ -3,9 +3,11 @@
 #include <algorithm>
 #include <cmath>
 #include <tuple>
+#include <utility>
 
 #include <Eigen/Geometry>
 #include <boost/math/distributions/chi_squared.hpp>
+#include <nlohmann/json.hpp>
 
 namespace fullslam {
 
@@ -100,6 +102,37 @@ ErrorStats Summarize(std::vector<double> errors) {
   return s;
 }
 
+std::string ErrorStats::ToJson() const {
+  const nlohmann::json j = {
+      {"count", count}, {"rmse", rmse}, {"mean", mean}, {"median", median}, {"max", max}};
+  return j.dump(2);
+}
+
+namespace {
+
+// (estimate index, truth index) of each truth sample paired with its
+// nearest estimate within `max_dt_s`.
+std::vector<std::pair<std::size_t, std::size_t>> PairByTime(
+    const std::vector<TimedPosition>& estimate,
+    const std::vector<TimedPosition>& truth,
+    double max_dt_s) {
+  std::vector<std::pair<std::size_t, std::size_t>> pairs;
+  if (estimate.empty()) return pairs;
+  std::size_t j = 0;
+  for (std::size_t i = 0; i < truth.size(); ++i) {
+    const double t = truth[i].time_s;
+    // Both are in time order: advance to the estimate nearest in time.
+    while (j + 1 < estimate.size() &&
+           std::abs(estimate[j + 1].time_s - t) <= std::abs(estimate[j].time_s - t)) {
+      ++j;
+    }
+    if (std::abs(estimate[j].time_s - t) <= max_dt_s) pairs.emplace_back(j, i);
+  }
+  return pairs;
+}
+
+}  // namespace
+
 void AssociateByTime(const std::vector<TimedPosition>& estimate,
                      const std::vector<TimedPosition>& truth,
                      double max_dt_s,
@@ -107,19 +140,31 @@ void AssociateByTime(const std::vector<TimedPosition>& estimate,
                      std::vector<Eigen::Vector3d>* gt_out) {
   est_out->clear();
   gt_out->clear();
-  if (estimate.empty()) return;
-  std::size_t j = 0;
-  for (const auto& g : truth) {
-    // Both are in time order: advance to the estimate nearest in time.
-    while (j + 1 < estimate.size() &&
-           std::abs(estimate[j + 1].time_s - g.time_s) <= std::abs(estimate[j].time_s - g.time_s)) {
-      ++j;
-    }
-    if (std::abs(estimate[j].time_s - g.time_s) <= max_dt_s) {
-      est_out->push_back(estimate[j].position);
-      gt_out->push_back(g.position);
-    }
+  for (const auto& [e, g] : PairByTime(estimate, truth, max_dt_s)) {
+    est_out->push_back(estimate[e].position);
+    gt_out->push_back(truth[g].position);
   }
+}
+
+Result<std::vector<TimedError>> PositionErrorOverTime(const std::vector<TimedPosition>& estimate,
+                                                      const std::vector<TimedPosition>& truth,
+                                                      AlignMode mode,
+                                                      double max_dt_s) {
+  const auto pairs = PairByTime(estimate, truth, max_dt_s);
+  if (pairs.empty()) return Status::InvalidArgument("no estimate is close in time to the truth");
+  std::vector<Eigen::Vector3d> est, gt;
+  for (const auto& [e, g] : pairs) {
+    est.push_back(estimate[e].position);
+    gt.push_back(truth[g].position);
+  }
+  auto a = Align(est, gt, mode);
+  if (!a.ok()) return a.status();
+  std::vector<TimedError> out;
+  out.reserve(pairs.size());
+  for (std::size_t k = 0; k < pairs.size(); ++k) {
+    out.push_back({truth[pairs[k].second].time_s, (a->Apply(est[k]) - gt[k]).norm()});
+  }
+  return out;
 }
 
 Result<ErrorStats> AbsoluteTrajectoryError(const std::vector<TimedPosition>& estimate,

@@ -3,7 +3,7 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
-#include "fullslam/frontend/run_metrics.h"
+#include "fullslam/eval/run_metrics.h"
 #include "fullslam/geometry/angle.h"
 #include "fullslam/geometry/range_bearing.h"
 #include "fullslam/sim/simulator.h"

@@ -2,7 +2,7 @@
 
 #include <gtest/gtest.h>
 
-#include "fullslam/frontend/run_metrics.h"
+#include "fullslam/eval/run_metrics.h"
 #include "fullslam/sim/simulator.h"
 
 namespace fullslam {

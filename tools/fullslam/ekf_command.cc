@@ -11,7 +11,7 @@
 #include "fullslam/commands.h"
 #include "fullslam/eval/trajectory_file.h"
 #include "fullslam/frontend/ekf_frontend.h"
-#include "fullslam/frontend/run_metrics.h"
+#include "fullslam/eval/run_metrics.h"
 #include "fullslam/io/atomic_file.h"
 #include "fullslam/io/graph_io.h"
 #include "fullslam/io/sensor_log.h"

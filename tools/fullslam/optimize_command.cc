@@ -19,6 +19,7 @@
 #include "fullslam/backend/initialization.h"
 #include "fullslam/backend/optimizer.h"
 #include "fullslam/commands.h"
+#include "fullslam/eval/outlier_eval.h"
 #include "fullslam/interrupt.h"
 #include "fullslam/io/atomic_file.h"
 #include "fullslam/io/graph_io.h"
@@ -69,6 +70,32 @@ int Fail(const std::string& message) {
   return 1;
 }
 
+// Each loop closure's keys and verdict (plain data for eval/outlier_eval.h);
+// the rejected factors' indices into `rejected`, and a line per loop closure
+// into `classification` when given.
+std::vector<LoopClosureVerdict> Verdicts(const Graph& graph,
+                                         const Optimizer::Summary& summary,
+                                         std::ostream* classification,
+                                         const std::string& method,
+                                         std::set<std::size_t>* rejected) {
+  if (classification != nullptr) {
+    *classification << "# factor_index from to chi2 weight inlier|outlier (" << method << ")\n";
+  }
+  std::vector<LoopClosureVerdict> verdicts;
+  verdicts.reserve(summary.loop_closures.size());
+  for (const auto& c : summary.loop_closures) {
+    const Factor& f = graph.factors()[c.factor];
+    if (!c.inlier) rejected->insert(c.factor);
+    verdicts.push_back({f.keys[0], f.keys[1], c.inlier});
+    if (classification != nullptr) {
+      *classification << c.factor << ' ' << f.keys[0] << ' ' << f.keys[1] << ' '
+                      << FormatDouble(c.chi2) << ' ' << FormatDouble(c.weight) << ' '
+                      << (c.inlier ? "inlier" : "outlier") << '\n';
+    }
+  }
+  return verdicts;
+}
+
 int RunOptimize(const OptimizeArgs& args) {
   // First of all: a Ctrl-C at any point must leave no partial output.
   InstallInterruptHandler();
@@ -102,20 +129,9 @@ int RunOptimize(const OptimizeArgs& args) {
   }
   std::vector<std::pair<Key, Key>> true_outliers;
   if (!args.true_outliers.empty()) {
-    std::ifstream in(args.true_outliers);
-    if (!in) return Fail("cannot open '" + args.true_outliers + "' for reading");
-    std::string line;
-    std::size_t n = 0;
-    while (std::getline(in, line)) {
-      ++n;
-      if (line.empty() || line[0] == '#') continue;
-      std::istringstream fields(line);
-      Key a = 0, b = 0;
-      if (!(fields >> a >> b)) {
-        return Fail(args.true_outliers + ":" + std::to_string(n) + ": expected 'i j'");
-      }
-      true_outliers.emplace_back(a, b);
-    }
+    auto read = ReadTrueOutliers(args.true_outliers);
+    if (!read.ok()) return Fail(read.status().message());
+    true_outliers = std::move(read).value();
   }
   if (Status s = options.Validate(); !s.ok()) return Fail(s.message());
   if (args.output == args.input) return Fail("the output must not overwrite the input");
@@ -269,30 +285,14 @@ int RunOptimize(const OptimizeArgs& args) {
                 "): " + summary.message + "; no output written");
   }
   // Loop-closure classification, against the known false ones if given.
-  std::set<std::pair<Key, Key>> false_loops;
-  for (const auto& [a, b] : true_outliers) {
-    false_loops.emplace(std::min(a, b), std::max(a, b));
-  }
-  std::size_t true_positive = 0, false_positive = 0, false_negative = 0;
   std::set<std::size_t> rejected;
-  if (!args.classification.empty()) {
-    classification_file.stream() << "# factor_index from to chi2 weight inlier|outlier ("
-                                 << args.outliers << ")\n";
-  }
-  for (const auto& c : summary.loop_closures) {
-    const Factor& f = graph.factors()[c.factor];
-    const bool is_false =
-        false_loops.count({std::min(f.keys[0], f.keys[1]), std::max(f.keys[0], f.keys[1])}) != 0;
-    if (!c.inlier) rejected.insert(c.factor);
-    true_positive += !c.inlier && is_false;
-    false_positive += !c.inlier && !is_false;
-    false_negative += c.inlier && is_false;
-    if (!args.classification.empty()) {
-      classification_file.stream()
-          << c.factor << ' ' << f.keys[0] << ' ' << f.keys[1] << ' ' << FormatDouble(c.chi2) << ' '
-          << FormatDouble(c.weight) << ' ' << (c.inlier ? "inlier" : "outlier") << '\n';
-    }
-  }
+  const std::vector<LoopClosureVerdict> verdicts =
+      Verdicts(graph,
+               summary,
+               args.classification.empty() ? nullptr : &classification_file.stream(),
+               args.outliers,
+               &rejected);
+  const OutlierEvaluation outlier_eval = EvaluateOutliers(verdicts, true_outliers);
   if (args.drop_outliers && !rejected.empty()) {
     std::vector<GraphDocument::Line> kept;
     for (const auto& line : doc.lines) {
@@ -342,16 +342,10 @@ int RunOptimize(const OptimizeArgs& args) {
                 summary.num_outliers,
                 summary.final_inlier_chi2);
     if (!args.true_outliers.empty()) {
-      if (true_positive + false_positive > 0) {
-        precision = static_cast<double>(true_positive) /
-                    static_cast<double>(true_positive + false_positive);
-      }
-      if (true_positive + false_negative > 0) {
-        recall = static_cast<double>(true_positive) /
-                 static_cast<double>(true_positive + false_negative);
-      }
+      precision = outlier_eval.precision;
+      recall = outlier_eval.recall;
       std::printf("; against %zu known false ones: precision %s, recall %s",
-                  false_loops.size(),
+                  outlier_eval.known_false,
                   precision ? std::to_string(*precision).c_str() : "n/a",
                   recall ? std::to_string(*recall).c_str() : "n/a");
     }
@@ -374,7 +368,7 @@ int RunOptimize(const OptimizeArgs& args) {
     j["robust"] = args.robust.empty() ? "none" : args.robust;
     j["robust_on"] = args.robust_on;
     if (!args.true_outliers.empty()) {
-      j["true_outliers"] = false_loops.size();
+      j["true_outliers"] = outlier_eval.known_false;
       j["outlier_precision"] = precision ? nlohmann::json(*precision) : nlohmann::json();
       j["outlier_recall"] = recall ? nlohmann::json(*recall) : nlohmann::json();
     }

@@ -5,9 +5,11 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <map>
 #include <memory>
-#include <set>
 #include <string>
+#include <utility>
+#include <vector>
 
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
@@ -18,6 +20,7 @@
 #include "fullslam/io/graph_io.h"
 #include "fullslam/run_outputs.h"
 #include "fullslam/slam/online_slam.h"
+#include "fullslam/slam/run_evaluation.h"
 
 namespace fullslam::tools {
 namespace {
@@ -89,28 +92,10 @@ class Progress {
   int printed_ = 0;
 };
 
-nlohmann::json AteJson(const std::optional<ErrorStats>& ate) {
-  if (!ate) return nullptr;
-  return {{"rmse", ate->rmse},
-          {"mean", ate->mean},
-          {"median", ate->median},
-          {"max", ate->max},
-          {"count", ate->count}};
-}
-
-std::vector<TimedPosition> Positions(const std::vector<TimedPose>& poses) {
-  std::vector<TimedPosition> out;
-  out.reserve(poses.size());
-  for (const auto& p : poses) out.push_back({p.time_s, p.translation});
-  return out;
-}
-
-int RunOnline(const RunArgs& args) {
-  const auto start = std::chrono::steady_clock::now();
-  InstallInterruptHandler();
+Result<OnlineSlam::Options> SlamOptions(const RunArgs& args) {
   OnlineSlam::Options options;
   auto method = AssociationMethodFromString(args.association);
-  if (!method.ok()) return Fail(method.status().message());
+  if (!method.ok()) return method.status();
   options.frontend.association = *method;
   options.frontend.ekf.fej = args.fej;
   options.frontend.gates.gate_probability = args.gate;
@@ -118,176 +103,148 @@ int RunOnline(const RunArgs& args) {
   options.frontend.gates.unmapped_density = args.unmapped_density;
   if (!args.robust.empty()) {
     auto robust = RobustLossFromString(args.robust);
-    if (!robust.ok()) return Fail("--robust: " + robust.status().message());
+    if (!robust.ok()) return Status::InvalidArgument("--robust: " + robust.status().message());
     options.landmark_robust = *robust;
   }
   options.frontend.confirm_sightings = args.confirm;
   auto minimizer = MinimizerTypeFromString(args.solver);
-  if (!minimizer.ok()) return Fail(minimizer.status().message());
+  if (!minimizer.ok()) return minimizer.status();
   auto linear = LinearSolverChoiceFromString(args.linear_solver);
-  if (!linear.ok()) return Fail(linear.status().message());
+  if (!linear.ok()) return linear.status();
   options.solver.minimizer = *minimizer;
   options.solver.linear_solver = *linear;
   options.solver.max_iterations = args.max_iterations;
   options.solver.callback = [](const Optimizer::IterationReport&) { return !Interrupted(); };
   options.solve_every = args.solve_every;
   options.keep_problem = !args.rebuild;
-  if (Status s = options.Validate(); !s.ok()) return Fail(s.message());
+  if (Status s = options.Validate(); !s.ok()) return s;
+  return options;
+}
 
-  OutputFolder out;
-  if (Status s = out.Create(args.output_dir); !s.ok()) return Fail(s.message());
-  std::vector<Result<std::ostream*>> files;
-  for (const char* name : {"ekf_trajectory.tum",
-                           "graph_trajectory.tum",
-                           "odometry.tum",
-                           "ekf_map.txt",
-                           "graph_map.txt",
-                           "graph.g2o",
-                           "solves.csv",
-                           "series.csv",
-                           "summary.json"}) {
-    files.push_back(out.Open(name));
-    if (!files.back().ok()) return Fail(files.back().status().message());
-  }
-  auto stream = [&](int i) -> std::ostream& { return *files[static_cast<std::size_t>(i)].value(); };
-
-  auto log = ReadSensorLogFile(args.log);
-  if (!log.ok()) return Fail(log.status().message());
-  if (Status s = CheckHasObservations(*log, args.log); !s.ok()) return Fail(s.message());
-  if (Status s = WriteTruth(*log, &out); !s.ok()) return Fail(s.message());
-
-  OnlineSlam slam(*log, options);
+// Feeds every record to `slam` with a progress display; the motion steps.
+Result<int> Process(const RunArgs& args, const SensorLog& log, OnlineSlam* slam) {
+  const Status interrupted = Status::Cancelled("interrupted; no output written");
   Progress progress(args.quiet);
-  const auto run_start = std::chrono::steady_clock::now();
   int steps = 0;
-  for (std::size_t i = 0; i < log->records.size(); ++i) {
-    const LogRecord& r = log->records[i];
-    if (Status s = slam.Process(r); !s.ok()) {
-      if (Interrupted()) return Fail("interrupted; no output written");
-      return Fail(args.log + ": " + s.message());
+  for (std::size_t i = 0; i < log.records.size(); ++i) {
+    const LogRecord& r = log.records[i];
+    if (Status s = slam->Process(r); !s.ok()) {
+      if (Interrupted()) return interrupted;
+      return Status(s.code(), args.log + ": " + s.message());
     }
     if (std::holds_alternative<OdometryRecord>(r) || std::holds_alternative<VelocityRecord>(r)) {
       ++steps;
     }
-    if (Interrupted()) return Fail("interrupted; no output written");
-    progress.Update(i + 1, log->records.size(), steps);
+    if (Interrupted()) return interrupted;
+    progress.Update(i + 1, log.records.size(), steps);
   }
-  if (Status s = slam.Finish(); !s.ok()) {
-    if (Interrupted()) return Fail("interrupted; no output written");
-    return Fail(s.message());
-  }
-  const double run_s = Seconds(run_start);
+  if (Status s = slam->Finish(); !s.ok()) return Interrupted() ? interrupted : s;
+  return steps;
+}
 
-  // Graph landmark covariances (one Ceres Covariance over all of them).
-  const std::map<int, Eigen::Vector2d> graph_landmarks = slam.GraphLandmarks();
-  std::vector<Key> landmark_keys;
-  landmark_keys.reserve(graph_landmarks.size());
-  for (const auto& [id, p] : graph_landmarks) {
-    landmark_keys.push_back(slam.landmark_id_offset() + id);
-  }
-  std::vector<Eigen::MatrixXd> landmark_covariances;
-  double covariance_s = 0.0;
-  if (!args.no_covariances && !landmark_keys.empty()) {
-    const auto covariance_start = std::chrono::steady_clock::now();
-    auto c = slam.mutable_mapper().Marginals(landmark_keys);
-    covariance_s = Seconds(covariance_start);
-    if (c.ok()) {
-      landmark_covariances = std::move(c).value();
-    } else {
-      std::fprintf(stderr, "fullslam run: note: %s\n", c.status().message().c_str());
-    }
-  }
+// The graph's landmark covariances (one Ceres Covariance over all of them;
+// none with --no-covariances or when it fails, with a note).
+std::vector<Eigen::MatrixXd> LandmarkCovariances(const RunArgs& args,
+                                                 const std::map<int, Eigen::Vector2d>& landmarks,
+                                                 OnlineSlam* slam,
+                                                 double* seconds) {
+  std::vector<Key> keys;
+  keys.reserve(landmarks.size());
+  for (const auto& [id, p] : landmarks) keys.push_back(slam->landmark_id_offset() + id);
+  *seconds = 0.0;
+  if (args.no_covariances || keys.empty()) return {};
+  const auto start = std::chrono::steady_clock::now();
+  auto c = slam->mutable_mapper().Marginals(keys);
+  *seconds = Seconds(start);
+  if (c.ok()) return std::move(c).value();
+  std::fprintf(stderr, "fullslam run: note: %s\n", c.status().message().c_str());
+  return {};
+}
 
-  // Trajectories.
+// The output files, in the order RunOnline opens them.
+constexpr const char* kOutputs[] = {"ekf_trajectory.tum",
+                                    "graph_trajectory.tum",
+                                    "odometry.tum",
+                                    "ekf_map.txt",
+                                    "graph_map.txt",
+                                    "graph.g2o",
+                                    "solves.csv",
+                                    "series.csv",
+                                    "summary.json"};
+enum Output { kEkfTum, kGraphTum, kOdometryTum, kEkfMap, kGraphMap, kGraphG2o, kSolves, kSeries };
+
+Status WriteEstimates(const RunArgs& args,
+                      const OnlineSlam& slam,
+                      const std::map<int, Eigen::Vector2d>& graph_landmarks,
+                      const std::vector<Eigen::MatrixXd>& landmark_covariances,
+                      const std::vector<std::ostream*>& files) {
   std::vector<TimedPose> ekf_poses;
   ekf_poses.reserve(slam.frontend().trajectory().size());
   for (const auto& e : slam.frontend().trajectory()) {
     ekf_poses.push_back(ToTimedPose(e.time_s, e.pose));
   }
-  const std::vector<TimedPose> graph_poses = slam.GraphTrajectory();
-  const std::vector<TimedPose> odometry_poses = slam.DeadReckoning();
-  stream(0) << "# timestamp tx ty tz qx qy qz qw (fullslam run: EKF " << args.association << ")\n";
-  WriteTum(ekf_poses, stream(0));
-  stream(1) << "# timestamp tx ty tz qx qy qz qw (fullslam run: graph)\n";
-  WriteTum(graph_poses, stream(1));
-  stream(2) << "# timestamp tx ty tz qx qy qz qw (fullslam run: odometry only)\n";
-  WriteTum(odometry_poses, stream(2));
-  WriteEkfMap(slam.frontend(), stream(3));
-  stream(4) << "# id x y cov_xx cov_xy cov_yy (graph; covariances empty with --no-covariances)\n";
+  *files[kEkfTum] << "# timestamp tx ty tz qx qy qz qw (fullslam run: EKF " << args.association
+                  << ")\n";
+  WriteTum(ekf_poses, *files[kEkfTum]);
+  *files[kGraphTum] << "# timestamp tx ty tz qx qy qz qw (fullslam run: graph)\n";
+  WriteTum(slam.GraphTrajectory(), *files[kGraphTum]);
+  *files[kOdometryTum] << "# timestamp tx ty tz qx qy qz qw (fullslam run: odometry only)\n";
+  WriteTum(slam.DeadReckoning(), *files[kOdometryTum]);
+  WriteEkfMap(slam.frontend(), *files[kEkfMap]);
+  std::ostream& map = *files[kGraphMap];
+  map << "# id x y cov_xx cov_xy cov_yy (graph; covariances empty with --no-covariances)\n";
   std::size_t k = 0;
   for (const auto& [id, p] : graph_landmarks) {
-    stream(4) << id << ' ' << FormatDouble(p.x()) << ' ' << FormatDouble(p.y());
+    map << id << ' ' << FormatDouble(p.x()) << ' ' << FormatDouble(p.y());
     if (k < landmark_covariances.size()) {
       const Eigen::MatrixXd& c = landmark_covariances[k];
-      stream(4) << ' ' << FormatDouble(c(0, 0)) << ' ' << FormatDouble(c(0, 1)) << ' '
-                << FormatDouble(c(1, 1));
+      map << ' ' << FormatDouble(c(0, 0)) << ' ' << FormatDouble(c(0, 1)) << ' '
+          << FormatDouble(c(1, 1));
     }
-    stream(4) << '\n';
+    map << '\n';
     ++k;
   }
-  if (Status s = WriteG2o(DocumentFromGraph(slam.mapper().graph()), stream(5)); !s.ok()) {
-    return Fail(s.message());
+  if (Status s = WriteG2o(DocumentFromGraph(slam.mapper().graph()), *files[kGraphG2o]); !s.ok()) {
+    return s;
   }
-  stream(6) << "step,log_time_s,poses,landmarks,factors,iterations,solve_time_s,total_time_s,"
-               "initial_chi2,final_chi2\n";
+  std::ostream& solves = *files[kSolves];
+  solves << "step,log_time_s,poses,landmarks,factors,iterations,solve_time_s,total_time_s,"
+            "initial_chi2,final_chi2\n";
   for (const auto& s : slam.solves()) {
-    stream(6) << s.step << ',' << FormatDouble(s.log_time_s) << ',' << s.poses << ',' << s.landmarks
-              << ',' << s.factors << ',' << s.summary.iterations << ','
-              << FormatDouble(s.summary.solve_time_s) << ',' << FormatDouble(s.summary.time_s)
-              << ',' << FormatDouble(s.summary.initial_chi2) << ','
-              << FormatDouble(s.summary.final_chi2) << '\n';
+    solves << s.step << ',' << FormatDouble(s.log_time_s) << ',' << s.poses << ',' << s.landmarks
+           << ',' << s.factors << ',' << s.summary.iterations << ','
+           << FormatDouble(s.summary.solve_time_s) << ',' << FormatDouble(s.summary.time_s) << ','
+           << FormatDouble(s.summary.initial_chi2) << ',' << FormatDouble(s.summary.final_chi2)
+           << '\n';
   }
-  const RunMetrics metrics = EvaluateRun(slam.frontend(), *log);
-  WriteNeesSeries(metrics, stream(7));
+  return Status::Ok();
+}
 
-  std::string reference;
-  Alignment graph_alignment, ekf_alignment;
-  const auto graph_ate = AteAgainstLog(Positions(graph_poses), *log, &reference, &graph_alignment);
-  // The three trajectories are scored at the graph's pose times (one per
-  // scan), so that each is paired with the same reference samples: the EKF
-  // and dead reckoning also have a pose per motion record (Victoria Park: 10
-  // per scan), which would pair them with GPS fixes the graph never sees.
-  std::set<double> graph_times;
-  for (const auto& p : graph_poses) graph_times.insert(p.time_s);
-  const auto at_graph_times = [&graph_times](const std::vector<TimedPose>& poses) {
-    std::vector<TimedPose> out;
-    for (const auto& p : poses) {
-      if (graph_times.count(p.time_s) != 0) out.push_back(p);
-    }
-    return out;
-  };
-  const auto ekf_ate =
-      AteAgainstLog(Positions(at_graph_times(ekf_poses)), *log, nullptr, &ekf_alignment);
-  const bool trajectory_aligned = ekf_ate.has_value() && graph_ate.has_value();
-  // Map error by true identity (each landmark's creating observation).
-  std::map<int, Eigen::Vector2d> ekf_by_truth, graph_by_truth;
-  std::map<int, int> true_id_of;
-  const auto& ekf_landmarks = slam.frontend().landmarks();
-  for (std::size_t i = 0; i < ekf_landmarks.size(); ++i) {
-    const auto& l = ekf_landmarks[i];
-    true_id_of[l.id] = l.true_id;
-    if (l.confirmed && l.true_id >= 0) {
-      ekf_by_truth.emplace(l.true_id, slam.frontend().ekf().landmark(static_cast<int>(i)));
+// Sets every key of `patch` in `j`, one level into objects (so that
+// j["ekf"] keeps its other keys).
+void SetKeys(const nlohmann::json& patch, nlohmann::json* j) {
+  for (auto it = patch.begin(); it != patch.end(); ++it) {
+    if (it->is_object() && (*j)[it.key()].is_object()) {
+      for (auto inner = it->begin(); inner != it->end(); ++inner) {
+        (*j)[it.key()][inner.key()] = *inner;
+      }
+    } else {
+      (*j)[it.key()] = *it;
     }
   }
-  for (const auto& [id, p] : graph_landmarks) {
-    auto t = true_id_of.find(id);
-    if (t != true_id_of.end() && t->second >= 0) graph_by_truth.emplace(t->second, p);
-  }
-  const auto ekf_map_error =
-      MapErrorAgainstLog(ekf_by_truth, *log, trajectory_aligned ? &ekf_alignment : nullptr);
-  const auto graph_map_error =
-      MapErrorAgainstLog(graph_by_truth, *log, trajectory_aligned ? &graph_alignment : nullptr);
-  const auto odometry_ate = AteAgainstLog(Positions(at_graph_times(odometry_poses)), *log);
-  double solve_total = 0.0;
-  for (const auto& s : slam.solves()) solve_total += s.summary.time_s;
+}
+
+// What a run's timing and size come to, for summary.json and the last line.
+struct RunTotals {
+  int steps = 0;
+  double run_s = 0.0, covariance_s = 0.0, solve_total_s = 0.0, log_duration_s = 0.0;
+};
+
+nlohmann::json Summary(const RunArgs& args,
+                       const OnlineSlam& slam,
+                       const OnlineRunEvaluation& evaluation,
+                       const RunTotals& totals) {
   const auto& last = slam.solves().back();
-  double log_start = log->start_time_s.value_or(0.0), log_end = log_start;
-  for (const auto& r : log->records) {
-    std::visit([&](const auto& rec) { log_end = std::max(log_end, rec.time_s); }, r);
-  }
-  const double log_duration = log_end - log_start;
-
   nlohmann::json j;
   j["log"] = args.log;
   j["association"] = args.association;
@@ -303,39 +260,32 @@ int RunOnline(const RunArgs& args) {
                  {"linear_solver", args.linear_solver},
                  {"max_iterations", args.max_iterations},
                  {"keep_problem", !args.rebuild}};
-  j["ekf"] = EkfSummary(slam.frontend(), metrics);
-  // At the graph's pose times (above); `ate_all_poses`: over every EKF pose.
-  j["ekf"]["ate_all_poses"] = j["ekf"]["ate"];
-  j["ekf"]["ate_rmse"] = ekf_ate ? nlohmann::json(ekf_ate->rmse) : nlohmann::json();
-  j["ekf"]["ate"] = AteJson(ekf_ate);
-  j["ekf"]["map_error"] = AteJson(ekf_map_error);
-  j["graph"] = {{"ate_rmse", graph_ate ? nlohmann::json(graph_ate->rmse) : nlohmann::json()},
-                {"ate", AteJson(graph_ate)},
-                {"landmarks", graph_landmarks.size()},
-                {"poses", graph_poses.size()},
+  j["ekf"] = EkfSummary(slam.frontend(), evaluation.ekf);
+  j["graph"] = {{"landmarks", slam.GraphLandmarks().size()},
+                {"poses", slam.GraphTrajectory().size()},
                 {"factors", slam.mapper().graph().factors().size()},
                 {"final_chi2", last.summary.final_chi2},
-                {"map_error", AteJson(graph_map_error)},
-                {"landmark_covariance_time_s", covariance_s}};
-  j["odometry"] = {
-      {"ate_rmse", odometry_ate ? nlohmann::json(odometry_ate->rmse) : nlohmann::json()},
-      {"ate", AteJson(odometry_ate)}};
-  j["ate_reference"] = reference;
-  j["map_alignment"] = trajectory_aligned ? "trajectory" : "landmarks";
+                {"landmark_covariance_time_s", totals.covariance_s}};
+  // ATE at the graph's pose times, map errors (slam/run_evaluation.h).
+  SetKeys(nlohmann::json::parse(evaluation.ToJson()), &j);
   j["solves"] = slam.solves().size();
   j["solve_time_s"] = {
-      {"total", solve_total}, {"last", last.summary.time_s}, {"last_poses", last.poses}};
-  j["steps"] = steps;
-  j["run_time_s"] = run_s;
-  j["log_duration_s"] = log_duration;
-  j["realtime_factor"] = run_s > 0 ? log_duration / run_s : 0.0;
-  j["time_s"] = Seconds(start);
-  stream(8) << j.dump(2) << '\n';
-  if (Status s = out.Commit(); !s.ok()) return Fail(s.message());
+      {"total", totals.solve_total_s}, {"last", last.summary.time_s}, {"last_poses", last.poses}};
+  j["steps"] = totals.steps;
+  j["run_time_s"] = totals.run_s;
+  j["log_duration_s"] = totals.log_duration_s;
+  j["realtime_factor"] = totals.run_s > 0 ? totals.log_duration_s / totals.run_s : 0.0;
+  return j;
+}
 
+void PrintSummary(const RunArgs& args,
+                  const OnlineSlam& slam,
+                  const OnlineRunEvaluation& e,
+                  const RunTotals& totals) {
   auto show = [](const std::optional<ErrorStats>& a) {
     return a ? std::to_string(a->rmse) : std::string("n/a");
   };
+  const auto& last = slam.solves().back();
   std::printf(
       "run (%s, solve every %d): %d steps, %zu scans in %.3f s (%.0fx real time); "
       "%zu solves, %.3f s solving (last %.3f s at %zu poses)\n"
@@ -343,23 +293,73 @@ int RunOnline(const RunArgs& args) {
       "[m]: graph %s, EKF %s -> %s\n",
       args.association.c_str(),
       args.solve_every,
-      steps,
+      totals.steps,
       slam.frontend().scans().size(),
-      run_s,
-      run_s > 0 ? log_duration / run_s : 0.0,
+      totals.run_s,
+      totals.run_s > 0 ? totals.log_duration_s / totals.run_s : 0.0,
       slam.solves().size(),
-      solve_total,
+      totals.solve_total_s,
       last.summary.time_s,
       last.poses,
-      reference.empty() ? "nothing" : reference.c_str(),
-      show(graph_ate).c_str(),
-      show(ekf_ate).c_str(),
-      show(odometry_ate).c_str(),
-      graph_landmarks.size(),
+      e.ate_reference.empty() ? "nothing" : e.ate_reference.c_str(),
+      show(e.graph_ate).c_str(),
+      show(e.ekf_ate).c_str(),
+      show(e.odometry_ate).c_str(),
+      slam.GraphLandmarks().size(),
       slam.frontend().num_confirmed(),
-      show(graph_map_error).c_str(),
-      show(ekf_map_error).c_str(),
+      show(e.graph_map.by_identity).c_str(),
+      show(e.ekf_map.by_identity).c_str(),
       args.output_dir.c_str());
+}
+
+double LogDuration(const SensorLog& log) {
+  double log_start = log.start_time_s.value_or(0.0), log_end = log_start;
+  for (const auto& r : log.records) {
+    std::visit([&](const auto& rec) { log_end = std::max(log_end, rec.time_s); }, r);
+  }
+  return log_end - log_start;
+}
+
+int RunOnline(const RunArgs& args) {
+  const auto start = std::chrono::steady_clock::now();
+  InstallInterruptHandler();
+  auto options = SlamOptions(args);
+  if (!options.ok()) return Fail(options.status().message());
+  OutputFolder out;
+  if (Status s = out.Create(args.output_dir); !s.ok()) return Fail(s.message());
+  std::vector<std::ostream*> files;
+  for (const char* name : kOutputs) {
+    auto file = out.Open(name);
+    if (!file.ok()) return Fail(file.status().message());
+    files.push_back(*file);
+  }
+  auto log = ReadSensorLogFile(args.log);
+  if (!log.ok()) return Fail(log.status().message());
+  if (Status s = CheckHasObservations(*log, args.log); !s.ok()) return Fail(s.message());
+  if (Status s = WriteTruth(*log, &out); !s.ok()) return Fail(s.message());
+
+  OnlineSlam slam(*log, *options);
+  RunTotals totals;
+  const auto run_start = std::chrono::steady_clock::now();
+  auto steps = Process(args, *log, &slam);
+  if (!steps.ok()) return Fail(steps.status().message());
+  totals.steps = *steps;
+  totals.run_s = Seconds(run_start);
+  const std::map<int, Eigen::Vector2d> graph_landmarks = slam.GraphLandmarks();
+  const std::vector<Eigen::MatrixXd> covariances =
+      LandmarkCovariances(args, graph_landmarks, &slam, &totals.covariance_s);
+  if (Status s = WriteEstimates(args, slam, graph_landmarks, covariances, files); !s.ok()) {
+    return Fail(s.message());
+  }
+  const OnlineRunEvaluation evaluation = EvaluateOnlineRun(slam, *log);
+  WriteNeesSeries(evaluation.ekf, *files[kSeries]);
+  for (const auto& s : slam.solves()) totals.solve_total_s += s.summary.time_s;
+  totals.log_duration_s = LogDuration(*log);
+  nlohmann::json j = Summary(args, slam, evaluation, totals);
+  j["time_s"] = Seconds(start);
+  *files.back() << j.dump(2) << '\n';
+  if (Status s = out.Commit(); !s.ok()) return Fail(s.message());
+  PrintSummary(args, slam, evaluation, totals);
   return 0;
 }
 

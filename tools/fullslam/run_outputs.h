@@ -14,7 +14,7 @@
 
 #include "fullslam/eval/metrics.h"
 #include "fullslam/frontend/ekf_frontend.h"
-#include "fullslam/frontend/run_metrics.h"
+#include "fullslam/eval/run_metrics.h"
 #include "fullslam/io/atomic_file.h"
 #include "fullslam/io/sensor_log.h"
 

@@ -46,6 +46,8 @@ Result<Alignment> Align(const std::vector<Eigen::Vector3d>& estimate,
 struct ErrorStats {
   std::size_t count = 0;
   double rmse = 0.0, mean = 0.0, median = 0.0, max = 0.0;
+  // {"count", "rmse", "mean", "median", "max"}.
+  std::string ToJson() const;
 };
 ErrorStats Summarize(std::vector<double> errors);
 
@@ -63,6 +65,18 @@ Result<ErrorStats> AbsoluteTrajectoryError(const std::vector<TimedPosition>& est
                                            AlignMode mode,
                                            double max_dt_s,
                                            Alignment* alignment = nullptr);
+
+// The aligned position error ‖A(x_est) − x_gt‖ at each associated truth
+// time, with the alignment AbsoluteTrajectoryError fits (their RMSE is its
+// ATE): the error over time, for plots.
+struct TimedError {
+  double time_s = 0.0;
+  double error = 0.0;
+};
+Result<std::vector<TimedError>> PositionErrorOverTime(const std::vector<TimedPosition>& estimate,
+                                                      const std::vector<TimedPosition>& truth,
+                                                      AlignMode mode,
+                                                      double max_dt_s);
 
 // A pose with its time stamp (2D poses as Pose3 about z).
 struct TimedPose {

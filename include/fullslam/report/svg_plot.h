@@ -9,7 +9,9 @@
 #ifndef FULLSLAM_REPORT_SVG_PLOT_H_
 #define FULLSLAM_REPORT_SVG_PLOT_H_
 
+#include <ostream>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <Eigen/Core>
@@ -27,6 +29,10 @@ class SvgPlot {
     int width = 900;
     int height = 700;
     bool equal_aspect = false;  // Same scale on both axes (maps).
+    // The legend in a column right of the plot (the SVG is that much wider)
+    // rather than over the data's top right corner.
+    bool legend_outside = false;
+    int legend_width = 240;  // With legend_outside.
   };
 
   explicit SvgPlot(Options options) : options_(std::move(options)) {}
@@ -35,7 +41,8 @@ class SvgPlot {
                const std::vector<Eigen::Vector2d>& points,
                const std::string& color,
                double width = 1.5,
-               bool dashed = false);
+               bool dashed = false,
+               double opacity = 1.0);
   void AddPoints(const std::string& name,
                  const std::vector<Eigen::Vector2d>& points,
                  const std::string& color,
@@ -60,7 +67,21 @@ class SvgPlot {
     std::vector<Eigen::Matrix2d> covariances;
     double width = 1.5, radius = 2.5, k2 = 0, y_low = 0, y_high = 0;
     bool dashed = false;
+    double opacity = 1.0;
   };
+  // The data area and the map from data to SVG coordinates.
+  struct Frame {
+    double x0 = 0, x1 = 1, y0 = 0, y1 = 1;  // Data range.
+    double left = 80, right = 30, top = 50, bottom = 60;
+    double w = 0, h = 0, sx = 1, sy = 1;  // Area size [px], px per unit.
+    double X(double x) const { return left + (x - x0) * sx; }
+    double Y(double y) const { return top + h - (y - y0) * sy; }
+  };
+  Frame MakeFrame() const;
+  void WriteAxes(const Frame& f, std::ostream& out) const;
+  static void WriteSeries(const Series& s, const Frame& f, std::ostream& out);
+  void WriteLegend(const Frame& f, std::ostream& out) const;
+
   Options options_;
   std::vector<Series> series_;
 };

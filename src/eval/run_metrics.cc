@@ -1,6 +1,10 @@
-#include "fullslam/frontend/run_metrics.h"
+#include "fullslam/eval/run_metrics.h"
+
+#include <limits>
+#include <set>
 
 #include <Eigen/Cholesky>
+#include <nlohmann/json.hpp>
 
 namespace fullslam {
 
@@ -35,9 +39,13 @@ std::optional<ErrorStats> AteAgainstLog(const std::vector<TimedPosition>& estima
   return out;
 }
 
-std::optional<ErrorStats> MapErrorAgainstLog(const std::map<int, Eigen::Vector2d>& landmarks,
+namespace {
+
+// MapErrorAgainstLog, and the alignment it used.
+std::optional<ErrorStats> MapErrorByIdentity(const std::map<int, Eigen::Vector2d>& landmarks,
                                              const SensorLog& log,
-                                             const Alignment* alignment) {
+                                             const Alignment* alignment,
+                                             Alignment* used) {
   std::vector<Eigen::Vector3d> estimate, truth;
   for (const auto& [true_id, l] : landmarks) {
     auto it = log.landmarks.find(true_id);
@@ -58,7 +66,59 @@ std::optional<ErrorStats> MapErrorAgainstLog(const std::map<int, Eigen::Vector2d
   for (std::size_t i = 0; i < estimate.size(); ++i) {
     errors.push_back((a.Apply(estimate[i]) - truth[i]).norm());
   }
+  if (used != nullptr) *used = a;
   return Summarize(std::move(errors));
+}
+
+}  // namespace
+
+std::optional<ErrorStats> MapErrorAgainstLog(const std::map<int, Eigen::Vector2d>& landmarks,
+                                             const SensorLog& log,
+                                             const Alignment* alignment) {
+  return MapErrorByIdentity(landmarks, log, alignment, nullptr);
+}
+
+MapError EvaluateMap(const std::vector<MappedLandmark>& landmarks,
+                     const SensorLog& log,
+                     const Alignment* alignment) {
+  MapError m;
+  std::map<int, Eigen::Vector2d> by_truth;  // The first of each identity.
+  for (const auto& l : landmarks) {
+    if (l.true_id >= 0) by_truth.emplace(l.true_id, l.position);
+  }
+  Alignment a;
+  m.by_identity = MapErrorByIdentity(by_truth, log, alignment, &a);
+  // Without a trajectory alignment, the landmarks' own one (none: no score).
+  if ((alignment == nullptr && !m.by_identity) || log.landmarks.empty()) return m;
+  std::vector<double> errors;
+  std::set<int> matched;
+  for (const auto& l : landmarks) {
+    const Eigen::Vector3d p = a.Apply(Eigen::Vector3d(l.position.x(), l.position.y(), 0.0));
+    double best = std::numeric_limits<double>::infinity();
+    int best_id = 0;
+    for (const auto& [id, t] : log.landmarks) {
+      const double d = (p.head<2>() - t).norm();
+      if (d < best) best = d, best_id = id;
+    }
+    errors.push_back(best);
+    matched.insert(best_id);
+  }
+  m.mapped = errors.size();
+  m.true_matched = matched.size();
+  if (!errors.empty()) m.all = Summarize(std::move(errors));
+  return m;
+}
+
+std::string MapError::ToJson() const {
+  nlohmann::json j;
+  j["map_error"] = by_identity ? nlohmann::json::parse(by_identity->ToJson()) : nlohmann::json();
+  j["map_error_all"] = nlohmann::json();
+  if (all) {
+    j["map_error_all"] = nlohmann::json::parse(all->ToJson());
+    j["map_error_all"]["mapped_landmarks"] = mapped;
+    j["map_error_all"]["true_landmarks_matched"] = true_matched;
+  }
+  return j.dump(2);
 }
 
 RunMetrics EvaluateRun(const EkfFrontEnd& frontend, const SensorLog& log) {

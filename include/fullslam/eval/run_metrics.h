@@ -1,4 +1,4 @@
-// fullslam/frontend/run_metrics.h
+// fullslam/eval/run_metrics.h
 //
 // How well a front-end run did, against the log's truth where it has some:
 //  - ATE of the filter's trajectory (SE2-aligned) against TRUTH poses, or
@@ -10,11 +10,15 @@
 //  - association precision (correct / made) and recall (correct / those that
 //    should have been made: observations of a true landmark already in the
 //    map), where the log has true ids. A landmark's identity is the true id
-//    of the observation that created it.
-#ifndef FULLSLAM_FRONTEND_RUN_METRICS_H_
-#define FULLSLAM_FRONTEND_RUN_METRICS_H_
+//    of the observation that created it;
+//  - map error, by identity and over every mapped landmark (EvaluateMap).
+#ifndef FULLSLAM_EVAL_RUN_METRICS_H_
+#define FULLSLAM_EVAL_RUN_METRICS_H_
 
+#include <map>
 #include <optional>
+#include <string>
+#include <utility>
 #include <vector>
 
 #include "fullslam/eval/metrics.h"
@@ -56,6 +60,35 @@ std::optional<ErrorStats> MapErrorAgainstLog(const std::map<int, Eigen::Vector2d
                                              const SensorLog& log,
                                              const Alignment* alignment);
 
+// A landmark of an estimated map, with its identity where known (the true
+// id of the observation that created it; negative: unknown).
+struct MappedLandmark {
+  Eigen::Vector2d position = Eigen::Vector2d::Zero();
+  int true_id = -1;
+};
+
+// Map error two ways, after one alignment A (as MapErrorAgainstLog picks
+// it: the trajectory's, or that of the identified landmarks):
+//  - by identity: ‖A(l) − l_true‖ for the first mapped landmark of each true
+//    id the log has a position for (a second copy of a landmark is not
+//    counted: this is the error of the landmarks found);
+//  - over every mapped landmark: each against its nearest true landmark,
+//    copies counted (this is the error of the map as drawn).
+struct MapError {
+  std::optional<ErrorStats> by_identity;
+  std::optional<ErrorStats> all;
+  std::size_t mapped = 0;        // Mapped landmarks scored in `all`.
+  std::size_t true_matched = 0;  // Distinct true landmarks nearest to one of them.
+
+  // {"map_error": {count, rmse, mean, median, max} or null,
+  //  "map_error_all": {... as map_error, mapped_landmarks,
+  //  true_landmarks_matched} or null}.
+  std::string ToJson() const;
+};
+MapError EvaluateMap(const std::vector<MappedLandmark>& landmarks,
+                     const SensorLog& log,
+                     const Alignment* alignment);
+
 }  // namespace fullslam
 
-#endif  // FULLSLAM_FRONTEND_RUN_METRICS_H_
+#endif  // FULLSLAM_EVAL_RUN_METRICS_H_

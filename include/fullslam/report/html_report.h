@@ -1,0 +1,76 @@
+// fullslam/report/html_report.h
+//
+// The plots and the HTML report of an output folder of `fullslam ekf`, `run`
+// or `consistency` (told apart by the files in it). The report reads at a
+// glance: first a table comparing the estimators (graph, EKF, dead
+// reckoning: ATE, map error, landmarks, NEES), then each estimator's
+// position error over time, then the trajectories and map, the NEES and
+// solve-time plots, the configuration, and every key of the summary folded
+// away below. One self-contained file: the SVGs are inline.
+#ifndef FULLSLAM_REPORT_HTML_REPORT_H_
+#define FULLSLAM_REPORT_HTML_REPORT_H_
+
+#include <optional>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "fullslam/common/status.h"
+
+namespace fullslam {
+
+enum class RunFolderKind { kEkf, kRun, kConsistency };
+// kRun: graph_trajectory.tum; kConsistency: consistency.json; kEkf:
+// trajectory.tum. An error for a folder with none of them.
+Result<RunFolderKind> DetectRunFolder(const std::string& dir);
+
+// One estimator's row of the comparison table; a figure the folder does not
+// have is empty.
+struct ComparisonRow {
+  std::string estimator;  // "graph", "EKF", "odometry (dead reckoning)".
+  std::optional<double> ate_rmse, ate_median, ate_max;  // [m]
+  std::optional<double> map_error;                      // RMSE by identity [m].
+  std::optional<double> map_error_all;                  // RMSE over every mapped landmark [m].
+  std::optional<double> landmarks;
+  std::optional<double> nees;  // Mean pose NEES (3 dof; 3 when consistent).
+
+  // {"estimator", "ate_rmse", "ate_median", "ate_max", "map_error",
+  //  "map_error_all", "landmarks", "nees"} (null where empty).
+  std::string ToJson() const;
+};
+
+// The rows of a summary.json (`run`: graph, EKF, odometry; `ekf`: EKF) or
+// a consistency.json (EKF, graph: NEES only), from its text.
+Result<std::vector<ComparisonRow>> ComparisonRows(const std::string& summary_json);
+
+// A number to 4 significant digits ("n/a" when empty).
+std::string FormatFigure(const std::optional<double>& value);
+
+struct HtmlReport {
+  struct Figure {
+    std::string heading;
+    std::string svg;  // An SVG document (anything before "<svg" is dropped).
+  };
+  std::string title;
+  std::vector<ComparisonRow> comparison;
+  std::string note;  // Under the table (e.g. the NEES bounds).
+  std::vector<Figure> figures;
+  std::vector<std::pair<std::string, std::string>> configuration;
+  std::string summary_json;  // Every key, flattened, in a folded <details>.
+
+  // The page: table id "comparison", key dump table id "summary".
+  std::string ToHtml() const;
+};
+
+// What PlotRunFolder wrote ("DIR/trajectory.svg", ...) in order, and notes.
+struct PlotOutputs {
+  std::vector<std::string> written;
+  std::vector<std::string> notes;
+};
+
+// Writes the folder's SVG plots and report.html (each atomically).
+Result<PlotOutputs> PlotRunFolder(const std::string& dir);
+
+}  // namespace fullslam
+
+#endif  // FULLSLAM_REPORT_HTML_REPORT_H_
