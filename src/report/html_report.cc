@@ -289,6 +289,7 @@ Status AddMap(const std::string& path,
               const std::string& color,
               bool ekf_map,
               bool ellipses,
+              double radius,
               SvgPlot* plot) {
   auto map = ReadMap(path, ekf_map);
   if (!map.ok()) return map.status();
@@ -302,7 +303,7 @@ Status AddMap(const std::string& path,
       covariances.push_back(e.covariance);
     }
   }
-  plot->AddPoints(name, centres, color, 2.5);
+  plot->AddPoints(name, centres, color, radius);
   if (ellipses && !with_covariance.empty()) {
     plot->AddEllipses("95% ellipses (" + name + ")", with_covariance, covariances, color);
   }
@@ -345,13 +346,14 @@ struct Estimate {
   const char* label;
   const char* color;
   bool graph = false;
+  bool odometry = false;
 };
 
 std::vector<Estimate> Estimates(RunFolderKind kind) {
   if (kind == RunFolderKind::kRun) {
     return {{"graph_trajectory.tum", "graph (full SLAM)", kGraphColor, true},
             {"ekf_trajectory.tum", "EKF", kEkfColor},
-            {"odometry.tum", "odometry only", kOdometryColor}};
+            {"odometry.tum", "odometry only", kOdometryColor, false, true}};
   }
   return {{"trajectory.tum", "EKF estimate", kEkfColor}};
 }
@@ -374,7 +376,8 @@ Result<std::optional<SvgPlot>> PositionErrorPlot(const std::string& dir,
   o.y_label = "position error [m]";
   o.legend_outside = true;
   o.height = 420;
-  SvgPlot plot(o);
+  std::vector<std::pair<Estimate, std::vector<Eigen::Vector2d>>> lines;
+  double largest = 0.0;  // Of the estimators other than dead reckoning.
   for (const auto& e : Estimates(kind)) {
     auto estimate = ReadTumFile(dir + "/" + e.file);
     if (!estimate.ok()) return estimate.status();
@@ -383,7 +386,25 @@ Result<std::optional<SvgPlot>> PositionErrorPlot(const std::string& dir,
     if (!errors.ok()) continue;  // No estimate close in time to the truth.
     std::vector<Eigen::Vector2d> points;
     points.reserve(errors->size());
-    for (const auto& x : *errors) points.emplace_back(x.time_s - t0, x.error);
+    for (const auto& x : *errors) {
+      points.emplace_back(x.time_s - t0, x.error);
+      if (!e.odometry) largest = std::max(largest, x.error);
+    }
+    lines.emplace_back(e, std::move(points));
+  }
+  // Dead reckoning drifts far beyond the estimators; the plot is scaled to
+  // them and it leaves the top (its ATE is in the table).
+  double odometry_max = 0.0;
+  for (const auto& [e, points] : lines) {
+    if (!e.odometry) continue;
+    for (const auto& p : points) odometry_max = std::max(odometry_max, p.y());
+  }
+  if (largest > 0 && odometry_max > 3 * largest) {
+    o.y_max = 1.5 * largest;
+    o.title += " (odometry only leaves the top)";
+  }
+  SvgPlot plot(o);
+  for (const auto& [e, points] : lines) {
     plot.AddLine(e.label, points, e.color, kind == RunFolderKind::kRun ? 1.3 : 1.5);
   }
   return std::optional<SvgPlot>(std::move(plot));
@@ -421,26 +442,28 @@ Result<SvgPlot> MapPlot(const std::string& dir,
       plot.AddLine("ground truth", Xy(*truth), kTruthColor, 1.2, true);
     }
   }
-  if (Exists(dir + "/truth_landmarks.txt")) {
-    if (Status s = AddMap(
-            dir + "/truth_landmarks.txt", "true landmarks", kTruthColor, false, false, &plot);
-        !s.ok()) {
-      return s;
-    }
-  }
+  // Landmarks: the graph's under the EKF's under the truth, so all show.
   if (run) {
-    if (Status s = AddMap(dir + "/ekf_map.txt", "EKF landmarks", kEkfColor, true, true, &plot);
-        !s.ok()) {
-      return s;
-    }
     if (Status s =
-            AddMap(dir + "/graph_map.txt", "graph landmarks", kGraphColor, false, true, &plot);
+            AddMap(dir + "/graph_map.txt", "graph landmarks", kGraphColor, false, true, 3.5, &plot);
         !s.ok()) {
       return s;
     }
-  } else if (Status s = AddMap(dir + "/map.txt", "EKF landmarks", "#d62728", true, true, &plot);
+    if (Status s = AddMap(dir + "/ekf_map.txt", "EKF landmarks", kEkfColor, true, true, 2.2, &plot);
+        !s.ok()) {
+      return s;
+    }
+  } else if (Status s =
+                 AddMap(dir + "/map.txt", "EKF landmarks", "#d62728", true, true, 2.5, &plot);
              !s.ok()) {
     return s;
+  }
+  if (Exists(dir + "/truth_landmarks.txt")) {
+    if (Status s = AddMap(
+            dir + "/truth_landmarks.txt", "true landmarks", kTruthColor, false, false, 1.6, &plot);
+        !s.ok()) {
+      return s;
+    }
   }
   return plot;
 }

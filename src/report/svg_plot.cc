@@ -118,6 +118,7 @@ SvgPlot::Frame SvgPlot::MakeFrame() const {
     }
   }
   if (!std::isfinite(x0)) x0 = 0, x1 = 1, y0 = 0, y1 = 1;
+  if (std::isfinite(options_.y_max) && options_.y_max > y0) y1 = options_.y_max;
   if (x1 - x0 < 1e-12) x0 -= 0.5, x1 += 0.5;
   if (y1 - y0 < 1e-12) y0 -= 0.5, y1 += 0.5;
   const double margin_x = 0.03 * (x1 - x0), margin_y = 0.03 * (y1 - y0);
@@ -238,9 +239,25 @@ void SvgPlot::WriteLegend(const Frame& f, std::ostream& out) const {
       << "\" fill=\"white\" fill-opacity=\"0.85\" stroke=\"#999999\"/>\n";
   for (const auto& s : series_) {
     const double lx = box_x + 8;
-    out << "<rect x=\"" << lx << "\" y=\"" << ly - 4 << "\" width=\"18\" height=\"8\" fill=\""
-        << s.color << "\"/>\n<text x=\"" << lx + 26 << "\" y=\"" << ly + 4 << "\">"
-        << Escape(s.name) << "</text>\n";
+    // Outside, each swatch is drawn as its series is (a line as a line,
+    // dashes and opacity too); inside, a filled box as it always was.
+    if (options_.legend_outside && s.kind == Series::Kind::kLine) {
+      out << "<line x1=\"" << lx << "\" y1=\"" << ly << "\" x2=\"" << lx + 18 << "\" y2=\"" << ly
+          << "\" stroke=\"" << s.color << "\" stroke-width=\"" << std::max(s.width, 1.5) << "\""
+          << (s.dashed ? " stroke-dasharray=\"6 4\"" : "");
+      if (s.opacity < 1.0) out << " stroke-opacity=\"" << s.opacity << "\"";
+      out << "/>\n";
+    } else if (options_.legend_outside && s.kind == Series::Kind::kPoints) {
+      out << "<circle cx=\"" << lx + 9 << "\" cy=\"" << ly << "\" r=\"" << std::max(s.radius, 2.5)
+          << "\" fill=\"" << s.color << "\"/>\n";
+    } else if (options_.legend_outside && s.kind == Series::Kind::kEllipses) {
+      out << "<ellipse cx=\"" << lx + 9 << "\" cy=\"" << ly << "\" rx=\"8\" ry=\"4\" fill=\"none\" "
+          << "stroke=\"" << s.color << "\"/>\n";
+    } else {
+      out << "<rect x=\"" << lx << "\" y=\"" << ly - 4 << "\" width=\"18\" height=\"8\" fill=\""
+          << s.color << "\"/>\n";
+    }
+    out << "<text x=\"" << lx + 26 << "\" y=\"" << ly + 4 << "\">" << Escape(s.name) << "</text>\n";
     ly += 20;
   }
   out << "</g>\n";

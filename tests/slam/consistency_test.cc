@@ -113,8 +113,23 @@ TEST(ConsistencyCampaign, EqualsWhatTheCommandWrites) {
   c->WriteCsv(csv);
   const std::string written = Slurp(dir + "/nees.csv");
   EXPECT_EQ(written.substr(0, written.find('\n')), "time_s,ekf_nees,graph_nees,lower,upper");
+  const std::string expected = csv.str();
   EXPECT_EQ(std::count(written.begin(), written.end(), '\n'),
-            std::count(csv.str().begin(), csv.str().end(), '\n'));
+            std::count(expected.begin(), expected.end(), '\n'));
+  // Bit for bit where the run does not go through the marginals: the times and the EKF column.
+  auto column = [](const std::string& text, int k) {
+    std::istringstream lines(text);
+    std::string line, out;
+    while (std::getline(lines, line)) {
+      std::istringstream fields(line);
+      std::string field;
+      for (int i = 0; i <= k; ++i) std::getline(fields, field, ',');
+      out += field + '\n';
+    }
+    return out;
+  };
+  EXPECT_EQ(column(written, 0), column(expected, 0));
+  EXPECT_EQ(column(written, 1), column(expected, 1));
 }
 #endif
 

@@ -9,6 +9,7 @@
 #ifndef FULLSLAM_REPORT_SVG_PLOT_H_
 #define FULLSLAM_REPORT_SVG_PLOT_H_
 
+#include <limits>
 #include <ostream>
 #include <string>
 #include <utility>
@@ -33,6 +34,9 @@ class SvgPlot {
     // rather than over the data's top right corner.
     bool legend_outside = false;
     int legend_width = 240;  // With legend_outside.
+    // When finite, the top of the y range (before the margin): what lies
+    // above is clipped (a series much larger than the others).
+    double y_max = std::numeric_limits<double>::quiet_NaN();
   };
 
   explicit SvgPlot(Options options) : options_(std::move(options)) {}
