@@ -9,9 +9,9 @@
 #include <nlohmann/json.hpp>
 
 #include "fullslam/commands.h"
+#include "fullslam/eval/run_metrics.h"
 #include "fullslam/eval/trajectory_file.h"
 #include "fullslam/frontend/ekf_frontend.h"
-#include "fullslam/eval/run_metrics.h"
 #include "fullslam/io/atomic_file.h"
 #include "fullslam/io/graph_io.h"
 #include "fullslam/io/sensor_log.h"

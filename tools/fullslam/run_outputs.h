@@ -13,8 +13,8 @@
 #include <nlohmann/json.hpp>
 
 #include "fullslam/eval/metrics.h"
-#include "fullslam/frontend/ekf_frontend.h"
 #include "fullslam/eval/run_metrics.h"
+#include "fullslam/frontend/ekf_frontend.h"
 #include "fullslam/io/atomic_file.h"
 #include "fullslam/io/sensor_log.h"
 
