@@ -154,7 +154,10 @@ Status Optimizer::Options::Validate() const {
        g.mu_factor,
        "must be finite and > 1"},
       {g.max_rounds >= 1, "gnc_schedule.max_rounds", double(g.max_rounds), "must be >= 1"},
-      {g.weight_tolerance > 0.0, "gnc_schedule.weight_tolerance", g.weight_tolerance, "must be > 0"},
+      {g.weight_tolerance > 0.0,
+       "gnc_schedule.weight_tolerance",
+       g.weight_tolerance,
+       "must be > 0"},
       {gnc_verify_probability > 0.0 && gnc_verify_probability < 1.0,
        "gnc_verify_probability",
        gnc_verify_probability,
@@ -329,14 +332,14 @@ Optimizer::Summary Optimizer::OptimizeFromTwoStarts(Graph* graph) const {
     std::swap(first.gnc_trust_initial_guess, second.gnc_trust_initial_guess);
   }
   char text[240];
-  std::snprintf(text,
-                sizeof text,
-                "gnc from two starts, the %s first (TLS cost of the guess: chordal %.6g, "
-                "odometry %.6g)",
-                odometry_first ? "odometry chain (convex surrogate)"
-                               : "robust chordal guess (trusted)",
-                chordal_cost,
-                odometry_cost);
+  std::snprintf(
+      text,
+      sizeof text,
+      "gnc from two starts, the %s first (TLS cost of the guess: chordal %.6g, "
+      "odometry %.6g)",
+      odometry_first ? "odometry chain (convex surrogate)" : "robust chordal guess (trusted)",
+      chordal_cost,
+      odometry_cost);
   Summary summary = internal::SolveEngine(graph, first, false).Solve(start, 0);
   summary.notes.emplace_back(text);
   summary.gnc_start_guess_tls = {odometry_first ? odometry_cost : chordal_cost,
@@ -374,7 +377,7 @@ Optimizer::Summary Optimizer::OptimizeFromTwoStarts(Graph* graph) const {
 }
 
 Result<std::vector<Eigen::MatrixXd>> Optimizer::Marginals(const Graph& graph,
-                                                         const std::vector<Key>& ids) const {
+                                                          const std::vector<Key>& ids) const {
   Result<Eigen::MatrixXd> side_by_side = JointOrDiagonal(graph, ids, false);
   if (!side_by_side.ok()) return side_by_side.status();
   return internal::SplitDiagonalBlocks(graph, ids, *side_by_side);

@@ -7,9 +7,9 @@
 #include <unordered_set>
 #include <utility>
 
-#include <boost/math/distributions/chi_squared.hpp>
 #include <Eigen/Eigenvalues>
 #include <Eigen/SparseCore>
+#include <boost/math/distributions/chi_squared.hpp>
 
 #include "backend/cost_functions.h"
 #include "backend/selected_inverse.h"
@@ -24,7 +24,7 @@ struct SolveEngine::Slot {
   // Owned here (the problem does not take losses), so that a GNC weight
   // outlives its residual block when the loop leaves the problem.
   std::unique_ptr<ceres::LossFunction> loss;
-  WeightLoss* gnc = nullptr;      // GNC: the weight, inside `loss`.
+  WeightLoss* gnc = nullptr;       // GNC: the weight, inside `loss`.
   double* switch_value = nullptr;  // Switchable constraints.
   bool gnc_out = false;            // GNC: out of the problem at weight 0.
 };

@@ -101,9 +101,9 @@ class SolveEngine {
   // Parameter blocks parallel to graph_->variables() (a deque: stable
   // addresses as variables are added).
   std::deque<std::array<double, 7>> values_;
-  std::vector<int> active_;     // Per variable: residual blocks in the problem on it.
-  std::vector<char> constant_;  // Per variable: held constant.
-  std::vector<Slot> slots_;     // Per factor.
+  std::vector<int> active_;      // Per variable: residual blocks in the problem on it.
+  std::vector<char> constant_;   // Per variable: held constant.
+  std::vector<Slot> slots_;      // Per factor.
   std::deque<double> switches_;  // Switch values (stable addresses).
   std::unique_ptr<ceres::Problem> problem_;
 };

@@ -3,7 +3,6 @@
 #include <algorithm>
 #include <vector>
 
-
 namespace fullslam::internal {
 
 bool SelectedInverse::Compute(const Eigen::SparseMatrix<double>& H) {

@@ -67,7 +67,8 @@ bool NumericCustomFactor::Evaluate(const double* const* values,
     const int tangent = TangentSize(type);
     for (int axis = 0; axis < tangent; ++axis) {
       // Central differences with a step relative to the coordinate (√ε scale).
-      const double scale = type == VariableType::kPose3 && axis >= 3 ? 1.0 : std::abs(values[k][axis]);
+      const double scale =
+          type == VariableType::kPose3 && axis >= 3 ? 1.0 : std::abs(values[k][axis]);
       const double step = std::cbrt(std::numeric_limits<double>::epsilon()) * std::max(1.0, scale);
       at[k] = shifted.data();
       Perturb(type, values[k], axis, step, shifted.data());

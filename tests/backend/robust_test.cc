@@ -132,11 +132,11 @@ TEST(OutlierMethods, TlsCostCapsOnlyTheLoopClosures) {
   Graph graph;
   const Eigen::Matrix3d information = Eigen::Matrix3d::Identity();
   for (int i = 0; i < 3; ++i) ASSERT_TRUE(graph.AddVariable(Variable::FromPose2(i, Pose2())).ok());
-  graph.AddFactor(Factor::BetweenPose2(0, 1, Pose2(2, 0, 0), information));   // χ² 4
-  graph.AddFactor(Factor::BetweenPose2(1, 2, Pose2(0, 3, 0), information));   // χ² 9
+  graph.AddFactor(Factor::BetweenPose2(0, 1, Pose2(2, 0, 0), information));  // χ² 4
+  graph.AddFactor(Factor::BetweenPose2(1, 2, Pose2(0, 3, 0), information));  // χ² 9
   graph.AddFactor(Factor::BetweenPose2(
       0, 2, Pose2(10, 0, 0), information, FactorRole::kLoopClosure));  // χ² 100
-  const double bound = 11.344866730144373;                                    // χ²₃(0.99).
+  const double bound = 11.344866730144373;                             // χ²₃(0.99).
   EXPECT_NEAR(TlsCost(graph), 4 + 9 + bound, 1e-9);
   EXPECT_NEAR(TotalChi2(graph), 113, 1e-9);
 }

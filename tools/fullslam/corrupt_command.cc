@@ -79,8 +79,7 @@ int RunCorrupt(const CorruptArgs& args) {
     if (is_3d) {
       Eigen::Quaterniond q(gauss(rng), gauss(rng), gauss(rng), gauss(rng));  // Uniform on SO(3).
       q.normalize();
-      f = Factor::BetweenPose3(
-          a, b, Pose3(q, t), reference.information, FactorRole::kLoopClosure);
+      f = Factor::BetweenPose3(a, b, Pose3(q, t), reference.information, FactorRole::kLoopClosure);
     } else {
       f = Factor::BetweenPose2(a,
                                b,

@@ -195,40 +195,13 @@ int RunOptimize(const OptimizeArgs& args) {
                             (robust.kernel != RobustKernel::kNone && args.robust_on == "loops");
   auto init_report = Initialize(&graph, *init, gauge, robust_guess);
   if (!init_report.ok()) return Fail(init_report.status().message());
-  // A robust chordal guess is trusted by GNC (optimizer.h). With GNC it is
-  // one of two starts: the false loops can corrupt that guess (sphere2500
-  // with 1000) or its inlier test can lock out true loops (KITTI 05), and
-  // GNC's convex surrogate from the odometry chain then does better. Both
-  // are solved — the guess with the lower TLS cost first — and the solution
-  // with the lower final TLS cost (what GNC minimises) is kept.
-  std::string gnc_start_note;
-  std::optional<Graph> second_start;
-  bool second_trusts_its_guess = false;
+  // A robust chordal guess is trusted by GNC (optimizer.h); with GNC the
+  // library also solves from the odometry chain and keeps the lower final
+  // TLS cost (Options::gnc_starts).
   if (init_report->chosen == InitMethod::kChordal && robust_guess) {
     options.gnc_trust_initial_guess = true;
-    if (options.outliers == OutlierMethod::kGnc && args.gnc_starts == 2) {
-      Graph odometry = graph;
-      if (Initialize(&odometry, InitMethod::kOdometry, gauge, true).ok()) {
-        const double chordal_cost = TlsCost(graph, options.inlier_probability);
-        const double odometry_cost = TlsCost(odometry, options.inlier_probability);
-        if (odometry_cost < chordal_cost) {
-          std::swap(graph, odometry);
-          std::swap(options.gnc_trust_initial_guess, second_trusts_its_guess);
-        }
-        second_start = std::move(odometry);
-        char text[200];
-        std::snprintf(text,
-                      sizeof text,
-                      "gnc from two starts, the %s first (TLS cost of the guess: chordal %.6g, "
-                      "odometry %.6g)",
-                      options.gnc_trust_initial_guess ? "robust chordal guess (trusted)"
-                                                      : "odometry chain (convex surrogate)",
-                      chordal_cost,
-                      odometry_cost);
-        gnc_start_note = text;
-      }
-    }
   }
+  options.gnc_starts = args.gnc_starts;
   std::printf("read %s: %zu poses, %zu landmarks, %zu edges in %.3f s; %s\n",
               args.input.c_str(),
               graph.NumPoses(),
@@ -240,13 +213,17 @@ int RunOptimize(const OptimizeArgs& args) {
     std::printf("note: the graph has %d disconnected parts; each has its own gauge\n",
                 num_components);
   }
-  if (!gnc_start_note.empty()) std::printf("note: %s\n", gnc_start_note.c_str());
 
   std::vector<Eigen::Vector2d> poses_before, landmarks_before;
   if (!args.plot.empty()) Positions(graph, &poses_before, &landmarks_before);
   if (Interrupted()) return Fail("interrupted; no output written");
+  int reported_start = 0;
   options.callback = [&](const Optimizer::IterationReport& it) {
     if (!args.quiet) {
+      if (it.start != reported_start) {
+        std::printf("gnc, second start:\n");
+        reported_start = it.start;
+      }
       std::printf("iteration %3d  chi2 %-16.10g step %-11.4g radius %-9.3g %s %.3f s\n",
                   it.iteration,
                   it.chi2,
@@ -258,27 +235,10 @@ int RunOptimize(const OptimizeArgs& args) {
     }
     return !Interrupted();
   };
-  Optimizer::Summary summary = Optimizer(options).Optimize(&graph);
-  if (second_start && summary.ok() && !Interrupted()) {
-    if (!args.quiet) std::printf("gnc, second start:\n");
-    std::vector<Eigen::Vector2d> second_before, second_landmarks;
-    if (!args.plot.empty()) Positions(*second_start, &second_before, &second_landmarks);
-    // The same options (progress, Ctrl-C) but for the guess it trusts.
-    Optimizer::Options second_options = options;
-    second_options.gnc_trust_initial_guess = second_trusts_its_guess;
-    Optimizer::Summary second = Optimizer(second_options).Optimize(&*second_start);
-    const bool take_second = second.ok() && second.final_tls_cost < summary.final_tls_cost;
-    std::printf("note: gnc final TLS cost: first start %.9g, second %.9g; kept the %s\n",
-                summary.final_tls_cost,
-                second.ok() ? second.final_tls_cost : std::numeric_limits<double>::infinity(),
-                take_second ? "second" : "first");
-    if (take_second) {
-      graph = std::move(*second_start);
-      summary = std::move(second);
-      poses_before = std::move(second_before);
-      landmarks_before = std::move(second_landmarks);
-    }
-  }
+  const Optimizer optimizer(options);
+  if (!optimizer.status().ok()) return Fail(optimizer.status().message());
+  Optimizer::Summary summary = optimizer.Optimize(&graph);
+  for (const std::string& note : summary.notes) std::printf("note: %s\n", note.c_str());
   if (Interrupted()) return Fail("interrupted; no output written");
   if (!summary.ok()) {
     return Fail(std::string("optimisation failed (") + ToString(summary.termination) +

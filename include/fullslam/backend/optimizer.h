@@ -52,13 +52,13 @@ const char* ToString(LinearSolverChoice choice);
 Result<LinearSolverChoice> LinearSolverChoiceFromString(const std::string& name);
 
 enum class Termination {
-  kNotRun,         // Optimize() was not called.
-  kConverged,      // A tolerance was met.
-  kNoConvergence,  // The iteration limit was reached first; estimates written.
-  kFailure,        // Ceres failed or produced non-finite values; graph unchanged.
-  kUserAbort,      // The callback asked to stop; graph unchanged.
-  kInvalidGraph,   // Validation failed; nothing was solved.
-  kInvalidOptions, // The options are out of range (the message names which).
+  kNotRun,          // Optimize() was not called.
+  kConverged,       // A tolerance was met.
+  kNoConvergence,   // The iteration limit was reached first; estimates written.
+  kFailure,         // Ceres failed or produced non-finite values; graph unchanged.
+  kUserAbort,       // The callback asked to stop; graph unchanged.
+  kInvalidGraph,    // Validation failed; nothing was solved.
+  kInvalidOptions,  // The options are out of range (the message names which).
 };
 const char* ToString(Termination termination);
 

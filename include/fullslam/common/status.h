@@ -14,9 +14,9 @@
 
 #include <optional>
 
-#include "fullslam/common/check.h"
 #include <string>
 #include <utility>
+#include "fullslam/common/check.h"
 
 namespace fullslam {
 
@@ -72,7 +72,7 @@ class [[nodiscard]] Status {
 template <typename T>
 class [[nodiscard]] Result {
  public:
-  Result(T value) : value_(std::move(value)) {}          // NOLINT: implicit by design.
+  Result(T value) : value_(std::move(value)) {}  // NOLINT: implicit by design.
   // An error; an OK status carries no value, so it is a caller bug here.
   Result(Status status) : status_(std::move(status)) {  // NOLINT
     FULLSLAM_CHECK(!status_.ok()) << "Result built from an OK Status without a value";
