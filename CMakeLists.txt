@@ -119,6 +119,7 @@ option(FULLSLAM_BUILD_EXAMPLES "Build the example programs in examples/" ON)
 if(FULLSLAM_BUILD_EXAMPLES)
   add_executable(fullslam_loop_closing examples/loop_closing/loop_closing.cc)
   target_link_libraries(fullslam_loop_closing PRIVATE fullslam::fullslam)
+  target_include_directories(fullslam_loop_closing PRIVATE ${PROJECT_SOURCE_DIR}/examples)
   fullslam_set_warnings(fullslam_loop_closing)
   fullslam_set_sanitizers(fullslam_loop_closing)
   set_target_properties(fullslam_loop_closing PROPERTIES RUNTIME_OUTPUT_DIRECTORY

@@ -11,8 +11,6 @@
 // SICK LMS scans at 75 Hz, 13 ms, reported as `lms_ratio`).
 #include <benchmark/benchmark.h>
 
-#include <sys/stat.h>
-
 #include <cstdlib>
 #include <string>
 #include <vector>
@@ -20,22 +18,13 @@
 #include "fullslam/frontend/extraction.h"
 #include "fullslam/io/dataset_import.h"
 #include "fullslam/sim/simulator.h"
+#include "testing/datasets.h"
 
 namespace {
 
 using namespace fullslam;
 
-std::string DatasetsDir() {
-  std::string dir;
-  if (const char* env = std::getenv("FULLSLAM_DATASETS"); env != nullptr && *env != '\0') {
-    dir = env;
-  } else {
-    dir = std::string(FULLSLAM_SOURCE_DIR) + "/../shared/datasets";
-  }
-  struct stat info {};
-  if (::stat(dir.c_str(), &info) != 0 || !S_ISDIR(info.st_mode)) return "";
-  return dir;
-}
+using testing::DatasetsDir;
 
 struct Scans {
   std::vector<LaserScanRecord> scans;

@@ -12,4 +12,7 @@ foreach(program consumer robust_mapper range_only)
     add_executable(${program} ${program}.cc)
   endif()
   target_link_libraries(${program} PRIVATE fullslam::fullslam)
+  # examples/custom_factors: a factor written outside the library, shared
+  # with examples/loop_closing.
+  target_include_directories(${program} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/..)
 endforeach()

@@ -7,40 +7,10 @@
 #include <memory>
 
 #include <fullslam/backend/mapper.h>
-#include <fullslam/graph/custom_factor.h>
 
-namespace {
+#include "custom_factors/range_to_beacon.h"
 
-// r = (‖t − b‖ − z) / σ on one Pose2, with its analytic Jacobian.
-class RangeToBeacon final : public fullslam::CustomFactor {
- public:
-  RangeToBeacon(fullslam::Key pose, Eigen::Vector2d beacon, double range, double sigma)
-      : CustomFactor({pose}, {fullslam::VariableType::kPose2}, 1),
-        beacon_(std::move(beacon)),
-        range_(range),
-        sigma_(sigma) {}
-
-  bool Evaluate(const double* const* values,
-                double* residual,
-                double* const* jacobians) const override {
-    const Eigen::Vector2d d = Eigen::Vector2d(values[0][0], values[0][1]) - beacon_;
-    const double distance = d.norm();
-    if (!(distance > 1e-9)) return false;
-    residual[0] = (distance - range_) / sigma_;
-    if (jacobians != nullptr && jacobians[0] != nullptr) {
-      jacobians[0][0] = d.x() / distance / sigma_;  // ∂r/∂x
-      jacobians[0][1] = d.y() / distance / sigma_;  // ∂r/∂y
-      jacobians[0][2] = 0.0;                        // ∂r/∂θ
-    }
-    return true;
-  }
-
- private:
-  Eigen::Vector2d beacon_;
-  double range_, sigma_;
-};
-
-}  // namespace
+using fullslam::examples::RangeToBeacon;
 
 int main() {
   using fullslam::Pose2;

@@ -1,22 +1,31 @@
 // A loop-closing pipeline driving fullslam::Mapper: a robot drives a square
 // twice with drifting odometry, sees two landmarks, and a (hypothetical)
 // place recogniser reports two loop closures — one right, one false. The
-// false one is added with a Cauchy kernel and, once the solve shows it does
-// not fit, disabled. Prints the estimates with their marginal covariances.
+// Mapper runs graduated non-convexity on its loop closures, so the false
+// one is rejected by the solve itself; a custom factor (a range-only
+// beacon, written here) joins the same graph. Prints the verdicts and the
+// estimates with their marginal covariances.
 //
 //   build/examples/loop_closing/fullslam_loop_closing
 #include <cmath>
 #include <cstdio>
 
+#include <memory>
+
+#include "custom_factors/range_to_beacon.h"
 #include "fullslam/backend/mapper.h"
-#include "fullslam/graph/factor_errors.h"
+
+using fullslam::examples::RangeToBeacon;
 
 int main() {
   using fullslam::Mapper;
   using fullslam::Pose2;
   Mapper::Options options;
   options.solve_every = 10;  // A solve after every 10 new poses (and on Solve()).
-  Mapper mapper(options);
+  options.solver.outliers = fullslam::OutlierMethod::kGnc;  // Or kDcs, kSwitchable.
+  auto created = Mapper::Create(options);                   // Checks the options.
+  if (!created.ok()) return 1;
+  Mapper mapper = std::move(created).value();
 
   const Eigen::Matrix3d odometry_information = Eigen::Vector3d(400, 400, 2500).asDiagonal();
   const Eigen::Matrix2d sighting_information = Eigen::Vector2d(100, 3000).asDiagonal();
@@ -38,19 +47,25 @@ int main() {
   // pose 6 (wrong: a look-alike corridor).
   const Eigen::Matrix3d loop_information = Eigen::Vector3d(100, 100, 1000).asDiagonal();
   auto right = mapper.AddLoopClosure(16, 0, Pose2(0, 0, 0), loop_information);
-  auto wrong = mapper.AddLoopClosure(
-      24, 6, Pose2(0, 0, 0), loop_information, {fullslam::RobustKernel::kCauchy, 1.0});
+  auto wrong = mapper.AddLoopClosure(24, 6, Pose2(0, 0, 0), loop_information);
   if (!right.ok() || !wrong.ok()) return 1;
-  auto summary = mapper.Solve();
-  std::printf("with both loops:  %s\n", summary.BriefReport().c_str());
-  // The false loop does not fit: take it out and solve again.
-  const fullslam::Factor& factor = mapper.graph().factors()[wrong.value()];
-  std::printf("chi2 of loop 16-0: %.3g, of loop 24-6: %.3g (3 dof: 11.3 is the 99%% bound)\n",
-              fullslam::FactorChi2(mapper.graph().factors()[right.value()], mapper.graph()),
-              fullslam::FactorChi2(factor, mapper.graph()));
-  if (!mapper.SetFactorEnabled(wrong.value(), false).ok()) return 1;
-  summary = mapper.Solve();
-  std::printf("without it:       %s\n", summary.BriefReport().c_str());
+  // A radio beacon at (8, 4) ranged from pose 20 (at (8, 0): 4 m): a factor
+  // the library does not ship, with its analytic Jacobian.
+  if (!mapper.AddCustomFactor(std::make_shared<RangeToBeacon>(20, Eigen::Vector2d(8, 4), 4.0, 0.05))
+           .ok()) {
+    return 1;
+  }
+  const auto summary = mapper.Solve();
+  std::printf("%s\n", summary.BriefReport().c_str());
+  for (const auto& loop : summary.loop_closures) {
+    const fullslam::Factor& f = mapper.graph().factors()[loop.factor];
+    std::printf("loop %lld-%lld: chi2 %.3g, weight %.2f -> %s\n",
+                static_cast<long long>(f.keys[0]),
+                static_cast<long long>(f.keys[1]),
+                loop.chi2,
+                loop.weight,
+                loop.inlier ? "kept" : "rejected");
+  }
   std::printf("solves so far: %zu (scheduled ones included)\n", mapper.solves().size());
 
   const Pose2 p16 = mapper.Pose2Estimate(16).value();
@@ -70,6 +85,11 @@ int main() {
               std::sqrt(joint(3, 3)),
               std::sqrt(joint(4, 4)),
               joint(0, 3) / std::sqrt(joint(0, 0) * joint(3, 3)));
-  // The right loop closed the square: pose 16 is back near the start.
-  return std::hypot(p16.x(), p16.y()) < 0.5 ? 0 : 1;
+  // The right loop closed the square (pose 16 back near the start) and the
+  // wrong one was rejected.
+  bool wrong_rejected = false;
+  for (const auto& loop : summary.loop_closures) {
+    if (loop.factor == wrong.value()) wrong_rejected = !loop.inlier;
+  }
+  return std::hypot(p16.x(), p16.y()) < 0.5 && wrong_rejected ? 0 : 1;
 }

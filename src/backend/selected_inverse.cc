@@ -48,7 +48,9 @@ bool SelectedInverse::Compute(const Eigen::SparseMatrix<double>& H) {
     rows.clear();
     l.clear();
     for (Eigen::SparseMatrix<double>::InnerIterator it(L, j); it; ++it) {
-      if (it.row() > j && it.value() != 0.0) {
+      // Structural zeros too: Z must be computed on all of L's pattern, or a
+      // stored entry would keep its initial 0.
+      if (it.row() > j) {
         rows.push_back(it.row());
         l.push_back(it.value());
       }

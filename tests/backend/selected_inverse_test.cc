@@ -10,6 +10,34 @@
 namespace fullslam::internal {
 namespace {
 
+// An entry stored in H with the value 0 (a Jacobian block that happens to
+// vanish, as on M3500) is on L's pattern: its inverse entry must still be
+// computed, not left at 0. Every off-pattern entry comes from Column().
+TEST(SelectedInverse, StoredZerosAreComputedAndColumnsFillTheRest) {
+  Eigen::MatrixXd dense(4, 4);
+  dense << 4, 0, 1, 0,  //
+      0, 3, 1, 0,       //
+      1, 1, 5, 1,       //
+      0, 0, 1, 2;
+  std::vector<Eigen::Triplet<double>> entries;
+  for (int r = 0; r < 3; ++r) {
+    for (int c = 0; c < 3; ++c) entries.emplace_back(r, c, dense(r, c));  // (0,1) stored as 0.
+  }
+  entries.emplace_back(3, 3, 2.0);
+  entries.emplace_back(2, 3, 1.0);
+  entries.emplace_back(3, 2, 1.0);
+  Eigen::SparseMatrix<double> H(4, 4);
+  H.setFromTriplets(entries.begin(), entries.end());
+  SelectedInverse inverse;
+  ASSERT_TRUE(inverse.Compute(H));
+  const Eigen::MatrixXd reference = dense.inverse();
+  const auto z = inverse.Get(0, 1);
+  ASSERT_TRUE(z.has_value());
+  EXPECT_NEAR(*z, reference(0, 1), 1e-14);
+  EXPECT_NE(*z, 0.0);
+  for (int c = 0; c < 4; ++c) EXPECT_LT((inverse.Column(c) - reference.col(c)).norm(), 1e-14);
+}
+
 TEST(SelectedInverse, MatchesTheDenseInverseOnThePatternOfH) {
   for (int n : {1, 7, 60, 300}) {
     std::mt19937 rng(static_cast<unsigned>(n));
