@@ -222,6 +222,7 @@ bool SolveEngine::ValuesFinite() const {
 double SolveEngine::Chi2AtValues(std::size_t k) const {
   const Factor& f = graph_->factors()[k];
   std::vector<const double*> blocks;
+  blocks.reserve(static_cast<std::size_t>(f.num_keys()));
   for (int slot = 0; slot < f.num_keys(); ++slot) {
     blocks.push_back(values_[IndexOf(f.key(slot))].data());
   }

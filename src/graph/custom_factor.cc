@@ -59,14 +59,15 @@ bool NumericCustomFactor::Evaluate(const double* const* values,
   const int m = residual_dim();
   const std::size_t n = keys().size();
   std::vector<const double*> at(values, values + n);
-  std::vector<double> plus(m), minus(m);
+  std::vector<double> plus(static_cast<std::size_t>(m)), minus(static_cast<std::size_t>(m));
   std::array<double, 7> shifted{};
   for (std::size_t k = 0; k < n; ++k) {
     if (jacobians[k] == nullptr) continue;
     const VariableType type = types()[k];
     const int tangent = TangentSize(type);
     for (int axis = 0; axis < tangent; ++axis) {
-      // Central differences with a step relative to the coordinate (√ε scale).
+      // Central differences: a step of ε^(1/3) relative to the coordinate
+      // balances truncation and rounding (error about ε^(2/3)).
       const double scale =
           type == VariableType::kPose3 && axis >= 3 ? 1.0 : std::abs(values[k][axis]);
       const double step = std::cbrt(std::numeric_limits<double>::epsilon()) * std::max(1.0, scale);
@@ -76,8 +77,8 @@ bool NumericCustomFactor::Evaluate(const double* const* values,
       Perturb(type, values[k], axis, -step, shifted.data());
       if (!residual_(at.data(), minus.data())) return false;
       at[k] = values[k];
-      for (int r = 0; r < m; ++r) {
-        jacobians[k][r * tangent + axis] = (plus[r] - minus[r]) / (2.0 * step);
+      for (std::size_t r = 0; r < plus.size(); ++r) {
+        jacobians[k][static_cast<int>(r) * tangent + axis] = (plus[r] - minus[r]) / (2.0 * step);
       }
     }
   }

@@ -104,6 +104,7 @@ namespace {
 // A custom factor's whitened residual at the graph's values.
 Eigen::VectorXd CustomResidual(const Factor& f, const Graph& graph) {
   std::vector<const double*> values;
+  values.reserve(static_cast<std::size_t>(f.num_keys()));
   for (int slot = 0; slot < f.num_keys(); ++slot) {
     values.push_back(graph.variable(f.key(slot)).value.data());
   }

@@ -23,7 +23,7 @@
 //
 // NumericCustomFactor: the same from a residual function alone; Jacobians by
 // central differences in the tangent (slower, and as accurate as the step
-// allows: about √ε relative). Thread-safety: as the function given.
+// allows: about ε^(2/3) ≈ 1e-10 relative). Thread-safety: as the function given.
 #ifndef FULLSLAM_GRAPH_CUSTOM_FACTOR_H_
 #define FULLSLAM_GRAPH_CUSTOM_FACTOR_H_
 
