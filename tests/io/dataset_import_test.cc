@@ -205,8 +205,8 @@ TEST(VictoriaParkImport, TreesStayPutAcrossTurns) {
   FULLSLAM_SKIP_WITHOUT_DATASETS(dir);
   auto log = ImportVictoriaPark(dir + "/landmark2d/victoria_park", VictoriaParkOptions(), nullptr);
   ASSERT_TRUE(log.ok());
-  // The laser at a = 0.95 m from the rear axle (the import before
-  // 2026-12-15) instead of L + a = 3.78 m.
+  // The laser at a = 0.95 m from the rear axle (the offset measured from the
+  // front axle taken as from the rear) instead of L + a = 3.78 m.
   VictoriaParkOptions front;
   front.a = 0.95 - front.L;
   auto wrong = ImportVictoriaPark(dir + "/landmark2d/victoria_park", front, nullptr);

@@ -3,6 +3,8 @@
 // FULLSLAM_CHECK(cond) << values: contract checks for caller bugs (code
 // breaking a documented precondition), always on, in every build type. File
 // data never reaches a check: bad input is reported through Status.
+// Thread-safety: FULLSLAM_CHECK may be used on any thread; a failure writes
+// its message to stderr in one call and aborts the whole process.
 #ifndef FULLSLAM_COMMON_CHECK_H_
 #define FULLSLAM_COMMON_CHECK_H_
 

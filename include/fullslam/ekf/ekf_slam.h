@@ -18,6 +18,9 @@
 //    robot pose predicted for this scan and each landmark's first estimate,
 //    so the filter does not gain spurious information along the
 //    unobservable directions; innovations still use the current estimate.
+// Thread-safety: none; one EkfSlam per thread. The const methods write
+// nothing (the work space belongs to the updates), so they are safe
+// concurrently while no thread modifies the filter.
 #ifndef FULLSLAM_EKF_EKF_SLAM_H_
 #define FULLSLAM_EKF_EKF_SLAM_H_
 

@@ -5,6 +5,8 @@
 // error (ATE: RMSE, mean, median, max of the aligned position errors),
 // landmark error after alignment, and chi-square consistency bounds (from
 // Boost.Math) for NEES/NIS averages.
+// Thread-safety: plain data and stateless functions; safe to call
+// concurrently.
 #ifndef FULLSLAM_EVAL_METRICS_H_
 #define FULLSLAM_EVAL_METRICS_H_
 

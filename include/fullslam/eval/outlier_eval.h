@@ -6,6 +6,7 @@
 // positive when the pair is on the list. Loop closures are unordered pairs
 // of keys ("3 7" and "7 3" are the same one). Plain data in, plain data out:
 // nothing here knows the optimiser.
+// Thread-safety: stateless functions; safe to call concurrently.
 #ifndef FULLSLAM_EVAL_OUTLIER_EVAL_H_
 #define FULLSLAM_EVAL_OUTLIER_EVAL_H_
 

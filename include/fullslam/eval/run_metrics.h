@@ -12,6 +12,8 @@
 //    map), where the log has true ids. A landmark's identity is the true id
 //    of the observation that created it;
 //  - map error, by identity and over every mapped landmark (EvaluateMap).
+// Thread-safety: stateless functions that only read their arguments; safe
+// to call concurrently while no thread modifies those.
 #ifndef FULLSLAM_EVAL_RUN_METRICS_H_
 #define FULLSLAM_EVAL_RUN_METRICS_H_
 

@@ -2,6 +2,8 @@
 //
 // TUM trajectory files ("timestamp tx ty tz qx qy qz qw" per line, '#'
 // comments), read and written for evaluation. Errors name file and line.
+// Thread-safety: stateless functions; safe to call concurrently on different
+// streams.
 #ifndef FULLSLAM_EVAL_TRAJECTORY_FILE_H_
 #define FULLSLAM_EVAL_TRAJECTORY_FILE_H_
 

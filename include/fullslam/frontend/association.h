@@ -13,6 +13,8 @@
 // Every observation gets a decision: a landmark, "new" (D² beyond the
 // new-landmark gate χ²₂(p_new) for every landmark) or "ambiguous" (between
 // the gates: dropped, not guessed).
+// Thread-safety: stateless functions that only read the EkfSlam; safe to
+// call concurrently while no thread modifies it.
 #ifndef FULLSLAM_FRONTEND_ASSOCIATION_H_
 #define FULLSLAM_FRONTEND_ASSOCIATION_H_
 

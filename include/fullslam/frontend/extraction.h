@@ -30,6 +30,9 @@
 // the scan's range variance through the fit (trees, lines) or through the
 // beam quantisation and the width estimate (spike) — never a constant.
 // Positions are in the sensor frame (the laser at the origin, x ahead).
+//
+// Thread-safety: stateless functions (RANSAC draws from a generator local to
+// each call, seeded from the options); safe to call concurrently.
 #ifndef FULLSLAM_FRONTEND_EXTRACTION_H_
 #define FULLSLAM_FRONTEND_EXTRACTION_H_
 

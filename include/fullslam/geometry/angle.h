@@ -2,6 +2,7 @@
 //
 // Angle wrapping. WrapAngle maps any finite angle to (-pi, pi] (docs/design.md,
 // "Conventions"); innovations and residuals wrap before any product.
+// Thread-safety: pure functions; safe to call concurrently.
 #ifndef FULLSLAM_GEOMETRY_ANGLE_H_
 #define FULLSLAM_GEOMETRY_ANGLE_H_
 

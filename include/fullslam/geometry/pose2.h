@@ -6,6 +6,7 @@
 // manifold the back end hands to Ceres.
 //
 // Optional Jacobian outputs default to none: pass a pointer to pay for them.
+// Thread-safety: a value type; const methods are safe concurrently.
 #ifndef FULLSLAM_GEOMETRY_POSE2_H_
 #define FULLSLAM_GEOMETRY_POSE2_H_
 

@@ -6,6 +6,7 @@
 // translation additive in the world, rotation perturbed on the right. Every
 // Jacobian in this module and in the factors uses that tangent; the back end
 // hands the same manifold to Ceres.
+// Thread-safety: a value type; const methods are safe concurrently.
 #ifndef FULLSLAM_GEOMETRY_POSE3_H_
 #define FULLSLAM_GEOMETRY_POSE3_H_
 

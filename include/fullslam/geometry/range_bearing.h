@@ -6,6 +6,7 @@
 //   g(x, z) = t + r (cos(θ + φ), sin(θ + φ))         (map insertion)
 // A landmark on top of the robot (‖l − t‖ = 0) has no bearing: the bearing
 // row of the Jacobian is zero there.
+// Thread-safety: pure functions; safe to call concurrently.
 #ifndef FULLSLAM_GEOMETRY_RANGE_BEARING_H_
 #define FULLSLAM_GEOMETRY_RANGE_BEARING_H_
 

@@ -4,6 +4,8 @@
 // of pose2.h / pose3.h. These are g2o's own error definitions (docs/design.md,
 // "Conventions"), so χ² computed here compares directly with g2o's.
 // The back end whitens them (r = U e, UᵀU = Ω); FactorChi2 gives eᵀ Ω e.
+// Thread-safety: pure functions; safe to call concurrently (for a custom
+// factor, as its function: custom_factor.h).
 #ifndef FULLSLAM_GRAPH_FACTOR_ERRORS_H_
 #define FULLSLAM_GRAPH_FACTOR_ERRORS_H_
 

@@ -5,6 +5,9 @@
 // before any work is done); Commit() flushes it and renames it over the
 // target; a destructor without Commit() removes the temporary file. The
 // target itself is never opened for writing.
+// Thread-safety: none; one AtomicFile per thread. The temporary file is the
+// target's name plus ".tmp.<pid>", so within one process two AtomicFiles
+// must not write the same target at the same time.
 #ifndef FULLSLAM_IO_ATOMIC_FILE_H_
 #define FULLSLAM_IO_ATOMIC_FILE_H_
 

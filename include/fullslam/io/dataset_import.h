@@ -52,6 +52,8 @@
 //   tell messages apart (CSAIL: "1.13486e+09", 10 s steps) each run of equal
 //   stamps is spread evenly up to the next stamp, and the report says so.
 //   PARAM, SYNC, NEFF and comments are skipped (counted).
+//
+// Thread-safety: stateless functions; safe to call concurrently.
 #ifndef FULLSLAM_IO_DATASET_IMPORT_H_
 #define FULLSLAM_IO_DATASET_IMPORT_H_
 

@@ -41,6 +41,10 @@
 // g2o has none for), in the order of the source document; ids and every
 // line the tool does not change are kept; numbers are printed in their
 // shortest round-trip form, so read → write → read gives the same doubles.
+//
+// Thread-safety: stateless functions; safe to call concurrently on different
+// streams, and on different paths for WriteG2oFile (its temporary file is
+// per process: atomic_file.h).
 #ifndef FULLSLAM_IO_GRAPH_IO_H_
 #define FULLSLAM_IO_GRAPH_IO_H_
 

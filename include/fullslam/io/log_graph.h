@@ -9,6 +9,7 @@
 // map's Jacobian. The initial guess chains odometry from START (or the
 // origin); each landmark starts at its first sighting. The first pose is
 // fixed. Poses have ids 0…N−1, landmarks `landmark_id_offset` + their id.
+// Thread-safety: a stateless function; safe to call concurrently.
 #ifndef FULLSLAM_IO_LOG_GRAPH_H_
 #define FULLSLAM_IO_LOG_GRAPH_H_
 

@@ -38,6 +38,10 @@
 //
 // Times never go backwards. Reader errors name the file, the line and what
 // was expected; a failed read returns no log.
+//
+// Thread-safety: plain data and stateless functions; safe to call
+// concurrently on different streams, and on different paths for
+// WriteSensorLogFile (its temporary file is per process: atomic_file.h).
 #ifndef FULLSLAM_IO_SENSOR_LOG_H_
 #define FULLSLAM_IO_SENSOR_LOG_H_
 

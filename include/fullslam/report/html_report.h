@@ -7,6 +7,9 @@
 // position error over time, then the trajectories and map, the NEES and
 // solve-time plots, the configuration, and every key of the summary folded
 // away below. One self-contained file: the SVGs are inline.
+// Thread-safety: stateless functions; PlotRunFolder is safe to call
+// concurrently on different folders (it writes in its folder, each file
+// through a per-process temporary: atomic_file.h).
 #ifndef FULLSLAM_REPORT_HTML_REPORT_H_
 #define FULLSLAM_REPORT_HTML_REPORT_H_
 

@@ -6,6 +6,9 @@
 // bounds). Written here because no maintained C++ plotting library is in
 // Debian's packages that writes SVG without a GUI toolkit; the output is
 // plain SVG 1.1 that any browser or XML parser reads.
+// Thread-safety: none while series are added; ToSvg and WriteFile are const
+// and safe concurrently once the plot is built (WriteFile on different
+// paths: atomic_file.h).
 #ifndef FULLSLAM_REPORT_SVG_PLOT_H_
 #define FULLSLAM_REPORT_SVG_PLOT_H_
 

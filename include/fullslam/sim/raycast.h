@@ -5,6 +5,7 @@
 // extraction tests. Each beam returns the distance to the nearest surface it
 // meets within the maximum range, or no return (+∞); `CastScan` also says
 // what each beam hit, so that tests know which landmarks a scan can show.
+// Thread-safety: pure functions; safe to call concurrently.
 #ifndef FULLSLAM_SIM_RAYCAST_H_
 #define FULLSLAM_SIM_RAYCAST_H_
 

@@ -23,6 +23,10 @@
 // Manhattan-world landmarks the corners of 12 m square buildings (walls as
 // segments); ambiguous twins are poles. The world, the route and the
 // odometry are the same as without `scans` for the same seed.
+//
+// Thread-safety: a Simulator is immutable after construction; Run, Geometry
+// and Laser each draw from generators of their own, so they are safe to call
+// concurrently.
 #ifndef FULLSLAM_SIM_SIMULATOR_H_
 #define FULLSLAM_SIM_SIMULATOR_H_
 

@@ -7,6 +7,8 @@
 // the graph's marginal (3 dof), and at the end every landmark's by both
 // (2 dof). Averages over runs are compared with their two-sided chi-square
 // bounds (eval/metrics.h). What `fullslam consistency` runs and reports.
+// Thread-safety: stateless; campaigns may run concurrently. The callbacks
+// (keep_going, progress) are called on the thread that runs the campaign.
 #ifndef FULLSLAM_SLAM_CONSISTENCY_H_
 #define FULLSLAM_SLAM_CONSISTENCY_H_
 

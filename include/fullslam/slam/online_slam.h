@@ -23,6 +23,10 @@
 //  - new poses start at the odometry chained off the last optimised pose.
 // Pose ids are step numbers; landmark ids are landmark_id_offset() + the
 // front end's stable landmark id.
+// Thread-safety: none; one OnlineSlam, one thread at a time (a solve may use
+// Options::solver.num_threads inside). The const methods are safe
+// concurrently while no thread calls Process, Finish or Run; different
+// instances are independent.
 #ifndef FULLSLAM_SLAM_ONLINE_SLAM_H_
 #define FULLSLAM_SLAM_ONLINE_SLAM_H_
 

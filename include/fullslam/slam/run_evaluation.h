@@ -12,6 +12,8 @@
 //    trajectory's alignment where both trajectories aligned, else after the
 //    landmarks' own;
 //  - the front end's own figures (EvaluateRun).
+// Thread-safety: a stateless function that only reads the run and the log;
+// safe to call concurrently while no thread modifies them.
 #ifndef FULLSLAM_SLAM_RUN_EVALUATION_H_
 #define FULLSLAM_SLAM_RUN_EVALUATION_H_
 
