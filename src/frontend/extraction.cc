@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <optional>
 #include <random>
 
 #include <Eigen/Cholesky>
@@ -370,176 +371,282 @@ std::vector<ExtractedLandmark> ExtractTrees(const LaserScanRecord& scan,
   return out;
 }
 
-LineExtraction ExtractLines(const LaserScanRecord& scan, const LineOptions& options) {
-  LineExtraction out;
+namespace {
+
+// A scan's returns as sensor-frame points, each with its beam's direction.
+struct ScanPoints {
   std::vector<Eigen::Vector2d> points, beams;
+};
+
+ScanPoints ReturnsAsPoints(const LaserScanRecord& scan, double min_range) {
+  ScanPoints out;
   for (std::size_t k = 0; k < scan.ranges.size(); ++k) {
     const double r = scan.ranges[k];
-    if (!LaserScanRecord::IsReturn(r) || r < options.min_range) continue;
-    beams.emplace_back(BeamDirection(scan, k));
-    points.emplace_back(r * beams.back());
+    if (!LaserScanRecord::IsReturn(r) || r < min_range) continue;
+    out.beams.emplace_back(BeamDirection(scan, k));
+    out.points.emplace_back(r * out.beams.back());
   }
-  std::vector<std::size_t> remaining(points.size());
-  for (std::size_t i = 0; i < remaining.size(); ++i) remaining[i] = i;
-  // mt19937_64's sequence is fixed by the standard; the index mapping is ours.
-  std::mt19937_64 rng(options.seed);
-  const auto min_points = static_cast<std::size_t>(std::max(options.min_points, 2));
-  std::vector<std::vector<std::size_t>> members;  // Points of each segment.
-  int failures = 0;
-  while (remaining.size() >= min_points &&
-         static_cast<int>(out.segments.size()) < options.max_lines && failures < 3) {
-    // The sampled line with the most inliers.
-    std::vector<std::size_t> best;
-    for (int it = 0; it < options.iterations; ++it) {
-      const std::size_t i = remaining[rng() % remaining.size()];
-      const std::size_t j = remaining[rng() % remaining.size()];
-      const Eigen::Vector2d d = points[j] - points[i];
-      if (i == j || d.norm() < 1e-9) continue;
-      const Eigen::Vector2d n = Eigen::Vector2d(-d.y(), d.x()).normalized();
-      const double rho = n.dot(points[i]);
-      std::vector<std::size_t> inliers;
-      for (std::size_t k : remaining) {
-        if (std::abs(n.dot(points[k]) - rho) < options.inlier_threshold) inliers.push_back(k);
-      }
-      if (inliers.size() > best.size()) best = std::move(inliers);
-    }
-    if (best.size() < min_points) break;
-    // Refit on the inliers, take the inliers of the refit line, and split them
-    // where they leave gaps.
-    std::vector<Eigen::Vector2d> p, b;
-    for (std::size_t k : best) {
-      p.push_back(points[k]);
-      b.push_back(beams[k]);
-    }
-    LineSegment line;
-    if (!FitLine(p, b, scan.var_range, &line)) {
-      ++failures;
-      // Take the sample's inliers out anyway so that the loop moves on.
-      for (std::size_t k : best) remaining.erase(std::find(remaining.begin(), remaining.end(), k));
-      continue;
-    }
-    const Eigen::Vector2d n(std::cos(line.alpha_rad), std::sin(line.alpha_rad));
-    const Eigen::Vector2d d(-n.y(), n.x());
-    std::vector<std::pair<double, std::size_t>> along;  // (t, point) of the refit's inliers.
-    std::vector<std::size_t> kept;
+  return out;
+}
+
+// FitLine over the points `indices`, in that order.
+bool FitLineTo(const ScanPoints& scan_points,
+               const std::vector<std::size_t>& indices,
+               double var_range,
+               LineSegment* line) {
+  std::vector<Eigen::Vector2d> p, b;
+  for (std::size_t k : indices) {
+    p.push_back(scan_points.points[k]);
+    b.push_back(scan_points.beams[k]);
+  }
+  return FitLine(p, b, var_range, line);
+}
+
+// The fewest points a segment may have (a line needs two).
+std::size_t MinLinePoints(const LineOptions& options) {
+  return static_cast<std::size_t>(std::max(options.min_points, 2));
+}
+
+// One RANSAC round: of `options.iterations` lines through two points drawn
+// from `remaining`, the inliers (among `remaining`) of the one with most.
+std::vector<std::size_t> MostSupportedSampledLine(const std::vector<Eigen::Vector2d>& points,
+                                                  const std::vector<std::size_t>& remaining,
+                                                  const LineOptions& options,
+                                                  std::mt19937_64* rng) {
+  std::vector<std::size_t> best;
+  for (int it = 0; it < options.iterations; ++it) {
+    const std::size_t i = remaining[(*rng)() % remaining.size()];
+    const std::size_t j = remaining[(*rng)() % remaining.size()];
+    const Eigen::Vector2d d = points[j] - points[i];
+    if (i == j || d.norm() < 1e-9) continue;
+    const Eigen::Vector2d n = Eigen::Vector2d(-d.y(), d.x()).normalized();
+    const double rho = n.dot(points[i]);
+    std::vector<std::size_t> inliers;
     for (std::size_t k : remaining) {
-      if (std::abs(n.dot(points[k]) - line.rho) < options.inlier_threshold) {
+      if (std::abs(n.dot(points[k]) - rho) < options.inlier_threshold) inliers.push_back(k);
+    }
+    if (inliers.size() > best.size()) best = std::move(inliers);
+  }
+  return best;
+}
+
+// Takes the inliers of the refit `line` out of *remaining, as (position
+// along the line, point index) sorted by position. Where the refit kept too
+// few of them, the sample's inliers `sample` are taken instead.
+std::vector<std::pair<double, std::size_t>> TakePointsAlong(
+    const std::vector<Eigen::Vector2d>& points,
+    const LineSegment& line,
+    const std::vector<std::size_t>& sample,
+    const LineOptions& options,
+    std::vector<std::size_t>* remaining) {
+  const Eigen::Vector2d n(std::cos(line.alpha_rad), std::sin(line.alpha_rad));
+  const Eigen::Vector2d d(-n.y(), n.x());
+  std::vector<std::pair<double, std::size_t>> along;
+  std::vector<std::size_t> kept;
+  for (std::size_t k : *remaining) {
+    if (std::abs(n.dot(points[k]) - line.rho) < options.inlier_threshold) {
+      along.emplace_back(d.dot(points[k]), k);
+    } else {
+      kept.push_back(k);
+    }
+  }
+  if (along.size() < MinLinePoints(options)) {  // The refit lost the sample's support.
+    along.clear();
+    kept.clear();
+    for (std::size_t k : *remaining) {
+      if (std::find(sample.begin(), sample.end(), k) != sample.end()) {
         along.emplace_back(d.dot(points[k]), k);
       } else {
         kept.push_back(k);
       }
     }
-    if (along.size() < min_points) {  // The refit lost the sample's support.
-      along.clear();
-      kept.clear();
-      for (std::size_t k : remaining) {
-        if (std::find(best.begin(), best.end(), k) != best.end()) {
-          along.emplace_back(d.dot(points[k]), k);
-        } else {
-          kept.push_back(k);
-        }
+  }
+  *remaining = std::move(kept);
+  std::sort(along.begin(), along.end());
+  return along;
+}
+
+// Cuts the points along one line wherever consecutive ones lie more than
+// max_gap apart (one wall's line may cross several walls); every piece with
+// enough points and length is fitted and appended to *segments, its points
+// to *members. Returns whether any piece became a segment.
+bool AddSegmentsAlong(const ScanPoints& scan_points,
+                      const std::vector<std::pair<double, std::size_t>>& along,
+                      const LineOptions& options,
+                      double var_range,
+                      std::vector<LineSegment>* segments,
+                      std::vector<std::vector<std::size_t>>* members) {
+  const std::size_t min_points = MinLinePoints(options);
+  bool any = false;
+  std::size_t run_start = 0;
+  for (std::size_t i = 1; i <= along.size(); ++i) {
+    if (i < along.size() && along[i].first - along[i - 1].first <= options.max_gap) continue;
+    if (i - run_start >= min_points &&
+        along[i - 1].first - along[run_start].first >= options.min_length) {
+      std::vector<std::size_t> run;
+      for (std::size_t k = run_start; k < i; ++k) run.push_back(along[k].second);
+      LineSegment segment;
+      if (FitLineTo(scan_points, run, var_range, &segment)) {
+        segments->push_back(segment);
+        members->push_back(std::move(run));
+        any = true;
       }
     }
-    remaining = std::move(kept);
-    std::sort(along.begin(), along.end());
-    bool any = false;
-    std::size_t run_start = 0;
-    for (std::size_t i = 1; i <= along.size(); ++i) {
-      if (i < along.size() && along[i].first - along[i - 1].first <= options.max_gap) continue;
-      if (i - run_start >= min_points &&
-          along[i - 1].first - along[run_start].first >= options.min_length) {
-        std::vector<Eigen::Vector2d> rp, rb;
-        std::vector<std::size_t> run;
-        for (std::size_t k = run_start; k < i; ++k) {
-          rp.push_back(points[along[k].second]);
-          rb.push_back(beams[along[k].second]);
-          run.push_back(along[k].second);
-        }
-        LineSegment segment;
-        if (FitLine(rp, rb, scan.var_range, &segment)) {
-          out.segments.push_back(segment);
-          members.push_back(std::move(run));
-          any = true;
-        }
-      }
-      run_start = i;
+    run_start = i;
+  }
+  return any;
+}
+
+// Sequential RANSAC: finds the best-supported line among the points not yet
+// used, refits it, and splits its inliers into segments; stops when too few
+// points remain, at max_lines, or after three rounds in a row that found no
+// segment. Fills *members with the points of each segment.
+void FindSegmentsByRansac(const ScanPoints& scan_points,
+                          const LineOptions& options,
+                          double var_range,
+                          std::vector<LineSegment>* segments,
+                          std::vector<std::vector<std::size_t>>* members) {
+  const std::vector<Eigen::Vector2d>& points = scan_points.points;
+  std::vector<std::size_t> remaining(points.size());
+  for (std::size_t i = 0; i < remaining.size(); ++i) remaining[i] = i;
+  // mt19937_64's sequence is fixed by the standard; the index mapping is ours.
+  std::mt19937_64 rng(options.seed);
+  const std::size_t min_points = MinLinePoints(options);
+  int failures = 0;
+  while (remaining.size() >= min_points && static_cast<int>(segments->size()) < options.max_lines &&
+         failures < 3) {
+    const std::vector<std::size_t> best =
+        MostSupportedSampledLine(points, remaining, options, &rng);
+    if (best.size() < min_points) break;
+    // Refit on the inliers, take the inliers of the refit line, and split them
+    // where they leave gaps.
+    LineSegment line;
+    if (!FitLineTo(scan_points, best, var_range, &line)) {
+      ++failures;
+      // Take the sample's inliers out anyway so that the loop moves on.
+      for (std::size_t k : best) remaining.erase(std::find(remaining.begin(), remaining.end(), k));
+      continue;
     }
+    const std::vector<std::pair<double, std::size_t>> along =
+        TakePointsAlong(points, line, best, options, &remaining);
+    const bool any = AddSegmentsAlong(scan_points, along, options, var_range, segments, members);
     failures = any ? 0 : failures + 1;
   }
-  // A line found first takes the points of its neighbours that lie within
-  // the threshold near a corner and is pulled by them: give every point to
-  // the segment it fits best (within the threshold and the segment's
-  // extent) — none where a second segment fits it within 3σ of the range
-  // noise as well (the points at a corner) — and refit, twice.
-  const double ambiguous = 3.0 * std::sqrt(scan.var_range);
-  for (int round = 0; round < 2 && out.segments.size() > 1; ++round) {
-    std::vector<std::vector<std::size_t>> assigned(out.segments.size());
-    for (std::size_t k = 0; k < points.size(); ++k) {
-      int best = -1;
-      int fits = 0;
-      double best_e = options.inlier_threshold;
-      for (std::size_t s = 0; s < out.segments.size(); ++s) {
-        const LineSegment& seg = out.segments[s];
-        const Eigen::Vector2d n(std::cos(seg.alpha_rad), std::sin(seg.alpha_rad));
-        const Eigen::Vector2d d(-n.y(), n.x());
-        const double t = d.dot(points[k]);
-        const double t0 = std::min(d.dot(seg.first), d.dot(seg.last));
-        const double t1 = std::max(d.dot(seg.first), d.dot(seg.last));
-        const double e = std::abs(n.dot(points[k]) - seg.rho);
-        if (t < t0 - options.max_gap || t > t1 + options.max_gap) continue;
-        fits += e < ambiguous ? 1 : 0;
-        if (e < best_e) {
-          best = static_cast<int>(s);
-          best_e = e;
-        }
-      }
-      if (best >= 0 && fits <= 1) assigned[static_cast<std::size_t>(best)].push_back(k);
+}
+
+// The segment that fits `point` best: within the inlier threshold and
+// within max_gap of the segment's extent. −1 where none does, or where a
+// second segment fits it within `ambiguous` as well (a point at a corner).
+int BestFittingSegment(const Eigen::Vector2d& point,
+                       const std::vector<LineSegment>& segments,
+                       const LineOptions& options,
+                       double ambiguous) {
+  int best = -1;
+  int fits = 0;
+  double best_e = options.inlier_threshold;
+  for (std::size_t s = 0; s < segments.size(); ++s) {
+    const LineSegment& seg = segments[s];
+    const Eigen::Vector2d n(std::cos(seg.alpha_rad), std::sin(seg.alpha_rad));
+    const Eigen::Vector2d d(-n.y(), n.x());
+    const double t = d.dot(point);
+    const double t0 = std::min(d.dot(seg.first), d.dot(seg.last));
+    const double t1 = std::max(d.dot(seg.first), d.dot(seg.last));
+    const double e = std::abs(n.dot(point) - seg.rho);
+    if (t < t0 - options.max_gap || t > t1 + options.max_gap) continue;
+    fits += e < ambiguous ? 1 : 0;
+    if (e < best_e) {
+      best = static_cast<int>(s);
+      best_e = e;
     }
-    for (std::size_t s = 0; s < out.segments.size(); ++s) {
-      if (assigned[s].size() < min_points || assigned[s] == members[s]) continue;
-      std::vector<Eigen::Vector2d> rp, rb;
-      for (std::size_t k : assigned[s]) {
-        rp.push_back(points[k]);
-        rb.push_back(beams[k]);
-      }
+  }
+  return fits <= 1 ? best : -1;
+}
+
+// A line found first takes the points of its neighbours that lie within
+// the threshold near a corner and is pulled by them: give every point to
+// the segment it fits best (BestFittingSegment: none where a second segment
+// fits it within 3σ of the range noise as well) and refit, twice.
+void ReassignAndRefit(const ScanPoints& scan_points,
+                      const LineOptions& options,
+                      double var_range,
+                      std::vector<LineSegment>* segments,
+                      std::vector<std::vector<std::size_t>>* members) {
+  const double ambiguous = 3.0 * std::sqrt(var_range);
+  const std::size_t min_points = MinLinePoints(options);
+  for (int round = 0; round < 2 && segments->size() > 1; ++round) {
+    std::vector<std::vector<std::size_t>> assigned(segments->size());
+    for (std::size_t k = 0; k < scan_points.points.size(); ++k) {
+      const int best = BestFittingSegment(scan_points.points[k], *segments, options, ambiguous);
+      if (best >= 0) assigned[static_cast<std::size_t>(best)].push_back(k);
+    }
+    for (std::size_t s = 0; s < segments->size(); ++s) {
+      if (assigned[s].size() < min_points || assigned[s] == (*members)[s]) continue;
       LineSegment refit;
-      if (FitLine(rp, rb, scan.var_range, &refit)) {
-        out.segments[s] = refit;
-        members[s] = assigned[s];
+      if (FitLineTo(scan_points, assigned[s], var_range, &refit)) {
+        (*segments)[s] = refit;
+        (*members)[s] = assigned[s];
       }
     }
   }
-  // Corners: where two segments meet at a wide enough angle.
+}
+
+// The corner where two segments' lines cross, if it lies within
+// options.corner_gap of an end of each, with its covariance from the lines'.
+// The caller checks the angle between them.
+std::optional<ExtractedLandmark> CornerOf(const LineSegment& s1,
+                                          const LineSegment& s2,
+                                          const LineOptions& options) {
+  const Eigen::Vector2d n1(std::cos(s1.alpha_rad), std::sin(s1.alpha_rad));
+  const Eigen::Vector2d n2(std::cos(s2.alpha_rad), std::sin(s2.alpha_rad));
+  Eigen::Matrix2d N;
+  N.row(0) = n1.transpose();
+  N.row(1) = n2.transpose();
+  const Eigen::Matrix2d N_inv = N.inverse();
+  const Eigen::Vector2d x = N_inv * Eigen::Vector2d(s1.rho, s2.rho);
+  auto near_end = [&](const LineSegment& s) {
+    return std::min((x - s.first).norm(), (x - s.last).norm()) <= options.corner_gap;
+  };
+  if (!near_end(s1) || !near_end(s2)) return std::nullopt;
+  // n_k(α_k)·x = ρ_k: dx = N⁻¹ [dρ₁ − (n₁′·x) dα₁; dρ₂ − (n₂′·x) dα₂].
+  const Eigen::Vector2d dn1(-n1.y(), n1.x()), dn2(-n2.y(), n2.x());
+  Eigen::Matrix<double, 2, 4> J = Eigen::Matrix<double, 2, 4>::Zero();
+  J.col(0) = -N_inv.col(0) * dn1.dot(x);
+  J.col(1) = N_inv.col(0);
+  J.col(2) = -N_inv.col(1) * dn2.dot(x);
+  J.col(3) = N_inv.col(1);
+  Eigen::Matrix4d lines = Eigen::Matrix4d::Zero();
+  lines.topLeftCorner<2, 2>() = s1.covariance;
+  lines.bottomRightCorner<2, 2>() = s2.covariance;
+  return FromPosition(x, J * lines * J.transpose());
+}
+
+// Corners: where two segments meet at a wide enough angle.
+std::vector<ExtractedLandmark> Corners(const std::vector<LineSegment>& segments,
+                                       const LineOptions& options) {
+  std::vector<ExtractedLandmark> corners;
   const double min_sin = std::sin(std::clamp(options.min_corner_angle, 0.0, kPi / 2));
-  for (std::size_t i = 0; i < out.segments.size(); ++i) {
-    for (std::size_t j = i + 1; j < out.segments.size(); ++j) {
-      const LineSegment& s1 = out.segments[i];
-      const LineSegment& s2 = out.segments[j];
+  for (std::size_t i = 0; i < segments.size(); ++i) {
+    for (std::size_t j = i + 1; j < segments.size(); ++j) {
+      const LineSegment& s1 = segments[i];
+      const LineSegment& s2 = segments[j];
       if (std::abs(std::sin(s1.alpha_rad - s2.alpha_rad)) < min_sin) continue;
-      const Eigen::Vector2d n1(std::cos(s1.alpha_rad), std::sin(s1.alpha_rad));
-      const Eigen::Vector2d n2(std::cos(s2.alpha_rad), std::sin(s2.alpha_rad));
-      Eigen::Matrix2d N;
-      N.row(0) = n1.transpose();
-      N.row(1) = n2.transpose();
-      const Eigen::Matrix2d N_inv = N.inverse();
-      const Eigen::Vector2d x = N_inv * Eigen::Vector2d(s1.rho, s2.rho);
-      auto near_end = [&](const LineSegment& s) {
-        return std::min((x - s.first).norm(), (x - s.last).norm()) <= options.corner_gap;
-      };
-      if (!near_end(s1) || !near_end(s2)) continue;
-      // n_k(α_k)·x = ρ_k: dx = N⁻¹ [dρ₁ − (n₁′·x) dα₁; dρ₂ − (n₂′·x) dα₂].
-      const Eigen::Vector2d dn1(-n1.y(), n1.x()), dn2(-n2.y(), n2.x());
-      Eigen::Matrix<double, 2, 4> J = Eigen::Matrix<double, 2, 4>::Zero();
-      J.col(0) = -N_inv.col(0) * dn1.dot(x);
-      J.col(1) = N_inv.col(0);
-      J.col(2) = -N_inv.col(1) * dn2.dot(x);
-      J.col(3) = N_inv.col(1);
-      Eigen::Matrix4d lines = Eigen::Matrix4d::Zero();
-      lines.topLeftCorner<2, 2>() = s1.covariance;
-      lines.bottomRightCorner<2, 2>() = s2.covariance;
-      out.corners.push_back(FromPosition(x, J * lines * J.transpose()));
+      if (std::optional<ExtractedLandmark> corner = CornerOf(s1, s2, options)) {
+        corners.push_back(*corner);
+      }
     }
   }
+  return corners;
+}
+
+}  // namespace
+
+LineExtraction ExtractLines(const LaserScanRecord& scan, const LineOptions& options) {
+  LineExtraction out;
+  const ScanPoints scan_points = ReturnsAsPoints(scan, options.min_range);
+  std::vector<std::vector<std::size_t>> members;  // Points of each segment.
+  FindSegmentsByRansac(scan_points, options, scan.var_range, &out.segments, &members);
+  ReassignAndRefit(scan_points, options, scan.var_range, &out.segments, &members);
+  out.corners = Corners(out.segments, options);
   return out;
 }
 

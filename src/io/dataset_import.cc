@@ -124,6 +124,47 @@ Eigen::Matrix3d PropagateCovariance(const std::function<Pose2(const Eigen::Vecto
   return c;
 }
 
+// The laser's pose increment over dt under the input u = (encoder speed
+// v_e, steering α) of Victoria Park's car: the Ackermann model of
+// dataset_import.h, v_c the speed at the rear axle's centre.
+Pose2 VictoriaIncrement(const VictoriaParkOptions& o, double dt, const Eigen::Vector2d& u) {
+  const double vc = u[0] / (1.0 - std::tan(u[1]) * o.H / o.L);
+  const double omega = vc * std::tan(u[1]) / o.L;
+  // The laser sits L + a ahead of the rear axle (info.txt's car drawing
+  // measures a from the front axle; Guivant & Nebot's model uses 3.78 m)
+  // and b to the left.
+  return Pose2(dt * (vc - omega * o.b), dt * omega * (o.L + o.a), dt * omega);
+}
+
+// One scan's tree detections: measurements.dat rows [rows.first,
+// rows.second) of (time, range, bearing with 0 = the scanner's right,
+// diameter), bearings turned forward-x. Detections with a negative range
+// are dropped and counted in *negative.
+ScanRecord VictoriaScan(const Table& measurements,
+                        std::pair<std::size_t, std::size_t> rows,
+                        double time_s,
+                        const VictoriaParkOptions& o,
+                        std::size_t* negative) {
+  ScanRecord scan;
+  scan.time_s = time_s;
+  scan.var_range = o.sigma_range * o.sigma_range;
+  scan.var_bearing = o.sigma_bearing * o.sigma_bearing;
+  for (std::size_t i = rows.first; i < rows.second; ++i) {
+    const auto& m = measurements.rows[i];
+    if (m[1] < 0) {
+      ++*negative;
+      continue;
+    }
+    Observation obs;
+    obs.range = m[1];
+    obs.bearing_rad = WrapAngle(m[2] - kPi / 2);
+    obs.true_id = kUnknownId;
+    obs.descriptor = m[3];
+    scan.observations.push_back(obs);
+  }
+  return scan;
+}
+
 }  // namespace
 
 Result<SensorLog> ImportVictoriaPark(const std::string& dir,
@@ -151,14 +192,7 @@ Result<SensorLog> ImportVictoriaPark(const std::string& dir,
   GroupByTime(*measurements, &scan_times, &scan_rows);
   const std::vector<double> command_times = Times(*inputs);
   auto increment = [&o](double dt) {
-    return [&o, dt](const Eigen::Vector2d& u) {
-      const double vc = u[0] / (1.0 - std::tan(u[1]) * o.H / o.L);
-      const double omega = vc * std::tan(u[1]) / o.L;
-      // The laser sits L + a ahead of the rear axle (info.txt's car drawing
-      // measures a from the front axle; Guivant & Nebot's model uses 3.78 m)
-      // and b to the left.
-      return Pose2(dt * (vc - omega * o.b), dt * omega * (o.L + o.a), dt * omega);
-    };
+    return [&o, dt](const Eigen::Vector2d& u) { return VictoriaIncrement(o, dt, u); };
   };
   std::size_t gps_index = 0;
   auto flush_gps = [&](double until) {
@@ -189,24 +223,8 @@ Result<SensorLog> ImportVictoriaPark(const std::string& dir,
           return;
         }
         flush_gps(scan_times[s]);
-        ScanRecord scan;
-        scan.time_s = scan_times[s];
-        scan.var_range = o.sigma_range * o.sigma_range;
-        scan.var_bearing = o.sigma_bearing * o.sigma_bearing;
-        for (std::size_t i = scan_rows[s].first; i < scan_rows[s].second; ++i) {
-          const auto& m = measurements->rows[i];
-          if (m[1] < 0) {
-            ++negative;
-            continue;
-          }
-          Observation obs;
-          obs.range = m[1];
-          obs.bearing_rad = WrapAngle(m[2] - kPi / 2);
-          obs.true_id = kUnknownId;
-          obs.descriptor = m[3];
-          scan.observations.push_back(obs);
-        }
-        log.records.emplace_back(std::move(scan));
+        log.records.emplace_back(
+            VictoriaScan(*measurements, scan_rows[s], scan_times[s], o, &negative));
       });
   flush_gps(1e300);
   if (report != nullptr) {
@@ -442,22 +460,104 @@ class GzLines {
 
 }  // namespace
 
-Result<SensorLog> ImportCarmen(const std::string& path,
-                               const CarmenOptions& options,
-                               ImportReport* report) {
-  ImportReport unused;
-  if (report == nullptr) report = &unused;
+namespace {
+
+// One CARMEN message the importer uses.
+struct CarmenMessage {
+  double time = 0.0;
+  bool laser = false;
+  bool anchor = false;  // An ODOM that re-anchors the odometry at the last scan's pose.
+  Pose2 pose;           // Odometry (ODOM) or corrected (FLASER) pose.
+  std::vector<double> ranges;
+};
+
+// The tokens of one line of a CARMEN log, with errors that name the line.
+class CarmenLine {
+ public:
+  CarmenLine(const std::string& path, std::size_t line, const std::vector<std::string_view>& tokens)
+      : path_(path), line_(line), tokens_(tokens) {}
+
+  Status Fail(const std::string& what) const {
+    return Status::ParseError(path_ + ":" + std::to_string(line_) + ": " + what);
+  }
+  Status Number(std::size_t i, double* out) const {
+    const internal::NumberError e = internal::ParseDouble(tokens_[i], out);
+    if (e == internal::NumberError::kNone) return Status::Ok();
+    return Fail("token " + std::to_string(i + 1) + " '" + std::string(tokens_[i]) + "': expected " +
+                internal::Describe(e) + " (" + std::string(tokens_[0]) + ")");
+  }
+
+  // ODOM x y theta tv rv accel timestamp host logger_timestamp. `previous`
+  // is the message before it, if any (an ODOM right after a FLASER may be
+  // an anchor).
+  Status Odometry(const CarmenMessage* previous, CarmenMessage* m) const {
+    if (tokens_.size() < 10) {
+      return Fail("ODOM needs 9 values, found " + std::to_string(tokens_.size() - 1) +
+                  "; expected 'ODOM x y theta tv rv accel timestamp host logger_timestamp'");
+    }
+    double v[4];
+    for (std::size_t i = 1; i <= 3; ++i) {
+      if (Status s = Number(i, &v[i - 1]); !s.ok()) return s;
+    }
+    if (Status s = Number(7, &v[3]); !s.ok()) return s;
+    m->pose = Pose2(v[0], v[1], v[2]);
+    m->time = v[3];
+    // The corrected logs restart the odometry at each scan's corrected pose
+    // with an ODOM right after the FLASER (stamped 0): a jump, not motion.
+    if (previous != nullptr && previous->laser) {
+      const Pose2& at = previous->pose;
+      m->anchor = (at.translation() - m->pose.translation()).norm() < 1e-6 &&
+                  std::abs(WrapAngle(at.theta() - m->pose.theta())) < 1e-6;
+    }
+    return Status::Ok();
+  }
+
+  // FLASER n r1..rn x y theta odom_x odom_y odom_theta timestamp host
+  // logger_timestamp; readings at or beyond max_range are no return.
+  Status Laser(double max_range, CarmenMessage* m) const {
+    std::size_t beams = 0;
+    if (tokens_.size() < 2 || !internal::ParseInteger(tokens_[1], &beams) || beams < 2 ||
+        beams > 100000) {
+      return Fail("FLASER: expected a beam count >= 2 as token 2");
+    }
+    if (tokens_.size() < beams + 11) {
+      return Fail("FLASER with " + std::to_string(beams) + " beams needs " +
+                  std::to_string(beams + 10) + " values, found " +
+                  std::to_string(tokens_.size() - 1) +
+                  "; expected 'FLASER n r1..rn x y theta odom_x odom_y odom_theta timestamp "
+                  "host logger_timestamp'");
+    }
+    m->laser = true;
+    m->ranges.resize(beams);
+    for (std::size_t k = 0; k < beams; ++k) {
+      if (Status s = Number(2 + k, &m->ranges[k]); !s.ok()) return s;
+      if (m->ranges[k] < 0) return Fail("FLASER reading " + std::to_string(k + 1) + " is negative");
+      if (m->ranges[k] >= max_range) m->ranges[k] = std::numeric_limits<double>::infinity();
+    }
+    double v[4];
+    for (std::size_t i = 0; i < 3; ++i) {
+      if (Status s = Number(2 + beams + i, &v[i]); !s.ok()) return s;
+    }
+    if (Status s = Number(2 + beams + 6, &v[3]); !s.ok()) return s;
+    m->pose = Pose2(v[0], v[1], v[2]);
+    m->time = v[3];
+    return Status::Ok();
+  }
+
+ private:
+  const std::string& path_;
+  std::size_t line_;
+  const std::vector<std::string_view>& tokens_;
+};
+
+// Reads the ODOM and FLASER messages in file order; counts every other
+// line by its tag in *skipped.
+Status ReadCarmenMessages(const std::string& path,
+                          const CarmenOptions& options,
+                          std::vector<CarmenMessage>* messages,
+                          std::map<std::string, int>* skipped) {
   GzLines in(path);
   if (!in.ok()) return Status::IoError("cannot open '" + path + "' for reading");
-  struct Message {
-    double time = 0.0;
-    bool laser = false;
-    bool anchor = false;  // An ODOM that re-anchors the odometry at the last scan's pose.
-    Pose2 pose;           // Odometry (ODOM) or corrected (FLASER) pose.
-    std::vector<double> ranges;
-  };
-  std::vector<Message> messages;
-  std::map<std::string, int> skipped;
   std::string line;
   std::vector<std::string_view> tokens;
   std::size_t n = 0;
@@ -466,103 +566,110 @@ Result<SensorLog> ImportCarmen(const std::string& path,
     ++n;
     internal::Tokenize(line, &tokens);
     if (tokens.empty()) continue;
-    auto fail = [&](const std::string& what) {
-      return Status::ParseError(path + ":" + std::to_string(n) + ": " + what);
-    };
-    auto number = [&](std::size_t i, double* out) {
-      const internal::NumberError e = internal::ParseDouble(tokens[i], out);
-      if (e == internal::NumberError::kNone) return Status::Ok();
-      return fail("token " + std::to_string(i + 1) + " '" + std::string(tokens[i]) +
-                  "': expected " + internal::Describe(e) + " (" + std::string(tokens[0]) + ")");
-    };
+    const CarmenLine parse(path, n, tokens);
     const std::string_view tag = tokens[0];
-    Message m;
+    CarmenMessage m;
     if (tag == "ODOM") {
-      if (tokens.size() < 10) {
-        return fail("ODOM needs 9 values, found " + std::to_string(tokens.size() - 1) +
-                    "; expected 'ODOM x y theta tv rv accel timestamp host logger_timestamp'");
-      }
-      double v[4];
-      for (std::size_t i = 1; i <= 3; ++i) {
-        if (Status s = number(i, &v[i - 1]); !s.ok()) return s;
-      }
-      if (Status s = number(7, &v[3]); !s.ok()) return s;
-      m.pose = Pose2(v[0], v[1], v[2]);
-      m.time = v[3];
-      // The corrected logs restart the odometry at each scan's corrected pose
-      // with an ODOM right after the FLASER (stamped 0): a jump, not motion.
-      if (!messages.empty() && messages.back().laser) {
-        const Pose2& at = messages.back().pose;
-        m.anchor = (at.translation() - m.pose.translation()).norm() < 1e-6 &&
-                   std::abs(WrapAngle(at.theta() - m.pose.theta())) < 1e-6;
-      }
+      const CarmenMessage* previous = messages->empty() ? nullptr : &messages->back();
+      if (Status s = parse.Odometry(previous, &m); !s.ok()) return s;
     } else if (tag == "FLASER") {
-      std::size_t beams = 0;
-      if (tokens.size() < 2 || !internal::ParseInteger(tokens[1], &beams) || beams < 2 ||
-          beams > 100000) {
-        return fail("FLASER: expected a beam count >= 2 as token 2");
-      }
-      if (tokens.size() < beams + 11) {
-        return fail("FLASER with " + std::to_string(beams) + " beams needs " +
-                    std::to_string(beams + 10) + " values, found " +
-                    std::to_string(tokens.size() - 1) +
-                    "; expected 'FLASER n r1..rn x y theta odom_x odom_y odom_theta timestamp "
-                    "host logger_timestamp'");
-      }
-      m.laser = true;
-      m.ranges.resize(beams);
-      for (std::size_t k = 0; k < beams; ++k) {
-        if (Status s = number(2 + k, &m.ranges[k]); !s.ok()) return s;
-        if (m.ranges[k] < 0)
-          return fail("FLASER reading " + std::to_string(k + 1) + " is negative");
-        if (m.ranges[k] >= options.max_range) m.ranges[k] = std::numeric_limits<double>::infinity();
-      }
-      double v[4];
-      for (std::size_t i = 0; i < 3; ++i) {
-        if (Status s = number(2 + beams + i, &v[i]); !s.ok()) return s;
-      }
-      if (Status s = number(2 + beams + 6, &v[3]); !s.ok()) return s;
-      m.pose = Pose2(v[0], v[1], v[2]);
-      m.time = v[3];
+      if (Status s = parse.Laser(options.max_range, &m); !s.ok()) return s;
     } else {
-      ++skipped[tag[0] == '#' ? std::string("comment") : std::string(tag)];
+      ++(*skipped)[tag[0] == '#' ? std::string("comment") : std::string(tag)];
       continue;
     }
-    messages.push_back(std::move(m));
+    messages->push_back(std::move(m));
   }
   if (error) return Status::IoError(path + ": read failed (a damaged gzip stream?)");
-  const auto first_laser =
-      std::find_if(messages.begin(), messages.end(), [](const Message& m) { return m.laser; });
-  if (first_laser == messages.end()) return Status::ParseError(path + ": no FLASER message");
-  // The file's order is the messages' order; stamps that go backwards (IPC
-  // jitter, CSAIL's zeros) are held at the latest stamp so far.
+  return Status::Ok();
+}
+
+// The file's order is the messages' order; stamps that go backwards (IPC
+// jitter, CSAIL's zeros) are held at the latest stamp so far. Returns how
+// many were held, anchors not counted.
+std::size_t HoldBackwardStamps(std::vector<CarmenMessage>* messages) {
   std::size_t held = 0;
-  for (std::size_t i = 1; i < messages.size(); ++i) {
-    if (messages[i].time < messages[i - 1].time) {
-      messages[i].time = messages[i - 1].time;
-      held += messages[i].anchor ? 0 : 1;
+  for (std::size_t i = 1; i < messages->size(); ++i) {
+    CarmenMessage& m = (*messages)[i];
+    if (m.time < (*messages)[i - 1].time) {
+      m.time = (*messages)[i - 1].time;
+      held += m.anchor ? 0 : 1;
     }
   }
-  if (held > 0) {
-    report->notes.push_back(std::to_string(held) +
-                            " timestamps went backwards and were held at the latest one "
-                            "(messages kept in file order)");
-  }
-  // Coarse stamps: spread each run of equal times up to the next distinct one.
+  return held;
+}
+
+// Coarse stamps: spreads each run of equal times evenly up to the next
+// distinct one (a run at the end stays). Returns how many messages moved.
+std::size_t SpreadEqualStamps(std::vector<CarmenMessage>* messages) {
+  std::vector<CarmenMessage>& ms = *messages;
   std::size_t spread = 0;
-  for (std::size_t i = 0; i < messages.size();) {
+  for (std::size_t i = 0; i < ms.size();) {
     std::size_t j = i + 1;
-    while (j < messages.size() && messages[j].time == messages[i].time) ++j;
-    if (j - i > 1 && j < messages.size()) {
-      const double t0 = messages[i].time, t1 = messages[j].time;
+    while (j < ms.size() && ms[j].time == ms[i].time) ++j;
+    if (j - i > 1 && j < ms.size()) {
+      const double t0 = ms[i].time, t1 = ms[j].time;
       for (std::size_t k = i; k < j; ++k) {
-        messages[k].time = t0 + (t1 - t0) * static_cast<double>(k - i) / static_cast<double>(j - i);
+        ms[k].time = t0 + (t1 - t0) * static_cast<double>(k - i) / static_cast<double>(j - i);
       }
       spread += j - i;
     }
     i = j;
   }
-  if (spread > 0) {
+  return spread;
+}
+
+// The odometry increment between two ODOM poses, with the options' noise
+// model (standard deviations growing with distance and turn).
+OdometryRecord CarmenOdometry(double time_s,
+                              const Pose2& from,
+                              const Pose2& to,
+                              const CarmenOptions& options) {
+  OdometryRecord o;
+  o.time_s = time_s;
+  o.increment = from.Inverse() * to;
+  const double d = o.increment.translation().norm();
+  const double sxy = options.xy_per_m * d + options.xy_floor;
+  const double sth = options.theta_per_rad * std::abs(o.increment.theta()) +
+                     options.theta_per_m * d + options.theta_floor;
+  o.covariance = Eigen::Vector3d(sxy * sxy, sxy * sxy, sth * sth).asDiagonal();
+  return o;
+}
+
+// A FLASER's readings as a laser scan: an odd beam count spans the field of
+// view end to end, an even one leaves one spacing open.
+LaserScanRecord CarmenLaserScan(const CarmenMessage& m, const CarmenOptions& options) {
+  const std::size_t beams = m.ranges.size();
+  LaserScanRecord scan;
+  scan.time_s = m.time;
+  scan.angle_increment_rad = beams % 2 == 1 ? options.fov / static_cast<double>(beams - 1)
+                                            : options.fov / static_cast<double>(beams);
+  scan.angle_min_rad = -options.fov / 2;
+  scan.max_range = options.max_range;
+  scan.var_range = options.sigma_range * options.sigma_range;
+  scan.ranges = m.ranges;
+  return scan;
+}
+
+}  // namespace
+
+Result<SensorLog> ImportCarmen(const std::string& path,
+                               const CarmenOptions& options,
+                               ImportReport* report) {
+  ImportReport unused;
+  if (report == nullptr) report = &unused;
+  std::vector<CarmenMessage> messages;
+  std::map<std::string, int> skipped;
+  if (Status s = ReadCarmenMessages(path, options, &messages, &skipped); !s.ok()) return s;
+  const auto first_laser = std::find_if(
+      messages.begin(), messages.end(), [](const CarmenMessage& m) { return m.laser; });
+  if (first_laser == messages.end()) return Status::ParseError(path + ": no FLASER message");
+  if (const std::size_t held = HoldBackwardStamps(&messages); held > 0) {
+    report->notes.push_back(std::to_string(held) +
+                            " timestamps went backwards and were held at the latest one "
+                            "(messages kept in file order)");
+  }
+  if (const std::size_t spread = SpreadEqualStamps(&messages); spread > 0) {
     report->notes.push_back(std::to_string(spread) + " of " + std::to_string(messages.size()) +
                             " messages share their timestamp with others (held stamps, or "
                             "stamps printed too coarsely); each such run is spread evenly up to "
@@ -572,47 +679,25 @@ Result<SensorLog> ImportCarmen(const std::string& path,
   log.name = "CARMEN log " + path;
   log.start = first_laser->pose;
   log.start_time_s = first_laser->time;
+  // The log starts at the first scan: ODOM before it only sets the odometry
+  // origin; an anchor resets the origin without motion.
   std::optional<Pose2> odometry;
   std::size_t dropped_odometry = 0, anchors = 0;
-  const double sr2 = options.sigma_range * options.sigma_range;
   for (auto it = messages.begin(); it != messages.end(); ++it) {
     const bool started = it >= first_laser;
     if (!it->laser) {
       if (!started) {
         ++dropped_odometry;
-        odometry = it->pose;  // The odometry pose at the start.
-        continue;
-      }
-      if (it->anchor) {
+      } else if (it->anchor) {
         ++anchors;
-        odometry = it->pose;
-        continue;
-      }
-      if (odometry) {
-        OdometryRecord o;
-        o.time_s = it->time;
-        o.increment = odometry->Inverse() * it->pose;
-        const double d = o.increment.translation().norm();
-        const double sxy = options.xy_per_m * d + options.xy_floor;
-        const double sth = options.theta_per_rad * std::abs(o.increment.theta()) +
-                           options.theta_per_m * d + options.theta_floor;
-        o.covariance = Eigen::Vector3d(sxy * sxy, sxy * sxy, sth * sth).asDiagonal();
-        log.records.emplace_back(o);
+      } else if (odometry) {
+        log.records.emplace_back(CarmenOdometry(it->time, *odometry, it->pose, options));
       }
       odometry = it->pose;
       continue;
     }
-    const std::size_t beams = it->ranges.size();
-    LaserScanRecord scan;
-    scan.time_s = it->time;
-    scan.angle_increment_rad = beams % 2 == 1 ? options.fov / static_cast<double>(beams - 1)
-                                              : options.fov / static_cast<double>(beams);
-    scan.angle_min_rad = -options.fov / 2;
-    scan.max_range = options.max_range;
-    scan.var_range = sr2;
-    scan.ranges = it->ranges;
     log.records.emplace_back(TruthRecord{it->time, it->pose});
-    log.records.emplace_back(std::move(scan));
+    log.records.emplace_back(CarmenLaserScan(*it, options));
   }
   if (anchors > 0) {
     report->notes.push_back(std::to_string(anchors) +

@@ -226,6 +226,13 @@ class Parser {
   Status ParseFix();
   Status ParseParams();
 
+  // The steps of Finish(), in order.
+  Status SeparatePointIdSpace();
+  Status AddVertexVariables();
+  Status AddEdgeOnlyVariables();
+  Status ApplyFixes();
+  Status CheckVariableTypes() const;
+
   std::string name_;
   GraphReadOptions options_;
   std::size_t line_ = 0;
@@ -653,11 +660,10 @@ Status Parser::ParseLine(std::string_view raw, std::size_t line_number) {
   return s;
 }
 
-Result<GraphDocument> Parser::Finish() {
-  Graph& graph = doc_.graph;
-  // Points in their own id space (cityTrees10000's LANDMARK2, GTSAM's
-  // VERTEX_TRACKXYZ): when a point id is also a pose id, every point id is
-  // shifted by a power of ten above all ids, and the document says so.
+// Points in their own id space (cityTrees10000's LANDMARK2, GTSAM's
+// VERTEX_TRACKXYZ): when a point id is also a pose id, every point id is
+// shifted by a power of ten above all ids, and the document says so.
+Status Parser::SeparatePointIdSpace() {
   auto is_pose_id = [&](Key id) {
     return pose_vertex_lines_.count(id) != 0 || pose_mentions_.count(id) != 0;
   };
@@ -670,41 +676,49 @@ Result<GraphDocument> Parser::Finish() {
     collide = collide || is_pose_id(id);
   }
   for (const auto& [id, line] : point_vertex_lines_) collide = collide || is_pose_id(id);
-  if (collide) {
-    // The shift must stay representable: ids up to 10^17 leave room for it.
-    constexpr Key kLargestShiftableId = 100000000000000000;  // 1e17
-    if (max_id > kLargestShiftableId) {
-      return Status::ParseError(name_ + ": point ids collide with pose ids and ids up to " +
-                                std::to_string(max_id) +
-                                " leave no room for a separate point id space (limit 1e17)");
-    }
-    Key shift = 10;
-    while (shift <= max_id) shift *= 10;
-    doc_.landmark_id_shift = shift;
-    doc_.notes.push_back(
-        "point (landmark) ids collide with pose ids, so points have their own id "
-        "space here: point l is vertex " +
-        std::to_string(shift) + " + l");
-    for (auto& v : pending_) {
-      if (!IsPose(v.type)) v.id += shift;
-    }
-    for (const auto& [factor, slot] : point_slots_) {
-      Factor& f = graph.mutable_factors()[factor];
-      f.keys[static_cast<std::size_t>(slot)] += shift;
-      if (f.type == FactorType::kPrior) f.keys[1] = f.keys[0];
-    }
-    std::unordered_map<Key, Mention> shifted;
-    for (const auto& [id, m] : point_mentions_) shifted.emplace(id + shift, m);
-    point_mentions_ = std::move(shifted);
+  if (!collide) return Status::Ok();
+  // The shift must stay representable: ids up to 10^17 leave room for it.
+  constexpr Key kLargestShiftableId = 100000000000000000;  // 1e17
+  if (max_id > kLargestShiftableId) {
+    return Status::ParseError(name_ + ": point ids collide with pose ids and ids up to " +
+                              std::to_string(max_id) +
+                              " leave no room for a separate point id space (limit 1e17)");
   }
+  Key shift = 10;
+  while (shift <= max_id) shift *= 10;
+  doc_.landmark_id_shift = shift;
+  doc_.notes.push_back(
+      "point (landmark) ids collide with pose ids, so points have their own id "
+      "space here: point l is vertex " +
+      std::to_string(shift) + " + l");
+  for (auto& v : pending_) {
+    if (!IsPose(v.type)) v.id += shift;
+  }
+  for (const auto& [factor, slot] : point_slots_) {
+    Factor& f = doc_.graph.mutable_factors()[factor];
+    f.keys[static_cast<std::size_t>(slot)] += shift;
+    if (f.type == FactorType::kPrior) f.keys[1] = f.keys[0];
+  }
+  std::unordered_map<Key, Mention> shifted;
+  for (const auto& [id, m] : point_mentions_) shifted.emplace(id + shift, m);
+  point_mentions_ = std::move(shifted);
+  return Status::Ok();
+}
+
+Status Parser::AddVertexVariables() {
   for (const auto& v : pending_) {
-    Status s = graph.AddVariable(v);
+    Status s = doc_.graph.AddVariable(v);
     if (!s.ok()) return Status::ParseError(name_ + ": " + s.message());
   }
-  // Variables that only edges mention, in order of first mention. A file
-  // that has vertex lines of a kind must define every vertex of that kind
-  // it uses; edges-only files (and landmark-less-vertex files) get them
-  // created without an estimate.
+  return Status::Ok();
+}
+
+// Variables that only edges mention, in order of first mention. A file
+// that has vertex lines of a kind must define every vertex of that kind
+// it uses; edges-only files (and landmark-less-vertex files) get them
+// created without an estimate.
+Status Parser::AddEdgeOnlyVariables() {
+  Graph& graph = doc_.graph;
   std::vector<std::tuple<std::size_t, Key, VariableType>> implicit;
   for (const auto* mentions : {&pose_mentions_, &point_mentions_}) {
     for (const auto& [id, mention] : *mentions) {
@@ -732,15 +746,24 @@ Result<GraphDocument> Parser::Finish() {
     doc_.notes.push_back(std::to_string(implicit.size()) +
                          " variables have no vertex line; they need an initial guess");
   }
+  return Status::Ok();
+}
+
+Status Parser::ApplyFixes() {
   for (const auto& [id, line] : fixes_) {
-    Variable* v = graph.FindMutableVariable(id);
+    Variable* v = doc_.graph.FindMutableVariable(id);
     if (v == nullptr) {
       return Status::ParseError(name_ + ":" + std::to_string(line) + ": FIX refers to vertex " +
                                 std::to_string(id) + ", which no line defines");
     }
     v->fixed = true;
   }
-  // Type clashes: an id used as a pose by one line and as a point by another.
+  return Status::Ok();
+}
+
+// Type clashes: an id used as a pose by one line and as a point by another.
+Status Parser::CheckVariableTypes() const {
+  const Graph& graph = doc_.graph;
   for (std::size_t i = 0; i < graph.factors().size(); ++i) {
     const Factor& f = graph.factors()[i];
     for (int slot = 0; slot < f.num_keys(); ++slot) {
@@ -754,7 +777,20 @@ Result<GraphDocument> Parser::Finish() {
       }
     }
   }
-  if (graph.variables().empty() && graph.factors().empty()) {
+  return Status::Ok();
+}
+
+// The whole file is read: ids are settled (points moved to their own space
+// if they collide with poses) before any variable enters the graph, and the
+// graph is checked only once every variable is in it.
+Result<GraphDocument> Parser::Finish() {
+  Status s = SeparatePointIdSpace();
+  if (s.ok()) s = AddVertexVariables();
+  if (s.ok()) s = AddEdgeOnlyVariables();
+  if (s.ok()) s = ApplyFixes();
+  if (s.ok()) s = CheckVariableTypes();
+  if (!s.ok()) return s;
+  if (doc_.graph.variables().empty() && doc_.graph.factors().empty()) {
     return Status::ParseError(name_ + ": no vertices or edges in the file");
   }
   return std::move(doc_);

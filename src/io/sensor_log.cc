@@ -95,6 +95,16 @@ class LogParser {
     last_time_ = t;
     return Status::Ok();
   }
+  // One method per record type; each parses tokens_ (the current line).
+  Status Header();
+  void Name(std::string_view raw);
+  Status Start();
+  Status Landmark();
+  Status Truth();
+  Status Position();
+  Status Odometry();
+  Status Velocity();
+  Status Scan();
   Status Observation();
   Status LaserScan();
 
@@ -200,25 +210,144 @@ Status LogParser::LaserScan() {
   return Status::Ok();
 }
 
+Status LogParser::Header() {
+  const std::string_view tag = tokens_[0];
+  if (tag != "FULLSLAM_LOG") {
+    return Error("expected the header 'FULLSLAM_LOG " + std::to_string(kSensorLogVersion) +
+                 "' as the first line, found '" + std::string(tag) + "'");
+  }
+  int version = 0;
+  if (tokens_.size() != 2 || !internal::ParseInteger(tokens_[1], &version) ||
+      version != kSensorLogVersion) {
+    return Error("unsupported log version; expected 'FULLSLAM_LOG " +
+                 std::to_string(kSensorLogVersion) + "'");
+  }
+  header_ = true;
+  return Status::Ok();
+}
+
+// The name is the rest of the raw line (it may hold blanks), trimmed.
+void LogParser::Name(std::string_view raw) {
+  const std::size_t at = raw.find("NAME") + 4;
+  std::string_view rest = raw.substr(at);
+  while (!rest.empty() && internal::IsBlank(rest.front())) rest.remove_prefix(1);
+  while (!rest.empty() && internal::IsBlank(rest.back())) rest.remove_suffix(1);
+  log_.name = std::string(rest);
+}
+
+Status LogParser::Start() {
+  double v[4];
+  if (!log_.records.empty()) {
+    return Error("START must come before every timed record (it is the initial pose)");
+  }
+  if (log_.start) return Error("a second START line");
+  Status s = Count(5, "START t x y theta");
+  if (s.ok()) s = Numbers(1, 4, v);
+  if (s.ok()) s = Time(v[0]);
+  if (s.ok()) {
+    log_.start = Pose2(v[1], v[2], v[3]);
+    log_.start_time_s = v[0];
+  }
+  return s;
+}
+
+Status LogParser::Landmark() {
+  int id = 0;
+  double v[2];
+  Status s = Count(4, "LANDMARK id x y");
+  if (s.ok() && (!internal::ParseInteger(tokens_[1], &id) || id < 0)) {
+    return Error("token 2 '" + std::string(tokens_[1]) + "': expected a landmark id >= 0");
+  }
+  if (s.ok()) s = Numbers(2, 2, v);
+  if (s.ok() && !log_.landmarks.emplace(id, Eigen::Vector2d(v[0], v[1])).second) {
+    return Error("duplicate LANDMARK id " + std::to_string(id));
+  }
+  return s;
+}
+
+Status LogParser::Truth() {
+  double v[4];
+  Status s = Count(5, "TRUTH t x y theta");
+  if (s.ok()) s = Numbers(1, 4, v);
+  if (s.ok()) s = Time(v[0]);
+  if (s.ok()) log_.records.emplace_back(TruthRecord{v[0], Pose2(v[1], v[2], v[3])});
+  return s;
+}
+
+Status LogParser::Position() {
+  double v[3];
+  Status s = Count(4, "POSITION t x y");
+  if (s.ok()) s = Numbers(1, 3, v);
+  if (s.ok()) s = Time(v[0]);
+  if (s.ok()) log_.records.emplace_back(PositionRecord{v[0], Eigen::Vector2d(v[1], v[2])});
+  return s;
+}
+
+Status LogParser::Odometry() {
+  double v[10];
+  Status s = Count(11, "ODOM t dx dy dtheta cxx cxy cxt cyy cyt ctt");
+  if (s.ok()) s = Numbers(1, 10, v);
+  if (s.ok()) s = Time(v[0]);
+  if (!s.ok()) return s;
+  OdometryRecord r;
+  r.time_s = v[0];
+  r.increment = Pose2(v[1], v[2], v[3]);
+  r.covariance << v[4], v[5], v[6], v[5], v[7], v[8], v[6], v[8], v[9];
+  if (!(r.covariance.diagonal().minCoeff() >= 0.0)) {
+    return Error("ODOM covariance has a negative variance");
+  }
+  log_.records.emplace_back(r);
+  return Status::Ok();
+}
+
+Status LogParser::Velocity() {
+  double v[6];
+  Status s = Count(7, "VEL t v omega dt var_v var_omega");
+  if (s.ok()) s = Numbers(1, 6, v);
+  if (s.ok()) s = NonNegative(4, v[3]);
+  if (s.ok()) s = NonNegative(5, v[4]);
+  if (s.ok()) s = NonNegative(6, v[5]);
+  if (s.ok()) s = Time(v[0]);
+  if (s.ok()) log_.records.emplace_back(VelocityRecord{v[0], v[1], v[2], v[3], v[4], v[5]});
+  return s;
+}
+
+// A SCAN line opens a scan; the OBS lines it announces follow it.
+Status LogParser::Scan() {
+  double v[4];
+  Status s = Count(5, "SCAN t n var_range var_bearing");
+  std::size_t n = 0;
+  if (s.ok() && !internal::ParseInteger(tokens_[2], &n)) {
+    return Error("token 3 '" + std::string(tokens_[2]) + "': expected a count of OBS lines");
+  }
+  if (s.ok()) s = Number(1, &v[0]);
+  if (s.ok()) s = Number(3, &v[2]);
+  if (s.ok()) s = Number(4, &v[3]);
+  if (s.ok() && !(v[2] > 0.0 && v[3] > 0.0)) {
+    return Error("SCAN variances must be positive");
+  }
+  if (s.ok()) s = Time(v[0]);
+  if (!s.ok()) return s;
+  ScanRecord scan;
+  scan.time_s = v[0];
+  scan.var_range = v[2];
+  scan.var_bearing = v[3];
+  // The count comes from the file: never reserve more than a scan could
+  // plausibly hold (a hostile count must not allocate gigabytes).
+  scan.observations.reserve(std::min<std::size_t>(n, 4096));
+  log_.records.emplace_back(std::move(scan));
+  pending_observations_ = n;
+  scan_line_ = line_;
+  return Status::Ok();
+}
+
 Status LogParser::Line(std::string_view raw, std::size_t line_number) {
   line_ = line_number;
   internal::Tokenize(raw, &tokens_);
   if (tokens_.empty() || tokens_[0][0] == '#') return Status::Ok();
+  if (!header_) return Header();
   const std::string_view tag = tokens_[0];
-  if (!header_) {
-    if (tag != "FULLSLAM_LOG") {
-      return Error("expected the header 'FULLSLAM_LOG " + std::to_string(kSensorLogVersion) +
-                   "' as the first line, found '" + std::string(tag) + "'");
-    }
-    int version = 0;
-    if (tokens_.size() != 2 || !internal::ParseInteger(tokens_[1], &version) ||
-        version != kSensorLogVersion) {
-      return Error("unsupported log version; expected 'FULLSLAM_LOG " +
-                   std::to_string(kSensorLogVersion) + "'");
-    }
-    header_ = true;
-    return Status::Ok();
-  }
+  // A SCAN's OBS lines come right after it, before any other record.
   if (pending_observations_ > 0) {
     if (tag != "OBS") {
       return Error("expected " + std::to_string(pending_observations_) +
@@ -227,107 +356,22 @@ Status LogParser::Line(std::string_view raw, std::size_t line_number) {
     }
     return Observation();
   }
-  Status s;
   if (tag == "NAME") {
-    const std::size_t at = raw.find("NAME") + 4;
-    std::string_view rest = raw.substr(at);
-    while (!rest.empty() && internal::IsBlank(rest.front())) rest.remove_prefix(1);
-    while (!rest.empty() && internal::IsBlank(rest.back())) rest.remove_suffix(1);
-    log_.name = std::string(rest);
-  } else if (tag == "START") {
-    double v[4];
-    if (!log_.records.empty()) {
-      return Error("START must come before every timed record (it is the initial pose)");
-    }
-    if (log_.start) return Error("a second START line");
-    s = Count(5, "START t x y theta");
-    if (s.ok()) s = Numbers(1, 4, v);
-    if (s.ok()) s = Time(v[0]);
-    if (s.ok()) {
-      log_.start = Pose2(v[1], v[2], v[3]);
-      log_.start_time_s = v[0];
-    }
-  } else if (tag == "LANDMARK") {
-    int id = 0;
-    double v[2];
-    s = Count(4, "LANDMARK id x y");
-    if (s.ok() && (!internal::ParseInteger(tokens_[1], &id) || id < 0)) {
-      return Error("token 2 '" + std::string(tokens_[1]) + "': expected a landmark id >= 0");
-    }
-    if (s.ok()) s = Numbers(2, 2, v);
-    if (s.ok() && !log_.landmarks.emplace(id, Eigen::Vector2d(v[0], v[1])).second) {
-      return Error("duplicate LANDMARK id " + std::to_string(id));
-    }
-  } else if (tag == "TRUTH") {
-    double v[4];
-    s = Count(5, "TRUTH t x y theta");
-    if (s.ok()) s = Numbers(1, 4, v);
-    if (s.ok()) s = Time(v[0]);
-    if (s.ok()) log_.records.emplace_back(TruthRecord{v[0], Pose2(v[1], v[2], v[3])});
-  } else if (tag == "POSITION") {
-    double v[3];
-    s = Count(4, "POSITION t x y");
-    if (s.ok()) s = Numbers(1, 3, v);
-    if (s.ok()) s = Time(v[0]);
-    if (s.ok()) log_.records.emplace_back(PositionRecord{v[0], Eigen::Vector2d(v[1], v[2])});
-  } else if (tag == "ODOM") {
-    double v[10];
-    s = Count(11, "ODOM t dx dy dtheta cxx cxy cxt cyy cyt ctt");
-    if (s.ok()) s = Numbers(1, 10, v);
-    if (s.ok()) s = Time(v[0]);
-    if (!s.ok()) return s;
-    OdometryRecord r;
-    r.time_s = v[0];
-    r.increment = Pose2(v[1], v[2], v[3]);
-    r.covariance << v[4], v[5], v[6], v[5], v[7], v[8], v[6], v[8], v[9];
-    if (!(r.covariance.diagonal().minCoeff() >= 0.0)) {
-      return Error("ODOM covariance has a negative variance");
-    }
-    log_.records.emplace_back(r);
-  } else if (tag == "VEL") {
-    double v[6];
-    s = Count(7, "VEL t v omega dt var_v var_omega");
-    if (s.ok()) s = Numbers(1, 6, v);
-    if (s.ok()) s = NonNegative(4, v[3]);
-    if (s.ok()) s = NonNegative(5, v[4]);
-    if (s.ok()) s = NonNegative(6, v[5]);
-    if (s.ok()) s = Time(v[0]);
-    if (s.ok()) log_.records.emplace_back(VelocityRecord{v[0], v[1], v[2], v[3], v[4], v[5]});
-  } else if (tag == "SCAN") {
-    double v[4];
-    s = Count(5, "SCAN t n var_range var_bearing");
-    std::size_t n = 0;
-    if (s.ok() && !internal::ParseInteger(tokens_[2], &n)) {
-      return Error("token 3 '" + std::string(tokens_[2]) + "': expected a count of OBS lines");
-    }
-    if (s.ok()) s = Number(1, &v[0]);
-    if (s.ok()) s = Number(3, &v[2]);
-    if (s.ok()) s = Number(4, &v[3]);
-    if (s.ok() && !(v[2] > 0.0 && v[3] > 0.0)) {
-      return Error("SCAN variances must be positive");
-    }
-    if (s.ok()) s = Time(v[0]);
-    if (!s.ok()) return s;
-    ScanRecord scan;
-    scan.time_s = v[0];
-    scan.var_range = v[2];
-    scan.var_bearing = v[3];
-    // The count comes from the file: never reserve more than a scan could
-    // plausibly hold (a hostile count must not allocate gigabytes).
-    scan.observations.reserve(std::min<std::size_t>(n, 4096));
-    log_.records.emplace_back(std::move(scan));
-    pending_observations_ = n;
-    scan_line_ = line_;
-  } else if (tag == "LASER") {
-    return LaserScan();
-  } else if (tag == "OBS") {
-    return Error("OBS outside a SCAN (or more OBS lines than the SCAN's count)");
-  } else {
-    return Error(
-        "unknown record type '" + std::string(tag) +
-        "'; expected one of NAME, START, LANDMARK, TRUTH, POSITION, ODOM, VEL, SCAN, OBS, LASER");
+    Name(raw);
+    return Status::Ok();
   }
-  return s;
+  if (tag == "START") return Start();
+  if (tag == "LANDMARK") return Landmark();
+  if (tag == "TRUTH") return Truth();
+  if (tag == "POSITION") return Position();
+  if (tag == "ODOM") return Odometry();
+  if (tag == "VEL") return Velocity();
+  if (tag == "SCAN") return Scan();
+  if (tag == "LASER") return LaserScan();
+  if (tag == "OBS") return Error("OBS outside a SCAN (or more OBS lines than the SCAN's count)");
+  return Error(
+      "unknown record type '" + std::string(tag) +
+      "'; expected one of NAME, START, LANDMARK, TRUTH, POSITION, ODOM, VEL, SCAN, OBS, LASER");
 }
 
 Result<SensorLog> LogParser::Finish() {

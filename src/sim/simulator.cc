@@ -107,7 +107,8 @@ constexpr double kPoleRadius = 0.15;  // [m]
 // whose corners are the landmarks 4 m diagonally off each intersection.
 void AddBuildings(int n, double block, int num_landmarks, World2d* geometry) {
   // Landmark id of corner k (0: (+4,+4), 1: (−4,+4), 2: (−4,−4), 3: (+4,−4))
-  // of intersection (i, j), as MakeWorld numbers them; −1 outside the grid.
+  // of intersection (i, j), as ManhattanLandmarks numbers them; −1 outside
+  // the grid.
   auto corner = [&](int i, int j, int k) {
     if (std::abs(i) > n || std::abs(j) > n) return -1;
     const int id = (((i + n) * (2 * n + 1)) + (j + n)) * 4 + k;
@@ -189,109 +190,149 @@ std::vector<Eigen::Vector2d> GridWalkRoute(double half, double block, int legs, 
   return w;
 }
 
-World MakeWorld(const Simulator::Options& o, SimRandom* rng) {
-  World world;
+std::vector<Eigen::Vector2d> UniformLandmarks(int n, double half, SimRandom* rng) {
+  std::vector<Eigen::Vector2d> landmarks;
+  for (int i = 0; i < n; ++i) {
+    // One draw per statement: argument evaluation order is unspecified.
+    const double x = rng->Uniform(-half, half);
+    const double y = rng->Uniform(-half, half);
+    landmarks.emplace_back(x, y);
+  }
+  return landmarks;
+}
+
+// Building corners 4 m diagonally off every intersection of `block`-sized
+// blocks within ±half (n blocks each way), in the order AddBuildings
+// numbers them.
+std::vector<Eigen::Vector2d> ManhattanLandmarks(int n, double block) {
+  std::vector<Eigen::Vector2d> landmarks;
+  for (int i = -n; i <= n; ++i) {
+    for (int j = -n; j <= n; ++j) {
+      for (const auto& d : {Eigen::Vector2d(4, 4),
+                            Eigen::Vector2d(-4, 4),
+                            Eigen::Vector2d(-4, -4),
+                            Eigen::Vector2d(4, -4)}) {
+        landmarks.emplace_back(Eigen::Vector2d(i * block, j * block) + d);
+      }
+    }
+  }
+  return landmarks;
+}
+
+// A park twice the world size across: n trees in Gaussian clumps of about
+// 20 around uniformly drawn centres.
+std::vector<Eigen::Vector2d> VictoriaLandmarks(int n, double half, SimRandom* rng) {
+  const int clumps = std::max(1, n / 20);
+  std::vector<Eigen::Vector2d> centres;
+  centres.reserve(static_cast<std::size_t>(clumps));
+  for (int c = 0; c < clumps; ++c) {
+    const double x = rng->Uniform(-1.6 * half, 1.6 * half);
+    const double y = rng->Uniform(-1.6 * half, 1.6 * half);
+    centres.emplace_back(x, y);
+  }
+  std::vector<Eigen::Vector2d> landmarks;
+  for (int i = 0; i < n; ++i) {
+    const Eigen::Vector2d& c = centres[static_cast<std::size_t>(rng->Index(clumps))];
+    const double dx = rng->Normal(10.0);
+    const double dy = rng->Normal(10.0);
+    landmarks.emplace_back(c + Eigen::Vector2d(dx, dy));
+  }
+  return landmarks;
+}
+
+// The world's landmarks, and for the Manhattan world its buildings.
+void AddLandmarks(const Simulator::Options& o, SimRandom* rng, World* world) {
   const double half = o.world_size / 2;
   switch (o.world) {
-    case WorldType::kUniform: {
-      const int n = o.num_landmarks > 0 ? o.num_landmarks : 100;
-      for (int i = 0; i < n; ++i) {
-        // One draw per statement: argument evaluation order is unspecified.
-        const double x = rng->Uniform(-half, half);
-        const double y = rng->Uniform(-half, half);
-        world.landmarks.emplace_back(x, y);
-      }
+    case WorldType::kUniform:
+      world->landmarks = UniformLandmarks(o.num_landmarks > 0 ? o.num_landmarks : 100, half, rng);
       break;
-    }
     case WorldType::kManhattan: {
-      // Building corners 4 m diagonally off every intersection of 20 m blocks.
       const double block = 20.0;
       const int n = std::max(1, static_cast<int>(half / block));
-      for (int i = -n; i <= n; ++i) {
-        for (int j = -n; j <= n; ++j) {
-          for (const auto& d : {Eigen::Vector2d(4, 4),
-                                Eigen::Vector2d(-4, 4),
-                                Eigen::Vector2d(-4, -4),
-                                Eigen::Vector2d(4, -4)}) {
-            world.landmarks.emplace_back(Eigen::Vector2d(i * block, j * block) + d);
-          }
-        }
+      world->landmarks = ManhattanLandmarks(n, block);
+      if (o.num_landmarks > 0 && o.num_landmarks < static_cast<int>(world->landmarks.size())) {
+        world->landmarks.resize(static_cast<std::size_t>(o.num_landmarks));
       }
-      if (o.num_landmarks > 0 && o.num_landmarks < static_cast<int>(world.landmarks.size())) {
-        world.landmarks.resize(static_cast<std::size_t>(o.num_landmarks));
-      }
-      AddBuildings(n, block, static_cast<int>(world.landmarks.size()), &world.geometry);
+      AddBuildings(n, block, static_cast<int>(world->landmarks.size()), &world->geometry);
       break;
     }
-    case WorldType::kVictoria: {
-      // A park twice the world size across: trees in Gaussian clumps.
-      const int n = o.num_landmarks > 0 ? o.num_landmarks : 300;
-      const int clumps = std::max(1, n / 20);
-      std::vector<Eigen::Vector2d> centres;
-      centres.reserve(static_cast<std::size_t>(clumps));
-      for (int c = 0; c < clumps; ++c) {
-        const double x = rng->Uniform(-1.6 * half, 1.6 * half);
-        const double y = rng->Uniform(-1.6 * half, 1.6 * half);
-        centres.emplace_back(x, y);
-      }
-      for (int i = 0; i < n; ++i) {
-        const Eigen::Vector2d& c = centres[static_cast<std::size_t>(rng->Index(clumps))];
-        const double dx = rng->Normal(10.0);
-        const double dy = rng->Normal(10.0);
-        world.landmarks.emplace_back(c + Eigen::Vector2d(dx, dy));
-      }
+    case WorldType::kVictoria:
+      world->landmarks = VictoriaLandmarks(o.num_landmarks > 0 ? o.num_landmarks : 300, half, rng);
       break;
-    }
   }
-  // Trees and poles. Their diameters come from a stream of their own, so that
-  // the world and the noise stay those of a run without scans.
-  {
-    SimRandom shape_rng(o.seed ^ 0x9E3779B97F4A7C15ULL);
-    if (o.world != WorldType::kManhattan) {
-      for (std::size_t i = 0; i < world.landmarks.size(); ++i) {
-        const double radius =
-            o.world == WorldType::kVictoria ? 0.5 * shape_rng.Uniform(0.2, 0.8) : kPoleRadius;
-        world.geometry.circles.push_back({world.landmarks[i], radius, static_cast<int>(i)});
-      }
-    }
+}
+
+// Trees and poles (the Manhattan world's landmarks are building corners).
+// Their diameters come from a stream of their own, so that the world and
+// the noise stay those of a run without scans.
+void AddLandmarkShapes(const Simulator::Options& o, World* world) {
+  if (o.world == WorldType::kManhattan) return;
+  SimRandom shape_rng(o.seed ^ 0x9E3779B97F4A7C15ULL);
+  for (std::size_t i = 0; i < world->landmarks.size(); ++i) {
+    const double radius =
+        o.world == WorldType::kVictoria ? 0.5 * shape_rng.Uniform(0.2, 0.8) : kPoleRadius;
+    world->geometry.circles.push_back({world->landmarks[i], radius, static_cast<int>(i)});
   }
-  // Ambiguous twins.
-  const int originals = static_cast<int>(world.landmarks.size());
+}
+
+// Ambiguous twins: poles ambiguous_separation from randomly chosen
+// landmarks, to test association.
+void AddAmbiguousTwins(const Simulator::Options& o, SimRandom* rng, World* world) {
+  const int originals = static_cast<int>(world->landmarks.size());
   for (int k = 0; k < o.ambiguous_pairs && originals > 0; ++k) {
-    const Eigen::Vector2d base = world.landmarks[static_cast<std::size_t>(rng->Index(originals))];
+    const Eigen::Vector2d base = world->landmarks[static_cast<std::size_t>(rng->Index(originals))];
     const double a = rng->Uniform(0, 2 * kPi);
-    world.landmarks.emplace_back(base + o.ambiguous_separation *
-                                            Eigen::Vector2d(std::cos(a), std::sin(a)));
-    world.geometry.circles.push_back(
-        {world.landmarks.back(), kPoleRadius, static_cast<int>(world.landmarks.size()) - 1});
+    world->landmarks.emplace_back(base + o.ambiguous_separation *
+                                             Eigen::Vector2d(std::cos(a), std::sin(a)));
+    world->geometry.circles.push_back(
+        {world->landmarks.back(), kPoleRadius, static_cast<int>(world->landmarks.size()) - 1});
   }
+}
+
+// The route's waypoints; the default route is the world's own (grid walk
+// in Manhattan, figure eight in Victoria, loop otherwise).
+std::vector<Eigen::Vector2d> Waypoints(const Simulator::Options& o, SimRandom* rng) {
+  const double half = o.world_size / 2;
   RouteType route = o.route;
   if (route == RouteType::kDefault) {
     route = o.world == WorldType::kManhattan  ? RouteType::kGridWalk
             : o.world == WorldType::kVictoria ? RouteType::kFigureEight
                                               : RouteType::kLoop;
   }
+  std::vector<Eigen::Vector2d> waypoints;
   switch (route) {
     case RouteType::kDefault:
     case RouteType::kLoop:
-      world.waypoints = LoopRoute(0.35 * o.world_size);
+      waypoints = LoopRoute(0.35 * o.world_size);
       break;
     case RouteType::kFigureEight: {
       const double scale = o.world == WorldType::kVictoria ? 1.4 * half : 0.8 * half;
-      world.waypoints = FigureEightRoute(scale);
+      waypoints = FigureEightRoute(scale);
       // Victoria: alternate the figure eight with a lap around the park.
       if (o.world == WorldType::kVictoria) {
-        for (const auto& p : LoopRoute(1.2 * half)) world.waypoints.push_back(p);
+        for (const auto& p : LoopRoute(1.2 * half)) waypoints.push_back(p);
       }
       break;
     }
     case RouteType::kGridWalk: {
       const double block = 20.0;
       const int legs = std::max(8, static_cast<int>(o.steps * o.speed * o.dt_s / block) + 8);
-      world.waypoints = GridWalkRoute(half, block, legs, rng);
+      waypoints = GridWalkRoute(half, block, legs, rng);
       break;
     }
   }
+  return waypoints;
+}
+
+// The world's draws from `rng` come in a fixed order — landmarks, twins,
+// route — so that a seed gives the same world.
+World MakeWorld(const Simulator::Options& o, SimRandom* rng) {
+  World world;
+  AddLandmarks(o, rng, &world);
+  AddLandmarkShapes(o, &world);
+  AddAmbiguousTwins(o, rng, &world);
+  world.waypoints = Waypoints(o, rng);
   return world;
 }
 

@@ -11,6 +11,9 @@
 // on a "new" observation, is confirmed after `confirm_sightings` sightings
 // (its first included) within `confirm_window_scans` scans, and is removed
 // from the state if it is not. Ambiguous observations are dropped.
+//
+// Thread-safety: none; one EkfFrontEnd per thread. The const accessors are
+// safe concurrently while no thread calls Process or Run.
 #ifndef FULLSLAM_FRONTEND_EKF_FRONTEND_H_
 #define FULLSLAM_FRONTEND_EKF_FRONTEND_H_
 
@@ -89,7 +92,27 @@ class EkfFrontEnd {
   long unsupported_pairings() const { return unsupported_; }
 
  private:
+  // One scan's observations as measurements z = (range, bearing), each with
+  // its noise R.
+  struct Measurements {
+    std::vector<Eigen::Vector2d> z;
+    std::vector<Eigen::Matrix2d> R;
+  };
+
   Status ProcessScan(const ScanRecord& scan);
+  // The steps of ProcessScan, in order.
+  Measurements ReadObservations(const ScanRecord& scan, ScanResult* result) const;
+  Status DecideKnown(const ScanRecord& scan, std::vector<int>* decision, ScanResult* result) const;
+  std::vector<int> DecideByAssociation(const Measurements& m);
+  void CorrectAssociated(const std::vector<int>& decision,
+                         const Measurements& m,
+                         ScanResult* result);
+  void InsertNewLandmarks(const ScanRecord& scan,
+                          int scan_index,
+                          const std::vector<int>& decision,
+                          const Measurements& m,
+                          ScanResult* result);
+  void DropExpiredTentative(int scan_index, ScanResult* result);
   void RecordPose(double time_s);
 
   Options options_;
