@@ -2,6 +2,7 @@ find_package(CLI11 REQUIRED)
 
 add_executable(fullslam_cli
   fullslam/main.cc
+  fullslam/cli.cc
   fullslam/optimize_command.cc
   fullslam/simulate_command.cc
   fullslam/import_command.cc

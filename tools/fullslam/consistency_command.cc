@@ -11,6 +11,7 @@
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
 
+#include "fullslam/cli.h"
 #include "fullslam/commands.h"
 #include "fullslam/interrupt.h"
 #include "fullslam/run_outputs.h"
@@ -30,54 +31,48 @@ struct ConsistencyArgs {
   bool quiet = false;
 };
 
-int Fail(const std::string& message) {
-  std::fprintf(stderr, "fullslam consistency: error: %s\n", message.c_str());
-  return 1;
-}
-
 int RunConsistency(const ConsistencyArgs& args) {
   const auto start = std::chrono::steady_clock::now();
+  const Console console("consistency", args.quiet);
   InstallInterruptHandler();
   CampaignOptions options;
   auto world = WorldTypeFromString(args.world);
-  if (!world.ok()) return Fail(world.status().message());
+  if (!world.ok()) return console.UsageError(world.status());
   options.world = *world;
   auto method = AssociationMethodFromString(args.association);
-  if (!method.ok()) return Fail(method.status().message());
+  if (!method.ok()) return console.UsageError(method.status());
   options.association = *method;
   options.runs = args.runs;
   options.seed = args.seed;
   options.steps = args.steps;
   options.solve_every = args.solve_every;
   options.keep_going = [] { return !Interrupted(); };
-  if (!args.quiet) {
-    options.progress = [](int done, int runs) {
-      std::fprintf(stderr, "fullslam consistency: run %d/%d done\n", done, runs);
-    };
-  }
-  if (Status s = options.Validate(); !s.ok()) return Fail(s.message());
+  options.progress = [&console](int done, int runs) {
+    console.Progress("fullslam consistency: run %d/%d done", done, runs);
+  };
+  if (Status s = options.Validate(); !s.ok()) return console.UsageError(s);
   OutputFolder out;
-  if (Status s = out.Create(args.output_dir); !s.ok()) return Fail(s.message());
+  if (Status s = out.Create(args.output_dir); !s.ok()) return console.Error(s);
   auto json_file = out.Open("consistency.json");
   auto csv_file = out.Open("nees.csv");
-  if (!json_file.ok()) return Fail(json_file.status().message());
-  if (!csv_file.ok()) return Fail(csv_file.status().message());
+  if (!json_file.ok()) return console.Error(json_file.status());
+  if (!csv_file.ok()) return console.Error(csv_file.status());
 
   auto campaign = RunConsistencyCampaign(options);
   if (!campaign.ok()) {
-    if (Interrupted()) return Fail("interrupted; no output written");
-    return Fail(campaign.status().message());
+    if (Interrupted()) return console.Error("interrupted; no output written");
+    return console.Error(campaign.status());
   }
   const ConsistencyCampaign& c = *campaign;
   nlohmann::json j = nlohmann::json::parse(c.ToJson());
   j["time_s"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  *json_file.value() << j.dump(2) << '\n';
+  WriteJson(j, *json_file.value());
   c.WriteCsv(*csv_file.value());
-  if (Status s = out.Commit(); !s.ok()) return Fail(s.message());
-  std::printf(
+  if (Status s = out.Commit(); !s.ok()) return console.Error(s);
+  console.Result(
       "consistency (%s, %d runs, %d steps, solve every %d): average pose NEES (3 dof, 95%% "
       "bounds [%.3f, %.3f]): EKF %.3f (%.0f%% of steps inside), graph %.3f (%.0f%% inside); "
-      "landmark NEES (2 dof, %zu landmarks, bounds [%.3f, %.3f]): EKF %.3f, graph %.3f -> %s\n",
+      "landmark NEES (2 dof, %zu landmarks, bounds [%.3f, %.3f]): EKF %.3f, graph %.3f -> %s",
       args.world.c_str(),
       args.runs,
       args.steps,
@@ -94,7 +89,7 @@ int RunConsistency(const ConsistencyArgs& args) {
       c.ekf_landmark_nees,
       c.graph_landmark_nees,
       args.output_dir.c_str());
-  return 0;
+  return kExitOk;
 }
 
 }  // namespace
@@ -103,17 +98,25 @@ void AddConsistencyCommand(CLI::App* app, std::function<int()>* run) {
   auto args = std::make_shared<ConsistencyArgs>();
   CLI::App* cmd = app->add_subcommand(
       "consistency", "Monte Carlo NEES of the EKF and the graph on simulated runs");
-  cmd->add_option("--world", args->world, "uniform (default), manhattan or victoria");
-  cmd->add_option("--runs", args->runs, "Monte Carlo runs (default 20)")
-      ->check(CLI::PositiveNumber);
-  cmd->add_option("--seed", args->seed, "Seed of the first run (run r uses seed + r)");
-  cmd->add_option("--steps", args->steps, "Steps per run (default 300)")
-      ->check(CLI::PositiveNumber);
+  cmd->add_option("--world", args->world, "Simulated world")
+      ->check(OneOf({"uniform", "manhattan", "victoria"}))
+      ->capture_default_str();
+  cmd->add_option("--runs", args->runs, "Monte Carlo runs")
+      ->check(AtLeast(1))
+      ->capture_default_str();
+  cmd->add_option("--seed", args->seed, "Seed of the first run (run r uses seed + r)")
+      ->capture_default_str();
+  cmd->add_option("--steps", args->steps, "Steps per run")
+      ->check(AtLeast(1))
+      ->capture_default_str();
   cmd->add_option("--solve-every", args->solve_every, "Graph solve (and NEES sample) every K steps")
-      ->check(CLI::PositiveNumber);
-  cmd->add_option("--association", args->association, "known (default), nn or jcbb");
+      ->check(AtLeast(1))
+      ->capture_default_str();
+  cmd->add_option("--association", args->association, "Data association")
+      ->check(OneOf({"known", "nn", "jcbb"}))
+      ->capture_default_str();
   cmd->add_option("-o,--output", args->output_dir, "Output folder")->required();
-  cmd->add_flag("-q,--quiet", args->quiet, "No progress lines");
+  AddQuietFlag(cmd, &args->quiet);
   cmd->callback([run, args] { *run = [args] { return RunConsistency(*args); }; });
 }
 

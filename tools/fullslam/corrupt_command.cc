@@ -1,4 +1,4 @@
-// fullslam corrupt IN -o OUT --outliers N --seed S [--labels FILE]: a copy of
+// fullslam corrupt IN -o OUT --false-loops N --seed S [--labels FILE]: a copy of
 // a pose graph with N random false loop closures added (the "random"
 // outliers of Sünderhauf & Protzel's Vertigo benchmarks): each joins two
 // distinct non-consecutive poses drawn uniformly, with a measurement drawn
@@ -14,6 +14,7 @@
 
 #include <CLI/CLI.hpp>
 
+#include "fullslam/cli.h"
 #include "fullslam/commands.h"
 #include "fullslam/io/atomic_file.h"
 #include "fullslam/io/graph_io.h"
@@ -25,32 +26,31 @@ struct CorruptArgs {
   std::string input;
   std::string output;
   std::string labels;
-  int outliers = 100;
+  int false_loops = 100;
   std::uint64_t seed = 1;
   double extent = 10.0;
+  bool quiet = false;
 };
 
-int Fail(const std::string& message) {
-  std::fprintf(stderr, "fullslam corrupt: error: %s\n", message.c_str());
-  return 1;
-}
-
 int RunCorrupt(const CorruptArgs& args) {
-  if (args.output == args.input) return Fail("the output must not overwrite the input");
+  const Console console("corrupt", args.quiet);
+  if (args.output == args.input) {
+    return console.UsageError("the output must not overwrite the input");
+  }
   AtomicFile output, labels;
-  if (Status s = output.Open(args.output); !s.ok()) return Fail(s.message());
+  if (Status s = output.Open(args.output); !s.ok()) return console.Error(s);
   if (!args.labels.empty()) {
-    if (Status s = labels.Open(args.labels); !s.ok()) return Fail(s.message());
+    if (Status s = labels.Open(args.labels); !s.ok()) return console.Error(s);
   }
   auto document = ReadGraphFile(args.input);
-  if (!document.ok()) return Fail(document.status().message());
+  if (!document.ok()) return console.Error(document.status());
   GraphDocument& doc = *document;
   Graph& graph = doc.graph;
   std::vector<Key> poses;
   for (const auto& v : graph.variables()) {
     if (IsPose(v.type)) poses.push_back(v.id);
   }
-  if (poses.size() < 3) return Fail(args.input + ": needs at least 3 poses");
+  if (poses.size() < 3) return console.Error(args.input + ": needs at least 3 poses");
   const Factor* odometry = nullptr;
   for (const auto& f : graph.factors()) {
     if ((f.type == FactorType::kBetweenPose2 || f.type == FactorType::kBetweenPose3) &&
@@ -59,7 +59,8 @@ int RunCorrupt(const CorruptArgs& args) {
       break;
     }
   }
-  if (odometry == nullptr) return Fail(args.input + ": no odometry edge to copy information from");
+  if (odometry == nullptr)
+    return console.Error(args.input + ": no odometry edge to copy information from");
   const Factor reference = *odometry;
   const bool is_3d = reference.type == FactorType::kBetweenPose3;
   std::mt19937_64 rng(args.seed);
@@ -67,7 +68,7 @@ int RunCorrupt(const CorruptArgs& args) {
   std::uniform_real_distribution<double> unit(-1.0, 1.0);
   std::normal_distribution<double> gauss(0.0, 1.0);
   if (!args.labels.empty()) labels.stream() << "# false loop closures added by fullslam corrupt\n";
-  for (int n = 0; n < args.outliers; ++n) {
+  for (int n = 0; n < args.false_loops; ++n) {
     Key a = 0, b = 0;
     do {
       a = poses[pick(rng)];
@@ -91,16 +92,16 @@ int RunCorrupt(const CorruptArgs& args) {
     doc.lines.push_back({GraphDocument::LineKind::kFactor, index});
     if (!args.labels.empty()) labels.stream() << a << ' ' << b << '\n';
   }
-  if (Status s = WriteG2o(doc, output.stream()); !s.ok()) return Fail(s.message());
-  if (Status s = output.Commit(); !s.ok()) return Fail(s.message());
+  if (Status s = WriteG2o(doc, output.stream()); !s.ok()) return console.Error(s);
+  if (Status s = output.Commit(); !s.ok()) return console.Error(s);
   if (!args.labels.empty()) {
-    if (Status s = labels.Commit(); !s.ok()) return Fail(s.message());
+    if (Status s = labels.Commit(); !s.ok()) return console.Error(s);
   }
-  std::printf("added %d false loop closures to %s -> %s\n",
-              args.outliers,
-              args.input.c_str(),
-              args.output.c_str());
-  return 0;
+  console.Result("added %d false loop closures to %s -> %s",
+                 args.false_loops,
+                 args.input.c_str(),
+                 args.output.c_str());
+  return kExitOk;
 }
 
 }  // namespace
@@ -111,12 +112,15 @@ void AddCorruptCommand(CLI::App* app, std::function<int()>* run) {
       app->add_subcommand("corrupt", "Add random false loop closures to a pose graph (seeded)");
   cmd->add_option("input", args->input, "Input graph file")->required();
   cmd->add_option("-o,--output", args->output, "Output g2o file")->required();
-  cmd->add_option("--outliers", args->outliers, "How many false loop closures (default 100)")
-      ->check(CLI::NonNegativeNumber);
-  cmd->add_option("--seed", args->seed, "Seed");
+  cmd->add_option("--false-loops", args->false_loops, "How many false loop closures to add")
+      ->check(AtLeast(0))
+      ->capture_default_str();
+  cmd->add_option("--seed", args->seed, "Seed")->capture_default_str();
   cmd->add_option("--extent", args->extent, "Translation range of the false measurements [m]")
-      ->check(CLI::PositiveNumber);
+      ->check(Above(0))
+      ->capture_default_str();
   cmd->add_option("--labels", args->labels, "Write the added edges ('i j' per line) here");
+  AddQuietFlag(cmd, &args->quiet);
   cmd->callback([run, args] { *run = [args] { return RunCorrupt(*args); }; });
 }
 

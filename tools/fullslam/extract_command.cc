@@ -12,6 +12,7 @@
 
 #include <CLI/CLI.hpp>
 
+#include "fullslam/cli.h"
 #include "fullslam/commands.h"
 #include "fullslam/frontend/extraction.h"
 #include "fullslam/io/sensor_log.h"
@@ -25,81 +26,93 @@ struct ExtractArgs {
   std::string method = "trees";
   double label_gate = 1.0;
   double cluster_jump = -1;  // < 0: the method's default.
+  bool quiet = false;
   ExtractorOptions options;
 };
 
-int Fail(const std::string& message) {
-  std::fprintf(stderr, "fullslam extract: error: %s\n", message.c_str());
-  return 1;
+// What the extraction found, for the result line.
+struct ExtractTotals {
+  std::size_t scans = 0, landmarks = 0, labelled = 0, unlabelled_scans = 0;
+  double extract_s = 0.0, first_time = 0.0, last_time = 0.0;
+  std::vector<int> per_scan;  // Landmarks per scan, sorted at the end.
+};
+
+// Replaces each LASER record of `log` by the SCAN of its landmarks,
+// labelled with the true landmarks when `label`.
+ExtractTotals ExtractAll(const ExtractArgs& args, bool label, SensorLog* log) {
+  ExtractTotals t;
+  std::optional<TruthRecord> truth;
+  for (LogRecord& record : log->records) {
+    if (const auto* r = std::get_if<TruthRecord>(&record)) truth = *r;
+    const auto* laser = std::get_if<LaserScanRecord>(&record);
+    if (!laser) continue;
+    const auto start = std::chrono::steady_clock::now();
+    ScanRecord scan = ExtractObservations(*laser, args.options);
+    t.extract_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    if (t.scans == 0) t.first_time = laser->time_s;
+    t.last_time = laser->time_s;
+    ++t.scans;
+    t.landmarks += scan.observations.size();
+    t.per_scan.push_back(static_cast<int>(scan.observations.size()));
+    if (label) {
+      if (truth && truth->time_s == laser->time_s) {
+        LabelWithTruth(truth->pose, log->landmarks, args.label_gate, &scan);
+        for (const auto& o : scan.observations) t.labelled += o.true_id >= 0 ? 1 : 0;
+      } else {
+        ++t.unlabelled_scans;
+      }
+    }
+    record = std::move(scan);
+  }
+  std::sort(t.per_scan.begin(), t.per_scan.end());
+  return t;
+}
+
+std::string Format(const char* format, double a, double b = 0) {
+  char text[160];
+  std::snprintf(text, sizeof(text), format, a, b);
+  return text;
 }
 
 int RunExtract(ExtractArgs args) {
+  const Console console("extract", args.quiet);
   auto method = ExtractionMethodFromString(args.method);
-  if (!method.ok()) return Fail(method.status().message());
+  if (!method.ok()) return console.UsageError(method.status());
   args.options.method = *method;
   if (args.cluster_jump >= 0) {
     args.options.spike.cluster_jump = args.cluster_jump;
     args.options.trees.cluster_jump = args.cluster_jump;
   }
   auto log = ReadSensorLogFile(args.log);
-  if (!log.ok()) return Fail(log.status().message());
+  if (!log.ok()) return console.Error(log.status());
   if (log->NumLaserScans() == 0) {
-    return Fail(args.log + ": no LASER records to extract landmarks from");
+    return console.Error(args.log + ": no LASER records to extract landmarks from");
   }
   // Labels for evaluation need the true landmarks and the true pose at each scan.
   const bool label = args.label_gate > 0 && !log->landmarks.empty();
-  std::optional<TruthRecord> truth;
-  std::size_t scans = 0, landmarks = 0, labelled = 0, unlabelled_scans = 0;
-  double extract_s = 0.0;
-  double first_time = 0.0, last_time = 0.0;
-  std::vector<int> per_scan;
-  for (LogRecord& record : log->records) {
-    if (const auto* t = std::get_if<TruthRecord>(&record)) truth = *t;
-    const auto* laser = std::get_if<LaserScanRecord>(&record);
-    if (!laser) continue;
-    const auto start = std::chrono::steady_clock::now();
-    ScanRecord scan = ExtractObservations(*laser, args.options);
-    extract_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-    if (scans == 0) first_time = laser->time_s;
-    last_time = laser->time_s;
-    ++scans;
-    landmarks += scan.observations.size();
-    per_scan.push_back(static_cast<int>(scan.observations.size()));
-    if (label) {
-      if (truth && truth->time_s == laser->time_s) {
-        LabelWithTruth(truth->pose, log->landmarks, args.label_gate, &scan);
-        for (const auto& o : scan.observations) labelled += o.true_id >= 0 ? 1 : 0;
-      } else {
-        ++unlabelled_scans;
-      }
-    }
-    record = std::move(scan);
-  }
-  if (Status s = WriteSensorLogFile(*log, args.output); !s.ok()) return Fail(s.message());
-  std::sort(per_scan.begin(), per_scan.end());
-  const double period = scans > 1 ? (last_time - first_time) / static_cast<double>(scans - 1) : 0;
-  const double per_scan_s = extract_s / static_cast<double>(scans);
-  std::printf(
-      "extract (%s): %zu scans, %zu landmarks (%.2f per scan, median %d, max %d); "
-      "%.3f ms per scan",
-      args.method.c_str(),
-      scans,
-      landmarks,
-      static_cast<double>(landmarks) / static_cast<double>(scans),
-      per_scan[per_scan.size() / 2],
-      per_scan.back(),
-      1e3 * per_scan_s);
-  if (period > 0) std::printf(" (scan period %.3f s: %.0fx faster)", period, period / per_scan_s);
+  const ExtractTotals t = ExtractAll(args, label, &*log);
+  if (Status s = WriteSensorLogFile(*log, args.output); !s.ok()) return console.Error(s);
+  const auto scans = static_cast<double>(t.scans), landmarks = static_cast<double>(t.landmarks);
+  const double period = t.scans > 1 ? (t.last_time - t.first_time) / (scans - 1) : 0;
+  const double per_scan_s = t.extract_s / scans;
+  std::string line =
+      "extract (" + args.method + "): " + std::to_string(t.scans) + " scans, " +
+      std::to_string(t.landmarks) + " landmarks (" + Format("%.2f", landmarks / scans) +
+      " per scan, median " + std::to_string(t.per_scan[t.per_scan.size() / 2]) + ", max " +
+      std::to_string(t.per_scan.back()) + "); " + Format("%.3f ms per scan", 1e3 * per_scan_s);
+  if (period > 0)
+    line += Format(" (scan period %.3f s: %.0fx faster)", period, period / per_scan_s);
   if (label) {
-    std::printf("; %zu of %zu within %.2f m of a true landmark (precision %.3f)",
-                labelled,
-                landmarks,
-                args.label_gate,
-                landmarks ? static_cast<double>(labelled) / static_cast<double>(landmarks) : 0.0);
-    if (unlabelled_scans > 0) std::printf(", %zu scans without a true pose", unlabelled_scans);
+    line += "; " + std::to_string(t.labelled) + " of " + std::to_string(t.landmarks) +
+            Format(" within %.2f m of a true landmark (precision %.3f)",
+                   args.label_gate,
+                   t.landmarks ? static_cast<double>(t.labelled) / landmarks : 0.0);
+    if (t.unlabelled_scans > 0) {
+      line += ", " + std::to_string(t.unlabelled_scans) + " scans without a true pose";
+    }
   }
-  std::printf(" -> %s\n", args.output.c_str());
-  return 0;
+  console.Result("%s -> %s", line.c_str(), args.output.c_str());
+  return kExitOk;
 }
 
 }  // namespace
@@ -112,28 +125,43 @@ void AddExtractCommand(CLI::App* app, std::function<int()>* run) {
   cmd->add_option("log", args->log, "Sensor log with LASER records")->required();
   cmd->add_option("-o,--output", args->output, "Output sensor log (written atomically)")
       ->required();
-  cmd->add_option("--method", args->method, "spike, trees (default) or lines (corners)");
+  cmd->add_option("--method", args->method, "Extractor (lines: corners between walls)")
+      ->check(OneOf({"spike", "trees", "lines"}))
+      ->capture_default_str();
   cmd->add_option("--label-gate",
                   args->label_gate,
                   "Where the log has true landmarks and poses: label each extraction with the "
                   "true landmark within this distance [m] (for evaluation and known "
-                  "association; 0: no labels)");
+                  "association; 0: no labels)")
+      ->check(AtLeast(0))
+      ->capture_default_str();
   cmd->add_option("--cluster-jump",
                   args->cluster_jump,
-                  "spike/trees: a range jump between neighbouring beams that splits clusters [m]");
-  cmd->add_option("--min-jump", o.spike.min_jump, "spike: how far a spike stands out [m]");
-  cmd->add_option("--max-width", o.spike.max_width, "spike: widest spike [m]");
-  cmd->add_option("--min-points", o.trees.min_points, "trees: beams on a trunk");
-  cmd->add_option("--min-diameter", o.trees.min_diameter, "trees: [m]");
-  cmd->add_option("--max-diameter", o.trees.max_diameter, "trees: [m]");
+                  "spike/trees: a range jump between neighbouring beams that splits clusters [m] "
+                  "(default: the method's)");
+  cmd->add_option("--min-jump", o.spike.min_jump, "spike: how far a spike stands out [m]")
+      ->capture_default_str();
+  cmd->add_option("--max-width", o.spike.max_width, "spike: widest spike [m]")
+      ->capture_default_str();
+  cmd->add_option("--min-points", o.trees.min_points, "trees: beams on a trunk")
+      ->capture_default_str();
+  cmd->add_option("--min-diameter", o.trees.min_diameter, "trees: [m]")->capture_default_str();
+  cmd->add_option("--max-diameter", o.trees.max_diameter, "trees: [m]")->capture_default_str();
   cmd->add_option(
-      "--inlier-threshold", o.lines.inlier_threshold, "lines: point-to-line distance [m]");
-  cmd->add_option("--min-line-points", o.lines.min_points, "lines: points on a segment");
-  cmd->add_option("--min-length", o.lines.min_length, "lines: shortest segment [m]");
-  cmd->add_option("--max-gap", o.lines.max_gap, "lines: gap that splits a segment [m]");
+         "--inlier-threshold", o.lines.inlier_threshold, "lines: point-to-line distance [m]")
+      ->capture_default_str();
+  cmd->add_option("--min-line-points", o.lines.min_points, "lines: points on a segment")
+      ->capture_default_str();
+  cmd->add_option("--min-length", o.lines.min_length, "lines: shortest segment [m]")
+      ->capture_default_str();
+  cmd->add_option("--max-gap", o.lines.max_gap, "lines: gap that splits a segment [m]")
+      ->capture_default_str();
   cmd->add_option(
-      "--min-corner-angle", o.lines.min_corner_angle, "lines: angle between walls [rad]");
-  cmd->add_option("--corner-gap", o.lines.corner_gap, "lines: corner to segment end [m]");
+         "--min-corner-angle", o.lines.min_corner_angle, "lines: angle between walls [rad]")
+      ->capture_default_str();
+  cmd->add_option("--corner-gap", o.lines.corner_gap, "lines: corner to segment end [m]")
+      ->capture_default_str();
+  AddQuietFlag(cmd, &args->quiet);
   cmd->callback([run, args] { *run = [args] { return RunExtract(*args); }; });
 }
 

@@ -6,6 +6,7 @@
 
 #include <CLI/CLI.hpp>
 
+#include "fullslam/cli.h"
 #include "fullslam/commands.h"
 #include "fullslam/io/atomic_file.h"
 #include "fullslam/io/dataset_import.h"
@@ -22,19 +23,15 @@ struct ImportArgs {
   UtiasOptions utias;
   FreiburgOptions freiburg;
   CarmenOptions carmen;
+  bool quiet = false;
 };
 
 int RunImport(const ImportArgs& args) {
-  auto fail = [](const std::string& m) {
-    std::fprintf(stderr, "fullslam import: error: %s\n", m.c_str());
-    return 1;
-  };
+  const Console console("import", args.quiet);
   AtomicFile out;
-  if (Status s = out.Open(args.output); !s.ok()) return fail(s.message());
+  if (Status s = out.Open(args.output); !s.ok()) return console.Error(s);
   ImportReport report;
-  Result<SensorLog> log = Status::InvalidArgument("unknown dataset '" + args.dataset +
-                                                  "'; expected victoria-park, utias, freiburg "
-                                                  "or carmen");
+  Result<SensorLog> log = Status::InvalidArgument("unknown dataset '" + args.dataset + "'");
   if (args.dataset == "victoria-park") {
     log = ImportVictoriaPark(args.dir, args.victoria, &report);
   } else if (args.dataset == "utias") {
@@ -44,19 +41,19 @@ int RunImport(const ImportArgs& args) {
   } else if (args.dataset == "carmen") {
     log = ImportCarmen(args.dir, args.carmen, &report);
   }
-  if (!log.ok()) return fail(log.status().message());
-  if (Status s = WriteSensorLog(*log, out.stream()); !s.ok()) return fail(s.message());
-  if (Status s = out.Commit(); !s.ok()) return fail(s.message());
-  for (const auto& note : report.notes) std::printf("note: %s\n", note.c_str());
-  std::printf(
-      "imported %s: %zu motion records, %zu scans, %zu observations, %zu true landmarks -> %s\n",
+  if (!log.ok()) return console.Error(log.status());
+  if (Status s = WriteSensorLog(*log, out.stream()); !s.ok()) return console.Error(s);
+  if (Status s = out.Commit(); !s.ok()) return console.Error(s);
+  for (const auto& note : report.notes) console.Note(note);
+  console.Result(
+      "imported %s: %zu motion records, %zu scans, %zu observations, %zu true landmarks -> %s",
       args.dataset.c_str(),
       log->NumMotions(),
       log->NumScans() + log->NumLaserScans(),
       log->NumObservations(),
       log->landmarks.size(),
       args.output.c_str());
-  return 0;
+  return kExitOk;
 }
 
 }  // namespace
@@ -65,26 +62,47 @@ void AddImportCommand(CLI::App* app, std::function<int()>* run) {
   auto args = std::make_shared<ImportArgs>();
   CLI::App* cmd = app->add_subcommand(
       "import", "Import a public dataset (range-bearing or CARMEN laser) as a sensor log");
-  cmd->add_option("dataset", args->dataset, "victoria-park, utias, freiburg or carmen")->required();
+  cmd->add_option("dataset", args->dataset, "The dataset's kind")
+      ->check(OneOf({"victoria-park", "utias", "freiburg", "carmen"}))
+      ->required();
   cmd->add_option("dir", args->dir, "The dataset's folder (carmen: the log file, gzipped or not)")
       ->required();
   cmd->add_option("-o,--output", args->output, "Output sensor log")->required();
-  cmd->add_option("--robot", args->utias.robot, "utias: robot number (1-5)");
-  cmd->add_option("--sigma-range", args->victoria.sigma_range, "victoria-park: range noise [m]");
+  cmd->add_option("--robot", args->utias.robot, "utias: robot number")
+      ->check(InRange(1, 5))
+      ->capture_default_str();
+  cmd->add_option("--range-sigma", args->victoria.sigma_range, "victoria-park: range noise [m]")
+      ->check(AtLeast(0))
+      ->capture_default_str();
   cmd->add_option(
-      "--sigma-bearing", args->victoria.sigma_bearing, "victoria-park: bearing noise [rad]");
-  cmd->add_option("--sigma-speed", args->victoria.sigma_speed, "victoria-park: speed noise [m/s]");
+         "--bearing-sigma", args->victoria.sigma_bearing, "victoria-park: bearing noise [rad]")
+      ->check(AtLeast(0))
+      ->capture_default_str();
+  cmd->add_option("--speed-sigma", args->victoria.sigma_speed, "victoria-park: speed noise [m/s]")
+      ->check(AtLeast(0))
+      ->capture_default_str();
   cmd->add_option(
-      "--sigma-steering", args->victoria.sigma_steering, "victoria-park: steering noise [rad]");
-  cmd->add_option("--laser-sigma", args->carmen.sigma_range, "carmen: laser range noise [m]");
+         "--steering-sigma", args->victoria.sigma_steering, "victoria-park: steering noise [rad]")
+      ->check(AtLeast(0))
+      ->capture_default_str();
+  cmd->add_option("--laser-sigma", args->carmen.sigma_range, "carmen: laser range noise [m]")
+      ->check(AtLeast(0))
+      ->capture_default_str();
   cmd->add_option(
-      "--max-range", args->carmen.max_range, "carmen: readings at or beyond are no returns [m]");
+         "--max-range", args->carmen.max_range, "carmen: readings at or beyond are no returns [m]")
+      ->check(Above(0))
+      ->capture_default_str();
   cmd->add_option("--odom-xy-per-m",
                   args->carmen.xy_per_m,
-                  "carmen: odometry translation noise per metre moved");
+                  "carmen: odometry translation noise (sigma) per metre moved")
+      ->check(AtLeast(0))
+      ->capture_default_str();
   cmd->add_option("--odom-theta-per-rad",
                   args->carmen.theta_per_rad,
-                  "carmen: odometry heading noise per radian turned");
+                  "carmen: odometry heading noise (sigma) per radian turned")
+      ->check(AtLeast(0))
+      ->capture_default_str();
+  AddQuietFlag(cmd, &args->quiet);
   cmd->callback([run, args] { *run = [args] { return RunImport(*args); }; });
 }
 

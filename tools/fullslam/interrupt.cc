@@ -7,8 +7,11 @@
 namespace fullslam::tools {
 namespace {
 std::atomic<int> g_signals{0};
+std::atomic<int> g_first_signal{0};
 
 extern "C" void OnSignal(int signal_number) {
+  int none = 0;
+  g_first_signal.compare_exchange_strong(none, signal_number);
   if (g_signals.fetch_add(1) >= 1) {
     // Second signal: leave now. Temporary files are the only thing left.
     ::_exit(128 + signal_number);
@@ -25,5 +28,10 @@ void InstallInterruptHandler() {
 }
 
 bool Interrupted() { return g_signals.load() > 0; }
+
+int InterruptExitCode() {
+  const int signal_number = g_first_signal.load();
+  return signal_number == 0 ? 0 : 128 + signal_number;
+}
 
 }  // namespace fullslam::tools

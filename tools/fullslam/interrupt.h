@@ -8,6 +8,8 @@ namespace fullslam::tools {
 
 void InstallInterruptHandler();
 bool Interrupted();
+// 128 + the number of the first signal received (130 for SIGINT); 0 if none.
+int InterruptExitCode();
 
 }  // namespace fullslam::tools
 

@@ -7,6 +7,7 @@
 
 #include <CLI/CLI.hpp>
 
+#include "fullslam/cli.h"
 #include "fullslam/commands.h"
 
 namespace {
@@ -29,9 +30,10 @@ int Main(int argc, char** argv) {
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
-    return app.exit(e);
+    // --help and --version exit 0, every other parse error is a usage error.
+    return fullslam::tools::UsageExitCode(app.exit(e));
   }
-  return run ? run() : 2;
+  return run ? run() : fullslam::tools::kExitUsage;
 }
 
 }  // namespace
@@ -51,5 +53,5 @@ int main(int argc, char** argv) {
   } catch (...) {
     std::fprintf(stderr, "fullslam: error: unknown exception\n");
   }
-  return 1;
+  return fullslam::tools::kExitFailure;
 }

@@ -18,6 +18,7 @@
 
 #include "fullslam/backend/initialization.h"
 #include "fullslam/backend/optimizer.h"
+#include "fullslam/cli.h"
 #include "fullslam/commands.h"
 #include "fullslam/eval/outlier_eval.h"
 #include "fullslam/interrupt.h"
@@ -65,11 +66,6 @@ void Positions(const Graph& graph,
   }
 }
 
-int Fail(const std::string& message) {
-  std::fprintf(stderr, "fullslam optimize: error: %s\n", message.c_str());
-  return 1;
-}
-
 // Each loop closure's keys and verdict (plain data for eval/outlier_eval.h);
 // the rejected factors' indices into `rejected`, and a line per loop closure
 // into `classification` when given.
@@ -96,247 +92,322 @@ std::vector<LoopClosureVerdict> Verdicts(const Graph& graph,
   return verdicts;
 }
 
-int RunOptimize(const OptimizeArgs& args) {
-  // First of all: a Ctrl-C at any point must leave no partial output.
-  InstallInterruptHandler();
-  const auto start = std::chrono::steady_clock::now();
-  auto since_start = [&] {
-    return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  };
-  Optimizer::Options options;
-  options.max_iterations = args.max_iterations;
-  options.num_threads = args.threads;
-  auto minimizer = MinimizerTypeFromString(args.solver);
-  if (!minimizer.ok()) return Fail(minimizer.status().message());
-  options.minimizer = *minimizer;
-  auto linear = LinearSolverChoiceFromString(args.linear_solver);
-  if (!linear.ok()) return Fail(linear.status().message());
-  options.linear_solver = *linear;
-  auto init = InitMethodFromString(args.init);
-  if (!init.ok()) return Fail(init.status().message());
-  auto outlier_method = OutlierMethodFromString(args.outliers);
-  if (!outlier_method.ok()) return Fail(outlier_method.status().message());
-  options.outliers = *outlier_method;
-  options.gnc_verify_rounds = args.gnc_verify_rounds;
-  RobustLoss robust;
-  if (!args.robust.empty()) {
-    auto parsed = RobustLossFromString(args.robust);
-    if (!parsed.ok()) return Fail("--robust: " + parsed.status().message());
-    robust = *parsed;
+double Seconds(std::chrono::steady_clock::time_point since) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - since).count();
+}
+
+// One `fullslam optimize` run, in its steps: configure (usage errors), open
+// the outputs, read, prepare and initialise the graph, solve, write. Each
+// step returns kExitOk to go on, else the exit code.
+class OptimizeRun {
+ public:
+  explicit OptimizeRun(const OptimizeArgs& args) : args_(args), console_("optimize", args.quiet) {}
+
+  int Run() {
+    // First of all: a Ctrl-C at any point must leave no partial output.
+    InstallInterruptHandler();
+    for (int (OptimizeRun::*step)() : {&OptimizeRun::Configure,
+                                       &OptimizeRun::OpenOutputs,
+                                       &OptimizeRun::ReadInput,
+                                       &OptimizeRun::PrepareGraph,
+                                       &OptimizeRun::Initialise,
+                                       &OptimizeRun::Solve,
+                                       &OptimizeRun::WriteGraph,
+                                       &OptimizeRun::WritePlot,
+                                       &OptimizeRun::Report}) {
+      if (const int code = (this->*step)(); code != kExitOk) return code;
+    }
+    return kExitOk;
   }
-  if (args.robust_on != "loops" && args.robust_on != "all") {
-    return Fail("--robust-on: expected loops or all, not '" + args.robust_on + "'");
+
+ private:
+  // The flags as solver options; a bad value is a usage error.
+  int Configure() {
+    options_.max_iterations = args_.max_iterations;
+    options_.num_threads = args_.threads;
+    auto minimizer = MinimizerTypeFromString(args_.solver);
+    if (!minimizer.ok()) return console_.UsageError(minimizer.status());
+    options_.minimizer = *minimizer;
+    auto linear = LinearSolverChoiceFromString(args_.linear_solver);
+    if (!linear.ok()) return console_.UsageError(linear.status());
+    options_.linear_solver = *linear;
+    auto init = InitMethodFromString(args_.init);
+    if (!init.ok()) return console_.UsageError(init.status());
+    init_method_ = *init;
+    auto outlier_method = OutlierMethodFromString(args_.outliers);
+    if (!outlier_method.ok()) return console_.UsageError(outlier_method.status());
+    options_.outliers = *outlier_method;
+    options_.gnc_verify_rounds = args_.gnc_verify_rounds;
+    options_.gnc_starts = args_.gnc_starts;
+    if (!args_.robust.empty()) {
+      auto parsed = RobustLossFromString(args_.robust);
+      if (!parsed.ok()) return console_.UsageError("--robust: " + parsed.status().message());
+      robust_ = *parsed;
+    }
+    if (Status s = options_.Validate(); !s.ok()) return console_.UsageError(s);
+    if (args_.output == args_.input) {
+      return console_.UsageError("the output must not overwrite the input");
+    }
+    return kExitOk;
   }
-  std::vector<std::pair<Key, Key>> true_outliers;
-  if (!args.true_outliers.empty()) {
-    auto read = ReadTrueOutliers(args.true_outliers);
-    if (!read.ok()) return Fail(read.status().message());
-    true_outliers = std::move(read).value();
-  }
-  if (Status s = options.Validate(); !s.ok()) return Fail(s.message());
-  if (args.output == args.input) return Fail("the output must not overwrite the input");
 
   // Outputs are opened (as temporary files) before any work, so an
   // unwritable destination fails at once; they appear only on success.
-  AtomicFile output;
-  if (Status s = output.Open(args.output); !s.ok()) return Fail(s.message());
-  AtomicFile json_file;
-  if (!args.json_path.empty()) {
-    if (Status s = json_file.Open(args.json_path); !s.ok()) return Fail(s.message());
-  }
-  AtomicFile plot_file;
-  if (!args.plot.empty()) {
-    if (Status s = plot_file.Open(args.plot); !s.ok()) return Fail(s.message());
-  }
-  AtomicFile classification_file;
-  if (!args.classification.empty()) {
-    if (Status s = classification_file.Open(args.classification); !s.ok()) return Fail(s.message());
-  }
-
-  GraphReadOptions read_options;
-  read_options.skip_unknown = args.skip_unknown;
-  read_options.skip_self_edges = args.skip_self_edges;
-  auto document = ReadGraphFile(args.input, read_options);
-  if (!document.ok()) return Fail(document.status().message());
-  GraphDocument& doc = *document;
-  const double read_s = since_start();
-  if (Interrupted()) return Fail("interrupted; no output written");
-  for (const auto& note : doc.notes) std::printf("note: %s\n", note.c_str());
-  if (doc.skipped_unknown > 0) {
-    std::printf("note: skipped %zu lines with unknown tags\n", doc.skipped_unknown);
-  }
-  if (doc.skipped_self_edges > 0) {
-    std::printf("note: skipped %zu edges from a vertex to itself\n", doc.skipped_self_edges);
-  }
-  Graph& graph = doc.graph;
-  for (Key id : args.fix) {
-    if (!graph.HasVariable(id)) return Fail("--fix " + std::to_string(id) + ": no such vertex");
-  }
-  options.fixed = args.fix;
-  const ValidationReport report = graph.Validate();
-  if (!report.ok()) return Fail(args.input + ": invalid graph:\n" + report.ToString(10));
-  std::size_t untouched = 0;
-  for (const auto& w : report.warnings) untouched += w.find("not touched") != std::string::npos;
-  if (untouched > 0) {
-    std::printf("note: %zu vertices are not touched by any edge; they keep their values\n",
-                untouched);
-  }
-  if (robust.kernel != RobustKernel::kNone) {
-    for (Factor& f : graph.mutable_factors()) {
-      if (args.robust_on == "all" || f.IsLoopClosure()) f.robust = robust;
+  int OpenOutputs() {
+    if (Status s = output_.Open(args_.output); !s.ok()) return console_.Error(s);
+    for (auto [path, file] : {std::pair{&args_.json_path, &json_file_},
+                              std::pair{&args_.plot, &plot_file_},
+                              std::pair{&args_.classification, &classification_file_}}) {
+      if (path->empty()) continue;
+      if (Status s = file->Open(*path); !s.ok()) return console_.Error(s);
     }
-  }
-  const std::vector<Key> gauge = ChooseGauge(graph, options.fixed);
-  int num_components = 0;
-  graph.ConnectedComponents(&num_components);
-  // With an outlier method or a kernel on the loops, the chordal guess
-  // weighs loop closures by GNC too.
-  const bool robust_guess = options.outliers != OutlierMethod::kNone ||
-                            (robust.kernel != RobustKernel::kNone && args.robust_on == "loops");
-  auto init_report = Initialize(&graph, *init, gauge, robust_guess);
-  if (!init_report.ok()) return Fail(init_report.status().message());
-  // A robust chordal guess is trusted by GNC (optimizer.h); with GNC the
-  // library also solves from the odometry chain and keeps the lower final
-  // TLS cost (Options::gnc_starts).
-  if (init_report->chosen == InitMethod::kChordal && robust_guess) {
-    options.gnc_trust_initial_guess = true;
-  }
-  options.gnc_starts = args.gnc_starts;
-  std::printf("read %s: %zu poses, %zu landmarks, %zu edges in %.3f s; %s\n",
-              args.input.c_str(),
-              graph.NumPoses(),
-              graph.NumLandmarks(),
-              graph.factors().size(),
-              read_s,
-              init_report->BriefReport().c_str());
-  if (num_components > 1) {
-    std::printf("note: the graph has %d disconnected parts; each has its own gauge\n",
-                num_components);
+    return kExitOk;
   }
 
-  std::vector<Eigen::Vector2d> poses_before, landmarks_before;
-  if (!args.plot.empty()) Positions(graph, &poses_before, &landmarks_before);
-  if (Interrupted()) return Fail("interrupted; no output written");
-  int reported_start = 0;
-  options.callback = [&](const Optimizer::IterationReport& it) {
-    if (!args.quiet) {
+  int ReadInput() {
+    if (!args_.true_outliers.empty()) {
+      auto read = ReadTrueOutliers(args_.true_outliers);
+      if (!read.ok()) return console_.Error(read.status());
+      true_outliers_ = std::move(read).value();
+    }
+    GraphReadOptions read_options;
+    read_options.skip_unknown = args_.skip_unknown;
+    read_options.skip_self_edges = args_.skip_self_edges;
+    auto document = ReadGraphFile(args_.input, read_options);
+    if (!document.ok()) return console_.Error(document.status());
+    doc_ = std::move(document).value();
+    read_s_ = Seconds(start_);
+    if (Interrupted()) return console_.Error("interrupted; no output written");
+    for (const auto& note : doc_.notes) console_.Note(note);
+    if (doc_.skipped_unknown > 0) {
+      console_.Note("skipped " + std::to_string(doc_.skipped_unknown) + " lines with unknown tags");
+    }
+    if (doc_.skipped_self_edges > 0) {
+      console_.Note("skipped " + std::to_string(doc_.skipped_self_edges) +
+                    " edges from a vertex to itself");
+    }
+    return kExitOk;
+  }
+
+  // Checks the graph and --fix, puts the kernel on its factors.
+  int PrepareGraph() {
+    Graph& graph = doc_.graph;
+    for (Key id : args_.fix) {
+      if (!graph.HasVariable(id)) {
+        return console_.UsageError("--fix " + std::to_string(id) + ": no such vertex");
+      }
+    }
+    options_.fixed = args_.fix;
+    const ValidationReport report = graph.Validate();
+    if (!report.ok())
+      return console_.Error(args_.input + ": invalid graph:\n" + report.ToString(10));
+    std::size_t untouched = 0;
+    for (const auto& w : report.warnings) untouched += w.find("not touched") != std::string::npos;
+    if (untouched > 0) {
+      console_.Note(std::to_string(untouched) +
+                    " vertices are not touched by any edge; they keep their values");
+    }
+    if (robust_.kernel != RobustKernel::kNone) {
+      for (Factor& f : graph.mutable_factors()) {
+        if (args_.robust_on == "all" || f.IsLoopClosure()) f.robust = robust_;
+      }
+    }
+    return kExitOk;
+  }
+
+  int Initialise() {
+    Graph& graph = doc_.graph;
+    const std::vector<Key> gauge = ChooseGauge(graph, options_.fixed);
+    int num_components = 0;
+    graph.ConnectedComponents(&num_components);
+    // With an outlier method or a kernel on the loops, the chordal guess
+    // weighs loop closures by GNC too.
+    const bool robust_guess = options_.outliers != OutlierMethod::kNone ||
+                              (robust_.kernel != RobustKernel::kNone && args_.robust_on == "loops");
+    auto init_report = Initialize(&graph, init_method_, gauge, robust_guess);
+    if (!init_report.ok()) return console_.Error(init_report.status());
+    init_report_ = *init_report;
+    // A robust chordal guess is trusted by GNC (optimizer.h); with GNC the
+    // library also solves from the odometry chain and keeps the lower final
+    // TLS cost (Options::gnc_starts).
+    if (init_report_.chosen == InitMethod::kChordal && robust_guess) {
+      options_.gnc_trust_initial_guess = true;
+    }
+    console_.Progress("read %s: %zu poses, %zu landmarks, %zu edges in %.3f s; %s",
+                      args_.input.c_str(),
+                      graph.NumPoses(),
+                      graph.NumLandmarks(),
+                      graph.factors().size(),
+                      read_s_,
+                      init_report_.BriefReport().c_str());
+    if (num_components > 1) {
+      console_.Note("the graph has " + std::to_string(num_components) +
+                    " disconnected parts; each has its own gauge");
+    }
+    if (!args_.plot.empty()) Positions(graph, &poses_before_, &landmarks_before_);
+    if (Interrupted()) return console_.Error("interrupted; no output written");
+    return kExitOk;
+  }
+
+  int Solve() {
+    int reported_start = 0;
+    options_.callback = [&](const Optimizer::IterationReport& it) {
       if (it.start != reported_start) {
-        std::printf("gnc, second start:\n");
+        console_.Progress("gnc, second start:");
         reported_start = it.start;
       }
-      std::printf("iteration %3d  chi2 %-16.10g step %-11.4g radius %-9.3g %s %.3f s\n",
-                  it.iteration,
-                  it.chi2,
-                  it.step_norm,
-                  it.trust_region_radius,
-                  it.step_accepted ? "accepted" : "rejected",
-                  it.time_s);
-      std::fflush(stdout);
+      console_.Progress("iteration %3d  chi2 %-16.10g step %-11.4g radius %-9.3g %s %.3f s",
+                        it.iteration,
+                        it.chi2,
+                        it.step_norm,
+                        it.trust_region_radius,
+                        it.step_accepted ? "accepted" : "rejected",
+                        it.time_s);
+      return !Interrupted();
+    };
+    const Optimizer optimizer(options_);
+    if (!optimizer.status().ok()) return console_.UsageError(optimizer.status());
+    summary_ = optimizer.Optimize(&doc_.graph);
+    for (const std::string& note : summary_.notes) console_.Note(note);
+    if (Interrupted()) return console_.Error("interrupted; no output written");
+    if (!summary_.ok()) {
+      return console_.Error(std::string("optimisation failed (") + ToString(summary_.termination) +
+                            "): " + summary_.message + "; no output written");
     }
-    return !Interrupted();
-  };
-  const Optimizer optimizer(options);
-  if (!optimizer.status().ok()) return Fail(optimizer.status().message());
-  Optimizer::Summary summary = optimizer.Optimize(&graph);
-  for (const std::string& note : summary.notes) std::printf("note: %s\n", note.c_str());
-  if (Interrupted()) return Fail("interrupted; no output written");
-  if (!summary.ok()) {
-    return Fail(std::string("optimisation failed (") + ToString(summary.termination) +
-                "): " + summary.message + "; no output written");
-  }
-  // Loop-closure classification, against the known false ones if given.
-  std::set<std::size_t> rejected;
-  const std::vector<LoopClosureVerdict> verdicts =
-      Verdicts(graph,
-               summary,
-               args.classification.empty() ? nullptr : &classification_file.stream(),
-               args.outliers,
-               &rejected);
-  const OutlierEvaluation outlier_eval = EvaluateOutliers(verdicts, true_outliers);
-  if (args.drop_outliers && !rejected.empty()) {
-    std::vector<GraphDocument::Line> kept;
-    for (const auto& line : doc.lines) {
-      if (line.kind == GraphDocument::LineKind::kFactor && rejected.count(line.index) != 0) {
-        continue;
-      }
-      kept.push_back(line);
-    }
-    doc.lines = std::move(kept);
-  }
-  if (Status s = WriteG2o(doc, output.stream()); !s.ok()) return Fail(s.message());
-  if (Status s = output.Commit(); !s.ok()) return Fail(s.message());
-  if (!args.classification.empty()) {
-    if (Status s = classification_file.Commit(); !s.ok()) return Fail(s.message());
+    return kExitOk;
   }
 
-  if (!args.plot.empty()) {
+  // The optimised graph (without the rejected loops with --drop-outliers)
+  // and the loop-closure classification.
+  int WriteGraph() {
+    std::set<std::size_t> rejected;
+    const std::vector<LoopClosureVerdict> verdicts =
+        Verdicts(doc_.graph,
+                 summary_,
+                 args_.classification.empty() ? nullptr : &classification_file_.stream(),
+                 args_.outliers,
+                 &rejected);
+    outlier_eval_ = EvaluateOutliers(verdicts, true_outliers_);
+    if (args_.drop_outliers && !rejected.empty()) {
+      std::vector<GraphDocument::Line> kept;
+      for (const auto& line : doc_.lines) {
+        if (line.kind == GraphDocument::LineKind::kFactor && rejected.count(line.index) != 0) {
+          continue;
+        }
+        kept.push_back(line);
+      }
+      doc_.lines = std::move(kept);
+    }
+    if (Status s = WriteG2o(doc_, output_.stream()); !s.ok()) return console_.Error(s);
+    if (Status s = output_.Commit(); !s.ok()) return console_.Error(s);
+    if (!args_.classification.empty()) {
+      if (Status s = classification_file_.Commit(); !s.ok()) return console_.Error(s);
+    }
+    return kExitOk;
+  }
+
+  int WritePlot() {
+    if (args_.plot.empty()) return kExitOk;
     std::vector<Eigen::Vector2d> poses_after, landmarks_after;
-    Positions(graph, &poses_after, &landmarks_after);
+    Positions(doc_.graph, &poses_after, &landmarks_after);
     SvgPlot::Options o;
     char title[160];
     std::snprintf(title,
                   sizeof(title),
                   "Before and after optimisation (chi2 %.6g -> %.6g)",
-                  summary.initial_chi2,
-                  summary.final_chi2);
+                  summary_.initial_chi2,
+                  summary_.final_chi2);
     o.title = title;
     o.x_label = "x [m]";
     o.y_label = "y [m]";
     o.equal_aspect = true;
     SvgPlot plot(o);
-    plot.AddLine("initial guess", poses_before, "#999999", 1.0, true);
+    plot.AddLine("initial guess", poses_before_, "#999999", 1.0, true);
     plot.AddLine("optimised", poses_after, "#1f77b4", 1.5);
-    if (!landmarks_after.empty())
+    if (!landmarks_after.empty()) {
       plot.AddPoints("optimised landmarks", landmarks_after, "#d62728", 2.0);
-    plot_file.stream() << plot.ToSvg();
-    if (Status s = plot_file.Commit(); !s.ok()) return Fail(s.message());
-  }
-  const double total_s = since_start();
-  if (args.solver_report) std::printf("%s\n", summary.solver_report.c_str());
-  std::printf("%s\n", summary.BriefReport().c_str());
-  std::optional<double> precision, recall;
-  if (!summary.loop_closures.empty()) {
-    std::printf("loop closures (%s): %zu, %zu rejected as outliers; chi2 without them %.9g",
-                args.outliers.c_str(),
-                summary.loop_closures.size(),
-                summary.num_outliers,
-                summary.final_inlier_chi2);
-    if (!args.true_outliers.empty()) {
-      precision = outlier_eval.precision;
-      recall = outlier_eval.recall;
-      std::printf("; against %zu known false ones: precision %s, recall %s",
-                  outlier_eval.known_false,
-                  precision ? std::to_string(*precision).c_str() : "n/a",
-                  recall ? std::to_string(*recall).c_str() : "n/a");
     }
-    std::printf("\n");
+    plot_file_.stream() << plot.ToSvg();
+    if (Status s = plot_file_.Commit(); !s.ok()) return console_.Error(s);
+    return kExitOk;
   }
-  std::printf("wrote %s (total %.3f s)\n", args.output.c_str(), total_s);
-  if (!args.json_path.empty()) {
-    nlohmann::json j = nlohmann::json::parse(summary.ToJson());
-    j["input"] = args.input;
-    j["output"] = args.output;
+
+  // The result lines on stdout and the JSON summary.
+  int Report() {
+    const double total_s = Seconds(start_);
+    if (args_.solver_report) console_.Result("%s", summary_.solver_report.c_str());
+    console_.Result("%s", summary_.BriefReport().c_str());
+    std::optional<double> precision, recall;
+    if (!args_.true_outliers.empty()) {
+      precision = outlier_eval_.precision;
+      recall = outlier_eval_.recall;
+    }
+    if (!summary_.loop_closures.empty()) {
+      std::string against;
+      if (!args_.true_outliers.empty()) {
+        against = "; against " + std::to_string(outlier_eval_.known_false) +
+                  " known false ones: precision " +
+                  (precision ? std::to_string(*precision) : "n/a") + ", recall " +
+                  (recall ? std::to_string(*recall) : "n/a");
+      }
+      console_.Result("loop closures (%s): %zu, %zu rejected as outliers; chi2 without them %.9g%s",
+                      args_.outliers.c_str(),
+                      summary_.loop_closures.size(),
+                      summary_.num_outliers,
+                      summary_.final_inlier_chi2,
+                      against.c_str());
+    }
+    console_.Result("wrote %s (total %.3f s)", args_.output.c_str(), total_s);
+    if (args_.json_path.empty()) return kExitOk;
+    WriteJson(JsonSummary(total_s, precision, recall), json_file_.stream());
+    if (Status s = json_file_.Commit(); !s.ok()) return console_.Error(s);
+    return kExitOk;
+  }
+
+  nlohmann::json JsonSummary(double total_s,
+                             const std::optional<double>& precision,
+                             const std::optional<double>& recall) const {
+    const Graph& graph = doc_.graph;
+    nlohmann::json j = nlohmann::json::parse(summary_.ToJson());
+    j["input"] = args_.input;
+    j["output"] = args_.output;
     j["num_poses"] = graph.NumPoses();
     j["num_landmarks"] = graph.NumLandmarks();
     j["num_edges"] = graph.factors().size();
-    j["init"] = ToString(init_report->chosen);
-    j["init_file_chi2"] = init_report->file_chi2;
-    j["init_spanning_tree_chi2"] = init_report->spanning_tree_chi2;
-    j["read_time_s"] = read_s;
+    j["init"] = ToString(init_report_.chosen);
+    j["init_file_chi2"] = init_report_.file_chi2;
+    j["init_spanning_tree_chi2"] = init_report_.spanning_tree_chi2;
+    j["read_time_s"] = read_s_;
     j["total_time_s"] = total_s;
-    j["notes"] = doc.notes;
-    j["robust"] = args.robust.empty() ? "none" : args.robust;
-    j["robust_on"] = args.robust_on;
-    if (!args.true_outliers.empty()) {
-      j["true_outliers"] = outlier_eval.known_false;
+    // The reader's notes, then the solver's (Summary::notes).
+    std::vector<std::string> notes = doc_.notes;
+    notes.insert(notes.end(), summary_.notes.begin(), summary_.notes.end());
+    j["notes"] = notes;
+    j["robust"] = args_.robust.empty() ? "none" : args_.robust;
+    j["robust_on"] = args_.robust_on;
+    if (!args_.true_outliers.empty()) {
+      j["true_outliers"] = outlier_eval_.known_false;
       j["outlier_precision"] = precision ? nlohmann::json(*precision) : nlohmann::json();
       j["outlier_recall"] = recall ? nlohmann::json(*recall) : nlohmann::json();
     }
-    json_file.stream() << j.dump(2) << "\n";
-    if (Status s = json_file.Commit(); !s.ok()) return Fail(s.message());
+    return j;
   }
-  return 0;
-}
+
+  const OptimizeArgs& args_;
+  const Console console_;
+  const std::chrono::steady_clock::time_point start_ = std::chrono::steady_clock::now();
+  Optimizer::Options options_;
+  RobustLoss robust_;
+  InitMethod init_method_ = InitMethod::kAuto;
+  std::vector<std::pair<Key, Key>> true_outliers_;
+  AtomicFile output_, json_file_, plot_file_, classification_file_;
+  GraphDocument doc_;
+  double read_s_ = 0.0;
+  InitReport init_report_;
+  std::vector<Eigen::Vector2d> poses_before_, landmarks_before_;
+  Optimizer::Summary summary_;
+  OutlierEvaluation outlier_eval_;
+};
 
 }  // namespace
 
@@ -347,38 +418,51 @@ void AddOptimizeCommand(CLI::App* app, std::function<int()>* run) {
       ->required();
   cmd->add_option("-o,--output", args->output, "Output g2o file (written atomically)")->required();
   cmd->add_option("--max-iterations", args->max_iterations, "Most solver iterations")
-      ->check(CLI::NonNegativeNumber);
-  cmd->add_option("--solver", args->solver, "Minimiser: gn (default), lm or dogleg");
-  cmd->add_option(
-      "--linear-solver", args->linear_solver, "Linear solver: auto (default), cholmod or schur");
-  cmd->add_option("--init", args->init, "Initial guess: auto (default), file or spanning-tree");
+      ->check(AtLeast(0))
+      ->capture_default_str();
+  cmd->add_option("--solver", args->solver, "Minimiser (Gauss-Newton, Levenberg-Marquardt, dogleg)")
+      ->check(OneOf({"gn", "lm", "dogleg"}))
+      ->capture_default_str();
+  cmd->add_option("--linear-solver", args->linear_solver, "Linear solver")
+      ->check(OneOf({"auto", "cholmod", "schur"}))
+      ->capture_default_str();
+  cmd->add_option("--init", args->init, "Initial guess")
+      ->check(OneOf({"auto", "file", "spanning-tree", "odometry", "chordal"}))
+      ->capture_default_str();
   cmd->add_option("--fix", args->fix, "Hold this vertex constant (repeatable)");
   cmd->add_option("--json", args->json_path, "Write a JSON summary here");
   cmd->add_flag("--skip-unknown", args->skip_unknown, "Skip lines with unknown tags");
   cmd->add_flag("--skip-self-edges",
                 args->skip_self_edges,
                 "Skip edges from a vertex to itself (else they are an error)");
-  cmd->add_option("--threads", args->threads, "Threads for Ceres")->check(CLI::PositiveNumber);
-  cmd->add_flag("--quiet", args->quiet, "No per-iteration lines");
+  cmd->add_option("--threads", args->threads, "Threads for Ceres")
+      ->check(AtLeast(1))
+      ->capture_default_str();
+  AddQuietFlag(cmd, &args->quiet);
   cmd->add_option("--plot", args->plot, "Draw the graph before and after as SVG here");
   cmd->add_option("--robust",
                   args->robust,
-                  "Robust kernel KERNEL[:SCALE]: huber, cauchy, soft_l1, arctan, tukey (scale in "
-                  "whitened units, default 1)");
-  cmd->add_option("--robust-on", args->robust_on, "Where the kernel goes: loops (default) or all");
-  cmd->add_option(
-      "--outliers", args->outliers, "False loop closures: none (default), switchable, dcs or gnc");
-  cmd->add_option(
-         "--gnc-starts",
-         args->gnc_starts,
-         "GNC from a chordal guess: 2 (default) solves from it and from the odometry chain "
-         "and keeps the lower TLS cost; 1 only from the chordal guess (faster)")
-      ->check(CLI::Range(1, 2));
+                  "Robust kernel huber, cauchy, soft_l1, arctan or tukey, with a scale in "
+                  "whitened units (default 1); none by default")
+      ->check(RobustLossSpec());
+  cmd->add_option("--robust-on", args->robust_on, "Where the kernel goes")
+      ->check(OneOf({"loops", "all"}))
+      ->capture_default_str();
+  cmd->add_option("--outliers", args->outliers, "Method for false loop closures")
+      ->check(OneOf({"none", "switchable", "dcs", "gnc"}))
+      ->capture_default_str();
+  cmd->add_option("--gnc-starts",
+                  args->gnc_starts,
+                  "GNC from a chordal guess: 2 solves from it and from the odometry chain "
+                  "and keeps the lower TLS cost; 1 only from the chordal guess (faster)")
+      ->check(InRange(1, 2))
+      ->capture_default_str();
   cmd->add_option("--gnc-verify-rounds",
                   args->gnc_verify_rounds,
                   "gnc: loops the verification may reject after GNC, one per re-solve "
                   "(deletion chi2 from the poses' joint marginal; 0: none)")
-      ->check(CLI::NonNegativeNumber);
+      ->check(AtLeast(0))
+      ->capture_default_str();
   cmd->add_option("--classification",
                   args->classification,
                   "Write each loop closure's inlier/outlier verdict here");
@@ -391,7 +475,7 @@ void AddOptimizeCommand(CLI::App* app, std::function<int()>* run) {
   cmd->add_flag("--solver-report",
                 args->solver_report,
                 "Print Ceres's full report (time per phase) after the solve");
-  cmd->callback([run, args] { *run = [args] { return RunOptimize(*args); }; });
+  cmd->callback([run, args] { *run = [args] { return OptimizeRun(*args).Run(); }; });
 }
 
 }  // namespace fullslam::tools

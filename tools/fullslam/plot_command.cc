@@ -6,31 +6,37 @@
 
 #include <CLI/CLI.hpp>
 
+#include "fullslam/cli.h"
 #include "fullslam/commands.h"
 #include "fullslam/report/html_report.h"
 
 namespace fullslam::tools {
 namespace {
 
-int RunPlot(const std::string& dir) {
-  auto outputs = PlotRunFolder(dir);
-  if (!outputs.ok()) {
-    std::fprintf(stderr, "fullslam plot: error: %s\n", outputs.status().message().c_str());
-    return 1;
-  }
-  for (const auto& path : outputs->written) std::printf("wrote %s\n", path.c_str());
-  for (const auto& note : outputs->notes) std::printf("%s\n", note.c_str());
-  return 0;
+struct PlotArgs {
+  std::string dir;
+  bool quiet = false;
+};
+
+int RunPlot(const PlotArgs& args) {
+  const Console console("plot", args.quiet);
+  auto outputs = PlotRunFolder(args.dir);
+  if (!outputs.ok()) return console.Error(outputs.status());
+  for (const auto& path : outputs->written) console.Result("wrote %s", path.c_str());
+  for (const auto& note : outputs->notes) console.Note(note);
+  return kExitOk;
 }
 
 }  // namespace
 
 void AddPlotCommand(CLI::App* app, std::function<int()>* run) {
-  auto dir = std::make_shared<std::string>();
+  auto args = std::make_shared<PlotArgs>();
   CLI::App* cmd = app->add_subcommand(
       "plot", "SVG plots and an HTML report of an ekf, run or consistency folder");
-  cmd->add_option("dir", *dir, "Output folder of fullslam ekf, run or consistency")->required();
-  cmd->callback([run, dir] { *run = [dir] { return RunPlot(*dir); }; });
+  cmd->add_option("dir", args->dir, "Output folder of fullslam ekf, run or consistency")
+      ->required();
+  AddQuietFlag(cmd, &args->quiet);
+  cmd->callback([run, args] { *run = [args] { return RunPlot(*args); }; });
 }
 
 }  // namespace fullslam::tools

@@ -14,6 +14,7 @@
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
 
+#include "fullslam/cli.h"
 #include "fullslam/commands.h"
 #include "fullslam/eval/trajectory_file.h"
 #include "fullslam/interrupt.h"
@@ -28,14 +29,9 @@ namespace {
 struct RunArgs {
   std::string log;
   std::string output_dir;
-  std::string association = "jcbb";
   int solve_every = 100;
-  bool fej = true;
-  double gate = 0.99;
-  double new_gate = 0.9999;
-  double unmapped_density = 0.1;
   std::string robust;  // KERNEL[:SCALE] on the range–bearing factors.
-  int confirm = 3;
+  FrontEndArgs frontend;
   std::string solver = "gn";
   std::string linear_solver = "auto";
   int max_iterations = 100;
@@ -43,11 +39,6 @@ struct RunArgs {
   bool no_covariances = false;
   bool quiet = false;
 };
-
-int Fail(const std::string& message) {
-  std::fprintf(stderr, "fullslam run: error: %s\n", message.c_str());
-  return 1;
-}
 
 double Seconds(std::chrono::steady_clock::time_point since) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - since).count();
@@ -94,19 +85,12 @@ class Progress {
 
 Result<OnlineSlam::Options> SlamOptions(const RunArgs& args) {
   OnlineSlam::Options options;
-  auto method = AssociationMethodFromString(args.association);
-  if (!method.ok()) return method.status();
-  options.frontend.association = *method;
-  options.frontend.ekf.fej = args.fej;
-  options.frontend.gates.gate_probability = args.gate;
-  options.frontend.gates.new_landmark_probability = args.new_gate;
-  options.frontend.gates.unmapped_density = args.unmapped_density;
+  if (Status s = ApplyFrontEndArgs(args.frontend, &options.frontend); !s.ok()) return s;
   if (!args.robust.empty()) {
     auto robust = RobustLossFromString(args.robust);
     if (!robust.ok()) return Status::InvalidArgument("--robust: " + robust.status().message());
     options.landmark_robust = *robust;
   }
-  options.frontend.confirm_sightings = args.confirm;
   auto minimizer = MinimizerTypeFromString(args.solver);
   if (!minimizer.ok()) return minimizer.status();
   auto linear = LinearSolverChoiceFromString(args.linear_solver);
@@ -157,7 +141,7 @@ std::vector<Eigen::MatrixXd> LandmarkCovariances(const RunArgs& args,
   auto c = slam->mutable_mapper().Marginals(keys);
   *seconds = Seconds(start);
   if (c.ok()) return std::move(c).value();
-  std::fprintf(stderr, "fullslam run: note: %s\n", c.status().message().c_str());
+  Console("run", args.quiet).Note(c.status().message());
   return {};
 }
 
@@ -183,8 +167,8 @@ Status WriteEstimates(const RunArgs& args,
   for (const auto& e : slam.frontend().trajectory()) {
     ekf_poses.push_back(ToTimedPose(e.time_s, e.pose));
   }
-  *files[kEkfTum] << "# timestamp tx ty tz qx qy qz qw (fullslam run: EKF " << args.association
-                  << ")\n";
+  *files[kEkfTum] << "# timestamp tx ty tz qx qy qz qw (fullslam run: EKF "
+                  << args.frontend.association << ")\n";
   WriteTum(ekf_poses, *files[kEkfTum]);
   *files[kGraphTum] << "# timestamp tx ty tz qx qy qz qw (fullslam run: graph)\n";
   WriteTum(slam.GraphTrajectory(), *files[kGraphTum]);
@@ -247,15 +231,15 @@ nlohmann::json Summary(const RunArgs& args,
   const auto& last = slam.solves().back();
   nlohmann::json j;
   j["log"] = args.log;
-  j["association"] = args.association;
+  j["association"] = args.frontend.association;
   j["config"] = {{"solve_every", args.solve_every},
-                 {"association", args.association},
-                 {"fej", args.fej},
-                 {"gate", args.gate},
-                 {"new_gate", args.new_gate},
-                 {"unmapped_density", args.unmapped_density},
+                 {"association", args.frontend.association},
+                 {"fej", args.frontend.fej},
+                 {"gate", args.frontend.gate},
+                 {"new_gate", args.frontend.new_gate},
+                 {"unmapped_density", args.frontend.unmapped_density},
                  {"robust", args.robust.empty() ? "none" : args.robust},
-                 {"confirm", args.confirm},
+                 {"confirm", args.frontend.confirm},
                  {"solver", args.solver},
                  {"linear_solver", args.linear_solver},
                  {"max_iterations", args.max_iterations},
@@ -278,7 +262,8 @@ nlohmann::json Summary(const RunArgs& args,
   return j;
 }
 
-void PrintSummary(const RunArgs& args,
+void PrintSummary(const Console& console,
+                  const RunArgs& args,
                   const OnlineSlam& slam,
                   const OnlineRunEvaluation& e,
                   const RunTotals& totals) {
@@ -286,12 +271,12 @@ void PrintSummary(const RunArgs& args,
     return a ? std::to_string(a->rmse) : std::string("n/a");
   };
   const auto& last = slam.solves().back();
-  std::printf(
+  console.Result(
       "run (%s, solve every %d): %d steps, %zu scans in %.3f s (%.0fx real time); "
       "%zu solves, %.3f s solving (last %.3f s at %zu poses)\n"
       "  ATE vs %s [m]: graph %s, EKF %s, odometry %s; landmarks: graph %zu, EKF %d; map error "
-      "[m]: graph %s, EKF %s -> %s\n",
-      args.association.c_str(),
+      "[m]: graph %s, EKF %s -> %s",
+      args.frontend.association.c_str(),
       args.solve_every,
       totals.steps,
       slam.frontend().scans().size(),
@@ -322,34 +307,35 @@ double LogDuration(const SensorLog& log) {
 
 int RunOnline(const RunArgs& args) {
   const auto start = std::chrono::steady_clock::now();
+  const Console console("run", args.quiet);
   InstallInterruptHandler();
   auto options = SlamOptions(args);
-  if (!options.ok()) return Fail(options.status().message());
+  if (!options.ok()) return console.UsageError(options.status());
   OutputFolder out;
-  if (Status s = out.Create(args.output_dir); !s.ok()) return Fail(s.message());
+  if (Status s = out.Create(args.output_dir); !s.ok()) return console.Error(s);
   std::vector<std::ostream*> files;
   for (const char* name : kOutputs) {
     auto file = out.Open(name);
-    if (!file.ok()) return Fail(file.status().message());
+    if (!file.ok()) return console.Error(file.status());
     files.push_back(*file);
   }
   auto log = ReadSensorLogFile(args.log);
-  if (!log.ok()) return Fail(log.status().message());
-  if (Status s = CheckHasObservations(*log, args.log); !s.ok()) return Fail(s.message());
-  if (Status s = WriteTruth(*log, &out); !s.ok()) return Fail(s.message());
+  if (!log.ok()) return console.Error(log.status());
+  if (Status s = CheckHasObservations(*log, args.log); !s.ok()) return console.Error(s);
+  if (Status s = WriteTruth(*log, &out); !s.ok()) return console.Error(s);
 
   OnlineSlam slam(*log, *options);
   RunTotals totals;
   const auto run_start = std::chrono::steady_clock::now();
   auto steps = Process(args, *log, &slam);
-  if (!steps.ok()) return Fail(steps.status().message());
+  if (!steps.ok()) return console.Error(steps.status());
   totals.steps = *steps;
   totals.run_s = Seconds(run_start);
   const std::map<int, Eigen::Vector2d> graph_landmarks = slam.GraphLandmarks();
   const std::vector<Eigen::MatrixXd> covariances =
       LandmarkCovariances(args, graph_landmarks, &slam, &totals.covariance_s);
   if (Status s = WriteEstimates(args, slam, graph_landmarks, covariances, files); !s.ok()) {
-    return Fail(s.message());
+    return console.Error(s);
   }
   const OnlineRunEvaluation evaluation = EvaluateOnlineRun(slam, *log);
   WriteNeesSeries(evaluation.ekf, *files[kSeries]);
@@ -357,10 +343,10 @@ int RunOnline(const RunArgs& args) {
   totals.log_duration_s = LogDuration(*log);
   nlohmann::json j = Summary(args, slam, evaluation, totals);
   j["time_s"] = Seconds(start);
-  *files.back() << j.dump(2) << '\n';
-  if (Status s = out.Commit(); !s.ok()) return Fail(s.message());
-  PrintSummary(args, slam, evaluation, totals);
-  return 0;
+  WriteJson(j, *files.back());
+  if (Status s = out.Commit(); !s.ok()) return console.Error(s);
+  PrintSummary(console, args, slam, evaluation, totals);
+  return kExitOk;
 }
 
 }  // namespace
@@ -374,33 +360,27 @@ void AddRunCommand(CLI::App* app, std::function<int()>* run) {
   cmd->add_option("--solve-every",
                   args->solve_every,
                   "Solve the graph every K motion steps (0: at the end only)")
-      ->check(CLI::NonNegativeNumber);
-  cmd->add_option("--association", args->association, "known, nn or jcbb (default)");
-  cmd->add_flag("--fej,!--no-fej",
-                args->fej,
-                "First-Estimates Jacobians in the EKF (default on; --no-fej: off)");
-  cmd->add_option("--gate", args->gate, "Association gate probability (chi-square)");
-  cmd->add_option(
-      "--new-gate",
-      args->new_gate,
-      "A new landmark only beyond this chi-square probability of every landmark (0.9999)");
+      ->check(AtLeast(0))
+      ->capture_default_str();
+  AddFrontEndFlags(cmd, &args->frontend);
   cmd->add_option("--robust",
                   args->robust,
-                  "Kernel on the graph's range-bearing factors, KERNEL[:SCALE]: huber, cauchy, "
-                  "soft_l1, arctan, tukey (default none)");
-  cmd->add_option("--unmapped-density",
-                  args->unmapped_density,
-                  "Landmarks per m^2 not in the map, for the association's support test "
-                  "(0.1; 0 turns it off)")
-      ->check(CLI::NonNegativeNumber);
-  cmd->add_option("--confirm", args->confirm, "Sightings that confirm a tentative landmark");
-  cmd->add_option("--solver", args->solver, "gn (default), lm or dogleg");
-  cmd->add_option("--linear-solver", args->linear_solver, "auto (default), cholmod or schur");
-  cmd->add_option("--max-iterations", args->max_iterations, "Per solve (default 100)");
+                  "Kernel on the graph's range-bearing factors: huber, cauchy, soft_l1, arctan "
+                  "or tukey, with a scale (default 1); none by default")
+      ->check(RobustLossSpec());
+  cmd->add_option("--solver", args->solver, "Minimiser (Gauss-Newton, Levenberg-Marquardt, dogleg)")
+      ->check(OneOf({"gn", "lm", "dogleg"}))
+      ->capture_default_str();
+  cmd->add_option("--linear-solver", args->linear_solver, "Linear solver")
+      ->check(OneOf({"auto", "cholmod", "schur"}))
+      ->capture_default_str();
+  cmd->add_option("--max-iterations", args->max_iterations, "Most solver iterations per solve")
+      ->check(AtLeast(0))
+      ->capture_default_str();
   cmd->add_flag(
       "--rebuild", args->rebuild, "Build the Ceres problem anew for every solve (to compare)");
   cmd->add_flag("--no-covariances", args->no_covariances, "Skip the graph's landmark covariances");
-  cmd->add_flag("-q,--quiet", args->quiet, "No progress output");
+  AddQuietFlag(cmd, &args->quiet);
   cmd->callback([run, args] { *run = [args] { return RunOnline(*args); }; });
 }
 

@@ -4,10 +4,48 @@
 
 #include <cerrno>
 
+#include "fullslam/cli.h"
 #include "fullslam/eval/trajectory_file.h"
 #include "fullslam/io/graph_io.h"
 
 namespace fullslam::tools {
+
+void AddFrontEndFlags(CLI::App* cmd, FrontEndArgs* args) {
+  cmd->add_option("--association", args->association, "Data association")
+      ->check(OneOf({"known", "nn", "jcbb"}))
+      ->capture_default_str();
+  cmd->add_flag("--fej,!--no-fej",
+                args->fej,
+                "First-Estimates Jacobians in the EKF (default on; --no-fej: off)");
+  cmd->add_option("--gate", args->gate, "Association gate probability (chi-square)")
+      ->check(InRange(0, 1))
+      ->capture_default_str();
+  cmd->add_option("--new-gate",
+                  args->new_gate,
+                  "A new landmark only beyond this chi-square probability of every landmark")
+      ->check(InRange(0, 1))
+      ->capture_default_str();
+  cmd->add_option("--unmapped-density",
+                  args->unmapped_density,
+                  "Landmarks per m^2 not in the map, for the association's support test "
+                  "(0 turns it off)")
+      ->check(AtLeast(0))
+      ->capture_default_str();
+  cmd->add_option("--confirm", args->confirm, "Sightings that confirm a tentative landmark")
+      ->capture_default_str();
+}
+
+Status ApplyFrontEndArgs(const FrontEndArgs& args, EkfFrontEnd::Options* options) {
+  auto method = AssociationMethodFromString(args.association);
+  if (!method.ok()) return method.status();
+  options->association = *method;
+  options->ekf.fej = args.fej;
+  options->gates.gate_probability = args.gate;
+  options->gates.new_landmark_probability = args.new_gate;
+  options->gates.unmapped_density = args.unmapped_density;
+  options->confirm_sightings = args.confirm;
+  return Status::Ok();
+}
 
 Status OutputFolder::Create(const std::string& dir) {
   dir_ = dir;

@@ -10,6 +10,7 @@
 #include <string>
 #include <vector>
 
+#include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
 
 #include "fullslam/eval/metrics.h"
@@ -19,6 +20,21 @@
 #include "fullslam/io/sensor_log.h"
 
 namespace fullslam::tools {
+
+// The EKF front end's flags, alike in `ekf` and `run`.
+struct FrontEndArgs {
+  std::string association = "jcbb";
+  bool fej = true;
+  double gate = 0.99;
+  double new_gate = 0.9999;
+  double unmapped_density = 0.1;
+  int confirm = 3;
+};
+// Adds --association, --fej/--no-fej, --gate, --new-gate,
+// --unmapped-density and --confirm to `cmd`.
+void AddFrontEndFlags(CLI::App* cmd, FrontEndArgs* args);
+// Sets the front end's options from the flags (an error for a bad value).
+Status ApplyFrontEndArgs(const FrontEndArgs& args, EkfFrontEnd::Options* options);
 
 // Files in one folder, each written to a temporary and renamed on Commit().
 class OutputFolder {

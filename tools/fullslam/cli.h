@@ -1,0 +1,87 @@
+// The conventions every fullslam subcommand follows, in one place
+// (docs/cli.md): exit codes, which stream a line goes to, --quiet, flag
+// validators that say what is allowed, and the JSON outputs' format version.
+#ifndef FULLSLAM_TOOLS_CLI_H_
+#define FULLSLAM_TOOLS_CLI_H_
+
+#include <ostream>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include <CLI/CLI.hpp>
+#include <nlohmann/json.hpp>
+
+#include "fullslam/common/status.h"
+
+namespace fullslam::tools {
+
+// Exit codes. 0: success. 1: a data or runtime error (a file that cannot be
+// read or written or does not follow its format, an invalid graph, a
+// failed solve). 2: a usage error (an unknown flag, a missing or malformed
+// value, a value out of range, options that do not go together). 128 + the
+// signal number when a run was interrupted (130 for Ctrl-C, 143 for
+// SIGTERM); a second signal also exits with it, at once.
+inline constexpr int kExitOk = 0;
+inline constexpr int kExitFailure = 1;
+inline constexpr int kExitUsage = 2;
+inline constexpr int kExitInterrupted = 130;  // 128 + SIGINT.
+
+// The exit code for a CLI11 parse error's code: 0 for --help and --version
+// (CLI11's "success"), kExitUsage for anything else.
+int UsageExitCode(int cli11_exit_code);
+
+// Every JSON file the program writes carries this as "format_version"; it
+// changes when a key changes meaning or goes away (docs/formats.md).
+inline constexpr int kJsonFormatVersion = 1;
+// Writes `j` with "format_version" set, indented by 2, and a newline.
+void WriteJson(nlohmann::json j, std::ostream& out);
+
+// A subcommand's console. Results (the final report lines, tables of
+// figures) go to stdout; progress lines, notes and errors to stderr.
+// --quiet silences progress and notes, never results or errors.
+class Console {
+ public:
+  // `command` names the subcommand in error lines ("fullslam optimize: …").
+  explicit Console(std::string command, bool quiet = false)
+      : command_(std::move(command)), quiet_(quiet) {}
+  void set_quiet(bool quiet) { quiet_ = quiet; }
+  bool quiet() const { return quiet_; }
+
+  // A result line (printf format, a newline added) on stdout.
+  void Result(const char* format, ...) const __attribute__((format(printf, 2, 3)));
+  // A progress line (printf format, a newline added) on stderr, flushed.
+  void Progress(const char* format, ...) const __attribute__((format(printf, 2, 3)));
+  // "note: TEXT" on stderr.
+  void Note(const std::string& text) const;
+  // "fullslam COMMAND: error: MESSAGE" on stderr; returns kExitUsage.
+  int UsageError(const std::string& message) const;
+  int UsageError(const Status& status) const { return UsageError(status.message()); }
+  // The same line; returns the interrupt's exit code when the run was
+  // interrupted (or `status` is kCancelled), else kExitFailure.
+  int Error(const std::string& message) const;
+  int Error(const Status& status) const;
+
+ private:
+  std::string command_;
+  bool quiet_;
+};
+
+// Adds -q,--quiet to `cmd`, bound to `quiet`.
+void AddQuietFlag(CLI::App* cmd, bool* quiet);
+
+// Validators whose --help text says what is allowed and whose errors say
+// what was given (CLI11 puts the option's name in front):
+// "{a,b,c}"; "--method: 'hough' is not one of spike, trees, lines".
+CLI::Validator OneOf(const std::vector<std::string>& choices);
+// A number at least `min` (">= min"), or above it ("> min").
+CLI::Validator AtLeast(double min);
+CLI::Validator Above(double min);
+// A number in [min, max] ("in [min, max]").
+CLI::Validator InRange(double min, double max);
+// A robust kernel KERNEL[:SCALE] as RobustLossFromString reads it.
+CLI::Validator RobustLossSpec();
+
+}  // namespace fullslam::tools
+
+#endif  // FULLSLAM_TOOLS_CLI_H_
