@@ -45,7 +45,7 @@ for g in $graphs; do
   "$bin" optimize "$data/$g" -o "$work/ref.g2o" --quiet --init chordal > /dev/null
   ext=$(extent "$work/ref.g2o")
   for n in $counts; do
-    "$bin" corrupt "$data/$g" -o "$work/c.g2o" --outliers "$n" --seed 1 --labels "$work/c.labels" > /dev/null
+    "$bin" corrupt "$data/$g" -o "$work/c.g2o" --false-loops "$n" --seed 1 --labels "$work/c.labels" > /dev/null
     for method in $methods; do
       # From the chordal guess (whose linear problems are themselves solved
       # with GNC over the loops when an outlier method is on).

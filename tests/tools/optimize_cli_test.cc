@@ -26,8 +26,10 @@ struct RunResult {
   std::string output;  // stdout and stderr together.
 };
 
-RunResult RunCli(const std::string& args) {
-  const std::string command = std::string(FULLSLAM_CLI) + " " + args + " 2>&1";
+// Runs the CLI; `redirect` says which streams come back ("2>&1": both,
+// "2>/dev/null": stdout only, "2>&1 >/dev/null": stderr only).
+RunResult RunCli(const std::string& args, const std::string& redirect = "2>&1") {
+  const std::string command = std::string(FULLSLAM_CLI) + " " + args + " " + redirect;
   RunResult result;
   FILE* pipe = ::popen(command.c_str(), "r");
   if (pipe == nullptr) return result;
@@ -303,6 +305,7 @@ TEST(OptimizeCliHostile, InterruptLeavesCompleteOutputOrNone) {
     EXPECT_EQ(vertices, static_cast<std::size_t>(n)) << "complete output\n" << output;
   } else {
     EXPECT_THAT(output, HasSubstr("interrupted; no output written")) << output;
+    EXPECT_THAT(output, HasSubstr("exit=130")) << output;  // 128 + SIGINT.
     EXPECT_FALSE(Exists(out)) << output;
   }
   // No temporary file is ever left behind.
@@ -431,7 +434,8 @@ TEST(ExtractCli, SimulatedScansToExtractedTreesToTheOnlinePipeline) {
   EXPECT_THAT(r.output, HasSubstr("no LASER records"));
   EXPECT_FALSE(Exists(none));
   r = RunCli("extract " + raw + " --method hough -o " + none);
-  EXPECT_THAT(r.output, HasSubstr("unknown extraction method 'hough'"));
+  EXPECT_THAT(r.output, HasSubstr("--method: 'hough' is not one of spike, trees, lines"));
+  EXPECT_EQ(r.exit_code, 2);
   // Raw scans straight into the pipeline: a clear error naming the fix.
   r = RunCli("run " + raw + " -o " + TempPath("run_raw"));
   EXPECT_NE(r.exit_code, 0);
@@ -505,8 +509,8 @@ TEST(OptimizeCliOutliers, CorruptThenRejectWithEveryMethod) {
   const std::string clean = WriteFile("grid.g2o", GridWalkG2o());
   const std::string corrupted = TempPath("grid_corrupt.g2o");
   const std::string labels = TempPath("grid_corrupt.labels");
-  RunResult r =
-      RunCli("corrupt " + clean + " -o " + corrupted + " --outliers 5 --seed 2 --labels " + labels);
+  RunResult r = RunCli("corrupt " + clean + " -o " + corrupted +
+                       " --false-loops 5 --seed 2 --labels " + labels);
   ASSERT_EQ(r.exit_code, 0) << r.output;
   for (const char* method : {"switchable", "dcs", "gnc"}) {
     const std::string out = TempPath(std::string("grid_") + method + ".g2o");
@@ -548,15 +552,16 @@ TEST(OptimizeCliOutliers, CorruptThenRejectWithEveryMethod) {
   r = RunCli("optimize " + corrupted + " -o " + TempPath("x.g2o") + " --robust welsch");
   EXPECT_THAT(r.output, HasSubstr("unknown robust kernel"));
   r = RunCli("optimize " + corrupted + " -o " + TempPath("x.g2o") + " --outliers ransac");
-  EXPECT_THAT(r.output, HasSubstr("unknown outlier method"));
-  r = RunCli("optimize " + corrupted + " -o " + TempPath("x.g2o") + " --init chordal --quiet");
+  EXPECT_THAT(r.output, HasSubstr("--outliers: 'ransac' is not one of none, switchable, dcs, gnc"));
+  EXPECT_EQ(r.exit_code, 2);
+  r = RunCli("optimize " + corrupted + " -o " + TempPath("x.g2o") + " --init chordal");
   EXPECT_EQ(r.exit_code, 0) << r.output;
   EXPECT_THAT(r.output, HasSubstr("initial guess: chordal"));
   // GNC from the chordal guess solves from both starts and keeps the lower
   // final TLS cost, which the JSON summary reports.
   const std::string json = TempPath("grid_two_starts.json");
   r = RunCli("optimize " + corrupted + " -o " + TempPath("x.g2o") +
-             " --init chordal --quiet --outliers gnc --json " + json);
+             " --init chordal --outliers gnc --json " + json);
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_THAT(r.output, HasSubstr("gnc from two starts"));
   const std::size_t at = r.output.find("gnc final TLS cost: first start ");
@@ -596,6 +601,136 @@ TEST(ReportCli, HtmlReportOpensInHeadlessChromium) {
   struct stat info {};
   ASSERT_EQ(::stat(png.c_str(), &info), 0) << "no screenshot";
   EXPECT_GT(info.st_size, 20000) << "the screenshot looks empty";
+}
+
+}  // namespace
+
+// The conventions every subcommand follows (docs/cli.md).
+namespace {
+
+const char* const kCommands[] = {"optimize",
+                                 "simulate",
+                                 "import",
+                                 "extract",
+                                 "ekf",
+                                 "run",
+                                 "consistency",
+                                 "corrupt",
+                                 "eval",
+                                 "plot"};
+
+TEST(CliConventions, EveryCommandHasQuietAndHelpExitsZero) {
+  for (const char* command : kCommands) {
+    const RunResult r = RunCli(std::string(command) + " --help");
+    EXPECT_EQ(r.exit_code, 0) << command << "\n" << r.output;
+    EXPECT_THAT(r.output, HasSubstr("-q,--quiet")) << command;
+  }
+}
+
+TEST(CliConventions, HelpListsChoicesDefaultsAndRanges) {
+  const RunResult r = RunCli("optimize --help");
+  EXPECT_THAT(r.output, HasSubstr("{gn,lm,dogleg}=gn"));
+  EXPECT_THAT(r.output, HasSubstr("{none,switchable,dcs,gnc}=none"));
+  EXPECT_THAT(r.output, HasSubstr("{loops,all}=loops"));
+  EXPECT_THAT(r.output, HasSubstr("in [1, 2]=2"));
+  EXPECT_THAT(r.output, HasSubstr(">=0=100"));
+  EXPECT_THAT(RunCli("simulate --help").output, HasSubstr("{uniform,manhattan,victoria}=uniform"));
+  EXPECT_THAT(RunCli("import --help").output, HasSubstr("{victoria-park,utias,freiburg,carmen}"));
+}
+
+TEST(CliConventions, UsageErrorsExitTwoDataErrorsOne) {
+  const std::string in = Fixture("loop2d.g2o"), out = TempPath("conventions.g2o");
+  struct Case {
+    std::string args;
+    int exit_code;
+    std::string message;
+  };
+  const Case cases[] = {
+      {"optimize " + in, 2, "--output is required"},
+      {"optimize " + in + " -o " + out + " --bogus", 2, "--bogus"},
+      {"optimize " + in + " -o " + out + " --solver newton",
+       2,
+       "--solver: 'newton' is not one of gn, lm, dogleg"},
+      {"optimize " + in + " -o " + out + " --max-iterations -1",
+       2,
+       "--max-iterations: -1 is not allowed; it must be >= 0"},
+      {"optimize " + in + " -o " + out + " --threads two", 2, "--threads: 'two' is not a number"},
+      {"optimize " + in + " -o " + out + " --gnc-starts 3", 2, "it must be in [1, 2]"},
+      {"optimize " + in + " -o " + out + " --robust welsch", 2, "unknown robust kernel 'welsch'"},
+      {"optimize " + in + " -o " + in, 2, "must not overwrite the input"},
+      {"optimize " + in + " -o " + out + " --fix 77", 2, "--fix 77: no such vertex"},
+      {"optimize /nonexistent/in.g2o -o " + out, 1, "cannot open '/nonexistent/in.g2o'"},
+      {"optimize " + Fixture("truncated.g2o") + " -o " + out, 1, "EDGE_SE2 needs 11 values"},
+      {"simulate --steps -5 -o " + TempPath("x.log"), 2, "--steps: -5 is not allowed"},
+      {"simulate --world mars -o " + TempPath("x.log"), 2, "'mars' is not one of"},
+      {"import nowhere /tmp -o " + TempPath("x.log"), 2, "'nowhere' is not one of"},
+      {"import victoria-park /nonexistent -o " + TempPath("x.log"), 1, "/nonexistent"},
+      {"import utias /tmp --robot 9 -o " + TempPath("x.log"), 2, "--robot: 9 is not allowed"},
+      {"ekf /nonexistent.log -o " + TempPath("ekf_x") + " --gate 2", 2, "--gate: 2 is not allowed"},
+      {"ekf /nonexistent.log -o " + TempPath("ekf_x"), 1, "/nonexistent.log"},
+      {"run /nonexistent.log -o " + TempPath("run_x") + " --solver newton", 2, "'newton'"},
+      {"consistency --runs 0 -o " + TempPath("cons_x"), 2, "--runs: 0 is not allowed"},
+      {"corrupt " + in + " -o " + out + " --false-loops -1", 2, "--false-loops: -1"},
+      {"eval " + in + " " + in + " --align affine", 2, "'affine' is not one of"},
+      {"eval /nonexistent.tum " + in, 1, "/nonexistent.tum"},
+      {"plot /nonexistent-folder", 1, "/nonexistent-folder"},
+      {"", 2, "subcommand"},
+  };
+  for (const Case& c : cases) {
+    const RunResult r = RunCli(c.args);
+    EXPECT_EQ(r.exit_code, c.exit_code) << c.args << "\n" << r.output;
+    EXPECT_THAT(r.output, HasSubstr(c.message)) << c.args;
+  }
+}
+
+TEST(CliConventions, ResultsOnStdoutProgressAndNotesOnStderr) {
+  const std::string in = Fixture("unknown_tag.g2o"), out = TempPath("streams.g2o");
+  const std::string args = "optimize " + in + " -o " + out + " --skip-unknown";
+  const RunResult stdout_only = RunCli(args, "2>/dev/null");
+  ASSERT_EQ(stdout_only.exit_code, 0);
+  EXPECT_THAT(stdout_only.output, HasSubstr("converged: chi2"));
+  EXPECT_THAT(stdout_only.output, HasSubstr("wrote " + out));
+  EXPECT_THAT(stdout_only.output, ::testing::Not(HasSubstr("iteration")));
+  EXPECT_THAT(stdout_only.output, ::testing::Not(HasSubstr("note:")));
+  EXPECT_THAT(stdout_only.output, ::testing::Not(HasSubstr("read ")));
+  const RunResult stderr_only = RunCli(args, "2>&1 >/dev/null");
+  EXPECT_THAT(stderr_only.output, HasSubstr("iteration"));
+  EXPECT_THAT(stderr_only.output, HasSubstr("note: skipped 1 lines with unknown tags"));
+  EXPECT_THAT(stderr_only.output, HasSubstr("initial guess:"));
+  EXPECT_THAT(stderr_only.output, ::testing::Not(HasSubstr("converged: chi2")));
+  // --quiet: nothing on stderr, the same results on stdout.
+  const RunResult quiet = RunCli(args + " -q", "2>&1 >/dev/null");
+  EXPECT_EQ(quiet.exit_code, 0);
+  EXPECT_EQ(quiet.output, "");
+  EXPECT_THAT(RunCli(args + " --quiet", "2>/dev/null").output, HasSubstr("converged: chi2"));
+  // Errors go to stderr with --quiet too.
+  const RunResult error = RunCli("optimize /nonexistent.g2o -o " + out + " -q", "2>&1 >/dev/null");
+  EXPECT_THAT(error.output, HasSubstr("fullslam optimize: error: "));
+}
+
+TEST(CliConventions, EveryJsonOutputCarriesItsFormatVersion) {
+  const std::string dir = TempPath("format_version");
+  const std::string log = std::string(FULLSLAM_SOURCE_DIR) + "/data/sim_uniform.log";
+  ASSERT_EQ(::system(("mkdir -p " + dir).c_str()), 0);
+  ASSERT_EQ(RunCli("optimize " + Fixture("loop2d.g2o") + " -o " + dir + "/o.g2o -q --json " + dir +
+                   "/optimize.json")
+                .exit_code,
+            0);
+  ASSERT_EQ(RunCli("eval " + Fixture("loop2d.g2o") + " " + Fixture("loop2d.g2o") + " -q --json " +
+                   dir + "/eval.json")
+                .exit_code,
+            0);
+  ASSERT_EQ(RunCli("ekf " + log + " -q -o " + dir + "/ekf").exit_code, 0);
+  ASSERT_EQ(RunCli("run " + log + " -q -o " + dir + "/run").exit_code, 0);
+  ASSERT_EQ(RunCli("consistency --runs 2 --steps 30 -q -o " + dir + "/cons").exit_code, 0);
+  for (const char* file : {"optimize.json",
+                           "eval.json",
+                           "ekf/summary.json",
+                           "run/summary.json",
+                           "cons/consistency.json"}) {
+    const nlohmann::json j = ReadJsonFile(dir + "/" + file);
+    EXPECT_EQ(j.value("format_version", 0), 1) << file;
+  }
 }
 
 }  // namespace
