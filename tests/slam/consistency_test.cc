@@ -103,6 +103,8 @@ TEST(ConsistencyCampaign, EqualsWhatTheCommandWrites) {
   nlohmann::json cli = nlohmann::json::parse(Slurp(dir + "/consistency.json"));
   ASSERT_TRUE(cli.contains("time_s"));
   cli.erase("time_s");  // The only figure that depends on the clock.
+  ASSERT_EQ(cli.value("format_version", 0), 1);
+  cli.erase("format_version");  // Added by the tool to every JSON output (docs/cli.md).
   const nlohmann::json library = nlohmann::json::parse(c->ToJson());
   ExpectNear(cli, library, "");
   // The EKF's figures do not go through the marginals: bit for bit.

@@ -690,11 +690,11 @@ TEST(CliConventions, ResultsOnStdoutProgressAndNotesOnStderr) {
   ASSERT_EQ(stdout_only.exit_code, 0);
   EXPECT_THAT(stdout_only.output, HasSubstr("converged: chi2"));
   EXPECT_THAT(stdout_only.output, HasSubstr("wrote " + out));
-  EXPECT_THAT(stdout_only.output, ::testing::Not(HasSubstr("iteration")));
+  EXPECT_THAT(stdout_only.output, ::testing::Not(HasSubstr("iteration ")));  // Not "iterations,".
   EXPECT_THAT(stdout_only.output, ::testing::Not(HasSubstr("note:")));
   EXPECT_THAT(stdout_only.output, ::testing::Not(HasSubstr("read ")));
   const RunResult stderr_only = RunCli(args, "2>&1 >/dev/null");
-  EXPECT_THAT(stderr_only.output, HasSubstr("iteration"));
+  EXPECT_THAT(stderr_only.output, HasSubstr("iteration   0  chi2"));
   EXPECT_THAT(stderr_only.output, HasSubstr("note: skipped 1 lines with unknown tags"));
   EXPECT_THAT(stderr_only.output, HasSubstr("initial guess:"));
   EXPECT_THAT(stderr_only.output, ::testing::Not(HasSubstr("converged: chi2")));
