@@ -15,6 +15,9 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
+#include "fullslam/backend/initialization.h"
+#include "fullslam/backend/optimizer.h"
+#include "fullslam/io/graph_io.h"
 #include "fullslam/io/sensor_log.h"
 
 namespace {
@@ -731,6 +734,82 @@ TEST(CliConventions, EveryJsonOutputCarriesItsFormatVersion) {
     const nlohmann::json j = ReadJsonFile(dir + "/" + file);
     EXPECT_EQ(j.value("format_version", 0), 1) << file;
   }
+}
+
+// The README's robust figures come from the CLI; a library user must get
+// the same verdicts. A grid walk with true loop closures, corrupted by the
+// CLI with 15 false ones, solved by `optimize --outliers gnc` and by the
+// library with what the CLI does (auto guess, robust chordal trusted, GNC
+// from two starts): every loop closure gets the same verdict.
+TEST(LibraryAndCli, ClassifyTheLoopClosuresOfACorruptedGraphAlike) {
+  fullslam::Graph graph;
+  fullslam::Pose2 x;
+  const Eigen::Matrix3d info = Eigen::Vector3d(100, 100, 1000).asDiagonal();
+  std::vector<fullslam::Pose2> truth;
+  for (int i = 0; i < 150; ++i) {
+    truth.push_back(x);
+    ASSERT_TRUE(graph.AddVariable(fullslam::Variable::FromPose2(i, x)).ok());
+    x = x * fullslam::Pose2(1.0, 0.0, i % 10 == 9 ? M_PI / 2 : 0.0);
+  }
+  for (int i = 1; i < 150; ++i) {
+    const fullslam::Pose2 d =
+        truth[static_cast<std::size_t>(i - 1)].Between(truth[static_cast<std::size_t>(i)]);
+    graph.AddFactor(fullslam::Factor::BetweenPose2(
+        i - 1, i, fullslam::Pose2(d.x() + 0.01 * std::sin(i), d.y(), d.theta()), info));
+  }
+  for (int i = 40; i < 150; i += 7) {
+    graph.AddFactor(fullslam::Factor::BetweenPose2(
+        i - 40,
+        i,
+        truth[static_cast<std::size_t>(i - 40)].Between(truth[static_cast<std::size_t>(i)]),
+        info,
+        fullslam::FactorRole::kLoopClosure));
+  }
+  const std::string clean = TempPath("agree_clean.g2o"), dirty = TempPath("agree.g2o");
+  const std::string labels = TempPath("agree.labels"), verdicts = TempPath("agree.cls");
+  ASSERT_TRUE(fullslam::WriteG2oFile(fullslam::DocumentFromGraph(graph), clean).ok());
+  ASSERT_EQ(RunCli("corrupt " + clean + " -o " + dirty + " --false-loops 15 --seed 4 --labels " +
+                   labels + " -q")
+                .exit_code,
+            0);
+  const RunResult cli = RunCli("optimize " + dirty + " -o " + TempPath("agree.out.g2o") +
+                               " -q --outliers gnc --classification " + verdicts);
+  ASSERT_EQ(cli.exit_code, 0) << cli.output;
+
+  auto doc = fullslam::ReadGraphFile(dirty);
+  ASSERT_TRUE(doc.ok());
+  fullslam::Graph& g = doc->graph;
+  const auto init =
+      fullslam::Initialize(&g, fullslam::InitMethod::kAuto, fullslam::ChooseGauge(g, {}), true);
+  ASSERT_TRUE(init.ok());
+  fullslam::Optimizer::Options options;
+  options.outliers = fullslam::OutlierMethod::kGnc;
+  options.gnc_trust_initial_guess = init->chosen == fullslam::InitMethod::kChordal;
+  const fullslam::Optimizer::Summary s = fullslam::Optimizer(options).Optimize(&g);
+  ASSERT_TRUE(s.ok()) << s.BriefReport();
+
+  std::ifstream in(verdicts);
+  std::string line;
+  std::size_t compared = 0, rejected = 0;
+  while (std::getline(in, line)) {
+    if (line.empty() || line[0] == '#') continue;
+    std::istringstream fields(line);
+    std::size_t factor = 0;
+    long long from = 0, to = 0;
+    double chi2 = 0, weight = 0;
+    std::string verdict;
+    ASSERT_TRUE(fields >> factor >> from >> to >> chi2 >> weight >> verdict) << line;
+    ASSERT_LT(compared, s.loop_closures.size());
+    const auto& loop = s.loop_closures[compared++];
+    EXPECT_EQ(loop.factor, factor);
+    EXPECT_EQ(loop.inlier, verdict == "inlier") << line;
+    rejected += verdict == "outlier" ? 1 : 0;
+  }
+  EXPECT_EQ(compared, s.loop_closures.size());
+  EXPECT_EQ(compared, 16u + 15u);  // The grid's true loops and the false ones.
+  EXPECT_EQ(rejected, s.num_outliers);
+  EXPECT_GE(rejected, 15u);  // Every false loop (and not many true ones) rejected.
+  EXPECT_LE(rejected, 17u);
 }
 
 }  // namespace
