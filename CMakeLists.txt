@@ -70,8 +70,8 @@ fullslam_add_module(frontend
 # Evaluation sits above what it evaluates: run_metrics scores a front end's run.
 fullslam_add_module(eval
   SOURCES src/eval/metrics.cc src/eval/trajectory_file.cc src/eval/outlier_eval.cc
-          src/eval/run_metrics.cc
-  DEPS fullslam::common Eigen3::Eigen fullslam::graph fullslam::frontend
+          src/eval/run_metrics.cc src/eval/trajectory_eval.cc
+  DEPS fullslam::common Eigen3::Eigen fullslam::graph fullslam::io fullslam::frontend
   PRIVATE_DEPS Boost::headers nlohmann_json::nlohmann_json)
 fullslam_add_module(report
   SOURCES src/report/svg_plot.cc src/report/html_report.cc

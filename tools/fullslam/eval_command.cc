@@ -10,9 +10,8 @@
 #include "fullslam/cli.h"
 #include "fullslam/commands.h"
 #include "fullslam/eval/metrics.h"
-#include "fullslam/eval/trajectory_file.h"
+#include "fullslam/eval/trajectory_eval.h"
 #include "fullslam/io/atomic_file.h"
-#include "fullslam/io/graph_io.h"
 
 namespace fullslam::tools {
 namespace {
@@ -23,57 +22,6 @@ struct EvalArgs {
   double max_dt = 0.01;
   bool quiet = false;
 };
-
-bool EndsWith(const std::string& s, const std::string& suffix) {
-  return s.size() >= suffix.size() &&
-         s.compare(s.size() - suffix.size(), suffix.size(), suffix) == 0;
-}
-
-// TUM files, or g2o graphs whose pose vertices become a trajectory with
-// time = vertex id.
-Result<std::vector<TimedPose>> ReadTrajectory(const std::string& path) {
-  if (!EndsWith(path, ".g2o")) return ReadTumFile(path);
-  auto doc = ReadGraphFile(path);
-  if (!doc.ok()) return doc.status();
-  std::vector<TimedPose> poses;
-  for (const auto& v : doc->graph.variables()) {
-    if (!IsPose(v.type) || !v.has_estimate) continue;
-    TimedPose p;
-    p.time_s = static_cast<double>(v.id);
-    if (v.type == VariableType::kPose2) {
-      p.translation = Eigen::Vector3d(v.value[0], v.value[1], 0);
-      p.rotation = Eigen::Quaterniond(Eigen::AngleAxisd(v.value[2], Eigen::Vector3d::UnitZ()));
-    } else {
-      const Pose3 pose = v.AsPose3();
-      p.translation = pose.translation();
-      p.rotation = pose.rotation();
-    }
-    poses.push_back(p);
-  }
-  std::sort(poses.begin(), poses.end(), [](const TimedPose& a, const TimedPose& b) {
-    return a.time_s < b.time_s;
-  });
-  if (poses.empty()) return Status::InvalidArgument(path + ": no pose vertices with values");
-  return poses;
-}
-
-bool Planar(const std::vector<TimedPose>& poses) {
-  return std::all_of(poses.begin(), poses.end(), [](const TimedPose& x) {
-    return x.translation.z() == 0 && x.rotation.x() == 0 && x.rotation.y() == 0;
-  });
-}
-
-std::vector<TimedPosition> Positions(const std::vector<TimedPose>& poses) {
-  std::vector<TimedPosition> out;
-  out.reserve(poses.size());
-  for (const auto& x : poses) out.push_back({x.time_s, x.translation});
-  return out;
-}
-
-nlohmann::json StatsJson(const ErrorStats& s) {
-  return nlohmann::json{
-      {"count", s.count}, {"rmse", s.rmse}, {"mean", s.mean}, {"median", s.median}, {"max", s.max}};
-}
 
 int RunEval(const EvalArgs& args) {
   const Console console("eval", args.quiet);
@@ -86,44 +34,35 @@ int RunEval(const EvalArgs& args) {
   if (!args.json.empty()) {
     if (Status s = json_file.Open(args.json); !s.ok()) return console.Error(s);
   }
-  auto est = ReadTrajectory(args.estimate);
+  auto est = ReadTrajectoryFile(args.estimate);
   if (!est.ok()) return console.Error(est.status());
-  auto gt = ReadTrajectory(args.truth);
+  auto gt = ReadTrajectoryFile(args.truth);
   if (!gt.ok()) return console.Error(gt.status());
-  // auto: se3 where either trajectory leaves the plane (a z or a roll/pitch).
-  if (args.align == "auto" && !(Planar(*est) && Planar(*gt))) mode = AlignMode::kSe3;
-  Alignment alignment;
-  auto ate =
-      AbsoluteTrajectoryError(Positions(*est), Positions(*gt), *mode, args.max_dt, &alignment);
-  if (!ate.ok()) return console.Error(ate.status());
-  auto rpe = RelativePoseError(*est, *gt, args.rpe_delta, args.max_dt);
+  TrajectoryEvalOptions options;
+  if (args.align != "auto") options.align = *mode;
+  options.rpe_delta = args.rpe_delta;
+  options.max_dt_s = args.max_dt;
+  auto evaluation = EvaluateTrajectory(*est, *gt, options);
+  if (!evaluation.ok()) return console.Error(evaluation.status());
+  const TrajectoryEvaluation& e = *evaluation;
   console.Result(
       "%-10s %8s %12s %12s %12s %12s", "metric", "count", "rmse", "mean", "median", "max");
   auto row = [&console](const char* name, const ErrorStats& s) {
     console.Result(
         "%-10s %8zu %12.6g %12.6g %12.6g %12.6g", name, s.count, s.rmse, s.mean, s.median, s.max);
   };
-  row("ATE [m]", *ate);
-  if (rpe.ok()) {
-    row("RPE [m]", rpe->translation);
-    row("RPE [rad]", rpe->rotation);
+  row("ATE [m]", e.ate);
+  if (e.rpe) {
+    row("RPE [m]", e.rpe->translation);
+    row("RPE [rad]", e.rpe->rotation);
   } else {
-    console.Note("RPE: " + rpe.status().message());
+    console.Note("RPE: " + e.rpe_unavailable);
   }
-  console.Result("alignment %s, scale %.6g", ToString(*mode), alignment.scale);
+  console.Result("alignment %s, scale %.6g", ToString(e.align), e.scale);
   if (args.json.empty()) return kExitOk;
-  nlohmann::json j;
+  nlohmann::json j = nlohmann::json::parse(e.ToJson());
   j["estimate"] = args.estimate;
   j["truth"] = args.truth;
-  j["align"] = ToString(*mode);
-  j["scale"] = alignment.scale;
-  j["ate"] = StatsJson(*ate);
-  j["ate_rmse"] = ate->rmse;
-  if (rpe.ok()) {
-    j["rpe_delta"] = args.rpe_delta;
-    j["rpe_translation"] = StatsJson(rpe->translation);
-    j["rpe_rotation"] = StatsJson(rpe->rotation);
-  }
   WriteJson(j, json_file.stream());
   if (Status s = json_file.Commit(); !s.ok()) return console.Error(s);
   return kExitOk;
