@@ -57,7 +57,7 @@ fullslam_add_module(graph
   DEPS fullslam::geometry)
 fullslam_add_module(io
   SOURCES src/io/graph_reader.cc src/io/graph_writer.cc src/io/atomic_file.cc
-          src/io/sensor_log.cc src/io/log_graph.cc src/io/dataset_import.cc
+          src/io/sensor_log.cc src/io/log_graph.cc src/io/dataset_import.cc src/io/data_lines.cc
   DEPS fullslam::graph
   PRIVATE_DEPS ZLIB::ZLIB)
 fullslam_add_module(ekf

@@ -7,24 +7,22 @@
 
 #include <nlohmann/json.hpp>
 
+#include "fullslam/io/data_lines.h"
+
 namespace fullslam {
 
 Result<std::vector<std::pair<Key, Key>>> ReadTrueOutliers(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) return Status::IoError("cannot open '" + path + "' for reading");
   std::vector<std::pair<Key, Key>> out;
-  std::string line;
-  std::size_t n = 0;
-  while (std::getline(in, line)) {
-    ++n;
-    if (line.empty() || line[0] == '#') continue;
+  const Status read = ForEachDataLine(path, [&](std::size_t n, const std::string& line) {
     std::istringstream fields(line);
     Key a = 0, b = 0;
     if (!(fields >> a >> b)) {
       return Status::ParseError(path + ":" + std::to_string(n) + ": expected 'i j'");
     }
     out.emplace_back(a, b);
-  }
+    return Status::Ok();
+  });
+  if (!read.ok()) return read;
   return out;
 }
 

@@ -14,6 +14,7 @@
 #include "fullslam/eval/metrics.h"
 #include "fullslam/eval/trajectory_file.h"
 #include "fullslam/io/atomic_file.h"
+#include "fullslam/io/data_lines.h"
 #include "fullslam/report/svg_plot.h"
 
 namespace fullslam {
@@ -257,14 +258,8 @@ struct MapEntry {
 // ekf map.txt ("id x y cxx cxy cyy confirmed true_id"), graph_map.txt ("id
 // x y [cxx cxy cyy]") or truth_landmarks.txt ("id x y").
 Result<std::vector<MapEntry>> ReadMap(const std::string& path, bool ekf_map) {
-  std::ifstream in(path);
-  if (!in) return Status::IoError("cannot open '" + path + "' for reading");
   std::vector<MapEntry> out;
-  std::string line;
-  std::size_t n = 0;
-  while (std::getline(in, line)) {
-    ++n;
-    if (line.empty() || line[0] == '#') continue;
+  const Status read = ForEachDataLine(path, [&](std::size_t n, const std::string& line) {
     std::istringstream fields(line);
     int id = 0, confirmed = 1;
     MapEntry e;
@@ -279,7 +274,9 @@ Result<std::vector<MapEntry>> ReadMap(const std::string& path, bool ekf_map) {
     e.covariance << cxx, cxy, cxy, cyy;
     e.confirmed = confirmed != 0;
     out.push_back(e);
-  }
+    return Status::Ok();
+  });
+  if (!read.ok()) return read;
   return out;
 }
 

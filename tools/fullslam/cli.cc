@@ -85,6 +85,22 @@ void AddQuietFlag(CLI::App* cmd, bool* quiet) {
       "-q,--quiet", *quiet, "No progress lines or notes (results and errors still print)");
 }
 
+void AddSolverFlags(CLI::App* cmd,
+                    std::string* solver,
+                    std::string* linear_solver,
+                    int* max_iterations,
+                    const std::string& iterations_help) {
+  cmd->add_option("--solver", *solver, "Minimiser (Gauss-Newton, Levenberg-Marquardt, dogleg)")
+      ->check(OneOf({"gn", "lm", "dogleg"}))
+      ->capture_default_str();
+  cmd->add_option("--linear-solver", *linear_solver, "Linear solver")
+      ->check(OneOf({"auto", "cholmod", "schur"}))
+      ->capture_default_str();
+  cmd->add_option("--max-iterations", *max_iterations, iterations_help)
+      ->check(AtLeast(0))
+      ->capture_default_str();
+}
+
 CLI::Validator OneOf(const std::vector<std::string>& choices) {
   std::string list, comma_list;
   for (const std::string& c : choices) {

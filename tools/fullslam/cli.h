@@ -70,6 +70,15 @@ class Console {
 // Adds -q,--quiet to `cmd`, bound to `quiet`.
 void AddQuietFlag(CLI::App* cmd, bool* quiet);
 
+// --solver, --linear-solver and --max-iterations, with their choices and
+// defaults (optimize and run share them); `iterations_help` says what the
+// limit counts.
+void AddSolverFlags(CLI::App* cmd,
+                    std::string* solver,
+                    std::string* linear_solver,
+                    int* max_iterations,
+                    const std::string& iterations_help);
+
 // Validators whose --help text says what is allowed and whose errors say
 // what was given (CLI11 puts the option's name in front):
 // "{a,b,c}"; "--method: 'hough' is not one of spike, trees, lines".

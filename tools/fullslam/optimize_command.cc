@@ -417,15 +417,8 @@ void AddOptimizeCommand(CLI::App* app, std::function<int()>* run) {
   cmd->add_option("input", args->input, "Input graph file (g2o, TORO, iSAM, GTSAM dialects)")
       ->required();
   cmd->add_option("-o,--output", args->output, "Output g2o file (written atomically)")->required();
-  cmd->add_option("--max-iterations", args->max_iterations, "Most solver iterations")
-      ->check(AtLeast(0))
-      ->capture_default_str();
-  cmd->add_option("--solver", args->solver, "Minimiser (Gauss-Newton, Levenberg-Marquardt, dogleg)")
-      ->check(OneOf({"gn", "lm", "dogleg"}))
-      ->capture_default_str();
-  cmd->add_option("--linear-solver", args->linear_solver, "Linear solver")
-      ->check(OneOf({"auto", "cholmod", "schur"}))
-      ->capture_default_str();
+  AddSolverFlags(
+      cmd, &args->solver, &args->linear_solver, &args->max_iterations, "Most solver iterations");
   cmd->add_option("--init", args->init, "Initial guess")
       ->check(OneOf({"auto", "file", "spanning-tree", "odometry", "chordal"}))
       ->capture_default_str();

@@ -368,15 +368,11 @@ void AddRunCommand(CLI::App* app, std::function<int()>* run) {
                   "Kernel on the graph's range-bearing factors: huber, cauchy, soft_l1, arctan "
                   "or tukey, with a scale (default 1); none by default")
       ->check(RobustLossSpec());
-  cmd->add_option("--solver", args->solver, "Minimiser (Gauss-Newton, Levenberg-Marquardt, dogleg)")
-      ->check(OneOf({"gn", "lm", "dogleg"}))
-      ->capture_default_str();
-  cmd->add_option("--linear-solver", args->linear_solver, "Linear solver")
-      ->check(OneOf({"auto", "cholmod", "schur"}))
-      ->capture_default_str();
-  cmd->add_option("--max-iterations", args->max_iterations, "Most solver iterations per solve")
-      ->check(AtLeast(0))
-      ->capture_default_str();
+  AddSolverFlags(cmd,
+                 &args->solver,
+                 &args->linear_solver,
+                 &args->max_iterations,
+                 "Most solver iterations per solve");
   cmd->add_flag(
       "--rebuild", args->rebuild, "Build the Ceres problem anew for every solve (to compare)");
   cmd->add_flag("--no-covariances", args->no_covariances, "Skip the graph's landmark covariances");
