@@ -170,144 +170,137 @@ bool SolveEdges(int dim,
   return true;
 }
 
-}  // namespace
-
-Status InitializeChordal(Graph* graph,
-                         const std::vector<Key>& roots,
-                         bool robust,
-                         const GncSchedule& schedule) {
-  // Headings for unwrapping, values for parts the roots do not reach, and
-  // every pose a part grows from: the odometry-first spanning tree.
-  std::vector<Key> all_roots;
-  // Robust: over odometry first, so that false loops do not set the
-  // headings the measured ones are unwrapped against.
-  InitializeSpanningTree(graph, roots, robust, &all_roots);
-  const GncSchedule* gnc = robust ? &schedule : nullptr;
-  auto& variables = graph->mutable_variables();
-  std::vector<std::size_t> poses;
-  std::unordered_map<Key, std::size_t> pose_index;
-  bool is_3d = false, is_2d = false;
-  for (std::size_t i = 0; i < variables.size(); ++i) {
-    if (!IsPose(variables[i].type)) continue;
-    pose_index.emplace(variables[i].id, poses.size());
-    poses.push_back(i);
-    (variables[i].type == VariableType::kPose3 ? is_3d : is_2d) = true;
-  }
-  if (poses.empty()) return Status::Ok();
-  if (is_2d && is_3d) return Status::InvalidArgument("chordal: the graph mixes 2D and 3D poses");
-  std::vector<char> fixed(poses.size(), 0);
-  for (Key r : all_roots) {
-    auto it = pose_index.find(r);
-    if (it != pose_index.end()) fixed[it->second] = 1;
-  }
-  for (std::size_t p = 0; p < poses.size(); ++p) fixed[p] = fixed[p] || variables[poses[p]].fixed;
+// The poses' side of a chordal initialisation: which variables are poses,
+// which of them stay where they are, and the between factors joining them.
+struct ChordalPoses {
+  std::vector<Variable>* variables;
+  std::vector<std::size_t> poses;  // Variable index of each pose.
+  std::vector<char> fixed;         // Per pose.
   struct Edge {
     std::size_t a, b;  // Pose indices.
     const Factor* f;
   };
   std::vector<Edge> edges;
-  for (const Factor& f : graph->factors()) {
-    if (!f.enabled) continue;
-    if (f.type != FactorType::kBetweenPose2 && f.type != FactorType::kBetweenPose3) continue;
-    edges.push_back({pose_index.at(f.keys[0]), pose_index.at(f.keys[1]), &f});
-  }
+  const GncSchedule* gnc;  // Null: not robust.
+};
+
+// 2D: headings (LAGO-style unwrapping against the tree), then translations.
+Status ChordalPoses2d(const ChordalPoses& c) {
+  std::vector<Variable>& variables = *c.variables;
+  const std::vector<std::size_t>& poses = c.poses;
+  const std::vector<char>& fixed = c.fixed;
+  const GncSchedule* gnc = c.gnc;
+  const auto& edges = c.edges;
   const std::size_t n = poses.size();
-  if (is_2d) {
-    // Headings: θ_b − θ_a = z_θ + 2πk, k from the tree's headings.
-    std::vector<Eigen::MatrixXd> theta(n, Eigen::MatrixXd(1, 1));
-    for (std::size_t p = 0; p < n; ++p) theta[p](0, 0) = variables[poses[p]].value[2];
-    const Eigen::MatrixXd minus = -Eigen::MatrixXd::Identity(1, 1);
-    const Eigen::MatrixXd plus = Eigen::MatrixXd::Identity(1, 1);
-    std::vector<EdgeRows> rows;
-    for (const Edge& e : edges) {
-      const double z = e.f->measurement[2];
-      const double k = std::round((theta[e.b](0, 0) - theta[e.a](0, 0) - z) / (2 * kPi));
-      rows.push_back(
-          {{{e.a, minus}, {e.b, plus}},
-           Eigen::MatrixXd::Constant(1, 1, z + 2 * kPi * k),
-           Eigen::MatrixXd::Constant(1, 1, ScalarWeight(e.f->information.block(2, 2, 1, 1))),
-           e.f->IsLoopClosure()});
-    }
-    if (!SolveEdges(1, fixed, theta, rows, gnc, ChiSquare99(1), &theta)) {
-      return Status::SolverFailure("chordal: singular heading system");
-    }
-    // Translations: t_b − t_a = R(θ_a) z_t, weighted by R Ω_t Rᵀ.
-    std::vector<Eigen::MatrixXd> t(n, Eigen::MatrixXd(2, 1));
-    for (std::size_t p = 0; p < n; ++p) {
-      t[p] << variables[poses[p]].value[0], variables[poses[p]].value[1];
-    }
-    const Eigen::MatrixXd identity2 = Eigen::Matrix2d::Identity();
-    std::vector<EdgeRows> translation_rows;
-    for (const Edge& e : edges) {
-      const Eigen::Matrix2d R = Eigen::Rotation2Dd(theta[e.a](0, 0)).toRotationMatrix();
-      const Eigen::Vector2d z(e.f->measurement[0], e.f->measurement[1]);
-      const Eigen::Matrix2d W = R * e.f->information.topLeftCorner<2, 2>() * R.transpose();
-      translation_rows.push_back(
-          {{{e.a, -identity2}, {e.b, identity2}}, R * z, W, e.f->IsLoopClosure()});
-    }
-    if (!SolveEdges(2, fixed, t, translation_rows, gnc, ChiSquare99(2), &t))
-      return Status::SolverFailure("chordal: singular translation system");
-    for (std::size_t p = 0; p < n; ++p) {
-      if (!fixed[p]) {
-        variables[poses[p]].SetPose2(Pose2(t[p](0, 0), t[p](1, 0), theta[p](0, 0)));
-      }
-    }
-  } else {
-    // Rotations: R_b = R_a Z row by row — row k of R_b (as a column, r_bk)
-    // equals Zᵀ r_ak: one 3-unknown-per-pose system with the three rows as
-    // its right-hand sides (the chordal relaxation of ‖R_b − R_a Z‖²_F with
-    // a scalar weight is exactly that, I₃ ⊗ one matrix). Each pose's
-    // unknown is Rᵀ (its columns are R's rows).
-    std::vector<Eigen::MatrixXd> r(n, Eigen::MatrixXd(3, 3));
-    for (std::size_t p = 0; p < n; ++p) {
-      r[p] = variables[poses[p]].AsPose3().rotation().toRotationMatrix().transpose();
-    }
-    const Eigen::MatrixXd identity3 = Eigen::Matrix3d::Identity();
-    std::vector<EdgeRows> rotation_rows;
-    for (const Edge& e : edges) {
-      const Eigen::Quaterniond q(
-          e.f->measurement[6], e.f->measurement[3], e.f->measurement[4], e.f->measurement[5]);
-      const Eigen::Matrix3d Z = q.normalized().toRotationMatrix();
-      // The rotation block of g2o's (t, q.vec) error is in half-angle units.
-      const double w = ScalarWeight(e.f->information.block(3, 3, 3, 3)) / 4.0;
-      // ‖R_b − R_a Z‖²_F ≈ 2‖δθ‖²: half of it weighs like a 3-dof χ².
-      rotation_rows.push_back({{{e.a, -Eigen::MatrixXd(Z.transpose())}, {e.b, identity3}},
-                               Eigen::MatrixXd::Zero(3, 3),
-                               0.5 * w * identity3,
-                               e.f->IsLoopClosure()});
-    }
-    auto to_rotation = [](const Eigen::MatrixXd& v) {
-      return Eigen::MatrixXd(ProjectToRotation(Eigen::Matrix3d(v.transpose())).transpose());
-    };
-    if (!SolveEdges(3, fixed, r, rotation_rows, gnc, ChiSquare99(3), &r, to_rotation))
-      return Status::SolverFailure("chordal: singular rotation system");
-    std::vector<Eigen::Matrix3d> R(n);
-    for (std::size_t p = 0; p < n; ++p) {
-      R[p] = fixed[p] ? variables[poses[p]].AsPose3().rotation().toRotationMatrix()
-                      : ProjectToRotation(Eigen::Matrix3d(r[p].transpose()));
-    }
-    std::vector<Eigen::MatrixXd> t(n, Eigen::MatrixXd(3, 1));
-    for (std::size_t p = 0; p < n; ++p) {
-      t[p] = Eigen::Vector3d(
-          variables[poses[p]].value[0], variables[poses[p]].value[1], variables[poses[p]].value[2]);
-    }
-    std::vector<EdgeRows> translation_rows;
-    for (const Edge& e : edges) {
-      const Eigen::Vector3d z(e.f->measurement[0], e.f->measurement[1], e.f->measurement[2]);
-      const Eigen::Matrix3d W =
-          R[e.a] * e.f->information.topLeftCorner<3, 3>() * R[e.a].transpose();
-      translation_rows.push_back(
-          {{{e.a, -identity3}, {e.b, identity3}}, R[e.a] * z, W, e.f->IsLoopClosure()});
-    }
-    if (!SolveEdges(3, fixed, t, translation_rows, gnc, ChiSquare99(3), &t))
-      return Status::SolverFailure("chordal: singular translation system");
-    for (std::size_t p = 0; p < n; ++p) {
-      if (!fixed[p]) {
-        variables[poses[p]].SetPose3(Pose3(Eigen::Quaterniond(R[p]), Eigen::Vector3d(t[p].col(0))));
-      }
+  // Headings: θ_b − θ_a = z_θ + 2πk, k from the tree's headings.
+  std::vector<Eigen::MatrixXd> theta(n, Eigen::MatrixXd(1, 1));
+  for (std::size_t p = 0; p < n; ++p) theta[p](0, 0) = variables[poses[p]].value[2];
+  const Eigen::MatrixXd minus = -Eigen::MatrixXd::Identity(1, 1);
+  const Eigen::MatrixXd plus = Eigen::MatrixXd::Identity(1, 1);
+  std::vector<EdgeRows> rows;
+  for (const ChordalPoses::Edge& e : edges) {
+    const double z = e.f->measurement[2];
+    const double k = std::round((theta[e.b](0, 0) - theta[e.a](0, 0) - z) / (2 * kPi));
+    rows.push_back(
+        {{{e.a, minus}, {e.b, plus}},
+         Eigen::MatrixXd::Constant(1, 1, z + 2 * kPi * k),
+         Eigen::MatrixXd::Constant(1, 1, ScalarWeight(e.f->information.block(2, 2, 1, 1))),
+         e.f->IsLoopClosure()});
+  }
+  if (!SolveEdges(1, fixed, theta, rows, gnc, ChiSquare99(1), &theta)) {
+    return Status::SolverFailure("chordal: singular heading system");
+  }
+  // Translations: t_b − t_a = R(θ_a) z_t, weighted by R Ω_t Rᵀ.
+  std::vector<Eigen::MatrixXd> t(n, Eigen::MatrixXd(2, 1));
+  for (std::size_t p = 0; p < n; ++p) {
+    t[p] << variables[poses[p]].value[0], variables[poses[p]].value[1];
+  }
+  const Eigen::MatrixXd identity2 = Eigen::Matrix2d::Identity();
+  std::vector<EdgeRows> translation_rows;
+  for (const ChordalPoses::Edge& e : edges) {
+    const Eigen::Matrix2d R = Eigen::Rotation2Dd(theta[e.a](0, 0)).toRotationMatrix();
+    const Eigen::Vector2d z(e.f->measurement[0], e.f->measurement[1]);
+    const Eigen::Matrix2d W = R * e.f->information.topLeftCorner<2, 2>() * R.transpose();
+    translation_rows.push_back(
+        {{{e.a, -identity2}, {e.b, identity2}}, R * z, W, e.f->IsLoopClosure()});
+  }
+  if (!SolveEdges(2, fixed, t, translation_rows, gnc, ChiSquare99(2), &t))
+    return Status::SolverFailure("chordal: singular translation system");
+  for (std::size_t p = 0; p < n; ++p) {
+    if (!fixed[p]) {
+      variables[poses[p]].SetPose2(Pose2(t[p](0, 0), t[p](1, 0), theta[p](0, 0)));
     }
   }
-  // Landmarks from their first observation by a pose, at the new poses.
+  return Status::Ok();
+}
+
+// 3D: the chordal relaxation of the rotations, projected onto SO(3), then
+// translations.
+Status ChordalPoses3d(const ChordalPoses& c) {
+  std::vector<Variable>& variables = *c.variables;
+  const std::vector<std::size_t>& poses = c.poses;
+  const std::vector<char>& fixed = c.fixed;
+  const GncSchedule* gnc = c.gnc;
+  const auto& edges = c.edges;
+  const std::size_t n = poses.size();
+  // Rotations: R_b = R_a Z row by row — row k of R_b (as a column, r_bk)
+  // equals Zᵀ r_ak: one 3-unknown-per-pose system with the three rows as
+  // its right-hand sides (the chordal relaxation of ‖R_b − R_a Z‖²_F with
+  // a scalar weight is exactly that, I₃ ⊗ one matrix). Each pose's
+  // unknown is Rᵀ (its columns are R's rows).
+  std::vector<Eigen::MatrixXd> r(n, Eigen::MatrixXd(3, 3));
+  for (std::size_t p = 0; p < n; ++p) {
+    r[p] = variables[poses[p]].AsPose3().rotation().toRotationMatrix().transpose();
+  }
+  const Eigen::MatrixXd identity3 = Eigen::Matrix3d::Identity();
+  std::vector<EdgeRows> rotation_rows;
+  for (const ChordalPoses::Edge& e : edges) {
+    const Eigen::Quaterniond q(
+        e.f->measurement[6], e.f->measurement[3], e.f->measurement[4], e.f->measurement[5]);
+    const Eigen::Matrix3d Z = q.normalized().toRotationMatrix();
+    // The rotation block of g2o's (t, q.vec) error is in half-angle units.
+    const double w = ScalarWeight(e.f->information.block(3, 3, 3, 3)) / 4.0;
+    // ‖R_b − R_a Z‖²_F ≈ 2‖δθ‖²: half of it weighs like a 3-dof χ².
+    rotation_rows.push_back({{{e.a, -Eigen::MatrixXd(Z.transpose())}, {e.b, identity3}},
+                             Eigen::MatrixXd::Zero(3, 3),
+                             0.5 * w * identity3,
+                             e.f->IsLoopClosure()});
+  }
+  auto to_rotation = [](const Eigen::MatrixXd& v) {
+    return Eigen::MatrixXd(ProjectToRotation(Eigen::Matrix3d(v.transpose())).transpose());
+  };
+  if (!SolveEdges(3, fixed, r, rotation_rows, gnc, ChiSquare99(3), &r, to_rotation))
+    return Status::SolverFailure("chordal: singular rotation system");
+  std::vector<Eigen::Matrix3d> R(n);
+  for (std::size_t p = 0; p < n; ++p) {
+    R[p] = fixed[p] ? variables[poses[p]].AsPose3().rotation().toRotationMatrix()
+                    : ProjectToRotation(Eigen::Matrix3d(r[p].transpose()));
+  }
+  std::vector<Eigen::MatrixXd> t(n, Eigen::MatrixXd(3, 1));
+  for (std::size_t p = 0; p < n; ++p) {
+    t[p] = Eigen::Vector3d(
+        variables[poses[p]].value[0], variables[poses[p]].value[1], variables[poses[p]].value[2]);
+  }
+  std::vector<EdgeRows> translation_rows;
+  for (const ChordalPoses::Edge& e : edges) {
+    const Eigen::Vector3d z(e.f->measurement[0], e.f->measurement[1], e.f->measurement[2]);
+    const Eigen::Matrix3d W = R[e.a] * e.f->information.topLeftCorner<3, 3>() * R[e.a].transpose();
+    translation_rows.push_back(
+        {{{e.a, -identity3}, {e.b, identity3}}, R[e.a] * z, W, e.f->IsLoopClosure()});
+  }
+  if (!SolveEdges(3, fixed, t, translation_rows, gnc, ChiSquare99(3), &t))
+    return Status::SolverFailure("chordal: singular translation system");
+  for (std::size_t p = 0; p < n; ++p) {
+    if (!fixed[p]) {
+      variables[poses[p]].SetPose3(Pose3(Eigen::Quaterniond(R[p]), Eigen::Vector3d(t[p].col(0))));
+    }
+  }
+  return Status::Ok();
+}
+
+// Landmarks from their first observation by a pose, at the new poses.
+void PlaceLandmarksFromPoses(Graph* graph) {
+  auto& variables = graph->mutable_variables();
   std::vector<char> placed(variables.size(), 0);
   std::unordered_map<Key, std::size_t> index;
   for (std::size_t i = 0; i < variables.size(); ++i) index.emplace(variables[i].id, i);
@@ -325,6 +318,47 @@ Status InitializeChordal(Graph* graph,
       placed[j] = 1;
     }
   }
+}
+
+}  // namespace
+
+Status InitializeChordal(Graph* graph,
+                         const std::vector<Key>& roots,
+                         bool robust,
+                         const GncSchedule& schedule) {
+  // Headings for unwrapping, values for parts the roots do not reach, and
+  // every pose a part grows from: the odometry-first spanning tree.
+  std::vector<Key> all_roots;
+  // Robust: over odometry first, so that false loops do not set the
+  // headings the measured ones are unwrapped against.
+  InitializeSpanningTree(graph, roots, robust, &all_roots);
+  ChordalPoses c{&graph->mutable_variables(), {}, {}, {}, robust ? &schedule : nullptr};
+  auto& variables = *c.variables;
+  std::unordered_map<Key, std::size_t> pose_index;
+  bool is_3d = false, is_2d = false;
+  for (std::size_t i = 0; i < variables.size(); ++i) {
+    if (!IsPose(variables[i].type)) continue;
+    pose_index.emplace(variables[i].id, c.poses.size());
+    c.poses.push_back(i);
+    (variables[i].type == VariableType::kPose3 ? is_3d : is_2d) = true;
+  }
+  if (c.poses.empty()) return Status::Ok();
+  if (is_2d && is_3d) return Status::InvalidArgument("chordal: the graph mixes 2D and 3D poses");
+  c.fixed.assign(c.poses.size(), 0);
+  for (Key r : all_roots) {
+    auto it = pose_index.find(r);
+    if (it != pose_index.end()) c.fixed[it->second] = 1;
+  }
+  for (std::size_t p = 0; p < c.poses.size(); ++p) {
+    c.fixed[p] = c.fixed[p] || variables[c.poses[p]].fixed;
+  }
+  for (const Factor& f : graph->factors()) {
+    if (!f.enabled) continue;
+    if (f.type != FactorType::kBetweenPose2 && f.type != FactorType::kBetweenPose3) continue;
+    c.edges.push_back({pose_index.at(f.keys[0]), pose_index.at(f.keys[1]), &f});
+  }
+  if (Status s = is_2d ? ChordalPoses2d(c) : ChordalPoses3d(c); !s.ok()) return s;
+  PlaceLandmarksFromPoses(graph);
   return Status::Ok();
 }
 
