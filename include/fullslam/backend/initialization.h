@@ -13,6 +13,8 @@
 //  - kAuto: the file's values when they are complete and no worse (χ²) than
 //    the spanning tree's; otherwise the lower-χ² of the spanning tree and
 //    chordal (so chordal costs nothing on files with good values).
+// Thread-safety: stateless functions; concurrent calls on different graphs
+// are safe.
 #ifndef FULLSLAM_BACKEND_INITIALIZATION_H_
 #define FULLSLAM_BACKEND_INITIALIZATION_H_
 
