@@ -290,9 +290,16 @@ TEST(OptimizeCliHostile, InterruptLeavesCompleteOutputOrNone) {
   const std::string in = WriteFile("long.g2o", text);
   const std::string out = TempPath("long.out.g2o");
   std::remove(out.c_str());
+  // SIGINT once the solve has started (its first iteration line): a fixed
+  // delay could land before the handler is installed, where a background
+  // job ignores SIGINT, and the run would go on to its 1000 iterations.
+  const std::string log = TempPath("long.log");
   const std::string command = "( " + std::string(FULLSLAM_CLI) + " optimize " + in + " -o " + out +
-                              " --quiet --max-iterations 1000 & pid=$!; sleep 0.3; kill -INT $pid; "
-                              "wait $pid; echo exit=$? ) 2>&1";
+                              " --max-iterations 1000 2> " + log +
+                              " & pid=$!; for i in $(seq 1200); do grep -q '^iteration' " + log +
+                              " && break; sleep 0.05; done; kill -INT $pid; wait $pid; "
+                              "echo exit=$?; cat " +
+                              log + " ) 2>&1";
   FILE* pipe = ::popen(command.c_str(), "r");
   ASSERT_NE(pipe, nullptr);
   std::string output;
