@@ -3,9 +3,13 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <limits>
 #include <optional>
 #include <random>
+#include <string>
+#include <tuple>
+#include <utility>
 
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
@@ -25,6 +29,54 @@ const char* ToString(ExtractionMethod method) {
       return "lines";
   }
   return "unknown";
+}
+
+namespace {
+
+// "spike.min_jump = -1: must be > 0" when `ok` is false.
+Status Check(bool ok, const char* field, double value, const char* rule) {
+  if (ok) return Status::Ok();
+  char text[64];
+  std::snprintf(text, sizeof(text), "%g", value);
+  return Status::InvalidArgument(std::string(field) + " = " + text + ": must be " + rule);
+}
+
+bool Positive(double x) { return std::isfinite(x) && x > 0; }
+bool NonNegative(double x) { return std::isfinite(x) && x >= 0; }
+
+}  // namespace
+
+Status ExtractorOptions::Validate() const {
+  const std::pair<bool, std::tuple<const char*, double, const char*>> rules[] = {
+      {Positive(spike.cluster_jump), {"spike.cluster_jump", spike.cluster_jump, "> 0"}},
+      {Positive(spike.min_jump), {"spike.min_jump", spike.min_jump, "> 0"}},
+      {Positive(spike.max_width), {"spike.max_width", spike.max_width, "> 0"}},
+      {NonNegative(spike.min_range), {"spike.min_range", spike.min_range, ">= 0"}},
+      {Positive(trees.cluster_jump), {"trees.cluster_jump", trees.cluster_jump, "> 0"}},
+      {trees.min_points >= 3, {"trees.min_points", trees.min_points, ">= 3"}},
+      {Positive(trees.min_diameter), {"trees.min_diameter", trees.min_diameter, "> 0"}},
+      {Positive(trees.max_diameter) && trees.max_diameter > trees.min_diameter,
+       {"trees.max_diameter", trees.max_diameter, "finite and > trees.min_diameter"}},
+      {NonNegative(trees.min_range), {"trees.min_range", trees.min_range, ">= 0"}},
+      {trees.fit_probability > 0 && trees.fit_probability < 1,
+       {"trees.fit_probability", trees.fit_probability, "in (0, 1)"}},
+      {Positive(lines.inlier_threshold), {"lines.inlier_threshold", lines.inlier_threshold, "> 0"}},
+      {lines.min_points >= 2, {"lines.min_points", lines.min_points, ">= 2"}},
+      {NonNegative(lines.min_length), {"lines.min_length", lines.min_length, ">= 0"}},
+      {Positive(lines.max_gap), {"lines.max_gap", lines.max_gap, "> 0"}},
+      {lines.iterations >= 1, {"lines.iterations", lines.iterations, ">= 1"}},
+      {lines.max_lines >= 1, {"lines.max_lines", lines.max_lines, ">= 1"}},
+      {lines.min_corner_angle > 0 && lines.min_corner_angle <= kPi / 2,
+       {"lines.min_corner_angle", lines.min_corner_angle, "in (0, pi/2]"}},
+      {NonNegative(lines.corner_gap), {"lines.corner_gap", lines.corner_gap, ">= 0"}},
+      {NonNegative(lines.min_range), {"lines.min_range", lines.min_range, ">= 0"}},
+  };
+  for (const auto& [ok, rule] : rules) {
+    if (Status s = Check(ok, std::get<0>(rule), std::get<1>(rule), std::get<2>(rule)); !s.ok()) {
+      return s;
+    }
+  }
+  return Status::Ok();
 }
 
 Result<ExtractionMethod> ExtractionMethodFromString(const std::string& name) {

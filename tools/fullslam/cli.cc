@@ -4,6 +4,7 @@
 #include <cstdarg>
 #include <cstdio>
 #include <cstdlib>
+#include <filesystem>
 
 #include "fullslam/graph/graph.h"
 #include "fullslam/interrupt.h"
@@ -34,10 +35,6 @@ std::string ParseNumber(const std::string& value, double* x) {
 
 }  // namespace
 
-int UsageExitCode(int cli11_exit_code) {
-  return cli11_exit_code == static_cast<int>(CLI::ExitCodes::Success) ? kExitOk : kExitUsage;
-}
-
 void WriteJson(nlohmann::json j, std::ostream& out) {
   j["format_version"] = kJsonFormatVersion;
   out << j.dump(2) << '\n';
@@ -65,13 +62,15 @@ void Console::Note(const std::string& text) const {
 
 int Console::UsageError(const std::string& message) const {
   std::fflush(stdout);
-  std::fprintf(stderr, "fullslam %s: error: %s\n", command_.c_str(), message.c_str());
+  std::fprintf(
+      stderr, "fullslam %s: error: %s\n", command_.c_str(), ShortenLongWords(message).c_str());
   return kExitUsage;
 }
 
 int Console::Error(const std::string& message) const {
   std::fflush(stdout);
-  std::fprintf(stderr, "fullslam %s: error: %s\n", command_.c_str(), message.c_str());
+  std::fprintf(
+      stderr, "fullslam %s: error: %s\n", command_.c_str(), ShortenLongWords(message).c_str());
   return Interrupted() ? InterruptExitCode() : kExitFailure;
 }
 
@@ -97,7 +96,7 @@ void AddSolverFlags(CLI::App* cmd,
       ->check(OneOf({"auto", "cholmod", "schur"}))
       ->capture_default_str();
   cmd->add_option("--max-iterations", *max_iterations, iterations_help)
-      ->check(AtLeast(0))
+      ->check(Integer(0, 1e9))
       ->capture_default_str();
 }
 
@@ -147,6 +146,104 @@ CLI::Validator InRange(double min, double max) {
                                     : value + " is not allowed; it must be in " + range;
       },
       "in " + range);
+}
+
+CLI::Validator Probability() {
+  return CLI::Validator(
+      [](std::string& value) -> std::string {
+        double x = 0;
+        if (std::string e = ParseNumber(value, &x); !e.empty()) return e;
+        return x > 0 && x < 1 ? std::string()
+                              : value + " is not allowed; it must be a probability in (0, 1)";
+      },
+      "in (0, 1)");
+}
+
+CLI::Validator Integer(long double min, long double max) {
+  char range[96];
+  std::snprintf(range, sizeof(range), "[%.0Lf, %.0Lf]", min, max);
+  return CLI::Validator(
+      [min, max, range = std::string(range)](std::string& value) -> std::string {
+        // Digits with an optional leading minus and nothing else: strtold
+        // alone would take "1.5", "1e3" and " 7", and CLI11 wraps "-1"
+        // into an unsigned 2^64 - 1.
+        const std::size_t digits_from = !value.empty() && value[0] == '-' ? 1 : 0;
+        const bool digits = value.size() > digits_from &&
+                            value.find_first_not_of("0123456789", digits_from) == std::string::npos;
+        const long double x = digits ? std::strtold(value.c_str(), nullptr) : 0;
+        if (digits && x >= min && x <= max && value.size() <= 24) return {};
+        return "'" + value + "' is not allowed; it must be a whole number in " + range;
+      },
+      "integer in " + std::string(range));
+}
+
+std::string ShortenLongWords(const std::string& text) {
+  constexpr std::size_t kLongest = 256, kKept = 200;
+  std::string out;
+  std::size_t i = 0;
+  while (i < text.size()) {
+    const std::size_t end = text.find_first_of(" \t\n", i);
+    const std::size_t stop = end == std::string::npos ? text.size() : end;
+    if (stop - i > kLongest) {
+      out += text.substr(i, kKept) + "...(" + std::to_string(stop - i) + " characters)";
+    } else {
+      out += text.substr(i, stop - i);
+    }
+    if (stop < text.size()) out += text[stop];
+    i = stop + 1;
+  }
+  return out;
+}
+
+Status OpenOutputs(const std::vector<std::pair<std::string, std::string>>& inputs,
+                   const std::vector<NamedOutput>& outputs) {
+  struct Named {
+    std::string what, path;
+    FileIdentity id;
+  };
+  std::vector<Named> inputs_seen, outputs_seen;
+  for (const auto& [input, what] : inputs) {
+    if (input.empty()) continue;
+    // A dataset given as a folder: each file in it is an input.
+    std::vector<std::string> paths{input};
+    std::error_code error;
+    if (std::filesystem::is_directory(input, error)) {
+      for (const auto& entry : std::filesystem::directory_iterator(input, error)) {
+        paths.push_back(entry.path().string());
+      }
+    }
+    for (const std::string& path : paths) {
+      ProtectInputFile(path);
+      auto id = IdentifyFile(path);
+      if (id.ok() && id->exists) inputs_seen.push_back({what, path, *id});
+    }
+  }
+  for (const NamedOutput& output : outputs) {
+    if (output.path.empty()) continue;
+    auto id = IdentifyFile(output.path);
+    if (!id.ok()) return Status(id.status().code(), output.option + ": " + id.status().message());
+    const std::string named = output.option + " '" + output.path + "'";
+    for (const Named& input : inputs_seen) {
+      if (input.id == *id) {
+        return Status::InvalidArgument(named + " is the same file as " + input.what + " '" +
+                                       input.path + "'; inputs are never overwritten");
+      }
+    }
+    for (const Named& other : outputs_seen) {
+      if (other.id == *id && !id->special) {  // Both to /dev/null is fine.
+        return Status::InvalidArgument(named + " is the same file as " + other.what + " '" +
+                                       other.path + "'; give each output its own file");
+      }
+    }
+    outputs_seen.push_back({output.option, output.path, *id});
+  }
+  for (const NamedOutput& output : outputs) {
+    if (output.path.empty()) continue;
+    if (Status s = output.file->Open(output.path); !s.ok()) {
+      return Status(s.code(), output.option + ": " + s.message());
+    }
+  }
+  return Status::Ok();
 }
 
 CLI::Validator RobustLossSpec() {

@@ -13,6 +13,7 @@
 #include <nlohmann/json.hpp>
 
 #include "fullslam/common/status.h"
+#include "fullslam/io/atomic_file.h"
 
 namespace fullslam::tools {
 
@@ -26,10 +27,6 @@ inline constexpr int kExitOk = 0;
 inline constexpr int kExitFailure = 1;
 inline constexpr int kExitUsage = 2;
 inline constexpr int kExitInterrupted = 130;  // 128 + SIGINT.
-
-// The exit code for a CLI11 parse error's code: 0 for --help and --version
-// (CLI11's "success"), kExitUsage for anything else.
-int UsageExitCode(int cli11_exit_code);
 
 // Every JSON file the program writes carries this as "format_version"; it
 // changes when a key changes meaning or goes away (docs/formats.md).
@@ -61,6 +58,11 @@ class Console {
   // interrupted (or `status` is kCancelled), else kExitFailure.
   int Error(const std::string& message) const;
   int Error(const Status& status) const;
+  // UsageError for an kInvalidArgument status (options that do not go
+  // together, as OpenOutputs reports them), else Error.
+  int ErrorOrUsage(const Status& status) const {
+    return status.code() == StatusCode::kInvalidArgument ? UsageError(status) : Error(status);
+  }
 
  private:
   std::string command_;
@@ -88,8 +90,34 @@ CLI::Validator AtLeast(double min);
 CLI::Validator Above(double min);
 // A number in [min, max] ("in [min, max]").
 CLI::Validator InRange(double min, double max);
+// A probability strictly between 0 and 1 ("in (0, 1)"): a chi-square gate
+// of 0 or 1 has no finite threshold.
+CLI::Validator Probability();
+// A whole number in [min, max] (no sign for min >= 0, no fraction, no
+// overflow): counts, seeds, indices. "--seed: '-1' is not allowed; it must
+// be a whole number in [0, 18446744073709551615]".
+CLI::Validator Integer(long double min, long double max);
 // A robust kernel KERNEL[:SCALE] as RobustLossFromString reads it.
 CLI::Validator RobustLossSpec();
+
+// `text` with every word (a run of non-space characters) longer than 256
+// characters cut to its first 200 and its length: an error message never echoes
+// a megabyte-long token.
+std::string ShortenLongWords(const std::string& text);
+
+// An output of a command, with the option that names it.
+struct NamedOutput {
+  AtomicFile* file;
+  std::string path;    // Empty: not asked for; skipped.
+  std::string option;  // "-o", "--json", ...
+};
+// Before any work: protects every input from being written
+// (ProtectInputFile), then checks that no output is an input or another
+// output under any spelling (same file by device and inode, or the same
+// folder and name), and opens every output. The error names the options:
+// "--json './a.g2o' is the same file as the input 'a.g2o'".
+Status OpenOutputs(const std::vector<std::pair<std::string, std::string>>& inputs,
+                   const std::vector<NamedOutput>& outputs);
 
 }  // namespace fullslam::tools
 

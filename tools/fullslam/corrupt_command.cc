@@ -34,13 +34,11 @@ struct CorruptArgs {
 
 int RunCorrupt(const CorruptArgs& args) {
   const Console console("corrupt", args.quiet);
-  if (args.output == args.input) {
-    return console.UsageError("the output must not overwrite the input");
-  }
   AtomicFile output, labels;
-  if (Status s = output.Open(args.output); !s.ok()) return console.Error(s);
-  if (!args.labels.empty()) {
-    if (Status s = labels.Open(args.labels); !s.ok()) return console.Error(s);
+  if (Status s = OpenOutputs({{args.input, "the input"}},
+                             {{&output, args.output, "-o"}, {&labels, args.labels, "--labels"}});
+      !s.ok()) {
+    return console.ErrorOrUsage(s);
   }
   auto document = ReadGraphFile(args.input);
   if (!document.ok()) return console.Error(document.status());
@@ -113,9 +111,11 @@ void AddCorruptCommand(CLI::App* app, std::function<int()>* run) {
   cmd->add_option("input", args->input, "Input graph file")->required();
   cmd->add_option("-o,--output", args->output, "Output g2o file")->required();
   cmd->add_option("--false-loops", args->false_loops, "How many false loop closures to add")
-      ->check(AtLeast(0))
+      ->check(Integer(0, 1e8))
       ->capture_default_str();
-  cmd->add_option("--seed", args->seed, "Seed")->capture_default_str();
+  cmd->add_option("--seed", args->seed, "Seed")
+      ->check(Integer(0, 18446744073709551615.0L))
+      ->capture_default_str();
   cmd->add_option("--extent", args->extent, "Translation range of the false measurements [m]")
       ->check(Above(0))
       ->capture_default_str();

@@ -37,6 +37,7 @@ int RunEkf(const EkfArgs& args) {
     return console.UsageError(s);
   }
   options.batch_update = !args.sequential;
+  ProtectInputFile(args.log);  // No output may replace it (io/atomic_file.h).
   OutputFolder out;
   if (Status s = out.Create(args.output_dir); !s.ok()) return console.Error(s);
   // Open the outputs first, so an unwritable folder fails before any work.

@@ -31,8 +31,10 @@ int RunEval(const EvalArgs& args) {
     if (!mode.ok()) return console.UsageError(mode.status().message() + " (or auto)");
   }
   AtomicFile json_file;
-  if (!args.json.empty()) {
-    if (Status s = json_file.Open(args.json); !s.ok()) return console.Error(s);
+  if (Status s = OpenOutputs({{args.estimate, "the estimate"}, {args.truth, "the truth"}},
+                             {{&json_file, args.json, "--json"}});
+      !s.ok()) {
+    return console.ErrorOrUsage(s);
   }
   auto est = ReadTrajectoryFile(args.estimate);
   if (!est.ok()) return console.Error(est.status());

@@ -83,6 +83,11 @@ int RunExtract(ExtractArgs args) {
     args.options.spike.cluster_jump = args.cluster_jump;
     args.options.trees.cluster_jump = args.cluster_jump;
   }
+  if (Status s = args.options.Validate(); !s.ok()) return console.UsageError(s);
+  AtomicFile output;
+  if (Status s = OpenOutputs({{args.log, "the input"}}, {{&output, args.output, "-o"}}); !s.ok()) {
+    return console.ErrorOrUsage(s);
+  }
   auto log = ReadSensorLogFile(args.log);
   if (!log.ok()) return console.Error(log.status());
   if (log->NumLaserScans() == 0) {
@@ -91,7 +96,8 @@ int RunExtract(ExtractArgs args) {
   // Labels for evaluation need the true landmarks and the true pose at each scan.
   const bool label = args.label_gate > 0 && !log->landmarks.empty();
   const ExtractTotals t = ExtractAll(args, label, &*log);
-  if (Status s = WriteSensorLogFile(*log, args.output); !s.ok()) return console.Error(s);
+  if (Status s = WriteSensorLog(*log, output.stream()); !s.ok()) return console.Error(s);
+  if (Status s = output.Commit(); !s.ok()) return console.Error(s);
   const auto scans = static_cast<double>(t.scans), landmarks = static_cast<double>(t.landmarks);
   const double period = t.scans > 1 ? (t.last_time - t.first_time) / (scans - 1) : 0;
   const double per_scan_s = t.extract_s / scans;
@@ -138,28 +144,42 @@ void AddExtractCommand(CLI::App* app, std::function<int()>* run) {
   cmd->add_option("--cluster-jump",
                   args->cluster_jump,
                   "spike/trees: a range jump between neighbouring beams that splits clusters [m] "
-                  "(default: the method's)");
+                  "(default: the method's)")
+      ->check(Above(0));
   cmd->add_option("--min-jump", o.spike.min_jump, "spike: how far a spike stands out [m]")
+      ->check(Above(0))
       ->capture_default_str();
   cmd->add_option("--max-width", o.spike.max_width, "spike: widest spike [m]")
+      ->check(Above(0))
       ->capture_default_str();
   cmd->add_option("--min-points", o.trees.min_points, "trees: beams on a trunk")
+      ->check(Integer(3, 100000))
       ->capture_default_str();
-  cmd->add_option("--min-diameter", o.trees.min_diameter, "trees: [m]")->capture_default_str();
-  cmd->add_option("--max-diameter", o.trees.max_diameter, "trees: [m]")->capture_default_str();
+  cmd->add_option("--min-diameter", o.trees.min_diameter, "trees: [m]")
+      ->check(Above(0))
+      ->capture_default_str();
+  cmd->add_option("--max-diameter", o.trees.max_diameter, "trees: [m]")
+      ->check(Above(0))
+      ->capture_default_str();
   cmd->add_option(
          "--inlier-threshold", o.lines.inlier_threshold, "lines: point-to-line distance [m]")
+      ->check(Above(0))
       ->capture_default_str();
   cmd->add_option("--min-line-points", o.lines.min_points, "lines: points on a segment")
+      ->check(Integer(2, 100000))
       ->capture_default_str();
   cmd->add_option("--min-length", o.lines.min_length, "lines: shortest segment [m]")
+      ->check(AtLeast(0))
       ->capture_default_str();
   cmd->add_option("--max-gap", o.lines.max_gap, "lines: gap that splits a segment [m]")
+      ->check(Above(0))
       ->capture_default_str();
   cmd->add_option(
          "--min-corner-angle", o.lines.min_corner_angle, "lines: angle between walls [rad]")
+      ->check(InRange(1e-6, 1.5707963267948966))
       ->capture_default_str();
   cmd->add_option("--corner-gap", o.lines.corner_gap, "lines: corner to segment end [m]")
+      ->check(AtLeast(0))
       ->capture_default_str();
   AddQuietFlag(cmd, &args->quiet);
   cmd->callback([run, args] { *run = [args] { return RunExtract(*args); }; });

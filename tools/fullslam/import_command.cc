@@ -29,7 +29,9 @@ struct ImportArgs {
 int RunImport(const ImportArgs& args) {
   const Console console("import", args.quiet);
   AtomicFile out;
-  if (Status s = out.Open(args.output); !s.ok()) return console.Error(s);
+  if (Status s = OpenOutputs({{args.dir, "the dataset"}}, {{&out, args.output, "-o"}}); !s.ok()) {
+    return console.ErrorOrUsage(s);
+  }
   ImportReport report;
   Result<SensorLog> log = Status::InvalidArgument("unknown dataset '" + args.dataset + "'");
   if (args.dataset == "victoria-park") {
@@ -69,24 +71,24 @@ void AddImportCommand(CLI::App* app, std::function<int()>* run) {
       ->required();
   cmd->add_option("-o,--output", args->output, "Output sensor log")->required();
   cmd->add_option("--robot", args->utias.robot, "utias: robot number")
-      ->check(InRange(1, 5))
+      ->check(Integer(1, 5))
       ->capture_default_str();
   cmd->add_option("--range-sigma", args->victoria.sigma_range, "victoria-park: range noise [m]")
-      ->check(AtLeast(0))
+      ->check(Above(0))
       ->capture_default_str();
   cmd->add_option(
          "--bearing-sigma", args->victoria.sigma_bearing, "victoria-park: bearing noise [rad]")
-      ->check(AtLeast(0))
+      ->check(Above(0))
       ->capture_default_str();
   cmd->add_option("--speed-sigma", args->victoria.sigma_speed, "victoria-park: speed noise [m/s]")
-      ->check(AtLeast(0))
+      ->check(Above(0))
       ->capture_default_str();
   cmd->add_option(
          "--steering-sigma", args->victoria.sigma_steering, "victoria-park: steering noise [rad]")
-      ->check(AtLeast(0))
+      ->check(Above(0))
       ->capture_default_str();
   cmd->add_option("--laser-sigma", args->carmen.sigma_range, "carmen: laser range noise [m]")
-      ->check(AtLeast(0))
+      ->check(Above(0))
       ->capture_default_str();
   cmd->add_option(
          "--max-range", args->carmen.max_range, "carmen: readings at or beyond are no returns [m]")

@@ -9,6 +9,7 @@
 
 #include "fullslam/cli.h"
 #include "fullslam/commands.h"
+#include "fullslam/interrupt.h"
 
 namespace {
 
@@ -27,11 +28,18 @@ int Main(int argc, char** argv) {
   fullslam::tools::AddCorruptCommand(&app, &run);
   fullslam::tools::AddEvalCommand(&app, &run);
   fullslam::tools::AddPlotCommand(&app, &run);
+  // Every command: a signal removes the outputs' temporary files
+  // (interrupt.h); commands that poll for it stop gracefully instead.
+  fullslam::tools::InstallInterruptHandler();
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
     // --help and --version exit 0, every other parse error is a usage error.
-    return fullslam::tools::UsageExitCode(app.exit(e));
+    if (e.get_exit_code() == static_cast<int>(CLI::ExitCodes::Success)) return app.exit(e);
+    std::fprintf(stderr,
+                 "fullslam: error: %s\nRun with --help for more information.\n",
+                 fullslam::tools::ShortenLongWords(e.what()).c_str());
+    return fullslam::tools::kExitUsage;
   }
   return run ? run() : fullslam::tools::kExitUsage;
 }

@@ -104,8 +104,9 @@ class OptimizeRun {
   explicit OptimizeRun(const OptimizeArgs& args) : args_(args), console_("optimize", args.quiet) {}
 
   int Run() {
-    // First of all: a Ctrl-C at any point must leave no partial output.
-    InstallInterruptHandler();
+    // A first Ctrl-C stops the solve at its next iteration, writing nothing
+    // (a second one exits at once, its temporary files removed).
+    EnableGracefulStop();
     for (int (OptimizeRun::*step)() : {&OptimizeRun::Configure,
                                        &OptimizeRun::OpenOutputs,
                                        &OptimizeRun::ReadInput,
@@ -145,23 +146,20 @@ class OptimizeRun {
       robust_ = *parsed;
     }
     if (Status s = options_.Validate(); !s.ok()) return console_.UsageError(s);
-    if (args_.output == args_.input) {
-      return console_.UsageError("the output must not overwrite the input");
-    }
     return kExitOk;
   }
 
-  // Outputs are opened (as temporary files) before any work, so an
-  // unwritable destination fails at once; they appear only on success.
+  // Outputs are checked against the inputs and each other and opened (as
+  // temporary files) before any work, so a bad destination fails at once;
+  // they appear only on success.
   int OpenOutputs() {
-    if (Status s = output_.Open(args_.output); !s.ok()) return console_.Error(s);
-    for (auto [path, file] : {std::pair{&args_.json_path, &json_file_},
-                              std::pair{&args_.plot, &plot_file_},
-                              std::pair{&args_.classification, &classification_file_}}) {
-      if (path->empty()) continue;
-      if (Status s = file->Open(*path); !s.ok()) return console_.Error(s);
-    }
-    return kExitOk;
+    const Status s =
+        tools::OpenOutputs({{args_.input, "the input"}, {args_.true_outliers, "--true-outliers"}},
+                           {{&output_, args_.output, "-o"},
+                            {&json_file_, args_.json_path, "--json"},
+                            {&plot_file_, args_.plot, "--plot"},
+                            {&classification_file_, args_.classification, "--classification"}});
+    return s.ok() ? kExitOk : console_.ErrorOrUsage(s);
   }
 
   int ReadInput() {
@@ -422,14 +420,15 @@ void AddOptimizeCommand(CLI::App* app, std::function<int()>* run) {
   cmd->add_option("--init", args->init, "Initial guess")
       ->check(OneOf({"auto", "file", "spanning-tree", "odometry", "chordal"}))
       ->capture_default_str();
-  cmd->add_option("--fix", args->fix, "Hold this vertex constant (repeatable)");
+  cmd->add_option("--fix", args->fix, "Hold this vertex constant (repeatable)")
+      ->check(Integer(-9.2e18, 9.2e18));
   cmd->add_option("--json", args->json_path, "Write a JSON summary here");
   cmd->add_flag("--skip-unknown", args->skip_unknown, "Skip lines with unknown tags");
   cmd->add_flag("--skip-self-edges",
                 args->skip_self_edges,
                 "Skip edges from a vertex to itself (else they are an error)");
   cmd->add_option("--threads", args->threads, "Threads for Ceres")
-      ->check(AtLeast(1))
+      ->check(Integer(1, 1024))
       ->capture_default_str();
   AddQuietFlag(cmd, &args->quiet);
   cmd->add_option("--plot", args->plot, "Draw the graph before and after as SVG here");
@@ -448,13 +447,13 @@ void AddOptimizeCommand(CLI::App* app, std::function<int()>* run) {
                   args->gnc_starts,
                   "GNC from a chordal guess: 2 solves from it and from the odometry chain "
                   "and keeps the lower TLS cost; 1 only from the chordal guess (faster)")
-      ->check(InRange(1, 2))
+      ->check(Integer(1, 2))
       ->capture_default_str();
   cmd->add_option("--gnc-verify-rounds",
                   args->gnc_verify_rounds,
                   "gnc: loops the verification may reject after GNC, one per re-solve "
                   "(deletion chi2 from the poses' joint marginal; 0: none)")
-      ->check(AtLeast(0))
+      ->check(Integer(0, 1e9))
       ->capture_default_str();
   cmd->add_option("--classification",
                   args->classification,

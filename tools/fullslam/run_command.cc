@@ -308,9 +308,10 @@ double LogDuration(const SensorLog& log) {
 int RunOnline(const RunArgs& args) {
   const auto start = std::chrono::steady_clock::now();
   const Console console("run", args.quiet);
-  InstallInterruptHandler();
+  EnableGracefulStop();
   auto options = SlamOptions(args);
   if (!options.ok()) return console.UsageError(options.status());
+  ProtectInputFile(args.log);  // No output may replace it (io/atomic_file.h).
   OutputFolder out;
   if (Status s = out.Create(args.output_dir); !s.ok()) return console.Error(s);
   std::vector<std::ostream*> files;
@@ -360,7 +361,7 @@ void AddRunCommand(CLI::App* app, std::function<int()>* run) {
   cmd->add_option("--solve-every",
                   args->solve_every,
                   "Solve the graph every K motion steps (0: at the end only)")
-      ->check(AtLeast(0))
+      ->check(Integer(0, 1e9))
       ->capture_default_str();
   AddFrontEndFlags(cmd, &args->frontend);
   cmd->add_option("--robust",

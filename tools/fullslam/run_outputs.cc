@@ -3,6 +3,7 @@
 #include <sys/stat.h>
 
 #include <cerrno>
+#include <cstring>
 
 #include "fullslam/cli.h"
 #include "fullslam/eval/trajectory_file.h"
@@ -18,12 +19,12 @@ void AddFrontEndFlags(CLI::App* cmd, FrontEndArgs* args) {
                 args->fej,
                 "First-Estimates Jacobians in the EKF (default on; --no-fej: off)");
   cmd->add_option("--gate", args->gate, "Association gate probability (chi-square)")
-      ->check(InRange(0, 1))
+      ->check(Probability())
       ->capture_default_str();
   cmd->add_option("--new-gate",
                   args->new_gate,
                   "A new landmark only beyond this chi-square probability of every landmark")
-      ->check(InRange(0, 1))
+      ->check(Probability())
       ->capture_default_str();
   cmd->add_option("--unmapped-density",
                   args->unmapped_density,
@@ -32,6 +33,7 @@ void AddFrontEndFlags(CLI::App* cmd, FrontEndArgs* args) {
       ->check(AtLeast(0))
       ->capture_default_str();
   cmd->add_option("--confirm", args->confirm, "Sightings that confirm a tentative landmark")
+      ->check(Integer(1, 1000))
       ->capture_default_str();
 }
 
@@ -49,15 +51,23 @@ Status ApplyFrontEndArgs(const FrontEndArgs& args, EkfFrontEnd::Options* options
 
 Status OutputFolder::Create(const std::string& dir) {
   dir_ = dir;
-  if (::mkdir(dir.c_str(), 0755) != 0 && errno != EEXIST) {
-    return Status::IoError("cannot create output folder '" + dir + "'");
+  struct stat st {};
+  if (::stat(dir.c_str(), &st) == 0) {
+    if (S_ISDIR(st.st_mode)) return Status::Ok();
+    return Status::IoError("-o '" + dir + "' is not a folder");
+  }
+  if (::mkdir(dir.c_str(), 0755) != 0) {
+    return Status::IoError("cannot create the output folder '" + dir +
+                           "': " + std::strerror(errno));
   }
   return Status::Ok();
 }
 
 Result<std::ostream*> OutputFolder::Open(const std::string& name) {
   files_.emplace_back();
-  if (Status s = files_.back().Open(dir_ + "/" + name); !s.ok()) return s;
+  if (Status s = files_.back().Open(dir_ + "/" + name); !s.ok()) {
+    return Status(s.code(), "-o: " + s.message());
+  }
   return static_cast<std::ostream*>(&files_.back().stream());
 }
 

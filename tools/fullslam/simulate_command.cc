@@ -35,9 +35,9 @@ int RunSimulate(SimulateArgs args) {
   args.options.route = *route;
   if (Status s = args.options.Validate(); !s.ok()) return console.UsageError(s);
   AtomicFile log_file, g2o_file;
-  if (Status s = log_file.Open(args.output); !s.ok()) return console.Error(s);
-  if (!args.g2o.empty()) {
-    if (Status s = g2o_file.Open(args.g2o); !s.ok()) return console.Error(s);
+  if (Status s = OpenOutputs({}, {{&log_file, args.output, "-o"}, {&g2o_file, args.g2o, "--g2o"}});
+      !s.ok()) {
+    return console.ErrorOrUsage(s);
   }
   auto log = Simulator(args.options).Run();
   if (!log.ok()) return console.Error(log.status());
@@ -78,9 +78,10 @@ void AddSimulateCommand(CLI::App* app, std::function<int()>* run) {
       ->check(OneOf({"default", "loop", "figure8", "grid"}))
       ->capture_default_str();
   cmd->add_option("--steps", o.steps, "Motion steps (each followed by a scan)")
-      ->check(AtLeast(0))
+      ->check(Integer(0, 1e8))
       ->capture_default_str();
   cmd->add_option("--seed", o.seed, "Seed: fixes the world, the route and all noise")
+      ->check(Integer(0, 18446744073709551615.0L))
       ->capture_default_str();
   cmd->add_option("-o,--output", args->output, "Output sensor log (written atomically)")
       ->required();
@@ -96,20 +97,20 @@ void AddSimulateCommand(CLI::App* app, std::function<int()>* run) {
       ->check(AtLeast(10))
       ->capture_default_str();
   cmd->add_option("--landmarks", o.num_landmarks, "Number of landmarks (0: the world's default)")
-      ->check(AtLeast(0))
+      ->check(Integer(0, 1e7))
       ->capture_default_str();
   cmd->add_option("--odom-xy-sigma", o.odom_sigma_xy, "Odometry noise per step, x and y [m]")
-      ->check(AtLeast(0))
+      ->check(Above(0))
       ->capture_default_str();
   cmd->add_option(
          "--odom-theta-sigma", o.odom_sigma_theta, "Odometry noise per step, heading [rad]")
-      ->check(AtLeast(0))
+      ->check(Above(0))
       ->capture_default_str();
   cmd->add_option("--range-sigma", o.range_sigma, "Range noise [m]")
-      ->check(AtLeast(0))
+      ->check(Above(0))
       ->capture_default_str();
   cmd->add_option("--bearing-sigma", o.bearing_sigma, "Bearing noise [rad]")
-      ->check(AtLeast(0))
+      ->check(Above(0))
       ->capture_default_str();
   cmd->add_option("--max-range", o.max_range, "Sensor range [m]")
       ->check(Above(0))
@@ -128,7 +129,7 @@ void AddSimulateCommand(CLI::App* app, std::function<int()>* run) {
   cmd->add_option("--ambiguous-pairs",
                   o.ambiguous_pairs,
                   "Landmark pairs placed close together (ambiguous association)")
-      ->check(AtLeast(0))
+      ->check(Integer(0, 1e6))
       ->capture_default_str();
   cmd->add_option("--ambiguous-separation",
                   o.ambiguous_separation,
@@ -143,7 +144,7 @@ void AddSimulateCommand(CLI::App* app, std::function<int()>* run) {
       ->check(InRange(1e-4, 0.2))
       ->capture_default_str();
   cmd->add_option("--laser-sigma", o.laser_range_sigma, "Laser range noise [m]")
-      ->check(AtLeast(0))
+      ->check(Above(0))
       ->capture_default_str();
   AddQuietFlag(cmd, &args->quiet);
   cmd->callback([run, args] { *run = [args] { return RunSimulate(*args); }; });

@@ -119,6 +119,11 @@ struct ExtractorOptions {
   SpikeOptions spike;
   TreeOptions trees;
   LineOptions lines;
+  // Every field of every method: lengths positive and finite (min_range and
+  // the gaps may be 0), counts at least their minimum (trees: 3 beams fit a
+  // circle, lines: 2 points), min_diameter < max_diameter, fit_probability
+  // in (0, 1), the corner angle in (0, π/2]. The error names the field.
+  Status Validate() const;
 };
 
 // The scan's landmarks as a SCAN record (observations with their own
