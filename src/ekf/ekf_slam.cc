@@ -219,6 +219,14 @@ void EkfSlam::RemoveLandmark(int index) {
   dim_ -= 2;
 }
 
+bool EkfSlam::IsFinite() const {
+  if (!x_.head(dim_).allFinite()) return false;
+  if (!P_.topLeftCorner(3, dim_).allFinite()) return false;
+  // A new landmark's rows: insertion writes them, not the robot's.
+  if (dim_ > 3 && !P_.block(dim_ - 2, 0, 2, dim_).allFinite()) return false;
+  return P_.diagonal().head(dim_).allFinite();
+}
+
 double EkfSlam::Asymmetry() const {
   const auto P = P_.topLeftCorner(dim_, dim_);
   return (P - P.transpose()).cwiseAbs().maxCoeff();

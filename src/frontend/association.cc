@@ -186,6 +186,84 @@ int DropUnsupportedPairings(const EkfSlam& ekf,
   }
 }
 
+// Individual compatibility of every (observation, landmark) pair: keeps only
+// the gated pairs, nearest first, and starts each decision as "new" or
+// "ambiguous" from the nearest D². Memory O(m + gated pairs).
+std::vector<std::vector<Candidate>> GateObservations(const EkfSlam& ekf,
+                                                     const std::vector<Eigen::Vector2d>& z,
+                                                     const std::vector<Eigen::Matrix2d>& R,
+                                                     const std::vector<int>& candidates,
+                                                     const AssociationOptions& options,
+                                                     std::vector<int>* landmark) {
+  const double gate = ChiSquareQuantile(options.gate_probability, 2);
+  const double new_gate = ChiSquareQuantile(options.new_landmark_probability, 2);
+  std::vector<std::vector<Candidate>> compatible(z.size());
+  for (std::size_t i = 0; i < z.size(); ++i) {
+    double nearest = std::numeric_limits<double>::infinity();
+    for (int l : candidates) {
+      const double d2 = ekf.ComputeInnovation(l, z[i], R[i]).mahalanobis2;
+      nearest = std::min(nearest, d2);
+      if (d2 < gate) compatible[i].push_back({l, d2});
+    }
+    std::sort(compatible[i].begin(),
+              compatible[i].end(),
+              [](const Candidate& a, const Candidate& b) { return a.d2 < b.d2; });
+    (*landmark)[i] = nearest > new_gate ? kNewLandmark : kAmbiguous;
+  }
+  return compatible;
+}
+
+// The observations with a gated candidate, in the scan's order, at most
+// `max_joint_observations` of them: the joint tests see only these. The
+// gated ones past the limit keep their "ambiguous" decision, counted with a
+// note in `result`.
+std::vector<int> JointObservations(const std::vector<std::vector<Candidate>>& compatible,
+                                   const AssociationOptions& options,
+                                   AssociationResult* result) {
+  std::vector<int> observations;
+  const auto limit = static_cast<std::size_t>(std::max(options.max_joint_observations, 0));
+  int gated = 0;
+  for (std::size_t i = 0; i < compatible.size(); ++i) {
+    if (compatible[i].empty()) continue;
+    ++gated;
+    if (observations.size() < limit) observations.push_back(static_cast<int>(i));
+  }
+  result->joint_limited = gated - static_cast<int>(observations.size());
+  if (result->joint_limited > 0) {
+    result->note = "scan with " + std::to_string(compatible.size()) +
+                   " observations: joint test limited to the first " +
+                   std::to_string(observations.size()) + " gated ones; the other " +
+                   std::to_string(result->joint_limited) + " gated ones dropped as ambiguous";
+  }
+  return observations;
+}
+
+// Nearest neighbour, globally greedy by D² over the gated pairs of
+// `observations`: each landmark to at most one observation.
+void NearestNeighbour(const std::vector<std::vector<Candidate>>& compatible,
+                      const std::vector<int>& observations,
+                      std::vector<int>* landmark) {
+  std::vector<std::tuple<double, int, int>> pairs;
+  int most = -1;
+  for (int i : observations) {
+    for (const Candidate& c : compatible[static_cast<std::size_t>(i)]) {
+      pairs.emplace_back(c.d2, i, c.landmark);
+      most = std::max(most, c.landmark);
+    }
+  }
+  std::sort(pairs.begin(), pairs.end());
+  std::vector<char> taken_obs(landmark->size(), 0);
+  std::vector<char> taken_landmarks(static_cast<std::size_t>(most + 1), 0);
+  for (const auto& [d2, i, l] : pairs) {
+    const auto ui = static_cast<std::size_t>(i);
+    const auto ul = static_cast<std::size_t>(l);
+    if (taken_obs[ui] || taken_landmarks[ul]) continue;
+    taken_obs[ui] = 1;
+    taken_landmarks[ul] = 1;
+    (*landmark)[ui] = l;
+  }
+}
+
 }  // namespace
 
 AssociationResult Associate(const EkfSlam& ekf,
@@ -195,65 +273,29 @@ AssociationResult Associate(const EkfSlam& ekf,
                             AssociationMethod method,
                             const AssociationOptions& options) {
   AssociationResult result;
-  const std::size_t m = z.size();
-  result.landmark.assign(m, kNewLandmark);
-  const double gate = ChiSquareQuantile(options.gate_probability, 2);
-  const double new_gate = ChiSquareQuantile(options.new_landmark_probability, 2);
-  // Individual compatibility of every (observation, landmark) pair.
-  std::vector<std::vector<Candidate>> compatible(m);
-  for (std::size_t i = 0; i < m; ++i) {
-    double nearest = std::numeric_limits<double>::infinity();
-    for (int landmark : candidates) {
-      const double d2 = ekf.ComputeInnovation(landmark, z[i], R[i]).mahalanobis2;
-      nearest = std::min(nearest, d2);
-      if (d2 < gate) compatible[i].push_back({landmark, d2});
-    }
-    std::sort(compatible[i].begin(),
-              compatible[i].end(),
-              [](const Candidate& a, const Candidate& b) { return a.d2 < b.d2; });
-    result.landmark[i] = nearest > new_gate ? kNewLandmark : kAmbiguous;
-  }
-  if (method == AssociationMethod::kNearestNeighbour) {
-    // Globally greedy by D²: each landmark to at most one observation.
-    std::vector<std::tuple<double, std::size_t, int>> pairs;
-    for (std::size_t i = 0; i < m; ++i) {
-      for (const Candidate& c : compatible[i]) pairs.emplace_back(c.d2, i, c.landmark);
-    }
-    std::sort(pairs.begin(), pairs.end());
-    std::vector<char> taken_obs(m, 0);
-    std::vector<int> taken_landmarks;
-    for (const auto& [d2, i, landmark] : pairs) {
-      if (taken_obs[i] || std::find(taken_landmarks.begin(), taken_landmarks.end(), landmark) !=
-                              taken_landmarks.end()) {
-        continue;
-      }
-      taken_obs[i] = 1;
-      taken_landmarks.push_back(landmark);
-      result.landmark[i] = landmark;
-    }
-    if (options.unmapped_density > 0) {
-      result.unsupported = DropUnsupportedPairings(ekf, z, R, options, &result.landmark);
-    }
-    return result;
-  }
-  // JCBB over the observations that have a compatible landmark.
-  std::vector<int> observations;
-  std::vector<std::vector<Candidate>> reduced;
-  for (std::size_t i = 0; i < m; ++i) {
-    if (!compatible[i].empty()) {
-      observations.push_back(static_cast<int>(i));
-      reduced.push_back(compatible[i]);
-    }
-  }
+  result.landmark.assign(z.size(), kNewLandmark);
+  const std::vector<std::vector<Candidate>> compatible =
+      GateObservations(ekf, z, R, candidates, options, &result.landmark);
+  const std::vector<int> observations = JointObservations(compatible, options, &result);
   if (observations.empty()) return result;
-  Jcbb jcbb(ekf, z, R, observations, reduced, options.gate_probability, options.jcbb_node_budget);
-  jcbb.Run();
-  result.jcbb_nodes = jcbb.nodes();
-  result.jcbb_budget_exhausted = jcbb.exhausted();
-  for (std::size_t k = 0; k < observations.size(); ++k) {
-    result.landmark[static_cast<std::size_t>(observations[k])] =
-        jcbb.best()[k];  // Unpaired: ambiguous.
+  if (method == AssociationMethod::kNearestNeighbour) {
+    NearestNeighbour(compatible, observations, &result.landmark);
+  } else {
+    // JCBB over the (limited) observations that have a compatible landmark.
+    std::vector<std::vector<Candidate>> reduced;
+    reduced.reserve(observations.size());
+    for (int i : observations) reduced.push_back(compatible[static_cast<std::size_t>(i)]);
+    Jcbb jcbb(ekf, z, R, observations, reduced, options.gate_probability, options.jcbb_node_budget);
+    jcbb.Run();
+    result.jcbb_nodes = jcbb.nodes();
+    result.jcbb_budget_exhausted = jcbb.exhausted();
+    for (std::size_t k = 0; k < observations.size(); ++k) {
+      result.landmark[static_cast<std::size_t>(observations[k])] =
+          jcbb.best()[k];  // Unpaired: ambiguous.
+    }
   }
+  // The pairings are among `observations` only, so the support test's joint
+  // S is at most (2·max_joint_observations)².
   if (options.unmapped_density > 0) {
     result.unsupported = DropUnsupportedPairings(ekf, z, R, options, &result.landmark);
   }

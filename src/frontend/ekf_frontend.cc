@@ -1,8 +1,62 @@
 #include "fullslam/frontend/ekf_frontend.h"
 
 #include <algorithm>
+#include <cmath>
+#include <cstdio>
+
+#include <Eigen/Cholesky>
 
 namespace fullslam {
+
+namespace {
+
+// "%g" of each value, blank-separated: enough to recognise the log's numbers.
+std::string Join(std::initializer_list<double> values) {
+  std::string out;
+  for (double v : values) {
+    char buffer[32];
+    std::snprintf(buffer, sizeof buffer, "%g", v);
+    out += (out.empty() ? "" : " ") + std::string(buffer);
+  }
+  return out;
+}
+
+std::string JoinMatrix(const Eigen::Ref<const Eigen::MatrixXd>& m) {
+  std::string out;
+  for (Eigen::Index i = 0; i < m.rows(); ++i) {
+    for (Eigen::Index j = 0; j < m.cols(); ++j) out += (out.empty() ? "" : " ") + Join({m(i, j)});
+  }
+  return out;
+}
+
+}  // namespace
+
+Status CheckFinite(std::initializer_list<double> values, const std::string& what) {
+  for (double v : values) {
+    if (!std::isfinite(v))
+      return Status::InvalidArgument(what + " (" + Join(values) + ") is not finite");
+  }
+  return Status::Ok();
+}
+
+Status CheckNoiseCovariance(const Eigen::Ref<const Eigen::MatrixXd>& covariance,
+                            bool definite,
+                            const std::string& what) {
+  const std::string shown = what + " (" + JoinMatrix(covariance) + ")";
+  if (!covariance.allFinite()) return Status::InvalidArgument(shown + " is not finite");
+  const double scale = covariance.cwiseAbs().maxCoeff();
+  if ((covariance - covariance.transpose()).cwiseAbs().maxCoeff() > 1e-9 * scale) {
+    return Status::InvalidArgument(shown + " is not symmetric");
+  }
+  const auto n = covariance.rows();
+  const double floor = definite ? 0.0 : 1e-12;
+  const Eigen::LLT<Eigen::MatrixXd> llt(covariance + floor * Eigen::MatrixXd::Identity(n, n));
+  if (llt.info() != Eigen::Success || (definite && !(covariance.diagonal().minCoeff() > 0.0))) {
+    return Status::InvalidArgument(
+        shown + (definite ? " is not positive definite" : " is not positive semi-definite"));
+  }
+  return Status::Ok();
+}
 
 EkfFrontEnd::EkfFrontEnd(const SensorLog& log, Options options)
     : options_(std::move(options)),
@@ -24,14 +78,52 @@ void EkfFrontEnd::RecordPose(double time_s) {
   }
 }
 
-Status EkfFrontEnd::Process(const LogRecord& record) {
+std::string EkfFrontEnd::MotionWhere(const char* tag, double time_s) const {
+  return "step " + std::to_string(motion_steps_) + " (" + tag + " at t = " + Join({time_s}) + " s)";
+}
+
+std::string EkfFrontEnd::ScanWhere(double time_s) const {
+  return "scan " + std::to_string(scans_.size()) + " (t = " + Join({time_s}) + " s)";
+}
+
+// A motion record: its numbers checked, then the prediction, then the state.
+Status EkfFrontEnd::ProcessMotion(const LogRecord& record) {
+  ++motion_steps_;
+  std::string where, input;
+  Status s;
   if (const auto* o = std::get_if<OdometryRecord>(&record)) {
-    ekf_.PredictOdometry(o->increment, o->covariance);
-    RecordPose(o->time_s);
-  } else if (const auto* v = std::get_if<VelocityRecord>(&record)) {
-    ekf_.PredictVelocity(v->v, v->omega, v->dt_s, v->var_v, v->var_omega);
-    RecordPose(v->time_s);
-  } else if (const auto* s = std::get_if<ScanRecord>(&record)) {
+    where = MotionWhere("ODOM", o->time_s);
+    input = "odometry " + Join({o->increment.x(), o->increment.y(), o->increment.theta()});
+    s = CheckFinite({o->increment.x(), o->increment.y(), o->increment.theta()}, "odometry");
+    if (s.ok()) s = CheckNoiseCovariance(o->covariance, false, "odometry covariance");
+    if (s.ok()) ekf_.PredictOdometry(o->increment, o->covariance);
+  } else {
+    const auto& v = std::get<VelocityRecord>(record);
+    where = MotionWhere("VEL", v.time_s);
+    input = "velocity v, omega, dt " + Join({v.v, v.omega, v.dt_s});
+    s = CheckFinite({v.v, v.omega, v.dt_s}, "velocity v, omega, dt");
+    if (s.ok()) {
+      s = CheckNoiseCovariance(Eigen::Vector2d(v.var_v, v.var_omega).asDiagonal().toDenseMatrix(),
+                               false,
+                               "velocity covariance diag(var_v, var_omega)");
+    }
+    if (s.ok()) ekf_.PredictVelocity(v.v, v.omega, v.dt_s, v.var_v, v.var_omega);
+  }
+  if (!s.ok()) return Status(s.code(), where + ": " + s.message());
+  if (!ekf_.IsFinite()) {
+    return Status::SolverFailure(where + ": the EKF state is not finite after the motion " +
+                                 "prediction (" + input + ")");
+  }
+  RecordPose(RecordTime(record));
+  return Status::Ok();
+}
+
+Status EkfFrontEnd::Process(const LogRecord& record) {
+  if (std::holds_alternative<OdometryRecord>(record) ||
+      std::holds_alternative<VelocityRecord>(record)) {
+    return ProcessMotion(record);
+  }
+  if (const auto* s = std::get_if<ScanRecord>(&record)) {
     Status status = ProcessScan(*s);
     if (!status.ok()) return status;
     RecordPose(s->time_s);
@@ -43,6 +135,21 @@ Status EkfFrontEnd::Run(const SensorLog& log) {
   for (const auto& record : log.records) {
     Status s = Process(record);
     if (!s.ok()) return s;
+  }
+  return Status::Ok();
+}
+
+// Every observation's (range, bearing) finite and its R positive definite.
+Status EkfFrontEnd::CheckScan(const ScanRecord& scan) const {
+  for (std::size_t i = 0; i < scan.observations.size(); ++i) {
+    const Observation& o = scan.observations[i];
+    Status s = CheckFinite({o.range, o.bearing_rad}, "range, bearing");
+    if (s.ok()) s = CheckNoiseCovariance(scan.Covariance(i), true, "measurement covariance");
+    if (!s.ok()) {
+      return Status(
+          s.code(),
+          ScanWhere(scan.time_s) + ", observation " + std::to_string(i + 1) + ": " + s.message());
+    }
   }
   return Status::Ok();
 }
@@ -98,13 +205,14 @@ Status EkfFrontEnd::DecideKnown(const ScanRecord& scan,
 }
 
 // Data association against every landmark in the state (association.h).
-std::vector<int> EkfFrontEnd::DecideByAssociation(const Measurements& m) {
+std::vector<int> EkfFrontEnd::DecideByAssociation(const Measurements& m, ScanResult* result) {
   std::vector<int> candidates(landmarks_.size());
   for (std::size_t k = 0; k < candidates.size(); ++k) candidates[k] = static_cast<int>(k);
   const AssociationResult a =
       Associate(ekf_, m.z, m.R, candidates, options_.association, options_.gates);
   jcbb_exhaustions_ += a.jcbb_budget_exhausted ? 1 : 0;
   unsupported_ += a.unsupported;
+  result->note = a.note;
   return a.landmark;
 }
 
@@ -153,8 +261,14 @@ void EkfFrontEnd::InsertNewLandmarks(const ScanRecord& scan,
                                      const Measurements& m,
                                      ScanResult* result) {
   const bool known = options_.association == AssociationMethod::kKnown;
+  int created = 0, capped = 0;
   for (std::size_t i = 0; i < decision.size(); ++i) {
     if (decision[i] != kNewLandmark) continue;
+    if (created >= options_.max_new_landmarks_per_scan) {
+      result->decisions[i].capped = true;
+      ++capped;
+      continue;
+    }
     const int true_id = scan.observations[i].true_id;
     if (known) {
       auto it = index_of_true_id_.find(true_id);
@@ -174,6 +288,13 @@ void EkfFrontEnd::InsertNewLandmarks(const ScanRecord& scan,
     if (known) index_of_true_id_[true_id] = index;
     result->decisions[i].landmark_id = l.id;
     result->decisions[i].created = true;
+    ++created;
+  }
+  if (capped > 0) {
+    result->note += std::string(result->note.empty() ? "" : "; ") + "scan with " +
+                    std::to_string(decision.size()) + " observations: " + std::to_string(created) +
+                    " new landmarks added, " + std::to_string(capped) + " more dropped (at most " +
+                    std::to_string(options_.max_new_landmarks_per_scan) + " per scan)";
   }
 }
 
@@ -191,6 +312,7 @@ void EkfFrontEnd::DropExpiredTentative(int scan_index, ScanResult* result) {
 }
 
 Status EkfFrontEnd::ProcessScan(const ScanRecord& scan) {
+  if (Status s = CheckScan(scan); !s.ok()) return s;
   ekf_.BeginScan();
   const int scan_index = static_cast<int>(scans_.size());
   ScanResult result;
@@ -201,11 +323,20 @@ Status EkfFrontEnd::ProcessScan(const ScanRecord& scan) {
     Status s = DecideKnown(scan, &decision, &result);
     if (!s.ok()) return s;
   } else {
-    decision = DecideByAssociation(m);
+    decision = DecideByAssociation(m, &result);
   }
   CorrectAssociated(decision, m, &result);
+  if (!ekf_.IsFinite()) {
+    return Status::SolverFailure(ScanWhere(scan.time_s) +
+                                 ": the EKF state is not finite after the correction");
+  }
   InsertNewLandmarks(scan, scan_index, decision, m, &result);
+  if (!ekf_.IsFinite()) {
+    return Status::SolverFailure(ScanWhere(scan.time_s) +
+                                 ": the EKF state is not finite after the map insertion");
+  }
   DropExpiredTentative(scan_index, &result);
+  if (!result.note.empty()) notes_.push_back(ScanWhere(scan.time_s) + ": " + result.note);
   scans_.push_back(std::move(result));
   return Status::Ok();
 }

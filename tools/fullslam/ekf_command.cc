@@ -57,6 +57,7 @@ int RunEkf(const EkfArgs& args) {
     return console.Error(Status(s.code(), args.log + ": " + s.message()));
   const double run_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - run_start).count();
+  for (const std::string& note : frontend.notes()) console.Note(note);  // Per-scan limits hit.
   const RunMetrics metrics = EvaluateRun(frontend, *log);
 
   std::ostream& tum = *trajectory_file.value();

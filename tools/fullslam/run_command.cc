@@ -330,6 +330,7 @@ int RunOnline(const RunArgs& args) {
   auto steps = Process(args, *log, &slam);
   if (!steps.ok()) return console.Error(steps.status());
   totals.steps = *steps;
+  for (const std::string& note : slam.frontend().notes()) console.Note(note);  // Per-scan limits.
   totals.run_s = Seconds(run_start);
   const std::map<int, Eigen::Vector2d> graph_landmarks = slam.GraphLandmarks();
   const std::vector<Eigen::MatrixXd> covariances =

@@ -89,6 +89,12 @@ class EkfSlam {
   // The full state and covariance (views of dimension 3 + 2n).
   Eigen::VectorXd state() const { return x_.head(dim_); }
   Eigen::MatrixXd covariance() const { return P_.topLeftCorner(dim_, dim_); }
+  // True when the state, the robot's rows of P and P's diagonal are all
+  // finite: O(n). Every step writes the robot's rows (prediction) or the
+  // diagonal (a correction, whose P ← P − U Uᵀ carries any non-finite entry
+  // of U onto it; insertion writes the new landmark's rows and diagonal), so
+  // a non-finite step is caught without an O(n²) scan of P.
+  bool IsFinite() const;
   // Largest |P(i,j) − P(j,i)|, for tests.
   double Asymmetry() const;
   const Options& options() const { return options_; }

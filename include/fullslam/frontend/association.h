@@ -10,6 +10,12 @@
 //    the largest jointly compatible set (joint D² of the k pairs against
 //    χ²_{2k}(p_gate)), ties broken by the smaller joint D²; bounded by a node
 //    budget, after which the best set found is kept.
+// Memory and time stay near-linear in the scan's observations: the gate
+// keeps only the compatible (observation, landmark) pairs, and the joint
+// quantities (JCBB's joint D², the support test's S and its inverse) cover
+// at most `max_joint_observations` gated observations — the first ones in
+// the scan's order; the gated ones past them are dropped as ambiguous and
+// counted in AssociationResult::joint_limited (with a note).
 // Every observation gets a decision: a landmark, "new" (D² beyond the
 // new-landmark gate χ²₂(p_new) for every landmark) or "ambiguous" (between
 // the gates: dropped, not guessed).
@@ -45,6 +51,11 @@ struct AssociationOptions {
   // kept. 0 turns the test off.
   double unmapped_density = 0.1;  // [1/m²]
   double support_ratio = 1.0;
+  // Most gated observations in one joint test (JCBB, the support test and so
+  // the batch update's S): a joint test over k of them costs O(k²) memory
+  // and JCBB O(k³) per node, so a scan of thousands of observations must
+  // not reach it whole. Far above a normal scan (the data/ logs: ≤ 28).
+  int max_joint_observations = 100;
 };
 
 // Decision for one observation.
@@ -56,6 +67,10 @@ struct AssociationResult {
   long jcbb_nodes = 0;
   bool jcbb_budget_exhausted = false;
   int unsupported = 0;  // Pairings dropped by the support test (now kAmbiguous).
+  // Gated observations past `max_joint_observations`, dropped as ambiguous;
+  // `note` says so for the caller to report (empty when none).
+  int joint_limited = 0;
+  std::string note;
 };
 
 // The chi-square quantile χ²_dof(p) (Boost.Math).

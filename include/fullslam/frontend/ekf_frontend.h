@@ -12,12 +12,25 @@
 // (its first included) within `confirm_window_scans` scans, and is removed
 // from the state if it is not. Ambiguous observations are dropped.
 //
+// Checks: every number the filter takes from a record (ODOM, VEL, SCAN/OBS)
+// goes through CheckFinite and CheckNoiseCovariance first — finite values, noise
+// covariances symmetric and PSD (motion) or positive definite (measurement)
+// — and after each prediction, correction and insertion the filter must be
+// finite; Process returns an error naming the step or scan and the cause
+// otherwise, and the front end must not be used after such an error.
+// One scan cannot allocate beyond its share: the association's joint tests
+// are limited (association.h) and at most `max_new_landmarks_per_scan`
+// landmarks enter the state per scan (the state's covariance is dense,
+// O(n²)); what a limit dropped is noted in ScanResult::note.
+//
 // Thread-safety: none; one EkfFrontEnd per thread. The const accessors are
 // safe concurrently while no thread calls Process or Run.
 #ifndef FULLSLAM_FRONTEND_EKF_FRONTEND_H_
 #define FULLSLAM_FRONTEND_EKF_FRONTEND_H_
 
+#include <initializer_list>
 #include <map>
+#include <string>
 #include <vector>
 
 #include "fullslam/common/status.h"
@@ -38,6 +51,11 @@ class EkfFrontEnd {
     // Correct each scan with one joint update (true) or one observation at a
     // time (false).
     bool batch_update = true;
+    // Most landmarks one scan may add; the scan's further "new" observations
+    // are dropped (Decision::capped). Each adds two rows and columns to the
+    // dense covariance, so 5000 of them would take gigabytes; far above a
+    // normal scan (the data/ logs: ≤ 28 observations).
+    int max_new_landmarks_per_scan = 100;
     // Start pose covariance (the start is usually known).
     Eigen::Matrix3d start_covariance = 1e-10 * Eigen::Matrix3d::Identity();
   };
@@ -48,6 +66,7 @@ class EkfFrontEnd {
     bool created = false;    // It created that landmark.
     bool ambiguous = false;  // Dropped: between the gates.
     bool ignored = false;    // Dropped: a known false detection.
+    bool capped = false;     // Dropped: past a per-scan limit (ScanResult::note).
     int true_id = kUnknownId;
     // For evaluation only (never used to decide): a landmark created from an
     // observation of the same true landmark was in the map at decision time.
@@ -59,6 +78,7 @@ class EkfFrontEnd {
     std::vector<Decision> decisions;  // Per observation, in the scan's order.
     std::vector<double> nis;          // Per correction: νᵀ S⁻¹ ν (2 dof).
     std::vector<int> removed_ids;     // Tentative landmarks dropped after this scan.
+    std::string note;                 // What a per-scan limit dropped; empty if none.
   };
 
   struct PoseEstimate {
@@ -77,7 +97,10 @@ class EkfFrontEnd {
 
   EkfFrontEnd(const SensorLog& log, Options options);
 
-  // Processes one record (in log order).
+  // Processes one record (in log order). An error names the motion step or
+  // scan and its time: a value that is not finite, a noise covariance that is
+  // not PSD (motion) or positive definite (measurement), or a state that is
+  // not finite after the step; the filter is then not to be used further.
   Status Process(const LogRecord& record);
   // Processes the whole log.
   Status Run(const SensorLog& log);
@@ -90,6 +113,8 @@ class EkfFrontEnd {
   long jcbb_budget_exhaustions() const { return jcbb_exhaustions_; }
   // Pairings dropped by the association's support test (association.h).
   long unsupported_pairings() const { return unsupported_; }
+  // The scans' notes (ScanResult::note), each prefixed with the scan and time.
+  const std::vector<std::string>& notes() const { return notes_; }
 
  private:
   // One scan's observations as measurements z = (range, bearing), each with
@@ -101,9 +126,10 @@ class EkfFrontEnd {
 
   Status ProcessScan(const ScanRecord& scan);
   // The steps of ProcessScan, in order.
+  Status CheckScan(const ScanRecord& scan) const;
   Measurements ReadObservations(const ScanRecord& scan, ScanResult* result) const;
   Status DecideKnown(const ScanRecord& scan, std::vector<int>* decision, ScanResult* result) const;
-  std::vector<int> DecideByAssociation(const Measurements& m);
+  std::vector<int> DecideByAssociation(const Measurements& m, ScanResult* result);
   void CorrectAssociated(const std::vector<int>& decision,
                          const Measurements& m,
                          ScanResult* result);
@@ -114,6 +140,10 @@ class EkfFrontEnd {
                           ScanResult* result);
   void DropExpiredTentative(int scan_index, ScanResult* result);
   void RecordPose(double time_s);
+  Status ProcessMotion(const LogRecord& record);
+  // "step k (ODOM at t = … s)" / "scan k (t = … s)" for messages.
+  std::string MotionWhere(const char* tag, double time_s) const;
+  std::string ScanWhere(double time_s) const;
 
   Options options_;
   EkfSlam ekf_;
@@ -124,7 +154,21 @@ class EkfFrontEnd {
   std::vector<ScanResult> scans_;
   long jcbb_exhaustions_ = 0;
   long unsupported_ = 0;
+  int motion_steps_ = 0;
+  std::vector<std::string> notes_;
 };
+
+// The one check of a noise covariance taken from a log line (ODOM's Σ, VEL's
+// diag(σ²v, σ²ω), an observation's R): OK when every entry is finite, Σ is
+// symmetric and, with `definite`, positive definite, else positive
+// semi-definite — Σ + 1e-12·I positive definite, the floor OnlineSlam puts
+// under a motion's covariance before inverting it, so what passes here has
+// a valid graph information. `what` names the matrix in the message.
+Status CheckNoiseCovariance(const Eigen::Ref<const Eigen::MatrixXd>& covariance,
+                            bool definite,
+                            const std::string& what);
+// OK when every one of `values` is finite; `what` names them in the message.
+Status CheckFinite(std::initializer_list<double> values, const std::string& what);
 
 }  // namespace fullslam
 
