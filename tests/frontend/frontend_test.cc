@@ -198,5 +198,108 @@ TEST(EkfFrontEnd, AverageNeesOverMonteCarloRunsIsWithinItsBounds) {
   EXPECT_GE(s.fraction_inside, 0.85);
 }
 
+// 150 well-separated landmarks, each seen ~33 times in one scan of 5000.
+TEST(Association, JointTestsCoverAtMostTheirLimitOfGatedObservations) {
+  EkfSlam ekf(Pose2(), 1e-8 * Eigen::Matrix3d::Identity(), EkfSlam::Options());
+  const Eigen::Matrix2d R = Eigen::Vector2d(0.01, 1e-4).asDiagonal();
+  std::vector<int> candidates;
+  for (int k = 0; k < 150; ++k)
+    candidates.push_back(ekf.AddLandmark({5.0 + k / 30, -3 + 0.2 * (k % 30)}, R));
+  std::vector<Eigen::Vector2d> z;
+  for (int i = 0; i < 5000; ++i) {
+    const int k = i % 150;
+    z.emplace_back(5.01 + k / 30, -3 + 0.2 * (k % 30));
+  }
+  const std::vector<Eigen::Matrix2d> Rs(z.size(), R);
+  for (auto method : {AssociationMethod::kNearestNeighbour, AssociationMethod::kJcbb}) {
+    AssociationOptions options;
+    const AssociationResult r = Associate(ekf, z, Rs, candidates, method, options);
+    EXPECT_EQ(r.joint_limited, 5000 - options.max_joint_observations) << ToString(method);
+    EXPECT_THAT(r.note, ::testing::HasSubstr("joint test limited to the first 100"));
+    for (std::size_t i = 0; i < z.size(); ++i) {
+      const int expected = i < 100 ? static_cast<int>(i) : kAmbiguous;
+      EXPECT_EQ(r.landmark[i], expected) << ToString(method) << " observation " << i;
+    }
+  }
+}
+
+SensorLog OneScanLog(int observations) {
+  SensorLog log;
+  log.start = Pose2();
+  ScanRecord scan;
+  scan.time_s = 1.0;
+  scan.var_range = 0.01;
+  scan.var_bearing = 1e-4;
+  for (int i = 0; i < observations; ++i) {
+    scan.observations.push_back(
+        {1.0 + 0.002 * i, -3.0 + 6.0 * i / observations, kUnknownId, std::nullopt, std::nullopt});
+  }
+  log.records.emplace_back(scan);
+  return log;
+}
+
+TEST(EkfFrontEnd, OneScanAddsAtMostItsLimitOfLandmarks) {
+  const SensorLog log = OneScanLog(5000);
+  EkfFrontEnd::Options options;
+  EkfFrontEnd frontend(log, options);
+  ASSERT_TRUE(frontend.Run(log).ok());
+  EXPECT_EQ(frontend.ekf().num_landmarks(), options.max_new_landmarks_per_scan);
+  int capped = 0;
+  for (const auto& d : frontend.scans()[0].decisions) capped += d.capped ? 1 : 0;
+  EXPECT_EQ(capped, 5000 - options.max_new_landmarks_per_scan);
+  ASSERT_EQ(frontend.notes().size(), 1U);
+  EXPECT_THAT(frontend.notes()[0], ::testing::HasSubstr("4900 more dropped"));
+}
+
+SensorLog OdometryLog(const Pose2& increment, const Eigen::Matrix3d& covariance) {
+  SensorLog log = OneScanLog(1);
+  OdometryRecord o;
+  o.time_s = 0.5;
+  o.increment = increment;
+  o.covariance = covariance;
+  log.records.insert(log.records.begin(), o);
+  return log;
+}
+
+TEST(EkfFrontEnd, NonFiniteStateIsAnErrorNotAnEstimate) {
+  const SensorLog log = OdometryLog(Pose2(1e308, 0, 0), 1e-4 * Eigen::Matrix3d::Identity());
+  EkfFrontEnd frontend(log, EkfFrontEnd::Options());
+  const Status s = frontend.Run(log);
+  EXPECT_EQ(s.code(), StatusCode::kSolverFailure);
+  EXPECT_THAT(s.message(), ::testing::HasSubstr("step 1 (ODOM at t = 0.5 s)"));
+  EXPECT_THAT(s.message(), ::testing::HasSubstr("not finite after the motion prediction"));
+  for (const auto& e : frontend.trajectory()) EXPECT_TRUE(e.pose.ToVector().allFinite());
+}
+
+TEST(EkfFrontEnd, NonPsdOdometryCovarianceIsRejected) {
+  Eigen::Matrix3d Q = 4e-4 * Eigen::Matrix3d::Identity();
+  Q(0, 1) = Q(1, 0) = 0.01;  // |ρ| > 1.
+  const SensorLog log = OdometryLog(Pose2(0.5, 0, 0), Q);
+  EkfFrontEnd frontend(log, EkfFrontEnd::Options());
+  EXPECT_THAT(frontend.Run(log).message(), ::testing::HasSubstr("not positive semi-definite"));
+  // A zero covariance (standing still, variance-free) is PSD and accepted.
+  const SensorLog still = OdometryLog(Pose2(), Eigen::Matrix3d::Zero());
+  EkfFrontEnd ok(still, EkfFrontEnd::Options());
+  EXPECT_TRUE(ok.Run(still).ok());
+}
+
+TEST(EkfFrontEnd, MeasurementAndVelocityNoiseAreCheckedTheSameWay) {
+  SensorLog log = OneScanLog(2);
+  std::get<ScanRecord>(log.records[0]).observations[1].covariance = Eigen::Matrix2d::Zero();
+  EkfFrontEnd a(log, EkfFrontEnd::Options());
+  EXPECT_THAT(a.Run(log).message(),
+              ::testing::HasSubstr("observation 2: measurement covariance (0 0 0 0) is not "
+                                   "positive definite"));
+  log = OneScanLog(1);
+  std::get<ScanRecord>(log.records[0]).observations[0].range = std::nan("");
+  EkfFrontEnd b(log, EkfFrontEnd::Options());
+  EXPECT_THAT(b.Run(log).message(), ::testing::HasSubstr("range, bearing (nan -3) is not finite"));
+  log = OneScanLog(1);
+  log.records.insert(log.records.begin(), VelocityRecord{0.5, 1.0, 0.0, 0.5, -1.0, 0.01});
+  EkfFrontEnd c(log, EkfFrontEnd::Options());
+  EXPECT_THAT(c.Run(log).message(), ::testing::HasSubstr("step 1 (VEL at t = 0.5 s)"));
+  EXPECT_THAT(CheckNoiseCovariance(Eigen::Matrix2d::Identity(), true, "R").message(), "");
+}
+
 }  // namespace
 }  // namespace fullslam

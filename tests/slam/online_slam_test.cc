@@ -127,5 +127,22 @@ TEST(OnlineSlam, MotionsBetweenScansAreComposedIntoOnePose) {
   EXPECT_EQ(per_motion.GraphTrajectory().size(), 14U);
 }
 
+TEST(OnlineSlam, NonPsdOdometryCovarianceIsRejectedByTheFrontEndsCheck) {
+  SensorLog log;
+  log.start = Pose2();
+  OdometryRecord o;
+  o.time_s = 0.5;
+  o.increment = Pose2(0.5, 0, 0);
+  o.covariance = 4e-4 * Eigen::Matrix3d::Identity();
+  o.covariance(0, 1) = o.covariance(1, 0) = 0.01;
+  log.records.emplace_back(o);
+  OnlineSlam slam(log, OnlineSlam::Options());
+  const Status s = slam.Run(log);
+  EXPECT_EQ(s.code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(s.message().find("step 1 (ODOM at t = 0.5 s): odometry covariance"), std::string::npos)
+      << s.message();
+  EXPECT_NE(s.message().find("not positive semi-definite"), std::string::npos);
+}
+
 }  // namespace
 }  // namespace fullslam
