@@ -22,13 +22,15 @@ if [[ ! -f $build/CMakeCache.txt ]]; then
   CC=clang CXX=clang++ cmake -S . -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
     -DFULLSLAM_FUZZ=ON -DFULLSLAM_SANITIZERS="address;undefined" -DFULLSLAM_BUILD_TOOLS=OFF > /dev/null
 fi
-targets=(graph_reader_fuzzer toro_reader_fuzzer sensor_log_fuzzer)
+targets=(graph_reader_fuzzer toro_reader_fuzzer sensor_log_fuzzer carmen_import_fuzzer)
 cmake --build "$build" --target "${targets[@]}" --parallel "$(nproc)" > "$build/fuzz-build.log"
 status=0
 for target in "${targets[@]}"; do
   corpus=$(mktemp -d)
   if [[ $target == toro_reader_fuzzer ]]; then
     cp tests/fuzz/toro_seeds/* "$corpus"/
+  elif [[ $target == carmen_import_fuzzer ]]; then
+    cp tests/fuzz/carmen_seeds/* tests/data/*.carmen "$corpus"/
   else
     cp tests/data/* data/* "$corpus"/ 2>/dev/null || true
   fi

@@ -4,32 +4,61 @@
 #include <cmath>
 #include <fstream>
 #include <functional>
+#include <istream>
 #include <map>
 
 #include <zlib.h>
 
+#include "fullslam/io/graph_io.h"
+#include "io/input_file.h"
 #include "io/text_parsing.h"
 
 namespace fullslam {
 namespace {
 
 struct Table {
+  std::string path;
   std::vector<std::vector<double>> rows;
   std::vector<std::size_t> lines;  // Source line of each row.
 };
+
+// Column `col` of row `row` as an int id (barcodes, subjects, landmarks):
+// the tables are read as doubles, and a cast would truncate 6.5 to 6 and
+// make 1e10 undefined, so anything but a whole number in int's range is an
+// error naming file, line and column.
+Status IdColumn(const Table& t, std::size_t row, std::size_t col, int* out) {
+  const double value = t.rows[row][col];
+  if (internal::WholeNumberIn(value, out)) return Status::Ok();
+  return Status::ParseError(t.path + ":" + std::to_string(t.lines[row]) + ": column " +
+                            std::to_string(col + 1) + " " + FormatDouble(value) +
+                            ": expected an integer id");
+}
+
+// Every import ends here: the log must pass the same rules as the log
+// reader and writer (sensor_log.h), so that an import never hands on (or
+// writes) a log the tool then refuses: e.g. CARMEN poses near 1e308 make
+// non-finite increments.
+Result<SensorLog> Checked(SensorLog log, const std::string& source) {
+  if (Status s = ValidateSensorLog(log); !s.ok()) {
+    return Status::ParseError(source +
+                              ": the imported log breaks the sensor-log rules: " + s.message());
+  }
+  return log;
+}
 
 // A whitespace-separated numeric table: '#' lines and blank lines skipped,
 // CR line endings and trailing blanks accepted, at least `columns` numbers
 // per row (extra columns kept).
 Result<Table> ReadTable(const std::string& path, std::size_t columns) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) return Status::IoError("cannot open '" + path + "' for reading");
+  std::ifstream in;
+  if (Status s = internal::OpenInput(path, &in); !s.ok()) return s;
   Table table;
+  table.path = path;
   std::string line;
   std::vector<std::string_view> tokens;
   std::size_t n = 0;
   while (std::getline(in, line)) {
-    ++n;
+    if (++n == 1) internal::SkipByteOrderMark(&line);
     internal::Tokenize(line, &tokens);
     if (tokens.empty() || tokens[0][0] == '#' || tokens[0][0] == '%') continue;
     if (tokens.size() < columns) {
@@ -42,13 +71,14 @@ Result<Table> ReadTable(const std::string& path, std::size_t columns) {
       const internal::NumberError e = internal::ParseDouble(tokens[k], &row[k]);
       if (e != internal::NumberError::kNone) {
         return Status::ParseError(path + ":" + std::to_string(n) + ": column " +
-                                  std::to_string(k + 1) + " '" + std::string(tokens[k]) +
-                                  "': expected " + internal::Describe(e));
+                                  std::to_string(k + 1) + " " + internal::Quote(tokens[k]) +
+                                  ": expected " + internal::Describe(e));
       }
     }
     table.rows.push_back(std::move(row));
     table.lines.push_back(n);
   }
+  if (in.bad()) return Status::IoError(path + ": read failed after line " + std::to_string(n));
   if (table.rows.empty()) return Status::ParseError(path + ": no data rows");
   return table;
 }
@@ -241,7 +271,7 @@ Result<SensorLog> ImportVictoriaPark(const std::string& dir,
                               " scans before the first input were dropped");
     }
   }
-  return log;
+  return Checked(std::move(log), dir);
 }
 
 Result<SensorLog> ImportUtias(const std::string& dir, const UtiasOptions& o, ImportReport* report) {
@@ -260,16 +290,26 @@ Result<SensorLog> ImportUtias(const std::string& dir, const UtiasOptions& o, Imp
   if (Status s = CheckTimeOrder(*odometry, robot + "_Odometry.dat"); !s.ok()) return s;
   if (Status s = CheckTimeOrder(*measurements, robot + "_Measurement.dat"); !s.ok()) return s;
   std::map<int, int> subject_of_barcode;
-  for (const auto& r : barcodes->rows) {
-    subject_of_barcode[static_cast<int>(r[1])] = static_cast<int>(r[0]);
+  for (std::size_t i = 0; i < barcodes->rows.size(); ++i) {
+    int subject = 0, barcode = 0;
+    if (Status s = IdColumn(*barcodes, i, 0, &subject); !s.ok()) return s;
+    if (Status s = IdColumn(*barcodes, i, 1, &barcode); !s.ok()) return s;
+    subject_of_barcode[barcode] = subject;
+  }
+  std::vector<int> measured_barcode(measurements->rows.size());
+  for (std::size_t i = 0; i < measurements->rows.size(); ++i) {
+    if (Status s = IdColumn(*measurements, i, 1, &measured_barcode[i]); !s.ok()) return s;
   }
   SensorLog log;
   log.name =
       "UTIAS MRCLAM robot " + std::to_string(o.robot) + ", imported by fullslam import utias";
   log.start = Pose2();
   log.start_time_s = odometry->rows.front()[0];
-  for (const auto& r : landmarks->rows) {
-    log.landmarks.emplace(static_cast<int>(r[0]), Eigen::Vector2d(r[1], r[2]));
+  for (std::size_t i = 0; i < landmarks->rows.size(); ++i) {
+    int id = 0;
+    if (Status s = IdColumn(*landmarks, i, 0, &id); !s.ok()) return s;
+    const auto& r = landmarks->rows[i];
+    log.landmarks.emplace(id, Eigen::Vector2d(r[1], r[2]));
   }
   std::vector<double> scan_times;
   std::vector<std::pair<std::size_t, std::size_t>> scan_rows;
@@ -298,7 +338,7 @@ Result<SensorLog> ImportUtias(const std::string& dir, const UtiasOptions& o, Imp
         scan.var_bearing = o.sigma_bearing * o.sigma_bearing;
         for (std::size_t i = scan_rows[s].first; i < scan_rows[s].second; ++i) {
           const auto& m = measurements->rows[i];
-          auto it = subject_of_barcode.find(static_cast<int>(m[1]));
+          auto it = subject_of_barcode.find(measured_barcode[i]);
           if (it == subject_of_barcode.end()) {
             ++unknown;
             continue;
@@ -331,7 +371,7 @@ Result<SensorLog> ImportUtias(const std::string& dir, const UtiasOptions& o, Imp
     report->notes.push_back(std::to_string(early) +
                             " observations before the first odometry row dropped");
   }
-  return log;
+  return Checked(std::move(log), robot);
 }
 
 Result<SensorLog> ImportFreiburg(const std::string& dir,
@@ -340,14 +380,17 @@ Result<SensorLog> ImportFreiburg(const std::string& dir,
   auto world = ReadTable(dir + "/world.dat", 3);
   if (!world.ok()) return world.status();
   const std::string path = dir + "/sensor_data.dat";
-  std::ifstream in(path, std::ios::binary);
-  if (!in) return Status::IoError("cannot open '" + path + "' for reading");
+  std::ifstream in;
+  if (Status s = internal::OpenInput(path, &in); !s.ok()) return s;
   SensorLog log;
   log.name = "Freiburg EKF-SLAM simulation, imported by fullslam import freiburg";
   log.start = Pose2();
   log.start_time_s = 0.0;
-  for (const auto& r : world->rows)
-    log.landmarks.emplace(static_cast<int>(r[0]), Eigen::Vector2d(r[1], r[2]));
+  for (std::size_t i = 0; i < world->rows.size(); ++i) {
+    int id = 0;
+    if (Status s = IdColumn(*world, i, 0, &id); !s.ok()) return s;
+    log.landmarks.emplace(id, Eigen::Vector2d(world->rows[i][1], world->rows[i][2]));
+  }
   Eigen::Matrix3d covariance =
       Eigen::Vector3d(
           o.sigma_xy * o.sigma_xy, o.sigma_xy * o.sigma_xy, o.sigma_theta * o.sigma_theta)
@@ -357,7 +400,7 @@ Result<SensorLog> ImportFreiburg(const std::string& dir,
   std::size_t n = 0, step = 0, negative = 0;
   ScanRecord* scan = nullptr;
   while (std::getline(in, line)) {
-    ++n;
+    if (++n == 1) internal::SkipByteOrderMark(&line);
     internal::Tokenize(line, &tokens);
     if (tokens.empty()) continue;
     double v[3];
@@ -370,8 +413,8 @@ Result<SensorLog> ImportFreiburg(const std::string& dir,
       for (std::size_t k = 0; k < 3; ++k) {
         if (internal::ParseDouble(tokens[first + k], &v[k]) != internal::NumberError::kNone) {
           return Status::ParseError(path + ":" + std::to_string(n) + ": token " +
-                                    std::to_string(first + k + 1) + " '" +
-                                    std::string(tokens[first + k]) + "': expected a number");
+                                    std::to_string(first + k + 1) + " " +
+                                    internal::Quote(tokens[first + k]) + ": expected a number");
         }
       }
       return Status::Ok();
@@ -413,16 +456,17 @@ Result<SensorLog> ImportFreiburg(const std::string& dir,
       obs.true_id = id;
       scan->observations.push_back(obs);
     } else {
-      return Status::ParseError(path + ":" + std::to_string(n) + ": unknown record '" +
-                                std::string(tokens[0]) + "'; expected ODOMETRY or SENSOR");
+      return Status::ParseError(path + ":" + std::to_string(n) + ": unknown record " +
+                                internal::Quote(tokens[0]) + "; expected ODOMETRY or SENSOR");
     }
   }
+  if (in.bad()) return Status::IoError(path + ": read failed after line " + std::to_string(n));
   if (report != nullptr) {
     report->notes.push_back(std::to_string(step) + " steps, " +
                             std::to_string(log.NumObservations()) + " observations of " +
                             std::to_string(log.landmarks.size()) + " landmarks");
   }
-  return log;
+  return Checked(std::move(log), path);
 }
 
 namespace {
@@ -483,15 +527,17 @@ class CarmenLine {
   Status Number(std::size_t i, double* out) const {
     const internal::NumberError e = internal::ParseDouble(tokens_[i], out);
     if (e == internal::NumberError::kNone) return Status::Ok();
-    return Fail("token " + std::to_string(i + 1) + " '" + std::string(tokens_[i]) + "': expected " +
-                internal::Describe(e) + " (" + std::string(tokens_[0]) + ")");
+    return Fail("token " + std::to_string(i + 1) + " " + internal::Quote(tokens_[i]) +
+                ": expected " + internal::Describe(e) + " (" + std::string(tokens_[0]) + ")");
   }
 
   // ODOM x y theta tv rv accel timestamp host logger_timestamp. `previous`
   // is the message before it, if any (an ODOM right after a FLASER may be
-  // an anchor).
+  // an anchor). The fields are found by position, so a line with more or
+  // fewer tokens than its layout is refused: read anyway, its pose and
+  // stamp would come from the wrong fields.
   Status Odometry(const CarmenMessage* previous, CarmenMessage* m) const {
-    if (tokens_.size() < 10) {
+    if (tokens_.size() != 10) {
       return Fail("ODOM needs 9 values, found " + std::to_string(tokens_.size() - 1) +
                   "; expected 'ODOM x y theta tv rv accel timestamp host logger_timestamp'");
     }
@@ -513,14 +559,19 @@ class CarmenLine {
   }
 
   // FLASER n r1..rn x y theta odom_x odom_y odom_theta timestamp host
-  // logger_timestamp; readings at or beyond max_range are no return.
+  // logger_timestamp; readings at or beyond max_range are no return. The
+  // pose and stamps follow the n readings, so the line must hold exactly
+  // n + 10 values: a line announcing 5 beams but carrying 180 readings would
+  // otherwise be a 5-beam scan posed at range readings.
   Status Laser(double max_range, CarmenMessage* m) const {
     std::size_t beams = 0;
     if (tokens_.size() < 2 || !internal::ParseInteger(tokens_[1], &beams) || beams < 2 ||
         beams > 100000) {
-      return Fail("FLASER: expected a beam count >= 2 as token 2");
+      return Fail("FLASER: token 2 " +
+                  (tokens_.size() < 2 ? std::string("(missing)") : internal::Quote(tokens_[1])) +
+                  ": expected a beam count in [2, 100000]");
     }
-    if (tokens_.size() < beams + 11) {
+    if (tokens_.size() != beams + 11) {
       return Fail("FLASER with " + std::to_string(beams) + " beams needs " +
                   std::to_string(beams + 10) + " values, found " +
                   std::to_string(tokens_.size() - 1) +
@@ -552,18 +603,21 @@ class CarmenLine {
 
 // Reads the ODOM and FLASER messages in file order; counts every other
 // line by its tag in *skipped.
+// Gives the next line (without its '\n'); false at the end, with *error
+// set on a read error.
+using LineSource = std::function<bool(std::string* line, bool* error)>;
+
 Status ReadCarmenMessages(const std::string& path,
+                          const LineSource& next,
                           const CarmenOptions& options,
                           std::vector<CarmenMessage>* messages,
                           std::map<std::string, int>* skipped) {
-  GzLines in(path);
-  if (!in.ok()) return Status::IoError("cannot open '" + path + "' for reading");
   std::string line;
   std::vector<std::string_view> tokens;
   std::size_t n = 0;
   bool error = false;
-  while (in.Next(&line, &error)) {
-    ++n;
+  while (next(&line, &error)) {
+    if (++n == 1) internal::SkipByteOrderMark(&line);
     internal::Tokenize(line, &tokens);
     if (tokens.empty()) continue;
     const CarmenLine parse(path, n, tokens);
@@ -575,7 +629,8 @@ Status ReadCarmenMessages(const std::string& path,
     } else if (tag == "FLASER") {
       if (Status s = parse.Laser(options.max_range, &m); !s.ok()) return s;
     } else {
-      ++(*skipped)[tag[0] == '#' ? std::string("comment") : std::string(tag)];
+      // Counted by tag for the report; a tag is kept short there too.
+      ++(*skipped)[tag[0] == '#' ? std::string("comment") : std::string(tag.substr(0, 64))];
       continue;
     }
     messages->push_back(std::move(m));
@@ -653,14 +708,17 @@ LaserScanRecord CarmenLaserScan(const CarmenMessage& m, const CarmenOptions& opt
 
 }  // namespace
 
-Result<SensorLog> ImportCarmen(const std::string& path,
-                               const CarmenOptions& options,
-                               ImportReport* report) {
+namespace {
+
+Result<SensorLog> ImportCarmenLines(const std::string& path,
+                                    const LineSource& next,
+                                    const CarmenOptions& options,
+                                    ImportReport* report) {
   ImportReport unused;
   if (report == nullptr) report = &unused;
   std::vector<CarmenMessage> messages;
   std::map<std::string, int> skipped;
-  if (Status s = ReadCarmenMessages(path, options, &messages, &skipped); !s.ok()) return s;
+  if (Status s = ReadCarmenMessages(path, next, options, &messages, &skipped); !s.ok()) return s;
   const auto first_laser = std::find_if(
       messages.begin(), messages.end(), [](const CarmenMessage& m) { return m.laser; });
   if (first_laser == messages.end()) return Status::ParseError(path + ": no FLASER message");
@@ -712,7 +770,35 @@ Result<SensorLog> ImportCarmen(const std::string& path,
   for (const auto& [tag, count] : skipped) {
     report->notes.push_back("skipped " + std::to_string(count) + " " + tag + " lines");
   }
-  return log;
+  return Checked(std::move(log), path);
+}
+
+}  // namespace
+
+Result<SensorLog> ImportCarmen(const std::string& path,
+                               const CarmenOptions& options,
+                               ImportReport* report) {
+  // zlib opens a directory and then fails to read it: probe first.
+  if (Status s = internal::ProbeInput(path); !s.ok()) return s;
+  GzLines in(path);
+  if (!in.ok()) return Status::IoError("cannot open '" + path + "' for reading");
+  return ImportCarmenLines(
+      path,
+      [&in](std::string* line, bool* error) { return in.Next(line, error); },
+      options,
+      report);
+}
+
+Result<SensorLog> ImportCarmen(std::istream& in,
+                               const std::string& name,
+                               const CarmenOptions& options,
+                               ImportReport* report) {
+  const LineSource next = [&in](std::string* line, bool* error) {
+    if (std::getline(in, *line)) return true;
+    *error = in.bad();
+    return false;
+  };
+  return ImportCarmenLines(name, next, options, report);
 }
 
 }  // namespace fullslam

@@ -17,6 +17,8 @@
 #include "fullslam/io/graph_io.h"
 
 #include "fullslam/graph/custom_factor.h"
+#include "io/graph_rules.h"
+#include "io/input_file.h"
 #include "io/text_parsing.h"
 
 namespace fullslam {
@@ -76,8 +78,8 @@ class Parser {
     return Status::ParseError(name_ + ":" + std::to_string(line_) + ": " + what);
   }
   Status TokenError(std::size_t index, const std::string& expected) const {
-    return Error("token " + std::to_string(index + 1) + " '" + std::string(tokens_[index]) +
-                 "': expected " + expected + " (" + std::string(tokens_[0]) + ")");
+    return Error("token " + std::to_string(index + 1) + " " + internal::Quote(tokens_[index]) +
+                 ": expected " + expected + " (" + std::string(tokens_[0]) + ")");
   }
   Status ExpectCount(std::size_t count, const char* layout) const {
     if (tokens_.size() == count) return Status::Ok();
@@ -86,11 +88,32 @@ class Parser {
                    " values, found " + std::to_string(tokens_.size() - 1) + "; expected '" +
                    layout + "'");
     }
-    return Error("unexpected extra token " + std::to_string(count + 1) + " '" +
-                 std::string(tokens_[count]) + "' after " + layout);
+    return Error("unexpected extra token " + std::to_string(count + 1) + " " +
+                 internal::Quote(tokens_[count]) + " after " + layout);
   }
+  // Ids are read into Key itself: an id Key cannot hold is an error, never
+  // wrapped (from_chars range-checks).
   Status ParseId(std::size_t index, Key* out) const {
-    if (!internal::ParseInteger(tokens_[index], out)) return TokenError(index, "an integer id");
+    switch (internal::ParseIntegerToken(tokens_[index], out)) {
+      case internal::NumberError::kNone:
+        return Status::Ok();
+      case internal::NumberError::kOutOfRange:
+        return TokenError(index, "an integer id in the 64-bit signed range");
+      default:
+        return TokenError(index, "an integer id");
+    }
+  }
+  // PARAMS_SE3OFFSET ids, defined and referred to: Factor::offset_id and
+  // Graph's offsets are int, so the range is checked before any narrowing
+  // (EDGE_SE3_TRACKXYZ's offset 4294967296 once became 0).
+  Status ParseOffsetId(std::size_t index, int* out) const {
+    Key id = 0;
+    if (Status s = ParseId(index, &id); !s.ok()) return s;
+    if (!internal::IsValidSe3OffsetId(id)) {
+      return TokenError(index,
+                        "a parameter id in [0, " + std::to_string(internal::kMaxSe3OffsetId) + "]");
+    }
+    *out = static_cast<int>(id);
     return Status::Ok();
   }
   Status ParseNumber(std::size_t index, double* out) const {
@@ -123,10 +146,8 @@ class Parser {
   }
   template <int N>
   Status CheckPositiveDefinite(const Eigen::Matrix<double, N, N>& m, const char* what) const {
-    Eigen::LLT<Eigen::Matrix<double, N, N>> llt(m);
-    if (llt.info() != Eigen::Success || !(m.diagonal().minCoeff() > 0.0)) {
+    if (!internal::IsPositiveDefinite(m))
       return Error(std::string(what) + " is not positive definite");
-    }
     return Status::Ok();
   }
   template <int N>
@@ -143,7 +164,7 @@ class Parser {
     Status s = ParseNumbers(first, 4, c);
     if (!s.ok()) return s;
     const double norm = std::sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2] + c[3] * c[3]);
-    if (!(norm > 1e-12) || !std::isfinite(norm)) {
+    if (!internal::IsUsableQuaternionNorm(norm)) {
       return TokenError(first, "a quaternion qx qy qz qw of non-zero norm");
     }
     // Normalise, but leave a quaternion that is unit to rounding as it is,
@@ -175,12 +196,7 @@ class Parser {
   // Adds `f` after checking its information matrix (read from the line's
   // tokens starting at `info_token`) is symmetric positive definite.
   Status AddFactor(const Factor& f, std::size_t info_token) {
-    // (Pose–point factors may share an id before the point ids are moved to
-    // their own space; only same-kind edges can be self-edges.)
-    const bool same_kind = f.type == FactorType::kBetweenPose2 ||
-                           f.type == FactorType::kBetweenPose3 ||
-                           f.type == FactorType::kBetweenPoint2;
-    if (same_kind && f.keys[0] == f.keys[1]) {
+    if (internal::IsSelfEdge(f)) {
       if (options_.skip_self_edges) {
         ++doc_.skipped_self_edges;
         return Status::Ok();
@@ -188,9 +204,7 @@ class Parser {
       return Error("an edge from vertex " + std::to_string(f.keys[0]) +
                    " to itself; expected two different vertices (or pass --skip-self-edges)");
     }
-    const Eigen::MatrixXd information = f.Information();
-    Eigen::LLT<Eigen::MatrixXd> llt(information);
-    if (llt.info() != Eigen::Success || !(information.diagonal().minCoeff() > 0.0)) {
+    if (!internal::IsPositiveDefinite(f.Information())) {
       return Error("information matrix (from token " + std::to_string(info_token + 1) +
                    ") is not positive definite; expected a symmetric positive definite " +
                    std::to_string(f.dim) + "x" + std::to_string(f.dim) + " upper triangle (" +
@@ -202,7 +216,9 @@ class Parser {
     // The files do not say what an edge is: a pose–pose edge between
     // consecutive ids is odometry, any other a loop closure (graph_io.h).
     if (f.type == FactorType::kBetweenPose2 || f.type == FactorType::kBetweenPose3) {
-      const bool consecutive = f.keys[1] - f.keys[0] == 1 || f.keys[0] - f.keys[1] == 1;
+      // (Compared without subtracting: ids at the ends of Key's range would overflow.)
+      const Key a = f.keys[0], b = f.keys[1];
+      const bool consecutive = (a < b && b - 1 == a) || (b < a && a - 1 == b);
       doc_.graph.mutable_factors()[k].role =
           consecutive ? FactorRole::kOdometry : FactorRole::kLoopClosure;
     }
@@ -440,24 +456,23 @@ Status Parser::ParseEdgePoint2(const char* tag) {
 
 Status Parser::ParseEdgeTrackXyz() {
   Status s = ExpectCount(13, "EDGE_SE3_TRACKXYZ i l offset_id x y z + 6 information entries");
-  Key i = 0, l = 0, offset = 0;
+  Key i = 0, l = 0;
+  int offset = 0;
   double z[3];
   Eigen::Matrix3d information;
   if (s.ok()) s = ParseId(1, &i);
   if (s.ok()) s = ParseId(2, &l);
-  if (s.ok()) s = ParseId(3, &offset);
+  if (s.ok()) s = ParseOffsetId(3, &offset);
   if (s.ok()) s = ParseNumbers(4, 3, z);
   if (s.ok()) s = ParseUpperTriangle<3>(7, &information);
   if (!s.ok()) return s;
-  if (offsets_defined_.count(static_cast<int>(offset)) == 0) {
+  if (offsets_defined_.count(offset) == 0) {
     return TokenError(3, "the id of a PARAMS_SE3OFFSET defined above");
   }
   Mentions(i, VariableType::kPose3);
   Mentions(l, VariableType::kPoint3, 1);
-  return AddFactor(
-      Factor::PosePoint3(
-          i, l, Eigen::Vector3d(z[0], z[1], z[2]), information, static_cast<int>(offset)),
-      6);
+  return AddFactor(Factor::PosePoint3(i, l, Eigen::Vector3d(z[0], z[1], z[2]), information, offset),
+                   6);
 }
 
 Status Parser::ParseBearingRange() {
@@ -569,18 +584,17 @@ Status Parser::ParseFix() {
 
 Status Parser::ParseParams() {
   Status s = ExpectCount(9, "PARAMS_SE3OFFSET id x y z qx qy qz qw");
-  Key id = 0;
+  int id = 0;
   double t[3];
   Eigen::Quaterniond q;
-  if (s.ok()) s = ParseId(1, &id);
+  if (s.ok()) s = ParseOffsetId(1, &id);
   if (s.ok()) s = ParseNumbers(2, 3, t);
   if (s.ok()) s = ParseQuaternion(5, &q);
   if (!s.ok()) return s;
-  if (id < 0 || id > 1000000) return TokenError(1, "a parameter id in [0, 1000000]");
-  if (!offsets_defined_.insert(static_cast<int>(id)).second) {
+  if (!offsets_defined_.insert(id).second) {
     return TokenError(1, "a PARAMS_SE3OFFSET id not defined before");
   }
-  doc_.graph.SetSe3Offset(static_cast<int>(id), Pose3(q, Eigen::Vector3d(t[0], t[1], t[2])));
+  doc_.graph.SetSe3Offset(id, Pose3(q, Eigen::Vector3d(t[0], t[1], t[2])));
   doc_.lines.push_back({GraphDocument::LineKind::kParams, static_cast<std::size_t>(id)});
   return Status::Ok();
 }
@@ -653,7 +667,7 @@ Status Parser::ParseLine(std::string_view raw, std::size_t line_number) {
     ++doc_.skipped_unknown;
     return Status::Ok();
   } else {
-    return Error("unknown tag '" + std::string(tag) + "'; expected one of " + kKnownTags +
+    return Error("unknown tag " + internal::Quote(tag) + "; expected one of " + kKnownTags +
                  " (or pass --skip-unknown)");
   }
   if (s.ok()) ++doc_.tag_counts[std::string(tag)];
@@ -807,7 +821,7 @@ Result<GraphDocument> ReadGraph(std::istream& in,
   std::string line;
   std::size_t line_number = 0;
   while (std::getline(in, line)) {
-    ++line_number;
+    if (++line_number == 1) internal::SkipByteOrderMark(&line);
     Status s = parser.ParseLine(line, line_number);
     if (!s.ok()) return s;
   }
@@ -818,14 +832,13 @@ Result<GraphDocument> ReadGraph(std::istream& in,
 }
 
 Result<GraphDocument> ReadGraphFile(const std::string& path, const GraphReadOptions& options) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) return Status::IoError("cannot open '" + path + "' for reading");
-  // A size hint lets the reader reserve once instead of growing (and
-  // copying) its arrays; unused capacity is never touched.
-  in.seekg(0, std::ios::end);
-  const auto size = static_cast<std::size_t>(std::max<std::streamoff>(0, in.tellg()));
-  in.seekg(0, std::ios::beg);
-  return ReadGraph(in, path, options, size / 40 + 16);
+  std::ifstream in;
+  std::uintmax_t size = 0;
+  if (Status s = internal::OpenInput(path, &in, &size); !s.ok()) return s;
+  // A regular file's size lets the reader reserve once instead of growing
+  // (and copying) its arrays; unused capacity is never touched. Other
+  // inputs (a FIFO) have no size: they grow as they are read.
+  return ReadGraph(in, path, options, static_cast<std::size_t>(size / 40 + 16));
 }
 
 }  // namespace fullslam

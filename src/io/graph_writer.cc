@@ -1,11 +1,13 @@
 // Writer for g2o files (graph_io.h).
 #include <algorithm>
 #include <charconv>
+#include <cmath>
 #include <ostream>
 
 #include "fullslam/common/check.h"
 #include "fullslam/io/atomic_file.h"
 #include "fullslam/io/graph_io.h"
+#include "io/graph_rules.h"
 
 namespace fullslam {
 
@@ -132,6 +134,117 @@ void WriteFactor(const Factor& f, LineWriter* w) {
   w->End();
 }
 
+// The checks below are the reader's rules (graph_rules.h) applied to what
+// is about to be written: a graph the reader would refuse is refused here,
+// before the first line, naming the record and the field.
+const char* VariableTag(VariableType type) {
+  switch (type) {
+    case VariableType::kPose2:
+      return "VERTEX_SE2";
+    case VariableType::kPose3:
+      return "VERTEX_SE3:QUAT";
+    case VariableType::kPoint2:
+      return "VERTEX_XY";
+    case VariableType::kPoint3:
+      return "VERTEX_TRACKXYZ";
+  }
+  return "VERTEX";
+}
+
+bool AllFinite(const double* values, int n) {
+  for (int i = 0; i < n; ++i) {
+    if (!std::isfinite(values[i])) return false;
+  }
+  return true;
+}
+
+Status ValidateVariable(const Variable& v) {
+  const std::string what = std::string(VariableTag(v.type)) + " " + std::to_string(v.id) + ": ";
+  if (!AllFinite(v.value.data(), AmbientSize(v.type))) {
+    return Status::InvalidArgument(what + "the value is not finite");
+  }
+  if (v.type == VariableType::kPose3 &&
+      !internal::IsUsableQuaternionNorm(
+          Eigen::Vector4d(v.value[3], v.value[4], v.value[5], v.value[6]).norm())) {
+    return Status::InvalidArgument(what + "the quaternion has no usable norm");
+  }
+  return Status::Ok();
+}
+
+Status ValidateFactor(const Graph& graph, std::size_t index, const Factor& f) {
+  const std::string what = "factor " + std::to_string(index) + " (" + std::to_string(f.keys[0]) +
+                           (f.num_keys() > 1 ? " -> " + std::to_string(f.keys[1]) : "") + "): ";
+  if (f.type == FactorType::kCustom) {
+    return Status::InvalidArgument(what + "a custom factor: the g2o format has no line for it");
+  }
+  if (!AllFinite(f.measurement.data(), static_cast<int>(f.measurement.size()))) {
+    return Status::InvalidArgument(what + "the measurement is not finite");
+  }
+  if (!internal::IsPositiveDefinite(f.Information())) {
+    return Status::InvalidArgument(
+        what + "the information matrix is not finite and symmetric positive definite");
+  }
+  if (internal::IsSelfEdge(f)) {
+    return Status::InvalidArgument(what + "an edge from a vertex to itself");
+  }
+  if (f.type == FactorType::kPosePoint3 &&
+      (!internal::IsValidSe3OffsetId(f.offset_id) || graph.se3_offsets().count(f.offset_id) == 0)) {
+    return Status::InvalidArgument(what + "offset id " + std::to_string(f.offset_id) +
+                                   " is not a PARAMS_SE3OFFSET id of the graph");
+  }
+  return Status::Ok();
+}
+
+Status ValidateParams(int id, const Pose3& p) {
+  const std::string what = "PARAMS_SE3OFFSET " + std::to_string(id) + ": ";
+  if (!internal::IsValidSe3OffsetId(id)) {
+    return Status::InvalidArgument(what + "the id is outside [0, " +
+                                   std::to_string(internal::kMaxSe3OffsetId) + "]");
+  }
+  const Eigen::Vector4d q = p.rotation().coeffs();
+  if (!p.translation().allFinite() || !internal::IsUsableQuaternionNorm(q.norm())) {
+    return Status::InvalidArgument(what + "the offset is not finite");
+  }
+  return Status::Ok();
+}
+
+// A verbatim line is a comment or blank line the reader kept: anything else
+// (or a line break inside it) would read back as something else.
+Status ValidateVerbatim(std::size_t index, const std::string& text) {
+  const std::size_t first = text.find_first_not_of(" \t\r\v\f");
+  const bool comment_or_blank = first == std::string::npos || text[first] == '#';
+  if (!comment_or_blank || text.find('\n') != std::string::npos) {
+    return Status::InvalidArgument("verbatim line " + std::to_string(index) +
+                                   ": neither a comment nor a blank line");
+  }
+  return Status::Ok();
+}
+
+Status ValidateDocument(const GraphDocument& doc) {
+  const Graph& graph = doc.graph;
+  for (const auto& v : graph.variables()) {
+    if (Status s = ValidateVariable(v); !s.ok()) return s;
+  }
+  for (std::size_t i = 0; i < graph.factors().size(); ++i) {
+    if (Status s = ValidateFactor(graph, i, graph.factors()[i]); !s.ok()) return s;
+  }
+  for (const auto& [id, offset] : graph.se3_offsets()) {
+    if (Status s = ValidateParams(id, offset); !s.ok()) return s;
+  }
+  for (const auto& line : doc.lines) {
+    if (line.kind == GraphDocument::LineKind::kVerbatim) {
+      if (Status s = ValidateVerbatim(line.index, doc.verbatim[line.index]); !s.ok()) return s;
+    } else if (line.kind == GraphDocument::LineKind::kFix) {
+      for (Key id : doc.fix_lines[line.index]) {
+        if (!graph.HasVariable(id)) {
+          return Status::InvalidArgument("FIX " + std::to_string(id) + ": no such vertex");
+        }
+      }
+    }
+  }
+  return Status::Ok();
+}
+
 }  // namespace
 
 GraphDocument DocumentFromGraph(Graph graph) {
@@ -163,13 +276,7 @@ GraphDocument DocumentFromGraph(Graph graph) {
 Status WriteG2o(const GraphDocument& doc, std::ostream& out) {
   const Graph& graph = doc.graph;
   // Checked before the first line, so a refused graph writes nothing.
-  for (const auto& line : doc.lines) {
-    if (line.kind == GraphDocument::LineKind::kFactor &&
-        graph.factors()[line.index].type == FactorType::kCustom) {
-      return Status::InvalidArgument("factor " + std::to_string(line.index) +
-                                     " is a custom factor: the g2o format has no line for it");
-    }
-  }
+  if (Status s = ValidateDocument(doc); !s.ok()) return s;
   LineWriter w(out);
   std::vector<char> has_line(graph.variables().size(), 0);
   for (const auto& line : doc.lines) {
@@ -214,6 +321,10 @@ Status WriteG2o(const GraphDocument& doc, std::ostream& out) {
 }
 
 Status WriteG2oFile(const GraphDocument& document, const std::string& path) {
+  // Validated before the temporary file exists, so a refused graph leaves nothing behind.
+  if (Status s = ValidateDocument(document); !s.ok()) {
+    return Status::InvalidArgument("writing '" + path + "': " + s.message());
+  }
   AtomicFile file;
   Status s = file.Open(path);
   if (!s.ok()) return s;

@@ -2,6 +2,7 @@
 #include "fullslam/io/sensor_log.h"
 
 #include <algorithm>
+#include <cmath>
 #include <fstream>
 #include <istream>
 #include <ostream>
@@ -9,6 +10,7 @@
 
 #include "fullslam/io/atomic_file.h"
 #include "fullslam/io/graph_io.h"
+#include "io/input_file.h"
 #include "io/text_parsing.h"
 
 namespace fullslam {
@@ -53,6 +55,180 @@ std::size_t SensorLog::NumMotions() const {
 
 namespace {
 
+// The rules each record must follow, shared by the reader (which prefixes
+// file:line) and the writer (which checks the whole log before writing a
+// byte): one rule set, so that the tool never writes a log it then refuses.
+// Each error names the record and the field.
+std::string Field(const char* record, const char* field, double value) {
+  return std::string(record) + " " + field + " " + FormatDouble(value);
+}
+
+Status Require(bool ok, const char* record, const char* field, double value, const char* what) {
+  if (ok) return Status::Ok();
+  return Status::InvalidArgument(Field(record, field, value) + ": expected " + what);
+}
+
+Status Finite(const char* record, const char* field, double value) {
+  return Require(std::isfinite(value), record, field, value, "a finite number");
+}
+
+// Finite and >= 0 (a variance may be 0: an exact input), or > 0.
+Status NonNegative(const char* record, const char* field, double value) {
+  return Require(
+      std::isfinite(value) && value >= 0.0, record, field, value, "a finite non-negative value");
+}
+
+Status Positive(const char* record, const char* field, double value) {
+  return Require(
+      std::isfinite(value) && value > 0.0, record, field, value, "a finite positive value");
+}
+
+Status FinitePose(const char* record, const Pose2& pose) {
+  Status s = Finite(record, "x", pose.x());
+  if (s.ok()) s = Finite(record, "y", pose.y());
+  if (s.ok()) s = Finite(record, "theta", pose.theta());
+  return s;
+}
+
+}  // namespace
+
+Status ValidateStart(double time_s, const Pose2& pose) {
+  Status s = Finite("START", "t", time_s);
+  return s.ok() ? FinitePose("START", pose) : s;
+}
+
+Status ValidateLandmark(int id, const Eigen::Vector2d& position) {
+  if (id < 0) {
+    return Status::InvalidArgument("LANDMARK id " + std::to_string(id) + ": expected an id >= 0");
+  }
+  Status s = Finite("LANDMARK", "x", position.x());
+  return s.ok() ? Finite("LANDMARK", "y", position.y()) : s;
+}
+
+Status ValidateRecord(const TruthRecord& r) {
+  Status s = Finite("TRUTH", "t", r.time_s);
+  return s.ok() ? FinitePose("TRUTH", r.pose) : s;
+}
+
+Status ValidateRecord(const PositionRecord& r) {
+  Status s = Finite("POSITION", "t", r.time_s);
+  if (s.ok()) s = Finite("POSITION", "x", r.position.x());
+  if (s.ok()) s = Finite("POSITION", "y", r.position.y());
+  return s;
+}
+
+Status ValidateRecord(const OdometryRecord& r) {
+  Status s = Finite("ODOM", "t", r.time_s);
+  if (s.ok()) s = FinitePose("ODOM", r.increment);
+  if (s.ok() && !r.covariance.allFinite()) {
+    return Status::InvalidArgument("ODOM covariance: expected finite entries");
+  }
+  // Written as its upper triangle; a negative variance is no covariance.
+  if (s.ok() && !(r.covariance.diagonal().minCoeff() >= 0.0)) {
+    return Status::InvalidArgument("ODOM covariance has a negative variance");
+  }
+  return s;
+}
+
+Status ValidateRecord(const VelocityRecord& r) {
+  Status s = Finite("VEL", "t", r.time_s);
+  if (s.ok()) s = Finite("VEL", "v", r.v);
+  if (s.ok()) s = Finite("VEL", "omega", r.omega);
+  if (s.ok()) s = NonNegative("VEL", "dt", r.dt_s);
+  if (s.ok()) s = NonNegative("VEL", "var_v", r.var_v);
+  if (s.ok()) s = NonNegative("VEL", "var_omega", r.var_omega);
+  return s;
+}
+
+Status ValidateObservation(const Observation& obs) {
+  Status s = NonNegative("OBS", "range", obs.range);
+  if (s.ok()) s = Finite("OBS", "bearing", obs.bearing_rad);
+  if (s.ok() && obs.true_id < kFalseDetection && obs.true_id != kUnknownId) {
+    return Status::InvalidArgument("OBS id " + std::to_string(obs.true_id) +
+                                   ": expected a landmark id >= 0, -1 (false detection) or "
+                                   "unknown");
+  }
+  if (s.ok() && obs.descriptor) s = Finite("OBS", "descriptor", *obs.descriptor);
+  if (s.ok() && obs.covariance) {
+    const Eigen::Matrix2d& c = *obs.covariance;
+    // Positive definite: both leading minors positive (and finite).
+    if (!(c.allFinite() && c(0, 0) > 0.0 && c(0, 0) * c(1, 1) - c(0, 1) * c(0, 1) > 0.0)) {
+      return Status::InvalidArgument("OBS covariance (" + FormatDouble(c(0, 0)) + " " +
+                                     FormatDouble(c(0, 1)) + " " + FormatDouble(c(1, 1)) +
+                                     ") is not positive definite");
+    }
+  }
+  return s;
+}
+
+// The scan's own fields; its observations are checked one by one.
+Status ValidateScanHeader(const ScanRecord& r) {
+  Status s = Finite("SCAN", "t", r.time_s);
+  if (s.ok()) s = Positive("SCAN", "var_range", r.var_range);
+  if (s.ok()) s = Positive("SCAN", "var_bearing", r.var_bearing);
+  return s;
+}
+
+Status ValidateRecord(const ScanRecord& r) {
+  Status s = ValidateScanHeader(r);
+  for (std::size_t i = 0; s.ok() && i < r.observations.size(); ++i) {
+    s = ValidateObservation(r.observations[i]);
+  }
+  return s;
+}
+
+// The laser's own fields, without the readings.
+Status ValidateLaserHeader(const LaserScanRecord& r) {
+  Status s = Finite("LASER", "t", r.time_s);
+  if (s.ok()) s = Finite("LASER", "angle_min", r.angle_min_rad);
+  if (s.ok()) s = Positive("LASER", "angle_increment", r.angle_increment_rad);
+  if (s.ok()) s = Positive("LASER", "max_range", r.max_range);
+  if (s.ok()) s = Positive("LASER", "var_range", r.var_range);
+  if (!s.ok()) return s;
+  const std::size_t n = r.ranges.size();
+  if (n > 0 && !(static_cast<double>(n - 1) * r.angle_increment_rad <= 2 * kPi + 1e-9)) {
+    return Status::InvalidArgument("LASER beams span more than a full turn (" + std::to_string(n) +
+                                   " beams of " + FormatDouble(r.angle_increment_rad) + " rad)");
+  }
+  return Status::Ok();
+}
+
+// Reading k (0-based): within [0, max_range], or +inf for no return.
+Status ValidateLaserReading(const LaserScanRecord& r, std::size_t k) {
+  const double range = r.ranges[k];
+  if (range == std::numeric_limits<double>::infinity()) return Status::Ok();
+  if (!(range >= 0.0 && range <= r.max_range)) {
+    return Status::InvalidArgument("LASER reading " + std::to_string(k + 1) + " " +
+                                   FormatDouble(range) + ": expected a range in [0, max_range " +
+                                   FormatDouble(r.max_range) + "] (write '-' for no return)");
+  }
+  return Status::Ok();
+}
+
+Status ValidateRecord(const LaserScanRecord& r) {
+  Status s = ValidateLaserHeader(r);
+  for (std::size_t k = 0; s.ok() && k < r.ranges.size(); ++k) s = ValidateLaserReading(r, k);
+  return s;
+}
+
+Status ValidateRecord(const LogRecord& record) {
+  return std::visit([](const auto& r) { return ValidateRecord(r); }, record);
+}
+
+namespace {
+
+// Times never go backwards: one rule for the reader and the writer.
+Status CheckTimeOrder(double t, double* last) {
+  if (t < *last) {
+    return Status::InvalidArgument("time goes backwards: " + FormatDouble(t) + " s after " +
+                                   FormatDouble(*last) + " s");
+  }
+  *last = t;
+  return Status::Ok();
+}
+
+constexpr double kBeforeAnyTime = -1e300;
+
 class LogParser {
  public:
   explicit LogParser(std::string name) : name_(std::move(name)) {}
@@ -64,16 +240,21 @@ class LogParser {
   Status Error(const std::string& what) const {
     return Status::ParseError(name_ + ":" + std::to_string(line_) + ": " + what);
   }
+  // A rule's verdict (InvalidArgument, no place) as an error at this line.
+  Status AtLine(const Status& s) const { return s.ok() ? s : Error(s.message()); }
   Status Count(std::size_t n, const char* layout) const {
     if (tokens_.size() == n) return Status::Ok();
     return Error(std::string(tokens_[0]) + " needs " + std::to_string(n - 1) + " values, found " +
                  std::to_string(tokens_.size() - 1) + "; expected '" + layout + "'");
   }
+  Status TokenError(std::size_t i, const std::string& expected) const {
+    return Error("token " + std::to_string(i + 1) + " " + internal::Quote(tokens_[i]) +
+                 ": expected " + expected + " (" + std::string(tokens_[0]) + ")");
+  }
   Status Number(std::size_t i, double* out) const {
     const internal::NumberError e = internal::ParseDouble(tokens_[i], out);
     if (e == internal::NumberError::kNone) return Status::Ok();
-    return Error("token " + std::to_string(i + 1) + " '" + std::string(tokens_[i]) +
-                 "': expected " + internal::Describe(e) + " (" + std::string(tokens_[0]) + ")");
+    return TokenError(i, internal::Describe(e));
   }
   Status Numbers(std::size_t first, int n, double* out) const {
     for (int k = 0; k < n; ++k) {
@@ -82,18 +263,19 @@ class LogParser {
     }
     return Status::Ok();
   }
-  Status NonNegative(std::size_t i, double value) const {
-    if (value >= 0.0) return Status::Ok();
-    return Error("token " + std::to_string(i + 1) + " '" + std::string(tokens_[i]) +
-                 "': expected a non-negative value (" + std::string(tokens_[0]) + ")");
+  // A count of things on this or the next lines (LASER beams, SCAN OBS).
+  Status CountToken(std::size_t i, std::size_t* out, const char* what) const {
+    if (internal::ParseInteger(tokens_[i], out)) return Status::Ok();
+    return TokenError(i, std::string("a count of ") + what);
   }
-  Status Time(double t) {
-    if (t < last_time_) {
-      return Error("time goes backwards: " + FormatDouble(t) + " s after " +
-                   FormatDouble(last_time_) + " s");
-    }
-    last_time_ = t;
-    return Status::Ok();
+  Status Time(double t) { return AtLine(CheckTimeOrder(t, &last_time_)); }
+  // Validates a parsed record, checks its time, and appends it.
+  template <typename Record>
+  Status Add(Record record) {
+    Status s = AtLine(ValidateRecord(record));
+    if (s.ok()) s = Time(record.time_s);
+    if (s.ok()) log_.records.emplace_back(std::move(record));
+    return s;
   }
   // One method per record type; each parses tokens_ (the current line).
   Status Header();
@@ -113,7 +295,7 @@ class LogParser {
   std::vector<std::string_view> tokens_;
   SensorLog log_;
   bool header_ = false;
-  double last_time_ = -1e300;
+  double last_time_ = kBeforeAnyTime;
   std::size_t pending_observations_ = 0;  // OBS lines still due for the last SCAN.
   std::size_t scan_line_ = 0;
 };
@@ -127,13 +309,11 @@ Status LogParser::Observation() {
   fullslam::Observation obs;
   Status s = Number(1, &obs.range);
   if (s.ok()) s = Number(2, &obs.bearing_rad);
-  if (s.ok()) s = NonNegative(1, obs.range);
   if (!s.ok()) return s;
   if (tokens_[3] == "-") {
     obs.true_id = kUnknownId;
   } else if (!internal::ParseInteger(tokens_[3], &obs.true_id) || obs.true_id < kFalseDetection) {
-    return Error("token 4 '" + std::string(tokens_[3]) +
-                 "': expected a landmark id >= 0, -1 (false detection) or '-' (unknown) (OBS)");
+    return TokenError(3, "a landmark id >= 0, -1 (false detection) or '-' (unknown)");
   }
   if (tokens_.size() >= 5 && !(tokens_.size() == 8 && tokens_[4] == "-")) {
     double d = 0;
@@ -147,13 +327,9 @@ Status LogParser::Observation() {
     if (!s.ok()) return s;
     Eigen::Matrix2d covariance;
     covariance << c[0], c[1], c[1], c[2];
-    // Positive definite: both leading minors positive.
-    if (!(c[0] > 0.0 && c[0] * c[2] - c[1] * c[1] > 0.0)) {
-      return Error("OBS covariance (" + std::string(tokens_[5]) + " " + std::string(tokens_[6]) +
-                   " " + std::string(tokens_[7]) + ") is not positive definite");
-    }
     obs.covariance = covariance;
   }
+  if (s = AtLine(ValidateObservation(obs)); !s.ok()) return s;
   std::get<ScanRecord>(log_.records.back()).observations.push_back(obs);
   --pending_observations_;
   return Status::Ok();
@@ -167,9 +343,7 @@ Status LogParser::LaserScan() {
                  "; expected '" + kLayout + "'");
   }
   std::size_t n = 0;
-  if (!internal::ParseInteger(tokens_[2], &n)) {
-    return Error("token 3 '" + std::string(tokens_[2]) + "': expected a count of beams (LASER)");
-  }
+  if (Status s = CountToken(2, &n, "beams"); !s.ok()) return s;
   if (tokens_.size() - 7 != n) {
     return Error("LASER announces " + std::to_string(n) + " readings, found " +
                  std::to_string(tokens_.size() - 7) + "; expected '" + kLayout + "'");
@@ -181,40 +355,23 @@ Status LogParser::LaserScan() {
   if (s.ok()) s = Number(5, &scan.max_range);
   if (s.ok()) s = Number(6, &scan.var_range);
   if (!s.ok()) return s;
-  if (!(scan.angle_increment_rad > 0.0 && scan.max_range > 0.0 && scan.var_range > 0.0)) {
-    return Error("LASER angle_increment, max_range and var_range must be positive");
-  }
-  if (n > 0 && !(static_cast<double>(n - 1) * scan.angle_increment_rad <= 2 * kPi + 1e-9)) {
-    return Error("LASER beams span more than a full turn (" + std::to_string(n) + " beams of " +
-                 std::string(tokens_[4]) + " rad)");
-  }
   scan.ranges.resize(n);
   for (std::size_t k = 0; k < n; ++k) {
     const std::size_t at = 7 + k;
     if (tokens_[at] == "-") {
       scan.ranges[k] = std::numeric_limits<double>::infinity();
-      continue;
-    }
-    s = Number(at, &scan.ranges[k]);
-    if (s.ok()) s = NonNegative(at, scan.ranges[k]);
-    if (!s.ok()) return s;
-    if (scan.ranges[k] > scan.max_range) {
-      return Error("token " + std::to_string(at + 1) + " '" + std::string(tokens_[at]) +
-                   "': a reading beyond max_range " + std::string(tokens_[5]) +
-                   " (write '-' for no return) (LASER)");
+    } else if (s = Number(at, &scan.ranges[k]); !s.ok()) {
+      return s;
     }
   }
-  s = Time(scan.time_s);
-  if (!s.ok()) return s;
-  log_.records.emplace_back(std::move(scan));
-  return Status::Ok();
+  return Add(std::move(scan));
 }
 
 Status LogParser::Header() {
   const std::string_view tag = tokens_[0];
   if (tag != "FULLSLAM_LOG") {
     return Error("expected the header 'FULLSLAM_LOG " + std::to_string(kSensorLogVersion) +
-                 "' as the first line, found '" + std::string(tag) + "'");
+                 "' as the first line, found " + internal::Quote(tag));
   }
   int version = 0;
   if (tokens_.size() != 2 || !internal::ParseInteger(tokens_[1], &version) ||
@@ -243,6 +400,7 @@ Status LogParser::Start() {
   if (log_.start) return Error("a second START line");
   Status s = Count(5, "START t x y theta");
   if (s.ok()) s = Numbers(1, 4, v);
+  if (s.ok()) s = AtLine(ValidateStart(v[0], Pose2(v[1], v[2], v[3])));
   if (s.ok()) s = Time(v[0]);
   if (s.ok()) {
     log_.start = Pose2(v[1], v[2], v[3]);
@@ -255,10 +413,11 @@ Status LogParser::Landmark() {
   int id = 0;
   double v[2];
   Status s = Count(4, "LANDMARK id x y");
-  if (s.ok() && (!internal::ParseInteger(tokens_[1], &id) || id < 0)) {
-    return Error("token 2 '" + std::string(tokens_[1]) + "': expected a landmark id >= 0");
+  if (s.ok() && !internal::ParseInteger(tokens_[1], &id)) {
+    return TokenError(1, "a landmark id >= 0");
   }
   if (s.ok()) s = Numbers(2, 2, v);
+  if (s.ok()) s = AtLine(ValidateLandmark(id, Eigen::Vector2d(v[0], v[1])));
   if (s.ok() && !log_.landmarks.emplace(id, Eigen::Vector2d(v[0], v[1])).second) {
     return Error("duplicate LANDMARK id " + std::to_string(id));
   }
@@ -269,73 +428,49 @@ Status LogParser::Truth() {
   double v[4];
   Status s = Count(5, "TRUTH t x y theta");
   if (s.ok()) s = Numbers(1, 4, v);
-  if (s.ok()) s = Time(v[0]);
-  if (s.ok()) log_.records.emplace_back(TruthRecord{v[0], Pose2(v[1], v[2], v[3])});
-  return s;
+  return s.ok() ? Add(TruthRecord{v[0], Pose2(v[1], v[2], v[3])}) : s;
 }
 
 Status LogParser::Position() {
   double v[3];
   Status s = Count(4, "POSITION t x y");
   if (s.ok()) s = Numbers(1, 3, v);
-  if (s.ok()) s = Time(v[0]);
-  if (s.ok()) log_.records.emplace_back(PositionRecord{v[0], Eigen::Vector2d(v[1], v[2])});
-  return s;
+  return s.ok() ? Add(PositionRecord{v[0], Eigen::Vector2d(v[1], v[2])}) : s;
 }
 
 Status LogParser::Odometry() {
   double v[10];
   Status s = Count(11, "ODOM t dx dy dtheta cxx cxy cxt cyy cyt ctt");
   if (s.ok()) s = Numbers(1, 10, v);
-  if (s.ok()) s = Time(v[0]);
   if (!s.ok()) return s;
   OdometryRecord r;
   r.time_s = v[0];
   r.increment = Pose2(v[1], v[2], v[3]);
   r.covariance << v[4], v[5], v[6], v[5], v[7], v[8], v[6], v[8], v[9];
-  if (!(r.covariance.diagonal().minCoeff() >= 0.0)) {
-    return Error("ODOM covariance has a negative variance");
-  }
-  log_.records.emplace_back(r);
-  return Status::Ok();
+  return Add(r);
 }
 
 Status LogParser::Velocity() {
   double v[6];
   Status s = Count(7, "VEL t v omega dt var_v var_omega");
   if (s.ok()) s = Numbers(1, 6, v);
-  if (s.ok()) s = NonNegative(4, v[3]);
-  if (s.ok()) s = NonNegative(5, v[4]);
-  if (s.ok()) s = NonNegative(6, v[5]);
-  if (s.ok()) s = Time(v[0]);
-  if (s.ok()) log_.records.emplace_back(VelocityRecord{v[0], v[1], v[2], v[3], v[4], v[5]});
-  return s;
+  return s.ok() ? Add(VelocityRecord{v[0], v[1], v[2], v[3], v[4], v[5]}) : s;
 }
 
 // A SCAN line opens a scan; the OBS lines it announces follow it.
 Status LogParser::Scan() {
-  double v[4];
   Status s = Count(5, "SCAN t n var_range var_bearing");
   std::size_t n = 0;
-  if (s.ok() && !internal::ParseInteger(tokens_[2], &n)) {
-    return Error("token 3 '" + std::string(tokens_[2]) + "': expected a count of OBS lines");
-  }
-  if (s.ok()) s = Number(1, &v[0]);
-  if (s.ok()) s = Number(3, &v[2]);
-  if (s.ok()) s = Number(4, &v[3]);
-  if (s.ok() && !(v[2] > 0.0 && v[3] > 0.0)) {
-    return Error("SCAN variances must be positive");
-  }
-  if (s.ok()) s = Time(v[0]);
-  if (!s.ok()) return s;
   ScanRecord scan;
-  scan.time_s = v[0];
-  scan.var_range = v[2];
-  scan.var_bearing = v[3];
+  if (s.ok()) s = CountToken(2, &n, "OBS lines");
+  if (s.ok()) s = Number(1, &scan.time_s);
+  if (s.ok()) s = Number(3, &scan.var_range);
+  if (s.ok()) s = Number(4, &scan.var_bearing);
+  if (!s.ok()) return s;
   // The count comes from the file: never reserve more than a scan could
   // plausibly hold (a hostile count must not allocate gigabytes).
   scan.observations.reserve(std::min<std::size_t>(n, 4096));
-  log_.records.emplace_back(std::move(scan));
+  if (s = Add(std::move(scan)); !s.ok()) return s;
   pending_observations_ = n;
   scan_line_ = line_;
   return Status::Ok();
@@ -352,7 +487,7 @@ Status LogParser::Line(std::string_view raw, std::size_t line_number) {
     if (tag != "OBS") {
       return Error("expected " + std::to_string(pending_observations_) +
                    " more OBS lines for the SCAN on line " + std::to_string(scan_line_) +
-                   ", found '" + std::string(tag) + "'");
+                   ", found " + internal::Quote(tag));
     }
     return Observation();
   }
@@ -370,8 +505,8 @@ Status LogParser::Line(std::string_view raw, std::size_t line_number) {
   if (tag == "LASER") return LaserScan();
   if (tag == "OBS") return Error("OBS outside a SCAN (or more OBS lines than the SCAN's count)");
   return Error(
-      "unknown record type '" + std::string(tag) +
-      "'; expected one of NAME, START, LANDMARK, TRUTH, POSITION, ODOM, VEL, SCAN, OBS, LASER");
+      "unknown record type " + internal::Quote(tag) +
+      "; expected one of NAME, START, LANDMARK, TRUTH, POSITION, ODOM, VEL, SCAN, OBS, LASER");
 }
 
 Result<SensorLog> LogParser::Finish() {
@@ -395,7 +530,8 @@ Result<SensorLog> ReadSensorLog(std::istream& in, const std::string& name) {
   std::string line;
   std::size_t n = 0;
   while (std::getline(in, line)) {
-    Status s = parser.Line(line, ++n);
+    if (++n == 1) internal::SkipByteOrderMark(&line);
+    Status s = parser.Line(line, n);
     if (!s.ok()) return s;
   }
   if (in.bad()) return Status::IoError(name + ": read failed");
@@ -403,12 +539,38 @@ Result<SensorLog> ReadSensorLog(std::istream& in, const std::string& name) {
 }
 
 Result<SensorLog> ReadSensorLogFile(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) return Status::IoError("cannot open '" + path + "' for reading");
+  std::ifstream in;
+  if (Status s = internal::OpenInput(path, &in); !s.ok()) return s;
   return ReadSensorLog(in, path);
 }
 
+Status ValidateSensorLog(const SensorLog& log) {
+  if (log.name.find_first_of("\r\n") != std::string::npos) {
+    return Status::InvalidArgument("NAME: a line break in the name");
+  }
+  double last = kBeforeAnyTime;
+  if (log.start) {
+    const double t = log.start_time_s.value_or(0.0);
+    if (Status s = ValidateStart(t, *log.start); !s.ok()) return s;
+    last = t;
+  }
+  for (const auto& [id, p] : log.landmarks) {
+    if (Status s = ValidateLandmark(id, p); !s.ok()) return s;
+  }
+  for (std::size_t i = 0; i < log.records.size(); ++i) {
+    Status s = ValidateRecord(log.records[i]);
+    if (s.ok()) s = CheckTimeOrder(RecordTime(log.records[i]), &last);
+    if (!s.ok()) {
+      return Status::InvalidArgument("record " + std::to_string(i + 1) + ": " + s.message());
+    }
+  }
+  return Status::Ok();
+}
+
 Status WriteSensorLog(const SensorLog& log, std::ostream& out) {
+  // Checked before the first byte: a log the reader would refuse is never
+  // written (simulate --speed 1e308 once wrote TRUTH inf).
+  if (Status s = ValidateSensorLog(log); !s.ok()) return s;
   out << "FULLSLAM_LOG " << kSensorLogVersion << '\n';
   if (!log.name.empty()) out << "NAME " << log.name << '\n';
   if (log.start) {
@@ -489,6 +651,10 @@ Status WriteSensorLog(const SensorLog& log, std::ostream& out) {
 }
 
 Status WriteSensorLogFile(const SensorLog& log, const std::string& path) {
+  // Validated before the temporary file exists, so a refused log leaves nothing behind.
+  if (Status s = ValidateSensorLog(log); !s.ok()) {
+    return Status::InvalidArgument("writing '" + path + "': " + s.message());
+  }
   AtomicFile file;
   Status s = file.Open(path);
   if (!s.ok()) return s;

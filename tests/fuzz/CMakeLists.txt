@@ -27,3 +27,6 @@ fullslam_add_fuzzer(graph_reader_fuzzer graph_reader_fuzzer.cc)
 # TORO files only, so the fuzzer explores those tags.
 fullslam_add_fuzzer(toro_reader_fuzzer graph_reader_fuzzer.cc ${CMAKE_CURRENT_SOURCE_DIR}/toro_seeds)
 fullslam_add_fuzzer(sensor_log_fuzzer sensor_log_fuzzer.cc)
+# The CARMEN importer, fed as text (ImportCarmen's stream overload), seeded
+# with small CARMEN logs.
+fullslam_add_fuzzer(carmen_import_fuzzer carmen_import_fuzzer.cc ${CMAKE_CURRENT_SOURCE_DIR}/carmen_seeds)

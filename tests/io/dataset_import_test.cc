@@ -4,11 +4,13 @@
 
 #include <algorithm>
 #include <cmath>
+#include <filesystem>
 #include <fstream>
 #include <sstream>
 
 #include <Eigen/Geometry>
 
+#include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
 #include "testing/datasets.h"
@@ -338,6 +340,92 @@ TEST(DatasetImport, MissingFilesAreClearErrors) {
   ASSERT_FALSE(log.ok());
   EXPECT_NE(log.status().message().find("cannot open '/nonexistent/Robot1_Odometry.dat'"),
             std::string::npos);
+}
+
+// The importers' failure cases of the issue "Reliability II".
+Result<SensorLog> ImportCarmenText(const std::string& text) {
+  std::istringstream in(text);
+  return ImportCarmen(in, "test.log", CarmenOptions(), nullptr);
+}
+
+const char* const kCarmenTail = " 5 6 0.1 5 6 0.1 1.0 pippo 1.0\n";
+
+TEST(CarmenImport, TextStreamReadsLikeAFile) {
+  auto log = ImportCarmenText(std::string("FLASER 3 1 2 3") + kCarmenTail);
+  ASSERT_TRUE(log.ok()) << log.status().ToString();
+  EXPECT_EQ(log->NumLaserScans(), 1u);
+}
+
+// Announcing 5 beams but carrying 180 readings was read as a 5-beam scan
+// posed at readings 6..8.
+TEST(CarmenImport, ReadingCountMustMatchTheAnnouncedBeams) {
+  std::string line = "FLASER 5";
+  for (int k = 0; k < 180; ++k) line += " 1.5";
+  auto log = ImportCarmenText(line + kCarmenTail);
+  ASSERT_FALSE(log.ok());
+  EXPECT_THAT(log.status().message(),
+              ::testing::HasSubstr("test.log:1: FLASER with 5 beams needs 15 values, found 190"));
+  log = ImportCarmenText("ODOM 0 0 0 0 0 0 0.5 pippo 0.5 extra\n");
+  ASSERT_FALSE(log.ok());
+  EXPECT_THAT(log.status().message(),
+              ::testing::HasSubstr("test.log:1: ODOM needs 9 values, found 10"));
+}
+
+TEST(CarmenImport, BadBeamCountIsEchoedCapped) {
+  auto log = ImportCarmenText("FLASER " + std::string(5000, '9') + kCarmenTail);
+  ASSERT_FALSE(log.ok());
+  EXPECT_LT(log.status().message().size(), 300u);
+  EXPECT_THAT(log.status().message(), ::testing::HasSubstr("…(5000 bytes)"));
+}
+
+TEST(CarmenImport, Utf8ByteOrderMarkIsSkipped) {
+  auto log = ImportCarmenText(std::string("\xEF\xBB\xBF"
+                                          "FLASER 3 1 2 3") +
+                              kCarmenTail);
+  ASSERT_TRUE(log.ok()) << log.status().ToString();
+}
+
+// Poses near the double range make increments that are not finite: the
+// import refuses the log instead of handing on (or writing) inf.
+TEST(CarmenImport, NonFiniteResultIsRefused) {
+  auto log = ImportCarmenText(
+      "FLASER 3 1 2 3 1e308 0 0 1e308 0 0 1.0 h 1.0\n"
+      "ODOM 1e308 0 0 0 0 0 1.5 h 1.5\nODOM -1e308 0 0 0 0 0 2.0 h 2.0\n");
+  ASSERT_FALSE(log.ok());
+  EXPECT_THAT(log.status().message(), ::testing::HasSubstr("breaks the sensor-log rules"));
+}
+
+TEST(DatasetImport, DirectoryAsAFileIsAnErrorThatSaysSo) {
+  auto log = ImportCarmen(::testing::TempDir(), CarmenOptions(), nullptr);
+  ASSERT_FALSE(log.ok());
+  EXPECT_THAT(log.status().message(), ::testing::HasSubstr(": is a directory"));
+  const std::string dir = ::testing::TempDir() + "/freiburg_dir_case";
+  std::filesystem::create_directories(dir + "/world.dat");
+  auto freiburg = ImportFreiburg(dir, FreiburgOptions(), nullptr);
+  ASSERT_FALSE(freiburg.ok());
+  EXPECT_THAT(freiburg.status().message(), ::testing::HasSubstr("world.dat: is a directory"));
+  std::filesystem::remove_all(dir);
+}
+
+// Ids in the numeric tables are read as doubles: 6.5 was truncated to 6.
+TEST(DatasetImport, IdColumnsMustHoldWholeNumbers) {
+  const std::string dir = ::testing::TempDir() + "/freiburg_id_case";
+  std::filesystem::create_directories(dir);
+  {
+    std::ofstream(dir + "/world.dat") << "\xEF\xBB\xBF"
+                                         "1 2 3\n6.5 1 2\n";
+    std::ofstream(dir + "/sensor_data.dat") << "ODOMETRY 0 1 0\n";
+  }
+  auto log = ImportFreiburg(dir, FreiburgOptions(), nullptr);
+  ASSERT_FALSE(log.ok());
+  EXPECT_THAT(log.status().message(),
+              ::testing::HasSubstr("world.dat:2: column 1 6.5: expected an integer id"));
+  std::ofstream(dir + "/world.dat") << "1 2 3\n1e10 1 2\n";
+  log = ImportFreiburg(dir, FreiburgOptions(), nullptr);
+  ASSERT_FALSE(log.ok());
+  EXPECT_THAT(log.status().message(),
+              ::testing::HasSubstr("column 1 1e+10: expected an integer id"));
+  std::filesystem::remove_all(dir);
 }
 
 }  // namespace

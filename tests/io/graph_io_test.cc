@@ -3,7 +3,12 @@
 #include <cmath>
 #include <cstdio>
 #include <fstream>
+#include <functional>
 #include <sstream>
+#include <thread>
+
+#include <sys/stat.h>
+#include <unistd.h>
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
@@ -270,6 +275,119 @@ TEST(GraphIo, WriteFileIsAtomicAndFailsOnBadDirectory) {
   ASSERT_TRUE(back.ok());
   ExpectSameGraph(doc->graph, back->graph);
   std::remove(path.c_str());
+}
+
+// Issue "Reliability II": a directory given as a graph file once threw
+// std::bad_alloc (its tellg() probe returned INT64_MAX and was reserved).
+TEST(GraphIo, DirectoryIsAnErrorThatSaysSo) {
+  auto doc = ReadGraphFile(::testing::TempDir());
+  ASSERT_FALSE(doc.ok());
+  EXPECT_EQ(doc.status().code(), StatusCode::kIoError);
+  EXPECT_THAT(doc.status().message(), HasSubstr(": is a directory"));
+}
+
+// A FIFO has no size to probe: it is read as a stream.
+TEST(GraphIo, FifoIsReadAsAStream) {
+  const std::string path = ::testing::TempDir() + "/graph_io_fifo.g2o";
+  std::remove(path.c_str());
+  ASSERT_EQ(::mkfifo(path.c_str(), 0600), 0);
+  std::thread writer([&] {
+    std::ofstream out(path);
+    out << "VERTEX_SE2 0 0 0 0\nVERTEX_SE2 1 1 0 0\nEDGE_SE2 0 1 1 0 0 1 0 0 1 0 1\n";
+  });
+  auto doc = ReadGraphFile(path);
+  writer.join();
+  std::remove(path.c_str());
+  ASSERT_TRUE(doc.ok()) << doc.status().ToString();
+  EXPECT_EQ(doc->graph.factors().size(), 1u);
+}
+
+TEST(GraphIo, Utf8ByteOrderMarkIsSkipped) {
+  auto doc = ReadText("\xEF\xBB\xBFVERTEX_SE2 0 0 0 0\nVERTEX_SE2 1 1 0 0\n");
+  ASSERT_TRUE(doc.ok()) << doc.status().ToString();
+  EXPECT_EQ(doc->graph.variables().size(), 2u);
+}
+
+// EDGE_SE3_TRACKXYZ's offset 4294967296 was narrowed to int and became 0.
+TEST(GraphIo, OffsetIdsOutsideTheirRangeAreErrors) {
+  const std::string params = "PARAMS_SE3OFFSET 0 0 0 0 0 0 0 1\n";
+  auto doc = ReadText(params + "EDGE_SE3_TRACKXYZ 0 1 4294967296 1 2 3 1 0 0 1 0 1\n");
+  ASSERT_FALSE(doc.ok());
+  EXPECT_THAT(doc.status().message(),
+              HasSubstr("test.g2o:2: token 4 '4294967296': expected a parameter id in [0, "
+                        "1000000]"));
+  doc = ReadText("PARAMS_SE3OFFSET 4294967296 0 0 0 0 0 0 1\n");
+  ASSERT_FALSE(doc.ok());
+  EXPECT_THAT(doc.status().message(), HasSubstr("expected a parameter id in [0, 1000000]"));
+}
+
+TEST(GraphIo, IdsBeyond64BitsAreErrors) {
+  auto doc = ReadText("VERTEX_SE2 9223372036854775808 0 0 0\n");
+  ASSERT_FALSE(doc.ok());
+  EXPECT_THAT(doc.status().message(), HasSubstr("expected an integer id in the 64-bit"));
+}
+
+// The ids at both ends of Key's range (their difference overflows).
+TEST(GraphIo, ExtremeIdsAreRead) {
+  auto doc = ReadText("EDGE_SE2 -9223372036854775808 9223372036854775807 1 0 0 1 0 0 1 0 1\n");
+  ASSERT_TRUE(doc.ok()) << doc.status().ToString();
+  EXPECT_EQ(doc->graph.factors()[0].role, FactorRole::kLoopClosure);
+}
+
+TEST(GraphIo, EchoedTokensAreCapped) {
+  const std::string huge(1000000, '7');
+  auto doc = ReadText("VERTEX_SE2 0 " + huge + "x 0 0\n");
+  ASSERT_FALSE(doc.ok());
+  EXPECT_LT(doc.status().message().size(), 400u);
+  EXPECT_THAT(doc.status().message(), HasSubstr("'" + huge.substr(0, 64) + "'…(1000001 bytes)"));
+  doc = ReadText(huge + "\n");
+  ASSERT_FALSE(doc.ok());
+  EXPECT_LT(doc.status().message().size(), 1000u);
+}
+
+// The writer refuses, before writing a byte, what its reader would refuse.
+TEST(GraphIo, WriterRefusesWhatTheReaderWouldRefuse) {
+  auto valid = ReadText("VERTEX_SE2 0 0 0 0\nVERTEX_SE2 1 1 0 0\nEDGE_SE2 0 1 1 0 0 1 0 0 1 0 1\n");
+  ASSERT_TRUE(valid.ok());
+  struct Case {
+    const char* name;
+    std::function<void(GraphDocument*)> damage;
+    const char* message;
+  };
+  const std::vector<Case> cases = {
+      {"nan vertex",
+       [](GraphDocument* d) { d->graph.FindMutableVariable(1)->value[0] = NAN; },
+       "VERTEX_SE2 1: the value is not finite"},
+      {"inf measurement",
+       [](GraphDocument* d) { d->graph.mutable_factors()[0].measurement[0] = INFINITY; },
+       "factor 0 (0 -> 1): the measurement is not finite"},
+      {"singular information",
+       [](GraphDocument* d) { d->graph.mutable_factors()[0].information(2, 2) = 0; },
+       "factor 0 (0 -> 1): the information matrix is not finite and symmetric positive"},
+      {"self edge",
+       [](GraphDocument* d) { d->graph.mutable_factors()[0].keys[1] = 0; },
+       "an edge from a vertex to itself"},
+      {"code in a comment line",
+       [](GraphDocument* d) {
+         d->lines.push_back({GraphDocument::LineKind::kVerbatim, d->verbatim.size()});
+         d->verbatim.push_back("VERTEX_SE2 7 0 0 0");
+       },
+       "neither a comment nor a blank line"},
+  };
+  for (const auto& c : cases) {
+    GraphDocument doc = *valid;
+    c.damage(&doc);
+    std::ostringstream out;
+    const Status s = WriteG2o(doc, out);
+    ASSERT_FALSE(s.ok()) << c.name;
+    EXPECT_THAT(s.message(), HasSubstr(c.message)) << c.name;
+    EXPECT_TRUE(out.str().empty()) << c.name;
+    const std::string path = ::testing::TempDir() + "/graph_io_refused.g2o";
+    std::remove(path.c_str());
+    EXPECT_FALSE(WriteG2oFile(doc, path).ok()) << c.name;
+    struct stat info {};
+    EXPECT_NE(::stat(path.c_str(), &info), 0) << c.name << ": a file was written";
+  }
 }
 
 }  // namespace

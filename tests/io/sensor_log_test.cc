@@ -1,5 +1,8 @@
 #include "fullslam/io/sensor_log.h"
 
+#include <cmath>
+#include <functional>
+#include <limits>
 #include <sstream>
 
 #include <gmock/gmock.h>
@@ -94,7 +97,7 @@ INSTANTIATE_TEST_SUITE_P(
                "test.log:3: token 4 'x': expected a landmark id"},
         BadLog{"NegativeRange",
                "FULLSLAM_LOG 1\nSCAN 1 1 0.01 0.01\nOBS -1 0 3\n",
-               "test.log:3: token 2 '-1': expected a non-negative value"},
+               "test.log:3: OBS range -1: expected a finite non-negative value"},
         BadLog{"NanNumber",
                "FULLSLAM_LOG 1\nTRUTH 1 nan 0 0\n",
                "test.log:2: token 3 'nan': expected a finite number"},
@@ -103,10 +106,10 @@ INSTANTIATE_TEST_SUITE_P(
                "test.log:2: LASER announces 3 readings, found 2"},
         BadLog{"LaserBeyondMax",
                "FULLSLAM_LOG 1\nLASER 1 2 -1 0.5 10 0.01 1 12\n",
-               "test.log:2: token 9 '12': a reading beyond max_range 10"},
+               "test.log:2: LASER reading 2 12: expected a range in [0, max_range 10]"},
         BadLog{"LaserZeroIncrement",
                "FULLSLAM_LOG 1\nLASER 1 2 -1 0 10 0.01 1 2\n",
-               "LASER angle_increment, max_range and var_range must be positive"},
+               "test.log:2: LASER angle_increment 0: expected a finite positive value"},
         BadLog{"LaserMoreThanATurn",
                "FULLSLAM_LOG 1\nLASER 1 3 -1 4 10 0.01 1 2 3\n",
                "LASER beams span more than a full turn"},
@@ -116,6 +119,18 @@ INSTANTIATE_TEST_SUITE_P(
         BadLog{"ObsSixValues",
                "FULLSLAM_LOG 1\nSCAN 1 1 0.01 0.01\nOBS 1 0 - - 0.01 0\n",
                "test.log:3: OBS needs 3, 4 or 7 values, found 6"},
+        BadLog{"ScanZeroVariance",
+               "FULLSLAM_LOG 1\nSCAN 1 0 0 0.01\n",
+               "test.log:2: SCAN var_range 0: expected a finite positive value"},
+        BadLog{"VelNegativeDt",
+               "FULLSLAM_LOG 1\nVEL 1 1 0 -0.1 0 0\n",
+               "test.log:2: VEL dt -0.1: expected a finite non-negative value"},
+        BadLog{"LandmarkIdBeyondInt",
+               "FULLSLAM_LOG 1\nLANDMARK 4294967296 0 0\n",
+               "test.log:2: token 2 '4294967296': expected a landmark id >= 0"},
+        BadLog{"NegativeLandmarkId",
+               "FULLSLAM_LOG 1\nLANDMARK -3 0 0\n",
+               "test.log:2: LANDMARK id -3: expected an id >= 0"},
         BadLog{"Empty", "", "empty log"}),
     [](const ::testing::TestParamInfo<BadLog>& info) { return info.param.name; });
 
@@ -151,6 +166,113 @@ TEST(SensorLog, CommentsAndCrlfAreAccepted) {
   auto log = Read("FULLSLAM_LOG 1\r\n# comment\r\nTRUTH 1 2 3 0.5  \r\n");
   ASSERT_TRUE(log.ok()) << log.status().ToString();
   EXPECT_DOUBLE_EQ(std::get<TruthRecord>(log->records[0]).pose.y(), 3.0);
+}
+
+TEST(SensorLog, Utf8ByteOrderMarkIsSkipped) {
+  auto log = Read(
+      "\xEF\xBB\xBF"
+      "FULLSLAM_LOG 1\nTRUTH 1 2 3 0.5\n");
+  ASSERT_TRUE(log.ok()) << log.status().ToString();
+  EXPECT_EQ(log->records.size(), 1u);
+}
+
+TEST(SensorLog, DirectoryIsAnErrorThatSaysSo) {
+  auto log = ReadSensorLogFile(::testing::TempDir());
+  ASSERT_FALSE(log.ok());
+  EXPECT_THAT(log.status().message(), HasSubstr(": is a directory"));
+}
+
+TEST(SensorLog, EchoedTokensAreCapped) {
+  auto log = Read("FULLSLAM_LOG 1\nTRUTH 1 " + std::string(100000, 'x') + " 0 0\n");
+  ASSERT_FALSE(log.ok());
+  EXPECT_LT(log.status().message().size(), 300u);
+  EXPECT_THAT(log.status().message(), HasSubstr("…(100000 bytes)"));
+}
+
+// The writer checks every record with the reader's rules before it writes
+// anything; the error names the record and the field.
+TEST(SensorLog, WriterRefusesWhatTheReaderWouldRefuse) {
+  ScanRecord scan;
+  scan.time_s = 2;
+  scan.var_range = 0.01;
+  scan.var_bearing = 0.001;
+  scan.observations.push_back({5.0, 0.1, 3, std::nullopt, std::nullopt});
+  OdometryRecord odom;
+  odom.time_s = 1;
+  LaserScanRecord laser;
+  laser.time_s = 3;
+  laser.angle_increment_rad = 0.1;
+  laser.max_range = 10;
+  laser.var_range = 0.01;
+  laser.ranges = {1.0, std::numeric_limits<double>::infinity()};
+  SensorLog valid;
+  valid.records = {odom, scan, laser};
+  std::ostringstream ok;
+  ASSERT_TRUE(WriteSensorLog(valid, ok).ok());
+  struct Case {
+    const char* name;
+    std::function<void(SensorLog*)> damage;
+    const char* message;
+  };
+  const std::vector<Case> cases = {
+      {"truth inf",
+       [](SensorLog* l) {
+         l->records.emplace_back(TruthRecord{4, Pose2(INFINITY, 0, 0)});
+       },
+       "record 4: TRUTH x inf: expected a finite number"},
+      {"scan sigma 0",
+       [](SensorLog* l) { std::get<ScanRecord>(l->records[1]).var_bearing = 0; },
+       "record 2: SCAN var_bearing 0: expected a finite positive value"},
+      {"scan sigma nan",
+       [](SensorLog* l) { std::get<ScanRecord>(l->records[1]).var_range = NAN; },
+       "SCAN var_range nan"},
+      {"odometry nan",
+       [](SensorLog* l) { std::get<OdometryRecord>(l->records[0]).increment = Pose2(NAN, 0, 0); },
+       "record 1: ODOM x nan"},
+      {"odometry covariance",
+       [](SensorLog* l) { std::get<OdometryRecord>(l->records[0]).covariance(1, 1) = -1; },
+       "ODOM covariance has a negative variance"},
+      {"obs covariance",
+       [](SensorLog* l) {
+         std::get<ScanRecord>(l->records[1]).observations[0].covariance = Eigen::Matrix2d::Zero();
+       },
+       "OBS covariance (0 0 0) is not positive definite"},
+      {"laser nan reading",
+       [](SensorLog* l) { std::get<LaserScanRecord>(l->records[2]).ranges[0] = NAN; },
+       "LASER reading 1 nan"},
+      {"time backwards",
+       [](SensorLog* l) {
+         l->records.emplace_back(TruthRecord{0.5, Pose2()});
+       },
+       "record 4: time goes backwards: 0.5 s after 3 s"},
+      {"start inf", [](SensorLog* l) { l->start = Pose2(0, INFINITY, 0); }, "START y inf"},
+      {"name with a line break",
+       [](SensorLog* l) { l->name = "a\nTRUTH 0 0 0 0"; },
+       "NAME: a line break"},
+  };
+  for (const auto& c : cases) {
+    SensorLog log = valid;
+    c.damage(&log);
+    std::ostringstream out;
+    const Status s = WriteSensorLog(log, out);
+    ASSERT_FALSE(s.ok()) << c.name;
+    EXPECT_THAT(s.message(), HasSubstr(c.message)) << c.name;
+    EXPECT_TRUE(out.str().empty()) << c.name;
+  }
+}
+
+// simulate --speed 1e308 wrote TRUTH inf, which the reader then refused.
+TEST(SensorLog, SimulatorOverflowIsRefusedWhenWritten) {
+  Simulator::Options o;
+  o.steps = 5;
+  o.speed = 1e308;
+  auto log = Simulator(o).Run();
+  if (!log.ok()) GTEST_SKIP() << "the simulator refuses it itself: " << log.status().ToString();
+  const std::string path = ::testing::TempDir() + "/sensor_log_overflow.log";
+  const Status s = WriteSensorLogFile(*log, path);
+  ASSERT_FALSE(s.ok());
+  EXPECT_THAT(s.message(), HasSubstr("inf"));
+  EXPECT_FALSE(ReadSensorLogFile(path).ok());  // Nothing was written.
 }
 
 }  // namespace

@@ -16,7 +16,8 @@
 namespace fullslam {
 
 // Calls `line` for each data line of `path`; stops at, and returns, the
-// first error it returns. An unreadable file is an IoError naming it.
+// first error it returns. An unreadable file (or a directory) is an IoError
+// naming it.
 Status ForEachDataLine(
     const std::string& path,
     const std::function<Status(std::size_t number, const std::string& text)>& line);

@@ -51,12 +51,19 @@
 //   is held at the latest one); where a log prints them too coarsely to
 //   tell messages apart (CSAIL: "1.13486e+09", 10 s steps) each run of equal
 //   stamps is spread evenly up to the next stamp, and the report says so.
-//   PARAM, SYNC, NEFF and comments are skipped (counted).
+//   PARAM, SYNC, NEFF and comments are skipped (counted). An ODOM or FLASER
+//   line must hold exactly the values its layout (and FLASER's beam count)
+//   announces: the fields are found by position.
+// Every import: a directory given as a file is an error that says so; a
+// UTF-8 byte-order mark is skipped; integer id columns must hold whole
+// numbers in int's range; the imported log must pass ValidateSensorLog
+// (sensor_log.h), or the import fails.
 //
 // Thread-safety: stateless functions; safe to call concurrently.
 #ifndef FULLSLAM_IO_DATASET_IMPORT_H_
 #define FULLSLAM_IO_DATASET_IMPORT_H_
 
+#include <iosfwd>
 #include <string>
 #include <vector>
 
@@ -114,6 +121,11 @@ struct CarmenOptions {
   double theta_floor = 0.002;  // [rad]
 };
 Result<SensorLog> ImportCarmen(const std::string& path,
+                               const CarmenOptions& options,
+                               ImportReport* report);
+// The same from a plain-text stream; `name` stands for the file in errors.
+Result<SensorLog> ImportCarmen(std::istream& in,
+                               const std::string& name,
                                const CarmenOptions& options,
                                ImportReport* report);
 

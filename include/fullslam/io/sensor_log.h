@@ -147,10 +147,32 @@ struct SensorLog {
   std::size_t NumMotions() const;  // ODOM + VEL records.
 };
 
+// The rules every record obeys, one set for the reader and the writer:
+// finite numbers, positive SCAN/LASER variances, non-negative VEL variances
+// and dt, no negative ODOM variance, positive definite OBS covariances,
+// readings within [0, max_range] (or +inf, no return), valid ids. Errors
+// name the record and the field (InvalidArgument); the reader adds
+// file:line.
+Status ValidateStart(double time_s, const Pose2& pose);
+Status ValidateLandmark(int id, const Eigen::Vector2d& position);
+Status ValidateObservation(const Observation& observation);
+Status ValidateRecord(const OdometryRecord& record);
+Status ValidateRecord(const VelocityRecord& record);
+Status ValidateRecord(const ScanRecord& record);
+Status ValidateRecord(const TruthRecord& record);
+Status ValidateRecord(const PositionRecord& record);
+Status ValidateRecord(const LaserScanRecord& record);
+Status ValidateRecord(const LogRecord& record);
+// Every record, the landmarks, START, a name without line breaks, and time
+// order: what WriteSensorLog checks before it writes anything.
+Status ValidateSensorLog(const SensorLog& log);
+
+// A UTF-8 byte-order mark before the header is skipped.
 Result<SensorLog> ReadSensorLog(std::istream& in, const std::string& name);
 Result<SensorLog> ReadSensorLogFile(const std::string& path);
 Status WriteSensorLog(const SensorLog& log, std::ostream& out);
-// Atomic (AtomicFile).
+// Both writers refuse (InvalidArgument, nothing written) a log that
+// ValidateSensorLog refuses. WriteSensorLogFile is atomic (AtomicFile).
 Status WriteSensorLogFile(const SensorLog& log, const std::string& path);
 
 }  // namespace fullslam
