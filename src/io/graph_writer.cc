@@ -220,27 +220,42 @@ Status ValidateVerbatim(std::size_t index, const std::string& text) {
   return Status::Ok();
 }
 
+// Every variable is written (those without a line first); factors, FIX and
+// PARAMS lines only where the document has a line for them.
 Status ValidateDocument(const GraphDocument& doc) {
   const Graph& graph = doc.graph;
   for (const auto& v : graph.variables()) {
     if (Status s = ValidateVariable(v); !s.ok()) return s;
   }
-  for (std::size_t i = 0; i < graph.factors().size(); ++i) {
-    if (Status s = ValidateFactor(graph, i, graph.factors()[i]); !s.ok()) return s;
-  }
-  for (const auto& [id, offset] : graph.se3_offsets()) {
-    if (Status s = ValidateParams(id, offset); !s.ok()) return s;
-  }
   for (const auto& line : doc.lines) {
-    if (line.kind == GraphDocument::LineKind::kVerbatim) {
-      if (Status s = ValidateVerbatim(line.index, doc.verbatim[line.index]); !s.ok()) return s;
-    } else if (line.kind == GraphDocument::LineKind::kFix) {
-      for (Key id : doc.fix_lines[line.index]) {
-        if (!graph.HasVariable(id)) {
-          return Status::InvalidArgument("FIX " + std::to_string(id) + ": no such vertex");
-        }
+    Status s;
+    switch (line.kind) {
+      case GraphDocument::LineKind::kVariable:
+        break;
+      case GraphDocument::LineKind::kFactor:
+        s = ValidateFactor(graph, line.index, graph.factors()[line.index]);
+        break;
+      case GraphDocument::LineKind::kParams: {
+        const int id = static_cast<int>(line.index);
+        const auto it = graph.se3_offsets().find(id);
+        s = it == graph.se3_offsets().end()
+                ? Status::InvalidArgument("PARAMS_SE3OFFSET " + std::to_string(line.index) +
+                                          ": not an offset of the graph")
+                : ValidateParams(id, it->second);
+        break;
       }
+      case GraphDocument::LineKind::kVerbatim:
+        s = ValidateVerbatim(line.index, doc.verbatim[line.index]);
+        break;
+      case GraphDocument::LineKind::kFix:
+        for (Key id : doc.fix_lines[line.index]) {
+          if (!graph.HasVariable(id)) {
+            s = Status::InvalidArgument("FIX " + std::to_string(id) + ": no such vertex");
+          }
+        }
+        break;
     }
+    if (!s.ok()) return s;
   }
   return Status::Ok();
 }
