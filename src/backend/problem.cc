@@ -24,9 +24,10 @@ struct SolveEngine::Slot {
   // Owned here (the problem does not take losses), so that a GNC weight
   // outlives its residual block when the loop leaves the problem.
   std::unique_ptr<ceres::LossFunction> loss;
-  WeightLoss* gnc = nullptr;       // GNC: the weight, inside `loss`.
-  double* switch_value = nullptr;  // Switchable constraints.
-  bool gnc_out = false;            // GNC: out of the problem at weight 0.
+  std::unique_ptr<ceres::LossFunction> scaled;  // `loss` times the cost scale.
+  WeightLoss* gnc = nullptr;                    // GNC: the weight, inside `loss`.
+  double* switch_value = nullptr;               // Switchable constraints.
+  bool gnc_out = false;                         // GNC: out of the problem at weight 0.
 };
 
 // Σ(a, b) of two parameter blocks in their tangent spaces, from one
@@ -128,6 +129,12 @@ std::vector<double*> SolveEngine::Blocks(std::size_t k) {
 }
 
 void SolveEngine::AddResidual(std::size_t k) {
+  if (cost_scale_ == 0.0) {
+    // The graph's factors are all there by now (Sync adds them in one pass).
+    cost_scale_ = 1.0 / InformationScale(*graph_);
+    unit_loss_ =
+        std::make_unique<ceres::ScaledLoss>(nullptr, cost_scale_, ceres::DO_NOT_TAKE_OWNERSHIP);
+  }
   const Factor& f = graph_->factors()[k];
   Slot& slot = slots_[k];
   std::vector<double*> blocks = Blocks(k);
@@ -155,15 +162,22 @@ void SolveEngine::AddResidual(std::size_t k) {
       double* s = slot.switch_value;
       blocks.push_back(s);
       slot.residual =
-          problem_->AddResidualBlock(new SwitchedCost(std::move(cost)), nullptr, blocks);
-      slot.switch_prior =
-          problem_->AddResidualBlock(new SwitchPriorCost(options_.switch_sigma), nullptr, s);
+          problem_->AddResidualBlock(new SwitchedCost(std::move(cost)), unit_loss_.get(), blocks);
+      slot.switch_prior = problem_->AddResidualBlock(
+          new SwitchPriorCost(options_.switch_sigma), unit_loss_.get(), s);
       problem_->SetParameterLowerBound(s, 0, 0.0);
       problem_->SetParameterUpperBound(s, 0, 1.0);
       return;
     }
   }
-  slot.residual = problem_->AddResidualBlock(cost.release(), slot.loss.get(), blocks);
+  // ScaledLoss multiplies the kernel's ρ(s), not s: the kernel keeps its
+  // meaning in the user's whitened units.
+  if (slot.loss && !slot.scaled) {
+    slot.scaled = std::make_unique<ceres::ScaledLoss>(
+        slot.loss.get(), cost_scale_, ceres::DO_NOT_TAKE_OWNERSHIP);
+  }
+  ceres::LossFunction* loss = slot.loss ? slot.scaled.get() : unit_loss_.get();
+  slot.residual = problem_->AddResidualBlock(cost.release(), loss, blocks);
 }
 
 // Takes factor k out of the problem, and any variable it leaves without
@@ -290,7 +304,7 @@ Optimizer::Summary SolveEngine::Solve(std::chrono::steady_clock::time_point star
     if (options_.outliers == OutlierMethod::kGnc && any_loop) {
       RunGnc(solver, start, &summary);
     } else {
-      RunCeres(options_, solver, problem_.get(), start, &summary);
+      RunCeres(options_, solver, problem_.get(), cost_scale_, start, &summary);
     }
   } else {
     summary.termination = Termination::kConverged;
@@ -343,7 +357,7 @@ void SolveEngine::RunGnc(const ceres::Solver::Options& solver,
     for (std::size_t k = 0; k < factors.size(); ++k) {
       if (slots_[k].gnc != nullptr) SetGncWeight(k, 1.0);
     }
-    RunCeres(options_, solver, problem_.get(), start, summary);
+    RunCeres(options_, solver, problem_.get(), cost_scale_, start, summary);
     iterations += summary->iterations;
     gnc = GncRound(options_.gnc_schedule, max_ratio(), false);
   }
@@ -353,7 +367,7 @@ void SolveEngine::RunGnc(const ceres::Solver::Options& solver,
       SetGncWeight(k, gnc.Weight(slots_[k].gnc->weight(), Chi2AtValues(k) / InlierBound(k)));
     }
     ++summary->outlier_rounds;
-    RunCeres(options_, solver, problem_.get(), start, summary);
+    RunCeres(options_, solver, problem_.get(), cost_scale_, start, summary);
     iterations += summary->iterations;
     if (!summary->ok() || gnc.Settled()) break;
   }
@@ -402,7 +416,7 @@ void SolveEngine::VerifyGnc(const ceres::Solver::Options& solver,
     slots_[worst].gnc->set_weight(0.0);
     ++summary->outlier_verify_rejections;
     const int before = summary->iterations;
-    RunCeres(options_, solver, problem_.get(), start, summary);
+    RunCeres(options_, solver, problem_.get(), cost_scale_, start, summary);
     summary->iterations += before;
   }
 }
@@ -503,7 +517,9 @@ std::unique_ptr<SolveEngine::MarginalTable> SolveEngine::Marginals() {
       crs.rows.data(),
       crs.cols.data(),
       crs.values.data());
-  const Eigen::SparseMatrix<double> H = Eigen::SparseMatrix<double>(J.transpose()) * J;
+  // J is of the scaled problem: JᵀJ / cost_scale_ is the user's information.
+  const Eigen::SparseMatrix<double> H =
+      (Eigen::SparseMatrix<double>(J.transpose()) * J) / (cost_scale_ > 0.0 ? cost_scale_ : 1.0);
   if (!table->inverse.Compute(H)) return nullptr;
   return table;
 }

@@ -105,6 +105,14 @@ class SolveEngine {
   std::vector<char> constant_;   // Per variable: held constant.
   std::vector<Slot> slots_;      // Per factor.
   std::deque<double> switches_;  // Switch values (stable addresses).
+  // The problem is Ceres's with every residual block's cost multiplied by
+  // cost_scale_ = 1 / InformationScale (solve.h), fixed when the first
+  // block is added: Ceres's gradient tolerance, LM diagonal clamps and
+  // Jacobian scaling (1 / (1 + ‖column‖)) are absolute, and would otherwise
+  // make the iterations depend on a common scale of the information (at
+  // 1e-12 a solve stopped at the initial guess). 0: not fixed yet.
+  double cost_scale_ = 0.0;
+  std::unique_ptr<ceres::LossFunction> unit_loss_;  // No kernel, scaled.
   std::unique_ptr<ceres::Problem> problem_;
 };
 

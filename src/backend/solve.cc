@@ -1,7 +1,9 @@
 #include "backend/solve.h"
 
 #include <cmath>
+#include <cstdio>
 #include <memory>
+#include <string>
 
 namespace fullslam::internal {
 namespace {
@@ -9,14 +11,15 @@ namespace {
 class CallbackAdapter final : public ceres::IterationCallback {
  public:
   CallbackAdapter(const std::function<bool(const Optimizer::IterationReport&)>& callback,
-                  std::chrono::steady_clock::time_point start)
-      : callback_(callback), start_(start) {}
+                  std::chrono::steady_clock::time_point start,
+                  double cost_scale)
+      : callback_(callback), start_(start), cost_scale_(cost_scale) {}
   ceres::CallbackReturnType operator()(const ceres::IterationSummary& s) override {
     if (!std::isfinite(s.cost)) return ceres::SOLVER_ABORT;
     if (!callback_) return ceres::SOLVER_CONTINUE;
     Optimizer::IterationReport r;
     r.iteration = s.iteration;
-    r.chi2 = 2.0 * s.cost;
+    r.chi2 = 2.0 * s.cost / cost_scale_;
     r.step_norm = s.step_norm;
     r.trust_region_radius = s.trust_region_radius;
     r.step_accepted = s.step_is_successful;
@@ -27,6 +30,7 @@ class CallbackAdapter final : public ceres::IterationCallback {
  private:
   const std::function<bool(const Optimizer::IterationReport&)>& callback_;
   std::chrono::steady_clock::time_point start_;
+  double cost_scale_;
 };
 
 }  // namespace
@@ -98,12 +102,28 @@ ceres::Solver::Options MakeSolverOptions(const Optimizer::Options& options,
   return solver;
 }
 
+double InformationScale(const Graph& graph) {
+  double log_sum = 0.0;
+  int count = 0;
+  for (const Factor& f : graph.factors()) {
+    if (!f.enabled || f.type == FactorType::kCustom) continue;
+    const double mean = f.information.topLeftCorner(f.dim, f.dim).trace() / f.dim;
+    if (!(mean > 0.0) || !std::isfinite(mean)) continue;
+    // Logarithms: a geometric mean is not swayed by one stiff prior, and
+    // a sum of 1e-12-scaled entries cannot underflow.
+    log_sum += std::log(mean);
+    ++count;
+  }
+  return count > 0 ? std::exp(log_sum / count) : 1.0;
+}
+
 void RunCeres(const Optimizer::Options& options,
               ceres::Solver::Options solver,
               ceres::Problem* problem,
+              double cost_scale,
               std::chrono::steady_clock::time_point start,
               Optimizer::Summary* summary) {
-  CallbackAdapter adapter(options.callback, start);
+  CallbackAdapter adapter(options.callback, start, cost_scale);
   solver.callbacks.push_back(&adapter);
   std::string why;
   if (!solver.IsValid(&why)) {
@@ -134,7 +154,15 @@ void RunCeres(const Optimizer::Options& options,
       break;
   }
   summary->message = ceres_summary.message;
-  summary->solver_report = ceres_summary.FullReport();
+  // Ceres's costs are of the normalised problem: say so, or its "Initial
+  // cost" would contradict the χ² reported beside it.
+  char note[160];
+  std::snprintf(note,
+                sizeof note,
+                "(Ceres's costs below are chi2/2 times %.6g: the solve divides the information "
+                "by its common scale)\n",
+                cost_scale);
+  summary->solver_report = note + ceres_summary.FullReport();
   if (summary->termination == Termination::kUserAbort && !std::isfinite(ceres_summary.final_cost)) {
     summary->termination = Termination::kFailure;
     summary->message = "the cost became non-finite";

@@ -34,12 +34,21 @@ ceres::Solver::Options MakeSolverOptions(const Optimizer::Options& options,
                                          const std::vector<double*>& poses,
                                          Optimizer::Summary* summary);
 
+// The common scale of the graph's information: the geometric mean over the
+// enabled factors of trace(Ω)/dim (custom factors, which whiten their own
+// residuals, left out); 1 when no factor has one. Homogeneous: multiplying
+// every Ω by s multiplies it by s.
+double InformationScale(const Graph& graph);
+
 // Runs ceres::Solve with `solver` (plus a callback that forwards to
 // options.callback and aborts on a non-finite cost) and fills termination,
-// message, iterations, solve_time_s and solver_report.
+// message, iterations, solve_time_s and solver_report. `cost_scale`: the
+// factor by which `problem`'s cost is the user's χ²/2 (SolveEngine divides
+// by InformationScale); the callback's χ² is reported in the user's units.
 void RunCeres(const Optimizer::Options& options,
               ceres::Solver::Options solver,
               ceres::Problem* problem,
+              double cost_scale,
               std::chrono::steady_clock::time_point start,
               Optimizer::Summary* summary);
 

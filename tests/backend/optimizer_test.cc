@@ -92,6 +92,85 @@ TEST(Optimizer, EveryMinimizerAndLinearSolverConverges) {
   }
 }
 
+// A 2D loop of 60 poses with noisy odometry and loops (deterministic
+// noise), every Ω multiplied by `scale`, initial values the odometry chain.
+Graph NoisyLoop(double scale) {
+  Graph g;
+  const int n = 60;
+  auto truth = [](int i) {
+    const double a = 2 * kPi * i / 30.0;
+    return Pose2(10 * std::cos(a), 10 * std::sin(a), a + kPi / 2);
+  };
+  auto noise = [](int i, double amplitude) {
+    return Pose2(amplitude * std::sin(1.3 * i),
+                 amplitude * std::cos(2.1 * i),
+                 0.2 * amplitude * std::sin(0.7 * i));
+  };
+  Eigen::Matrix3d info;
+  info << 100, 10, 0, 10, 50, 5, 0, 5, 400;
+  info *= scale;
+  Pose2 guess;
+  EXPECT_TRUE(g.AddVariable(Variable::FromPose2(0, guess)).ok());
+  for (int i = 1; i < n; ++i) {
+    const Pose2 z = truth(i - 1).Inverse() * truth(i) * noise(i, 0.05);
+    guess = guess * z;
+    EXPECT_TRUE(g.AddVariable(Variable::FromPose2(i, guess)).ok());
+    g.AddFactor(Factor::BetweenPose2(i - 1, i, z, info));
+  }
+  for (int i = 0; i + 30 < n; i += 3) {
+    const Pose2 z = truth(i).Inverse() * truth(i + 30) * noise(100 + i, 0.1);
+    Factor loop = Factor::BetweenPose2(i, i + 30, z, info);
+    loop.role = FactorRole::kLoopClosure;
+    g.AddFactor(loop);
+  }
+  return g;
+}
+
+// Ceres's gradient tolerance, LM diagonal clamps and Jacobian scaling are
+// absolute: before the problem was normalised, the graph at 1e-12 stopped
+// at its initial guess ("converged", 0 iterations) and at 1e-9 early.
+TEST(Optimizer, ACommonScaleOfTheInformationChangesNeitherIterationsNorChi2) {
+  for (MinimizerType m :
+       {MinimizerType::kGaussNewton, MinimizerType::kLevenbergMarquardt, MinimizerType::kDogleg}) {
+    Optimizer::Options options;
+    options.minimizer = m;
+    Graph reference = NoisyLoop(1.0);
+    const Optimizer::Summary base = Optimizer(options).Optimize(&reference);
+    ASSERT_TRUE(base.ok()) << base.BriefReport();
+    ASSERT_GT(base.iterations, 1) << ToString(m);
+    ASSERT_GT(base.final_chi2, 1.0);
+    for (double scale : {1e-12, 1e-9, 1e6}) {
+      Graph g = NoisyLoop(scale);
+      std::vector<double> chi2;
+      options.callback = [&chi2](const Optimizer::IterationReport& r) {
+        chi2.push_back(r.chi2);
+        return true;
+      };
+      const Optimizer::Summary s = Optimizer(options).Optimize(&g);
+      options.callback = nullptr;
+      ASSERT_TRUE(s.ok()) << s.BriefReport();
+      EXPECT_EQ(s.iterations, base.iterations) << ToString(m) << " at " << scale;
+      EXPECT_NEAR(s.final_chi2 / scale, base.final_chi2, 1e-6 * base.final_chi2)
+          << ToString(m) << " at " << scale;
+      EXPECT_NEAR(s.initial_chi2 / scale, base.initial_chi2, 1e-9 * base.initial_chi2);
+      // The callback's χ² is in the user's units, not the normalised ones.
+      ASSERT_FALSE(chi2.empty());
+      EXPECT_NEAR(chi2.front() / scale, base.initial_chi2, 1e-6 * base.initial_chi2);
+      for (int i : {0, 30, 59}) {
+        for (int d = 0; d < 3; ++d) {
+          EXPECT_NEAR(g.variable(i).value[d], reference.variable(i).value[d], 1e-6);
+        }
+      }
+      // Marginals are of the user's information: they scale by 1/scale.
+      Optimizer plain;
+      auto a = plain.Marginals(g, {45});
+      auto b = plain.Marginals(reference, {45});
+      ASSERT_TRUE(a.ok() && b.ok());
+      EXPECT_NEAR((*a)[0](0, 0) * scale, (*b)[0](0, 0), 1e-6 * (*b)[0](0, 0));
+    }
+  }
+}
+
 TEST(Optimizer, FixLineHoldsTheGauge) {
   Graph g = ReadFixture("loop2d.g2o");  // FIX 0
   const auto before = g.variable(0).value;

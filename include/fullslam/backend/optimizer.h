@@ -117,9 +117,14 @@ class Optimizer {
     int max_iterations = 100;
     // Threads for Jacobian evaluation and the linear solver.
     int num_threads = 1;
+    // Every stopping rule is relative: multiplying every information matrix
+    // of a graph by a common s gives the same iterations and χ² × s (the
+    // problem is handed to Ceres divided by the information's common scale:
+    // the geometric mean over the factors of trace(Ω)/dim).
     // Stop when an iteration lowers χ² by less than this fraction.
     double function_tolerance = 1e-6;
-    // Stop when the largest gradient entry (scaled by Ceres) is below this.
+    // Stop when the largest gradient entry is below this, in units of the
+    // information's common scale (the gradient of χ²/2 divided by it).
     double gradient_tolerance = 1e-10;
     // Stop when ‖Δx‖ ≤ tolerance · (‖x‖ + tolerance). Ceres makes this
     // relative to ‖x‖, so far-off coordinates (1e9 m) would stop a solve
