@@ -126,10 +126,19 @@ Result<ConsistencyCampaign> RunConsistencyCampaign(const CampaignOptions& option
   for (int r = 0; r < options.runs; ++r) {
     auto run = RunOne(options, r);
     if (!run.ok()) {
-      return Status(run.status().code(),
-                    "run " + std::to_string(r) + ": " + run.status().message());
+      // Cancellation ends the campaign; any other failure (a rank-deficient
+      // marginal, say) is one run's: recorded, and the campaign goes on.
+      if (run.status().code() == StatusCode::kCancelled ||
+          (options.keep_going && !options.keep_going())) {
+        return Status(run.status().code(),
+                      "run " + std::to_string(r) + ": " + run.status().message());
+      }
+      c.failed_runs.push_back(
+          {r, options.seed + static_cast<std::uint64_t>(r), run.status().message()});
+      if (options.progress) options.progress(r + 1, options.runs);
+      continue;
     }
-    if (r == 0) c.step_times_s = run->times;
+    if (ekf_series.empty()) c.step_times_s = run->times;
     ekf_series.push_back(std::move(run->ekf));
     graph_series.push_back(std::move(run->graph));
     // Summed in the order they come, over all runs.
@@ -138,14 +147,24 @@ Result<ConsistencyCampaign> RunConsistencyCampaign(const CampaignOptions& option
     c.landmark_count += run->ekf_landmarks.size();
     if (options.progress) options.progress(r + 1, options.runs);
   }
+  c.succeeded_runs = static_cast<int>(ekf_series.size());
+  if (c.succeeded_runs == 0) {
+    const auto& first = c.failed_runs.front();
+    return Status::SolverFailure("every run failed; run " + std::to_string(first.run) + " (seed " +
+                                 std::to_string(first.seed) + "): " + first.reason);
+  }
   c.ekf_pose = SummarizeMonteCarlo(ekf_series, 3, options.probability);
   c.graph_pose = SummarizeMonteCarlo(graph_series, 3, options.probability);
-  const auto bounds = ChiSquareBounds(2, static_cast<int>(c.landmark_count), options.probability);
-  c.landmark_lower = bounds.first;
-  c.landmark_upper = bounds.second;
-  const double n = c.landmark_count > 0 ? static_cast<double>(c.landmark_count) : 1.0;
-  c.ekf_landmark_nees = ekf_landmark_sum / n;
-  c.graph_landmark_nees = graph_landmark_sum / n;
+  // Without landmarks there is no chi-square with 0 dof to bound (Boost
+  // throws): the bounds and averages stay 0.
+  if (c.landmark_count > 0) {
+    const auto bounds = ChiSquareBounds(2, static_cast<int>(c.landmark_count), options.probability);
+    c.landmark_lower = bounds.first;
+    c.landmark_upper = bounds.second;
+    const auto n = static_cast<double>(c.landmark_count);
+    c.ekf_landmark_nees = ekf_landmark_sum / n;
+    c.graph_landmark_nees = graph_landmark_sum / n;
+  }
   return c;
 }
 
@@ -153,6 +172,12 @@ std::string ConsistencyCampaign::ToJson() const {
   nlohmann::json j;
   j["world"] = ToString(options.world);
   j["runs"] = options.runs;
+  j["succeeded_runs"] = succeeded_runs;
+  nlohmann::json failed = nlohmann::json::array();
+  for (const auto& f : failed_runs) {
+    failed.push_back({{"run", f.run}, {"seed", f.seed}, {"reason", f.reason}});
+  }
+  j["failed_runs"] = {{"count", failed_runs.size()}, {"runs", failed}};
   j["seed"] = options.seed;
   j["steps"] = options.steps;
   j["solve_every"] = options.solve_every;

@@ -1,7 +1,8 @@
 // fullslam consistency --world W --runs M --seed S -o OUTDIR: Monte Carlo
 // NEES of the EKF and of the graph (its marginal covariances) on simulated
 // runs, run r with seed S + r (slam/consistency.h); writes consistency.json
-// and nees.csv.
+// and nees.csv. A run that fails is recorded and left out; the command
+// fails (exit 1, nothing written) only when no run succeeded.
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -69,11 +70,20 @@ int RunConsistency(const ConsistencyArgs& args) {
   WriteJson(j, *json_file.value());
   c.WriteCsv(*csv_file.value());
   if (Status s = out.Commit(); !s.ok()) return console.Error(s);
+  // A failed run is reported, not fatal: the figures are over the others.
+  for (const auto& f : c.failed_runs) {
+    console.Result("run %d (seed %llu) failed and is left out: %s",
+                   f.run,
+                   static_cast<unsigned long long>(f.seed),
+                   f.reason.c_str());
+  }
   console.Result(
-      "consistency (%s, %d runs, %d steps, solve every %d): average pose NEES (3 dof, 95%% "
+      "consistency (%s, %d of %d runs succeeded, %d steps, solve every %d): average pose NEES (3 "
+      "dof, 95%% "
       "bounds [%.3f, %.3f]): EKF %.3f (%.0f%% of steps inside), graph %.3f (%.0f%% inside); "
       "landmark NEES (2 dof, %zu landmarks, bounds [%.3f, %.3f]): EKF %.3f, graph %.3f -> %s",
       args.world.c_str(),
+      c.succeeded_runs,
       args.runs,
       args.steps,
       args.solve_every,
@@ -105,6 +115,7 @@ void AddConsistencyCommand(CLI::App* app, std::function<int()>* run) {
       ->check(AtLeast(1))
       ->capture_default_str();
   cmd->add_option("--seed", args->seed, "Seed of the first run (run r uses seed + r)")
+      ->check(AtLeast(0))
       ->capture_default_str();
   cmd->add_option("--steps", args->steps, "Steps per run")
       ->check(AtLeast(1))

@@ -43,13 +43,23 @@ struct CampaignOptions {
 
 struct ConsistencyCampaign {
   CampaignOptions options;
-  std::vector<double> step_times_s;                           // Of run 0's NEES samples.
-  MonteCarloSummary ekf_pose, graph_pose;                     // 3 dof, per sample step.
-  std::size_t landmark_count = 0;                             // Over all runs.
+  // A run that failed (its graph marginal rank-deficient, for instance): it
+  // is left out of every statistic below, which are over the others.
+  struct FailedRun {
+    int run = 0;
+    std::uint64_t seed = 0;
+    std::string reason;
+  };
+  std::vector<FailedRun> failed_runs;
+  int succeeded_runs = 0;
+  std::vector<double> step_times_s;        // Of the first successful run's NEES samples.
+  MonteCarloSummary ekf_pose, graph_pose;  // 3 dof, per sample step.
+  std::size_t landmark_count = 0;          // Over all runs.
   double ekf_landmark_nees = 0.0, graph_landmark_nees = 0.0;  // Averages (2 dof).
   double landmark_lower = 0.0, landmark_upper = 0.0;          // Their bounds.
 
-  // {"world", "runs", "seed", "steps", "solve_every", "association",
+  // {"world", "runs", "succeeded_runs", "failed_runs": {"count", "runs":
+  //  [{"run", "seed", "reason"}]}, "seed", "steps", "solve_every", "association",
   //  "probability", "step_times_s", "pose_nees": {"ekf", "graph"} each
   //  {"dof", "average", "runs", "lower", "upper", "fraction_inside",
   //  "overall_average"}, "landmark_nees": {"count", "ekf", "graph",
@@ -59,7 +69,9 @@ struct ConsistencyCampaign {
   void WriteCsv(std::ostream& out) const;
 };
 
-// Errors name the run ("run 3: ...").
+// A run that fails is recorded in failed_runs and the campaign goes on; it
+// is an error only when every run failed (naming the first: "every run
+// failed; run 0 (seed 17): ...") or when keep_going stopped it ("run 3: ...").
 Result<ConsistencyCampaign> RunConsistencyCampaign(const CampaignOptions& options);
 
 }  // namespace fullslam
