@@ -66,6 +66,9 @@ Result<Alignment> Align(const std::vector<Eigen::Vector3d>& estimate,
       src.col(i) << estimate[static_cast<std::size_t>(i)].head<2>(), 0.0;
       dst.col(i) << truth[static_cast<std::size_t>(i)].head<2>(), 0.0;
     }
+    if (!src.allFinite() || !dst.allFinite()) {
+      return Status::InvalidArgument("se2 alignment: a position is not finite");
+    }
     const Eigen::Matrix4d T = Eigen::umeyama(src, dst, false);
     a.rotation = T.topLeftCorner<3, 3>();
     a.translation = T.topRightCorner<3, 1>();
@@ -76,10 +79,33 @@ Result<Alignment> Align(const std::vector<Eigen::Vector3d>& estimate,
     src.col(i) = estimate[static_cast<std::size_t>(i)];
     dst.col(i) = truth[static_cast<std::size_t>(i)];
   }
+  if (!src.allFinite() || !dst.allFinite()) {
+    return Status::InvalidArgument(std::string(ToString(mode)) +
+                                   " alignment: a position is not finite");
+  }
+  if (mode == AlignMode::kSim3) {
+    // Umeyama's scale is a ratio of spreads: 0/0 (NaN) or x/0 (inf) when a
+    // trajectory stands still, and 0 (a singular rotation) when the truth does.
+    for (const auto& [points, name] :
+         {std::pair{&src, "estimated"}, std::pair{&dst, "ground-truth"}}) {
+      const double variance =
+          (points->colwise() - points->rowwise().mean()).squaredNorm() / static_cast<double>(n);
+      if (!(variance > 0.0)) {
+        return Status::InvalidArgument(std::string("sim3 alignment: the ") + name +
+                                       " positions do not spread (variance 0); use --align se3");
+      }
+    }
+  }
   const Eigen::Matrix4d T = Eigen::umeyama(src, dst, mode == AlignMode::kSim3);
   a.scale = std::cbrt(T.topLeftCorner<3, 3>().determinant());
   a.rotation = T.topLeftCorner<3, 3>() / a.scale;
   a.translation = T.topRightCorner<3, 1>();
+  if (!(a.scale > 0.0) || !std::isfinite(a.scale) || !a.rotation.allFinite() ||
+      !a.translation.allFinite()) {
+    return Status::InvalidArgument(std::string(ToString(mode)) +
+                                   " alignment has no finite solution (scale " +
+                                   std::to_string(a.scale) + "); use --align se3");
+  }
   return a;
 }
 
@@ -181,7 +207,12 @@ Result<ErrorStats> AbsoluteTrajectoryError(const std::vector<TimedPosition>& est
   std::vector<double> errors;
   errors.reserve(est.size());
   for (std::size_t i = 0; i < est.size(); ++i) errors.push_back((a->Apply(est[i]) - gt[i]).norm());
-  return Summarize(std::move(errors));
+  ErrorStats stats = Summarize(std::move(errors));
+  // A NaN would pass every comparison downstream: never report one as a figure.
+  if (!std::isfinite(stats.rmse) || !std::isfinite(stats.max)) {
+    return Status::InvalidArgument("ATE is not finite: a position is not finite");
+  }
+  return stats;
 }
 
 Result<RpeStats> RelativePoseError(const std::vector<TimedPose>& estimate,
@@ -220,6 +251,10 @@ Result<RpeStats> RelativePoseError(const std::vector<TimedPose>& estimate,
   RpeStats out;
   out.translation = Summarize(std::move(translation));
   out.rotation = Summarize(std::move(rotation));
+  if (!std::isfinite(out.translation.rmse) || !std::isfinite(out.rotation.rmse)) {
+    return Status::InvalidArgument(
+        "RPE is not finite: a position or rotation is not finite (a zero quaternion?)");
+  }
   return out;
 }
 

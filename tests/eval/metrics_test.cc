@@ -151,3 +151,54 @@ TEST(LandmarkError, MatchesEachEstimateToOneTrueLandmark) {
 
 }  // namespace
 }  // namespace fullslam
+
+namespace fullslam {
+namespace {
+
+// A stationary trajectory used to give a sim3 scale of -nan with success.
+TEST(Align, DegenerateInputsAreErrorsNeverNonFiniteFigures) {
+  const std::vector<Eigen::Vector3d> still(4, Eigen::Vector3d(1, 2, 0));
+  const std::vector<Eigen::Vector3d> moving = {{0, 0, 0}, {1, 0, 0}, {1, 1, 0}, {0, 1, 0.5}};
+  auto a = Align(still, moving, AlignMode::kSim3);
+  ASSERT_FALSE(a.ok());
+  EXPECT_NE(a.status().message().find("estimated positions do not spread (variance 0); use "
+                                      "--align se3"),
+            std::string::npos)
+      << a.status().message();
+  auto b = Align(moving, still, AlignMode::kSim3);
+  ASSERT_FALSE(b.ok());
+  EXPECT_NE(b.status().message().find("ground-truth positions do not spread"), std::string::npos);
+  // Rigid alignments of a stationary trajectory are defined (any rotation fits).
+  for (AlignMode mode : {AlignMode::kSe2, AlignMode::kSe3}) {
+    auto c = Align(still, moving, mode);
+    ASSERT_TRUE(c.ok()) << c.status().ToString();
+    EXPECT_TRUE(c->rotation.allFinite() && c->translation.allFinite());
+  }
+  std::vector<Eigen::Vector3d> nan = moving;
+  nan[2].x() = std::nan("");
+  for (AlignMode mode : {AlignMode::kSe2, AlignMode::kSe3, AlignMode::kSim3}) {
+    EXPECT_FALSE(Align(nan, moving, mode).ok()) << ToString(mode);
+  }
+  std::vector<TimedPosition> est, gt;
+  for (std::size_t i = 0; i < moving.size(); ++i) {
+    est.push_back({static_cast<double>(i), still[i]});
+    gt.push_back({static_cast<double>(i), moving[i]});
+  }
+  EXPECT_FALSE(AbsoluteTrajectoryError(est, gt, AlignMode::kSim3, 0.01).ok());
+  est[1].position.y() = std::nan("");
+  EXPECT_FALSE(AbsoluteTrajectoryError(est, gt, AlignMode::kNone, 0.01).ok());
+}
+
+TEST(RelativePoseError, ADeltaLongerThanThePathAndNonFinitePosesAreErrors) {
+  std::vector<TimedPose> poses;
+  for (int i = 0; i < 3; ++i) poses.push_back(TimedPose2d(i, i, 0, 0));
+  auto long_delta = RelativePoseError(poses, poses, 3, 0.01);
+  ASSERT_FALSE(long_delta.ok());
+  EXPECT_NE(long_delta.status().message().find("RPE needs more than 3"), std::string::npos);
+  std::vector<TimedPose> broken = poses;
+  broken[1].translation.x() = std::nan("");
+  EXPECT_FALSE(RelativePoseError(broken, poses, 1, 0.01).ok());
+}
+
+}  // namespace
+}  // namespace fullslam
