@@ -146,7 +146,7 @@ TEST(OptimizeCli, UnwritableOutputFailsBeforeAnyWork) {
 TEST(OptimizeCli, RefusesToOverwriteTheInput) {
   const RunResult r = RunCli("optimize " + Fixture("loop2d.g2o") + " -o " + Fixture("loop2d.g2o"));
   EXPECT_NE(r.exit_code, 0);
-  EXPECT_THAT(r.output, HasSubstr("must not overwrite the input"));
+  EXPECT_THAT(r.output, HasSubstr("is the same file as the input"));
 }
 
 TEST(OptimizeCli, BadFlagValuesAreErrors) {
@@ -643,7 +643,7 @@ TEST(CliConventions, HelpListsChoicesDefaultsAndRanges) {
   EXPECT_THAT(r.output, HasSubstr("{none,switchable,dcs,gnc}=none"));
   EXPECT_THAT(r.output, HasSubstr("{loops,all}=loops"));
   EXPECT_THAT(r.output, HasSubstr("in [1, 2]=2"));
-  EXPECT_THAT(r.output, HasSubstr(">=0=100"));
+  EXPECT_THAT(r.output, HasSubstr("INT:integer in [0, 1000000000]=100"));
   EXPECT_THAT(RunCli("simulate --help").output, HasSubstr("{uniform,manhattan,victoria}=uniform"));
   EXPECT_THAT(RunCli("import --help").output, HasSubstr("{victoria-park,utias,freiburg,carmen}"));
 }
@@ -663,24 +663,28 @@ TEST(CliConventions, UsageErrorsExitTwoDataErrorsOne) {
        "--solver: 'newton' is not one of gn, lm, dogleg"},
       {"optimize " + in + " -o " + out + " --max-iterations -1",
        2,
-       "--max-iterations: -1 is not allowed; it must be >= 0"},
-      {"optimize " + in + " -o " + out + " --threads two", 2, "--threads: 'two' is not a number"},
-      {"optimize " + in + " -o " + out + " --gnc-starts 3", 2, "it must be in [1, 2]"},
+       "--max-iterations: '-1' is not allowed; it must be a whole number in [0, 1000000000]"},
+      {"optimize " + in + " -o " + out + " --threads two", 2, "--threads: 'two' is not allowed"},
+      {"optimize " + in + " -o " + out + " --gnc-starts 3",
+       2,
+       "it must be a whole number in [1, 2]"},
       {"optimize " + in + " -o " + out + " --robust welsch", 2, "unknown robust kernel 'welsch'"},
-      {"optimize " + in + " -o " + in, 2, "must not overwrite the input"},
+      {"optimize " + in + " -o " + in, 2, "is the same file as the input"},
       {"optimize " + in + " -o " + out + " --fix 77", 2, "--fix 77: no such vertex"},
       {"optimize /nonexistent/in.g2o -o " + out, 1, "cannot open '/nonexistent/in.g2o'"},
       {"optimize " + Fixture("truncated.g2o") + " -o " + out, 1, "EDGE_SE2 needs 11 values"},
-      {"simulate --steps -5 -o " + TempPath("x.log"), 2, "--steps: -5 is not allowed"},
+      {"simulate --steps -5 -o " + TempPath("x.log"), 2, "--steps: '-5' is not allowed"},
       {"simulate --world mars -o " + TempPath("x.log"), 2, "'mars' is not one of"},
       {"import nowhere /tmp -o " + TempPath("x.log"), 2, "'nowhere' is not one of"},
       {"import victoria-park /nonexistent -o " + TempPath("x.log"), 1, "/nonexistent"},
-      {"import utias /tmp --robot 9 -o " + TempPath("x.log"), 2, "--robot: 9 is not allowed"},
-      {"ekf /nonexistent.log -o " + TempPath("ekf_x") + " --gate 2", 2, "--gate: 2 is not allowed"},
+      {"import utias /tmp --robot 9 -o " + TempPath("x.log"), 2, "--robot: '9' is not allowed"},
+      {"ekf /nonexistent.log -o " + TempPath("ekf_x") + " --gate 2",
+       2,
+       "--gate: 2 is not allowed; it must be a probability in (0, 1)"},
       {"ekf /nonexistent.log -o " + TempPath("ekf_x"), 1, "/nonexistent.log"},
       {"run /nonexistent.log -o " + TempPath("run_x") + " --solver newton", 2, "'newton'"},
-      {"consistency --runs 0 -o " + TempPath("cons_x"), 2, "--runs: 0 is not allowed"},
-      {"corrupt " + in + " -o " + out + " --false-loops -1", 2, "--false-loops: -1"},
+      {"consistency --runs 0 -o " + TempPath("cons_x"), 2, "--runs: '0' is not allowed"},
+      {"corrupt " + in + " -o " + out + " --false-loops -1", 2, "--false-loops: '-1'"},
       {"eval " + in + " " + in + " --align affine", 2, "'affine' is not one of"},
       {"eval /nonexistent.tum " + in, 1, "/nonexistent.tum"},
       {"plot /nonexistent-folder", 1, "/nonexistent-folder"},

@@ -160,10 +160,15 @@ CLI::Validator Probability() {
 }
 
 CLI::Validator Integer(long double min, long double max) {
-  char range[96];
-  std::snprintf(range, sizeof(range), "[%.0Lf, %.0Lf]", min, max);
+  // Bounds up to 1e15 in full, larger ones as 1.845e+19 (2^64 - 1).
+  auto bound = [](long double x) {
+    char text[48];
+    std::snprintf(text, sizeof(text), std::fabs(x) < 1e15L ? "%.0Lf" : "%.4Lg", x);
+    return std::string(text);
+  };
+  const std::string range = "[" + bound(min) + ", " + bound(max) + "]";
   return CLI::Validator(
-      [min, max, range = std::string(range)](std::string& value) -> std::string {
+      [min, max, range](std::string& value) -> std::string {
         // Digits with an optional leading minus and nothing else: strtold
         // alone would take "1.5", "1e3" and " 7", and CLI11 wraps "-1"
         // into an unsigned 2^64 - 1.
@@ -174,7 +179,7 @@ CLI::Validator Integer(long double min, long double max) {
         if (digits && x >= min && x <= max && value.size() <= 24) return {};
         return "'" + value + "' is not allowed; it must be a whole number in " + range;
       },
-      "integer in " + std::string(range));
+      "integer in " + range);
 }
 
 std::string ShortenLongWords(const std::string& text) {

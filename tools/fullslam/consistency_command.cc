@@ -35,7 +35,7 @@ struct ConsistencyArgs {
 int RunConsistency(const ConsistencyArgs& args) {
   const auto start = std::chrono::steady_clock::now();
   const Console console("consistency", args.quiet);
-  InstallInterruptHandler();
+  EnableGracefulStop();
   CampaignOptions options;
   auto world = WorldTypeFromString(args.world);
   if (!world.ok()) return console.UsageError(world.status());
@@ -112,16 +112,16 @@ void AddConsistencyCommand(CLI::App* app, std::function<int()>* run) {
       ->check(OneOf({"uniform", "manhattan", "victoria"}))
       ->capture_default_str();
   cmd->add_option("--runs", args->runs, "Monte Carlo runs")
-      ->check(AtLeast(1))
+      ->check(Integer(1, 1e7))
       ->capture_default_str();
   cmd->add_option("--seed", args->seed, "Seed of the first run (run r uses seed + r)")
-      ->check(AtLeast(0))
+      ->check(Integer(0, 1e18))
       ->capture_default_str();
   cmd->add_option("--steps", args->steps, "Steps per run")
-      ->check(AtLeast(1))
+      ->check(Integer(1, 1e8))
       ->capture_default_str();
   cmd->add_option("--solve-every", args->solve_every, "Graph solve (and NEES sample) every K steps")
-      ->check(AtLeast(1))
+      ->check(Integer(1, 1e9))
       ->capture_default_str();
   cmd->add_option("--association", args->association, "Data association")
       ->check(OneOf({"known", "nn", "jcbb"}))

@@ -85,7 +85,7 @@ void AddEvalCommand(CLI::App* app, std::function<int()>* run) {
       ->capture_default_str();
   cmd->add_option("--json", args->json, "Write the figures as JSON here");
   cmd->add_option("--rpe-delta", args->rpe_delta, "RPE over this many frames")
-      ->check(AtLeast(1))
+      ->check(Integer(1, 1e9))
       ->capture_default_str();
   cmd->add_option("--max-dt", args->max_dt, "Largest time difference when pairing poses [s]")
       ->check(AtLeast(0))
