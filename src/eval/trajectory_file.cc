@@ -2,12 +2,24 @@
 
 #include <charconv>
 #include <cmath>
+#include <filesystem>
 #include <fstream>
 #include <istream>
 #include <ostream>
 #include <sstream>
+#include <string>
+#include <system_error>
 
 namespace fullslam {
+namespace {
+
+// A token for an error message: a broken file may hold one of megabytes.
+std::string Quote(const std::string& token) {
+  if (token.size() <= 64) return "'" + token + "'";
+  return "'" + token.substr(0, 64) + "'...(" + std::to_string(token.size()) + " bytes)";
+}
+
+}  // namespace
 
 Result<std::vector<TimedPose>> ReadTum(std::istream& in, const std::string& name) {
   std::vector<TimedPose> poses;
@@ -15,6 +27,7 @@ Result<std::vector<TimedPose>> ReadTum(std::istream& in, const std::string& name
   std::size_t n = 0;
   while (std::getline(in, line)) {
     ++n;
+    if (n == 1 && line.compare(0, 3, "\xEF\xBB\xBF") == 0) line.erase(0, 3);  // UTF-8 BOM.
     std::istringstream fields(line);
     std::string first;
     if (!(fields >> first) || first[0] == '#') continue;
@@ -24,14 +37,14 @@ Result<std::vector<TimedPose>> ReadTum(std::istream& in, const std::string& name
     int count = 0;
     while (all >> token) {
       if (count == 8) {
-        return Status::ParseError(name + ":" + std::to_string(n) + ": extra token '" + token +
-                                  "'; expected 'timestamp tx ty tz qx qy qz qw'");
+        return Status::ParseError(name + ":" + std::to_string(n) + ": extra token " + Quote(token) +
+                                  "; expected 'timestamp tx ty tz qx qy qz qw'");
       }
       const auto [end, ec] = std::from_chars(token.data(), token.data() + token.size(), v[count]);
       if (ec != std::errc() || end != token.data() + token.size() || !std::isfinite(v[count])) {
         return Status::ParseError(name + ":" + std::to_string(n) + ": token " +
-                                  std::to_string(count + 1) + " '" + token +
-                                  "': expected a finite number");
+                                  std::to_string(count + 1) + " " + Quote(token) +
+                                  ": expected a finite number");
       }
       ++count;
     }
@@ -58,6 +71,10 @@ Result<std::vector<TimedPose>> ReadTum(std::istream& in, const std::string& name
 }
 
 Result<std::vector<TimedPose>> ReadTumFile(const std::string& path) {
+  std::error_code error;
+  if (std::filesystem::is_directory(path, error)) {
+    return Status::IoError(path + ": is a directory; expected a file");
+  }
   std::ifstream in(path);
   if (!in) return Status::IoError("cannot open '" + path + "' for reading");
   return ReadTum(in, path);

@@ -162,8 +162,7 @@ Status AtomicFile::Open(const std::string& path) {
     registry.outputs.emplace_back(this, *id);
   }
   open_ = true;
-  if (special_) return Status::Ok();
-  if (Status s = OpenTemporary(FolderOf(path)); !s.ok()) {
+  if (Status s = special_ ? OpenSpecialFile() : OpenTemporary(FolderOf(path)); !s.ok()) {
     Abandon();
     return s;
   }
@@ -198,32 +197,34 @@ Status AtomicFile::OpenTemporary(const std::string& folder) {
                          Quoted(folder));
 }
 
-Status AtomicFile::CommitToSpecialFile() {
-  // O_NONBLOCK: a FIFO without a reader fails at once (ENXIO) instead of
-  // hanging; the writes themselves block as usual.
-  const int fd = ::open(path_.c_str(), O_WRONLY | O_NONBLOCK | O_CLOEXEC);
-  if (fd < 0) {
-    const int error = errno;
-    Abandon();
-    if (error == ENXIO)
+Status AtomicFile::OpenSpecialFile() {
+  // Opened now, so that a FIFO nobody reads fails before any work: with
+  // O_NONBLOCK its open fails at once (ENXIO) instead of hanging. The writes
+  // at Commit() block as usual.
+  special_fd_ = ::open(path_.c_str(), O_WRONLY | O_NONBLOCK | O_CLOEXEC);
+  if (special_fd_ < 0) {
+    if (errno == ENXIO) {
       return Status::IoError("cannot write " + Quoted(path_) + ": it is a FIFO that nothing reads");
-    return Status::IoError("cannot write " + Quoted(path_) + ": " + std::strerror(error));
+    }
+    return Status::IoError("cannot write " + Quoted(path_) + ": " + std::strerror(errno));
   }
-  ::fcntl(fd, F_SETFL, ::fcntl(fd, F_GETFL) & ~O_NONBLOCK);
+  ::fcntl(special_fd_, F_SETFL, ::fcntl(special_fd_, F_GETFL) & ~O_NONBLOCK);
+  return Status::Ok();
+}
+
+Status AtomicFile::CommitToSpecialFile() {
   const std::string data = buffer_.str();
   std::size_t written = 0;
   while (written < data.size()) {
-    const ssize_t n = ::write(fd, data.data() + written, data.size() - written);
+    const ssize_t n = ::write(special_fd_, data.data() + written, data.size() - written);
     if (n < 0 && errno == EINTR) continue;
     if (n <= 0) {
       const int error = errno;
-      ::close(fd);
       Abandon();
       return Status::IoError("write to " + Quoted(path_) + " failed: " + std::strerror(error));
     }
     written += static_cast<std::size_t>(n);
   }
-  ::close(fd);
   Abandon();
   return Status::Ok();
 }
@@ -251,6 +252,8 @@ Status AtomicFile::Commit() {
 void AtomicFile::Abandon() {
   if (!open_) return;
   if (file_.is_open()) file_.close();
+  if (special_fd_ >= 0) ::close(special_fd_);
+  special_fd_ = -1;
   if (!temp_path_.empty()) std::remove(temp_path_.c_str());
   temp_path_.clear();
   ReleaseSlot(slot_);

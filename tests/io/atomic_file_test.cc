@@ -137,9 +137,7 @@ TEST_F(AtomicFileTest, FifoWithoutReaderIsAnErrorNotAHang) {
   const std::string fifo = dir_ + "/fifo";
   ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0);
   AtomicFile file;
-  ASSERT_TRUE(file.Open(fifo).ok());
-  file.stream() << "data";
-  const Status s = file.Commit();
+  const Status s = file.Open(fifo);  // Before any work is done.
   EXPECT_FALSE(s.ok());
   EXPECT_THAT(s.message(), HasSubstr("nothing reads"));
   struct stat st {};

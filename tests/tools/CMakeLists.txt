@@ -12,3 +12,9 @@ set_tests_properties(consumer_find_package PROPERTIES TIMEOUT 300)
 add_test(NAME data_is_reproducible
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/data_reproducible_test.sh $<TARGET_FILE:fullslam_cli>
                  ${PROJECT_SOURCE_DIR}/data)
+
+# Every subcommand over a corpus of hostile invocations (cli_property_test.cc).
+fullslam_add_test(cli_property_test cli_property_test.cc)
+target_compile_definitions(cli_property_test PRIVATE FULLSLAM_CLI="$<TARGET_FILE:fullslam_cli>")
+target_link_libraries(cli_property_test PRIVATE nlohmann_json::nlohmann_json)
+add_dependencies(cli_property_test fullslam_cli)

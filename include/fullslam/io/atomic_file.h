@@ -11,8 +11,9 @@
 //    target's name, so a name of up to NAME_MAX characters can be written.
 //  - Commit() flushes the temporary file and renames it over the target. A
 //    target that exists and is not a regular file (a FIFO, /dev/null, a
-//    terminal) is never renamed over: its output is kept in memory and
-//    written to it at Commit(); a FIFO nobody reads is an error, not a hang.
+//    terminal) is never renamed over: Open() opens it (a FIFO nobody reads
+//    is an error then, not a hang), its output is kept in memory and
+//    written to it at Commit().
 //  - Without Commit(), the destructor removes the temporary file, and so
 //    does RemoveTemporaryFilesNow() (async-signal-safe: a signal handler
 //    calls it before exiting).
@@ -47,12 +48,14 @@ class AtomicFile {
 
  private:
   Status OpenTemporary(const std::string& folder);
+  Status OpenSpecialFile();
   Status CommitToSpecialFile();
 
   std::string path_;
   std::string temp_path_;
   int slot_ = -1;              // Where the temporary's name is registered for signals.
   bool special_ = false;       // The target is a FIFO or device: written directly.
+  int special_fd_ = -1;        // Its descriptor, opened by Open().
   std::ofstream file_;         // The temporary file (regular targets).
   std::ostringstream buffer_;  // The output for a special target.
   bool open_ = false;
