@@ -199,6 +199,7 @@ struct Case {
 class CliPropertyTest : public ::testing::Test {
  protected:
   static void SetUpTestSuite();
+  static void TearDownTestSuite() { std::filesystem::remove_all(root_); }
   static std::string root_, in_, out_;
   static std::vector<Case> cases_;
   static std::map<std::string, int> cases_per_command_;
@@ -365,7 +366,9 @@ void CliPropertyTest::AddNumericOptionVariants(const std::vector<std::string>& b
 }
 
 void CliPropertyTest::SetUpTestSuite() {
-  root_ = ::testing::TempDir() + "/cli_property";
+  // One folder per process: ctest runs each test in its own process, and
+  // in parallel.
+  root_ = ::testing::TempDir() + "/cli_property_" + std::to_string(::getpid());
   in_ = root_ + "/in";
   out_ = root_ + "/out";
   ASSERT_EQ(std::system(
