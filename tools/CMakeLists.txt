@@ -1,7 +1,9 @@
 find_package(CLI11 REQUIRED)
 
-add_executable(fullslam_cli
-  fullslam/main.cc
+# The subcommands as a library: the program below is its main(), and the
+# CLI option fuzzer (tests/fuzz) parses with the very same flags.
+add_library(fullslam_commands STATIC
+  fullslam/commands.cc
   fullslam/cli.cc
   fullslam/optimize_command.cc
   fullslam/simulate_command.cc
@@ -15,10 +17,14 @@ add_executable(fullslam_cli
   fullslam/corrupt_command.cc
   fullslam/run_outputs.cc
   fullslam/interrupt.cc)
+target_link_libraries(fullslam_commands PUBLIC fullslam::fullslam CLI11::CLI11 nlohmann_json::nlohmann_json)
+target_include_directories(fullslam_commands PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+fullslam_set_warnings(fullslam_commands)
+fullslam_set_sanitizers(fullslam_commands)
+
+add_executable(fullslam_cli fullslam/main.cc)
 set_target_properties(fullslam_cli PROPERTIES OUTPUT_NAME fullslam)
-target_link_libraries(fullslam_cli PRIVATE fullslam::fullslam CLI11::CLI11 nlohmann_json::nlohmann_json)
-target_include_directories(fullslam_cli PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(fullslam_cli PRIVATE fullslam_commands)
 fullslam_set_warnings(fullslam_cli)
 fullslam_set_sanitizers(fullslam_cli)
 install(TARGETS fullslam_cli RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
-

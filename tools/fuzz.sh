@@ -20,9 +20,9 @@ fi
 build=build-fuzz
 if [[ ! -f $build/CMakeCache.txt ]]; then
   CC=clang CXX=clang++ cmake -S . -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
-    -DFULLSLAM_FUZZ=ON -DFULLSLAM_SANITIZERS="address;undefined" -DFULLSLAM_BUILD_TOOLS=OFF > /dev/null
+    -DFULLSLAM_FUZZ=ON -DFULLSLAM_SANITIZERS="address;undefined" -DFULLSLAM_BUILD_TOOLS=ON -DFULLSLAM_BUILD_BENCHMARKS=OFF -DFULLSLAM_BUILD_EXAMPLES=OFF > /dev/null
 fi
-targets=(graph_reader_fuzzer toro_reader_fuzzer sensor_log_fuzzer carmen_import_fuzzer)
+targets=(graph_reader_fuzzer toro_reader_fuzzer sensor_log_fuzzer carmen_import_fuzzer cli_options_fuzzer)
 cmake --build "$build" --target "${targets[@]}" --parallel "$(nproc)" > "$build/fuzz-build.log"
 status=0
 for target in "${targets[@]}"; do
@@ -31,6 +31,8 @@ for target in "${targets[@]}"; do
     cp tests/fuzz/toro_seeds/* "$corpus"/
   elif [[ $target == carmen_import_fuzzer ]]; then
     cp tests/fuzz/carmen_seeds/* tests/data/*.carmen "$corpus"/
+  elif [[ $target == cli_options_fuzzer ]]; then
+    cp tests/fuzz/cli_seeds/* "$corpus"/
   else
     cp tests/data/* data/* "$corpus"/ 2>/dev/null || true
   fi

@@ -18,16 +18,7 @@ int Main(int argc, char** argv) {
   app.require_subcommand(1);
   app.set_version_flag("--version", "fullslam 0.1.0");
   std::function<int()> run;
-  fullslam::tools::AddOptimizeCommand(&app, &run);
-  fullslam::tools::AddSimulateCommand(&app, &run);
-  fullslam::tools::AddImportCommand(&app, &run);
-  fullslam::tools::AddExtractCommand(&app, &run);
-  fullslam::tools::AddEkfCommand(&app, &run);
-  fullslam::tools::AddRunCommand(&app, &run);
-  fullslam::tools::AddConsistencyCommand(&app, &run);
-  fullslam::tools::AddCorruptCommand(&app, &run);
-  fullslam::tools::AddEvalCommand(&app, &run);
-  fullslam::tools::AddPlotCommand(&app, &run);
+  fullslam::tools::AddAllCommands(&app, &run);
   // Every command: a signal removes the outputs' temporary files
   // (interrupt.h); commands that poll for it stop gracefully instead.
   fullslam::tools::InstallInterruptHandler();
