@@ -6,6 +6,8 @@
 #   tools/fuzz.sh [SECONDS_PER_TARGET=30]   a time-bounded campaign
 #   tools/fuzz.sh --runs N                   N executions per target with a fixed
 #                                            seed: deterministic, as CI runs it
+# FULLSLAM_FUZZ_BUILD=DIR uses an existing clang build with FULLSLAM_FUZZ=ON
+# (CI's sanitizer build is one), else build-fuzz/ is configured here.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 seconds=30
@@ -17,10 +19,11 @@ else
   seconds=${1:-30}
   limit=(-max_total_time="$seconds")
 fi
-build=build-fuzz
+build=${FULLSLAM_FUZZ_BUILD:-build-fuzz}
 if [[ ! -f $build/CMakeCache.txt ]]; then
   CC=clang CXX=clang++ cmake -S . -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
-    -DFULLSLAM_FUZZ=ON -DFULLSLAM_SANITIZERS="address;undefined" -DFULLSLAM_BUILD_TOOLS=ON -DFULLSLAM_BUILD_BENCHMARKS=OFF -DFULLSLAM_BUILD_EXAMPLES=OFF > /dev/null
+    -DFULLSLAM_FUZZ=ON -DFULLSLAM_SANITIZERS="address;undefined" \
+    -DFULLSLAM_BUILD_BENCHMARKS=OFF -DFULLSLAM_BUILD_EXAMPLES=OFF > /dev/null
 fi
 targets=(graph_reader_fuzzer toro_reader_fuzzer sensor_log_fuzzer carmen_import_fuzzer cli_options_fuzzer)
 cmake --build "$build" --target "${targets[@]}" --parallel "$(nproc)" > "$build/fuzz-build.log"

@@ -43,8 +43,16 @@ namespace {
 
 using ::testing::HasSubstr;
 
+// The CLI is built like this test: under AddressSanitizer (whose shadow
+// memory needs terabytes of address space) no cap, and more time.
 #if defined(__SANITIZE_ADDRESS__)
 constexpr bool kSanitized = true;
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer)
+constexpr bool kSanitized = true;
+#else
+constexpr bool kSanitized = false;
+#endif
 #else
 constexpr bool kSanitized = false;
 #endif

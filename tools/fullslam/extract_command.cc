@@ -9,6 +9,7 @@
 #include <cstdio>
 #include <memory>
 #include <string>
+#include <utility>
 
 #include <CLI/CLI.hpp>
 
@@ -83,7 +84,26 @@ int RunExtract(ExtractArgs args) {
     args.options.spike.cluster_jump = args.cluster_jump;
     args.options.trees.cluster_jump = args.cluster_jump;
   }
-  if (Status s = args.options.Validate(); !s.ok()) return console.UsageError(s);
+  if (Status s = args.options.Validate(); !s.ok()) {
+    // The library names its fields; say which flag sets each.
+    std::string message = s.message();
+    for (const auto& [field, flag] : {std::pair{"spike.cluster_jump", "--cluster-jump"},
+                                      {"spike.min_jump", "--min-jump"},
+                                      {"spike.max_width", "--max-width"},
+                                      {"trees.cluster_jump", "--cluster-jump"},
+                                      {"trees.min_points", "--min-points"},
+                                      {"trees.min_diameter", "--min-diameter"},
+                                      {"trees.max_diameter", "--max-diameter"},
+                                      {"lines.inlier_threshold", "--inlier-threshold"},
+                                      {"lines.min_points", "--min-line-points"},
+                                      {"lines.min_length", "--min-length"},
+                                      {"lines.max_gap", "--max-gap"},
+                                      {"lines.min_corner_angle", "--min-corner-angle"},
+                                      {"lines.corner_gap", "--corner-gap"}}) {
+      if (message.rfind(field, 0) == 0) message = std::string(flag) + " (" + message + ")";
+    }
+    return console.UsageError(message);
+  }
   AtomicFile output;
   if (Status s = OpenOutputs({{args.log, "the input"}}, {{&output, args.output, "-o"}}); !s.ok()) {
     return console.ErrorOrUsage(s);
