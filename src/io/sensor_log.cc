@@ -279,7 +279,7 @@ class LogParser {
   }
   // One method per record type; each parses tokens_ (the current line).
   Status Header();
-  void Name(std::string_view raw);
+  Status Name(std::string_view raw);
   Status Start();
   Status Landmark();
   Status Truth();
@@ -383,13 +383,17 @@ Status LogParser::Header() {
   return Status::Ok();
 }
 
-// The name is the rest of the raw line (it may hold blanks), trimmed.
-void LogParser::Name(std::string_view raw) {
+// The name is the rest of the raw line (it may hold blanks), trimmed. A
+// carriage return inside it (not a CRLF ending) is refused, as the writer
+// refuses it: the name could not be written back as one line.
+Status LogParser::Name(std::string_view raw) {
   const std::size_t at = raw.find("NAME") + 4;
   std::string_view rest = raw.substr(at);
   while (!rest.empty() && internal::IsBlank(rest.front())) rest.remove_prefix(1);
   while (!rest.empty() && internal::IsBlank(rest.back())) rest.remove_suffix(1);
+  if (rest.find('\r') != std::string_view::npos) return Error("NAME: a line break in the name");
   log_.name = std::string(rest);
+  return Status::Ok();
 }
 
 Status LogParser::Start() {
@@ -491,10 +495,7 @@ Status LogParser::Line(std::string_view raw, std::size_t line_number) {
     }
     return Observation();
   }
-  if (tag == "NAME") {
-    Name(raw);
-    return Status::Ok();
-  }
+  if (tag == "NAME") return Name(raw);
   if (tag == "START") return Start();
   if (tag == "LANDMARK") return Landmark();
   if (tag == "TRUTH") return Truth();

@@ -94,7 +94,7 @@ bool ParseInteger(std::string_view token, Int* out) {
 template <typename Int>
 bool WholeNumberIn(double value, Int* out) {
   static_assert(std::numeric_limits<Int>::is_signed, "a signed integer type");
-  const double min = static_cast<double>(std::numeric_limits<Int>::min());
+  const auto min = static_cast<double>(std::numeric_limits<Int>::min());
   if (!(value == std::floor(value) && value >= min && value < -min)) return false;
   *out = static_cast<Int>(value);
   return true;

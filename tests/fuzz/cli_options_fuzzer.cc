@@ -34,11 +34,18 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   std::vector<char*> argv;
   for (std::string& a : args) argv.push_back(a.data());
 
-  CLI::App app{"fullslam"};
-  app.require_subcommand(1);
-  app.set_version_flag("--version", "fullslam");
-  std::function<int()> run;
-  fullslam::tools::AddAllCommands(&app, &run);
+  // Built once (ten subcommands take milliseconds to register) and cleared
+  // before each parse, as CLI11 allows.
+  static std::function<int()> run;
+  static CLI::App& app = []() -> CLI::App& {
+    static CLI::App built{"fullslam"};
+    built.require_subcommand(1);
+    built.set_version_flag("--version", "fullslam");
+    fullslam::tools::AddAllCommands(&built, &run);
+    return built;
+  }();
+  app.clear();
+  run = nullptr;
   try {
     app.parse(static_cast<int>(argv.size()), argv.data());
   } catch (const CLI::ParseError& e) {
