@@ -84,6 +84,7 @@ fullslam_add_module(backend
   SOURCES src/backend/optimizer.cc src/backend/initialization.cc src/backend/mapper.cc
           src/backend/solve.cc src/backend/outliers.cc src/backend/chordal.cc src/backend/cost_functions.cc
           src/backend/manifolds.cc src/backend/selected_inverse.cc src/backend/problem.cc
+          src/backend/landmark_merge.cc
   DEPS fullslam::graph
   PRIVATE_DEPS Ceres::ceres nlohmann_json::nlohmann_json Boost::headers)
 

@@ -5,20 +5,58 @@
 #include <cmath>
 #include <functional>
 #include <string>
+#include <unordered_map>
 
+#include "backend/landmark_merge.h"
 #include "backend/problem.h"
 #include "fullslam/geometry/range_bearing.h"
 #include "fullslam/graph/custom_factor.h"
 
 namespace fullslam {
 
+Status Mapper::MergeOptions::Validate() const {
+  if (!(significance > 0.0 && significance < 1.0)) {
+    return Status::InvalidArgument("merge.significance = " + std::to_string(significance) +
+                                   " must be in (0, 1)");
+  }
+  if (!(gating_radius > 0.0 && std::isfinite(gating_radius))) {
+    return Status::InvalidArgument("merge.gating_radius = " + std::to_string(gating_radius) +
+                                   " must be finite and > 0");
+  }
+  if (!(descriptor_tolerance > 0.0 && std::isfinite(descriptor_tolerance))) {
+    return Status::InvalidArgument(
+        "merge.descriptor_tolerance = " + std::to_string(descriptor_tolerance) +
+        " must be finite and > 0");
+  }
+  return Status::Ok();
+}
+
 Status Mapper::Options::Validate() const {
   if (solve_every < 0) {
     return Status::InvalidArgument("solve_every = " + std::to_string(solve_every) +
                                    " must be >= 0");
   }
+  if (Status s = merge.Validate(); !s.ok()) return s;
   return solver.Validate();
 }
+
+namespace {
+
+// Per factor, beyond Factor::enabled: what may still change it.
+enum FactorState : char {
+  kLive = 0,     // SetFactorEnabled may switch it.
+  kRemoved = 1,  // RemoveFactor (or an undone merge's copy): disabled for good.
+  kMoved = 2,    // A sighting a merge moved: disabled until UndoMerge.
+};
+
+// A pair that passed the correspondence test.
+struct Passed {
+  double d2;
+  Key a, b;
+  Eigen::Vector2d fused;
+};
+
+}  // namespace
 
 struct Mapper::Impl {
   explicit Impl(Options o) : options(std::move(o)), status(options.Validate()) {}
@@ -26,12 +64,18 @@ struct Mapper::Impl {
   Options options;
   Status status;  // Of the options, checked once.
   Graph graph;
-  std::vector<char> removed;  // Per factor: RemoveFactor() was called.
+  std::vector<char> removed;  // Per factor: a FactorState.
   // The engine on `graph` (problem.h), kept between solves (keep_problem).
   std::unique_ptr<internal::SolveEngine> engine;
   int poses_since_solve = 0;
   std::vector<Optimizer::Summary> solves;
   bool scheduled = false;
+  // Landmark merging: descriptor samples (sum, count) per landmark, the
+  // merges and passes, and the merge not undone that took each landmark.
+  std::unordered_map<Key, std::pair<double, int>> descriptors;
+  std::vector<MergeRecord> merges;
+  std::vector<MergeSummary> passes;
+  std::unordered_map<Key, std::size_t> merged_away;
 
   internal::SolveEngine& Engine() {
     if (!engine || !options.keep_problem) {
@@ -58,6 +102,12 @@ struct Mapper::Impl {
                                   Key fresh,
                                   VariableType type,
                                   const std::function<Variable()>& place);
+  Result<MergeSummary> MergePass();
+  std::vector<std::pair<Key, Key>> SelectPairs(const std::map<Key, internal::Sightings>& sightings,
+                                               MergeSummary* summary) const;
+  bool DescriptorsAgree(Key a, Key b) const;
+  void Merge(const Passed& pair, const std::map<Key, internal::Sightings>& sightings);
+  Status UndoMerge(std::size_t index);
 };
 
 Optimizer::Summary Mapper::Impl::Solve() {
@@ -80,6 +130,14 @@ Optimizer::Summary Mapper::Impl::Solve() {
   summary = Engine().Solve(start);
   solves.push_back(summary);
   poses_since_solve = 0;
+  if (summary.ok() && options.merge.enabled) {
+    // A failed pass changes nothing; its summary says why.
+    if (Result<MergeSummary> pass = MergePass(); !pass.ok()) {
+      MergeSummary failed;
+      failed.message = pass.status().message();
+      passes.push_back(failed);
+    }
+  }
   return summary;
 }
 
@@ -161,6 +219,162 @@ Result<FactorId> Mapper::Impl::AddIntroducing(const Factor& f,
     if (IsPose(type)) ++poses_since_solve;
   }
   return AddFactor(f);
+}
+
+// ---- Landmark merging.
+
+bool Mapper::Impl::DescriptorsAgree(Key a, Key b) const {
+  const auto da = descriptors.find(a), db = descriptors.find(b);
+  if (da == descriptors.end() || db == descriptors.end()) return true;  // Nothing to compare.
+  const double ma = da->second.first / da->second.second;
+  const double mb = db->second.first / db->second.second;
+  return std::abs(ma - mb) <= options.merge.descriptor_tolerance;
+}
+
+// The candidate pairs near each other that pass the cheap tests (mutual
+// exclusion, descriptors), counting the refusals in `summary`.
+std::vector<std::pair<Key, Key>> Mapper::Impl::SelectPairs(
+    const std::map<Key, internal::Sightings>& sightings, MergeSummary* summary) const {
+  std::vector<Key> keys;
+  std::vector<Eigen::Vector2d> points;
+  for (const auto& [id, s] : sightings) {
+    keys.push_back(id);
+    points.push_back(graph.variable(id).AsPoint2());
+  }
+  summary->landmarks = keys.size();
+  const auto near = internal::NearPairs(points, options.merge.gating_radius);
+  summary->candidates = near.size();
+  std::vector<std::pair<Key, Key>> out;
+  for (const auto& [i, j] : near) {
+    const Key a = keys[i], b = keys[j];
+    if (internal::SightedTogether(sightings.at(a), sightings.at(b))) {
+      ++summary->refused_covisible;
+    } else if (!DescriptorsAgree(a, b)) {
+      ++summary->refused_descriptor;
+    } else {
+      out.emplace_back(a, b);
+    }
+  }
+  return out;
+}
+
+// Moves the sightings of the landmark with fewer of them onto the other
+// (ties: onto the smaller id, usually the older one), at the fused estimate.
+void Mapper::Impl::Merge(const Passed& pair, const std::map<Key, internal::Sightings>& sightings) {
+  const std::size_t na = sightings.at(pair.a).factors.size();
+  const std::size_t nb = sightings.at(pair.b).factors.size();
+  const bool keep_a = na > nb || (na == nb && pair.a < pair.b);
+  MergeRecord r;
+  r.kept = keep_a ? pair.a : pair.b;
+  r.removed = keep_a ? pair.b : pair.a;
+  r.d2 = pair.d2;
+  for (std::size_t k : sightings.at(r.removed).factors) {
+    Factor copy = graph.factors()[k];  // A copy: AddFactor may reallocate.
+    copy.keys[1] = r.kept;
+    // A copy of a valid factor onto a Point2 that exists: cannot fail.
+    const FactorId id = AddFactor(copy).value();
+    graph.mutable_factors()[k].enabled = false;
+    removed[k] = kMoved;
+    r.moved.push_back(k);
+    r.copies.push_back(id);
+  }
+  Variable& kept = *graph.FindMutableVariable(r.kept);
+  r.kept_shift = pair.fused - kept.AsPoint2();
+  kept.SetPoint2(pair.fused);
+  if (auto d = descriptors.find(r.removed); d != descriptors.end()) {
+    r.descriptor_sum = d->second.first;
+    r.descriptor_count = d->second.second;
+    auto& k = descriptors[r.kept];
+    k.first += r.descriptor_sum;
+    k.second += r.descriptor_count;
+  }
+  merged_away[r.removed] = merges.size();
+  merges.push_back(std::move(r));
+}
+
+Result<Mapper::MergeSummary> Mapper::Impl::MergePass() {
+  const auto start = std::chrono::steady_clock::now();
+  if (!status.ok()) return status;
+  MergeSummary summary;
+  std::map<Key, internal::Sightings> sightings = internal::CollectSightings(graph);
+  for (const auto& [id, index] : merged_away) sightings.erase(id);
+  const std::vector<std::pair<Key, Key>> pairs = SelectPairs(sightings, &summary);
+  std::vector<std::vector<Key>> groups;
+  groups.reserve(pairs.size());
+  for (const auto& [a, b] : pairs) groups.push_back({a, b});
+  const auto covariance_start = std::chrono::steady_clock::now();
+  Result<std::vector<Eigen::MatrixXd>> joint = CovarianceEngine().JointCovariances(groups);
+  if (!joint.ok()) return joint.status();
+  summary.covariance_time_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - covariance_start).count();
+  const double bound = internal::Chi2Bound2(options.merge.significance);
+  std::vector<Passed> passed;
+  for (std::size_t p = 0; p < pairs.size(); ++p) {
+    const auto [a, b] = pairs[p];
+    const internal::PairTest t =
+        internal::TestPair(graph.variable(a).AsPoint2(), graph.variable(b).AsPoint2(), (*joint)[p]);
+    ++summary.tested;
+    if (!t.valid || t.d2 > bound) {
+      ++summary.refused_chi2;
+      continue;
+    }
+    passed.push_back({t.d2, a, b, t.fused});
+  }
+  // The most certain first; a landmark merged already waits for the next
+  // pass (its marginal, and its sightings, have changed).
+  std::sort(passed.begin(), passed.end(), [](const Passed& x, const Passed& y) {
+    return x.d2 < y.d2 || (x.d2 == y.d2 && std::make_pair(x.a, x.b) < std::make_pair(y.a, y.b));
+  });
+  std::unordered_map<Key, char> touched;
+  for (const Passed& pair : passed) {
+    if (touched.count(pair.a) != 0 || touched.count(pair.b) != 0) {
+      ++summary.deferred;
+      continue;
+    }
+    Merge(pair, sightings);
+    touched[pair.a] = touched[pair.b] = 1;
+    ++summary.merged;
+  }
+  summary.time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  passes.push_back(summary);
+  return summary;
+}
+
+Status Mapper::Impl::UndoMerge(std::size_t index) {
+  if (index >= merges.size()) {
+    return Status::InvalidArgument("merge " + std::to_string(index) + " does not exist");
+  }
+  MergeRecord& r = merges[index];
+  if (r.undone) return Status::InvalidArgument("merge " + std::to_string(index) + " is undone");
+  for (std::size_t later = index + 1; later < merges.size(); ++later) {
+    const MergeRecord& l = merges[later];
+    if (l.undone) continue;
+    if (l.kept == r.kept || l.kept == r.removed || l.removed == r.kept || l.removed == r.removed) {
+      return Status::InvalidArgument("merge " + std::to_string(later) + " involves landmark " +
+                                     std::to_string(r.kept) + " or " + std::to_string(r.removed) +
+                                     ": undo it first");
+    }
+  }
+  auto& factors = graph.mutable_factors();
+  for (FactorId k : r.copies) {
+    factors[k].enabled = false;
+    removed[k] = kRemoved;
+  }
+  for (FactorId k : r.moved) {
+    factors[k].enabled = true;
+    removed[k] = kLive;
+  }
+  Variable& kept = *graph.FindMutableVariable(r.kept);
+  kept.SetPoint2(kept.AsPoint2() - r.kept_shift);
+  if (r.descriptor_count > 0) {
+    auto& d = descriptors[r.kept];
+    d.first -= r.descriptor_sum;
+    d.second -= r.descriptor_count;
+    if (d.second <= 0) descriptors.erase(r.kept);
+  }
+  merged_away.erase(r.removed);
+  r.undone = true;
+  return Status::Ok();
 }
 
 // ---- Mapper.
@@ -302,8 +516,12 @@ Status Mapper::SetFactorEnabled(FactorId id, bool enabled) {
   if (id >= m.graph.factors().size()) {
     return Status::InvalidArgument("factor " + std::to_string(id) + " does not exist");
   }
-  if (m.removed[id]) {
+  if (m.removed[id] == kRemoved) {
     return Status::InvalidArgument("factor " + std::to_string(id) + " was removed");
+  }
+  if (m.removed[id] == kMoved) {
+    return Status::InvalidArgument("factor " + std::to_string(id) +
+                                   " was moved by a landmark merge; UndoMerge restores it");
   }
   // The engine follows at the next solve or covariance.
   m.graph.mutable_factors()[id].enabled = enabled;
@@ -312,7 +530,7 @@ Status Mapper::SetFactorEnabled(FactorId id, bool enabled) {
 
 Status Mapper::RemoveFactor(FactorId id) {
   if (Status s = SetFactorEnabled(id, false); !s.ok()) return s;
-  impl_->removed[id] = 1;
+  impl_->removed[id] = kRemoved;
   return Status::Ok();
 }
 
@@ -361,6 +579,41 @@ Result<std::vector<Eigen::MatrixXd>> Mapper::Marginals(const std::vector<Key>& i
 Result<Eigen::MatrixXd> Mapper::JointMarginal(const std::vector<Key>& ids) {
   if (!impl_->status.ok()) return impl_->status;
   return impl_->CovarianceEngine().Covariance(ids, true);
+}
+
+Result<std::vector<Eigen::MatrixXd>> Mapper::JointMarginals(
+    const std::vector<std::vector<Key>>& groups) {
+  if (!impl_->status.ok()) return impl_->status;
+  return impl_->CovarianceEngine().JointCovariances(groups);
+}
+
+Status Mapper::AddLandmarkDescriptor(Key landmark, double value) {
+  if (Status s = impl_->CheckKnown(landmark, VariableType::kPoint2); !s.ok()) return s;
+  if (!std::isfinite(value)) {
+    return Status::InvalidArgument("descriptor of landmark " + std::to_string(landmark) +
+                                   " is not finite");
+  }
+  auto& d = impl_->descriptors[landmark];
+  d.first += value;
+  d.second += 1;
+  return Status::Ok();
+}
+
+Result<Mapper::MergeSummary> Mapper::MergeLandmarks() { return impl_->MergePass(); }
+
+Status Mapper::UndoMerge(std::size_t index) { return impl_->UndoMerge(index); }
+
+const std::vector<Mapper::MergeRecord>& Mapper::merges() const { return impl_->merges; }
+
+const std::vector<Mapper::MergeSummary>& Mapper::merge_passes() const { return impl_->passes; }
+
+Key Mapper::MergedInto(Key id) const {
+  // Each step goes to a later merge, so this ends.
+  for (auto it = impl_->merged_away.find(id); it != impl_->merged_away.end();
+       it = impl_->merged_away.find(id)) {
+    id = impl_->merges[it->second].kept;
+  }
+  return id;
 }
 
 }  // namespace fullslam

@@ -578,13 +578,12 @@ void SolveEngine::ClassifyLoopsAtCurrentValues() {
   }
 }
 
-Result<Eigen::MatrixXd> SolveEngine::Covariance(const std::vector<Key>& ids, bool joint) {
+// The parameter blocks and tangent sizes of `ids`; an error when one is
+// unknown or in no enabled factor (its covariance is not defined).
+Status SolveEngine::LookUpBlocks(const std::vector<Key>& ids,
+                                 std::vector<double*>* blocks,
+                                 std::vector<int>* dims) {
   if (ids.empty()) return Status::InvalidArgument("no variables given");
-  Sync();
-  CopyGraphToValues();
-  UpdateGauge();
-  std::vector<double*> blocks;
-  std::vector<int> dims;
   for (Key id : ids) {
     const Variable* v = graph_->FindVariable(id);
     if (v == nullptr) {
@@ -595,19 +594,22 @@ Result<Eigen::MatrixXd> SolveEngine::Covariance(const std::vector<Key>& ids, boo
       return Status::InvalidArgument("variable " + std::to_string(id) +
                                      " is in no enabled factor: its covariance is not defined");
     }
-    blocks.push_back(values_[i].data());
-    dims.push_back(TangentSize(v->type));
+    blocks->push_back(values_[i].data());
+    dims->push_back(TangentSize(v->type));
   }
-  const std::unique_ptr<MarginalTable> table = Marginals();
-  if (!table) {
-    return Status::SolverFailure(
-        "the covariance could not be computed: the problem is rank deficient (is every "
-        "variable constrained and the gauge fixed?)");
-  }
+  return Status::Ok();
+}
+
+// The covariance of `ids` from `table`: joint (the full matrix) or the
+// diagonal blocks side by side.
+Result<Eigen::MatrixXd> SolveEngine::Assemble(const MarginalTable& table,
+                                              const std::vector<Key>& ids,
+                                              const std::vector<double*>& blocks,
+                                              const std::vector<int>& dims,
+                                              bool joint) const {
   std::vector<int> first(ids.size(), 0);
   for (std::size_t a = 1; a < ids.size(); ++a) first[a] = first[a - 1] + dims[a - 1];
   const int total = first.back() + dims.back();
-  // Joint: the full matrix; marginals: the diagonal blocks side by side.
   Eigen::MatrixXd out;
   if (joint) {
     out.setZero(total, total);
@@ -618,7 +620,7 @@ Result<Eigen::MatrixXd> SolveEngine::Covariance(const std::vector<Key>& ids, boo
   for (std::size_t a = 0; a < ids.size(); ++a) {
     for (std::size_t b = a; b < (joint ? ids.size() : a + 1); ++b) {
       RowMajor block(dims[a], dims[b]);
-      if (!table->Get(blocks[a], blocks[b], dims[a], dims[b], block.data())) {
+      if (!table.Get(blocks[a], blocks[b], dims[a], dims[b], block.data())) {
         return Status::SolverFailure("covariance block of variables " + std::to_string(ids[a]) +
                                      " and " + std::to_string(ids[b]) + " is not available");
       }
@@ -626,6 +628,51 @@ Result<Eigen::MatrixXd> SolveEngine::Covariance(const std::vector<Key>& ids, boo
       out.block(row, first[b], dims[a], dims[b]) = block;
       if (joint && a != b) out.block(first[b], first[a], dims[b], dims[a]) = block.transpose();
     }
+  }
+  return out;
+}
+
+namespace {
+Status RankDeficient() {
+  return Status::SolverFailure(
+      "the covariance could not be computed: the problem is rank deficient (is every "
+      "variable constrained and the gauge fixed?)");
+}
+}  // namespace
+
+Result<Eigen::MatrixXd> SolveEngine::Covariance(const std::vector<Key>& ids, bool joint) {
+  if (ids.empty()) return Status::InvalidArgument("no variables given");
+  Sync();
+  CopyGraphToValues();
+  UpdateGauge();
+  std::vector<double*> blocks;
+  std::vector<int> dims;
+  if (Status s = LookUpBlocks(ids, &blocks, &dims); !s.ok()) return s;
+  const std::unique_ptr<MarginalTable> table = Marginals();
+  if (!table) return RankDeficient();
+  return Assemble(*table, ids, blocks, dims, joint);
+}
+
+Result<std::vector<Eigen::MatrixXd>> SolveEngine::JointCovariances(
+    const std::vector<std::vector<Key>>& groups) {
+  Sync();
+  CopyGraphToValues();
+  UpdateGauge();
+  std::vector<std::vector<double*>> blocks(groups.size());
+  std::vector<std::vector<int>> dims(groups.size());
+  for (std::size_t g = 0; g < groups.size(); ++g) {
+    if (Status s = LookUpBlocks(groups[g], &blocks[g], &dims[g]); !s.ok()) return s;
+  }
+  std::vector<Eigen::MatrixXd> out;
+  if (groups.empty()) return out;
+  // One factorisation for every group: the selected inverse is the cost.
+  const std::unique_ptr<MarginalTable> table = Marginals();
+  if (!table) return RankDeficient();
+  out.reserve(groups.size());
+  for (std::size_t g = 0; g < groups.size(); ++g) {
+    Result<Eigen::MatrixXd> c = Assemble(*table, groups[g], blocks[g], dims[g], true);
+    if (!c.ok()) return c.status();
+    out.push_back(std::move(c).value());
   }
   return out;
 }

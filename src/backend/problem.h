@@ -58,6 +58,13 @@ class SolveEngine {
   // blocks in the order of `ids`) or the diagonal blocks side by side
   // (rows: the largest tangent size). See Optimizer::Marginals.
   Result<Eigen::MatrixXd> Covariance(const std::vector<Key>& ids, bool joint);
+  // The joint covariance of each group of variables (blocks in the group's
+  // order), all from one factorisation: for many small groups (landmark
+  // pairs) at the cost of one selected inverse plus a solve per column of
+  // an off-pattern block. An error (nothing computed) when a variable is
+  // unknown or in no enabled factor, or JᵀJ is singular.
+  Result<std::vector<Eigen::MatrixXd>> JointCovariances(
+      const std::vector<std::vector<Key>>& groups);
 
   // Sets each loop closure's GNC weight or switch from the inlier test at
   // the graph's values (a fresh engine asked for covariances after a solve
@@ -91,6 +98,14 @@ class SolveEngine {
   void ClassifyLoops(Optimizer::Summary* summary);
   void WriteBack(Optimizer::Summary* summary);
   std::unique_ptr<MarginalTable> Marginals();
+  Status LookUpBlocks(const std::vector<Key>& ids,
+                      std::vector<double*>* blocks,
+                      std::vector<int>* dims);
+  Result<Eigen::MatrixXd> Assemble(const MarginalTable& table,
+                                   const std::vector<Key>& ids,
+                                   const std::vector<double*>& blocks,
+                                   const std::vector<int>& dims,
+                                   bool joint) const;
   double DeletionChi2(std::size_t k, const MarginalTable& marginals);
 
   Graph* graph_;

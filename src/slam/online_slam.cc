@@ -10,6 +10,11 @@ Status OnlineSlam::Options::Validate() const {
     return Status::InvalidArgument("solve_every = " + std::to_string(solve_every) +
                                    " must be >= 0");
   }
+  if (final_merge_rounds < 0) {
+    return Status::InvalidArgument("final_merge_rounds = " + std::to_string(final_merge_rounds) +
+                                   " must be >= 0");
+  }
+  if (Status s = merge.Validate(); !s.ok()) return s;
   return solver.Validate();
 }
 
@@ -20,6 +25,7 @@ Mapper::Options MapperOptions(const OnlineSlam::Options& options) {
   m.solver = options.solver;
   m.solve_every = 0;  // OnlineSlam schedules the solves itself (in motion steps).
   m.keep_problem = options.keep_problem;
+  m.merge = options.merge;  // Mapper runs a pass after each solve.
   return m;
 }
 
@@ -112,7 +118,8 @@ Status OnlineSlam::AddScanFactors(const ScanRecord& scan) {
     pending_[id].push_back({current_pose_,
                             scan.observations[i].range,
                             scan.observations[i].bearing_rad,
-                            scan.Covariance(i).inverse()});
+                            scan.Covariance(i).inverse(),
+                            scan.observations[i].descriptor});
   }
   for (int id : result.removed_ids) pending_.erase(id);
   if (pending_.empty()) return Status::Ok();
@@ -129,11 +136,15 @@ Status OnlineSlam::AddScanFactors(const ScanRecord& scan) {
       ++it;
       continue;
     }
-    const Key landmark = landmark_offset_ + it->first;
+    // A landmark merged away feeds the one it went into.
+    const Key landmark = mapper_.MergedInto(landmark_offset_ + it->first);
     for (const PendingFactor& f : it->second) {
       auto added = mapper_.AddRangeBearing(
           f.pose, landmark, f.range, f.bearing, f.information, options_.landmark_robust);
       if (!added.ok()) return added.status();
+      if (f.descriptor) {
+        if (Status s = mapper_.AddLandmarkDescriptor(landmark, *f.descriptor); !s.ok()) return s;
+      }
     }
     in_graph_[it->first] = true;
     it = pending_.erase(it);
@@ -143,6 +154,7 @@ Status OnlineSlam::AddScanFactors(const ScanRecord& scan) {
 
 Status OnlineSlam::SolveNow() {
   SolveRecord record;
+  const std::size_t passes = mapper_.merge_passes().size();
   record.summary = mapper_.Solve();
   steps_since_solve_ = 0;
   if (!record.summary.ok()) {
@@ -152,7 +164,13 @@ Status OnlineSlam::SolveNow() {
   record.step = static_cast<int>(current_pose_);
   record.log_time_s = pose_times_.back();
   record.poses = static_cast<std::size_t>(current_pose_) + 1;
-  record.landmarks = in_graph_.size();
+  if (mapper_.merge_passes().size() > passes) record.merge = mapper_.merge_passes().back();
+  record.landmarks = 0;
+  for (const auto& [id, yes] : in_graph_) {
+    if (yes && mapper_.MergedInto(landmark_offset_ + id) == landmark_offset_ + id) {
+      ++record.landmarks;
+    }
+  }
   record.factors = record.summary.num_factors;
   record.newest_pose = current_pose_;
   record.newest_estimate = mapper_.Pose2Estimate(current_pose_).value();
@@ -169,7 +187,14 @@ Status OnlineSlam::Finish() {
   if (finished_) return Status::Ok();
   finished_ = true;
   if (Status s = FlushMotion(); !s.ok()) return s;
-  return SolveNow();
+  if (Status s = SolveNow(); !s.ok()) return s;
+  // Merges move estimates to fused guesses: solve again so the map ends at
+  // an optimum (and merge what that solve makes testable).
+  for (int round = 0; round < options_.final_merge_rounds && solves_.back().merge.merged > 0;
+       ++round) {
+    if (Status s = SolveNow(); !s.ok()) return s;
+  }
+  return Status::Ok();
 }
 
 Status OnlineSlam::Run(const SensorLog& log,
@@ -204,7 +229,8 @@ std::vector<TimedPose> OnlineSlam::DeadReckoning() const {
 std::map<int, Eigen::Vector2d> OnlineSlam::GraphLandmarks() const {
   std::map<int, Eigen::Vector2d> out;
   for (const auto& [id, yes] : in_graph_) {
-    if (yes) out[id] = mapper_.graph().variable(landmark_offset_ + id).AsPoint2();
+    const Key key = landmark_offset_ + id;
+    if (yes && mapper_.MergedInto(key) == key) out[id] = mapper_.graph().variable(key).AsPoint2();
   }
   return out;
 }

@@ -48,6 +48,55 @@ TEST(OnlineSlam, GraphBeatsTheEkfWithTheSameAssociations) {
   }
 }
 
+// A log in which the front end inserts landmarks twice: from record
+// `from` on, every observation carries true id + 1000, so known association
+// starts a second landmark for each one it sees again.
+SensorLog Relabelled(const SensorLog& log, std::size_t from) {
+  SensorLog out = log;
+  for (std::size_t i = from; i < out.records.size(); ++i) {
+    if (auto* scan = std::get_if<ScanRecord>(&out.records[i])) {
+      for (auto& o : scan->observations) {
+        if (o.true_id >= 0) o.true_id += 1000;
+      }
+    }
+  }
+  return out;
+}
+
+TEST(OnlineSlam, MergingFindsTheLandmarksTheFrontEndMappedTwice) {
+  const SensorLog log = Simulate(500, 11);
+  const SensorLog twice = Relabelled(log, log.records.size() / 2);
+  OnlineSlam::Options options;
+  options.frontend.association = AssociationMethod::kKnown;
+  options.solve_every = 50;
+  OnlineSlam right(log, options), duplicated(twice, options);
+  ASSERT_TRUE(right.Run(log).ok());
+  ASSERT_TRUE(duplicated.Run(twice).ok());
+  const auto truth = right.GraphLandmarks();
+  ASSERT_GT(duplicated.GraphLandmarks().size(), truth.size() + 5);  // Copies to merge.
+  options.merge.enabled = true;
+  OnlineSlam merged(twice, options);
+  ASSERT_TRUE(merged.Run(twice).ok());
+  const auto map = merged.GraphLandmarks();
+  EXPECT_EQ(map.size(), truth.size());
+  std::size_t merges = 0;
+  double tested = 0;
+  for (const auto& s : merged.solves()) {
+    merges += s.merge.merged;
+    tested += static_cast<double>(s.merge.tested);
+  }
+  EXPECT_EQ(merges, merged.mapper().merges().size());
+  EXPECT_GE(tested, static_cast<double>(merges));
+  // Each landmark that is left is where the right associations put it.
+  for (const auto& [id, p] : map) {
+    const auto t = truth.find(id % 1000);
+    ASSERT_NE(t, truth.end()) << id;
+    EXPECT_LT((p - t->second).norm(), 0.05) << id;
+  }
+  EXPECT_EQ(merged.solves().back().merge.merged, 0u);  // Ends solved after its last merge.
+  EXPECT_EQ(merged.solves().back().landmarks, map.size());
+}
+
 TEST(OnlineSlam, KeptAndRebuiltProblemsGiveTheSameTrajectory) {
   const SensorLog log = Simulate(200, 5);
   OnlineSlam::Options kept, rebuilt;

@@ -26,7 +26,12 @@
 //    current estimate, the gauge's variables held: their covariance is
 //    zero), tangent layout Pose2 (x, y, θ); Pose3 (δt in the world frame,
 //    δθ on the right, pose3.h); points in the world frame. Loop closures
-//    the last solve's outlier method switched off are left out.
+//    the last solve's outlier method switched off are left out;
+//  - landmark merging (MergeLandmarks, Options::merge): two Point2
+//    landmarks that are one object by the GraphSLAM correspondence test
+//    become one, by moving the sightings of one onto the other; every merge
+//    is recorded and can be undone (UndoMerge). A pose is a scan for the
+//    mutual-exclusion rule: two landmarks sighted from one pose never merge.
 // Factor ids are indices into graph().factors(); they never change.
 // Thread-safety: none; one Mapper, one thread at a time (a solve may use
 // Options::solver.num_threads inside). Different Mappers are independent.
@@ -36,6 +41,7 @@
 
 #include <cstddef>
 #include <memory>
+#include <string>
 #include <utility>
 #include <vector>
 
@@ -51,6 +57,66 @@ using FactorId = std::size_t;
 
 class Mapper {
  public:
+  // The GraphSLAM correspondence test (Thrun, Burgard & Fox, Probabilistic
+  // Robotics §11.6) on the graph's Point2 landmarks. A pair (a, b) merges
+  // when all of these hold:
+  //  - they are within gating_radius of each other at the estimates (the
+  //    candidates; a grid, so a pass is linear in the landmarks at bounded
+  //    density);
+  //  - no pose sighted both (mutual exclusion: one scan sees two objects);
+  //  - their descriptors, where both have one, differ by at most
+  //    descriptor_tolerance;
+  //  - d² = dᵀ Σd⁻¹ d ≤ χ²₂⁻¹(1 − significance), d = a − b, Σd from their
+  //    joint marginal (the engine's selected inverse, one per pass).
+  // Each landmark takes part in at most one merge per pass (the marginals
+  // are stale after it); the pairs that pass merge in the order of d².
+  struct MergeOptions {
+    // Run a merge pass after every successful Solve() (scheduled ones
+    // included). MergeLandmarks() works either way.
+    bool enabled = false;
+    // α of the χ²(2) test: the chance that two estimates of one landmark
+    // are refused (bound −2 ln α: 5.99 at 0.05). Smaller merges more.
+    double significance = 0.05;
+    // Most distance [m] between two estimates to test them at all; bounds
+    // the work, not the decision (the χ² test decides).
+    double gating_radius = 2.0;
+    // Most difference of two landmarks' mean descriptors (same unit as the
+    // descriptor, e.g. a tree diameter [m]) for them to merge.
+    double descriptor_tolerance = 0.2;
+
+    // 0 < significance < 1, gating_radius and descriptor_tolerance > 0 and
+    // finite.
+    Status Validate() const;
+  };
+
+  // What one merge pass did.
+  struct MergeSummary {
+    std::size_t landmarks = 0;           // Mergeable landmarks (Point2, sightings only).
+    std::size_t candidates = 0;          // Pairs within gating_radius.
+    std::size_t refused_covisible = 0;   // Sighted from one pose.
+    std::size_t refused_descriptor = 0;  // Descriptors disagree.
+    std::size_t tested = 0;              // Pairs whose d² was computed.
+    std::size_t refused_chi2 = 0;        // d² beyond the bound (or Σd not SPD).
+    std::size_t deferred = 0;            // Passed, but a landmark merged already this pass.
+    std::size_t merged = 0;
+    double covariance_time_s = 0.0;  // Of time_s: the joint marginals.
+    double time_s = 0.0;             // The whole pass.
+    std::string message;             // Why the pass stopped early; empty if it did not.
+  };
+
+  // One merge: `removed`'s enabled sightings were disabled and copied onto
+  // `kept`, whose estimate moved to the fused one. Undo restores it.
+  struct MergeRecord {
+    Key kept = 0, removed = 0;
+    double d2 = 0.0;               // The test's Mahalanobis distance².
+    std::vector<FactorId> moved;   // removed's sightings, disabled by the merge.
+    std::vector<FactorId> copies;  // Their copies on kept (same order).
+    Eigen::Vector2d kept_shift = Eigen::Vector2d::Zero();  // fused − kept's estimate.
+    double descriptor_sum = 0.0;                           // removed's descriptors, moved to kept.
+    int descriptor_count = 0;
+    bool undone = false;
+  };
+
   struct Options {
     // Minimiser, linear solver, tolerances, threads, fixed variables.
     Optimizer::Options solver;
@@ -62,6 +128,8 @@ class Mapper {
     // Keep the Ceres problem between solves (true) or build it anew for
     // every solve (false: Optimizer's way, kept to measure against).
     bool keep_problem = true;
+    // Landmark merging (MergeOptions); off by default.
+    MergeOptions merge;
 
     Status Validate() const;
   };
@@ -119,7 +187,8 @@ class Mapper {
   Result<FactorId> AddCustomFactor(std::shared_ptr<const CustomFactor> factor,
                                    FactorRole role = FactorRole::kOther,
                                    RobustLoss robust = {});
-  // Puts a factor in the solve (true) or takes it out (false).
+  // Puts a factor in the solve (true) or takes it out (false). Refused for
+  // a sighting a merge moved (UndoMerge restores it).
   Status SetFactorEnabled(FactorId id, bool enabled);
   // Disables the factor for good: it stays in graph() (disabled) and cannot
   // be enabled again.
@@ -145,6 +214,34 @@ class Mapper {
   Result<std::vector<Eigen::MatrixXd>> Marginals(const std::vector<Key>& ids);
   // Joint covariance of a few variables: blocks in the order given.
   Result<Eigen::MatrixXd> JointMarginal(const std::vector<Key>& ids);
+  // The joint covariance of each group, all from one factorisation.
+  Result<std::vector<Eigen::MatrixXd>> JointMarginals(const std::vector<std::vector<Key>>& groups);
+
+  // ---- Landmark merging (MergeOptions).
+  // Adds a descriptor sample (e.g. a tree diameter) to a Point2 landmark;
+  // the landmark's descriptor is the mean of its samples.
+  Status AddLandmarkDescriptor(Key landmark, double value);
+  // One merge pass at the current estimates (call after a solve: the test
+  // is only as good as the estimates and their marginals). An error (the
+  // options, or the marginals could not be computed) changes nothing. The
+  // merged landmarks' estimates move to the fused ones; the next solve
+  // refines them.
+  Result<MergeSummary> MergeLandmarks();
+  // Undoes merge `index` of merges(): the copies are removed for good, the
+  // moved sightings enabled again, kept's estimate shifted back and its
+  // descriptor samples returned. Sightings added later stay where they were
+  // added. Fails (changing nothing) when the merge is unknown or undone, or
+  // a later merge that is not undone involves either landmark (undo that
+  // one first).
+  Status UndoMerge(std::size_t index);
+  // Every merge, in order (undone ones included, flagged).
+  const std::vector<MergeRecord>& merges() const;
+  // Every merge pass's summary, in order.
+  const std::vector<MergeSummary>& merge_passes() const;
+  // The landmark `id` lives on as after the merges not undone: itself when
+  // it was not merged away, else the landmark it went into (transitively).
+  // A merged-away landmark takes part in no further merge.
+  Key MergedInto(Key id) const;
 
  private:
   struct Impl;

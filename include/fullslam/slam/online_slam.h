@@ -20,6 +20,12 @@
 //    kept until then) and are dropped with it if it is removed;
 //  - the graph uses exactly the front end's associations, so the EKF and
 //    graph estimates are comparable; the EKF runs on untouched by the graph;
+//    except with Options::merge.enabled: after every solve the graph merges
+//    landmarks that are one object (Mapper::MergeOptions, the GraphSLAM
+//    correspondence test); a front-end landmark merged away keeps feeding
+//    the landmark it went into, and GraphLandmarks() leaves it out. The
+//    final solve is repeated (up to final_merge_rounds times) while its
+//    pass merged something, so the map ends solved after its last merge;
 //  - new poses start at the odometry chained off the last optimised pose.
 // Pose ids are step numbers; landmark ids are landmark_id_offset() + the
 // front end's stable landmark id.
@@ -62,6 +68,11 @@ class OnlineSlam {
     // Kernel on every range–bearing factor (none by default): bounds what a
     // wrong association of the front end can pull on the graph.
     RobustLoss landmark_robust;
+    // Landmark merging after every solve (off by default); observations'
+    // descriptors (e.g. tree diameters) feed its descriptor test.
+    Mapper::MergeOptions merge;
+    // Most extra solve-and-merge rounds at Finish() while a pass merges.
+    int final_merge_rounds = 5;
 
     Status Validate() const;
   };
@@ -75,6 +86,8 @@ class OnlineSlam {
     Key newest_pose = 0;
     Pose2 newest_estimate;
     std::optional<Eigen::Matrix3d> newest_covariance;  // With Options::marginals.
+    // The merge pass after this solve (all zero without Options::merge).
+    Mapper::MergeSummary merge;
   };
 
   OnlineSlam(const SensorLog& log, Options options);
@@ -98,6 +111,7 @@ class OnlineSlam {
   // odometry-only one, and the graph's landmarks by front-end id.
   std::vector<TimedPose> GraphTrajectory() const;
   std::vector<TimedPose> DeadReckoning() const;
+  // Front-end ids merged away (Options::merge) are left out.
   std::map<int, Eigen::Vector2d> GraphLandmarks() const;
 
  private:
@@ -105,6 +119,7 @@ class OnlineSlam {
     Key pose;
     double range, bearing;
     Eigen::Matrix2d information;
+    std::optional<double> descriptor;
   };
 
   Status AddMotion(double time_s, const Pose2& increment, const Eigen::Matrix3d& covariance);
