@@ -113,4 +113,16 @@ PairTest TestPair(const Eigen::Vector2d& xa,
   return t;
 }
 
+double D2LowerBound(const Eigen::Vector2d& xa,
+                    const Eigen::Vector2d& xb,
+                    const Eigen::MatrixXd& block_diagonal) {
+  const Eigen::Matrix2d s =
+      2.0 * (block_diagonal.block<2, 2>(0, 0) + block_diagonal.block<2, 2>(2, 2));
+  const Eigen::LLT<Eigen::Matrix2d> llt(s);
+  if (llt.info() != Eigen::Success || !s.allFinite()) return 0.0;
+  const Eigen::Vector2d d = xa - xb;
+  const double bound = d.dot(llt.solve(d));
+  return std::isfinite(bound) ? bound : 0.0;
+}
+
 }  // namespace fullslam::internal

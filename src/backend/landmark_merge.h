@@ -61,6 +61,15 @@ PairTest TestPair(const Eigen::Vector2d& xa,
                   const Eigen::Vector2d& xb,
                   const Eigen::MatrixXd& joint);
 
+// A lower bound on TestPair's d² from the marginals alone (`block_diagonal`:
+// the joint with its cross blocks zero): Σd ⪯ 2(Σaa + Σbb), since
+// (u − v)(u − v)ᵀ ⪯ 2(uuᵀ + vvᵀ), so d² ≥ dᵀ (2(Σaa + Σbb))⁻¹ d. A pair whose
+// bound already fails the test needs no cross covariance (a solve per
+// column). 0 (no bound) when Σaa + Σbb is not positive definite.
+double D2LowerBound(const Eigen::Vector2d& xa,
+                    const Eigen::Vector2d& xb,
+                    const Eigen::MatrixXd& block_diagonal);
+
 }  // namespace fullslam::internal
 
 #endif  // FULLSLAM_SRC_BACKEND_LANDMARK_MERGE_H_

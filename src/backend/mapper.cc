@@ -303,19 +303,36 @@ Result<Mapper::MergeSummary> Mapper::Impl::MergePass() {
   groups.reserve(pairs.size());
   for (const auto& [a, b] : pairs) groups.push_back({a, b});
   const auto covariance_start = std::chrono::steady_clock::now();
-  Result<std::vector<Eigen::MatrixXd>> joint = CovarianceEngine().JointCovariances(groups);
+  const double bound = internal::Chi2Bound2(options.merge.significance);
+  // Pairs whose d² provably fails from their marginals alone skip the cross
+  // covariance (the solves that dominate a pass).
+  std::vector<char> bounded(pairs.size(), 0);
+  const auto need_cross = [&](std::size_t p, const Eigen::MatrixXd& diagonal) {
+    const double lower = internal::D2LowerBound(graph.variable(pairs[p].first).AsPoint2(),
+                                                graph.variable(pairs[p].second).AsPoint2(),
+                                                diagonal);
+    bounded[p] = lower > bound ? 1 : 0;
+    return bounded[p] == 0;
+  };
+  Result<std::vector<Eigen::MatrixXd>> joint =
+      CovarianceEngine().JointCovariances(groups, need_cross);
   if (!joint.ok()) return joint.status();
   summary.covariance_time_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - covariance_start).count();
-  const double bound = internal::Chi2Bound2(options.merge.significance);
   std::vector<Passed> passed;
   for (std::size_t p = 0; p < pairs.size(); ++p) {
     const auto [a, b] = pairs[p];
+    ++summary.tested;
+    if (bounded[p]) {
+      ++summary.refused_chi2;
+      ++summary.refused_by_bound;
+      continue;
+    }
     const internal::PairTest t =
         internal::TestPair(graph.variable(a).AsPoint2(), graph.variable(b).AsPoint2(), (*joint)[p]);
-    ++summary.tested;
     if (!t.valid || t.d2 > bound) {
       ++summary.refused_chi2;
+      if (t.valid) summary.min_refused_d2 = std::min(summary.min_refused_d2, t.d2);
       continue;
     }
     passed.push_back({t.d2, a, b, t.fused});

@@ -654,7 +654,7 @@ Result<Eigen::MatrixXd> SolveEngine::Covariance(const std::vector<Key>& ids, boo
 }
 
 Result<std::vector<Eigen::MatrixXd>> SolveEngine::JointCovariances(
-    const std::vector<std::vector<Key>>& groups) {
+    const std::vector<std::vector<Key>>& groups, const NeedCross& need_cross) {
   Sync();
   CopyGraphToValues();
   UpdateGauge();
@@ -670,6 +670,21 @@ Result<std::vector<Eigen::MatrixXd>> SolveEngine::JointCovariances(
   if (!table) return RankDeficient();
   out.reserve(groups.size());
   for (std::size_t g = 0; g < groups.size(); ++g) {
+    if (need_cross) {
+      Result<Eigen::MatrixXd> side = Assemble(*table, groups[g], blocks[g], dims[g], false);
+      if (!side.ok()) return side.status();
+      const int total = static_cast<int>(side->cols());
+      Eigen::MatrixXd diagonal = Eigen::MatrixXd::Zero(total, total);
+      int first = 0;
+      for (int d : dims[g]) {
+        diagonal.block(first, first, d, d) = side->block(0, first, d, d);
+        first += d;
+      }
+      if (!need_cross(g, diagonal)) {
+        out.push_back(std::move(diagonal));
+        continue;
+      }
+    }
     Result<Eigen::MatrixXd> c = Assemble(*table, groups[g], blocks[g], dims[g], true);
     if (!c.ok()) return c.status();
     out.push_back(std::move(c).value());

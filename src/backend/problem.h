@@ -63,8 +63,13 @@ class SolveEngine {
   // pairs) at the cost of one selected inverse plus a solve per column of
   // an off-pattern block. An error (nothing computed) when a variable is
   // unknown or in no enabled factor, or JᵀJ is singular.
-  Result<std::vector<Eigen::MatrixXd>> JointCovariances(
-      const std::vector<std::vector<Key>>& groups);
+  // `need_cross` (optional) sees each group's block-diagonal part first
+  // (its marginals, on the pattern: cheap) and may answer false to skip the
+  // cross blocks (the expensive solves); that group's matrix then has them
+  // zero.
+  using NeedCross = std::function<bool(std::size_t group, const Eigen::MatrixXd& block_diagonal)>;
+  Result<std::vector<Eigen::MatrixXd>> JointCovariances(const std::vector<std::vector<Key>>& groups,
+                                                        const NeedCross& need_cross = {});
 
   // Sets each loop closure's GNC weight or switch from the inlier test at
   // the graph's values (a fresh engine asked for covariances after a solve

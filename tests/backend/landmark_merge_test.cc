@@ -316,5 +316,22 @@ TEST(MapperMerge, NearPairsFindsExactlyThePairsWithinTheRadius) {
   EXPECT_NEAR(internal::Chi2Bound2(0.05), 5.991464547, 1e-8);
 }
 
+TEST(MapperMerge, TheMarginalsBoundIsBelowTheJointTest) {
+  std::mt19937 rng(2);
+  std::normal_distribution<double> n(0.0, 1.0);
+  for (int trial = 0; trial < 200; ++trial) {
+    Eigen::Matrix4d a;
+    for (int i = 0; i < 16; ++i) a(i / 4, i % 4) = n(rng);
+    const Eigen::Matrix4d joint = a * a.transpose() + 1e-3 * Eigen::Matrix4d::Identity();
+    Eigen::Matrix4d diagonal = Eigen::Matrix4d::Zero();
+    diagonal.block<2, 2>(0, 0) = joint.block<2, 2>(0, 0);
+    diagonal.block<2, 2>(2, 2) = joint.block<2, 2>(2, 2);
+    const Eigen::Vector2d xa(n(rng), n(rng)), xb(n(rng), n(rng));
+    const internal::PairTest t = internal::TestPair(xa, xb, joint);
+    ASSERT_TRUE(t.valid);
+    EXPECT_LE(internal::D2LowerBound(xa, xb, diagonal), t.d2 * (1 + 1e-9) + 1e-12) << trial;
+  }
+}
+
 }  // namespace
 }  // namespace fullslam

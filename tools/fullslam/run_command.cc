@@ -5,6 +5,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <limits>
 #include <map>
 #include <memory>
 #include <string>
@@ -38,6 +39,11 @@ struct RunArgs {
   bool rebuild = false;
   bool no_covariances = false;
   bool quiet = false;
+  // Landmark merging in the graph (Mapper::MergeOptions); defaults as there.
+  bool merge_landmarks = false;
+  double merge_significance = Mapper::MergeOptions().significance;
+  double merge_radius = Mapper::MergeOptions().gating_radius;
+  double merge_descriptor_tolerance = Mapper::MergeOptions().descriptor_tolerance;
 };
 
 double Seconds(std::chrono::steady_clock::time_point since) {
@@ -101,6 +107,10 @@ Result<OnlineSlam::Options> SlamOptions(const RunArgs& args) {
   options.solver.callback = [](const Optimizer::IterationReport&) { return !Interrupted(); };
   options.solve_every = args.solve_every;
   options.keep_problem = !args.rebuild;
+  options.merge.enabled = args.merge_landmarks;
+  options.merge.significance = args.merge_significance;
+  options.merge.gating_radius = args.merge_radius;
+  options.merge.descriptor_tolerance = args.merge_descriptor_tolerance;
   if (Status s = options.Validate(); !s.ok()) return s;
   return options;
 }
@@ -222,7 +232,72 @@ void SetKeys(const nlohmann::json& patch, nlohmann::json* j) {
 struct RunTotals {
   int steps = 0;
   double run_s = 0.0, covariance_s = 0.0, solve_total_s = 0.0, log_duration_s = 0.0;
+  // Landmark merging over every pass (merge_s is not in solve_total_s:
+  // Mapper runs each pass after its solve's summary is made).
+  std::size_t merge_tested = 0, merges = 0, merges_refused_covisible = 0,
+              merges_refused_descriptor = 0, merges_refused_chi2 = 0, merges_refused_by_bound = 0;
+  double merge_s = 0.0, merge_covariance_s = 0.0;
 };
+
+// Sums the merge passes of every solve into `totals`.
+void AddMergeTotals(const OnlineSlam& slam, RunTotals* totals) {
+  for (const auto& s : slam.solves()) {
+    totals->merge_tested += s.merge.tested;
+    totals->merges += s.merge.merged;
+    totals->merges_refused_covisible += s.merge.refused_covisible;
+    totals->merges_refused_descriptor += s.merge.refused_descriptor;
+    totals->merges_refused_chi2 += s.merge.refused_chi2;
+    totals->merges_refused_by_bound += s.merge.refused_by_bound;
+    totals->merge_s += s.merge.time_s;
+    totals->merge_covariance_s += s.merge.covariance_time_s;
+  }
+}
+
+// Merges whose two front-end landmarks were created by observations of the
+// same true landmark (right) or of two different ones (wrong), where the log
+// gives true ids; for evaluation only.
+std::pair<std::size_t, std::size_t> MergesAgainstTruth(const OnlineSlam& slam) {
+  std::map<Key, int> true_id;
+  for (const auto& l : slam.frontend().landmarks()) {
+    if (l.true_id >= 0) true_id[slam.landmark_id_offset() + static_cast<Key>(l.id)] = l.true_id;
+  }
+  std::size_t right = 0, wrong = 0;
+  for (const auto& m : slam.mapper().merges()) {
+    const auto a = true_id.find(m.kept), b = true_id.find(m.removed);
+    if (m.undone || a == true_id.end() || b == true_id.end()) continue;
+    (a->second == b->second ? right : wrong) += 1;
+  }
+  return {right, wrong};
+}
+
+nlohmann::json MergeJson(const RunArgs& args, const OnlineSlam& slam, const RunTotals& totals) {
+  std::size_t undone = 0;
+  for (const auto& m : slam.mapper().merges()) undone += m.undone ? 1 : 0;
+  const auto [right, wrong] = MergesAgainstTruth(slam);
+  double min_refused_d2 = std::numeric_limits<double>::infinity();
+  for (const auto& s : slam.solves())
+    min_refused_d2 = std::min(min_refused_d2, s.merge.min_refused_d2);
+  return {{"enabled", args.merge_landmarks},
+          {"significance", args.merge_significance},
+          {"gating_radius", args.merge_radius},
+          {"descriptor_tolerance", args.merge_descriptor_tolerance},
+          {"passes", slam.mapper().merge_passes().size()},
+          {"tested", totals.merge_tested},
+          {"merged", totals.merges},
+          {"merged_same_true_landmark", right},
+          {"merged_different_true_landmarks", wrong},
+          {"min_refused_d2",
+           std::isfinite(min_refused_d2) ? nlohmann::json(min_refused_d2) : nlohmann::json()},
+          {"undone", undone},
+          {"refused_covisible", totals.merges_refused_covisible},
+          {"refused_descriptor", totals.merges_refused_descriptor},
+          {"refused_chi2", totals.merges_refused_chi2},
+          {"refused_by_bound", totals.merges_refused_by_bound},
+          {"time_s", totals.merge_s},
+          {"covariance_time_s", totals.merge_covariance_s},
+          {"time_per_solve_time",
+           totals.solve_total_s > 0 ? totals.merge_s / totals.solve_total_s : 0.0}};
+}
 
 nlohmann::json Summary(const RunArgs& args,
                        const OnlineSlam& slam,
@@ -243,7 +318,8 @@ nlohmann::json Summary(const RunArgs& args,
                  {"solver", args.solver},
                  {"linear_solver", args.linear_solver},
                  {"max_iterations", args.max_iterations},
-                 {"keep_problem", !args.rebuild}};
+                 {"keep_problem", !args.rebuild},
+                 {"merge_landmarks", args.merge_landmarks}};
   j["ekf"] = EkfSummary(slam.frontend(), evaluation.ekf);
   j["graph"] = {{"landmarks", slam.GraphLandmarks().size()},
                 {"poses", slam.GraphTrajectory().size()},
@@ -252,6 +328,7 @@ nlohmann::json Summary(const RunArgs& args,
                 {"landmark_covariance_time_s", totals.covariance_s}};
   // ATE at the graph's pose times, map errors (slam/run_evaluation.h).
   SetKeys(nlohmann::json::parse(evaluation.ToJson()), &j);
+  j["merge"] = MergeJson(args, slam, totals);
   j["solves"] = slam.solves().size();
   j["solve_time_s"] = {
       {"total", totals.solve_total_s}, {"last", last.summary.time_s}, {"last_poses", last.poses}};
@@ -295,6 +372,13 @@ void PrintSummary(const Console& console,
       show(e.graph_map.by_identity).c_str(),
       show(e.ekf_map.by_identity).c_str(),
       args.output_dir.c_str());
+  if (args.merge_landmarks) {
+    console.Result("  merging: %zu landmark pairs tested, %zu merged, %.3f s beside %.3f s solving",
+                   totals.merge_tested,
+                   totals.merges,
+                   totals.merge_s,
+                   totals.solve_total_s);
+  }
 }
 
 double LogDuration(const SensorLog& log) {
@@ -342,6 +426,7 @@ int RunOnline(const RunArgs& args) {
   const OnlineRunEvaluation evaluation = EvaluateOnlineRun(slam, *log);
   WriteNeesSeries(evaluation.ekf, *files[kSeries]);
   for (const auto& s : slam.solves()) totals.solve_total_s += s.summary.time_s;
+  AddMergeTotals(slam, &totals);
   totals.log_duration_s = LogDuration(*log);
   nlohmann::json j = Summary(args, slam, evaluation, totals);
   j["time_s"] = Seconds(start);
@@ -378,6 +463,25 @@ void AddRunCommand(CLI::App* app, std::function<int()>* run) {
   cmd->add_flag(
       "--rebuild", args->rebuild, "Build the Ceres problem anew for every solve (to compare)");
   cmd->add_flag("--no-covariances", args->no_covariances, "Skip the graph's landmark covariances");
+  cmd->add_flag("--merge-landmarks",
+                args->merge_landmarks,
+                "After every solve, merge graph landmarks that are one object (chi-square test on "
+                "their joint marginal, never sighted in one scan, descriptors agree)");
+  cmd->add_option("--merge-significance",
+                  args->merge_significance,
+                  "Significance of the merge test's chi-square(2) bound (smaller merges more)")
+      ->check(Probability())
+      ->capture_default_str();
+  cmd->add_option("--merge-radius",
+                  args->merge_radius,
+                  "Most distance [m] between two landmarks to test them for a merge")
+      ->check(Above(0))
+      ->capture_default_str();
+  cmd->add_option("--merge-descriptor-tolerance",
+                  args->merge_descriptor_tolerance,
+                  "Most difference of two landmarks' mean descriptors for them to merge")
+      ->check(Above(0))
+      ->capture_default_str();
   AddQuietFlag(cmd, &args->quiet);
   cmd->callback([run, args] { *run = [args] { return RunOnline(*args); }; });
 }

@@ -40,6 +40,7 @@
 #define FULLSLAM_BACKEND_MAPPER_H_
 
 #include <cstddef>
+#include <limits>
 #include <memory>
 #include <string>
 #include <utility>
@@ -97,8 +98,15 @@ class Mapper {
     std::size_t refused_descriptor = 0;  // Descriptors disagree.
     std::size_t tested = 0;              // Pairs whose d² was computed.
     std::size_t refused_chi2 = 0;        // d² beyond the bound (or Σd not SPD).
-    std::size_t deferred = 0;            // Passed, but a landmark merged already this pass.
+    // Of refused_chi2: refused by a lower bound on d² from the two marginals
+    // alone (d² ≥ dᵀ (2(Σaa + Σbb))⁻¹ d), without their cross covariance.
+    std::size_t refused_by_bound = 0;
+    std::size_t deferred = 0;  // Passed, but a landmark merged already this pass.
     std::size_t merged = 0;
+    // The smallest d² the χ² test computed and refused (+∞ if none; the
+    // pairs refused by the bound are not in it): how far the bound was from
+    // merging more.
+    double min_refused_d2 = std::numeric_limits<double>::infinity();
     double covariance_time_s = 0.0;  // Of time_s: the joint marginals.
     double time_s = 0.0;             // The whole pass.
     std::string message;             // Why the pass stopped early; empty if it did not.
