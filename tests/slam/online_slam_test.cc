@@ -95,6 +95,12 @@ TEST(OnlineSlam, MergingFindsTheLandmarksTheFrontEndMappedTwice) {
   }
   EXPECT_EQ(merged.solves().back().merge.merged, 0u);  // Ends solved after its last merge.
   EXPECT_EQ(merged.solves().back().landmarks, map.size());
+  OnlineSlam::Options bad = options;
+  bad.final_merge_rounds = -1;
+  EXPECT_FALSE(bad.Validate().ok());
+  bad = options;
+  bad.merge.significance = 0.0;
+  EXPECT_FALSE(bad.Validate().ok());
 }
 
 TEST(OnlineSlam, KeptAndRebuiltProblemsGiveTheSameTrajectory) {
