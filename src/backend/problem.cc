@@ -36,6 +36,21 @@ class SolveEngine::MarginalTable {
  public:
   std::unordered_map<const double*, std::pair<int, int>> column;  // Block → (first, size).
   SelectedInverse inverse;
+  // Columns of the inverse solved so far (a block in many groups is solved
+  // once), up to max_cached of them (each is a dense vector of the size of
+  // the problem).
+  mutable std::unordered_map<int, Eigen::VectorXd> cache;
+  std::size_t max_cached = 0;
+
+  const Eigen::VectorXd& Column(int c) const {
+    auto it = cache.find(c);
+    if (it != cache.end()) return it->second;
+    if (cache.size() >= max_cached) {
+      scratch = inverse.Column(c);
+      return scratch;
+    }
+    return cache.emplace(c, inverse.Column(c)).first->second;
+  }
 
   // Writes the na × nb block (row-major) into `out`; false when a block is
   // not in the problem with these sizes.
@@ -55,11 +70,14 @@ class SolveEngine::MarginalTable {
         if (z) out[u * nb + v] = *z;
       }
       if (on_pattern) continue;
-      const Eigen::VectorXd x = inverse.Column(cb + v);  // Far apart: one solve.
+      const Eigen::VectorXd& x = Column(cb + v);  // Far apart: one solve.
       for (int u = 0; u < na; ++u) out[u * nb + v] = x[ca + u];
     }
     return true;
   }
+
+ private:
+  mutable Eigen::VectorXd scratch;
 };
 
 SolveEngine::SolveEngine(Graph* graph, const Optimizer::Options& options, bool fast_removal)
@@ -491,7 +509,7 @@ void SolveEngine::WriteBack(Optimizer::Summary* summary) {
 
 // The Gauss–Newton information JᵀJ at the current values (losses applied;
 // constant blocks held, their covariance zero), inverted on its pattern.
-std::unique_ptr<SolveEngine::MarginalTable> SolveEngine::Marginals() {
+std::unique_ptr<SolveEngine::MarginalTable> SolveEngine::Marginals(bool select) {
   std::vector<double*> all;
   problem_->GetParameterBlocks(&all);
   std::vector<double*> free;
@@ -520,7 +538,11 @@ std::unique_ptr<SolveEngine::MarginalTable> SolveEngine::Marginals() {
   // J is of the scaled problem: JᵀJ / cost_scale_ is the user's information.
   const Eigen::SparseMatrix<double> H =
       (Eigen::SparseMatrix<double>(J.transpose()) * J) / (cost_scale_ > 0.0 ? cost_scale_ : 1.0);
-  if (!table->inverse.Compute(H)) return nullptr;
+  if (!table->inverse.Factorize(H)) return nullptr;
+  if (select && !table->inverse.SelectAll()) return nullptr;
+  // Up to ~256 MB of cached columns.
+  table->max_cached = static_cast<std::size_t>(
+      std::max<Eigen::Index>(8, 32'000'000 / std::max<Eigen::Index>(1, H.rows())));
   return table;
 }
 
@@ -665,9 +687,21 @@ Result<std::vector<Eigen::MatrixXd>> SolveEngine::JointCovariances(
   }
   std::vector<Eigen::MatrixXd> out;
   if (groups.empty()) return out;
-  // One factorisation for every group: the selected inverse is the cost.
-  const std::unique_ptr<MarginalTable> table = Marginals();
+  // One factorisation for every group; then the selected inverse, or a
+  // solve per column the groups need, whichever costs less (a few landmark
+  // pairs in a long trajectory: the solves, by far).
+  const std::unique_ptr<MarginalTable> table = Marginals(false);
   if (!table) return RankDeficient();
+  std::unordered_set<const double*> distinct;
+  double columns = 0.0;
+  for (std::size_t g = 0; g < groups.size(); ++g) {
+    for (std::size_t a = 0; a < blocks[g].size(); ++a) {
+      if (distinct.insert(blocks[g][a]).second) columns += dims[g][a];
+    }
+  }
+  if (table->inverse.SelectCost() < columns * table->inverse.ColumnCost()) {
+    if (!table->inverse.SelectAll()) return RankDeficient();
+  }
   out.reserve(groups.size());
   for (std::size_t g = 0; g < groups.size(); ++g) {
     if (need_cross) {

@@ -102,7 +102,9 @@ class SolveEngine {
   void SetGncWeight(std::size_t k, double weight);
   void ClassifyLoops(Optimizer::Summary* summary);
   void WriteBack(Optimizer::Summary* summary);
-  std::unique_ptr<MarginalTable> Marginals();
+  // JᵀJ at the current values, factorised; `select`: with its selected
+  // inverse (else every entry by a solve per column).
+  std::unique_ptr<MarginalTable> Marginals(bool select = true);
   Status LookUpBlocks(const std::vector<Key>& ids,
                       std::vector<double*>* blocks,
                       std::vector<int>* dims);

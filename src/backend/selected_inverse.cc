@@ -6,15 +6,38 @@
 namespace fullslam::internal {
 
 bool SelectedInverse::Compute(const Eigen::SparseMatrix<double>& H) {
+  return Factorize(H) && SelectAll();
+}
+
+bool SelectedInverse::Factorize(const Eigen::SparseMatrix<double>& H) {
+  selected_ = false;
+  Z_.resize(0, 0);
   ldlt_ = std::make_shared<Ldlt>(H);
   const Ldlt& ldlt = *ldlt_;
   if (ldlt.info() != Eigen::Success) return false;
   const Eigen::VectorXd D = ldlt.vectorD();
   if (!(D.minCoeff() > 0.0)) return false;
-  const Eigen::Index n = H.rows();
+  n_ = H.rows();
+  permutation_ = ldlt.permutationP().indices();
   // L strictly below the diagonal, column by column.
-  Eigen::SparseMatrix<double> L = ldlt.matrixL();
-  L.makeCompressed();
+  L_ = ldlt.matrixL();
+  L_.makeCompressed();
+  select_cost_ = l_nonzeros_ = 0.0;
+  for (Eigen::Index j = 0; j < n_; ++j) {
+    double below = 0.0;
+    for (Eigen::SparseMatrix<double>::InnerIterator it(L_, j); it; ++it) {
+      if (it.row() > j) below += 1.0;
+    }
+    select_cost_ += below * below;
+    l_nonzeros_ += below;
+  }
+  return true;
+}
+
+bool SelectedInverse::SelectAll() {
+  const Eigen::Index n = n_;
+  const Eigen::VectorXd D = ldlt_->vectorD();
+  const Eigen::SparseMatrix<double>& L = L_;
   // Z on the pattern of L plus the diagonal (the diagonal first in each column).
   std::vector<Eigen::Triplet<double>> pattern;
   pattern.reserve(static_cast<std::size_t>(L.nonZeros() + n));
@@ -68,17 +91,19 @@ bool SelectedInverse::Compute(const Eigen::SparseMatrix<double>& H) {
     for (std::size_t b = 0; b < rows.size(); ++b) diagonal -= l[b] * *at(rows[b], j);
     *at(j, j) = diagonal;
   }
-  permutation_ = ldlt.permutationP().indices();
+  L_ = Eigen::SparseMatrix<double>();  // Z holds its pattern now.
+  selected_ = true;
   return true;
 }
 
 Eigen::VectorXd SelectedInverse::Column(Eigen::Index c) const {
-  Eigen::VectorXd e = Eigen::VectorXd::Zero(Z_.rows());
+  Eigen::VectorXd e = Eigen::VectorXd::Zero(n_);
   e[c] = 1.0;
   return ldlt_->solve(e);
 }
 
 std::optional<double> SelectedInverse::Get(Eigen::Index r, Eigen::Index c) const {
+  if (!selected_) return std::nullopt;
   Eigen::Index pr = permutation_[r], pc = permutation_[c];
   if (pr < pc) std::swap(pr, pc);
   const int* begin = Z_.innerIndexPtr() + Z_.outerIndexPtr()[pc];

@@ -316,6 +316,28 @@ TEST(MapperMerge, NearPairsFindsExactlyThePairsWithinTheRadius) {
   EXPECT_NEAR(internal::Chi2Bound2(0.05), 5.991464547, 1e-8);
 }
 
+TEST(MapperMerge, JointMarginalsOfManyGroupsMatchOneJointMarginalEach) {
+  // Few groups take solves per column, many the selected inverse: both must
+  // give the Covariance path's answer.
+  const World w = MakeWorld({{5.0, 2.0}, {4.0, -2.5}, {7.0, 1.0}});
+  Mapper mapper(MergeOptions());
+  Feed(w, &mapper);
+  ASSERT_TRUE(mapper.Solve().ok());
+  std::vector<std::vector<Key>> few{{kFirst, kSecond + 1}}, many;
+  for (Key a : {kFirst, kFirst + 1, kFirst + 2, kSecond, kSecond + 1, kSecond + 2}) {
+    for (Key p = 0; p < 40; p += 3) many.push_back({a, p});
+  }
+  for (const auto& groups : {few, many}) {
+    auto joint = mapper.JointMarginals(groups);
+    ASSERT_TRUE(joint.ok()) << joint.status().ToString();
+    ASSERT_EQ(joint->size(), groups.size());
+    for (std::size_t g = 0; g < groups.size(); ++g) {
+      const Eigen::MatrixXd one = mapper.JointMarginal(groups[g]).value();
+      EXPECT_LT(((*joint)[g] - one).norm(), 1e-9 * (1.0 + one.norm())) << g;
+    }
+  }
+}
+
 TEST(MapperMerge, TheMarginalsBoundIsBelowTheJointTest) {
   std::mt19937 rng(2);
   std::normal_distribution<double> n(0.0, 1.0);
