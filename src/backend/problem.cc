@@ -36,6 +36,21 @@ class SolveEngine::MarginalTable {
  public:
   std::unordered_map<const double*, std::pair<int, int>> column;  // Block → (first, size).
   SelectedInverse inverse;
+  // Columns of the inverse solved so far (a block in many groups is solved
+  // once), up to max_cached of them (each is a dense vector of the size of
+  // the problem).
+  mutable std::unordered_map<int, Eigen::VectorXd> cache;
+  std::size_t max_cached = 0;
+
+  const Eigen::VectorXd& Column(int c) const {
+    auto it = cache.find(c);
+    if (it != cache.end()) return it->second;
+    if (cache.size() >= max_cached) {
+      scratch = inverse.Column(c);
+      return scratch;
+    }
+    return cache.emplace(c, inverse.Column(c)).first->second;
+  }
 
   // Writes the na × nb block (row-major) into `out`; false when a block is
   // not in the problem with these sizes.
@@ -55,11 +70,14 @@ class SolveEngine::MarginalTable {
         if (z) out[u * nb + v] = *z;
       }
       if (on_pattern) continue;
-      const Eigen::VectorXd x = inverse.Column(cb + v);  // Far apart: one solve.
+      const Eigen::VectorXd& x = Column(cb + v);  // Far apart: one solve.
       for (int u = 0; u < na; ++u) out[u * nb + v] = x[ca + u];
     }
     return true;
   }
+
+ private:
+  mutable Eigen::VectorXd scratch;
 };
 
 SolveEngine::SolveEngine(Graph* graph, const Optimizer::Options& options, bool fast_removal)
@@ -491,7 +509,7 @@ void SolveEngine::WriteBack(Optimizer::Summary* summary) {
 
 // The Gauss–Newton information JᵀJ at the current values (losses applied;
 // constant blocks held, their covariance zero), inverted on its pattern.
-std::unique_ptr<SolveEngine::MarginalTable> SolveEngine::Marginals() {
+std::unique_ptr<SolveEngine::MarginalTable> SolveEngine::Marginals(bool select) {
   std::vector<double*> all;
   problem_->GetParameterBlocks(&all);
   std::vector<double*> free;
@@ -520,7 +538,11 @@ std::unique_ptr<SolveEngine::MarginalTable> SolveEngine::Marginals() {
   // J is of the scaled problem: JᵀJ / cost_scale_ is the user's information.
   const Eigen::SparseMatrix<double> H =
       (Eigen::SparseMatrix<double>(J.transpose()) * J) / (cost_scale_ > 0.0 ? cost_scale_ : 1.0);
-  if (!table->inverse.Compute(H)) return nullptr;
+  if (!table->inverse.Factorize(H)) return nullptr;
+  if (select && !table->inverse.SelectAll()) return nullptr;
+  // Up to ~256 MB of cached columns.
+  table->max_cached = static_cast<std::size_t>(
+      std::max<Eigen::Index>(8, 32'000'000 / std::max<Eigen::Index>(1, H.rows())));
   return table;
 }
 
@@ -578,13 +600,12 @@ void SolveEngine::ClassifyLoopsAtCurrentValues() {
   }
 }
 
-Result<Eigen::MatrixXd> SolveEngine::Covariance(const std::vector<Key>& ids, bool joint) {
+// The parameter blocks and tangent sizes of `ids`; an error when one is
+// unknown or in no enabled factor (its covariance is not defined).
+Status SolveEngine::LookUpBlocks(const std::vector<Key>& ids,
+                                 std::vector<double*>* blocks,
+                                 std::vector<int>* dims) {
   if (ids.empty()) return Status::InvalidArgument("no variables given");
-  Sync();
-  CopyGraphToValues();
-  UpdateGauge();
-  std::vector<double*> blocks;
-  std::vector<int> dims;
   for (Key id : ids) {
     const Variable* v = graph_->FindVariable(id);
     if (v == nullptr) {
@@ -595,19 +616,22 @@ Result<Eigen::MatrixXd> SolveEngine::Covariance(const std::vector<Key>& ids, boo
       return Status::InvalidArgument("variable " + std::to_string(id) +
                                      " is in no enabled factor: its covariance is not defined");
     }
-    blocks.push_back(values_[i].data());
-    dims.push_back(TangentSize(v->type));
+    blocks->push_back(values_[i].data());
+    dims->push_back(TangentSize(v->type));
   }
-  const std::unique_ptr<MarginalTable> table = Marginals();
-  if (!table) {
-    return Status::SolverFailure(
-        "the covariance could not be computed: the problem is rank deficient (is every "
-        "variable constrained and the gauge fixed?)");
-  }
+  return Status::Ok();
+}
+
+// The covariance of `ids` from `table`: joint (the full matrix) or the
+// diagonal blocks side by side.
+Result<Eigen::MatrixXd> SolveEngine::Assemble(const MarginalTable& table,
+                                              const std::vector<Key>& ids,
+                                              const std::vector<double*>& blocks,
+                                              const std::vector<int>& dims,
+                                              bool joint) const {
   std::vector<int> first(ids.size(), 0);
   for (std::size_t a = 1; a < ids.size(); ++a) first[a] = first[a - 1] + dims[a - 1];
   const int total = first.back() + dims.back();
-  // Joint: the full matrix; marginals: the diagonal blocks side by side.
   Eigen::MatrixXd out;
   if (joint) {
     out.setZero(total, total);
@@ -618,7 +642,7 @@ Result<Eigen::MatrixXd> SolveEngine::Covariance(const std::vector<Key>& ids, boo
   for (std::size_t a = 0; a < ids.size(); ++a) {
     for (std::size_t b = a; b < (joint ? ids.size() : a + 1); ++b) {
       RowMajor block(dims[a], dims[b]);
-      if (!table->Get(blocks[a], blocks[b], dims[a], dims[b], block.data())) {
+      if (!table.Get(blocks[a], blocks[b], dims[a], dims[b], block.data())) {
         return Status::SolverFailure("covariance block of variables " + std::to_string(ids[a]) +
                                      " and " + std::to_string(ids[b]) + " is not available");
       }
@@ -626,6 +650,78 @@ Result<Eigen::MatrixXd> SolveEngine::Covariance(const std::vector<Key>& ids, boo
       out.block(row, first[b], dims[a], dims[b]) = block;
       if (joint && a != b) out.block(first[b], first[a], dims[b], dims[a]) = block.transpose();
     }
+  }
+  return out;
+}
+
+namespace {
+Status RankDeficient() {
+  return Status::SolverFailure(
+      "the covariance could not be computed: the problem is rank deficient (is every "
+      "variable constrained and the gauge fixed?)");
+}
+}  // namespace
+
+Result<Eigen::MatrixXd> SolveEngine::Covariance(const std::vector<Key>& ids, bool joint) {
+  if (ids.empty()) return Status::InvalidArgument("no variables given");
+  Sync();
+  CopyGraphToValues();
+  UpdateGauge();
+  std::vector<double*> blocks;
+  std::vector<int> dims;
+  if (Status s = LookUpBlocks(ids, &blocks, &dims); !s.ok()) return s;
+  const std::unique_ptr<MarginalTable> table = Marginals();
+  if (!table) return RankDeficient();
+  return Assemble(*table, ids, blocks, dims, joint);
+}
+
+Result<std::vector<Eigen::MatrixXd>> SolveEngine::JointCovariances(
+    const std::vector<std::vector<Key>>& groups, const NeedCross& need_cross) {
+  Sync();
+  CopyGraphToValues();
+  UpdateGauge();
+  std::vector<std::vector<double*>> blocks(groups.size());
+  std::vector<std::vector<int>> dims(groups.size());
+  for (std::size_t g = 0; g < groups.size(); ++g) {
+    if (Status s = LookUpBlocks(groups[g], &blocks[g], &dims[g]); !s.ok()) return s;
+  }
+  std::vector<Eigen::MatrixXd> out;
+  if (groups.empty()) return out;
+  // One factorisation for every group; then the selected inverse, or a
+  // solve per column the groups need, whichever costs less (a few landmark
+  // pairs in a long trajectory: the solves, by far).
+  const std::unique_ptr<MarginalTable> table = Marginals(false);
+  if (!table) return RankDeficient();
+  std::unordered_set<const double*> distinct;
+  double columns = 0.0;
+  for (std::size_t g = 0; g < groups.size(); ++g) {
+    for (std::size_t a = 0; a < blocks[g].size(); ++a) {
+      if (distinct.insert(blocks[g][a]).second) columns += dims[g][a];
+    }
+  }
+  if (table->inverse.SelectCost() < columns * table->inverse.ColumnCost()) {
+    if (!table->inverse.SelectAll()) return RankDeficient();
+  }
+  out.reserve(groups.size());
+  for (std::size_t g = 0; g < groups.size(); ++g) {
+    if (need_cross) {
+      Result<Eigen::MatrixXd> side = Assemble(*table, groups[g], blocks[g], dims[g], false);
+      if (!side.ok()) return side.status();
+      const int total = static_cast<int>(side->cols());
+      Eigen::MatrixXd diagonal = Eigen::MatrixXd::Zero(total, total);
+      int first = 0;
+      for (int d : dims[g]) {
+        diagonal.block(first, first, d, d) = side->block(0, first, d, d);
+        first += d;
+      }
+      if (!need_cross(g, diagonal)) {
+        out.push_back(std::move(diagonal));
+        continue;
+      }
+    }
+    Result<Eigen::MatrixXd> c = Assemble(*table, groups[g], blocks[g], dims[g], true);
+    if (!c.ok()) return c.status();
+    out.push_back(std::move(c).value());
   }
   return out;
 }
