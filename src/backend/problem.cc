@@ -46,8 +46,8 @@ class SolveEngine::MarginalTable {
     auto it = cache.find(c);
     if (it != cache.end()) return it->second;
     if (cache.size() >= max_cached) {
-      scratch = inverse.Column(c);
-      return scratch;
+      scratch_ = inverse.Column(c);
+      return scratch_;
     }
     return cache.emplace(c, inverse.Column(c)).first->second;
   }
@@ -77,7 +77,7 @@ class SolveEngine::MarginalTable {
   }
 
  private:
-  mutable Eigen::VectorXd scratch;
+  mutable Eigen::VectorXd scratch_;
 };
 
 SolveEngine::SolveEngine(Graph* graph, const Optimizer::Options& options, bool fast_removal)

@@ -69,7 +69,9 @@ TEST(RangeBearing, JacobiansMatchNumeric) {
 }
 
 TEST(UnicycleIncrement, JacobianMatchesNumericIncludingStraightMotion) {
-  for (const auto& [v, omega] : {std::pair{1.0, 0.0}, {1.0, 1e-7}, {0.5, 0.8}, {2.0, -1.5}}) {
+  for (const auto& motion : {std::pair{1.0, 0.0}, {1.0, 1e-7}, {0.5, 0.8}, {2.0, -1.5}}) {
+    // Plain locals: a lambda may not capture structured bindings before C++20.
+    const double v = motion.first, omega = motion.second;
     const double dt = 0.3;
     Eigen::Matrix<double, 3, 2> J;
     UnicycleIncrement(v, omega, dt, &J);
