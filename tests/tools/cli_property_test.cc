@@ -38,6 +38,7 @@
 #include "fullslam/eval/trajectory_file.h"
 #include "fullslam/io/graph_io.h"
 #include "fullslam/io/sensor_log.h"
+#include "testing/cli_commands.h"
 
 namespace {
 
@@ -533,16 +534,7 @@ TEST_F(CliPropertyTest, EveryCaseKeepsThePromises) {
   for (const auto& [command, n] : cases_per_command_)
     counts += command + " " + std::to_string(n) + ", ";
   std::printf("cli property corpus: %zu cases (%s)\n", cases_.size(), counts.c_str());
-  for (const char* command : {"optimize",
-                              "simulate",
-                              "import",
-                              "extract",
-                              "ekf",
-                              "run",
-                              "consistency",
-                              "corrupt",
-                              "eval",
-                              "plot"}) {
+  for (const char* command : fullslam::testing::kCliCommands) {
     EXPECT_GT(cases_per_command_[command], 0) << command;
   }
 }

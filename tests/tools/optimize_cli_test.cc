@@ -19,6 +19,7 @@
 #include "fullslam/backend/optimizer.h"
 #include "fullslam/io/graph_io.h"
 #include "fullslam/io/sensor_log.h"
+#include "testing/cli_commands.h"
 
 namespace {
 
@@ -618,16 +619,7 @@ TEST(ReportCli, HtmlReportOpensInHeadlessChromium) {
 // The conventions every subcommand follows (docs/cli.md).
 namespace {
 
-const char* const kCommands[] = {"optimize",
-                                 "simulate",
-                                 "import",
-                                 "extract",
-                                 "ekf",
-                                 "run",
-                                 "consistency",
-                                 "corrupt",
-                                 "eval",
-                                 "plot"};
+const auto& kCommands = fullslam::testing::kCliCommands;
 
 TEST(CliConventions, EveryCommandHasQuietAndHelpExitsZero) {
   for (const char* command : kCommands) {
