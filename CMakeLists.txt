@@ -70,7 +70,7 @@ fullslam_add_module(frontend
 # Evaluation sits above what it evaluates: run_metrics scores a front end's run.
 fullslam_add_module(eval
   SOURCES src/eval/metrics.cc src/eval/trajectory_file.cc src/eval/outlier_eval.cc
-          src/eval/run_metrics.cc src/eval/trajectory_eval.cc
+          src/eval/run_metrics.cc src/eval/trajectory_eval.cc src/eval/association_score.cc
   DEPS fullslam::common Eigen3::Eigen fullslam::graph fullslam::io fullslam::frontend
   PRIVATE_DEPS Boost::headers nlohmann_json::nlohmann_json)
 fullslam_add_module(report
@@ -90,6 +90,7 @@ fullslam_add_module(backend
 
 fullslam_add_module(slam
   SOURCES src/slam/online_slam.cc src/slam/run_evaluation.cc src/slam/consistency.cc
+          src/slam/graph_association.cc
   DEPS fullslam::frontend fullslam::backend fullslam::eval fullslam::sim
   PRIVATE_DEPS nlohmann_json::nlohmann_json)
 

@@ -44,9 +44,30 @@ struct Candidate {
   double d2;
 };
 
+// The filter's innovations: EkfSlam's own (its state covariance).
+class EkfInnovations final : public InnovationModel {
+ public:
+  explicit EkfInnovations(const EkfSlam& ekf) : ekf_(ekf) {}
+  double Mahalanobis2(int landmark,
+                      const Eigen::Vector2d& z,
+                      const Eigen::Matrix2d& R) const override {
+    return ekf_.ComputeInnovation(landmark, z, R).mahalanobis2;
+  }
+  void JointInnovation(const std::vector<int>& landmarks,
+                       const std::vector<Eigen::Vector2d>& zs,
+                       const std::vector<Eigen::Matrix2d>& Rs,
+                       Eigen::VectorXd* nu,
+                       Eigen::MatrixXd* S) const override {
+    ekf_.ComputeJointInnovation(landmarks, zs, Rs, nu, S);
+  }
+
+ private:
+  const EkfSlam& ekf_;
+};
+
 class Jcbb {
  public:
-  Jcbb(const EkfSlam& ekf,
+  Jcbb(const InnovationModel& ekf,
        const std::vector<Eigen::Vector2d>& z,
        const std::vector<Eigen::Matrix2d>& R,
        const std::vector<int>& observations,
@@ -89,7 +110,7 @@ class Jcbb {
     }
     Eigen::VectorXd nu;
     Eigen::MatrixXd S;
-    ekf_.ComputeJointInnovation(landmarks, zs, Rs, &nu, &S);
+    ekf_.JointInnovation(landmarks, zs, Rs, &nu, &S);
     const Eigen::LLT<Eigen::MatrixXd> llt(S);
     if (llt.info() != Eigen::Success) return std::numeric_limits<double>::infinity();
     const double d2 = nu.dot(llt.solve(nu));
@@ -118,7 +139,7 @@ class Jcbb {
     if (pairs + (current_.size() - i - 1) >= best_pairs_) Recurse(i + 1, pairs, d2);
   }
 
-  const EkfSlam& ekf_;
+  const InnovationModel& ekf_;
   const std::vector<Eigen::Vector2d>& z_;
   const std::vector<Eigen::Matrix2d>& R_;
   const std::vector<int>& observations_;
@@ -135,7 +156,7 @@ class Jcbb {
 // The support test: drops, one at a time and the weakest first, every pairing
 // whose likelihood given the others falls below `support_ratio` times the
 // density of a landmark not in the map at its range. Returns the number dropped.
-int DropUnsupportedPairings(const EkfSlam& ekf,
+int DropUnsupportedPairings(const InnovationModel& ekf,
                             const std::vector<Eigen::Vector2d>& z,
                             const std::vector<Eigen::Matrix2d>& R,
                             const AssociationOptions& options,
@@ -156,7 +177,7 @@ int DropUnsupportedPairings(const EkfSlam& ekf,
     if (paired.empty()) return dropped;
     Eigen::VectorXd nu;
     Eigen::MatrixXd S;
-    ekf.ComputeJointInnovation(landmarks, zs, Rs, &nu, &S);
+    ekf.JointInnovation(landmarks, zs, Rs, &nu, &S);
     const Eigen::LDLT<Eigen::MatrixXd> ldlt(S);
     if (ldlt.info() != Eigen::Success || !ldlt.isPositive()) return dropped;  // Keep as is.
     const Eigen::MatrixXd information = ldlt.solve(Eigen::MatrixXd::Identity(S.rows(), S.cols()));
@@ -189,7 +210,7 @@ int DropUnsupportedPairings(const EkfSlam& ekf,
 // Individual compatibility of every (observation, landmark) pair: keeps only
 // the gated pairs, nearest first, and starts each decision as "new" or
 // "ambiguous" from the nearest D². Memory O(m + gated pairs).
-std::vector<std::vector<Candidate>> GateObservations(const EkfSlam& ekf,
+std::vector<std::vector<Candidate>> GateObservations(const InnovationModel& ekf,
                                                      const std::vector<Eigen::Vector2d>& z,
                                                      const std::vector<Eigen::Matrix2d>& R,
                                                      const std::vector<int>& candidates,
@@ -201,7 +222,7 @@ std::vector<std::vector<Candidate>> GateObservations(const EkfSlam& ekf,
   for (std::size_t i = 0; i < z.size(); ++i) {
     double nearest = std::numeric_limits<double>::infinity();
     for (int l : candidates) {
-      const double d2 = ekf.ComputeInnovation(l, z[i], R[i]).mahalanobis2;
+      const double d2 = ekf.Mahalanobis2(l, z[i], R[i]);
       nearest = std::min(nearest, d2);
       if (d2 < gate) compatible[i].push_back({l, d2});
     }
@@ -267,6 +288,15 @@ void NearestNeighbour(const std::vector<std::vector<Candidate>>& compatible,
 }  // namespace
 
 AssociationResult Associate(const EkfSlam& ekf,
+                            const std::vector<Eigen::Vector2d>& z,
+                            const std::vector<Eigen::Matrix2d>& R,
+                            const std::vector<int>& candidates,
+                            AssociationMethod method,
+                            const AssociationOptions& options) {
+  return Associate(EkfInnovations(ekf), z, R, candidates, method, options);
+}
+
+AssociationResult Associate(const InnovationModel& ekf,
                             const std::vector<Eigen::Vector2d>& z,
                             const std::vector<Eigen::Matrix2d>& R,
                             const std::vector<int>& candidates,

@@ -15,6 +15,7 @@ Status OnlineSlam::Options::Validate() const {
                                    " must be >= 0");
   }
   if (Status s = merge.Validate(); !s.ok()) return s;
+  if (Status s = reassociation.Validate(); !s.ok()) return s;
   return solver.Validate();
 }
 
@@ -38,7 +39,8 @@ TimedPose ToTimedPose(double time_s, const Pose2& pose) {
 OnlineSlam::OnlineSlam(const SensorLog& log, Options options)
     : options_(std::move(options)),
       frontend_(log, options_.frontend),
-      mapper_(MapperOptions(options_)) {
+      mapper_(MapperOptions(options_)),
+      reassociation_(options_.reassociation) {
   while (landmark_offset_ <= static_cast<Key>(log.NumMotions()) + 1) landmark_offset_ *= 10;
   const Pose2 start = log.start.value_or(Pose2());
   (void)mapper_.AddPose(0, start);  // Held by the gauge (smallest id).
@@ -112,10 +114,14 @@ Status OnlineSlam::FlushMotion() {
 
 Status OnlineSlam::AddScanFactors(const ScanRecord& scan) {
   const auto& result = frontend_.scans().back();
+  const int scan_index = static_cast<int>(frontend_.scans().size()) - 1;
   for (std::size_t i = 0; i < result.decisions.size(); ++i) {
+    observations_.push_back(
+        {scan_index, static_cast<int>(i), result.decisions[i].true_id, std::nullopt});
     const int id = result.decisions[i].landmark_id;
     if (id < 0) continue;
-    pending_[id].push_back({current_pose_,
+    pending_[id].push_back({observations_.size() - 1,
+                            current_pose_,
                             scan.observations[i].range,
                             scan.observations[i].bearing_rad,
                             scan.Covariance(i).inverse(),
@@ -142,6 +148,7 @@ Status OnlineSlam::AddScanFactors(const ScanRecord& scan) {
       auto added = mapper_.AddRangeBearing(
           f.pose, landmark, f.range, f.bearing, f.information, options_.landmark_robust);
       if (!added.ok()) return added.status();
+      observations_[f.observation].factor = *added;
       if (f.descriptor) {
         if (Status s = mapper_.AddLandmarkDescriptor(landmark, *f.descriptor); !s.ok()) return s;
       }
@@ -165,12 +172,19 @@ Status OnlineSlam::SolveNow() {
   record.log_time_s = pose_times_.back();
   record.poses = static_cast<std::size_t>(current_pose_) + 1;
   if (mapper_.merge_passes().size() > passes) record.merge = mapper_.merge_passes().back();
-  record.landmarks = 0;
-  for (const auto& [id, yes] : in_graph_) {
-    if (yes && mapper_.MergedInto(landmark_offset_ + id) == landmark_offset_ + id) {
-      ++record.landmarks;
+  if (options_.reassociation.enabled) {
+    const auto new_key = [this] {
+      return landmark_offset_ + kGraphLandmarkIdBase + graph_landmarks_made_++;
+    };
+    auto pass = reassociation_.Pass(&mapper_, new_key);
+    if (!pass.ok()) {
+      return Status::SolverFailure("re-association after the solve at step " +
+                                   std::to_string(current_pose_) +
+                                   " failed: " + pass.status().message());
     }
+    record.reassociation = *pass;
   }
+  record.landmarks = GraphLandmarks().size();
   record.factors = record.summary.num_factors;
   record.newest_pose = current_pose_;
   record.newest_estimate = mapper_.Pose2Estimate(current_pose_).value();
@@ -190,8 +204,13 @@ Status OnlineSlam::Finish() {
   if (Status s = SolveNow(); !s.ok()) return s;
   // Merges move estimates to fused guesses: solve again so the map ends at
   // an optimum (and merge what that solve makes testable).
-  for (int round = 0; round < options_.final_merge_rounds && solves_.back().merge.merged > 0;
-       ++round) {
+  const auto changed = [this] {
+    const SolveRecord& last = solves_.back();
+    return last.merge.merged > 0 || last.reassociation.moved > 0 ||
+           last.reassociation.new_landmarks > 0 || last.reassociation.switched_off > 0 ||
+           last.reassociation.restored > 0;
+  };
+  for (int round = 0; round < options_.final_merge_rounds && changed(); ++round) {
     if (Status s = SolveNow(); !s.ok()) return s;
   }
   return Status::Ok();
@@ -228,9 +247,42 @@ std::vector<TimedPose> OnlineSlam::DeadReckoning() const {
 
 std::map<int, Eigen::Vector2d> OnlineSlam::GraphLandmarks() const {
   std::map<int, Eigen::Vector2d> out;
-  for (const auto& [id, yes] : in_graph_) {
-    const Key key = landmark_offset_ + id;
-    if (yes && mapper_.MergedInto(key) == key) out[id] = mapper_.graph().variable(key).AsPoint2();
+  const Graph& graph = mapper_.graph();
+  for (const Factor& f : graph.factors()) {
+    if (!f.enabled || f.type != FactorType::kRangeBearing2) continue;
+    const Key key = f.keys[1];
+    if (key < landmark_offset_) continue;
+    out.emplace(static_cast<int>(key - landmark_offset_), graph.variable(key).AsPoint2());
+  }
+  return out;
+}
+
+std::optional<int> OnlineSlam::LandmarkOfSighting(
+    FactorId factor, const std::map<FactorId, FactorId>& merge_copy) const {
+  const auto& factors = mapper_.graph().factors();
+  // Each step goes to a factor added later, so this ends.
+  for (;;) {
+    factor = reassociation_.Current(factor);
+    if (factors[factor].enabled) break;
+    auto copy = merge_copy.find(factor);
+    if (copy == merge_copy.end()) return std::nullopt;  // Switched or taken off.
+    factor = copy->second;
+  }
+  return static_cast<int>(mapper_.MergedInto(factors[factor].keys[1]) - landmark_offset_);
+}
+
+std::vector<OnlineSlam::Assignment> OnlineSlam::GraphAssignments() const {
+  std::map<FactorId, FactorId> merge_copy;  // A merge's moved sighting → its copy.
+  for (const auto& m : mapper_.merges()) {
+    if (m.undone) continue;
+    for (std::size_t i = 0; i < m.moved.size(); ++i) merge_copy[m.moved[i]] = m.copies[i];
+  }
+  std::vector<Assignment> out;
+  out.reserve(observations_.size());
+  for (const ObservationRecord& o : observations_) {
+    Assignment a{o.scan, o.observation, o.true_id, std::nullopt};
+    if (o.factor) a.landmark = LandmarkOfSighting(*o.factor, merge_copy);
+    out.push_back(a);
   }
   return out;
 }

@@ -36,22 +36,32 @@ std::vector<TimedPosition> AtTimes(const std::vector<TimedPosition>& positions,
   return out;
 }
 
+std::vector<AssignedObservation> GraphObservations(const OnlineSlam& slam) {
+  std::vector<AssignedObservation> out;
+  for (const auto& a : slam.GraphAssignments()) {
+    AssignedObservation o;
+    o.true_id = a.true_id;
+    if (a.landmark) o.landmark = *a.landmark;
+    out.push_back(o);
+  }
+  return out;
+}
+
 // The EKF's confirmed landmarks and the graph's, each with its identity.
 void MappedLandmarks(const OnlineSlam& slam,
+                     const std::map<long long, int>& graph_identity,
                      std::vector<MappedLandmark>* ekf,
                      std::vector<MappedLandmark>* graph) {
-  std::map<int, int> true_id_of;
   const auto& landmarks = slam.frontend().landmarks();
   for (std::size_t i = 0; i < landmarks.size(); ++i) {
     const auto& l = landmarks[i];
-    true_id_of[l.id] = l.true_id;
     if (l.confirmed) {
       ekf->push_back({slam.frontend().ekf().landmark(static_cast<int>(i)), l.true_id});
     }
   }
   for (const auto& [id, p] : slam.GraphLandmarks()) {
-    auto t = true_id_of.find(id);
-    graph->push_back({p, t != true_id_of.end() ? t->second : -1});
+    auto t = graph_identity.find(id);
+    graph->push_back({p, t != graph_identity.end() ? t->second : -1});
   }
 }
 
@@ -77,8 +87,11 @@ OnlineRunEvaluation EvaluateOnlineRun(const OnlineSlam& slam, const SensorLog& l
       AtTimes(EkfPositions(slam.frontend()), graph_times), log, nullptr, &ekf_alignment);
   e.odometry_ate = AteAgainstLog(AtTimes(Positions(slam.DeadReckoning()), graph_times), log);
   e.trajectory_aligned = e.ekf_ate.has_value() && e.graph_ate.has_value();
+  const std::vector<AssignedObservation> graph_observations = GraphObservations(slam);
+  e.graph_association = ScoreAssociation(graph_observations);
+  e.ekf_association = ScoreAssociation(FrontEndAssignments(slam.frontend()));
   std::vector<MappedLandmark> ekf_landmarks, graph_landmarks;
-  MappedLandmarks(slam, &ekf_landmarks, &graph_landmarks);
+  MappedLandmarks(slam, LandmarkIdentities(graph_observations), &ekf_landmarks, &graph_landmarks);
   e.ekf_map = EvaluateMap(ekf_landmarks, log, e.trajectory_aligned ? &ekf_alignment : nullptr);
   e.graph_map =
       EvaluateMap(graph_landmarks, log, e.trajectory_aligned ? &graph_alignment : nullptr);
@@ -92,7 +105,14 @@ std::string OnlineRunEvaluation::ToJson() const {
   j["graph"] = nlohmann::json::parse(graph_map.ToJson());
   j["graph"]["ate_rmse"] = RmseJson(graph_ate);
   j["graph"]["ate"] = StatsJson(graph_ate);
+  const auto score = [](const std::optional<AssociationScore>& a, nlohmann::json* out) {
+    (*out)["association"] = a ? nlohmann::json::parse(a->ToJson()) : nlohmann::json();
+    (*out)["precision"] = a && a->assigned > 0 ? nlohmann::json(a->precision) : nlohmann::json();
+    (*out)["recall"] = a && a->of_true > 0 ? nlohmann::json(a->recall) : nlohmann::json();
+  };
+  score(graph_association, &j["graph"]);
   j["ekf"] = nlohmann::json::parse(ekf_map.ToJson());
+  score(ekf_association, &j["ekf"]);
   j["ekf"]["ate_rmse"] = RmseJson(ekf_ate);
   j["ekf"]["ate"] = StatsJson(ekf_ate);
   j["ekf"]["ate_all_poses"] = StatsJson(ekf.ate);

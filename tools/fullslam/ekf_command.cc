@@ -91,8 +91,8 @@ int RunEkf(const EkfArgs& args) {
       metrics.ate ? std::to_string(metrics.ate->rmse).c_str() : "n/a",
       show(metrics.nees_pose_mean).c_str(),
       show(metrics.nis_mean).c_str(),
-      show(metrics.precision).c_str(),
-      show(metrics.recall).c_str(),
+      show(j["precision"].is_null() ? std::nullopt : std::optional<double>(j["precision"])).c_str(),
+      show(j["recall"].is_null() ? std::nullopt : std::optional<double>(j["recall"])).c_str(),
       args.output_dir.c_str());
   return kExitOk;
 }

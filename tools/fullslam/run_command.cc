@@ -44,6 +44,10 @@ struct RunArgs {
   double merge_significance = Mapper::MergeOptions().significance;
   double merge_radius = Mapper::MergeOptions().gating_radius;
   double merge_descriptor_tolerance = Mapper::MergeOptions().descriptor_tolerance;
+  // Sighting re-association (slam/graph_association.h); defaults as there.
+  bool reassociate = false;
+  double reassociate_significance = SightingReassociation::Options().residual_significance;
+  double reassociate_radius = SightingReassociation::Options().gating_radius;
 };
 
 double Seconds(std::chrono::steady_clock::time_point since) {
@@ -111,6 +115,10 @@ Result<OnlineSlam::Options> SlamOptions(const RunArgs& args) {
   options.merge.significance = args.merge_significance;
   options.merge.gating_radius = args.merge_radius;
   options.merge.descriptor_tolerance = args.merge_descriptor_tolerance;
+  options.reassociation.enabled = args.reassociate;
+  options.reassociation.residual_significance = args.reassociate_significance;
+  options.reassociation.gating_radius = args.reassociate_radius;
+  options.reassociation.gates = options.frontend.gates;  // One set of gates for both.
   if (Status s = options.Validate(); !s.ok()) return s;
   return options;
 }
@@ -299,6 +307,43 @@ nlohmann::json MergeJson(const RunArgs& args, const OnlineSlam& slam, const RunT
            totals.solve_total_s > 0 ? totals.merge_s / totals.solve_total_s : 0.0}};
 }
 
+// The re-association passes of every solve, summed.
+nlohmann::json ReassociationJson(const RunArgs& args, const OnlineSlam& slam) {
+  SightingReassociation::Summary t;
+  for (const auto& p : slam.reassociation().passes()) {
+    t.flagged += p.flagged;
+    t.reconsidered += p.reconsidered;
+    t.scans += p.scans;
+    t.kept += p.kept;
+    t.moved += p.moved;
+    t.new_landmarks += p.new_landmarks;
+    t.switched_off += p.switched_off;
+    t.restored += p.restored;
+    t.covariance_time_s += p.covariance_time_s;
+    t.time_s += p.time_s;
+  }
+  std::size_t off = 0;
+  for (const auto& a : slam.GraphAssignments()) off += a.landmark ? 0 : 1;
+  double solve_s = 0.0;
+  for (const auto& s : slam.solves()) solve_s += s.summary.time_s;
+  return {{"enabled", args.reassociate},
+          {"residual_significance", args.reassociate_significance},
+          {"gating_radius", args.reassociate_radius},
+          {"passes", slam.reassociation().passes().size()},
+          {"flagged", t.flagged},
+          {"reconsidered", t.reconsidered},
+          {"scans", t.scans},
+          {"kept", t.kept},
+          {"moved", t.moved},
+          {"new_landmarks", t.new_landmarks},
+          {"switched_off", t.switched_off},
+          {"restored", t.restored},
+          {"observations_unassigned_at_end", off},
+          {"time_s", t.time_s},
+          {"covariance_time_s", t.covariance_time_s},
+          {"time_per_solve_time", solve_s > 0 ? t.time_s / solve_s : 0.0}};
+}
+
 nlohmann::json Summary(const RunArgs& args,
                        const OnlineSlam& slam,
                        const OnlineRunEvaluation& evaluation,
@@ -319,7 +364,8 @@ nlohmann::json Summary(const RunArgs& args,
                  {"linear_solver", args.linear_solver},
                  {"max_iterations", args.max_iterations},
                  {"keep_problem", !args.rebuild},
-                 {"merge_landmarks", args.merge_landmarks}};
+                 {"merge_landmarks", args.merge_landmarks},
+                 {"reassociate", args.reassociate}};
   j["ekf"] = EkfSummary(slam.frontend(), evaluation.ekf);
   j["graph"] = {{"landmarks", slam.GraphLandmarks().size()},
                 {"poses", slam.GraphTrajectory().size()},
@@ -329,6 +375,7 @@ nlohmann::json Summary(const RunArgs& args,
   // ATE at the graph's pose times, map errors (slam/run_evaluation.h).
   SetKeys(nlohmann::json::parse(evaluation.ToJson()), &j);
   j["merge"] = MergeJson(args, slam, totals);
+  j["reassociation"] = ReassociationJson(args, slam);
   j["solves"] = slam.solves().size();
   j["solve_time_s"] = {
       {"total", totals.solve_total_s}, {"last", last.summary.time_s}, {"last_poses", last.poses}};
@@ -378,6 +425,39 @@ void PrintSummary(const Console& console,
                    totals.merges,
                    totals.merge_s,
                    totals.solve_total_s);
+  }
+  const auto score = [](const std::optional<AssociationScore>& a) {
+    if (!a) return std::string("n/a");
+    char text[64];
+    std::snprintf(text, sizeof text, "precision %.3f, recall %.3f", a->precision, a->recall);
+    return std::string(text);
+  };
+  if (e.graph_association || e.ekf_association) {
+    console.Result(
+        "  association: graph %s; EKF %s; map error over every landmark [m]: graph %s, "
+        "EKF %s",
+        score(e.graph_association).c_str(),
+        score(e.ekf_association).c_str(),
+        show(e.graph_map.all).c_str(),
+        show(e.ekf_map.all).c_str());
+  }
+  if (args.reassociate) {
+    std::size_t moved = 0, made = 0, off = 0;
+    double t = 0.0;
+    for (const auto& p : slam.reassociation().passes()) {
+      moved += p.moved;
+      made += p.new_landmarks;
+      off += p.switched_off;
+      t += p.time_s;
+    }
+    console.Result(
+        "  re-association: %zu sightings moved, %zu new landmarks, %zu switched off, "
+        "%.3f s beside %.3f s solving",
+        moved,
+        made,
+        off,
+        t,
+        totals.solve_total_s);
   }
 }
 
@@ -475,6 +555,21 @@ void AddRunCommand(CLI::App* app, std::function<int()>* run) {
   cmd->add_option("--merge-radius",
                   args->merge_radius,
                   "Most distance [m] between two landmarks to test them for a merge")
+      ->check(Above(0))
+      ->capture_default_str();
+  cmd->add_flag("--reassociate",
+                args->reassociate,
+                "After every solve, re-associate the sightings whose residual fails its "
+                "chi-square test: JCBB per scan on the graph's joint marginals (another "
+                "landmark, a new one, or switched off)");
+  cmd->add_option("--reassociate-significance",
+                  args->reassociate_significance,
+                  "Significance of a sighting's residual test (larger examines more)")
+      ->check(Probability())
+      ->capture_default_str();
+  cmd->add_option("--reassociate-radius",
+                  args->reassociate_radius,
+                  "Most distance [m] from a sighting's point to a candidate landmark")
       ->check(Above(0))
       ->capture_default_str();
   cmd->add_option("--merge-descriptor-tolerance",

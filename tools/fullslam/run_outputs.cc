@@ -6,6 +6,7 @@
 #include <cstring>
 
 #include "fullslam/cli.h"
+#include "fullslam/eval/association_score.h"
 #include "fullslam/eval/trajectory_file.h"
 #include "fullslam/io/graph_io.h"
 
@@ -165,8 +166,15 @@ nlohmann::json EkfSummary(const EkfFrontEnd& frontend, const RunMetrics& metrics
   j["nees_pose_mean"] = Maybe(metrics.nees_pose_mean);
   j["nees_landmark_mean"] = Maybe(metrics.nees_landmark_mean);
   j["nis_mean"] = Maybe(metrics.nis_mean);
-  j["precision"] = Maybe(metrics.precision);
-  j["recall"] = Maybe(metrics.recall);
+  // Where the observations ended (association_score.h), the definition the
+  // graph's decisions are scored with too; and the figures at decision time.
+  const auto score = ScoreAssociation(FrontEndAssignments(frontend));
+  j["precision"] =
+      score && score->assigned > 0 ? nlohmann::json(score->precision) : nlohmann::json();
+  j["recall"] = score && score->of_true > 0 ? nlohmann::json(score->recall) : nlohmann::json();
+  j["association"] = score ? nlohmann::json::parse(score->ToJson()) : nlohmann::json();
+  j["decision_precision"] = Maybe(metrics.precision);
+  j["decision_recall"] = Maybe(metrics.recall);
   j["associations"] = metrics.associations;
   j["ambiguous_dropped"] = metrics.ambiguous;
   j["scans"] = frontend.scans().size();

@@ -19,8 +19,8 @@
 // Every observation gets a decision: a landmark, "new" (D² beyond the
 // new-landmark gate χ²₂(p_new) for every landmark) or "ambiguous" (between
 // the gates: dropped, not guessed).
-// Thread-safety: stateless functions that only read the EkfSlam; safe to
-// call concurrently while no thread modifies it.
+// Thread-safety: stateless functions that only read the model (EkfSlam);
+// safe to call concurrently while no thread modifies it.
 #ifndef FULLSLAM_FRONTEND_ASSOCIATION_H_
 #define FULLSLAM_FRONTEND_ASSOCIATION_H_
 
@@ -76,8 +76,37 @@ struct AssociationResult {
 // The chi-square quantile χ²_dof(p) (Boost.Math).
 double ChiSquareQuantile(double p, int dof);
 
+// What association asks of an estimator: the innovation of an observation
+// against a landmark, alone and jointly. The filter's (EkfSlam: its state
+// covariance) and the graph's (a scan's joint marginal,
+// slam/graph_association.h) both implement it, so one gate, one JCBB and
+// one support test serve the front end and the back end. Landmarks are the
+// model's own small indices.
+class InnovationModel {
+ public:
+  virtual ~InnovationModel() = default;
+  // D² = νᵀ S⁻¹ ν of observation z (noise R) against `landmark`.
+  virtual double Mahalanobis2(int landmark,
+                              const Eigen::Vector2d& z,
+                              const Eigen::Matrix2d& R) const = 0;
+  // The stacked innovation ν and its covariance S of the pairings
+  // (landmarks[i], zs[i], Rs[i]).
+  virtual void JointInnovation(const std::vector<int>& landmarks,
+                               const std::vector<Eigen::Vector2d>& zs,
+                               const std::vector<Eigen::Matrix2d>& Rs,
+                               Eigen::VectorXd* nu,
+                               Eigen::MatrixXd* S) const = 0;
+};
+
 // `candidates`: the landmark indices that may be matched (confirmed and
 // tentative ones); z: (range, bearing) per observation, R its covariance.
+AssociationResult Associate(const InnovationModel& model,
+                            const std::vector<Eigen::Vector2d>& z,
+                            const std::vector<Eigen::Matrix2d>& R,
+                            const std::vector<int>& candidates,
+                            AssociationMethod method,
+                            const AssociationOptions& options);
+// The same against the filter's state.
 AssociationResult Associate(const EkfSlam& ekf,
                             const std::vector<Eigen::Vector2d>& z,
                             const std::vector<Eigen::Matrix2d>& R,

@@ -26,6 +26,13 @@
 //    the landmark it went into, and GraphLandmarks() leaves it out. The
 //    final solve is repeated (up to final_merge_rounds times) while its
 //    pass merged something, so the map ends solved after its last merge;
+//  - with Options::reassociation.enabled, after every solve (and merge
+//    pass) the graph re-associates the sightings whose residual fails its
+//    test (graph_association.h): moved to another landmark, to a new one
+//    (ids from kGraphLandmarkIdBase up) or switched off. The front end keeps
+//    its own decisions: the EKF is the baseline;
+//  - GraphAssignments() says where every observation of the log ended up in
+//    the graph, to score it beside the front end's (association_score.h);
 //  - new poses start at the odometry chained off the last optimised pose.
 // Pose ids are step numbers; landmark ids are landmark_id_offset() + the
 // front end's stable landmark id.
@@ -46,6 +53,7 @@
 #include "fullslam/eval/metrics.h"
 #include "fullslam/frontend/ekf_frontend.h"
 #include "fullslam/io/sensor_log.h"
+#include "fullslam/slam/graph_association.h"
 
 namespace fullslam {
 
@@ -71,7 +79,9 @@ class OnlineSlam {
     // Landmark merging after every solve (off by default); observations'
     // descriptors (e.g. tree diameters) feed its descriptor test.
     Mapper::MergeOptions merge;
-    // Most extra solve-and-merge rounds at Finish() while a pass merges.
+    // Sighting re-association after every solve (off by default).
+    SightingReassociation::Options reassociation;
+    // Most extra solve rounds at Finish() while a pass merges or moves.
     int final_merge_rounds = 5;
 
     Status Validate() const;
@@ -88,7 +98,20 @@ class OnlineSlam {
     std::optional<Eigen::Matrix3d> newest_covariance;  // With Options::marginals.
     // The merge pass after this solve (all zero without Options::merge).
     Mapper::MergeSummary merge;
+    // The re-association pass after it (all zero without it).
+    SightingReassociation::Summary reassociation;
   };
+
+  // Where one observation of the log went: the landmark holding it (a
+  // front-end id, or kGraphLandmarkIdBase + n for one the graph created),
+  // or none (dropped by the front end, switched off by the graph).
+  struct Assignment {
+    int scan = 0, observation = 0;
+    int true_id = kUnknownId;
+    std::optional<int> landmark;
+  };
+  // Landmarks the graph creates get ids from here up.
+  static constexpr int kGraphLandmarkIdBase = 1000000000;
 
   OnlineSlam(const SensorLog& log, Options options);
 
@@ -111,11 +134,17 @@ class OnlineSlam {
   // odometry-only one, and the graph's landmarks by front-end id.
   std::vector<TimedPose> GraphTrajectory() const;
   std::vector<TimedPose> DeadReckoning() const;
-  // Front-end ids merged away (Options::merge) are left out.
+  // The landmarks holding an enabled sighting (those merged away, or whose
+  // sightings all moved, are left out), by id (front-end or graph-made).
   std::map<int, Eigen::Vector2d> GraphLandmarks() const;
+  // Every observation of every scan, in log order, with the graph's final
+  // landmark for it (the front end's: FrontEndAssignments, association_score.h).
+  std::vector<Assignment> GraphAssignments() const;
+  const SightingReassociation& reassociation() const { return reassociation_; }
 
  private:
   struct PendingFactor {
+    std::size_t observation;  // Into observations_.
     Key pose;
     double range, bearing;
     Eigen::Matrix2d information;
@@ -127,6 +156,10 @@ class OnlineSlam {
   Status FlushMotion();
   Status AddScanFactors(const ScanRecord& scan);
   Status SolveNow();
+  // The landmark a factor carries now, following re-association moves and
+  // merges; none when switched off.
+  std::optional<int> LandmarkOfSighting(FactorId factor,
+                                        const std::map<FactorId, FactorId>& merge_copy) const;
 
   Options options_;
   EkfFrontEnd frontend_;
@@ -146,6 +179,14 @@ class OnlineSlam {
   std::map<int, bool> in_graph_;
   std::map<int, std::vector<PendingFactor>> pending_;
   std::vector<SolveRecord> solves_;
+  SightingReassociation reassociation_;
+  int graph_landmarks_made_ = 0;
+  // Every observation: where it was, its true id, its first graph factor.
+  struct ObservationRecord {
+    int scan, observation, true_id;
+    std::optional<FactorId> factor;
+  };
+  std::vector<ObservationRecord> observations_;
   bool finished_ = false;
 };
 

@@ -11,6 +11,10 @@
 //    identity and over every mapped landmark (EvaluateMap), after each
 //    trajectory's alignment where both trajectories aligned, else after the
 //    landmarks' own;
+//  - association precision and recall of the graph's final decisions and
+//    of the front end's, by one definition (association_score.h), where the
+//    log has true ids; a graph landmark's identity (for the map error too)
+//    is the true id most of its sightings carry;
 //  - the front end's own figures (EvaluateRun).
 // Thread-safety: a stateless function that only reads the run and the log;
 // safe to call concurrently while no thread modifies them.
@@ -20,6 +24,7 @@
 #include <optional>
 #include <string>
 
+#include "fullslam/eval/association_score.h"
 #include "fullslam/eval/metrics.h"
 #include "fullslam/eval/run_metrics.h"
 #include "fullslam/io/sensor_log.h"
@@ -35,10 +40,12 @@ struct OnlineRunEvaluation {
   // "trajectory") or their own ("landmarks").
   bool trajectory_aligned = false;
   MapError graph_map, ekf_map;
+  std::optional<AssociationScore> graph_association, ekf_association;
   RunMetrics ekf;  // EvaluateRun: ATE over every EKF pose, NEES, NIS, association.
 
   // {"ate_reference", "map_alignment",
-  //  "graph": {"ate_rmse", "ate", "map_error", "map_error_all"},
+  //  "graph": {"ate_rmse", "ate", "map_error", "map_error_all", "precision",
+  //            "recall", "association"},
   //  "ekf": {"ate_rmse", "ate", "ate_all_poses", "map_error", "map_error_all"},
   //  "odometry": {"ate_rmse", "ate"}}; a missing figure is null.
   std::string ToJson() const;

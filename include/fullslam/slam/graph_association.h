@@ -1,0 +1,111 @@
+// fullslam/slam/graph_association.h
+//
+// Back-end sighting re-association: after a solve, the graph revisits the
+// associations the front end made. What a pass promises:
+//  - a range–bearing sighting is examined when its residual at the solved
+//    estimate fails its χ² test: eᵀ Ω e > χ²₂⁻¹(1 − residual_significance)
+//    (e the residual, Ω the sighting's information; no kernel), and so is
+//    every sighting an earlier pass switched off;
+//  - the examined sightings of one scan (one pose) are re-assigned jointly
+//    by the front end's own association (association.h: the gate, JCBB and
+//    the support test) on the graph's joint marginal of that pose and the
+//    candidate landmarks: ν = z − h(x, l), S = H Σ Hᵀ + R with Σ the joint
+//    covariance of (x, l₀ … l_k) from one factorisation per pass. The
+//    candidates of a sighting are the landmarks with an enabled sighting
+//    within gating_radius of where the sighting puts its landmark, less
+//    those the scan's other (unexamined) sightings hold: one scan sees an
+//    object once;
+//  - the outcome per examined sighting: kept (the same landmark; a
+//    switched-off one is enabled again), moved (to another landmark: the
+//    factor is removed for good and a copy added on the new landmark, the
+//    same measurement, information and kernel), a new landmark (beyond the
+//    new-landmark gate of every candidate, when a key is given for it), or
+//    switched off (between the gates: neither is certain, so it pulls on
+//    nothing until a later pass decides);
+//  - Σ includes the sighting under test (the marginals come from the solve
+//    it took part in): S is slightly small, which makes keeping a sighting
+//    harder, not easier. A kernel on the sightings (OnlineSlam's
+//    landmark_robust) bounds how far a wrong one pulled the estimate;
+//  - an error in the options or the marginals changes nothing (applying
+//    the decisions adds factors on variables that exist: it cannot fail).
+// Mapper::UndoMerge after a pass moved one of that merge's copies would
+// enable the original sighting beside the move: OnlineSlam never undoes.
+// Thread-safety: none; one SightingReassociation per Mapper, one thread.
+#ifndef FULLSLAM_SLAM_GRAPH_ASSOCIATION_H_
+#define FULLSLAM_SLAM_GRAPH_ASSOCIATION_H_
+
+#include <cstddef>
+#include <functional>
+#include <set>
+#include <string>
+#include <unordered_map>
+#include <vector>
+
+#include "fullslam/backend/mapper.h"
+#include "fullslam/common/status.h"
+#include "fullslam/frontend/association.h"
+
+namespace fullslam {
+
+class SightingReassociation {
+ public:
+  struct Options {
+    // Run a pass after every solve (OnlineSlam); Pass() works either way.
+    bool enabled = false;
+    // α of a sighting's residual test: the chance that a right sighting is
+    // examined (χ²₂ bound −2 ln α: 9.21 at 0.01).
+    double residual_significance = 0.01;
+    // The joint association's gates, JCBB budget and support test.
+    AssociationOptions gates;
+    // Most distance [m] between where a sighting puts its landmark and a
+    // candidate landmark's estimate; bounds the work, not the decision.
+    double gating_radius = 3.0;
+
+    // 0 < residual_significance < 1; gating_radius finite and > 0; the
+    // gates' probabilities in (0, 1).
+    Status Validate() const;
+  };
+
+  struct Summary {
+    std::size_t sightings = 0;     // Range–bearing sightings looked at.
+    std::size_t flagged = 0;       // Enabled ones whose residual test failed.
+    std::size_t reconsidered = 0;  // Switched off by an earlier pass, examined again.
+    std::size_t scans = 0;         // Scans (poses) with an examined sighting.
+    std::size_t kept = 0, moved = 0, new_landmarks = 0, switched_off = 0, restored = 0;
+    double covariance_time_s = 0.0;  // Of time_s: the joint marginals.
+    double time_s = 0.0;
+  };
+
+  // One sighting's factor replaced by another (a move or a new landmark).
+  struct Move {
+    FactorId from = 0, to = 0;
+    Key from_landmark = 0, to_landmark = 0;
+  };
+
+  explicit SightingReassociation(Options options);
+
+  // One pass at the mapper's current estimates (call after a solve).
+  // `new_landmark_key` gives the key of each landmark a pass creates (keys
+  // not in the graph); empty: a sighting that matches nothing is switched
+  // off instead.
+  Result<Summary> Pass(Mapper* mapper, const std::function<Key()>& new_landmark_key);
+
+  const Options& options() const { return options_; }
+  const std::vector<Summary>& passes() const { return passes_; }
+  const std::vector<Move>& moves() const { return moves_; }
+  // The factor that now carries the sighting added as `factor` (itself if
+  // no pass moved it), and whether a pass has it switched off.
+  FactorId Current(FactorId factor) const;
+  bool SwitchedOff(FactorId factor) const { return switched_off_.count(factor) != 0; }
+
+ private:
+  Options options_;
+  std::vector<Summary> passes_;
+  std::vector<Move> moves_;
+  std::unordered_map<FactorId, FactorId> moved_to_;
+  std::set<FactorId> switched_off_;
+};
+
+}  // namespace fullslam
+
+#endif  // FULLSLAM_SLAM_GRAPH_ASSOCIATION_H_

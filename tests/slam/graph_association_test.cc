@@ -1,0 +1,214 @@
+// Back-end sighting re-association (slam/graph_association.h) and the
+// association score both decision sets are measured with
+// (eval/association_score.h).
+#include <cmath>
+#include <random>
+
+#include <gtest/gtest.h>
+
+#include "fullslam/backend/mapper.h"
+#include "fullslam/eval/association_score.h"
+#include "fullslam/geometry/range_bearing.h"
+#include "fullslam/slam/graph_association.h"
+
+namespace fullslam {
+namespace {
+
+constexpr Key kA = 1000, kB = 1001;
+const Eigen::Vector2d kPointA(4.0, 2.0), kPointB(4.0, -2.0);
+const Eigen::Matrix2d kRbInformation =
+    Eigen::Vector2d(400, 10000).asDiagonal();  // σ 5 cm, 0.01 rad.
+
+// The kernel a pipeline puts on its sightings (OnlineSlam's landmark_robust):
+// without one, a swap of two landmarks 4 m apart bends the whole path.
+RobustLoss Kernel() {
+  RobustLoss k;
+  k.kernel = RobustKernel::kCauchy;
+  k.scale = 1.0;
+  return k;
+}
+
+struct Drive {
+  Mapper mapper;
+  std::vector<FactorId> sightings_of_a, sightings_of_b;  // Per pose.
+};
+
+// 30 poses along x, each sighting A and B with small noise; at `swap_at`
+// the two sightings go to the wrong landmarks (a planted swap).
+Drive MakeDrive(int swap_at, unsigned seed = 3) {
+  Drive d;
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> n_r(0.0, 0.05), n_b(0.0, 0.01), n_o(0.0, 0.005);
+  const Eigen::Matrix3d odometry_information = Eigen::Vector3d(4e4, 4e4, 4e4).asDiagonal();
+  EXPECT_TRUE(d.mapper.AddPose(0, Pose2()).ok());
+  for (int i = 0; i < 30; ++i) {
+    const Pose2 truth(0.2 * i, 0.0, 0.0);
+    if (i > 0) {
+      const Pose2 z(0.2 + n_o(rng), n_o(rng), n_o(rng));
+      EXPECT_TRUE(d.mapper.AddOdometry(i - 1, i, z, odometry_information).ok());
+    }
+    const Eigen::Vector2d za = ObserveRangeBearing(truth, kPointA);
+    const Eigen::Vector2d zb = ObserveRangeBearing(truth, kPointB);
+    const bool swap = i == swap_at;
+    auto fa = d.mapper.AddRangeBearing(
+        i, swap ? kB : kA, za(0) + n_r(rng), za(1) + n_b(rng), kRbInformation, Kernel());
+    auto fb = d.mapper.AddRangeBearing(
+        i, swap ? kA : kB, zb(0) + n_r(rng), zb(1) + n_b(rng), kRbInformation, Kernel());
+    EXPECT_TRUE(fa.ok() && fb.ok());
+    d.sightings_of_a.push_back(*fa);
+    d.sightings_of_b.push_back(*fb);
+  }
+  return d;
+}
+
+SightingReassociation::Options Enabled() {
+  SightingReassociation::Options o;
+  o.enabled = true;
+  o.gating_radius = 6.0;  // A and B are 4 m apart: both are candidates.
+  return o;
+}
+
+TEST(SightingReassociationTest, FixesAPlantedSwap) {
+  Drive d = MakeDrive(/*swap_at=*/20);
+  ASSERT_TRUE(d.mapper.Solve().ok());
+  SightingReassociation r(Enabled());
+  auto pass = r.Pass(&d.mapper, {});
+  ASSERT_TRUE(pass.ok()) << pass.status().message();
+  EXPECT_EQ(pass->moved, 2u);
+  EXPECT_GE(pass->scans, 1u);  // And any right sighting in its 1% tail.
+  EXPECT_EQ(pass->new_landmarks + pass->switched_off, 0u);
+  // The sighting of A planted on B now lives on A, and the other way round.
+  const auto& factors = d.mapper.graph().factors();
+  const FactorId a_now = r.Current(d.sightings_of_a[20]);
+  const FactorId b_now = r.Current(d.sightings_of_b[20]);
+  EXPECT_NE(a_now, d.sightings_of_a[20]);
+  EXPECT_EQ(factors[a_now].keys[1], kA);
+  EXPECT_EQ(factors[b_now].keys[1], kB);
+  EXPECT_TRUE(factors[a_now].enabled);
+  EXPECT_FALSE(factors[d.sightings_of_a[20]].enabled);
+  // Solved again, the landmarks return to the truth (gauge: pose 0 at the origin).
+  ASSERT_TRUE(d.mapper.Solve().ok());
+  EXPECT_LT((*d.mapper.Point2Estimate(kA) - kPointA).norm(), 0.05);
+  EXPECT_LT((*d.mapper.Point2Estimate(kB) - kPointB).norm(), 0.05);
+  // A second pass finds nothing left to fix.
+  auto again = r.Pass(&d.mapper, {});
+  ASSERT_TRUE(again.ok());
+  EXPECT_EQ(again->moved + again->new_landmarks + again->switched_off, 0u);
+}
+
+TEST(SightingReassociationTest, LeavesRightSightingsAlone) {
+  Drive d = MakeDrive(/*swap_at=*/-1);
+  ASSERT_TRUE(d.mapper.Solve().ok());
+  SightingReassociation r(Enabled());
+  auto pass = r.Pass(&d.mapper, {});
+  ASSERT_TRUE(pass.ok());
+  EXPECT_EQ(pass->sightings, 60u);
+  EXPECT_EQ(pass->moved + pass->new_landmarks + pass->switched_off, 0u);
+}
+
+TEST(SightingReassociationTest, ASightingOfNothingNearGetsANewLandmark) {
+  Drive d = MakeDrive(/*swap_at=*/-1);
+  // Pose 25 sights an object 8 m from A and B, but the front end put it on A.
+  const Pose2 x(5.0, 0.0, 0.0);
+  const Eigen::Vector2d z = ObserveRangeBearing(x, Eigen::Vector2d(12.0, 0.5));
+  auto wrong = d.mapper.AddRangeBearing(25, kA, z(0), z(1), kRbInformation, Kernel());
+  ASSERT_TRUE(wrong.ok());
+  ASSERT_TRUE(d.mapper.Solve().ok());
+  Key next = 5000;
+  SightingReassociation r(Enabled());
+  auto pass = r.Pass(&d.mapper, [&next] { return next++; });
+  ASSERT_TRUE(pass.ok()) << pass.status().message();
+  EXPECT_EQ(pass->new_landmarks, 1u);
+  const Factor& now = d.mapper.graph().factors()[r.Current(*wrong)];
+  EXPECT_EQ(now.keys[1], 5000);
+  ASSERT_TRUE(d.mapper.Solve().ok());
+  EXPECT_LT((*d.mapper.Point2Estimate(5000) - Eigen::Vector2d(12.0, 0.5)).norm(), 0.2);
+  EXPECT_LT((*d.mapper.Point2Estimate(kA) - kPointA).norm(), 0.05);
+}
+
+TEST(SightingReassociationTest, WithoutANewKeyAnUnmatchedSightingIsSwitchedOff) {
+  Drive d = MakeDrive(/*swap_at=*/-1);
+  const Eigen::Vector2d z = ObserveRangeBearing(Pose2(5.0, 0.0, 0.0), Eigen::Vector2d(12.0, 0.5));
+  auto wrong = d.mapper.AddRangeBearing(25, kA, z(0), z(1), kRbInformation, Kernel());
+  ASSERT_TRUE(wrong.ok());
+  ASSERT_TRUE(d.mapper.Solve().ok());
+  SightingReassociation r(Enabled());
+  auto pass = r.Pass(&d.mapper, {});
+  ASSERT_TRUE(pass.ok());
+  EXPECT_EQ(pass->switched_off, 1u);
+  EXPECT_TRUE(r.SwitchedOff(*wrong));
+  EXPECT_FALSE(d.mapper.graph().factors()[*wrong].enabled);
+  // Reconsidered on the next pass, and still matching nothing.
+  ASSERT_TRUE(d.mapper.Solve().ok());
+  auto again = r.Pass(&d.mapper, {});
+  ASSERT_TRUE(again.ok());
+  EXPECT_EQ(again->reconsidered, 1u);
+  EXPECT_EQ(again->restored, 0u);
+}
+
+TEST(SightingReassociationTest, RefusesBadOptions) {
+  Drive d = MakeDrive(-1);
+  SightingReassociation::Options o = Enabled();
+  o.residual_significance = 1.5;
+  EXPECT_FALSE(o.Validate().ok());
+  SightingReassociation r(o);
+  const std::size_t factors = d.mapper.graph().factors().size();
+  EXPECT_FALSE(r.Pass(&d.mapper, {}).ok());
+  EXPECT_EQ(d.mapper.graph().factors().size(), factors);
+  o = Enabled();
+  o.gating_radius = std::nan("");
+  EXPECT_FALSE(o.Validate().ok());
+}
+
+AssignedObservation On(int true_id, long long landmark) {
+  AssignedObservation o;
+  o.true_id = true_id;
+  o.landmark = landmark;
+  return o;
+}
+
+TEST(AssociationScoreTest, CountsCopiesAgainstRecallAndWrongOnesAgainstPrecision) {
+  // True landmark 1: 4 observations on landmark 10, 2 on a copy 11.
+  // True landmark 2: 3 on landmark 20, one of them wrongly on 10; 1 dropped.
+  std::vector<AssignedObservation> obs = {On(1, 10),
+                                          On(1, 10),
+                                          On(1, 10),
+                                          On(1, 10),
+                                          On(1, 11),
+                                          On(1, 11),
+                                          On(2, 20),
+                                          On(2, 20),
+                                          On(2, 10)};
+  AssignedObservation dropped;
+  dropped.true_id = 2;
+  obs.push_back(dropped);
+  auto s = ScoreAssociation(obs);
+  ASSERT_TRUE(s.has_value());
+  EXPECT_EQ(s->assigned, 9u);
+  EXPECT_EQ(s->correct, 8u);  // All but the 2 on 10.
+  EXPECT_DOUBLE_EQ(s->precision, 8.0 / 9.0);
+  EXPECT_EQ(s->of_true, 10u);
+  EXPECT_EQ(s->recalled, 6u);  // 4 of 1 on 10, 2 of 2 on 20.
+  EXPECT_DOUBLE_EQ(s->recall, 0.6);
+  EXPECT_EQ(s->landmarks, 3u);
+  EXPECT_EQ(s->true_landmarks, 2u);
+  const auto identity = LandmarkIdentities(obs);
+  EXPECT_EQ(identity.at(11), 1);
+  EXPECT_EQ(identity.at(20), 2);
+}
+
+TEST(AssociationScoreTest, NoTrueIdsNoScoreAndFalseDetectionsAreNeverCorrect) {
+  AssignedObservation unknown;
+  unknown.landmark = 1;
+  EXPECT_FALSE(ScoreAssociation({unknown}).has_value());
+  EXPECT_FALSE(ScoreAssociation({}).has_value());
+  auto s = ScoreAssociation({On(-1, 5), On(-1, 5), On(3, 5)});
+  ASSERT_TRUE(s.has_value());
+  EXPECT_EQ(s->correct, 0u);
+  EXPECT_EQ(s->recalled, 0u);
+  EXPECT_DOUBLE_EQ(s->precision, 0.0);
+  EXPECT_DOUBLE_EQ(s->recall, 0.0);
+}
+
+}  // namespace
+}  // namespace fullslam
