@@ -191,6 +191,7 @@ std::vector<ScanExam> PlanScans(const Graph& graph,
     if (s.enabled) ++live[s.landmark];
   }
   std::vector<Key> live_keys;
+  live_keys.reserve(live.size());
   for (const auto& [l, n] : live) live_keys.push_back(l);
   const LandmarkGrid grid(graph, live_keys, radius);
   std::map<Key, std::vector<std::size_t>> examined_by_pose;
@@ -226,7 +227,7 @@ std::vector<ScanExam> PlanScans(const Graph& graph,
 
 }  // namespace
 
-SightingReassociation::SightingReassociation(Options options) : options_(std::move(options)) {}
+SightingReassociation::SightingReassociation(Options options) : options_(options) {}
 
 FactorId SightingReassociation::Current(FactorId factor) const {
   for (auto it = moved_to_.find(factor); it != moved_to_.end(); it = moved_to_.find(factor)) {
