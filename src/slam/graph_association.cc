@@ -11,6 +11,7 @@
 
 #include <Eigen/Dense>
 
+#include "fullslam/geometry/angle.h"
 #include "fullslam/geometry/range_bearing.h"
 #include "fullslam/graph/factor_errors.h"
 
@@ -32,6 +33,20 @@ Status SightingReassociation::Options::Validate() const {
                                      std::to_string(p) + " must be in (0, 1)");
     }
   }
+  const Visibility& v = visibility;
+  if (v.enabled) {
+    if (!(v.max_range > 0 && std::isfinite(v.max_range)) ||
+        !(v.field_of_view > 0 && v.field_of_view <= 2 * kPi + 1e-12)) {
+      return Status::InvalidArgument(
+          "reassociation.visibility: max_range must be finite and > 0, field_of_view in (0, 2 pi]");
+    }
+    if (!(v.detection_probability > 0 && v.detection_probability < 1) ||
+        !(v.significance > 0 && v.significance < 1) || v.window < 1) {
+      return Status::InvalidArgument(
+          "reassociation.visibility: detection_probability and significance must be in (0, 1), "
+          "window >= 1");
+    }
+  }
   if (gates.new_landmark_probability < gates.gate_probability) {
     return Status::InvalidArgument(
         "reassociation.gates.new_landmark_probability must be >= gate_probability");
@@ -49,6 +64,7 @@ struct Sighting {
   Eigen::Matrix2d R = Eigen::Matrix2d::Identity();  // Ω⁻¹.
   bool enabled = true;
   bool examined = false;
+  double chi2 = 0.0;  // eᵀ Ω e at the estimate.
 };
 
 // One scan's examination: its pose, examined sightings and the candidate
@@ -137,7 +153,7 @@ std::vector<Sighting> CollectSightings(const Graph& graph,
     if (off) {
       s.examined = true;
       ++summary->reconsidered;
-    } else if (FactorChi2(f, graph) > bound) {
+    } else if ((s.chi2 = FactorChi2(f, graph)) > bound) {
       s.examined = true;
       ++summary->flagged;
     }
@@ -180,12 +196,48 @@ class LandmarkGrid {
   std::map<std::pair<std::int64_t, std::int64_t>, std::vector<Key>> cells_;
 };
 
+// Whether `l` is inside the sensor's range and field of view from `x`.
+bool Visible(const Pose2& x,
+             const Eigen::Vector2d& l,
+             const SightingReassociation::Options::Visibility& v) {
+  const Eigen::Vector2d z = ObserveRangeBearing(x, l);
+  return z(0) <= v.max_range && std::abs(z(1)) <= 0.5 * v.field_of_view;
+}
+
+// The visibility test of candidate `l` for the scan at `pose`: false when
+// it was predicted visible and not sighted from so many poses of the window
+// that (1 − P_D)^misses < significance.
+bool PassesVisibility(const Graph& graph,
+                      Key pose,
+                      Key l,
+                      const std::map<Key, std::set<Key>>& sighted_from,
+                      const SightingReassociation::Options::Visibility& v) {
+  const double log_bound = std::log(v.significance);
+  const double log_miss = std::log(1.0 - v.detection_probability);
+  const Eigen::Vector2d point = graph.variable(l).AsPoint2();
+  double log_p = 0.0;
+  for (Key q = pose - v.window; q <= pose + v.window; ++q) {
+    if (q == pose) continue;
+    const Variable* x = graph.FindVariable(q);
+    if (x == nullptr || x->type != VariableType::kPose2 || !Visible(x->AsPose2(), point, v)) {
+      continue;
+    }
+    auto seen = sighted_from.find(q);
+    if (seen != sighted_from.end() && seen->second.count(l) != 0) continue;
+    log_p += log_miss;
+    if (log_p < log_bound) return false;
+  }
+  return true;
+}
+
 // The scans with an examined sighting, each with its candidate landmarks:
 // live landmarks near where each examined sighting puts its own, and its
 // current one if live, less those the scan's unexamined sightings hold.
 std::vector<ScanExam> PlanScans(const Graph& graph,
                                 const std::vector<Sighting>& sightings,
-                                double radius) {
+                                const SightingReassociation::Options& options,
+                                SightingReassociation::Summary* summary) {
+  const double radius = options.gating_radius;
   std::map<Key, std::size_t> live;  // Landmark → enabled sightings.
   for (const Sighting& s : sightings) {
     if (s.enabled) ++live[s.landmark];
@@ -195,9 +247,10 @@ std::vector<ScanExam> PlanScans(const Graph& graph,
   for (const auto& [l, n] : live) live_keys.push_back(l);
   const LandmarkGrid grid(graph, live_keys, radius);
   std::map<Key, std::vector<std::size_t>> examined_by_pose;
-  std::map<Key, std::set<Key>> held_by_pose;
+  std::map<Key, std::set<Key>> held_by_pose, sighted_from;
   for (std::size_t i = 0; i < sightings.size(); ++i) {
     const Sighting& s = sightings[i];
+    if (s.enabled) sighted_from[s.pose].insert(s.landmark);
     if (s.examined) {
       examined_by_pose[s.pose].push_back(i);
     } else {
@@ -205,20 +258,51 @@ std::vector<ScanExam> PlanScans(const Graph& graph,
     }
   }
   std::vector<ScanExam> out;
-  for (const auto& [pose, members] : examined_by_pose) {
+  // An enabled sighting with no rival near it, within the new-landmark gate
+  // of its own landmark, can only be kept (S ⪰ R, so its D² is at most its
+  // χ²): it is settled without the marginals, which are what a pass costs.
+  const double new_gate = ChiSquareQuantile(options.gates.new_landmark_probability, 2);
+  for (const auto& [pose, all] : examined_by_pose) {
     ScanExam scan;
     scan.pose = pose;
-    scan.sightings = members;
-    const std::set<Key>& held = held_by_pose[pose];
-    std::set<Key> candidates;
+    std::set<Key>& held = held_by_pose[pose];
     const Pose2 x = graph.variable(pose).AsPose2();
-    for (std::size_t i : members) {
-      const Sighting& s = sightings[i];
-      for (Key l : grid.Near(InverseRangeBearing(x, s.z))) candidates.insert(l);
-      if (live.count(s.landmark) != 0) candidates.insert(s.landmark);
+    std::vector<std::vector<Key>> near(all.size());
+    std::vector<char> settled(all.size(), 0);
+    for (std::size_t m = 0; m < all.size(); ++m) {
+      const Sighting& s = sightings[all[m]];
+      near[m] = grid.Near(InverseRangeBearing(x, s.z));
+      const bool rival = std::any_of(near[m].begin(), near[m].end(), [&](Key l) {
+        return l != s.landmark && held.count(l) == 0;
+      });
+      if (s.enabled && !rival && s.chi2 <= new_gate && live.count(s.landmark) != 0 &&
+          held.count(s.landmark) == 0) {
+        settled[m] = 1;
+        held.insert(s.landmark);
+        ++summary->kept;
+        ++summary->settled;
+      }
     }
+    std::set<Key> candidates, own;
+    for (std::size_t m = 0; m < all.size(); ++m) {
+      const Sighting& s = sightings[all[m]];
+      if (settled[m]) continue;
+      scan.sightings.push_back(all[m]);
+      candidates.insert(near[m].begin(), near[m].end());
+      if (live.count(s.landmark) != 0) {
+        candidates.insert(s.landmark);
+        own.insert(s.landmark);
+      }
+    }
+    if (scan.sightings.empty()) continue;
     for (Key l : candidates) {
-      if (held.count(l) == 0) scan.landmarks.push_back(l);
+      if (held.count(l) != 0) continue;
+      if (options.visibility.enabled && own.count(l) == 0 &&
+          !PassesVisibility(graph, pose, l, sighted_from, options.visibility)) {
+        ++summary->refused_by_visibility;
+        continue;
+      }
+      scan.landmarks.push_back(l);
     }
     out.push_back(std::move(scan));
   }
@@ -244,7 +328,7 @@ Result<SightingReassociation::Summary> SightingReassociation::Pass(
   Summary summary;
   const double bound = -2.0 * std::log(options_.residual_significance);
   const std::vector<Sighting> sightings = CollectSightings(graph, switched_off_, bound, &summary);
-  const std::vector<ScanExam> scans = PlanScans(graph, sightings, options_.gating_radius);
+  const std::vector<ScanExam> scans = PlanScans(graph, sightings, options_, &summary);
   summary.scans = scans.size();
   std::vector<std::vector<Key>> groups;
   groups.reserve(scans.size());

@@ -10,6 +10,10 @@ Status OnlineSlam::Options::Validate() const {
     return Status::InvalidArgument("solve_every = " + std::to_string(solve_every) +
                                    " must be >= 0");
   }
+  if (association_every < 1) {
+    return Status::InvalidArgument("association_every = " + std::to_string(association_every) +
+                                   " must be >= 1");
+  }
   if (final_merge_rounds < 0) {
     return Status::InvalidArgument("final_merge_rounds = " + std::to_string(final_merge_rounds) +
                                    " must be >= 0");
@@ -26,7 +30,8 @@ Mapper::Options MapperOptions(const OnlineSlam::Options& options) {
   m.solver = options.solver;
   m.solve_every = 0;  // OnlineSlam schedules the solves itself (in motion steps).
   m.keep_problem = options.keep_problem;
-  m.merge = options.merge;  // Mapper runs a pass after each solve.
+  m.merge = options.merge;
+  m.merge.enabled = false;  // OnlineSlam runs the passes on its own schedule.
   return m;
 }
 
@@ -161,7 +166,6 @@ Status OnlineSlam::AddScanFactors(const ScanRecord& scan) {
 
 Status OnlineSlam::SolveNow() {
   SolveRecord record;
-  const std::size_t passes = mapper_.merge_passes().size();
   record.summary = mapper_.Solve();
   steps_since_solve_ = 0;
   if (!record.summary.ok()) {
@@ -171,18 +175,29 @@ Status OnlineSlam::SolveNow() {
   record.step = static_cast<int>(current_pose_);
   record.log_time_s = pose_times_.back();
   record.poses = static_cast<std::size_t>(current_pose_) + 1;
-  if (mapper_.merge_passes().size() > passes) record.merge = mapper_.merge_passes().back();
-  if (options_.reassociation.enabled) {
+  // Back-end association on every association_every-th solve and on the
+  // final ones (Finish sets finished_ first).
+  const bool due = finished_ || (solves_.size() + 1) % static_cast<std::size_t>(
+                                                         options_.association_every) == 0;
+  if (options_.merge.enabled && due) {
+    // A failed pass changes nothing; its summary says why.
+    auto pass = mapper_.MergeLandmarks();
+    if (pass.ok()) {
+      record.merge = *pass;
+    } else {
+      record.merge.message = pass.status().message();
+    }
+  }
+  if (options_.reassociation.enabled && due) {
     const auto new_key = [this] {
       return landmark_offset_ + kGraphLandmarkIdBase + graph_landmarks_made_++;
     };
     auto pass = reassociation_.Pass(&mapper_, new_key);
-    if (!pass.ok()) {
-      return Status::SolverFailure("re-association after the solve at step " +
-                                   std::to_string(current_pose_) +
-                                   " failed: " + pass.status().message());
+    if (pass.ok()) {
+      record.reassociation = *pass;
+    } else {
+      record.reassociation.message = pass.status().message();
     }
-    record.reassociation = *pass;
   }
   record.landmarks = GraphLandmarks().size();
   record.factors = record.summary.num_factors;

@@ -146,6 +146,59 @@ TEST(SightingReassociationTest, WithoutANewKeyAnUnmatchedSightingIsSwitchedOff) 
   EXPECT_EQ(again->restored, 0u);
 }
 
+// Landmark C is sighted from poses 0–10 only, though poses 20–30 have it in
+// range; pose 25 sights something right where C is, which the front end
+// put on A. The match to C is compatible; visibility refuses it.
+struct UnseenLandmark {
+  Drive drive;
+  FactorId wrong = 0;
+};
+
+UnseenLandmark MakeUnseenLandmark() {
+  UnseenLandmark u{MakeDrive(/*swap_at=*/-1), 0};
+  const Key kC = 1002;
+  const Eigen::Vector2d c(3.0, 6.0);
+  for (int i = 0; i <= 10; ++i) {
+    const Eigen::Vector2d z = ObserveRangeBearing(Pose2(0.2 * i, 0.0, 0.0), c);
+    EXPECT_TRUE(u.drive.mapper.AddRangeBearing(i, kC, z(0), z(1), kRbInformation, Kernel()).ok());
+  }
+  const Eigen::Vector2d z = ObserveRangeBearing(Pose2(5.0, 0.0, 0.0), c);
+  u.wrong = *u.drive.mapper.AddRangeBearing(25, kA, z(0), z(1), kRbInformation, Kernel());
+  EXPECT_TRUE(u.drive.mapper.Solve().ok());
+  return u;
+}
+
+TEST(SightingReassociationTest, VisibilityRefusesALandmarkThatShouldHaveBeenSeen) {
+  {  // Without the test the sighting goes to C.
+    UnseenLandmark u = MakeUnseenLandmark();
+    SightingReassociation r(Enabled());
+    auto pass = r.Pass(&u.drive.mapper, {});
+    ASSERT_TRUE(pass.ok());
+    EXPECT_EQ(u.drive.mapper.graph().factors()[r.Current(u.wrong)].keys[1], 1002);
+    EXPECT_EQ(pass->refused_by_visibility, 0u);
+  }
+  SightingReassociation::Options o = Enabled();
+  o.visibility.enabled = true;
+  o.visibility.max_range = 15.0;
+  o.visibility.detection_probability = 0.9;
+  UnseenLandmark u = MakeUnseenLandmark();
+  SightingReassociation r(o);
+  Key next = 7000;
+  auto pass = r.Pass(&u.drive.mapper, [&next] { return next++; });
+  ASSERT_TRUE(pass.ok()) << pass.status().message();
+  EXPECT_GE(pass->refused_by_visibility, 1u);
+  EXPECT_EQ(pass->new_landmarks, 1u);
+  EXPECT_EQ(u.drive.mapper.graph().factors()[r.Current(u.wrong)].keys[1], 7000);
+  // A sensor that sees 1 m only has no expectation of C: the match stands.
+  o.visibility.max_range = 1.0;
+  UnseenLandmark near = MakeUnseenLandmark();
+  SightingReassociation short_range(o);
+  auto again = short_range.Pass(&near.drive.mapper, {});
+  ASSERT_TRUE(again.ok());
+  EXPECT_EQ(again->refused_by_visibility, 0u);
+  EXPECT_EQ(near.drive.mapper.graph().factors()[short_range.Current(near.wrong)].keys[1], 1002);
+}
+
 TEST(SightingReassociationTest, RefusesBadOptions) {
   Drive d = MakeDrive(-1);
   SightingReassociation::Options o = Enabled();
@@ -157,6 +210,13 @@ TEST(SightingReassociationTest, RefusesBadOptions) {
   EXPECT_EQ(d.mapper.graph().factors().size(), factors);
   o = Enabled();
   o.gating_radius = std::nan("");
+  EXPECT_FALSE(o.Validate().ok());
+  o = Enabled();
+  o.visibility.enabled = true;
+  o.visibility.detection_probability = 1.0;
+  EXPECT_FALSE(o.Validate().ok());
+  o.visibility.detection_probability = 0.9;
+  o.visibility.window = 0;
   EXPECT_FALSE(o.Validate().ok());
 }
 

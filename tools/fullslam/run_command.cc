@@ -48,6 +48,11 @@ struct RunArgs {
   bool reassociate = false;
   double reassociate_significance = SightingReassociation::Options().residual_significance;
   double reassociate_radius = SightingReassociation::Options().gating_radius;
+  // Its visibility test: on when a sensor range is given.
+  double visibility_range = 0.0;
+  double visibility_fov_deg = 360.0;
+  double detection_probability = SightingReassociation::Options().visibility.detection_probability;
+  int association_every = 1;  // Solves between back-end association passes.
 };
 
 double Seconds(std::chrono::steady_clock::time_point since) {
@@ -115,10 +120,15 @@ Result<OnlineSlam::Options> SlamOptions(const RunArgs& args) {
   options.merge.significance = args.merge_significance;
   options.merge.gating_radius = args.merge_radius;
   options.merge.descriptor_tolerance = args.merge_descriptor_tolerance;
+  options.association_every = args.association_every;
   options.reassociation.enabled = args.reassociate;
   options.reassociation.residual_significance = args.reassociate_significance;
   options.reassociation.gating_radius = args.reassociate_radius;
   options.reassociation.gates = options.frontend.gates;  // One set of gates for both.
+  options.reassociation.visibility.enabled = args.visibility_range > 0;
+  options.reassociation.visibility.max_range = args.visibility_range > 0 ? args.visibility_range : 1.0;
+  options.reassociation.visibility.field_of_view = args.visibility_fov_deg * kPi / 180.0;
+  options.reassociation.visibility.detection_probability = args.detection_probability;
   if (Status s = options.Validate(); !s.ok()) return s;
   return options;
 }
@@ -321,7 +331,10 @@ nlohmann::json ReassociationJson(const RunArgs& args, const OnlineSlam& slam) {
     t.restored += p.restored;
     t.covariance_time_s += p.covariance_time_s;
     t.time_s += p.time_s;
+    t.refused_by_visibility += p.refused_by_visibility;
+    t.settled += p.settled;
   }
+  const std::size_t refused_by_visibility = t.refused_by_visibility;
   std::size_t off = 0;
   for (const auto& a : slam.GraphAssignments()) off += a.landmark ? 0 : 1;
   double solve_s = 0.0;
@@ -329,8 +342,16 @@ nlohmann::json ReassociationJson(const RunArgs& args, const OnlineSlam& slam) {
   return {{"enabled", args.reassociate},
           {"residual_significance", args.reassociate_significance},
           {"gating_radius", args.reassociate_radius},
+          {"visibility",
+           {{"enabled", args.visibility_range > 0},
+            {"max_range", args.visibility_range},
+            {"field_of_view_deg", args.visibility_fov_deg},
+            {"detection_probability", args.detection_probability},
+            {"refused", refused_by_visibility}}},
           {"passes", slam.reassociation().passes().size()},
+          {"every", args.association_every},
           {"flagged", t.flagged},
+          {"settled", t.settled},
           {"reconsidered", t.reconsidered},
           {"scans", t.scans},
           {"kept", t.kept},
@@ -571,6 +592,29 @@ void AddRunCommand(CLI::App* app, std::function<int()>* run) {
                   args->reassociate_radius,
                   "Most distance [m] from a sighting's point to a candidate landmark")
       ->check(Above(0))
+      ->capture_default_str();
+  cmd->add_option("--association-every",
+                  args->association_every,
+                  "Run the merge and re-association passes after every N-th periodic solve (and "
+                  "the final ones): each pass costs a factorisation")
+      ->check(Integer(1, 1e9))
+      ->capture_default_str();
+  cmd->add_option("--visibility-range",
+                  args->visibility_range,
+                  "Re-association's visibility test (negative information): the sensor's range "
+                  "[m]; a candidate landmark inside it and the field of view from nearby scans "
+                  "but never sighted there is refused (0: off)")
+      ->check(AtLeast(0))
+      ->capture_default_str();
+  cmd->add_option("--visibility-fov",
+                  args->visibility_fov_deg,
+                  "The sensor's field of view for the visibility test, full width [deg]")
+      ->check(InRange(1e-6, 360))
+      ->capture_default_str();
+  cmd->add_option("--detection-probability",
+                  args->detection_probability,
+                  "Chance a visible landmark is detected, for the visibility test")
+      ->check(Probability())
       ->capture_default_str();
   cmd->add_option("--merge-descriptor-tolerance",
                   args->merge_descriptor_tolerance,

@@ -15,6 +15,9 @@
 //    within gating_radius of where the sighting puts its landmark, less
 //    those the scan's other (unexamined) sightings hold: one scan sees an
 //    object once;
+//  - an examined sighting with no other candidate, within the
+//    new-landmark gate of its own landmark by its χ², is kept at once: its
+//    D² under S ⪰ R is no larger, so the joint test could only keep it;
 //  - the outcome per examined sighting: kept (the same landmark; a
 //    switched-off one is enabled again), moved (to another landmark: the
 //    factor is removed for good and a copy added on the new landmark, the
@@ -22,6 +25,13 @@
 //    new-landmark gate of every candidate, when a key is given for it), or
 //    switched off (between the gates: neither is certain, so it pulls on
 //    nothing until a later pass decides);
+//  - visibility (negative information), when on: a candidate landmark is
+//    refused for the scan at pose p when, from the poses p − window …
+//    p + window other than p, it was predicted inside max_range and the
+//    field of view (at the estimates) m times and never sighted, with
+//    (1 − detection_probability)^m < significance: a landmark there should
+//    have been seen. The landmarks the scan's examined sightings are on are
+//    never refused (keeping is not a new match);
 //  - Σ includes the sighting under test (the marginals come from the solve
 //    it took part in): S is slightly small, which makes keeping a sighting
 //    harder, not easier. A kernel on the sightings (OnlineSlam's
@@ -60,9 +70,20 @@ class SightingReassociation {
     // Most distance [m] between where a sighting puts its landmark and a
     // candidate landmark's estimate; bounds the work, not the decision.
     double gating_radius = 3.0;
+    // The visibility test (negative information); off by default.
+    struct Visibility {
+      bool enabled = false;
+      double max_range = 15.0;           // The sensor's [m].
+      double field_of_view = 6.283185307179586;  // Full width [rad], centred ahead.
+      double detection_probability = 0.9;        // Of a visible landmark.
+      double significance = 0.05;
+      int window = 5;  // Poses (scans) each side.
+    } visibility;
 
     // 0 < residual_significance < 1; gating_radius finite and > 0; the
-    // gates' probabilities in (0, 1).
+    // gates' probabilities in (0, 1); visibility: max_range and
+    // field_of_view (≤ 2π) > 0, detection_probability and significance in
+    // (0, 1), window ≥ 1.
     Status Validate() const;
   };
 
@@ -72,8 +93,14 @@ class SightingReassociation {
     std::size_t reconsidered = 0;  // Switched off by an earlier pass, examined again.
     std::size_t scans = 0;         // Scans (poses) with an examined sighting.
     std::size_t kept = 0, moved = 0, new_landmarks = 0, switched_off = 0, restored = 0;
+    // Of kept: examined sightings with no rival landmark near them and
+    // within the new-landmark gate of their own, kept without marginals.
+    std::size_t settled = 0;
+    // Candidate landmarks the visibility test refused (per scan).
+    std::size_t refused_by_visibility = 0;
     double covariance_time_s = 0.0;  // Of time_s: the joint marginals.
     double time_s = 0.0;
+    std::string message;  // Why a pass failed (OnlineSlam records it); empty if not.
   };
 
   // One sighting's factor replaced by another (a move or a new landmark).

@@ -81,6 +81,10 @@ class OnlineSlam {
     Mapper::MergeOptions merge;
     // Sighting re-association after every solve (off by default).
     SightingReassociation::Options reassociation;
+    // The merge and re-association passes run after every this many-th
+    // periodic solve (and after the final ones): each costs a factorisation
+    // for its marginals.
+    int association_every = 1;
     // Most extra solve rounds at Finish() while a pass merges or moves.
     int final_merge_rounds = 5;
 
