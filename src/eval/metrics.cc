@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
+#include <optional>
 #include <tuple>
 #include <utility>
 
@@ -109,6 +111,15 @@ Result<Alignment> Align(const std::vector<Eigen::Vector3d>& estimate,
   return a;
 }
 
+double Quantile(std::vector<double> values, double q) {
+  if (values.empty()) return 0.0;
+  std::sort(values.begin(), values.end());
+  const double rank = std::clamp(q, 0.0, 1.0) * static_cast<double>(values.size() - 1);
+  const auto lo = static_cast<std::size_t>(std::floor(rank));
+  const std::size_t hi = std::min(lo + 1, values.size() - 1);
+  return values[lo] + (rank - static_cast<double>(lo)) * (values[hi] - values[lo]);
+}
+
 ErrorStats Summarize(std::vector<double> errors) {
   ErrorStats s;
   s.count = errors.size();
@@ -125,112 +136,345 @@ ErrorStats Summarize(std::vector<double> errors) {
   std::sort(errors.begin(), errors.end());
   const std::size_t mid = errors.size() / 2;
   s.median = errors.size() % 2 == 1 ? errors[mid] : 0.5 * (errors[mid - 1] + errors[mid]);
+  s.p90 = Quantile(std::move(errors), 0.9);
   return s;
 }
 
 std::string ErrorStats::ToJson() const {
-  const nlohmann::json j = {
-      {"count", count}, {"rmse", rmse}, {"mean", mean}, {"median", median}, {"max", max}};
+  const nlohmann::json j = {{"count", count},
+                            {"rmse", rmse},
+                            {"mean", mean},
+                            {"median", median},
+                            {"p90", p90},
+                            {"max", max}};
   return j.dump(2);
+}
+
+Status PairingOptions::Validate() const {
+  if (!(max_dt_s >= 0.0) || !std::isfinite(max_dt_s)) {
+    return Status::InvalidArgument("pairing: max_dt_s must be finite and >= 0, got " +
+                                   std::to_string(max_dt_s));
+  }
+  if (!(max_gap_s >= 0.0) || !std::isfinite(max_gap_s)) {
+    return Status::InvalidArgument("pairing: max_gap_s must be finite and >= 0, got " +
+                                   std::to_string(max_gap_s));
+  }
+  return Status::Ok();
 }
 
 namespace {
 
-// (estimate index, truth index) of each truth sample paired with its
-// nearest estimate within `max_dt_s`.
-std::vector<std::pair<std::size_t, std::size_t>> PairByTime(
-    const std::vector<TimedPosition>& estimate,
-    const std::vector<TimedPosition>& truth,
-    double max_dt_s) {
-  std::vector<std::pair<std::size_t, std::size_t>> pairs;
-  if (estimate.empty()) return pairs;
-  std::size_t j = 0;
-  for (std::size_t i = 0; i < truth.size(); ++i) {
-    const double t = truth[i].time_s;
-    // Both are in time order: advance to the estimate nearest in time.
-    while (j + 1 < estimate.size() &&
-           std::abs(estimate[j + 1].time_s - t) <= std::abs(estimate[j].time_s - t)) {
-      ++j;
+// Finite and never going backwards: what PairByTime's walk relies on.
+Status CheckTimes(const std::vector<double>& times, const char* name) {
+  for (std::size_t i = 0; i < times.size(); ++i) {
+    if (!std::isfinite(times[i])) {
+      return Status::InvalidArgument(std::string(name) + " sample " + std::to_string(i) +
+                                     ": time is not finite");
     }
-    if (std::abs(estimate[j].time_s - t) <= max_dt_s) pairs.emplace_back(j, i);
+    if (i > 0 && times[i] < times[i - 1]) {
+      return Status::InvalidArgument(std::string(name) + " sample " + std::to_string(i) +
+                                     ": time goes backwards");
+    }
   }
-  return pairs;
+  return Status::Ok();
+}
+
+template <typename Sample>
+std::vector<double> Times(const std::vector<Sample>& samples) {
+  std::vector<double> times;
+  times.reserve(samples.size());
+  for (const auto& x : samples) times.push_back(x.time_s);
+  return times;
 }
 
 }  // namespace
 
-void AssociateByTime(const std::vector<TimedPosition>& estimate,
-                     const std::vector<TimedPosition>& truth,
-                     double max_dt_s,
-                     std::vector<Eigen::Vector3d>* est_out,
-                     std::vector<Eigen::Vector3d>* gt_out) {
-  est_out->clear();
-  gt_out->clear();
-  for (const auto& [e, g] : PairByTime(estimate, truth, max_dt_s)) {
-    est_out->push_back(estimate[e].position);
-    gt_out->push_back(truth[g].position);
+Result<std::vector<TimePair>> PairByTime(const std::vector<double>& estimate_times,
+                                         const std::vector<double>& reference_times,
+                                         const PairingOptions& options) {
+  if (Status s = options.Validate(); !s.ok()) return s;
+  if (Status s = CheckTimes(estimate_times, "estimate"); !s.ok()) return s;
+  if (Status s = CheckTimes(reference_times, "reference"); !s.ok()) return s;
+  std::vector<TimePair> pairs;
+  const std::vector<double>& e = estimate_times;
+  if (e.empty()) return pairs;
+  std::size_t j = 0;  // The first estimate sample later than t (e.size(): none).
+  for (std::size_t i = 0; i < reference_times.size(); ++i) {
+    const double t = reference_times[i];
+    while (j < e.size() && e[j] <= t) ++j;
+    // Rule 1: the nearest of e[j − 1] (≤ t, the last of equal times) and
+    // e[j] (> t); a tie goes to the later.
+    std::optional<std::size_t> nearest;
+    if (j < e.size() && e[j] - t <= options.max_dt_s) nearest = j;
+    if (j > 0 && t - e[j - 1] <= options.max_dt_s && (!nearest || t - e[j - 1] < e[j] - t)) {
+      nearest = j - 1;
+    }
+    if (nearest) {
+      pairs.push_back({i, *nearest, *nearest, 0.0});
+    } else if (j > 0 && j < e.size() && e[j] - e[j - 1] <= options.max_gap_s) {
+      // Rule 2: e[j − 1] < t < e[j] (rule 1 took t == e[j − 1]).
+      pairs.push_back({i, j - 1, j, (t - e[j - 1]) / (e[j] - e[j - 1])});
+    }
   }
+  return pairs;
+}
+
+Result<PairedPositions> PairPositions(const std::vector<TimedPosition>& estimate,
+                                      const std::vector<TimedPosition>& reference,
+                                      const PairingOptions& options) {
+  auto pairs = PairByTime(Times(estimate), Times(reference), options);
+  if (!pairs.ok()) return pairs.status();
+  PairedPositions out;
+  out.times.reserve(pairs->size());
+  out.estimate.reserve(pairs->size());
+  out.reference.reserve(pairs->size());
+  for (const TimePair& p : *pairs) {
+    const Eigen::Vector3d& a = estimate[p.before].position;
+    const Eigen::Vector3d& b = estimate[p.after].position;
+    out.times.push_back(reference[p.reference].time_s);
+    out.estimate.push_back(p.weight == 0.0 ? a : Eigen::Vector3d(a + p.weight * (b - a)));
+    out.reference.push_back(reference[p.reference].position);
+  }
+  out.unpaired = reference.size() - pairs->size();
+  return out;
+}
+
+namespace {
+
+// ‖A(x_i) − g_i‖ of every pair.
+std::vector<double> Residuals(const std::vector<Eigen::Vector3d>& estimate,
+                              const std::vector<Eigen::Vector3d>& reference,
+                              const Alignment& a) {
+  std::vector<double> e;
+  e.reserve(estimate.size());
+  for (std::size_t i = 0; i < estimate.size(); ++i) {
+    e.push_back((a.Apply(estimate[i]) - reference[i]).norm());
+  }
+  return e;
+}
+
+// The pairs whose flag is set.
+void Select(const std::vector<Eigen::Vector3d>& points,
+            const std::vector<char>& keep,
+            std::vector<Eigen::Vector3d>* out) {
+  out->clear();
+  for (std::size_t i = 0; i < points.size(); ++i) {
+    if (keep[i] != 0) out->push_back(points[i]);
+  }
+}
+
+// Why nothing paired: the spans and the tolerances.
+Status NoPairs(const std::vector<TimedPosition>& estimate,
+               const std::vector<TimedPosition>& reference,
+               const PairingOptions& o) {
+  auto span = [](const std::vector<TimedPosition>& x) {
+    return x.empty() ? std::string("no samples")
+                     : std::to_string(x.size()) + " samples, " + std::to_string(x.front().time_s) +
+                           " to " + std::to_string(x.back().time_s) + " s";
+  };
+  return Status::InvalidArgument(
+      "no reference sample pairs with the estimate in time (estimate: " + span(estimate) +
+      "; reference: " + span(reference) + "; max_dt " + std::to_string(o.max_dt_s) +
+      " s, max_gap " + std::to_string(o.max_gap_s) + " s)");
+}
+
+bool AllFinite(const std::vector<Eigen::Vector3d>& points) {
+  return std::all_of(
+      points.begin(), points.end(), [](const Eigen::Vector3d& p) { return p.allFinite(); });
+}
+
+int MinPoints(AlignMode mode) {
+  switch (mode) {
+    case AlignMode::kNone:
+      return 1;
+    case AlignMode::kSe2:
+      return 2;
+    default:
+      return 3;
+  }
+}
+
+std::string RuleText(const RejectionOptions& o) {
+  char buffer[200];
+  std::snprintf(buffer,
+                sizeof(buffer),
+                "reject e > median(e) + %g * max(1.4826 * MAD(e), %g m); refit on the rest until "
+                "the kept set repeats (at most %d refits)",
+                o.k,
+                o.min_sigma,
+                o.max_rounds);
+  return buffer;
+}
+
+}  // namespace
+
+Status RejectionOptions::Validate() const {
+  if (!(k > 0.0) || !std::isfinite(k)) {
+    return Status::InvalidArgument("blunder rejection: k must be finite and > 0, got " +
+                                   std::to_string(k));
+  }
+  if (max_rounds < 1) {
+    return Status::InvalidArgument("blunder rejection: max_rounds must be >= 1, got " +
+                                   std::to_string(max_rounds));
+  }
+  if (!(min_sigma > 0.0) || !std::isfinite(min_sigma)) {
+    return Status::InvalidArgument("blunder rejection: min_sigma must be finite and > 0");
+  }
+  return Status::Ok();
+}
+
+Result<RobustAte> RejectBlunders(const std::vector<Eigen::Vector3d>& estimate,
+                                 const std::vector<Eigen::Vector3d>& reference,
+                                 AlignMode mode,
+                                 const RejectionOptions& options) {
+  if (Status s = options.Validate(); !s.ok()) return s;
+  auto fit = Align(estimate, reference, mode);  // Checks sizes, counts and finiteness.
+  if (!fit.ok()) return fit.status();
+  if (estimate.empty()) return Status::InvalidArgument("blunder rejection: no paired points");
+  if (!AllFinite(estimate) || !AllFinite(reference)) {
+    return Status::InvalidArgument("blunder rejection: a position is not finite");
+  }
+  RobustAte out;
+  out.rule = RuleText(options);
+  out.alignment = *fit;
+  // `keep` is the set `out.alignment` was fitted on (at first every pair).
+  std::vector<char> keep(estimate.size(), 1);
+  std::vector<Eigen::Vector3d> kept_est, kept_ref;
+  for (int round = 0;; ++round) {
+    const std::vector<double> e = Residuals(estimate, reference, out.alignment);
+    const double median = Quantile(e, 0.5);
+    std::vector<double> deviation;
+    deviation.reserve(e.size());
+    for (double x : e) deviation.push_back(std::abs(x - median));
+    const double sigma = std::max(1.4826 * Quantile(std::move(deviation), 0.5), options.min_sigma);
+    out.threshold = median + options.k * sigma;
+    if (!std::isfinite(out.threshold)) {
+      return Status::InvalidArgument("robust ATE: a residual is not finite");
+    }
+    std::vector<char> next(e.size(), 0);
+    int kept = 0;
+    for (std::size_t i = 0; i < e.size(); ++i) {
+      if (e[i] <= out.threshold) next[i] = 1, ++kept;
+    }
+    if (next == keep) {
+      out.converged = true;
+      break;
+    }
+    if (round == options.max_rounds || kept < MinPoints(mode)) break;
+    Select(estimate, next, &kept_est);
+    Select(reference, next, &kept_ref);
+    auto refit = Align(kept_est, kept_ref, mode);
+    if (!refit.ok()) break;  // Stay with the last fit and its set.
+    keep = std::move(next);
+    out.alignment = *refit;
+    out.rounds = round + 1;
+  }
+  // The figures of the kept samples under the alignment fitted on them.
+  const std::vector<double> e = Residuals(estimate, reference, out.alignment);
+  std::vector<double> kept_errors;
+  for (std::size_t i = 0; i < e.size(); ++i) {
+    if (keep[i] != 0) kept_errors.push_back(e[i]);
+  }
+  out.rejected = e.size() - kept_errors.size();
+  out.kept = Summarize(std::move(kept_errors));
+  if (!std::isfinite(out.kept.rmse) || !std::isfinite(out.kept.max)) {
+    return Status::InvalidArgument("robust ATE is not finite: a position is not finite");
+  }
+  return out;
+}
+
+std::string RobustAte::ToJson() const {
+  nlohmann::json j = nlohmann::json::parse(kept.ToJson());
+  j["rejected"] = rejected;
+  j["threshold"] = threshold;
+  j["rounds"] = rounds;
+  j["converged"] = converged;
+  j["rule"] = rule;
+  return j.dump(2);
+}
+
+std::string AteStats::ToJson() const {
+  nlohmann::json j = nlohmann::json::parse(ErrorStats::ToJson());
+  j["unpaired"] = unpaired;
+  j["robust"] = robust ? nlohmann::json::parse(robust->ToJson()) : nlohmann::json();
+  return j.dump(2);
 }
 
 Result<std::vector<TimedError>> PositionErrorOverTime(const std::vector<TimedPosition>& estimate,
                                                       const std::vector<TimedPosition>& truth,
                                                       AlignMode mode,
-                                                      double max_dt_s) {
-  const auto pairs = PairByTime(estimate, truth, max_dt_s);
-  if (pairs.empty()) return Status::InvalidArgument("no estimate is close in time to the truth");
-  std::vector<Eigen::Vector3d> est, gt;
-  for (const auto& [e, g] : pairs) {
-    est.push_back(estimate[e].position);
-    gt.push_back(truth[g].position);
-  }
-  auto a = Align(est, gt, mode);
+                                                      const PairingOptions& pairing) {
+  auto paired = PairPositions(estimate, truth, pairing);
+  if (!paired.ok()) return paired.status();
+  if (paired->times.empty()) return NoPairs(estimate, truth, pairing);
+  auto a = Align(paired->estimate, paired->reference, mode);
   if (!a.ok()) return a.status();
   std::vector<TimedError> out;
-  out.reserve(pairs.size());
-  for (std::size_t k = 0; k < pairs.size(); ++k) {
-    out.push_back({truth[pairs[k].second].time_s, (a->Apply(est[k]) - gt[k]).norm()});
+  out.reserve(paired->times.size());
+  for (std::size_t k = 0; k < paired->times.size(); ++k) {
+    out.push_back(
+        {paired->times[k], (a->Apply(paired->estimate[k]) - paired->reference[k]).norm()});
   }
   return out;
 }
 
-Result<ErrorStats> AbsoluteTrajectoryError(const std::vector<TimedPosition>& estimate,
-                                           const std::vector<TimedPosition>& truth,
-                                           AlignMode mode,
-                                           double max_dt_s,
-                                           Alignment* alignment) {
-  std::vector<Eigen::Vector3d> est, gt;
-  AssociateByTime(estimate, truth, max_dt_s, &est, &gt);
-  if (est.empty()) return Status::InvalidArgument("no estimate is close in time to the truth");
-  auto a = Align(est, gt, mode);
-  if (!a.ok()) return a.status();
-  if (alignment != nullptr) *alignment = *a;
-  std::vector<double> errors;
-  errors.reserve(est.size());
-  for (std::size_t i = 0; i < est.size(); ++i) errors.push_back((a->Apply(est[i]) - gt[i]).norm());
-  ErrorStats stats = Summarize(std::move(errors));
-  // A NaN would pass every comparison downstream: never report one as a figure.
-  if (!std::isfinite(stats.rmse) || !std::isfinite(stats.max)) {
+Result<AteStats> AbsoluteTrajectoryError(const std::vector<TimedPosition>& estimate,
+                                         const std::vector<TimedPosition>& reference,
+                                         const AteOptions& options,
+                                         Alignment* alignment) {
+  auto paired = PairPositions(estimate, reference, options.pairing);
+  if (!paired.ok()) return paired.status();
+  if (paired->times.empty()) return NoPairs(estimate, reference, options.pairing);
+  // Sorting a NaN (for the median) is undefined: refuse one before any figure.
+  if (!AllFinite(paired->estimate) || !AllFinite(paired->reference)) {
     return Status::InvalidArgument("ATE is not finite: a position is not finite");
   }
+  auto a = Align(paired->estimate, paired->reference, options.align);
+  if (!a.ok()) return a.status();
+  AteStats stats;
+  static_cast<ErrorStats&>(stats) = Summarize(Residuals(paired->estimate, paired->reference, *a));
+  stats.unpaired = paired->unpaired;
+  // A NaN would pass every comparison downstream: never report one as a figure.
+  if (!std::isfinite(stats.rmse) || !std::isfinite(stats.max)) {
+    return Status::InvalidArgument("ATE is not finite: a position is too large");
+  }
+  if (options.rejection) {
+    auto robust =
+        RejectBlunders(paired->estimate, paired->reference, options.align, *options.rejection);
+    if (!robust.ok()) return robust.status();
+    stats.robust = std::move(robust).value();
+  }
+  if (alignment != nullptr) *alignment = *a;
   return stats;
 }
+
+namespace {
+
+// The estimate's pose at a pair: rule 1 the sample, rule 2 the translation
+// interpolated linearly and the rotation by slerp.
+TimedPose PoseAt(const std::vector<TimedPose>& estimate, const TimePair& p) {
+  const TimedPose& a = estimate[p.before];
+  if (p.weight == 0.0) return a;
+  const TimedPose& b = estimate[p.after];
+  TimedPose x;
+  x.time_s = a.time_s + p.weight * (b.time_s - a.time_s);
+  x.translation = a.translation + p.weight * (b.translation - a.translation);
+  x.rotation = a.rotation.slerp(p.weight, b.rotation);
+  return x;
+}
+
+}  // namespace
 
 Result<RpeStats> RelativePoseError(const std::vector<TimedPose>& estimate,
                                    const std::vector<TimedPose>& truth,
                                    int delta,
-                                   double max_dt_s) {
+                                   const PairingOptions& pairing) {
   if (delta < 1) return Status::InvalidArgument("RPE delta must be >= 1 frame");
-  // Associate by time (each truth pose with its nearest estimate).
-  std::vector<std::pair<const TimedPose*, const TimedPose*>> pairs;
-  std::size_t j = 0;
-  for (const auto& g : truth) {
-    if (estimate.empty()) break;
-    while (j + 1 < estimate.size() &&
-           std::abs(estimate[j + 1].time_s - g.time_s) <= std::abs(estimate[j].time_s - g.time_s)) {
-      ++j;
-    }
-    if (std::abs(estimate[j].time_s - g.time_s) <= max_dt_s) pairs.emplace_back(&estimate[j], &g);
-  }
+  auto paired = PairByTime(Times(estimate), Times(truth), pairing);
+  if (!paired.ok()) return paired.status();
+  std::vector<std::pair<TimedPose, const TimedPose*>> pairs;
+  pairs.reserve(paired->size());
+  for (const TimePair& p : *paired) pairs.emplace_back(PoseAt(estimate, p), &truth[p.reference]);
   if (pairs.size() <= static_cast<std::size_t>(delta)) {
     return Status::InvalidArgument("RPE needs more than " + std::to_string(delta) +
                                    " associated poses, got " + std::to_string(pairs.size()));
@@ -239,8 +483,8 @@ Result<RpeStats> RelativePoseError(const std::vector<TimedPose>& estimate,
   for (std::size_t i = 0; i + static_cast<std::size_t>(delta) < pairs.size(); ++i) {
     const auto& [xi, gi] = pairs[i];
     const auto& [xj, gj] = pairs[i + static_cast<std::size_t>(delta)];
-    const Eigen::Quaterniond dq_x = xi->rotation.conjugate() * xj->rotation;
-    const Eigen::Vector3d dt_x = xi->rotation.conjugate() * (xj->translation - xi->translation);
+    const Eigen::Quaterniond dq_x = xi.rotation.conjugate() * xj.rotation;
+    const Eigen::Vector3d dt_x = xi.rotation.conjugate() * (xj.translation - xi.translation);
     const Eigen::Quaterniond dq_g = gi->rotation.conjugate() * gj->rotation;
     const Eigen::Vector3d dt_g = gi->rotation.conjugate() * (gj->translation - gi->translation);
     const Eigen::Quaterniond q_e = dq_g.conjugate() * dq_x;

@@ -8,10 +8,17 @@
 
 namespace fullslam {
 
-std::optional<ErrorStats> AteAgainstLog(const std::vector<TimedPosition>& estimate,
-                                        const SensorLog& log,
-                                        std::string* reference,
-                                        Alignment* alignment) {
+AteOptions LogAteOptions(bool position_reference) {
+  AteOptions options;
+  options.align = AlignMode::kSe2;
+  if (position_reference) options.rejection = RejectionOptions();
+  return options;
+}
+
+std::optional<AteStats> AteAgainstLog(const std::vector<TimedPosition>& estimate,
+                                      const SensorLog& log,
+                                      std::string* reference,
+                                      Alignment* alignment) {
   std::vector<TimedPosition> truth, positions;
   for (const auto& r : log.records) {
     if (const auto* t = std::get_if<TruthRecord>(&r)) {
@@ -20,23 +27,14 @@ std::optional<ErrorStats> AteAgainstLog(const std::vector<TimedPosition>& estima
       positions.push_back({p->time_s, Eigen::Vector3d(p->position.x(), p->position.y(), 0.0)});
     }
   }
-  std::string used;
-  std::optional<ErrorStats> out;
-  if (!truth.empty()) {
-    auto ate = AbsoluteTrajectoryError(estimate, truth, AlignMode::kSe2, 1e-6, alignment);
-    if (ate.ok()) {
-      out = *ate;
-      used = "truth";
-    }
-  } else if (!positions.empty()) {
-    auto ate = AbsoluteTrajectoryError(estimate, positions, AlignMode::kSe2, 0.05, alignment);
-    if (ate.ok()) {
-      out = *ate;
-      used = "position";
-    }
-  }
-  if (reference != nullptr) *reference = used;
-  return out;
+  const bool use_positions = truth.empty();
+  if (reference != nullptr) reference->clear();
+  if (use_positions && positions.empty()) return std::nullopt;
+  auto ate = AbsoluteTrajectoryError(
+      estimate, use_positions ? positions : truth, LogAteOptions(use_positions), alignment);
+  if (!ate.ok()) return std::nullopt;
+  if (reference != nullptr) *reference = use_positions ? "position" : "truth";
+  return std::move(ate).value();
 }
 
 namespace {

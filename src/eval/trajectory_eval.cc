@@ -52,20 +52,38 @@ bool IsPlanar(const std::vector<TimedPose>& poses) {
   });
 }
 
+bool IsPositionReference(const std::vector<TimedPose>& poses) {
+  return !poses.empty() && std::all_of(poses.begin(), poses.end(), [](const TimedPose& x) {
+    return x.rotation.x() == 0 && x.rotation.y() == 0 && x.rotation.z() == 0;
+  });
+}
+
 Result<TrajectoryEvaluation> EvaluateTrajectory(const std::vector<TimedPose>& estimate,
                                                 const std::vector<TimedPose>& truth,
                                                 const TrajectoryEvalOptions& options) {
   TrajectoryEvaluation out;
   out.align = options.align.value_or(IsPlanar(estimate) && IsPlanar(truth) ? AlignMode::kSe2
                                                                            : AlignMode::kSe3);
+  out.position_reference = IsPositionReference(truth);
+  AteOptions ate_options;
+  ate_options.align = out.align;
+  ate_options.pairing = options.pairing;
+  if (options.reject_mad_k.has_value() || out.position_reference) {
+    RejectionOptions rejection;
+    rejection.k = options.reject_mad_k.value_or(rejection.k);
+    if (!(rejection.k >= 0.0)) {
+      return Status::InvalidArgument("blunder rejection: k must be >= 0 (0: off)");
+    }
+    if (rejection.k > 0.0) ate_options.rejection = rejection;
+  }
   Alignment alignment;
-  auto ate = AbsoluteTrajectoryError(
-      Positions(estimate), Positions(truth), out.align, options.max_dt_s, &alignment);
+  auto ate =
+      AbsoluteTrajectoryError(Positions(estimate), Positions(truth), ate_options, &alignment);
   if (!ate.ok()) return ate.status();
-  out.ate = *ate;
+  out.ate = std::move(ate).value();
   out.scale = alignment.scale;
   out.rpe_delta = options.rpe_delta;
-  auto rpe = RelativePoseError(estimate, truth, options.rpe_delta, options.max_dt_s);
+  auto rpe = RelativePoseError(estimate, truth, options.rpe_delta, options.pairing);
   if (rpe.ok()) {
     out.rpe = *rpe;
   } else {
@@ -78,6 +96,7 @@ std::string TrajectoryEvaluation::ToJson() const {
   nlohmann::json j;
   j["align"] = ToString(align);
   j["scale"] = scale;
+  j["reference"] = position_reference ? "position" : "pose";
   j["ate"] = nlohmann::json::parse(ate.ToJson());
   j["ate_rmse"] = ate.rmse;
   if (rpe) {

@@ -365,7 +365,6 @@ Result<std::optional<SvgPlot>> PositionErrorPlot(const std::string& dir,
   if (!truth.ok()) return truth.status();
   if (truth->empty()) return std::optional<SvgPlot>();
   const double t0 = truth->front().time_s;
-  const double max_dt = reference == "position" ? 0.05 : 1e-6;  // As AteAgainstLog.
   SvgPlot::Options o;
   o.title = "Position error after SE2 alignment, against " +
             std::string(reference == "position" ? "GPS" : "the ground truth");
@@ -378,8 +377,10 @@ Result<std::optional<SvgPlot>> PositionErrorPlot(const std::string& dir,
   for (const auto& e : Estimates(kind)) {
     auto estimate = ReadTumFile(dir + "/" + e.file);
     if (!estimate.ok()) return estimate.status();
-    auto errors =
-        PositionErrorOverTime(Positions(*estimate), Positions(*truth), AlignMode::kSe2, max_dt);
+    auto errors = PositionErrorOverTime(Positions(*estimate),
+                                        Positions(*truth),
+                                        AlignMode::kSe2,
+                                        PairingOptions());  // The pairing of every ATE.
     if (!errors.ok()) continue;  // No estimate close in time to the truth.
     std::vector<Eigen::Vector2d> points;
     points.reserve(errors->size());

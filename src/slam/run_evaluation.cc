@@ -55,11 +55,11 @@ void MappedLandmarks(const OnlineSlam& slam,
   }
 }
 
-nlohmann::json StatsJson(const std::optional<ErrorStats>& stats) {
+nlohmann::json StatsJson(const std::optional<AteStats>& stats) {
   return stats ? nlohmann::json::parse(stats->ToJson()) : nlohmann::json();
 }
 
-nlohmann::json RmseJson(const std::optional<ErrorStats>& stats) {
+nlohmann::json RmseJson(const std::optional<AteStats>& stats) {
   return stats ? nlohmann::json(stats->rmse) : nlohmann::json();
 }
 

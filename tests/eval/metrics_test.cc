@@ -10,6 +10,15 @@
 namespace fullslam {
 namespace {
 
+// The ATE options of `mode`, pairing only samples within `max_dt` (no
+// interpolation).
+AteOptions Exact(AlignMode mode, double max_dt) {
+  AteOptions o;
+  o.align = mode;
+  o.pairing = {max_dt, 0.0};
+  return o;
+}
+
 std::vector<Eigen::Vector3d> Points(int n, bool planar) {
   testing::TestRng rng(5);
   std::vector<Eigen::Vector3d> p;
@@ -56,7 +65,7 @@ TEST(Ate, OfATrajectoryAgainstItselfIsZero) {
   std::vector<TimedPosition> traj;
   const auto p = Points(20, true);
   for (std::size_t i = 0; i < p.size(); ++i) traj.push_back({static_cast<double>(i), p[i]});
-  auto ate = AbsoluteTrajectoryError(traj, traj, AlignMode::kSe2, 1e-9);
+  auto ate = AbsoluteTrajectoryError(traj, traj, Exact(AlignMode::kSe2, 1e-9));
   ASSERT_TRUE(ate.ok());
   EXPECT_NEAR(ate->rmse, 0.0, 1e-12);
   EXPECT_EQ(ate->count, 20u);
@@ -68,7 +77,7 @@ TEST(Ate, WithoutAlignmentIsTheRmsOfAConstantOffset) {
     a.push_back({1.0 * i, Eigen::Vector3d(i, 0, 0)});
     b.push_back({1.0 * i, Eigen::Vector3d(i, 0.5, 0)});
   }
-  auto ate = AbsoluteTrajectoryError(a, b, AlignMode::kNone, 1e-9);
+  auto ate = AbsoluteTrajectoryError(a, b, Exact(AlignMode::kNone, 1e-9));
   ASSERT_TRUE(ate.ok());
   EXPECT_NEAR(ate->rmse, 0.5, 1e-12);
   EXPECT_NEAR(ate->median, 0.5, 1e-12);
@@ -109,14 +118,14 @@ TEST(Rpe, OnAConstructedDriftHasTheKnownValue) {
     y += 1.1 * std::sin(yaw);
     yaw += 0.01;
   }
-  auto rpe = RelativePoseError(estimate, truth, 1, 1e-9);
+  auto rpe = RelativePoseError(estimate, truth, 1, PairingOptions{1e-9, 0.0});
   ASSERT_TRUE(rpe.ok()) << rpe.status().ToString();
   EXPECT_NEAR(rpe->rotation.mean, 0.01, 1e-12);
   EXPECT_NEAR(rpe->rotation.max, 0.01, 1e-12);
   EXPECT_NEAR(rpe->translation.mean, 0.1, 1e-12);
   EXPECT_EQ(rpe->translation.count, 49u);
   // Against itself: zero.
-  auto self = RelativePoseError(truth, truth, 5, 1e-9);
+  auto self = RelativePoseError(truth, truth, 5, PairingOptions{1e-9, 0.0});
   ASSERT_TRUE(self.ok());
   EXPECT_NEAR(self->translation.max, 0.0, 1e-12);
 }
@@ -184,20 +193,20 @@ TEST(Align, DegenerateInputsAreErrorsNeverNonFiniteFigures) {
     est.push_back({static_cast<double>(i), still[i]});
     gt.push_back({static_cast<double>(i), moving[i]});
   }
-  EXPECT_FALSE(AbsoluteTrajectoryError(est, gt, AlignMode::kSim3, 0.01).ok());
+  EXPECT_FALSE(AbsoluteTrajectoryError(est, gt, Exact(AlignMode::kSim3, 0.01)).ok());
   est[1].position.y() = std::nan("");
-  EXPECT_FALSE(AbsoluteTrajectoryError(est, gt, AlignMode::kNone, 0.01).ok());
+  EXPECT_FALSE(AbsoluteTrajectoryError(est, gt, Exact(AlignMode::kNone, 0.01)).ok());
 }
 
 TEST(RelativePoseError, ADeltaLongerThanThePathAndNonFinitePosesAreErrors) {
   std::vector<TimedPose> poses;
   for (int i = 0; i < 3; ++i) poses.push_back(TimedPose2d(i, i, 0, 0));
-  auto long_delta = RelativePoseError(poses, poses, 3, 0.01);
+  auto long_delta = RelativePoseError(poses, poses, 3, PairingOptions{0.01, 0.0});
   ASSERT_FALSE(long_delta.ok());
   EXPECT_NE(long_delta.status().message().find("RPE needs more than 3"), std::string::npos);
   std::vector<TimedPose> broken = poses;
   broken[1].translation.x() = std::nan("");
-  EXPECT_FALSE(RelativePoseError(broken, poses, 1, 0.01).ok());
+  EXPECT_FALSE(RelativePoseError(broken, poses, 1, PairingOptions{0.01, 0.0}).ok());
 }
 
 }  // namespace

@@ -7,8 +7,10 @@
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
+#include <iomanip>
 #include <sstream>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <gmock/gmock.h>
@@ -24,6 +26,7 @@
 namespace {
 
 using ::testing::HasSubstr;
+using ::testing::Not;
 
 struct RunResult {
   int exit_code = -1;
@@ -410,6 +413,66 @@ TEST(RunCli, WritesBothEstimatesTheGraphAndASummary) {
   text << t.rdbuf();
   EXPECT_THAT(text.str(), HasSubstr("graph (full SLAM)"));
   EXPECT_THAT(text.str(), HasSubstr("odometry only"));
+}
+
+// sim_uniform.log with its TRUTH poses turned into GPS-like POSITION fixes
+// 0.1 s later (between two poses of the run, written before the next
+// motion), the 100th of them 137 m off.
+std::string GpsLog() {
+  std::ifstream in(std::string(FULLSLAM_SOURCE_DIR) + "/data/sim_uniform.log");
+  std::ostringstream out, fix;
+  out << std::setprecision(17);
+  std::string line;
+  int fixes = 0;
+  while (std::getline(in, line)) {
+    std::istringstream fields(line);
+    std::string tag;
+    double t = 0, x = 0, y = 0;
+    fields >> tag;
+    if (tag == "ODOM") out << std::exchange(fix, std::ostringstream()).str();
+    if (tag == "TRUTH" && fields >> t >> x >> y) {
+      if (++fixes == 100) x += 137.0;
+      fix << std::setprecision(17) << "POSITION " << t + 0.1 << ' ' << x << ' ' << y << '\n';
+    } else {
+      out << line << '\n';
+    }
+  }
+  out << fix.str();
+  return WriteFile("gps.log", out.str());
+}
+
+// `run`'s summary and `eval` of its trajectories pair, reject and score alike.
+TEST(RunCli, EvalOfTheTrajectoriesGivesTheSummaryFiguresAgainstGps) {
+  const std::string dir = TempPath("run_gps");
+  RunResult r = RunCli("run " + GpsLog() + " -o " + dir + " --association jcbb -q");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("ATE vs position"));
+  EXPECT_THAT(r.output, HasSubstr("robust"));
+  const nlohmann::json j = ReadJsonFile(dir + "/summary.json");
+  const nlohmann::json& graph = j["graph"]["ate"];
+  EXPECT_EQ(graph["count"].get<int>(), 500);  // The fix after the last pose is left out.
+  EXPECT_EQ(graph["unpaired"].get<int>(), 1);
+  ASSERT_TRUE(graph["robust"].is_object());
+  EXPECT_EQ(graph["robust"]["rejected"].get<int>(), 1);
+  EXPECT_GT(graph["rmse"].get<double>(), 5.0);            // 137 m / √500.
+  EXPECT_LT(graph["robust"]["rmse"].get<double>(), 0.2);  // Back to the graph's error.
+  r = RunCli("eval " + dir + "/graph_trajectory.tum " + dir + "/truth.tum -q --json " + dir +
+             "/eval.json");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  nlohmann::json e = ReadJsonFile(dir + "/eval.json");
+  EXPECT_EQ(e["reference"], "position");
+  EXPECT_EQ(e["ate"], graph);
+  r = RunCli("eval " + dir + "/ekf_trajectory.tum " + dir + "/truth.tum -q --json " + dir +
+             "/eval.json");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_EQ(ReadJsonFile(dir + "/eval.json")["ate"], j["ekf"]["ate_all_poses"]);
+  r = RunCli("eval " + dir + "/graph_trajectory.tum " + dir + "/truth.tum --reject-mad 0 --json " +
+             dir + "/eval.json");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_THAT(r.output, Not(HasSubstr("ATE robust")));
+  e = ReadJsonFile(dir + "/eval.json");
+  EXPECT_TRUE(e["ate"]["robust"].is_null());
+  EXPECT_EQ(e["ate_rmse"], graph["rmse"]);
 }
 
 // Raw scans all the way: simulate laser scans, extract trees, run the pipeline.

@@ -347,6 +347,13 @@ void PrintSummary(const Console& console,
   auto show = [](const std::optional<ErrorStats>& a) {
     return a ? std::to_string(a->rmse) : std::string("n/a");
   };
+  // The plain RMSE, and against GPS the robust one beside (metrics.h).
+  auto show_ate = [](const std::optional<AteStats>& a) {
+    if (!a) return std::string("n/a");
+    if (!a->robust) return std::to_string(a->rmse);
+    return std::to_string(a->rmse) + " (robust " + std::to_string(a->robust->kept.rmse) + ", " +
+           std::to_string(a->robust->rejected) + " of " + std::to_string(a->count) + " rejected)";
+  };
   const auto& last = slam.solves().back();
   console.Result(
       "run (%s, solve every %d): %d steps, %zu scans in %.3f s (%.0fx real time); "
@@ -364,9 +371,9 @@ void PrintSummary(const Console& console,
       last.summary.time_s,
       last.poses,
       e.ate_reference.empty() ? "nothing" : e.ate_reference.c_str(),
-      show(e.graph_ate).c_str(),
-      show(e.ekf_ate).c_str(),
-      show(e.odometry_ate).c_str(),
+      show_ate(e.graph_ate).c_str(),
+      show_ate(e.ekf_ate).c_str(),
+      show_ate(e.odometry_ate).c_str(),
       slam.GraphLandmarks().size(),
       slam.frontend().num_confirmed(),
       show(e.graph_map.by_identity).c_str(),

@@ -2,8 +2,10 @@
 
 #include <sys/stat.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <cstring>
+#include <variant>
 
 #include "fullslam/cli.h"
 #include "fullslam/eval/trajectory_file.h"
@@ -84,7 +86,7 @@ TimedPose ToTimedPose(double time_s, const Pose2& pose) {
 }
 
 std::vector<TimedPose> ReferencePoses(const SensorLog& log) {
-  std::vector<TimedPose> truth;
+  std::vector<TimedPose> truth, positions;
   for (const auto& r : log.records) {
     if (const auto* t = std::get_if<TruthRecord>(&r)) {
       truth.push_back(ToTimedPose(t->time_s, t->pose));
@@ -92,10 +94,11 @@ std::vector<TimedPose> ReferencePoses(const SensorLog& log) {
       TimedPose p;  // A position without heading: the identity rotation.
       p.time_s = g->time_s;
       p.translation = Eigen::Vector3d(g->position.x(), g->position.y(), 0);
-      truth.push_back(p);
+      positions.push_back(p);
     }
   }
-  return truth;
+  // The reference AteAgainstLog scores against: TRUTH where the log has it.
+  return truth.empty() ? positions : truth;
 }
 
 Status CheckHasObservations(const SensorLog& log, const std::string& path) {
@@ -111,6 +114,11 @@ Status WriteTruth(const SensorLog& log, OutputFolder* out) {
   if (!truth.empty()) {
     auto file = out->Open("truth.tum");
     if (!file.ok()) return file.status();
+    const bool poses = std::any_of(log.records.begin(), log.records.end(), [](const auto& r) {
+      return std::holds_alternative<TruthRecord>(r);
+    });
+    *file.value() << "# timestamp tx ty tz qx qy qz qw ("
+                  << (poses ? "TRUTH poses" : "POSITION records: no heading") << ")\n";
     WriteTum(truth, *file.value());
   }
   if (!log.landmarks.empty()) {
@@ -152,13 +160,7 @@ nlohmann::json EkfSummary(const EkfFrontEnd& frontend, const RunMetrics& metrics
   nlohmann::json j;
   j["ate_rmse"] = metrics.ate ? nlohmann::json(metrics.ate->rmse) : nlohmann::json();
   j["ate_reference"] = metrics.ate_reference;
-  if (metrics.ate) {
-    j["ate"] = {{"rmse", metrics.ate->rmse},
-                {"mean", metrics.ate->mean},
-                {"median", metrics.ate->median},
-                {"max", metrics.ate->max},
-                {"count", metrics.ate->count}};
-  }
+  if (metrics.ate) j["ate"] = nlohmann::json::parse(metrics.ate->ToJson());
   j["landmarks"] = frontend.num_confirmed();
   j["landmarks_tentative"] =
       static_cast<int>(frontend.landmarks().size()) - frontend.num_confirmed();

@@ -2,7 +2,8 @@
 //
 // How well a front-end run did, against the log's truth where it has some:
 //  - ATE of the filter's trajectory (SE2-aligned) against TRUTH poses, or
-//    against POSITION records (GPS) when there is no TRUTH;
+//    against POSITION records (GPS, with blunders rejected beside the plain
+//    figures) when there is no TRUTH;
 //  - NEES of the robot pose at every TRUTH time (3 dof; no alignment: the
 //    filter starts at the log's START, the truth's frame) and of each final
 //    confirmed landmark with a true position (2 dof);
@@ -29,7 +30,7 @@
 namespace fullslam {
 
 struct RunMetrics {
-  std::optional<ErrorStats> ate;                     // [m]
+  std::optional<AteStats> ate;                       // [m]
   std::string ate_reference;                         // "truth", "position" or "".
   std::vector<std::pair<double, double>> nees_pose;  // (time, NEES).
   std::optional<double> nees_pose_mean;
@@ -44,14 +45,21 @@ struct RunMetrics {
 
 RunMetrics EvaluateRun(const EkfFrontEnd& frontend, const SensorLog& log);
 
-// ATE (SE2-aligned) of `estimate` against the log's TRUTH poses (times
-// matched to 1 µs), or against its POSITION records (GPS; 50 ms) when it has
-// no truth; `reference` gets "truth", "position" or "". The one definition
-// the EKF, the graph and dead reckoning are all measured with.
-std::optional<ErrorStats> AteAgainstLog(const std::vector<TimedPosition>& estimate,
-                                        const SensorLog& log,
-                                        std::string* reference = nullptr,
-                                        Alignment* alignment = nullptr);
+// How a log's reference scores a trajectory: SE2 alignment, the default
+// pairing (PairingOptions: the same rule and tolerances as `fullslam eval`),
+// and against a position reference (GPS) the default blunder rejection
+// (RejectionOptions) beside the plain figures.
+AteOptions LogAteOptions(bool position_reference);
+
+// ATE of `estimate` against the log's TRUTH poses, or against its POSITION
+// records (GPS, with the robust figures) when it has no truth, under
+// LogAteOptions; `reference` gets "truth", "position" or "" (none, or no
+// pair). The one definition the EKF, the graph and dead reckoning are all
+// measured with.
+std::optional<AteStats> AteAgainstLog(const std::vector<TimedPosition>& estimate,
+                                      const SensorLog& log,
+                                      std::string* reference = nullptr,
+                                      Alignment* alignment = nullptr);
 
 // Map error of landmarks whose true id is known: ‖A(l) − l_true‖ over
 // `landmarks` (true id → estimate) that the log has a true position for. A

@@ -2,11 +2,13 @@
 //
 // How well an online run (online_slam.h) did against its log's truth, the
 // figures `fullslam run` reports:
-//  - ATE (SE2-aligned, eval/run_metrics.h's AteAgainstLog) of the graph,
-//    the EKF and dead reckoning, all three at the graph's pose times (one per
-//    scan), so that each is paired with the same reference samples (the EKF
-//    and dead reckoning also have a pose per motion record: Victoria Park has
-//    10 per scan, which would pair them with GPS fixes the graph never sees);
+//  - ATE (SE2-aligned, eval/run_metrics.h's AteAgainstLog: the pairing rule
+//    of `fullslam eval`, and against GPS the robust figures beside) of the
+//    graph, the EKF and dead reckoning, all three sampled at the graph's pose
+//    times (one per scan), so that each is paired with the same reference
+//    samples (the EKF and dead reckoning also have a pose per motion record:
+//    Victoria Park has 10 per scan, which would pair them with GPS fixes the
+//    graph never sees);
 //  - the map error of the graph's and the EKF's (confirmed) landmarks, by
 //    identity and over every mapped landmark (EvaluateMap), after each
 //    trajectory's alignment where both trajectories aligned, else after the
@@ -30,7 +32,7 @@ namespace fullslam {
 struct OnlineRunEvaluation {
   std::string ate_reference;  // "truth", "position" or "" (none).
   // At the graph's pose times.
-  std::optional<ErrorStats> graph_ate, ekf_ate, odometry_ate;
+  std::optional<AteStats> graph_ate, ekf_ate, odometry_ate;
   // Whether the maps were scored after the trajectories' alignments ("map_alignment":
   // "trajectory") or their own ("landmarks").
   bool trajectory_aligned = false;
@@ -40,7 +42,8 @@ struct OnlineRunEvaluation {
   // {"ate_reference", "map_alignment",
   //  "graph": {"ate_rmse", "ate", "map_error", "map_error_all"},
   //  "ekf": {"ate_rmse", "ate", "ate_all_poses", "map_error", "map_error_all"},
-  //  "odometry": {"ate_rmse", "ate"}}; a missing figure is null.
+  //  "odometry": {"ate_rmse", "ate"}}; a missing figure is null. Each "ate"
+  //  is AteStats::ToJson (its "robust" block null against TRUTH poses).
   std::string ToJson() const;
 };
 
