@@ -177,8 +177,8 @@ Status OnlineSlam::SolveNow() {
   record.poses = static_cast<std::size_t>(current_pose_) + 1;
   // Back-end association on every association_every-th solve and on the
   // final ones (Finish sets finished_ first).
-  const bool due = finished_ || (solves_.size() + 1) % static_cast<std::size_t>(
-                                                         options_.association_every) == 0;
+  const bool due =
+      finished_ || (solves_.size() + 1) % static_cast<std::size_t>(options_.association_every) == 0;
   if (options_.merge.enabled && due) {
     // A failed pass changes nothing; its summary says why.
     auto pass = mapper_.MergeLandmarks();

@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include "fullslam/eval/association_score.h"
 #include "fullslam/eval/run_metrics.h"
 #include "fullslam/sim/simulator.h"
 
@@ -100,6 +101,54 @@ TEST(OnlineSlam, MergingFindsTheLandmarksTheFrontEndMappedTwice) {
   EXPECT_FALSE(bad.Validate().ok());
   bad = options;
   bad.merge.significance = 0.0;
+  EXPECT_FALSE(bad.Validate().ok());
+}
+
+TEST(OnlineSlam, GraphAssignmentsFollowMergesAndReassociation) {
+  const SensorLog log = Simulate(500, 11);
+  const SensorLog twice = Relabelled(log, log.records.size() / 2);
+  OnlineSlam::Options options;
+  options.frontend.association = AssociationMethod::kKnown;
+  options.solve_every = 50;
+  options.association_every = 2;
+  options.merge.enabled = true;
+  options.reassociation.enabled = true;
+  options.landmark_robust.kernel = RobustKernel::kCauchy;
+  options.landmark_robust.scale = 2.0;
+  OnlineSlam slam(twice, options);
+  ASSERT_TRUE(slam.Run(twice).ok());
+  std::size_t observations = 0;
+  for (const auto& r : twice.records) {
+    if (const auto* scan = std::get_if<ScanRecord>(&r)) observations += scan->observations.size();
+  }
+  const auto assignments = slam.GraphAssignments();
+  ASSERT_EQ(assignments.size(), observations);
+  const auto map = slam.GraphLandmarks();
+  std::vector<AssignedObservation> graph;
+  for (const auto& a : assignments) {
+    if (a.landmark) {
+      EXPECT_EQ(map.count(*a.landmark), 1u) << *a.landmark;
+    }
+    AssignedObservation o;
+    // The relabelled half is the same landmark: score against the real ids.
+    o.true_id = a.true_id >= 1000 ? a.true_id - 1000 : a.true_id;
+    if (a.landmark) o.landmark = *a.landmark;
+    graph.push_back(o);
+  }
+  std::vector<AssignedObservation> ekf = FrontEndAssignments(slam.frontend());
+  for (auto& o : ekf) o.true_id = o.true_id >= 1000 ? o.true_id - 1000 : o.true_id;
+  const auto g = ScoreAssociation(graph), e = ScoreAssociation(ekf);
+  ASSERT_TRUE(g && e);
+  EXPECT_GT(g->recall, e->recall);  // The copies merged…
+  EXPECT_LT(g->landmarks, e->landmarks);
+  EXPECT_GE(g->precision, e->precision - 1e-9);
+  // Passes ran on every second periodic solve and on the final ones only.
+  std::size_t passes = 0;
+  for (const auto& s : slam.solves()) passes += s.merge.landmarks > 0 ? 1 : 0;
+  EXPECT_LT(passes, slam.solves().size());
+  EXPECT_EQ(slam.reassociation().passes().size(), passes);
+  OnlineSlam::Options bad = options;
+  bad.association_every = 0;
   EXPECT_FALSE(bad.Validate().ok());
 }
 

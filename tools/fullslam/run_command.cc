@@ -126,7 +126,8 @@ Result<OnlineSlam::Options> SlamOptions(const RunArgs& args) {
   options.reassociation.gating_radius = args.reassociate_radius;
   options.reassociation.gates = options.frontend.gates;  // One set of gates for both.
   options.reassociation.visibility.enabled = args.visibility_range > 0;
-  options.reassociation.visibility.max_range = args.visibility_range > 0 ? args.visibility_range : 1.0;
+  options.reassociation.visibility.max_range =
+      args.visibility_range > 0 ? args.visibility_range : 1.0;
   options.reassociation.visibility.field_of_view = args.visibility_fov_deg * kPi / 180.0;
   options.reassociation.visibility.detection_probability = args.detection_probability;
   if (Status s = options.Validate(); !s.ok()) return s;

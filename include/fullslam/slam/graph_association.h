@@ -73,7 +73,7 @@ class SightingReassociation {
     // The visibility test (negative information); off by default.
     struct Visibility {
       bool enabled = false;
-      double max_range = 15.0;           // The sensor's [m].
+      double max_range = 15.0;                   // The sensor's [m].
       double field_of_view = 6.283185307179586;  // Full width [rad], centred ahead.
       double detection_probability = 0.9;        // Of a visible landmark.
       double significance = 0.05;
