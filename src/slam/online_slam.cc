@@ -35,6 +35,13 @@ Mapper::Options MapperOptions(const OnlineSlam::Options& options) {
   return m;
 }
 
+// The increment of one motion record (ODOM or VEL), for dead reckoning.
+Pose2 LastIncrement(const LogRecord& record) {
+  MotionAccumulator one;
+  one.Add(record);
+  return one.increment();
+}
+
 TimedPose ToTimedPose(double time_s, const Pose2& pose) {
   return TimedPose2d(time_s, pose.x(), pose.y(), pose.theta());
 }
@@ -57,62 +64,32 @@ OnlineSlam::OnlineSlam(const SensorLog& log, Options options)
 Status OnlineSlam::Process(const LogRecord& record) {
   if (finished_) return Status::InvalidArgument("OnlineSlam::Process after Finish");
   if (Status s = frontend_.Process(record); !s.ok()) return s;
-  if (const auto* o = std::get_if<OdometryRecord>(&record)) {
-    return AddMotion(o->time_s, o->increment, o->covariance);
-  }
-  if (const auto* v = std::get_if<VelocityRecord>(&record)) {
-    Eigen::Matrix<double, 3, 2> J;
-    const Pose2 increment = UnicycleIncrement(v->v, v->omega, v->dt_s, &J);
-    const Eigen::Matrix3d covariance =
-        J * Eigen::Vector2d(v->var_v, v->var_omega).asDiagonal() * J.transpose();
-    return AddMotion(v->time_s, increment, covariance);
+  if (motion_.Add(record)) {
+    dead_reckoning_motion_ = dead_reckoning_motion_ * LastIncrement(record);
+    return options_.pose_per_motion ? FlushMotion() : Status::Ok();
   }
   if (const auto* scan = std::get_if<ScanRecord>(&record)) {
     // The pose is the robot's at the scan (logs whose odometry and scans are
     // not stamped together, e.g. CARMEN's, stamp it with the scan's time).
-    if (motion_pending_) pending_time_s_ = std::max(pending_time_s_, scan->time_s);
+    if (motion_.pending()) motion_.set_time_s(std::max(motion_.time_s(), scan->time_s));
     if (Status s = FlushMotion(); !s.ok()) return s;
     return AddScanFactors(*scan);
   }
   return Status::Ok();
 }
 
-Status OnlineSlam::AddMotion(double time_s,
-                             const Pose2& increment,
-                             const Eigen::Matrix3d& covariance) {
-  if (!motion_pending_) {
-    pending_increment_ = increment;
-    pending_covariance_ = covariance;
-  } else {
-    // Σ ← J_a Σ J_aᵀ + J_b Σ_b J_bᵀ for the composition a ⊕ b.
-    Pose2::Jacobian J_a, J_b;
-    pending_increment_ = pending_increment_.Compose(increment, &J_a, &J_b);
-    pending_covariance_ =
-        J_a * pending_covariance_ * J_a.transpose() + J_b * covariance * J_b.transpose();
-  }
-  motion_pending_ = true;
-  pending_time_s_ = time_s;
-  dead_reckoning_motion_ = dead_reckoning_motion_ * increment;
-  return options_.pose_per_motion ? FlushMotion() : Status::Ok();
-}
-
 Status OnlineSlam::FlushMotion() {
-  if (!motion_pending_) return Status::Ok();
+  if (!motion_.pending()) return Status::Ok();
   if (options_.solve_every > 0 && steps_since_solve_ >= options_.solve_every) {
     if (Status s = SolveNow(); !s.ok()) return s;
   }
-  // A motion with (near) zero variance, e.g. standing still with a
-  // variance-free model, would give an infinite information: floor it as
-  // the log-to-graph conversion does.
-  const Eigen::Matrix3d information =
-      (pending_covariance_ + 1e-12 * Eigen::Matrix3d::Identity()).inverse();
   const Key next = current_pose_ + 1;
-  auto added = mapper_.AddOdometry(current_pose_, next, pending_increment_, information);
+  auto added = mapper_.AddOdometry(current_pose_, next, motion_.increment(), motion_.Information());
   if (!added.ok()) return added.status();
   current_pose_ = next;
-  pose_times_.push_back(pending_time_s_);
+  pose_times_.push_back(motion_.time_s());
   dead_reckoning_.push_back(dead_reckoning_motion_);
-  motion_pending_ = false;
+  motion_.Clear();
   ++steps_since_solve_;
   return Status::Ok();
 }

@@ -54,6 +54,7 @@
 #include "fullslam/frontend/ekf_frontend.h"
 #include "fullslam/io/sensor_log.h"
 #include "fullslam/slam/graph_association.h"
+#include "fullslam/slam/motion_accumulator.h"
 
 namespace fullslam {
 
@@ -155,7 +156,6 @@ class OnlineSlam {
     std::optional<double> descriptor;
   };
 
-  Status AddMotion(double time_s, const Pose2& increment, const Eigen::Matrix3d& covariance);
   // Adds the composed motion since the last pose as a new pose, if any.
   Status FlushMotion();
   Status AddScanFactors(const ScanRecord& scan);
@@ -171,11 +171,8 @@ class OnlineSlam {
   Key landmark_offset_ = 10;
   Key current_pose_ = 0;
   int steps_since_solve_ = 0;
-  // Motion since the newest pose, composed: increment, covariance, time.
-  bool motion_pending_ = false;
-  Pose2 pending_increment_;
-  Eigen::Matrix3d pending_covariance_ = Eigen::Matrix3d::Zero();
-  double pending_time_s_ = 0.0;
+  // Motion since the newest pose, composed (src/slam/motion_accumulator.h).
+  MotionAccumulator motion_;
   std::vector<double> pose_times_;
   std::vector<Pose2> dead_reckoning_;  // Per pose.
   Pose2 dead_reckoning_motion_;        // After every motion record.
