@@ -84,12 +84,14 @@ fullslam_add_module(backend
   SOURCES src/backend/optimizer.cc src/backend/initialization.cc src/backend/mapper.cc
           src/backend/solve.cc src/backend/outliers.cc src/backend/chordal.cc src/backend/cost_functions.cc
           src/backend/manifolds.cc src/backend/selected_inverse.cc src/backend/problem.cc
-          src/backend/landmark_merge.cc
+          src/backend/landmark_merge.cc src/backend/noise_calibration.cc
+          src/backend/variance_components.cc
   DEPS fullslam::graph
   PRIVATE_DEPS Ceres::ceres nlohmann_json::nlohmann_json Boost::headers)
 
 fullslam_add_module(slam
   SOURCES src/slam/online_slam.cc src/slam/run_evaluation.cc src/slam/consistency.cc
+          src/slam/log_noise.cc
   DEPS fullslam::frontend fullslam::backend fullslam::eval fullslam::sim
   PRIVATE_DEPS nlohmann_json::nlohmann_json)
 

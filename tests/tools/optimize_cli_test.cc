@@ -9,6 +9,7 @@
 #include <fstream>
 #include <sstream>
 #include <string>
+#include <variant>
 #include <vector>
 
 #include <gmock/gmock.h>
@@ -453,6 +454,88 @@ TEST(ExtractCli, SimulatedScansToExtractedTreesToTheOnlinePipeline) {
   EXPECT_THAT(r.output, HasSubstr("raw LASER scans and no observations; extract landmarks"));
   r = RunCli("ekf " + raw + " -o " + TempPath("ekf_raw"));
   EXPECT_THAT(r.output, HasSubstr("fullslam extract"));
+}
+
+// A simulated log whose true noise is twice what it states.
+std::string MisstatedLog() {
+  const std::string truth = TempPath("calib_true.log"), log = TempPath("calib_half.log");
+  const RunResult r = RunCli(
+      "simulate --world uniform --steps 300 --seed 6 --odom-xy-sigma 0.04 --odom-theta-sigma 0.01 "
+      "--range-sigma 0.2 --bearing-sigma 0.02 -o " +
+      truth);
+  EXPECT_EQ(r.exit_code, 0) << r.output;
+  auto read = fullslam::ReadSensorLogFile(truth);
+  EXPECT_TRUE(read.ok());
+  for (auto& record : read->records) {
+    if (auto* odom = std::get_if<fullslam::OdometryRecord>(&record)) odom->covariance /= 4.0;
+    if (auto* scan = std::get_if<fullslam::ScanRecord>(&record)) {
+      scan->var_range /= 4.0;
+      scan->var_bearing /= 4.0;
+    }
+  }
+  EXPECT_TRUE(fullslam::WriteSensorLogFile(*read, log).ok());
+  return log;
+}
+
+TEST(RunCli, CalibrateNoiseReportsEachChannelAndRunsAgainWithIt) {
+  const std::string log = MisstatedLog(), dir = TempPath("run_calib");
+  const std::string calibrated = TempPath("calibrated.log");
+  std::remove(calibrated.c_str());
+  RunResult r = RunCli("run " + log + " -o " + dir +
+                       " --association known --calibrate-noise --calibrated-log " + calibrated);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("noise calibration:"));
+  EXPECT_THAT(r.output, HasSubstr("running again with the calibrated noise"));
+  EXPECT_THAT(r.output, HasSubstr("(no factors for odometry, velocity_v, velocity_omega)"));
+  const nlohmann::json j = ReadJsonFile(dir + "/summary.json");
+  ASSERT_TRUE(j.contains("calibration"));
+  EXPECT_TRUE(j["config"]["calibrate_noise"].get<bool>());
+  const auto& c = j["calibration"];
+  for (const char* channel : {"odometry_x", "odometry_y", "odometry_theta", "range", "bearing"}) {
+    const auto& e = c["channels"][channel];
+    ASSERT_TRUE(e["estimable"].get<bool>()) << channel;
+    EXPECT_LE(e["scale_ci"][0].get<double>(), 2.0) << channel;
+    EXPECT_GE(e["scale_ci"][1].get<double>(), 2.0) << channel;
+    EXPECT_GT(e["dof"].get<double>(), 0.0) << channel;
+  }
+  EXPECT_FALSE(c["channels"]["velocity_omega"]["estimable"].get<bool>());
+  EXPECT_TRUE(c["channels"]["velocity_omega"]["scale"].is_null());
+  EXPECT_GT(c["before"]["nis_mean"].get<double>(), 5.0);
+  EXPECT_GT(c["after"]["nis_mean"].get<double>(), 1.5);
+  EXPECT_LT(c["after"]["nis_mean"].get<double>(), 2.5);
+  EXPECT_GT(c["before"]["graph_chi2_per_dof"].get<double>(), 3.0);
+  EXPECT_NEAR(c["after"]["graph_chi2_per_dof"].get<double>(), 1.0, 0.1);
+  EXPECT_EQ(j["ekf"]["nis_mean"].get<double>(), c["after"]["nis_mean"].get<double>());
+  // The calibrated log states the noise the calibration found.
+  auto written = fullslam::ReadSensorLogFile(calibrated);
+  ASSERT_TRUE(written.ok()) << written.status().ToString();
+  const double range_scale = c["channels"]["range"]["scale"].get<double>();
+  for (const auto& record : written->records) {
+    if (const auto* scan = std::get_if<fullslam::ScanRecord>(&record)) {
+      EXPECT_NEAR(scan->var_range, 0.01 * range_scale * range_scale, 1e-12);
+      break;
+    }
+  }
+  EXPECT_EQ(c["calibrated_log"].get<std::string>(), calibrated);
+}
+
+TEST(RunCli, CalibratedLogIsAnOutputLikeAnyOther) {
+  const std::string log = MisstatedLog(), dir = TempPath("run_calib_bad");
+  RunResult r = RunCli("run " + log + " -o " + dir + " --calibrate-noise --calibrated-log " + log);
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("--calibrated-log"));
+  EXPECT_THAT(r.output, HasSubstr("is the same file as the input"));
+  EXPECT_FALSE(Exists(dir + "/summary.json"));
+  r = RunCli("run " + log + " -o " + dir + " --calibrated-log " + TempPath("c.log"));
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("--calibrate-noise"));
+  r = RunCli("run " + log + " -o " + dir + " --calibrate-noise --calibrated-log " + dir +
+             "/summary.json");
+  EXPECT_NE(r.exit_code, 0) << r.output;
+  EXPECT_FALSE(Exists(dir + "/summary.json"));
+  r = RunCli("run " + log + " -o " + dir + " --calibrate-noise --calibration-confidence 1");
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("--calibration-confidence"));
 }
 
 TEST(RunCli, BadInputIsAClearErrorAndWritesNothing) {

@@ -20,6 +20,7 @@
 #include "fullslam/eval/trajectory_file.h"
 #include "fullslam/interrupt.h"
 #include "fullslam/io/graph_io.h"
+#include "fullslam/run_calibration.h"
 #include "fullslam/run_outputs.h"
 #include "fullslam/slam/online_slam.h"
 #include "fullslam/slam/run_evaluation.h"
@@ -44,6 +45,8 @@ struct RunArgs {
   double merge_significance = Mapper::MergeOptions().significance;
   double merge_radius = Mapper::MergeOptions().gating_radius;
   double merge_descriptor_tolerance = Mapper::MergeOptions().descriptor_tolerance;
+  // --calibrate-noise and its options (run_calibration.h).
+  CalibrationArgs calibration;
 };
 
 double Seconds(std::chrono::steady_clock::time_point since) {
@@ -389,6 +392,77 @@ double LogDuration(const SensorLog& log) {
   return log_end - log_start;
 }
 
+// What a run reports into: its arguments, start time and open outputs.
+struct RunContext {
+  const RunArgs& args;
+  std::chrono::steady_clock::time_point start;
+  OutputFolder* out;
+  std::vector<std::ostream*> files;  // In the order of kOutputs.
+};
+
+// The outputs of a finished run: files, summary.json (with the calibration
+// block when given), the commit and the result lines.
+int Report(const RunContext& context,
+           OnlineSlam* finished,
+           const SensorLog& log,
+           RunTotals totals,
+           RunCalibration* calibration) {
+  const RunArgs& args = context.args;
+  const std::vector<std::ostream*>& files = context.files;
+  const Console console("run", args.quiet);
+  OnlineSlam& slam = *finished;
+  for (const std::string& note : slam.frontend().notes()) console.Note(note);  // Per-scan limits.
+  const std::map<int, Eigen::Vector2d> graph_landmarks = slam.GraphLandmarks();
+  const std::vector<Eigen::MatrixXd> covariances =
+      LandmarkCovariances(args, graph_landmarks, &slam, &totals.covariance_s);
+  if (Status s = WriteEstimates(args, slam, graph_landmarks, covariances, files); !s.ok()) {
+    return console.Error(s);
+  }
+  const OnlineRunEvaluation evaluation = EvaluateOnlineRun(slam, log);
+  WriteNeesSeries(evaluation.ekf, *files[kSeries]);
+  for (const auto& s : slam.solves()) totals.solve_total_s += s.summary.time_s;
+  AddMergeTotals(slam, &totals);
+  totals.log_duration_s = LogDuration(log);
+  nlohmann::json j = Summary(args, slam, evaluation, totals);
+  j["config"]["calibrate_noise"] = calibration != nullptr;
+  if (calibration != nullptr) j["calibration"] = calibration->ToJson();
+  j["time_s"] = Seconds(context.start);
+  WriteJson(j, *files.back());
+  if (Status s = context.out->Commit(); !s.ok()) return console.Error(s);
+  if (calibration != nullptr) {
+    if (Status s = calibration->Commit(); !s.ok()) return console.Error(s);
+  }
+  PrintSummary(console, args, slam, evaluation, totals);
+  if (calibration != nullptr) calibration->Print(console);
+  return kExitOk;
+}
+
+// --calibrate-noise: calibrates from the first run's graph, runs again on
+// the calibrated log and reports that run.
+int RunCalibrated(const RunContext& context,
+                  const OnlineSlam::Options& options,
+                  const OnlineSlam& first,
+                  const SensorLog& log,
+                  double first_run_s,
+                  RunCalibration* calibration) {
+  const RunArgs& args = context.args;
+  const Console console("run", args.quiet);
+  console.Progress("calibrating the noise from the graph's residuals");
+  auto calibrated = calibration->Calibrate(first, log, options, first_run_s);
+  if (!calibrated.ok()) return console.Error(calibrated.status());
+  if (Interrupted()) return console.Error(Status::Cancelled("interrupted; no output written"));
+  console.Progress("running again with the calibrated noise");
+  OnlineSlam second(*calibrated, options);
+  RunTotals totals;
+  const auto run_start = std::chrono::steady_clock::now();
+  auto steps = Process(args, *calibrated, &second);
+  if (!steps.ok()) return console.Error(steps.status());
+  totals.steps = *steps;
+  totals.run_s = Seconds(run_start);
+  calibration->RecordAfter(second, *calibrated, totals.run_s);
+  return Report(context, &second, *calibrated, totals, calibration);
+}
+
 int RunOnline(const RunArgs& args) {
   const auto start = std::chrono::steady_clock::now();
   const Console console("run", args.quiet);
@@ -404,6 +478,8 @@ int RunOnline(const RunArgs& args) {
     if (!file.ok()) return console.Error(file.status());
     files.push_back(*file);
   }
+  RunCalibration calibration(args.calibration);
+  if (Status s = calibration.OpenOutput(args.log); !s.ok()) return console.ErrorOrUsage(s);
   auto log = ReadSensorLogFile(args.log);
   if (!log.ok()) return console.Error(log.status());
   if (Status s = CheckHasObservations(*log, args.log); !s.ok()) return console.Error(s);
@@ -415,25 +491,12 @@ int RunOnline(const RunArgs& args) {
   auto steps = Process(args, *log, &slam);
   if (!steps.ok()) return console.Error(steps.status());
   totals.steps = *steps;
-  for (const std::string& note : slam.frontend().notes()) console.Note(note);  // Per-scan limits.
   totals.run_s = Seconds(run_start);
-  const std::map<int, Eigen::Vector2d> graph_landmarks = slam.GraphLandmarks();
-  const std::vector<Eigen::MatrixXd> covariances =
-      LandmarkCovariances(args, graph_landmarks, &slam, &totals.covariance_s);
-  if (Status s = WriteEstimates(args, slam, graph_landmarks, covariances, files); !s.ok()) {
-    return console.Error(s);
+  const RunContext context{args, start, &out, files};
+  if (args.calibration.enabled) {
+    return RunCalibrated(context, *options, slam, *log, totals.run_s, &calibration);
   }
-  const OnlineRunEvaluation evaluation = EvaluateOnlineRun(slam, *log);
-  WriteNeesSeries(evaluation.ekf, *files[kSeries]);
-  for (const auto& s : slam.solves()) totals.solve_total_s += s.summary.time_s;
-  AddMergeTotals(slam, &totals);
-  totals.log_duration_s = LogDuration(*log);
-  nlohmann::json j = Summary(args, slam, evaluation, totals);
-  j["time_s"] = Seconds(start);
-  WriteJson(j, *files.back());
-  if (Status s = out.Commit(); !s.ok()) return console.Error(s);
-  PrintSummary(console, args, slam, evaluation, totals);
-  return kExitOk;
+  return Report(context, &slam, *log, totals, nullptr);
 }
 
 }  // namespace
@@ -482,6 +545,7 @@ void AddRunCommand(CLI::App* app, std::function<int()>* run) {
                   "Most difference of two landmarks' mean descriptors for them to merge")
       ->check(Above(0))
       ->capture_default_str();
+  AddCalibrationFlags(cmd, &args->calibration);
   AddQuietFlag(cmd, &args->quiet);
   cmd->callback([run, args] { *run = [args] { return RunOnline(*args); }; });
 }
