@@ -65,6 +65,7 @@ fullslam_add_module(ekf
   DEPS fullslam::geometry)
 fullslam_add_module(frontend
   SOURCES src/frontend/association.cc src/frontend/ekf_frontend.cc src/frontend/extraction.cc
+          src/frontend/scan_matching.cc
   DEPS fullslam::ekf fullslam::io
   PRIVATE_DEPS Boost::headers)
 # Evaluation sits above what it evaluates: run_metrics scores a front end's run.

@@ -54,12 +54,16 @@ std::vector<Eigen::Vector2d> ScanToPoints(const LaserScanRecord& scan,
 
 // How a MatchReference estimates its normals.
 struct ReferenceOptions {
-  // Neighbours within this radius [m] give a point its normal (PCA of the
-  // neighbourhood, refitted without neighbours farther than 3 RMS from the
-  // line, so that a corner's other wall does not tilt it).
+  // Neighbours within this radius [m] give a point its normal: the
+  // least-median-of-squares line through the point, then a PCA of the
+  // neighbours within 3 robust σ of it (three rounds), so that a corner's
+  // other wall does not tilt it.
   double normal_radius = 0.25;
-  int min_neighbours = 3;  // Points (the point included) on the fitted line.
-  // A normal is well defined when the neighbourhood is flat: the smaller
+  int min_neighbours = 3;  // Points (the point included) supporting the line.
+  // Share of the neighbourhood that must support the line (> 1/2: near a
+  // corner, where two walls share the neighbourhood, there is no normal).
+  double min_support = 2.0 / 3.0;
+  // A normal is well defined when the support is flat: the smaller
   // eigenvalue of its scatter over the larger below this.
   double max_flatness = 0.1;
   Status Validate() const;
@@ -102,6 +106,18 @@ class MatchReference {
   bool has_normal(std::size_t i) const { return has_normal_[i] != 0; }
   std::size_t num_normals() const { return num_normals_; }
   const Eigen::Vector2d& viewpoint(std::size_t i) const { return viewpoints_[i]; }
+  // Point i's line: through line_point(i) (the centroid of the neighbours
+  // that fitted it) with normal(i); its support, those neighbours, and the
+  // sum of their squared offsets along the line from line_point(i) (empty and
+  // 0 without a normal). The ICP covariance propagates the support's noise.
+  const Eigen::Vector2d& line_point(std::size_t i) const { return centroids_[i]; }
+  const std::uint32_t* support_begin(std::size_t i) const {
+    return support_.data() + support_start_[i];
+  }
+  const std::uint32_t* support_end(std::size_t i) const {
+    return support_.data() + support_start_[i + 1];
+  }
+  double support_spread(std::size_t i) const { return spreads_[i]; }
 
   // The index of the reference point nearest to p within max_distance, or
   // −1 when there is none (or p is not finite).
@@ -117,6 +133,11 @@ class MatchReference {
   void Build();
   void BuildGrid();
   void EstimateNormals();
+  bool FitOf(std::size_t self,
+             const std::vector<int>& members,
+             Eigen::Vector2d* normal,
+             Eigen::Vector2d* centroid,
+             std::vector<std::uint8_t>* keep) const;
   bool CellOf(const Eigen::Vector2d& p, long* cx, long* cy) const;
 
   ReferenceOptions options_;
@@ -126,6 +147,10 @@ class MatchReference {
   std::vector<Eigen::Vector2d> normals_;
   std::vector<std::uint8_t> has_normal_;
   std::size_t num_normals_ = 0;
+  std::vector<Eigen::Vector2d> centroids_;
+  std::vector<double> spreads_;
+  std::vector<std::uint32_t> support_start_;  // size() + 1 entries.
+  std::vector<std::uint32_t> support_;
   Eigen::Vector2d min_ = Eigen::Vector2d::Zero();
   Eigen::Vector2d max_ = Eigen::Vector2d::Zero();
   // Dense grid over the bounding box: cell (cx, cy) holds the points
@@ -169,6 +194,11 @@ struct IcpOptions {
   // false: the reference is noise-free (e.g. a map); only the current
   // scan's noise enters the covariance.
   bool reference_noise = true;
+  // Each pair's line: false, the nearest reference point's fitted line
+  // (through the centroid of its support: its offset averages the support's
+  // noise); true, the line through the nearest point itself with its normal
+  // (Censi's PL-ICP; the point's noise enters whole).
+  bool line_through_point = false;
   // After the Huber phase converges, pairs with a point-to-line distance
   // above inlier_gate standard deviations are dropped and the rest solved by
   // weighted least squares: the estimate the covariance describes.
