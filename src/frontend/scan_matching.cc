@@ -29,6 +29,8 @@ constexpr double kMaxNeighbourCells = 4.0e6;
 // model (incidence beyond ~77°): grazing points carry errors the range noise
 // does not describe.
 constexpr double kMinIncidence2 = 0.05;
+// Neighbours a normal is fitted from, at most.
+constexpr std::size_t kMaxNormalNeighbours = 32;
 
 std::string Number(double value) {
   char text[64];
@@ -365,6 +367,12 @@ Eigen::Vector2d LeastMedianNormal(const std::vector<Eigen::Vector2d>& points,
     for (int m : members) {
       scratch->push_back(std::abs(normal.dot(points[static_cast<std::size_t>(m)] - anchor)));
     }
+    // Only a candidate with more than half of its distances below the best
+    // median so far can beat it: count before selecting.
+    const double raw_best = best / 1.4826;
+    const auto below = static_cast<std::size_t>(std::count_if(
+        scratch->begin(), scratch->end(), [raw_best](double r) { return r < raw_best; }));
+    if (2 * below <= scratch->size()) continue;
     const double median = RobustScale(scratch);
     if (median < best) {
       best = median;
@@ -449,6 +457,24 @@ bool MatchReference::FitOf(std::size_t self,
   return true;
 }
 
+namespace {
+
+// At most kMaxNormalNeighbours of a dense neighbourhood (a local map of many
+// scans), evenly spread over it, the point itself among them: the fit's cost
+// stays bounded and its accuracy hardly changes.
+void ThinNeighbours(int self, std::vector<int>* members) {
+  if (members->size() <= kMaxNormalNeighbours) return;
+  const double stride = static_cast<double>(members->size()) / kMaxNormalNeighbours;
+  std::vector<int> thinned{self};
+  for (std::size_t k = 0; k < kMaxNormalNeighbours; ++k) {
+    const int m = (*members)[static_cast<std::size_t>(static_cast<double>(k) * stride)];
+    if (m != self) thinned.push_back(m);
+  }
+  members->swap(thinned);
+}
+
+}  // namespace
+
 void MatchReference::EstimateNormals() {
   std::vector<int> members;
   std::vector<std::uint8_t> keep;
@@ -458,6 +484,7 @@ void MatchReference::EstimateNormals() {
   support_.clear();
   for (std::size_t i = 0; i < points_.size(); ++i) {
     Within(points_[i], options_.normal_radius, &members);
+    ThinNeighbours(static_cast<int>(i), &members);
     Eigen::Vector2d normal, centroid;
     if (FitOf(i, members, &normal, &centroid, &keep)) {
       normals_[i] = normal;
@@ -594,7 +621,7 @@ bool WellConditioned(const Eigen::Matrix3d& H, double length) {
   const Eigen::Matrix3d Hs = scale.asDiagonal() * H * scale.asDiagonal();
   Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(Hs, Eigen::EigenvaluesOnly);
   if (eig.info() != Eigen::Success) return false;
-  const Eigen::Vector3d lambda = eig.eigenvalues();
+  const Eigen::Vector3d& lambda = eig.eigenvalues();
   return std::isfinite(lambda(2)) && lambda(2) > 0 && lambda(0) > 1e-10 * lambda(2);
 }
 
@@ -621,17 +648,17 @@ Eigen::Matrix3d ReferenceNoise(const MatchReference& reference,
   for (const Pair& pair : pairs) {
     const auto j = static_cast<std::size_t>(pair.ref);
     const Eigen::Vector2d& n = reference.normal(j);
-    const Eigen::Vector3d wJ = Weight(pair, options, false) * pair.J;
+    const Eigen::Vector3d wj = Weight(pair, options, false) * pair.J;
     auto add = [&](std::uint32_t l, double share) {
       const Eigen::Vector2d& p = reference.points()[l];
       if (G[l].isZero()) touched.push_back(l);
-      G[l] += share * Incidence(n, p - reference.viewpoint(l)) * wJ;
+      G[l] += share * Incidence(n, p - reference.viewpoint(l)) * wj;
     };
     if (options.line_through_point) {
       add(static_cast<std::uint32_t>(j), 1.0);
       continue;
     }
-    const double k = static_cast<double>(reference.support_end(j) - reference.support_begin(j));
+    const auto k = static_cast<double>(reference.support_end(j) - reference.support_begin(j));
     const Eigen::Vector2d tangent(n.y(), -n.x());
     for (const std::uint32_t* l = reference.support_begin(j); l != reference.support_end(j); ++l) {
       const double u_l = tangent.dot(reference.points()[*l] - reference.line_point(j));
@@ -717,6 +744,7 @@ Iteration Iterate(const MatchReference& reference,
   const double length = RmsRange(current);
   double smallest = std::numeric_limits<double>::infinity();
   int since_smallest = 0;
+  double damping = 1.0;
   for (int k = 0; k < budget; ++k) {
     FindPairs(reference, current, *T, options, mask, &pairs);
     const NormalEquations eq = Accumulate(pairs, options, robust);
@@ -732,10 +760,16 @@ Iteration Iterate(const MatchReference& reference,
           "the pairs do not constrain x, y and theta (degenerate geometry)");
       return out;
     }
-    out.delta = Step(eq, options);
+    // A step that turns back on the last one (pairs flipping, or a weakly
+    // constrained direction) halves the step length; steps that go on
+    // restore it.
+    const Eigen::Vector3d full = Step(eq, options);
+    damping = k > 0 && full.dot(eq.H * out.delta) < 0 ? std::max(0.5 * damping, 1.0 / 16)
+                                                      : std::min(1.0, 2 * damping);
+    out.delta = damping * full;
     *T = Pose2(T->x() + out.delta.x(), T->y() + out.delta.y(), T->theta() + out.delta.z());
     ++*iterations;
-    out.shift = out.delta.dot(eq.H * out.delta);
+    out.shift = full.dot(eq.H * full);
     if ((out.delta.head<2>().norm() < options.translation_tolerance &&
          std::abs(out.delta.z()) < options.rotation_tolerance) ||
         out.shift < 1e-4) {
@@ -906,17 +940,21 @@ Status BuildPyramid(const MatchReference& reference,
       }
     }
   }
-  // Coarser levels by doubling: level h pools four blocks of level h − 1.
+  // Coarser levels by doubling: level h pools four blocks of level h − 1
+  // (cells past the stored grid are 0).
+  const long rows = pyramid->ny + pyramid->pad;
   for (int h = 1; h < options.levels; ++h) {
     const long half = 1L << (h - 1);
+    const std::vector<float>& in = pyramid->levels[static_cast<std::size_t>(h - 1)];
     std::vector<float>& out = pyramid->levels[static_cast<std::size_t>(h)];
-    for (long cy = -pyramid->pad; cy < pyramid->ny; ++cy) {
-      for (long cx = -pyramid->pad; cx < pyramid->nx; ++cx) {
-        const float v = std::max(
-            std::max(pyramid->At(h - 1, cx, cy), pyramid->At(h - 1, cx + half, cy)),
-            std::max(pyramid->At(h - 1, cx, cy + half), pyramid->At(h - 1, cx + half, cy + half)));
-        out[static_cast<std::size_t>((cy + pyramid->pad) * pyramid->stride + cx + pyramid->pad)] =
-            v;
+    auto at = [&](long x, long y) {
+      return x < pyramid->stride && y < rows ? in[static_cast<std::size_t>(y * pyramid->stride + x)]
+                                             : 0.0F;
+    };
+    for (long y = 0; y < rows; ++y) {
+      for (long x = 0; x < pyramid->stride; ++x) {
+        out[static_cast<std::size_t>(y * pyramid->stride + x)] = std::max(
+            std::max(at(x, y), at(x + half, y)), std::max(at(x, y + half), at(x + half, y + half)));
       }
     }
   }

@@ -233,8 +233,10 @@ struct CorrelativeOptions {
   double search_theta = 0.6;  // Half-width in θ [rad].
   double resolution = 0.05;   // Finest grid cell [m]; the angle step follows from it.
   // Grids in the branch-and-bound pyramid (each level pools 2×2 cells of
-  // the one below). More levels prune more; the result does not change.
-  int levels = 5;
+  // the one below). The result does not depend on it, the time does: more
+  // levels prune more but cost more grid to build (6 was fastest for 3 m
+  // windows at 5 cm; 3 took 20× longer).
+  int levels = 6;
   double sigma = 0.05;           // Of the likelihood grid's Gaussian [m].
   double min_score = 0.5;        // ok only when score (the inlier fraction) reaches this.
   double inlier_distance = 0.1;  // For the score [m].
