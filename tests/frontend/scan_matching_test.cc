@@ -127,19 +127,23 @@ TEST(ScanMatching, PointToLineRecoversAKnownTransformOfANoiseFreeRoomScanExactly
   // room's corners whose nearest reference point lies on the other wall
   // (residuals of 2 and 5 cm, which a 3σ gate at σ = 3 cm keeps).
   options.point_sigma = 1e-3;
-  const ScanMatch match = MatchPointToLine(reference, current, initial, options);
-  ASSERT_TRUE(match.ok) << match.message;
-  const Eigen::Vector3d e = Error(match.relative, truth);
-  EXPECT_LT(std::abs(e.x()), 1e-6);
-  EXPECT_LT(std::abs(e.y()), 1e-6);
-  EXPECT_LT(std::abs(e.z()), 1e-6);
-  EXPECT_GT(match.score, 0.95);
-  EXPECT_LE(match.score, 1.0);
-  EXPECT_GT(match.correspondences, 400u);
-  EXPECT_LT(match.iterations, 30);
-  // A positive definite covariance.
-  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(match.covariance);
-  EXPECT_GT(eig.eigenvalues().minCoeff(), 0);
+  // Both kinds of line: the fitted one (default) and Censi's through the point.
+  for (const bool through_point : {false, true}) {
+    options.line_through_point = through_point;
+    const ScanMatch match = MatchPointToLine(reference, current, initial, options);
+    ASSERT_TRUE(match.ok) << match.message;
+    const Eigen::Vector3d e = Error(match.relative, truth);
+    EXPECT_LT(std::abs(e.x()), 1e-6) << through_point;
+    EXPECT_LT(std::abs(e.y()), 1e-6) << through_point;
+    EXPECT_LT(std::abs(e.z()), 1e-6) << through_point;
+    EXPECT_GT(match.score, 0.95);
+    EXPECT_LE(match.score, 1.0);
+    EXPECT_GT(match.correspondences, 400u);
+    EXPECT_LT(match.iterations, 30);
+    // A positive definite covariance.
+    Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(match.covariance);
+    EXPECT_GT(eig.eigenvalues().minCoeff(), 0);
+  }
 }
 
 TEST(ScanMatching, PointToLineCovarianceIsConsistentOverAMonteCarloOfNoisyScans) {

@@ -7,9 +7,10 @@
 //
 //  - MatchPointToLine: point-to-line ICP (Censi 2008, PL-ICP). Each current
 //    point is paired with its nearest reference point and measured against
-//    the line through that point with that point's normal; Gauss–Newton on
-//    SE2 with a Huber loss, then a few gated least-squares steps. Local: it
-//    needs an initial guess within about max_correspondence_distance.
+//    that point's line (its normal, through the centroid of the neighbours
+//    that fitted it; or through the point itself); Gauss–Newton on SE2 with
+//    a Huber loss, then gated least squares. Local: it needs an initial
+//    guess within about max_correspondence_distance.
 //  - MatchCorrelative: the correlative matcher (Olson 2009) searched by
 //    branch and bound over max-pooled grids (Hess et al. 2016,
 //    Cartographer): the best pose on a likelihood grid of the reference over
@@ -205,7 +206,8 @@ struct IcpOptions {
   double inlier_gate = 3.0;
   double inlier_distance = 0.1;  // For the score [m].
   std::size_t min_correspondences = 10;
-  // Converged when a step moves less than both.
+  // Converged when a step moves less than both, or by less than 1% of a
+  // standard deviation of the estimate (δᵀHδ < 10⁻⁴).
   double translation_tolerance = 1e-7;  // [m]
   double rotation_tolerance = 1e-8;     // [rad]
   // Every field finite; counts at least 1 (min_correspondences 3); lengths
@@ -214,15 +216,18 @@ struct IcpOptions {
 };
 
 // Point-to-line ICP (Censi 2008 PL-ICP: each current point against the line
-// through its nearest reference point with that point's normal), robust to
+// of its nearest reference point, with that point's normal), robust to
 // partial overlap (Huber, then gated), Gauss–Newton on SE2. The covariance
 // is the least-squares sandwich H⁻¹ B H⁻¹ at the result, where B is the
 // covariance of the gradient under the range noise of both scans (each
-// point's σ projected on the line normal; a reference point paired with
-// several current points counted once, with its pairs' summed Jacobians):
-// Censi's closed form for fixed pairs. ok = false when the inputs are bad,
-// fewer than min_correspondences pairs form, the geometry does not
-// constrain all of x, y, θ, or it does not converge.
+// point's σ along its beam, projected on the line normal; a reference
+// point's noise enters every pair whose line it supports, summed before its
+// variance is applied, so shared points are correlated): Censi's closed
+// form for fixed pairs. ok = false when the inputs are bad, fewer than
+// min_correspondences pairs form, the geometry does not constrain all of
+// x, y, θ (a single wall, a bare corridor), or it does not converge; a
+// limit cycle of less than a standard deviation between pairings is
+// accepted halfway, with a note in `message`.
 ScanMatch MatchPointToLine(const MatchReference& reference,
                            const std::vector<Eigen::Vector2d>& current,
                            const Pose2& initial,
