@@ -7,9 +7,10 @@
 //
 //  - MatchPointToLine: point-to-line ICP (Censi 2008, PL-ICP). Each current
 //    point is paired with its nearest reference point and measured against
-//    the line through that point with that point's normal; Gauss–Newton on
-//    SE2 with a Huber loss, then a few gated least-squares steps. Local: it
-//    needs an initial guess within about max_correspondence_distance.
+//    that point's line (its normal, through the centroid of the neighbours
+//    that fitted it; or through the point itself); Gauss–Newton on SE2 with
+//    a Huber loss, then gated least squares. Local: it needs an initial
+//    guess within about max_correspondence_distance.
 //  - MatchCorrelative: the correlative matcher (Olson 2009) searched by
 //    branch and bound over max-pooled grids (Hess et al. 2016,
 //    Cartographer): the best pose on a likelihood grid of the reference over
@@ -54,12 +55,16 @@ std::vector<Eigen::Vector2d> ScanToPoints(const LaserScanRecord& scan,
 
 // How a MatchReference estimates its normals.
 struct ReferenceOptions {
-  // Neighbours within this radius [m] give a point its normal (PCA of the
-  // neighbourhood, refitted without neighbours farther than 3 RMS from the
-  // line, so that a corner's other wall does not tilt it).
+  // Neighbours within this radius [m] give a point its normal: the
+  // least-median-of-squares line through the point, then a PCA of the
+  // neighbours within 3 robust σ of it (three rounds), so that a corner's
+  // other wall does not tilt it.
   double normal_radius = 0.25;
-  int min_neighbours = 3;  // Points (the point included) on the fitted line.
-  // A normal is well defined when the neighbourhood is flat: the smaller
+  int min_neighbours = 3;  // Points (the point included) supporting the line.
+  // Share of the neighbourhood that must support the line (> 1/2: near a
+  // corner, where two walls share the neighbourhood, there is no normal).
+  double min_support = 2.0 / 3.0;
+  // A normal is well defined when the support is flat: the smaller
   // eigenvalue of its scatter over the larger below this.
   double max_flatness = 0.1;
   Status Validate() const;
@@ -102,6 +107,18 @@ class MatchReference {
   bool has_normal(std::size_t i) const { return has_normal_[i] != 0; }
   std::size_t num_normals() const { return num_normals_; }
   const Eigen::Vector2d& viewpoint(std::size_t i) const { return viewpoints_[i]; }
+  // Point i's line: through line_point(i) (the centroid of the neighbours
+  // that fitted it) with normal(i); its support, those neighbours, and the
+  // sum of their squared offsets along the line from line_point(i) (empty and
+  // 0 without a normal). The ICP covariance propagates the support's noise.
+  const Eigen::Vector2d& line_point(std::size_t i) const { return centroids_[i]; }
+  const std::uint32_t* support_begin(std::size_t i) const {
+    return support_.data() + support_start_[i];
+  }
+  const std::uint32_t* support_end(std::size_t i) const {
+    return support_.data() + support_start_[i + 1];
+  }
+  double support_spread(std::size_t i) const { return spreads_[i]; }
 
   // The index of the reference point nearest to p within max_distance, or
   // −1 when there is none (or p is not finite).
@@ -117,6 +134,11 @@ class MatchReference {
   void Build();
   void BuildGrid();
   void EstimateNormals();
+  bool FitOf(std::size_t self,
+             const std::vector<int>& members,
+             Eigen::Vector2d* normal,
+             Eigen::Vector2d* centroid,
+             std::vector<std::uint8_t>* keep) const;
   bool CellOf(const Eigen::Vector2d& p, long* cx, long* cy) const;
 
   ReferenceOptions options_;
@@ -126,6 +148,10 @@ class MatchReference {
   std::vector<Eigen::Vector2d> normals_;
   std::vector<std::uint8_t> has_normal_;
   std::size_t num_normals_ = 0;
+  std::vector<Eigen::Vector2d> centroids_;
+  std::vector<double> spreads_;
+  std::vector<std::uint32_t> support_start_;  // size() + 1 entries.
+  std::vector<std::uint32_t> support_;
   Eigen::Vector2d min_ = Eigen::Vector2d::Zero();
   Eigen::Vector2d max_ = Eigen::Vector2d::Zero();
   // Dense grid over the bounding box: cell (cx, cy) holds the points
@@ -169,13 +195,19 @@ struct IcpOptions {
   // false: the reference is noise-free (e.g. a map); only the current
   // scan's noise enters the covariance.
   bool reference_noise = true;
+  // Each pair's line: false, the nearest reference point's fitted line
+  // (through the centroid of its support: its offset averages the support's
+  // noise); true, the line through the nearest point itself with its normal
+  // (Censi's PL-ICP; the point's noise enters whole).
+  bool line_through_point = false;
   // After the Huber phase converges, pairs with a point-to-line distance
   // above inlier_gate standard deviations are dropped and the rest solved by
   // weighted least squares: the estimate the covariance describes.
   double inlier_gate = 3.0;
   double inlier_distance = 0.1;  // For the score [m].
   std::size_t min_correspondences = 10;
-  // Converged when a step moves less than both.
+  // Converged when a step moves less than both, or by less than 1% of a
+  // standard deviation of the estimate (δᵀHδ < 10⁻⁴).
   double translation_tolerance = 1e-7;  // [m]
   double rotation_tolerance = 1e-8;     // [rad]
   // Every field finite; counts at least 1 (min_correspondences 3); lengths
@@ -184,15 +216,18 @@ struct IcpOptions {
 };
 
 // Point-to-line ICP (Censi 2008 PL-ICP: each current point against the line
-// through its nearest reference point with that point's normal), robust to
+// of its nearest reference point, with that point's normal), robust to
 // partial overlap (Huber, then gated), Gauss–Newton on SE2. The covariance
 // is the least-squares sandwich H⁻¹ B H⁻¹ at the result, where B is the
 // covariance of the gradient under the range noise of both scans (each
-// point's σ projected on the line normal; a reference point paired with
-// several current points counted once, with its pairs' summed Jacobians):
-// Censi's closed form for fixed pairs. ok = false when the inputs are bad,
-// fewer than min_correspondences pairs form, the geometry does not
-// constrain all of x, y, θ, or it does not converge.
+// point's σ along its beam, projected on the line normal; a reference
+// point's noise enters every pair whose line it supports, summed before its
+// variance is applied, so shared points are correlated): Censi's closed
+// form for fixed pairs. ok = false when the inputs are bad, fewer than
+// min_correspondences pairs form, the geometry does not constrain all of
+// x, y, θ (a single wall, a bare corridor), or it does not converge; a
+// limit cycle of less than a standard deviation between pairings is
+// accepted halfway, with a note in `message`.
 ScanMatch MatchPointToLine(const MatchReference& reference,
                            const std::vector<Eigen::Vector2d>& current,
                            const Pose2& initial,
@@ -203,8 +238,10 @@ struct CorrelativeOptions {
   double search_theta = 0.6;  // Half-width in θ [rad].
   double resolution = 0.05;   // Finest grid cell [m]; the angle step follows from it.
   // Grids in the branch-and-bound pyramid (each level pools 2×2 cells of
-  // the one below). More levels prune more; the result does not change.
-  int levels = 5;
+  // the one below). The result does not depend on it, the time does: more
+  // levels prune more but cost more grid to build (6 was fastest for 3 m
+  // windows at 5 cm; 3 took 20× longer).
+  int levels = 6;
   double sigma = 0.05;           // Of the likelihood grid's Gaussian [m].
   double min_score = 0.5;        // ok only when score (the inlier fraction) reaches this.
   double inlier_distance = 0.1;  // For the score [m].
