@@ -90,7 +90,7 @@ fullslam_add_module(backend
 
 fullslam_add_module(slam
   SOURCES src/slam/online_slam.cc src/slam/run_evaluation.cc src/slam/consistency.cc
-          src/slam/graph_association.cc src/slam/motion_accumulator.cc
+          src/slam/graph_association.cc src/slam/motion_accumulator.cc src/slam/laser_slam.cc
   DEPS fullslam::frontend fullslam::backend fullslam::eval fullslam::sim
   PRIVATE_DEPS nlohmann_json::nlohmann_json)
 

@@ -28,7 +28,8 @@ fullslam_add_test(graph_test graph/graph_test.cc graph/factor_errors_test.cc)
 fullslam_add_test(io_test io/graph_io_test.cc io/sensor_log_test.cc io/dataset_import_test.cc
                   io/atomic_file_test.cc)
 fullslam_add_test(sim_test sim/simulator_test.cc)
-fullslam_add_test(slam_test slam/online_slam_test.cc slam/graph_association_test.cc)
+fullslam_add_test(slam_test slam/online_slam_test.cc slam/graph_association_test.cc
+                  slam/laser_slam_test.cc)
 fullslam_add_test(consistency_test slam/consistency_test.cc)
 target_link_libraries(consistency_test PRIVATE nlohmann_json::nlohmann_json)
 if(TARGET fullslam_cli)

@@ -16,6 +16,7 @@ add_library(fullslam_commands STATIC
   fullslam/consistency_command.cc
   fullslam/corrupt_command.cc
   fullslam/run_outputs.cc
+  fullslam/laser_run.cc
   fullslam/interrupt.cc)
 target_link_libraries(fullslam_commands PUBLIC fullslam::fullslam CLI11::CLI11 nlohmann_json::nlohmann_json)
 target_include_directories(fullslam_commands PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})

@@ -20,6 +20,7 @@
 #include "fullslam/eval/trajectory_file.h"
 #include "fullslam/interrupt.h"
 #include "fullslam/io/graph_io.h"
+#include "fullslam/laser_run.h"
 #include "fullslam/run_outputs.h"
 #include "fullslam/slam/online_slam.h"
 #include "fullslam/slam/run_evaluation.h"
@@ -53,6 +54,8 @@ struct RunArgs {
   double visibility_fov_deg = 360.0;
   double detection_probability = SightingReassociation::Options().visibility.detection_probability;
   int association_every = 1;  // Solves between back-end association passes.
+  std::string front_end = "landmarks";  // Or "scan-matching" (laser_run.h).
+  bool no_loop_closures = false;
 };
 
 double Seconds(std::chrono::steady_clock::time_point since) {
@@ -499,6 +502,15 @@ double LogDuration(const SensorLog& log) {
 }
 
 int RunOnline(const RunArgs& args) {
+  if (args.front_end == "scan-matching") {
+    LaserRunArgs laser;
+    laser.log = args.log;
+    laser.output_dir = args.output_dir;
+    laser.quiet = args.quiet;
+    laser.loop_closures = !args.no_loop_closures;
+    laser.max_iterations = args.max_iterations;
+    return RunLaserSlam(laser);
+  }
   const auto start = std::chrono::steady_clock::now();
   const Console console("run", args.quiet);
   EnableGracefulStop();
@@ -558,6 +570,15 @@ void AddRunCommand(CLI::App* app, std::function<int()>* run) {
                   "Solve the graph every K motion steps (0: at the end only)")
       ->check(Integer(0, 1e9))
       ->capture_default_str();
+  cmd->add_option("--front-end",
+                  args->front_end,
+                  "landmarks: the EKF front end and a pose-landmark graph (a log of observations); "
+                  "scan-matching: raw LASER scans matched into a pose graph with loop closures")
+      ->check(CLI::IsMember({"landmarks", "scan-matching"}))
+      ->capture_default_str();
+  cmd->add_flag("--no-loop-closures",
+                args->no_loop_closures,
+                "scan-matching: no loop-closure search (scan-to-map matching only)");
   AddFrontEndFlags(cmd, &args->frontend);
   cmd->add_option("--robust",
                   args->robust,

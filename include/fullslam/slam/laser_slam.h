@@ -1,0 +1,146 @@
+// fullslam/slam/laser_slam.h
+//
+// LaserSlam: full SLAM from raw laser scans (LASER records) in the same
+// graph engine as every other pipeline (Mapper). What it promises:
+//  - keyframes: a scan becomes a pose when the odometry moved at least
+//    keyframe_distance or keyframe_angle since the last keyframe (the first
+//    scan is pose 0, at the log's START); other scans are skipped;
+//  - each new keyframe is matched against a local map — the points of the
+//    last local_map_keyframes keyframes, in the last keyframe's frame at the
+//    current estimates — by point-to-line ICP (frontend/scan_matching.h)
+//    started at the odometry increment; a match of score ≥ min_match_score
+//    becomes a pose–pose factor with the matcher's covariance (floored at
+//    min_match_sigma), beside the odometry factor of the composed motion
+//    (MotionAccumulator); a failed match leaves the odometry factor alone;
+//  - loop closures: after each keyframe, older keyframes (at least
+//    loop_min_separation keyframes back) are candidates when the difference
+//    of the two positions passes a χ²₂ gate at loop_gate_probability under
+//    Σ = Σ_current + Σ_candidate + overlap_radius² I, the two marginals from
+//    the graph (one factorisation per search) — the search region grows and
+//    shrinks with the graph's own uncertainty, not a fixed radius. The
+//    nearest candidates (by that distance) are verified by the correlative
+//    matcher in a window of 3σ of the predicted relative pose (capped by the
+//    options), refined by ICP, and kept when the score passes; a kept one is
+//    a loop-closure factor, which the solver's outlier method (GNC by
+//    default) may still reject;
+//  - the graph is solved every solve_every keyframes, after each loop
+//    closure, and at Finish().
+// Thread-safety: none; one LaserSlam, one thread at a time.
+#ifndef FULLSLAM_SLAM_LASER_SLAM_H_
+#define FULLSLAM_SLAM_LASER_SLAM_H_
+
+#include <cstddef>
+#include <functional>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "fullslam/backend/mapper.h"
+#include "fullslam/common/status.h"
+#include "fullslam/eval/metrics.h"
+#include "fullslam/frontend/scan_matching.h"
+#include "fullslam/io/sensor_log.h"
+#include "fullslam/slam/motion_accumulator.h"
+
+namespace fullslam {
+
+class LaserSlam {
+ public:
+  struct Options {
+    // Minimiser and outlier method (GNC on loop closures by default).
+    Optimizer::Options solver = DefaultSolver();
+    IcpOptions icp;
+    CorrelativeOptions loop_search;
+    double keyframe_distance = 0.2;  // [m]
+    double keyframe_angle = 0.2;     // [rad]
+    int local_map_keyframes = 5;
+    double min_match_score = 0.5;
+    // Floor under the matcher's σ (x, y [m], θ [rad]): a scan's own
+    // covariance ignores the map's errors.
+    Eigen::Vector3d min_match_sigma = Eigen::Vector3d(0.01, 0.01, 0.003);
+    int solve_every = 10;  // Keyframes.
+    bool loop_closures = true;
+    int loop_min_separation = 30;       // Keyframes.
+    double loop_gate_probability = 0.99;
+    double overlap_radius = 2.0;        // [m]
+    int loop_max_candidates = 2;        // Verified per keyframe.
+    int loop_local_map = 2;             // Keyframes each side of a candidate.
+    double loop_min_score = 0.6;        // Correlative and ICP.
+    double loop_max_window_xy = 3.0;    // Cap of the correlative window [m].
+    double loop_max_window_theta = 0.6; // [rad]
+
+    static Optimizer::Options DefaultSolver();
+    Status Validate() const;
+  };
+
+  struct LoopCounts {
+    std::size_t searches = 0;     // Keyframes whose candidates were looked at.
+    std::size_t candidates = 0;   // Inside the gate.
+    std::size_t verified = 0;     // Put to the matchers.
+    std::size_t accepted = 0;     // Passed both scores: a factor.
+    std::size_t rejected = 0;     // Failed a score.
+    std::size_t outliers = 0;     // Accepted, then rejected by the outlier method.
+  };
+
+  LaserSlam(const SensorLog& log, Options options);
+
+  Status Process(const LogRecord& record);
+  Status Finish();
+  Status Run(const SensorLog& log,
+             const std::function<void(std::size_t, std::size_t)>& progress = {});
+
+  // The loop check of one candidate pair of keyframes: the correlative
+  // matcher of `current`'s scan against `candidate`'s local map (its
+  // neighbours within loop_local_map), in a window of ±window_xy [m] and
+  // ±window_theta [rad] (capped by the options) around `predicted` (current
+  // in candidate's frame), refined by ICP. The match when its score passes
+  // loop_min_score; none otherwise (or for unknown keyframes). For pipelines
+  // that propose their own candidates, and for the search.
+  std::optional<ScanMatch> VerifyLoop(Key candidate,
+                                      Key current,
+                                      const Pose2& predicted,
+                                      double window_xy,
+                                      double window_theta) const;
+
+  // The graph's keyframe poses and the odometry's, at the keyframes' times.
+  std::vector<TimedPose> GraphTrajectory() const;
+  std::vector<TimedPose> DeadReckoning() const;
+  // Every keyframe's scan (for maps), by pose id.
+  const std::vector<LaserScanRecord>& keyframe_scans() const { return scans_; }
+  std::vector<Pose2> KeyframePoses() const;
+  const Mapper& mapper() const { return mapper_; }
+  const LoopCounts& loops() const { return loops_; }
+  std::size_t scans_seen() const { return scans_seen_; }
+  std::size_t matches_failed() const { return matches_failed_; }
+  double match_time_s() const { return match_time_s_; }
+  double loop_time_s() const { return loop_time_s_; }
+  double solve_time_s() const { return solve_time_s_; }
+
+ private:
+  Status AddKeyframe(const LaserScanRecord& scan);
+  // Keyframes [first, last] as one reference in keyframe `frame`'s frame.
+  MatchReference LocalMap(Key first, Key last, Key frame) const;
+  Status SearchLoops(Key current);
+  Status SolveNow();
+
+  Options options_;
+  Mapper mapper_;
+  MotionAccumulator motion_;
+  Pose2 dead_reckoning_;
+  std::vector<Pose2> dead_reckoning_at_keyframe_;
+  std::vector<double> times_;
+  std::vector<LaserScanRecord> scans_;
+  std::vector<std::vector<Eigen::Vector2d>> points_;  // Per keyframe, robot frame.
+  int since_solve_ = 0;
+  LoopCounts loops_;
+  std::vector<FactorId> loop_factors_;
+  std::size_t scans_seen_ = 0, matches_failed_ = 0;
+  double match_time_s_ = 0.0, loop_time_s_ = 0.0, solve_time_s_ = 0.0;
+  bool finished_ = false;
+};
+
+}  // namespace fullslam
+
+#endif  // FULLSLAM_SLAM_LASER_SLAM_H_

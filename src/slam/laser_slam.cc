@@ -1,0 +1,321 @@
+#include "fullslam/slam/laser_slam.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <utility>
+
+#include <Eigen/Dense>
+
+#include "fullslam/frontend/association.h"
+
+namespace fullslam {
+
+Optimizer::Options LaserSlam::Options::DefaultSolver() {
+  Optimizer::Options o;
+  o.outliers = OutlierMethod::kGnc;
+  return o;
+}
+
+Status LaserSlam::Options::Validate() const {
+  const auto positive = [](double v) { return v > 0 && std::isfinite(v); };
+  if (!positive(keyframe_distance) || !positive(keyframe_angle) || !positive(overlap_radius) ||
+      !positive(loop_max_window_xy) || !positive(loop_max_window_theta)) {
+    return Status::InvalidArgument(
+        "laser slam: keyframe_distance, keyframe_angle, overlap_radius and the loop windows must "
+        "be finite and > 0");
+  }
+  if (local_map_keyframes < 1 || solve_every < 1 || loop_min_separation < 1 ||
+      loop_max_candidates < 1 || loop_local_map < 0) {
+    return Status::InvalidArgument(
+        "laser slam: local_map_keyframes, solve_every, loop_min_separation and "
+        "loop_max_candidates must be >= 1, loop_local_map >= 0");
+  }
+  for (double p : {min_match_score, loop_min_score}) {
+    if (!(p >= 0 && p <= 1)) return Status::InvalidArgument("laser slam: scores must be in [0, 1]");
+  }
+  if (!(loop_gate_probability > 0 && loop_gate_probability < 1)) {
+    return Status::InvalidArgument("laser slam: loop_gate_probability must be in (0, 1)");
+  }
+  if (!(min_match_sigma.array() > 0).all() || !min_match_sigma.allFinite()) {
+    return Status::InvalidArgument("laser slam: min_match_sigma must be finite and > 0");
+  }
+  if (Status s = icp.Validate(); !s.ok()) return s;
+  if (Status s = loop_search.Validate(); !s.ok()) return s;
+  return solver.Validate();
+}
+
+namespace {
+
+double Seconds(std::chrono::steady_clock::time_point since) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - since).count();
+}
+
+Mapper::Options MapperOptions(const LaserSlam::Options& o) {
+  Mapper::Options m;
+  m.solver = o.solver;
+  m.solve_every = 0;  // LaserSlam schedules its solves.
+  return m;
+}
+
+// A match's information: its covariance with the floor added.
+Eigen::Matrix3d MatchInformation(const Eigen::Matrix3d& covariance, const Eigen::Vector3d& floor) {
+  const Eigen::Matrix3d floored =
+      0.5 * (covariance + covariance.transpose()) + floor.cwiseAbs2().asDiagonal().toDenseMatrix();
+  return floored.inverse();
+}
+
+}  // namespace
+
+LaserSlam::LaserSlam(const SensorLog& log, Options options)
+    : options_(std::move(options)), mapper_(MapperOptions(options_)) {
+  dead_reckoning_ = log.start.value_or(Pose2());
+}
+
+Status LaserSlam::Process(const LogRecord& record) {
+  if (finished_) return Status::InvalidArgument("LaserSlam::Process after Finish");
+  if (Status s = options_.Validate(); !s.ok()) return s;
+  if (motion_.Add(record)) return Status::Ok();
+  const auto* scan = std::get_if<LaserScanRecord>(&record);
+  if (scan == nullptr) return Status::Ok();
+  ++scans_seen_;
+  if (!times_.empty()) {
+    const Pose2& m = motion_.increment();
+    const bool moved = motion_.pending() && (std::hypot(m.x(), m.y()) >= options_.keyframe_distance ||
+                                             std::abs(m.theta()) >= options_.keyframe_angle);
+    if (!moved) return Status::Ok();  // Not a keyframe: the motion keeps accumulating.
+  }
+  return AddKeyframe(*scan);
+}
+
+MatchReference LaserSlam::LocalMap(Key first, Key last, Key frame) const {
+  std::vector<Pose2> poses;
+  std::vector<std::vector<Eigen::Vector2d>> scans;
+  const Pose2 to_frame = mapper_.Pose2Estimate(frame).value().Inverse();
+  for (Key k = std::max<Key>(first, 0); k <= last; ++k) {
+    poses.push_back(to_frame * mapper_.Pose2Estimate(k).value());
+    scans.push_back(points_[static_cast<std::size_t>(k)]);
+  }
+  return MatchReference::FromScans(poses, scans);
+}
+
+Status LaserSlam::AddKeyframe(const LaserScanRecord& scan) {
+  const Key k = static_cast<Key>(times_.size());
+  std::vector<Eigen::Vector2d> points = ScanToPoints(scan);
+  const Pose2 increment = motion_.pending() ? motion_.increment() : Pose2();
+  dead_reckoning_ = dead_reckoning_ * increment;
+  if (k == 0) {
+    if (Status s = mapper_.AddPose(0, dead_reckoning_); !s.ok()) return s;
+  } else {
+    const Key last = k - 1;
+    const auto start = std::chrono::steady_clock::now();
+    const MatchReference reference =
+        LocalMap(last - options_.local_map_keyframes + 1, last, last);
+    const ScanMatch match = MatchPointToLine(reference, points, increment, options_.icp);
+    match_time_s_ += Seconds(start);
+    const bool matched = match.ok && match.score >= options_.min_match_score;
+    const Pose2 base = mapper_.Pose2Estimate(last).value();
+    if (Status s = mapper_.AddPose(k, base * (matched ? match.relative : increment)); !s.ok()) {
+      return s;
+    }
+    auto odometry = mapper_.AddFactor(
+        Factor::BetweenPose2(last, k, increment, motion_.pending() ? motion_.Information()
+                                                                    : 1e6 * Eigen::Matrix3d::Identity()));
+    if (!odometry.ok()) return odometry.status();
+    if (matched) {
+      auto f = mapper_.AddFactor(Factor::BetweenPose2(
+          last, k, match.relative, MatchInformation(match.covariance, options_.min_match_sigma)));
+      if (!f.ok()) return f.status();
+    } else {
+      ++matches_failed_;
+    }
+  }
+  motion_.Clear();
+  times_.push_back(scan.time_s);
+  scans_.push_back(scan);
+  points_.push_back(std::move(points));
+  dead_reckoning_at_keyframe_.push_back(dead_reckoning_);
+  ++since_solve_;
+  if (options_.loop_closures) {
+    if (Status s = SearchLoops(k); !s.ok()) return s;
+  }
+  if (since_solve_ >= options_.solve_every) return SolveNow();
+  return Status::Ok();
+}
+
+namespace {
+
+// A loop candidate inside the gate: its keyframe, d² and the Σ of the
+// position difference (x, y) and of the heading difference.
+struct LoopCandidate {
+  Key keyframe;
+  double d2;
+  Eigen::Matrix2d position_covariance;
+  double heading_variance;
+};
+
+// The old keyframes whose position difference to `current` passes the
+// χ²₂ gate under Σ_current + Σ_candidate + r² I (marginals from one
+// factorisation), nearest first.
+Result<std::vector<LoopCandidate>> GateLoopCandidates(Mapper* mapper,
+                                                      Key current,
+                                                      Key newest_candidate,
+                                                      const LaserSlam::Options& o) {
+  const Pose2 x = mapper->Pose2Estimate(current).value();
+  // A first cut by distance: beyond 3σ of twice the current pose's
+  // position uncertainty plus 3 overlap radii nothing can pass.
+  auto own = mapper->Marginal(current);
+  if (!own.ok()) return own.status();
+  const Eigen::Matrix2d sc = own->topLeftCorner<2, 2>();
+  const double reach = 3.0 * std::sqrt(2.0 * sc.eigenvalues().real().maxCoeff()) +
+                       3.0 * o.overlap_radius;
+  std::vector<Key> near;
+  for (Key j = 0; j <= newest_candidate; ++j) {
+    const Pose2 y = mapper->Pose2Estimate(j).value();
+    if (std::hypot(y.x() - x.x(), y.y() - x.y()) <= reach) near.push_back(j);
+  }
+  std::vector<LoopCandidate> out;
+  if (near.empty()) return out;
+  auto marginals = mapper->Marginals(near);
+  if (!marginals.ok()) return marginals.status();
+  const double gate = ChiSquareQuantile(o.loop_gate_probability, 2);
+  for (std::size_t i = 0; i < near.size(); ++i) {
+    const Pose2 y = mapper->Pose2Estimate(near[i]).value();
+    const Eigen::Matrix2d S = sc + (*marginals)[i].topLeftCorner<2, 2>() +
+                              o.overlap_radius * o.overlap_radius * Eigen::Matrix2d::Identity();
+    const Eigen::Vector2d d(y.x() - x.x(), y.y() - x.y());
+    const double d2 = d.dot(S.ldlt().solve(d));
+    if (d2 <= gate) out.push_back({near[i], d2, S, (*own)(2, 2) + (*marginals)[i](2, 2)});
+  }
+  std::sort(out.begin(), out.end(), [](const LoopCandidate& a, const LoopCandidate& b) {
+    return a.d2 < b.d2 || (a.d2 == b.d2 && a.keyframe < b.keyframe);
+  });
+  return out;
+}
+
+}  // namespace
+
+std::optional<ScanMatch> LaserSlam::VerifyLoop(
+    Key candidate, Key current, const Pose2& predicted, double window_xy, double window_theta) const {
+  const Key keyframes = static_cast<Key>(times_.size());
+  if (candidate < 0 || current < 0 || candidate >= keyframes || current >= keyframes ||
+      !(window_xy > 0) || !(window_theta > 0)) {
+    return std::nullopt;
+  }
+  CorrelativeOptions window = options_.loop_search;
+  window.search_xy = std::min(window_xy, options_.loop_max_window_xy);
+  window.search_theta = std::min(window_theta, options_.loop_max_window_theta);
+  // The candidate's neighbours, none of them closer to `current` than the
+  // separation (they would be the local map's own scans).
+  const Key newest = std::max(candidate, current - options_.loop_min_separation);
+  const Key first = std::max<Key>(0, candidate - options_.loop_local_map);
+  const Key last = std::min<Key>(newest, candidate + options_.loop_local_map);
+  const MatchReference reference = LocalMap(first, last, candidate);
+  // Refined by ICP inside (window.refine): the result carries its covariance.
+  const ScanMatch match =
+      MatchCorrelative(reference, points_[static_cast<std::size_t>(current)], predicted, window);
+  if (!match.ok || match.score < options_.loop_min_score) return std::nullopt;
+  return match;
+}
+
+Status LaserSlam::SearchLoops(Key current) {
+  const Key newest = current - options_.loop_min_separation;
+  if (newest < 0) return Status::Ok();
+  const auto start = std::chrono::steady_clock::now();
+  ++loops_.searches;
+  auto candidates = GateLoopCandidates(&mapper_, current, newest, options_);
+  if (!candidates.ok()) return candidates.status();
+  loops_.candidates += candidates->size();
+  const auto verify = [&](const LoopCandidate& c) {
+    const Pose2 predicted = mapper_.Pose2Estimate(c.keyframe).value().Inverse() *
+                            mapper_.Pose2Estimate(current).value();
+    const double sxy = std::sqrt(c.position_covariance.eigenvalues().real().maxCoeff());
+    return VerifyLoop(c.keyframe,
+                      current,
+                      predicted,
+                      3.0 * sxy,
+                      3.0 * std::sqrt(std::max(c.heading_variance, 0.0)) + 0.05);
+  };
+  const std::size_t tries =
+      std::min(candidates->size(), static_cast<std::size_t>(options_.loop_max_candidates));
+  for (std::size_t i = 0; i < tries; ++i) {
+    const LoopCandidate& c = (*candidates)[i];
+    ++loops_.verified;
+    const std::optional<ScanMatch> match = verify(c);
+    if (!match) {
+      ++loops_.rejected;
+      continue;
+    }
+    auto f = mapper_.AddLoopClosure(c.keyframe,
+                                    current,
+                                    match->relative,
+                                    MatchInformation(match->covariance, options_.min_match_sigma));
+    if (!f.ok()) return f.status();
+    loop_factors_.push_back(*f);
+    ++loops_.accepted;
+    loop_time_s_ += Seconds(start);
+    return SolveNow();  // One closure per keyframe: the next search sees it solved.
+  }
+  loop_time_s_ += Seconds(start);
+  return Status::Ok();
+}
+
+Status LaserSlam::SolveNow() {
+  const auto start = std::chrono::steady_clock::now();
+  const Optimizer::Summary summary = mapper_.Solve();
+  solve_time_s_ += Seconds(start);
+  since_solve_ = 0;
+  if (!summary.ok()) {
+    return Status::SolverFailure("laser slam: solve at keyframe " +
+                                 std::to_string(times_.size() - 1) +
+                                 " failed: " + summary.BriefReport());
+  }
+  loops_.outliers = summary.num_outliers;
+  return Status::Ok();
+}
+
+Status LaserSlam::Finish() {
+  if (finished_) return Status::Ok();
+  finished_ = true;
+  if (times_.empty()) return Status::InvalidArgument("laser slam: the log has no LASER scan");
+  return SolveNow();
+}
+
+Status LaserSlam::Run(const SensorLog& log,
+                      const std::function<void(std::size_t, std::size_t)>& progress) {
+  const std::size_t total = log.records.size();
+  for (std::size_t i = 0; i < total; ++i) {
+    if (Status s = Process(log.records[i]); !s.ok()) return s;
+    if (progress) progress(i + 1, total);
+  }
+  return Finish();
+}
+
+std::vector<Pose2> LaserSlam::KeyframePoses() const {
+  std::vector<Pose2> out;
+  out.reserve(times_.size());
+  for (std::size_t k = 0; k < times_.size(); ++k) {
+    out.push_back(mapper_.Pose2Estimate(static_cast<Key>(k)).value());
+  }
+  return out;
+}
+
+std::vector<TimedPose> LaserSlam::GraphTrajectory() const {
+  std::vector<TimedPose> out;
+  const std::vector<Pose2> poses = KeyframePoses();
+  for (std::size_t k = 0; k < poses.size(); ++k) {
+    out.push_back(TimedPose2d(times_[k], poses[k].x(), poses[k].y(), poses[k].theta()));
+  }
+  return out;
+}
+
+std::vector<TimedPose> LaserSlam::DeadReckoning() const {
+  std::vector<TimedPose> out;
+  for (std::size_t k = 0; k < times_.size(); ++k) {
+    const Pose2& p = dead_reckoning_at_keyframe_[k];
+    out.push_back(TimedPose2d(times_[k], p.x(), p.y(), p.theta()));
+  }
+  return out;
+}
+
+}  // namespace fullslam

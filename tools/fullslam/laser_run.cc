@@ -1,0 +1,181 @@
+#include "fullslam/laser_run.h"
+
+#include <chrono>
+#include <variant>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "fullslam/cli.h"
+#include "fullslam/eval/metrics.h"
+#include "fullslam/eval/run_metrics.h"
+#include "fullslam/eval/trajectory_file.h"
+#include "fullslam/interrupt.h"
+#include "fullslam/io/graph_io.h"
+#include "fullslam/io/sensor_log.h"
+#include "fullslam/run_outputs.h"
+#include "fullslam/slam/laser_slam.h"
+
+namespace fullslam::tools {
+namespace {
+
+double Seconds(std::chrono::steady_clock::time_point since) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - since).count();
+}
+
+std::vector<TimedPosition> Positions(const std::vector<TimedPose>& poses) {
+  std::vector<TimedPosition> out;
+  out.reserve(poses.size());
+  for (const auto& p : poses) out.push_back({p.time_s, p.translation});
+  return out;
+}
+
+// ATE (AteAgainstLog) and the RPE between consecutive keyframes against
+// the log's reference; null where there is none.
+nlohmann::json Accuracy(const std::vector<TimedPose>& trajectory, const SensorLog& log) {
+  nlohmann::json j;
+  const auto ate = AteAgainstLog(Positions(trajectory), log);
+  j["ate_rmse"] = ate ? nlohmann::json(ate->rmse) : nlohmann::json();
+  j["ate"] = ate ? nlohmann::json::parse(ate->ToJson()) : nlohmann::json();
+  j["rpe"] = nlohmann::json();
+  const std::vector<TimedPose> reference = ReferencePoses(log);
+  if (!reference.empty()) {
+    auto rpe = RelativePoseError(trajectory, reference, 1, PairingOptions());
+    if (rpe.ok()) {
+      j["rpe"] = {{"delta_frames", 1},
+                  {"translation_m", nlohmann::json::parse(rpe->translation.ToJson())},
+                  {"rotation_rad", nlohmann::json::parse(rpe->rotation.ToJson())}};
+    }
+  }
+  return j;
+}
+
+Status CheckHasScans(const SensorLog& log, const std::string& path) {
+  for (const auto& r : log.records) {
+    if (std::holds_alternative<LaserScanRecord>(r)) return Status::Ok();
+  }
+  return Status::InvalidArgument(path +
+                                 ": no LASER records; --front-end scan-matching needs raw scans "
+                                 "(fullslam import carmen, fullslam simulate --scans)");
+}
+
+double LogSpan(const SensorLog& log) {
+  double first = log.start_time_s.value_or(0.0), last = first;
+  for (const auto& r : log.records) {
+    std::visit([&](const auto& rec) { last = std::max(last, rec.time_s); }, r);
+  }
+  return last - first;
+}
+
+nlohmann::json Summary(const LaserRunArgs& args,
+                       const LaserSlam& slam,
+                       const SensorLog& log,
+                       double run_s) {
+  nlohmann::json j;
+  j["log"] = args.log;
+  j["front_end"] = "scan-matching";
+  j["format_version"] = 1;
+  j["config"] = {{"loop_closures", args.loop_closures},
+                 {"solve_every_keyframes", args.solve_every},
+                 {"max_iterations", args.max_iterations}};
+  j["graph"] = Accuracy(slam.GraphTrajectory(), log);
+  j["graph"]["poses"] = slam.GraphTrajectory().size();
+  j["graph"]["factors"] = slam.mapper().graph().factors().size();
+  j["odometry"] = Accuracy(slam.DeadReckoning(), log);
+  const auto& l = slam.loops();
+  j["loop_closures"] = {{"searches", l.searches},
+                        {"candidates", l.candidates},
+                        {"verified", l.verified},
+                        {"accepted", l.accepted},
+                        {"rejected", l.rejected},
+                        {"outliers", l.outliers}};
+  const double span = LogSpan(log);
+  const double scans = static_cast<double>(slam.scans_seen());
+  j["scans"] = slam.scans_seen();
+  j["keyframes"] = slam.GraphTrajectory().size();
+  j["matches_failed"] = slam.matches_failed();
+  j["time"] = {{"match_s", slam.match_time_s()},
+               {"loop_search_s", slam.loop_time_s()},
+               {"solve_s", slam.solve_time_s()},
+               {"per_scan_s", scans > 0 ? run_s / scans : 0.0},
+               {"scan_period_s", scans > 0 ? span / scans : 0.0}};
+  j["run_time_s"] = run_s;
+  j["log_duration_s"] = span;
+  j["realtime_factor"] = run_s > 0 ? span / run_s : 0.0;
+  return j;
+}
+
+}  // namespace
+
+int RunLaserSlam(const LaserRunArgs& args) {
+  const auto start = std::chrono::steady_clock::now();
+  const Console console("run", args.quiet);
+  EnableGracefulStop();
+  LaserSlam::Options options;
+  options.loop_closures = args.loop_closures;
+  options.solve_every = args.solve_every;
+  options.solver.max_iterations = args.max_iterations;
+  options.solver.callback = [](const Optimizer::IterationReport&) { return !Interrupted(); };
+  if (Status s = options.Validate(); !s.ok()) return console.UsageError(s);
+  ProtectInputFile(args.log);
+  OutputFolder out;
+  if (Status s = out.Create(args.output_dir); !s.ok()) return console.Error(s);
+  std::vector<std::ostream*> files;
+  for (const char* name : {"graph_trajectory.tum", "odometry.tum", "graph.g2o", "summary.json"}) {
+    auto file = out.Open(name);
+    if (!file.ok()) return console.Error(file.status());
+    files.push_back(*file);
+  }
+  auto log = ReadSensorLogFile(args.log);
+  if (!log.ok()) return console.Error(log.status());
+  if (Status s = CheckHasScans(*log, args.log); !s.ok()) return console.Error(s);
+  if (Status s = WriteTruth(*log, &out); !s.ok()) return console.Error(s);
+  LaserSlam slam(*log, options);
+  const auto run_start = std::chrono::steady_clock::now();
+  for (const LogRecord& r : log->records) {
+    if (Interrupted()) return console.Error(Status::Cancelled("interrupted; no output written"));
+    if (Status s = slam.Process(r); !s.ok()) {
+      return console.Error(Status(s.code(), args.log + ": " + s.message()));
+    }
+  }
+  if (Status s = slam.Finish(); !s.ok()) {
+    if (Interrupted()) return console.Error(Status::Cancelled("interrupted; no output written"));
+    return console.Error(Status(s.code(), args.log + ": " + s.message()));
+  }
+  const double run_s = Seconds(run_start);
+  *files[0] << "# timestamp tx ty tz qx qy qz qw (fullslam run: graph, scan matching)\n";
+  WriteTum(slam.GraphTrajectory(), *files[0]);
+  *files[1] << "# timestamp tx ty tz qx qy qz qw (fullslam run: odometry only)\n";
+  WriteTum(slam.DeadReckoning(), *files[1]);
+  if (Status s = WriteG2o(DocumentFromGraph(slam.mapper().graph()), *files[2]); !s.ok()) {
+    return console.Error(s);
+  }
+  nlohmann::json j = Summary(args, slam, *log, run_s);
+  j["time_s"] = Seconds(start);
+  WriteJson(j, *files[3]);
+  if (Status s = out.Commit(); !s.ok()) return console.Error(s);
+  const auto show = [](const nlohmann::json& v) {
+    return v.is_null() ? std::string("n/a") : std::to_string(v.get<double>());
+  };
+  const nlohmann::json& g = j["graph"];
+  console.Result(
+      "run (scan matching): %zu scans, %zu keyframes in %.3f s (%.0fx real time); loop closures: "
+      "%zu candidates, %zu accepted, %zu rejected, %zu outliers\n"
+      "  ATE vs reference [m]: graph %s, odometry %s; RPE per keyframe: %s m, %s rad -> %s",
+      slam.scans_seen(),
+      slam.GraphTrajectory().size(),
+      run_s,
+      j["realtime_factor"].get<double>(),
+      slam.loops().candidates,
+      slam.loops().accepted,
+      slam.loops().rejected,
+      slam.loops().outliers,
+      show(g["ate_rmse"]).c_str(),
+      show(j["odometry"]["ate_rmse"]).c_str(),
+      g["rpe"].is_null() ? "n/a" : show(g["rpe"]["translation_m"]["mean"]).c_str(),
+      g["rpe"].is_null() ? "n/a" : show(g["rpe"]["rotation_rad"]["mean"]).c_str(),
+      args.output_dir.c_str());
+  return kExitOk;
+}
+
+}  // namespace fullslam::tools

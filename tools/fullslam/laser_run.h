@@ -1,0 +1,26 @@
+// `fullslam run --front-end scan-matching`: the laser pipeline
+// (slam/laser_slam.h) from flags to an output folder: graph and odometry
+// trajectories, the final graph, summary.json (ATE and RPE against the log's
+// reference, loop closures, matching time against the scan period).
+#ifndef FULLSLAM_TOOLS_LASER_RUN_H_
+#define FULLSLAM_TOOLS_LASER_RUN_H_
+
+#include <string>
+
+namespace fullslam::tools {
+
+struct LaserRunArgs {
+  std::string log;
+  std::string output_dir;
+  bool quiet = false;
+  bool loop_closures = true;
+  int solve_every = 10;  // Keyframes.
+  int max_iterations = 100;
+};
+
+// The process exit code (cli.h's kExit*).
+int RunLaserSlam(const LaserRunArgs& args);
+
+}  // namespace fullslam::tools
+
+#endif  // FULLSLAM_TOOLS_LASER_RUN_H_
