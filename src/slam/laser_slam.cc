@@ -25,6 +25,10 @@ Status LaserSlam::Options::Validate() const {
         "laser slam: keyframe_distance, keyframe_angle, overlap_radius and the loop windows must "
         "be finite and > 0");
   }
+  if (!positive(recovery_window_xy) || !positive(recovery_window_theta) || loop_search_every < 1) {
+    return Status::InvalidArgument(
+        "laser slam: recovery windows must be finite and > 0, loop_search_every >= 1");
+  }
   if (local_map_keyframes < 1 || solve_every < 1 || loop_min_separation < 1 ||
       loop_max_candidates < 1 || loop_local_map < 0) {
     return Status::InvalidArgument(
@@ -111,7 +115,16 @@ Status LaserSlam::AddKeyframe(const LaserScanRecord& scan) {
     const auto start = std::chrono::steady_clock::now();
     const MatchReference reference =
         LocalMap(last - options_.local_map_keyframes + 1, last, last);
-    const ScanMatch match = MatchPointToLine(reference, points, increment, options_.icp);
+    ScanMatch match = MatchPointToLine(reference, points, increment, options_.icp);
+    if (!match.ok || match.score < options_.min_match_score) {
+      // ICP is local: where the odometry is too far off for it, search.
+      CorrelativeOptions recover = options_.loop_search;
+      recover.search_xy = options_.recovery_window_xy;
+      recover.search_theta = options_.recovery_window_theta;
+      recover.min_score = options_.min_match_score;
+      match = MatchCorrelative(reference, points, increment, recover);
+      if (match.ok) ++matches_recovered_;
+    }
     match_time_s_ += Seconds(start);
     const bool matched = match.ok && match.score >= options_.min_match_score;
     const Pose2 base = mapper_.Pose2Estimate(last).value();
@@ -136,7 +149,7 @@ Status LaserSlam::AddKeyframe(const LaserScanRecord& scan) {
   points_.push_back(std::move(points));
   dead_reckoning_at_keyframe_.push_back(dead_reckoning_);
   ++since_solve_;
-  if (options_.loop_closures) {
+  if (options_.loop_closures && k % options_.loop_search_every == 0) {
     if (Status s = SearchLoops(k); !s.ok()) return s;
   }
   if (since_solve_ >= options_.solve_every) return SolveNow();

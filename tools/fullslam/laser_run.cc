@@ -76,6 +76,9 @@ nlohmann::json Summary(const LaserRunArgs& args,
   j["front_end"] = "scan-matching";
   j["format_version"] = 1;
   j["config"] = {{"loop_closures", args.loop_closures},
+                 {"local_map_keyframes", args.local_map_keyframes},
+                 {"loop_search_every", args.loop_search_every},
+                 {"loop_min_score", args.loop_min_score},
                  {"solve_every_keyframes", args.solve_every},
                  {"max_iterations", args.max_iterations}};
   j["graph"] = Accuracy(slam.GraphTrajectory(), log);
@@ -94,6 +97,7 @@ nlohmann::json Summary(const LaserRunArgs& args,
   j["scans"] = slam.scans_seen();
   j["keyframes"] = slam.GraphTrajectory().size();
   j["matches_failed"] = slam.matches_failed();
+  j["matches_recovered"] = slam.matches_recovered();
   j["time"] = {{"match_s", slam.match_time_s()},
                {"loop_search_s", slam.loop_time_s()},
                {"solve_s", slam.solve_time_s()},
@@ -115,6 +119,9 @@ int RunLaserSlam(const LaserRunArgs& args) {
   options.loop_closures = args.loop_closures;
   options.solve_every = args.solve_every;
   options.solver.max_iterations = args.max_iterations;
+  options.local_map_keyframes = args.local_map_keyframes;
+  options.loop_search_every = args.loop_search_every;
+  options.loop_min_score = args.loop_min_score;
   options.solver.callback = [](const Optimizer::IterationReport&) { return !Interrupted(); };
   if (Status s = options.Validate(); !s.ok()) return console.UsageError(s);
   ProtectInputFile(args.log);

@@ -56,6 +56,7 @@ struct RunArgs {
   int association_every = 1;  // Solves between back-end association passes.
   std::string front_end = "landmarks";  // Or "scan-matching" (laser_run.h).
   bool no_loop_closures = false;
+  LaserRunArgs laser;  // Its other flags.
 };
 
 double Seconds(std::chrono::steady_clock::time_point since) {
@@ -503,7 +504,7 @@ double LogDuration(const SensorLog& log) {
 
 int RunOnline(const RunArgs& args) {
   if (args.front_end == "scan-matching") {
-    LaserRunArgs laser;
+    LaserRunArgs laser = args.laser;
     laser.log = args.log;
     laser.output_dir = args.output_dir;
     laser.quiet = args.quiet;
@@ -579,6 +580,21 @@ void AddRunCommand(CLI::App* app, std::function<int()>* run) {
   cmd->add_flag("--no-loop-closures",
                 args->no_loop_closures,
                 "scan-matching: no loop-closure search (scan-to-map matching only)");
+  cmd->add_option("--local-map",
+                  args->laser.local_map_keyframes,
+                  "scan-matching: keyframes in the local map each new scan is matched against")
+      ->check(Integer(1, 1000))
+      ->capture_default_str();
+  cmd->add_option("--loop-search-every",
+                  args->laser.loop_search_every,
+                  "scan-matching: keyframes between loop-closure searches")
+      ->check(Integer(1, 1e9))
+      ->capture_default_str();
+  cmd->add_option("--loop-min-score",
+                  args->laser.loop_min_score,
+                  "scan-matching: fraction of a scan's points a loop match must explain")
+      ->check(InRange(0, 1))
+      ->capture_default_str();
   AddFrontEndFlags(cmd, &args->frontend);
   cmd->add_option("--robust",
                   args->robust,

@@ -11,8 +11,10 @@
 //    started at the odometry increment; a match of score ≥ min_match_score
 //    becomes a pose–pose factor with the matcher's covariance (floored at
 //    min_match_sigma), beside the odometry factor of the composed motion
-//    (MotionAccumulator); a failed match leaves the odometry factor alone;
-//  - loop closures: after each keyframe, older keyframes (at least
+//    (MotionAccumulator); where ICP fails, the correlative matcher searches
+//    a small window around the odometry (recovery_window_*); a match that
+//    still fails leaves the odometry factor alone;
+//  - loop closures: every loop_search_every keyframes, older keyframes (at least
 //    loop_min_separation keyframes back) are candidates when the difference
 //    of the two positions passes a χ²₂ gate at loop_gate_probability under
 //    Σ = Σ_current + Σ_candidate + overlap_radius² I, the two marginals from
@@ -57,11 +59,16 @@ class LaserSlam {
     double keyframe_angle = 0.2;     // [rad]
     int local_map_keyframes = 5;
     double min_match_score = 0.5;
+    // When ICP fails (or scores below min_match_score), the correlative
+    // matcher searches this window around the odometry instead.
+    double recovery_window_xy = 0.5;     // [m]
+    double recovery_window_theta = 0.35;  // [rad]
     // Floor under the matcher's σ (x, y [m], θ [rad]): a scan's own
     // covariance ignores the map's errors.
     Eigen::Vector3d min_match_sigma = Eigen::Vector3d(0.01, 0.01, 0.003);
     int solve_every = 10;  // Keyframes.
     bool loop_closures = true;
+    int loop_search_every = 3;          // Keyframes between loop searches.
     int loop_min_separation = 30;       // Keyframes.
     double loop_gate_probability = 0.99;
     double overlap_radius = 2.0;        // [m]
@@ -114,6 +121,8 @@ class LaserSlam {
   const LoopCounts& loops() const { return loops_; }
   std::size_t scans_seen() const { return scans_seen_; }
   std::size_t matches_failed() const { return matches_failed_; }
+  // ICP failures the correlative search recovered.
+  std::size_t matches_recovered() const { return matches_recovered_; }
   double match_time_s() const { return match_time_s_; }
   double loop_time_s() const { return loop_time_s_; }
   double solve_time_s() const { return solve_time_s_; }
@@ -136,7 +145,7 @@ class LaserSlam {
   int since_solve_ = 0;
   LoopCounts loops_;
   std::vector<FactorId> loop_factors_;
-  std::size_t scans_seen_ = 0, matches_failed_ = 0;
+  std::size_t scans_seen_ = 0, matches_failed_ = 0, matches_recovered_ = 0;
   double match_time_s_ = 0.0, loop_time_s_ = 0.0, solve_time_s_ = 0.0;
   bool finished_ = false;
 };
