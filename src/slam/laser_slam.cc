@@ -85,8 +85,9 @@ Status LaserSlam::Process(const LogRecord& record) {
   ++scans_seen_;
   if (!times_.empty()) {
     const Pose2& m = motion_.increment();
-    const bool moved = motion_.pending() && (std::hypot(m.x(), m.y()) >= options_.keyframe_distance ||
-                                             std::abs(m.theta()) >= options_.keyframe_angle);
+    const bool moved =
+        motion_.pending() && (std::hypot(m.x(), m.y()) >= options_.keyframe_distance ||
+                              std::abs(m.theta()) >= options_.keyframe_angle);
     if (!moved) return Status::Ok();  // Not a keyframe: the motion keeps accumulating.
   }
   return AddKeyframe(*scan);
@@ -113,8 +114,7 @@ Status LaserSlam::AddKeyframe(const LaserScanRecord& scan) {
   } else {
     const Key last = k - 1;
     const auto start = std::chrono::steady_clock::now();
-    const MatchReference reference =
-        LocalMap(last - options_.local_map_keyframes + 1, last, last);
+    const MatchReference reference = LocalMap(last - options_.local_map_keyframes + 1, last, last);
     ScanMatch match = MatchPointToLine(reference, points, increment, options_.icp);
     if (!match.ok || match.score < options_.min_match_score) {
       // ICP is local: where the odometry is too far off for it, search.
@@ -131,9 +131,11 @@ Status LaserSlam::AddKeyframe(const LaserScanRecord& scan) {
     if (Status s = mapper_.AddPose(k, base * (matched ? match.relative : increment)); !s.ok()) {
       return s;
     }
-    auto odometry = mapper_.AddFactor(
-        Factor::BetweenPose2(last, k, increment, motion_.pending() ? motion_.Information()
-                                                                    : 1e6 * Eigen::Matrix3d::Identity()));
+    auto odometry = mapper_.AddFactor(Factor::BetweenPose2(
+        last,
+        k,
+        increment,
+        motion_.pending() ? motion_.Information() : 1e6 * Eigen::Matrix3d::Identity()));
     if (!odometry.ok()) return odometry.status();
     if (matched) {
       auto f = mapper_.AddFactor(Factor::BetweenPose2(
@@ -180,8 +182,8 @@ Result<std::vector<LoopCandidate>> GateLoopCandidates(Mapper* mapper,
   auto own = mapper->Marginal(current);
   if (!own.ok()) return own.status();
   const Eigen::Matrix2d sc = own->topLeftCorner<2, 2>();
-  const double reach = 3.0 * std::sqrt(2.0 * sc.eigenvalues().real().maxCoeff()) +
-                       3.0 * o.overlap_radius;
+  const double reach =
+      3.0 * std::sqrt(2.0 * sc.eigenvalues().real().maxCoeff()) + 3.0 * o.overlap_radius;
   std::vector<Key> near;
   for (Key j = 0; j <= newest_candidate; ++j) {
     const Pose2 y = mapper->Pose2Estimate(j).value();
@@ -208,8 +210,11 @@ Result<std::vector<LoopCandidate>> GateLoopCandidates(Mapper* mapper,
 
 }  // namespace
 
-std::optional<ScanMatch> LaserSlam::VerifyLoop(
-    Key candidate, Key current, const Pose2& predicted, double window_xy, double window_theta) const {
+std::optional<ScanMatch> LaserSlam::VerifyLoop(Key candidate,
+                                               Key current,
+                                               const Pose2& predicted,
+                                               double window_xy,
+                                               double window_theta) const {
   const Key keyframes = static_cast<Key>(times_.size());
   if (candidate < 0 || current < 0 || candidate >= keyframes || current >= keyframes ||
       !(window_xy > 0) || !(window_theta > 0)) {
@@ -271,6 +276,22 @@ Status LaserSlam::SearchLoops(Key current) {
   }
   loop_time_s_ += Seconds(start);
   return Status::Ok();
+}
+
+Status LaserSlam::AddLoopClosure(Key candidate,
+                                 Key current,
+                                 const Pose2& relative,
+                                 const Eigen::Matrix3d& covariance) {
+  if (!covariance.allFinite() || covariance.determinant() <= 0) {
+    return Status::InvalidArgument(
+        "laser slam: a loop closure's covariance must be positive definite");
+  }
+  auto f = mapper_.AddLoopClosure(
+      candidate, current, relative, MatchInformation(covariance, options_.min_match_sigma));
+  if (!f.ok()) return f.status();
+  loop_factors_.push_back(*f);
+  ++loops_.accepted;
+  return SolveNow();
 }
 
 Status LaserSlam::SolveNow() {

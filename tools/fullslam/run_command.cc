@@ -53,7 +53,7 @@ struct RunArgs {
   double visibility_range = 0.0;
   double visibility_fov_deg = 360.0;
   double detection_probability = SightingReassociation::Options().visibility.detection_probability;
-  int association_every = 1;  // Solves between back-end association passes.
+  int association_every = 1;            // Solves between back-end association passes.
   std::string front_end = "landmarks";  // Or "scan-matching" (laser_run.h).
   bool no_loop_closures = false;
   LaserRunArgs laser;  // Its other flags.

@@ -61,34 +61,34 @@ class LaserSlam {
     double min_match_score = 0.5;
     // When ICP fails (or scores below min_match_score), the correlative
     // matcher searches this window around the odometry instead.
-    double recovery_window_xy = 0.5;     // [m]
+    double recovery_window_xy = 0.5;      // [m]
     double recovery_window_theta = 0.35;  // [rad]
     // Floor under the matcher's σ (x, y [m], θ [rad]): a scan's own
     // covariance ignores the map's errors.
     Eigen::Vector3d min_match_sigma = Eigen::Vector3d(0.01, 0.01, 0.003);
     int solve_every = 10;  // Keyframes.
     bool loop_closures = true;
-    int loop_search_every = 3;          // Keyframes between loop searches.
-    int loop_min_separation = 30;       // Keyframes.
+    int loop_search_every = 3;     // Keyframes between loop searches.
+    int loop_min_separation = 30;  // Keyframes.
     double loop_gate_probability = 0.99;
-    double overlap_radius = 2.0;        // [m]
-    int loop_max_candidates = 2;        // Verified per keyframe.
-    int loop_local_map = 2;             // Keyframes each side of a candidate.
-    double loop_min_score = 0.6;        // Correlative and ICP.
-    double loop_max_window_xy = 3.0;    // Cap of the correlative window [m].
-    double loop_max_window_theta = 0.6; // [rad]
+    double overlap_radius = 2.0;         // [m]
+    int loop_max_candidates = 2;         // Verified per keyframe.
+    int loop_local_map = 2;              // Keyframes each side of a candidate.
+    double loop_min_score = 0.6;         // Correlative and ICP.
+    double loop_max_window_xy = 3.0;     // Cap of the correlative window [m].
+    double loop_max_window_theta = 0.6;  // [rad]
 
     static Optimizer::Options DefaultSolver();
     Status Validate() const;
   };
 
   struct LoopCounts {
-    std::size_t searches = 0;     // Keyframes whose candidates were looked at.
-    std::size_t candidates = 0;   // Inside the gate.
-    std::size_t verified = 0;     // Put to the matchers.
-    std::size_t accepted = 0;     // Passed both scores: a factor.
-    std::size_t rejected = 0;     // Failed a score.
-    std::size_t outliers = 0;     // Accepted, then rejected by the outlier method.
+    std::size_t searches = 0;    // Keyframes whose candidates were looked at.
+    std::size_t candidates = 0;  // Inside the gate.
+    std::size_t verified = 0;    // Put to the matchers.
+    std::size_t accepted = 0;    // Passed both scores: a factor.
+    std::size_t rejected = 0;    // Failed a score.
+    std::size_t outliers = 0;    // Accepted, then rejected by the outlier method.
   };
 
   LaserSlam(const SensorLog& log, Options options);
@@ -110,6 +110,14 @@ class LaserSlam {
                                       const Pose2& predicted,
                                       double window_xy,
                                       double window_theta) const;
+
+  // A loop closure from a pipeline's own place recognition: `relative` is
+  // `current` in `candidate`'s frame with its covariance; added as a loop
+  // closure (the outlier method may reject it) and solved at once.
+  Status AddLoopClosure(Key candidate,
+                        Key current,
+                        const Pose2& relative,
+                        const Eigen::Matrix3d& covariance);
 
   // The graph's keyframe poses and the odometry's, at the keyframes' times.
   std::vector<TimedPose> GraphTrajectory() const;
