@@ -16,9 +16,9 @@ struct LaserRunArgs {
   bool loop_closures = true;
   int solve_every = 10;  // Keyframes.
   int max_iterations = 100;
-  int local_map_keyframes = 5;
+  int local_map_keyframes = 3;
   int loop_search_every = 3;
-  double loop_min_score = 0.6;
+  double loop_min_score = 0.75;
 };
 
 // The process exit code (cli.h's kExit*).

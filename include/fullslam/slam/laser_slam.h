@@ -57,7 +57,7 @@ class LaserSlam {
     CorrelativeOptions loop_search;
     double keyframe_distance = 0.2;  // [m]
     double keyframe_angle = 0.2;     // [rad]
-    int local_map_keyframes = 5;
+    int local_map_keyframes = 3;
     double min_match_score = 0.5;
     // When ICP fails (or scores below min_match_score), the correlative
     // matcher searches this window around the odometry instead.
@@ -74,7 +74,8 @@ class LaserSlam {
     double overlap_radius = 2.0;         // [m]
     int loop_max_candidates = 2;         // Verified per keyframe.
     int loop_local_map = 2;              // Keyframes each side of a candidate.
-    double loop_min_score = 0.6;         // Correlative and ICP.
+    // Of the verified match (Intel: 0.6 gave 1.31 m ATE, 0.75 0.91, 0.85 1.25).
+    double loop_min_score = 0.75;
     double loop_max_window_xy = 3.0;     // Cap of the correlative window [m].
     double loop_max_window_theta = 0.6;  // [rad]
 
