@@ -20,6 +20,7 @@
 #include "fullslam/eval/trajectory_file.h"
 #include "fullslam/interrupt.h"
 #include "fullslam/io/graph_io.h"
+#include "fullslam/laser_run.h"
 #include "fullslam/run_calibration.h"
 #include "fullslam/run_outputs.h"
 #include "fullslam/slam/online_slam.h"
@@ -56,6 +57,9 @@ struct RunArgs {
   int association_every = 1;  // Solves between back-end association passes.
   // --calibrate-noise and its options (run_calibration.h).
   CalibrationArgs calibration;
+  std::string front_end = "landmarks";  // Or "scan-matching" (laser_run.h).
+  bool no_loop_closures = false;
+  LaserRunArgs laser;  // Its other flags.
 };
 
 double Seconds(std::chrono::steady_clock::time_point since) {
@@ -573,6 +577,21 @@ int RunCalibrated(const RunContext& context,
 }
 
 int RunOnline(const RunArgs& args) {
+  if (args.front_end == "scan-matching") {
+    if (args.calibration.enabled || args.merge_landmarks || args.reassociate) {
+      return Console("run", args.quiet)
+          .UsageError(Status::InvalidArgument(
+              "--front-end scan-matching has no landmarks: --calibrate-noise, "
+              "--merge-landmarks and --reassociate are for --front-end landmarks"));
+    }
+    LaserRunArgs laser = args.laser;
+    laser.log = args.log;
+    laser.output_dir = args.output_dir;
+    laser.quiet = args.quiet;
+    laser.loop_closures = !args.no_loop_closures;
+    laser.max_iterations = args.max_iterations;
+    return RunLaserSlam(laser);
+  }
   const auto start = std::chrono::steady_clock::now();
   const Console console("run", args.quiet);
   EnableGracefulStop();
@@ -620,6 +639,30 @@ void AddRunCommand(CLI::App* app, std::function<int()>* run) {
                   args->solve_every,
                   "Solve the graph every K motion steps (0: at the end only)")
       ->check(Integer(0, 1e9))
+      ->capture_default_str();
+  cmd->add_option("--front-end",
+                  args->front_end,
+                  "landmarks: the EKF front end and a pose-landmark graph (a log of observations); "
+                  "scan-matching: raw LASER scans matched into a pose graph with loop closures")
+      ->check(CLI::IsMember({"landmarks", "scan-matching"}))
+      ->capture_default_str();
+  cmd->add_flag("--no-loop-closures",
+                args->no_loop_closures,
+                "scan-matching: no loop-closure search (scan-to-map matching only)");
+  cmd->add_option("--local-map",
+                  args->laser.local_map_keyframes,
+                  "scan-matching: keyframes in the local map each new scan is matched against")
+      ->check(Integer(1, 1000))
+      ->capture_default_str();
+  cmd->add_option("--loop-search-every",
+                  args->laser.loop_search_every,
+                  "scan-matching: keyframes between loop-closure searches")
+      ->check(Integer(1, 1e9))
+      ->capture_default_str();
+  cmd->add_option("--loop-min-score",
+                  args->laser.loop_min_score,
+                  "scan-matching: fraction of a scan's points a loop match must explain")
+      ->check(InRange(0, 1))
       ->capture_default_str();
   AddFrontEndFlags(cmd, &args->frontend);
   cmd->add_option("--robust",
