@@ -8,6 +8,7 @@
 #include <Eigen/Dense>
 
 #include "fullslam/frontend/association.h"
+#include "slam/run_records.h"
 
 namespace fullslam {
 
@@ -317,12 +318,7 @@ Status LaserSlam::Finish() {
 
 Status LaserSlam::Run(const SensorLog& log,
                       const std::function<void(std::size_t, std::size_t)>& progress) {
-  const std::size_t total = log.records.size();
-  for (std::size_t i = 0; i < total; ++i) {
-    if (Status s = Process(log.records[i]); !s.ok()) return s;
-    if (progress) progress(i + 1, total);
-  }
-  return Finish();
+  return internal::RunRecords(this, log, progress);
 }
 
 std::vector<Pose2> LaserSlam::KeyframePoses() const {

@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <unordered_map>
 
+#include "slam/run_records.h"
+
 namespace fullslam {
 
 Status OnlineSlam::Options::Validate() const {
@@ -210,12 +212,7 @@ Status OnlineSlam::Finish() {
 
 Status OnlineSlam::Run(const SensorLog& log,
                        const std::function<void(std::size_t, std::size_t)>& progress) {
-  const std::size_t total = log.records.size();
-  for (std::size_t i = 0; i < total; ++i) {
-    if (Status s = Process(log.records[i]); !s.ok()) return s;
-    if (progress) progress(i + 1, total);
-  }
-  return Finish();
+  return internal::RunRecords(this, log, progress);
 }
 
 std::vector<TimedPose> OnlineSlam::GraphTrajectory() const {

@@ -93,7 +93,7 @@ nlohmann::json Summary(const LaserRunArgs& args,
                         {"rejected", l.rejected},
                         {"outliers", l.outliers}};
   const double span = LogSpan(log);
-  const double scans = static_cast<double>(slam.scans_seen());
+  const auto scans = static_cast<double>(slam.scans_seen());
   j["scans"] = slam.scans_seen();
   j["keyframes"] = slam.GraphTrajectory().size();
   j["matches_failed"] = slam.matches_failed();
