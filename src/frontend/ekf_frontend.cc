@@ -326,6 +326,16 @@ Status EkfFrontEnd::ProcessScan(const ScanRecord& scan) {
     decision = DecideByAssociation(m, &result);
   }
   CorrectAssociated(decision, m, &result);
+  for (double nis : result.nis) {
+    // S = H P Hᵀ + R with R positive definite can only lose definiteness
+    // when P did: every estimate after this would be noise.
+    if (!(nis >= 0.0)) {
+      return Status::SolverFailure(
+          ScanWhere(scan.time_s) + ": an innovation covariance is not positive definite (NIS " +
+          std::to_string(nis) +
+          "): the EKF covariance lost its definiteness; the noise model is far from the data");
+    }
+  }
   if (!ekf_.IsFinite()) {
     return Status::SolverFailure(ScanWhere(scan.time_s) +
                                  ": the EKF state is not finite after the correction");
