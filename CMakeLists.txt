@@ -28,7 +28,7 @@ find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(Ceres 2.1 REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(Boost 1.71 REQUIRED)
-find_package(ZLIB REQUIRED)  # Gzipped CARMEN logs.  # Boost.Math (header-only): chi-square quantiles.
+find_package(ZLIB REQUIRED)  # Gzipped CARMEN logs; the PNG map preview.  # Boost.Math (header-only): chi-square quantiles.
 
 # One small target per module (docs/design.md, "Modules"); each links only what it may use.
 function(fullslam_add_module name)
@@ -74,9 +74,10 @@ fullslam_add_module(eval
   DEPS fullslam::common Eigen3::Eigen fullslam::graph fullslam::io fullslam::frontend
   PRIVATE_DEPS Boost::headers nlohmann_json::nlohmann_json)
 fullslam_add_module(report
-  SOURCES src/report/svg_plot.cc src/report/html_report.cc
+  SOURCES src/report/svg_plot.cc src/report/html_report.cc src/report/occupancy_grid.cc
+          src/report/map_files.cc
   DEPS fullslam::eval fullslam::io
-  PRIVATE_DEPS nlohmann_json::nlohmann_json)
+  PRIVATE_DEPS nlohmann_json::nlohmann_json ZLIB::ZLIB)
 fullslam_add_module(sim
   SOURCES src/sim/simulator.cc src/sim/raycast.cc
   DEPS fullslam::io)

@@ -22,8 +22,10 @@ fullslam_add_test(frontend_test frontend/frontend_test.cc frontend/extraction_te
 fullslam_add_test(eval_test eval/metrics_test.cc eval/outlier_eval_test.cc eval/pairing_test.cc
                   eval/run_metrics_test.cc eval/trajectory_eval_test.cc)
 target_link_libraries(eval_test PRIVATE nlohmann_json::nlohmann_json)
-fullslam_add_test(report_test report/svg_plot_test.cc report/html_report_test.cc)
-target_link_libraries(report_test PRIVATE nlohmann_json::nlohmann_json)
+fullslam_add_test(report_test report/svg_plot_test.cc report/html_report_test.cc
+                  report/occupancy_grid_test.cc)
+target_include_directories(report_test PRIVATE ${PROJECT_SOURCE_DIR}/src)
+target_link_libraries(report_test PRIVATE nlohmann_json::nlohmann_json ZLIB::ZLIB)
 fullslam_add_test(graph_test graph/graph_test.cc graph/factor_errors_test.cc)
 fullslam_add_test(io_test io/graph_io_test.cc io/sensor_log_test.cc io/dataset_import_test.cc
                   io/atomic_file_test.cc)

@@ -1,7 +1,9 @@
 #include "fullslam/report/html_report.h"
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
@@ -15,6 +17,9 @@
 #include "fullslam/eval/trajectory_file.h"
 #include "fullslam/io/atomic_file.h"
 #include "fullslam/io/data_lines.h"
+#include "fullslam/io/graph_io.h"
+#include "fullslam/io/sensor_log.h"
+#include "fullslam/report/occupancy_grid.h"
 #include "fullslam/report/svg_plot.h"
 
 namespace fullslam {
@@ -48,6 +53,24 @@ std::string HtmlEscape(const std::string& text) {
       out += "&amp;";
     } else {
       out += c;
+    }
+  }
+  return out;
+}
+
+// RFC 4648 base64, for the data: URIs of embedded images.
+std::string Base64(const std::string& bytes) {
+  constexpr char kAlphabet[] = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+  std::string out;
+  out.reserve((bytes.size() + 2) / 3 * 4);
+  for (std::size_t i = 0; i < bytes.size(); i += 3) {
+    const std::size_t n = std::min<std::size_t>(3, bytes.size() - i);
+    std::uint32_t v = 0;
+    for (std::size_t k = 0; k < 3; ++k) {
+      v = (v << 8) | (k < n ? static_cast<unsigned char>(bytes[i + k]) : 0U);
+    }
+    for (std::size_t k = 0; k < 4; ++k) {
+      out += k <= n ? kAlphabet[(v >> (18 - 6 * k)) & 0x3f] : '=';
     }
   }
   return out;
@@ -227,6 +250,8 @@ std::string HtmlReport::ToHtml() const {
        << "text-align:left}th{background:#eee}td.num{text-align:right;"
        << "font-variant-numeric:tabular-nums}h1{font-size:1.5em}"
        << "figure{margin:0}figure svg{max-width:100%;height:auto}"
+       << "figure img{max-width:100%;height:auto;image-rendering:pixelated;"
+       << "border:1px solid #bbb}figcaption{color:#444;max-width:60em}"
        << "p.note{color:#444;max-width:60em}details{margin-top:2em}</style></head><body>\n"
        << "<h1>fullslam report: " << HtmlEscape(title) << "</h1>\n";
   if (!comparison.empty()) html << "<h2>Comparison</h2>\n" << ComparisonTable(comparison);
@@ -235,6 +260,15 @@ std::string HtmlReport::ToHtml() const {
     const std::size_t start = f.svg.find("<svg");
     html << "<h2>" << HtmlEscape(f.heading) << "</h2>\n<figure>"
          << (start == std::string::npos ? f.svg : f.svg.substr(start)) << "</figure>\n";
+  }
+  for (const auto& image : images) {
+    html << "<h2>" << HtmlEscape(image.heading) << "</h2>\n<figure><img alt=\""
+         << HtmlEscape(image.heading) << "\" src=\"data:image/png;base64," << Base64(image.png)
+         << "\">";
+    if (!image.caption.empty()) {
+      html << "<figcaption>" << HtmlEscape(image.caption) << "</figcaption>";
+    }
+    html << "</figure>\n";
   }
   if (!configuration.empty()) {
     html << "<h2>Configuration</h2>\n";
@@ -618,9 +652,142 @@ Status PlotEstimates(const std::string& dir,
   return Status::Ok();
 }
 
+// A grid of the laser log's scans at one trajectory's poses, ready to write.
+struct FolderMap {
+  std::string prefix;  // DIR/map or DIR/map_truth.
+  OccupancyGrid grid;
+  std::vector<Pose2> trajectory;
+  std::string note;
+};
+
+std::vector<Pose2> Poses2d(const std::vector<TimedPose>& poses) {
+  std::vector<Pose2> out;
+  out.reserve(poses.size());
+  for (const auto& p : poses) out.push_back(PlanarPose(p));
+  return out;
+}
+
+Result<FolderMap> BuildFolderMap(const SensorLog& log,
+                                 const std::vector<TimedPose>& trajectory,
+                                 const std::string& dir,
+                                 const std::string& file,
+                                 const std::string& prefix,
+                                 const PlotOptions& options) {
+  auto placed = PlaceLaserScans(log, trajectory, options.pairing);
+  if (!placed.ok()) {
+    return Status(placed.status().code(), dir + "/" + file + ": " + placed.status().message());
+  }
+  if (placed->scans.empty()) {
+    return Status::InvalidArgument(
+        "no LASER scan of '" + options.laser_log + "' (" + std::to_string(placed->laser_scans) +
+        " scans) lies within " + FormatDouble(options.pairing.max_dt_s) + " s of a pose of " + dir +
+        "/" + file + " or between two poses at most " + FormatDouble(options.pairing.max_gap_s) +
+        " s apart: is it the log of this run?");
+  }
+  const auto start = std::chrono::steady_clock::now();
+  auto grid = BuildOccupancyGrid(placed->scans, options.grid);
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  if (!grid.ok()) return grid.status();
+  FolderMap map;
+  map.prefix = dir + "/" + prefix;
+  map.trajectory = Poses2d(trajectory);
+  char note[400];
+  std::snprintf(note,
+                sizeof note,
+                "%s.png: %d x %d cells of %s m from %zu of %zu LASER scans at the poses of %s "
+                "(%zu occupied, %zu free), built in %.3f s",
+                prefix.c_str(),
+                grid->width,
+                grid->height,
+                FormatDouble(grid->resolution_m).c_str(),
+                placed->scans.size(),
+                placed->laser_scans,
+                file.c_str(),
+                grid->Count(CellState::kOccupied),
+                grid->Count(CellState::kFree),
+                seconds);
+  map.note = note;
+  map.grid = *std::move(grid);
+  return map;
+}
+
+// A position reference (GPS) has no headings: summary.json's ate_reference
+// says so, or (no summary) every rotation is exactly the identity.
+bool PositionsOnly(const std::string& reference, const std::vector<TimedPose>& poses) {
+  if (!reference.empty()) return reference == "position";
+  return std::all_of(poses.begin(), poses.end(), [](const TimedPose& p) {
+    return p.rotation.coeffs() == Eigen::Quaterniond::Identity().coeffs();
+  });
+}
+
+// With options.laser_log: the estimate's map and the truth's, built before
+// anything is written, then written.
+Status WriteFolderMaps(const std::string& dir,
+                       RunFolderKind kind,
+                       const std::string& reference,
+                       const PlotOptions& options,
+                       PlotOutputs* outputs) {
+  if (kind == RunFolderKind::kConsistency) {
+    return Status::InvalidArgument("--laser-log: " + dir +
+                                   " is a consistency folder; it has no trajectory to map");
+  }
+  auto log = ReadSensorLogFile(options.laser_log);
+  if (!log.ok()) return log.status();
+  if (log->NumLaserScans() == 0) {
+    return Status::InvalidArgument("'" + options.laser_log +
+                                   "' has no LASER records: no occupancy grid (a log from "
+                                   "`fullslam extract` keeps none; give the log it read)");
+  }
+  const std::string file = kind == RunFolderKind::kRun ? "graph_trajectory.tum" : "trajectory.tum";
+  auto estimate = ReadTumFile(dir + "/" + file);
+  if (!estimate.ok()) return estimate.status();
+  std::vector<FolderMap> maps;
+  auto map = BuildFolderMap(*log, *estimate, dir, file, "map", options);
+  if (!map.ok()) return map.status();
+  maps.push_back(*std::move(map));
+  if (Exists(dir + "/truth.tum")) {
+    auto truth = ReadTumFile(dir + "/truth.tum");
+    if (!truth.ok()) return truth.status();
+    if (PositionsOnly(reference, *truth)) {
+      outputs->notes.emplace_back("truth.tum has positions only (no headings): no map_truth.png");
+    } else if (auto t = BuildFolderMap(*log, *truth, dir, "truth.tum", "map_truth", options);
+               t.ok()) {
+      maps.push_back(*std::move(t));
+    } else {
+      return t.status();
+    }
+  }
+  for (const FolderMap& m : maps) {
+    if (Status s = WriteOccupancyMaps(m.grid, m.trajectory, m.prefix); !s.ok()) return s;
+    for (const char* ext : {".pgm", ".yaml", ".png"}) outputs->written.push_back(m.prefix + ext);
+    outputs->notes.push_back(m.note);
+  }
+  return Status::Ok();
+}
+
+// The folder's map previews, whoever wrote them, into the report.
+void AddMapImages(const std::string& dir, RunFolderKind kind, HtmlReport* report) {
+  const std::string estimate = kind == RunFolderKind::kRun ? "graph" : "EKF";
+  const std::pair<const char*, std::string> previews[] = {
+      {"map", "Occupancy grid at the " + estimate + "'s poses"},
+      {"map_truth", "Occupancy grid at the true poses"}};
+  for (const auto& [name, heading] : previews) {
+    const std::string path = dir + "/" + name + ".png";
+    if (!Exists(path)) continue;
+    report->images.push_back({heading,
+                              Slurp(path),
+                              std::string(name) +
+                                  ".png: free white, occupied black, unknown grey, the trajectory "
+                                  "in red; " +
+                                  name + ".pgm and " + name +
+                                  ".yaml beside it are the same grid for ROS map_server."});
+  }
+}
+
 }  // namespace
 
-Result<PlotOutputs> PlotRunFolder(const std::string& dir) {
+Result<PlotOutputs> PlotRunFolder(const std::string& dir, const PlotOptions& options) {
   auto kind = DetectRunFolder(dir);
   if (!kind.ok()) return kind.status();
   const std::string summary_path =
@@ -636,6 +803,13 @@ Result<PlotOutputs> PlotRunFolder(const std::string& dir) {
     return Status::IoError("cannot open '" + summary_path + "' for reading");
   }
   PlotOutputs outputs;
+  if (!options.laser_log.empty()) {
+    if (Status s =
+            WriteFolderMaps(dir, *kind, summary.value("ate_reference", ""), options, &outputs);
+        !s.ok()) {
+      return s;
+    }
+  }
   HtmlReport report;
   report.title = summary.contains("log") && summary["log"].is_string()
                      ? summary["log"].get<std::string>()
@@ -650,6 +824,7 @@ Result<PlotOutputs> PlotRunFolder(const std::string& dir) {
              !s.ok()) {
     return s;
   }
+  AddMapImages(dir, *kind, &report);
   if (!has_summary) {
     outputs.notes.push_back("no summary.json in " + dir + ": no report written");
     return outputs;

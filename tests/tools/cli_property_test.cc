@@ -393,6 +393,12 @@ void CliPropertyTest::SetUpTestSuite() {
   WriteAll(in_ + "/est.tum", ReadAll(out_ + "/ekf/trajectory.tum"));
   WriteAll(in_ + "/gt.tum", ReadAll(out_ + "/ekf/truth.tum"));
   ASSERT_EQ(RunCli({"run", "in/sim.log", "-o", "in/run", "-q"}, root_).exit_code, 0);
+  // Raw laser scans and a run on their landmarks: plot --laser-log maps them.
+  ASSERT_EQ(
+      RunCli({"simulate", "--steps", "30", "--scans", "-o", "in/scans.log", "-q"}, root_).exit_code,
+      0);
+  ASSERT_EQ(RunCli({"extract", "in/scans.log", "-o", "in/scan_obs.log", "-q"}, root_).exit_code, 0);
+  ASSERT_EQ(RunCli({"run", "in/scan_obs.log", "-o", "in/scan_run", "-q"}, root_).exit_code, 0);
   RemoveOutputs();
   // Hostile inputs.
   for (const char* name : {"loop2d.g2o", "sim.log", "corrected_small.carmen", "est.tum"}) {
@@ -526,6 +532,22 @@ void CliPropertyTest::SetUpTestSuite() {
   Add({"plot", "in/missing"}, Expect::kRefused, "in/missing");
   Add({"plot", "in/garbage.bin"}, Expect::kRefused, "in/garbage.bin");
   Add({"plot", "in/folder"}, Expect::kRefused, "in/folder");
+  // plot --laser-log: refusals leave the folder as it was.
+  for (const char* log : {"in/missing.file", "in/folder", "in/garbage.bin", "in/empty.txt"}) {
+    Add({"plot", "in/scan_run", "--laser-log", log}, Expect::kRefused, log);
+  }
+  Add({"plot", "in/run", "--laser-log", "in/sim.log"}, Expect::kRefused, "has no LASER records");
+  Add({"plot", "in/scan_run", "--map-resolution", "0.1"}, Expect::kRefused, "requires --laser-log");
+  Add({"plot", "in/scan_run", "--laser-log", "in/scans.log", "--map-resolution", "1e-7"},
+      Expect::kRefused,
+      "more than the limit");
+  for (const char* flag : {"--map-resolution", "--map-max-range", "--map-free-range"}) {
+    for (const char* value : {"-1", "nan", "inf", "1e999", "x"}) {
+      Add({"plot", "in/scan_run", "--laser-log", "in/scans.log", flag, value},
+          Expect::kRefused,
+          flag);
+    }
+  }
 }
 
 TEST_F(CliPropertyTest, EveryCaseKeepsThePromises) {
@@ -548,6 +570,22 @@ TEST_F(CliPropertyTest, PlotKeepsItsFolderAndWritesReadableFiles) {
   const auto after = Snapshot(out_ + "/p");
   for (const auto& [name, what] : before) EXPECT_EQ(after.at(name), what) << name;
   for (const std::string& name : Tree(out_ + "/p")) EXPECT_FALSE(IsTemporary(name)) << name;
+  RemoveOutputs();
+}
+
+// plot --laser-log writes the maps beside the plots, and the report shows them.
+TEST_F(CliPropertyTest, PlotWithALaserLogWritesTheMapsAndShowsThem) {
+  ASSERT_EQ(std::system(("cp -r '" + in_ + "/scan_run' '" + out_ + "/m'").c_str()), 0);
+  const Outcome o = RunCli({"plot", "out/m", "--laser-log", "in/scans.log"}, root_);
+  EXPECT_EQ(o.exit_code, 0) << o.err;
+  EXPECT_THAT(o.err, HasSubstr("from 31 of 31 LASER scans at the poses of graph_trajectory.tum"));
+  for (const char* name :
+       {"map.pgm", "map.yaml", "map.png", "map_truth.pgm", "map_truth.yaml", "map_truth.png"}) {
+    EXPECT_EQ(ReadAll(out_ + "/m/" + name).empty(), false) << name;
+  }
+  EXPECT_THAT(ReadAll(out_ + "/m/map.yaml"), HasSubstr("image: map.pgm\n"));
+  EXPECT_THAT(ReadAll(out_ + "/m/report.html"), HasSubstr("src=\"data:image/png;base64,"));
+  for (const std::string& name : Tree(out_ + "/m")) EXPECT_FALSE(IsTemporary(name)) << name;
   RemoveOutputs();
 }
 

@@ -5,8 +5,10 @@
 // glance: first a table comparing the estimators (graph, EKF, dead
 // reckoning: ATE, map error, landmarks, NEES), then each estimator's
 // position error over time, then the trajectories and map, the NEES and
-// solve-time plots, the configuration, and every key of the summary folded
-// away below. One self-contained file: the SVGs are inline.
+// solve-time plots, the occupancy-grid maps where the folder has them
+// (map.png, map_truth.png), the configuration, and every key of the summary
+// folded away below. One self-contained file: the SVGs are inline, the PNGs
+// embedded as data: URIs.
 // Thread-safety: stateless functions; PlotRunFolder is safe to call
 // concurrently on different folders (it writes in its folder, each file
 // through a per-process temporary: atomic_file.h).
@@ -19,6 +21,8 @@
 #include <vector>
 
 #include "fullslam/common/status.h"
+#include "fullslam/eval/metrics.h"
+#include "fullslam/report/occupancy_grid.h"
 
 namespace fullslam {
 
@@ -58,6 +62,12 @@ struct HtmlReport {
   std::vector<ComparisonRow> comparison;
   std::string note;  // Under the table (e.g. the NEES bounds).
   std::vector<Figure> figures;
+  struct Image {
+    std::string heading;
+    std::string png;      // The PNG file's bytes.
+    std::string caption;  // Under the image.
+  };
+  std::vector<Image> images;  // After the figures, each as <img src="data:image/png;base64,…">.
   std::vector<std::pair<std::string, std::string>> configuration;
   std::string summary_json;  // Every key, flattened, in a folded <details>.
 
@@ -71,8 +81,26 @@ struct PlotOutputs {
   std::vector<std::string> notes;
 };
 
-// Writes the folder's SVG plots and report.html (each atomically).
-Result<PlotOutputs> PlotRunFolder(const std::string& dir);
+struct PlotOptions {
+  // A sensor log with LASER records (the log the run's scans came from,
+  // before `fullslam extract`): with one, PlotRunFolder first builds an
+  // occupancy grid from its scans at the estimate's poses (a run's
+  // graph_trajectory.tum, an ekf folder's trajectory.tum) and writes
+  // map.pgm, map.yaml, map.png; where truth.tum has headings (TRUTH
+  // records, not positions only), map_truth.* from the scans at those poses
+  // too. Scans are paired with poses by `pairing` (PlaceLaserScans).
+  std::string laser_log;
+  OccupancyGridOptions grid;
+  PairingOptions pairing;
+};
+
+// Writes the folder's SVG plots and report.html (each atomically), and with
+// options.laser_log the maps before anything else: an unreadable log, one
+// without LASER records, no scan near a pose, a grid too large or a
+// consistency folder (no trajectory) is an error with nothing written.
+// The report shows map.png and map_truth.png when the folder has them,
+// whoever wrote them.
+Result<PlotOutputs> PlotRunFolder(const std::string& dir, const PlotOptions& options = {});
 
 }  // namespace fullslam
 
