@@ -13,6 +13,7 @@
 #include "fullslam/interrupt.h"
 #include "fullslam/io/graph_io.h"
 #include "fullslam/io/sensor_log.h"
+#include "fullslam/report/occupancy_grid.h"
 #include "fullslam/run_outputs.h"
 #include "fullslam/slam/laser_slam.h"
 
@@ -158,8 +159,26 @@ int RunLaserSlam(const LaserRunArgs& args) {
     return console.Error(s);
   }
   nlohmann::json j = Summary(args, slam, *log, run_s);
+  // The map at the graph's keyframe poses: built before anything is
+  // written, so that an error leaves no output.
+  const std::vector<Pose2> poses = slam.KeyframePoses();
+  std::vector<PosedScan> posed;
+  for (std::size_t k = 0; k < poses.size(); ++k) {
+    posed.push_back({poses[k], &slam.keyframe_scans()[k]});
+  }
+  const auto map_start = std::chrono::steady_clock::now();
+  auto grid = BuildOccupancyGrid(posed, OccupancyGridOptions());
+  if (!grid.ok()) return console.Error(grid.status());
+  j["map"] = {{"files", {"map.pgm", "map.yaml", "map.png"}},
+              {"width", grid->width},
+              {"height", grid->height},
+              {"resolution_m", OccupancyGridOptions().resolution_m},
+              {"time_s", Seconds(map_start)}};
   j["time_s"] = Seconds(start);
   WriteJson(j, *files[3]);
+  if (Status s = WriteOccupancyMaps(*grid, poses, args.output_dir + "/map"); !s.ok()) {
+    return console.Error(s);
+  }
   if (Status s = out.Commit(); !s.ok()) return console.Error(s);
   const auto show = [](const nlohmann::json& v) {
     return v.is_null() ? std::string("n/a") : std::to_string(v.get<double>());
