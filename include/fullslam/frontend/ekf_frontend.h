@@ -17,12 +17,11 @@
 // covariances symmetric and PSD (motion) or positive definite (measurement)
 // — and after each prediction, correction and insertion the filter must be
 // finite, and every correction's innovation covariance positive definite
-// (a negative NIS means the state covariance lost its definiteness); Process returns an error naming the step or scan and the cause
-// otherwise, and the front end must not be used after such an error.
-// One scan cannot allocate beyond its share: the association's joint tests
-// are limited (association.h) and at most `max_new_landmarks_per_scan`
-// landmarks enter the state per scan (the state's covariance is dense,
-// O(n²)); what a limit dropped is noted in ScanResult::note.
+// (a negative NIS means the state covariance lost its definiteness); Process returns an error
+// naming the step or scan and the cause otherwise, and the front end must not be used after such an
+// error. One scan cannot allocate beyond its share: the association's joint tests are limited
+// (association.h) and at most `max_new_landmarks_per_scan` landmarks enter the state per scan (the
+// state's covariance is dense, O(n²)); what a limit dropped is noted in ScanResult::note.
 //
 // Thread-safety: none; one EkfFrontEnd per thread. The const accessors are
 // safe concurrently while no thread calls Process or Run.

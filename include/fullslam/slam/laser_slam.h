@@ -71,9 +71,9 @@ class LaserSlam {
     int loop_search_every = 3;     // Keyframes between loop searches.
     int loop_min_separation = 30;  // Keyframes.
     double loop_gate_probability = 0.99;
-    double overlap_radius = 2.0;         // [m]
-    int loop_max_candidates = 2;         // Verified per keyframe.
-    int loop_local_map = 2;              // Keyframes each side of a candidate.
+    double overlap_radius = 2.0;  // [m]
+    int loop_max_candidates = 2;  // Verified per keyframe.
+    int loop_local_map = 2;       // Keyframes each side of a candidate.
     // Of the verified match (Intel: 0.6 gave 1.31 m ATE, 0.75 0.91, 0.85 1.25).
     double loop_min_score = 0.75;
     double loop_max_window_xy = 3.0;     // Cap of the correlative window [m].
