@@ -122,7 +122,9 @@ TEST(SightingReassociationTest, ASightingOfNothingNearGetsANewLandmark) {
   const Factor& now = d.mapper.graph().factors()[r.Current(*wrong)];
   EXPECT_EQ(now.keys[1], 5000);
   ASSERT_TRUE(d.mapper.Solve().ok());
-  EXPECT_LT((*d.mapper.Point2Estimate(5000) - Eigen::Vector2d(12.0, 0.5)).norm(), 0.2);
+  // Where the object is (one sighting from a drifted pose: within 0.5 m), not
+  // at A, 8 m away.
+  EXPECT_LT((*d.mapper.Point2Estimate(5000) - Eigen::Vector2d(12.0, 0.5)).norm(), 0.5);
   EXPECT_LT((*d.mapper.Point2Estimate(kA) - kPointA).norm(), 0.05);
 }
 
