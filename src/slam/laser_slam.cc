@@ -73,13 +73,13 @@ Eigen::Matrix3d MatchInformation(const Eigen::Matrix3d& covariance, const Eigen:
 }  // namespace
 
 LaserSlam::LaserSlam(const SensorLog& log, Options options)
-    : options_(std::move(options)), mapper_(MapperOptions(options_)) {
+    : options_(std::move(options)), status_(options_.Validate()), mapper_(MapperOptions(options_)) {
   dead_reckoning_ = log.start.value_or(Pose2());
 }
 
 Status LaserSlam::Process(const LogRecord& record) {
   if (finished_) return Status::InvalidArgument("LaserSlam::Process after Finish");
-  if (Status s = options_.Validate(); !s.ok()) return s;
+  if (!status_.ok()) return status_;
   if (motion_.Add(record)) return Status::Ok();
   const auto* scan = std::get_if<LaserScanRecord>(&record);
   if (scan == nullptr) return Status::Ok();

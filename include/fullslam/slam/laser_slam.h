@@ -144,6 +144,7 @@ class LaserSlam {
   Status SolveNow();
 
   Options options_;
+  Status status_;  // Of the options, checked once; Process refuses while not ok.
   Mapper mapper_;
   MotionAccumulator motion_;
   Pose2 dead_reckoning_;
