@@ -6,6 +6,9 @@
 // plain pass that reads and writes every element of the same n×n block of P
 // once (P ← P − a bᵀ with two precomputed vectors, vectorised by Eigen).
 // The ratio of the two is how far the filter is from the memory bandwidth.
+// The filter stores only the block lower triangle of P (ekf_slam.h), so it
+// streams half the bytes the floor does; its GBps counter still counts the
+// whole matrix (the rate of an equivalent full-matrix update).
 #include <benchmark/benchmark.h>
 
 #include <cmath>

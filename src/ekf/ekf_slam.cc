@@ -45,9 +45,8 @@ void EkfSlam::PredictOdometry(const Pose2& increment, const Eigen::Matrix3d& Q) 
   const Eigen::Matrix3d P_RR_new = F * P_RR * F.transpose() + G * Q * G.transpose();
   P_.topLeftCorner<3, 3>() = 0.5 * (P_RR_new + P_RR_new.transpose());  // Exactly symmetric.
   if (n > 0) {
-    // P_RM ← F P_RM and its mirror P_MR: O(n).
-    P_.block(0, 3, 3, n) = F * P_.block(0, 3, 3, n);
-    P_.block(3, 0, n, 3) = P_.block(0, 3, 3, n).transpose();
+    // P_MR ← P_MR Fᵀ (P_RM is its transpose, not stored): O(n).
+    P_.block(3, 0, n, 3) = P_.block(3, 0, n, 3) * F.transpose();
   }
 }
 
@@ -80,7 +79,7 @@ EkfSlam::Innovation EkfSlam::ComputeInnovation(int landmark,
   Eigen::Matrix<double, 2, 3> H_R;
   Eigen::Matrix2d H_L;
   MeasurementJacobians(landmark, &H_R, &H_L);
-  const Eigen::Matrix2d cross = H_R * P_.block<3, 2>(0, l) * H_L.transpose();
+  const Eigen::Matrix2d cross = H_R * P_.block<2, 3>(l, 0).transpose() * H_L.transpose();
   out.S = H_R * P_.topLeftCorner<3, 3>() * H_R.transpose() + cross + cross.transpose() +
           H_L * P_.block<2, 2>(l, l) * H_L.transpose() + R;
   out.mahalanobis2 = out.nu.dot(out.S.ldlt().solve(out.nu));
@@ -111,10 +110,11 @@ void EkfSlam::ComputeJointInnovation(const std::vector<int>& landmarks,
     for (int b = 0; b <= a; ++b) {
       const auto ub = static_cast<std::size_t>(b);
       const int lb = 3 + 2 * landmarks[ub];
-      const Eigen::Matrix2d block = H_R[ua] * P_.topLeftCorner<3, 3>() * H_R[ub].transpose() +
-                                    H_R[ua] * P_.block<3, 2>(0, lb) * H_L[ub].transpose() +
-                                    H_L[ua] * P_.block<2, 3>(la, 0) * H_R[ub].transpose() +
-                                    H_L[ua] * P_.block<2, 2>(la, lb) * H_L[ub].transpose();
+      const Eigen::Matrix2d block =
+          H_R[ua] * P_.topLeftCorner<3, 3>() * H_R[ub].transpose() +
+          H_R[ua] * P_.block<2, 3>(lb, 0).transpose() * H_L[ub].transpose() +
+          H_L[ua] * P_.block<2, 3>(la, 0) * H_R[ub].transpose() +
+          H_L[ua] * LandmarkBlock(la, lb) * H_L[ub].transpose();
       S->block<2, 2>(2 * a, 2 * b) = block;
       S->block<2, 2>(2 * b, 2 * a) = block.transpose();
     }
@@ -122,17 +122,37 @@ void EkfSlam::ComputeJointInnovation(const std::vector<int>& landmarks,
   }
 }
 
+Eigen::Matrix2d EkfSlam::LandmarkBlock(int la, int lb) const {
+  if (la >= lb) return P_.block<2, 2>(la, lb);
+  return P_.block<2, 2>(lb, la).transpose();
+}
+
+void EkfSlam::CrossColumns(int l,
+                           const Eigen::Matrix<double, 2, 3>& H_R,
+                           const Eigen::Matrix2d& H_L,
+                           Eigen::Ref<Eigen::MatrixXd> W) const {
+  // The robot's columns are stored whole (block column 0). Landmark l's
+  // column is stored from its diagonal block down; above it, P(i, l) =
+  // P(l, i) is read from l's rows (two doubles per column: one cache line).
+  W.noalias() = P_.block(0, 0, dim_, 3) * H_R.transpose();
+  W.bottomRows(dim_ - l).noalias() += P_.block(l, l, dim_ - l, 2) * H_L.transpose();
+  W.topRows(l).noalias() += P_.block(l, 0, 2, l).transpose() * H_L.transpose();
+}
+
 void EkfSlam::SymmetricDowndate(const Eigen::Ref<const Eigen::MatrixXd>& U) {
-  // Column j of P loses Σ_k U(:,k) U(j,k). Element (i, j) and (j, i) see the
-  // same products in the same order, so P stays exactly symmetric.
-  // Two columns of U per pass over P (one fused, vectorised expression), so
-  // a single correction streams P once.
+  // Column j of P loses Σ_k U(:,k) U(j,k), from the first row of j's block
+  // down (the stored part). Inside a diagonal block element (i, j) and
+  // (j, i) see the same products in the same order, so those blocks stay
+  // exactly symmetric. Two columns of U per pass (one fused, vectorised
+  // expression), so a correction streams the stored half of P once.
   const auto k = U.cols();
   for (int j = 0; j < dim_; ++j) {
-    auto column = P_.col(j).head(dim_);
+    const int top = BlockStart(j);
+    auto column = P_.col(j).segment(top, dim_ - top);
+    const auto u = U.middleRows(top, dim_ - top);
     Eigen::Index c = 0;
-    for (; c + 1 < k; c += 2) column -= U.col(c) * U(j, c) + U.col(c + 1) * U(j, c + 1);
-    if (c < k) column -= U.col(c) * U(j, c);
+    for (; c + 1 < k; c += 2) column -= u.col(c) * U(j, c) + u.col(c + 1) * U(j, c + 1);
+    if (c < k) column -= u.col(c) * U(j, c);
   }
 }
 
@@ -146,8 +166,7 @@ EkfSlam::Innovation EkfSlam::Update(int landmark,
   MeasurementJacobians(landmark, &H_R, &H_L);
   // W = P Hᵀ from the R and L columns only: O(n).
   auto W = work_.topRows(dim_);
-  W.noalias() = P_.block(0, 0, dim_, 3) * H_R.transpose();
-  W.noalias() += P_.block(0, l, dim_, 2) * H_L.transpose();
+  CrossColumns(l, H_R, H_L, W);
   const Eigen::LLT<Eigen::Matrix2d> llt(innovation.S);
   // x ← x + W S⁻¹ ν.
   const Eigen::Vector2d s_nu = llt.solve(innovation.nu);
@@ -176,8 +195,7 @@ void EkfSlam::UpdateBatch(const std::vector<int>& landmarks,
     Eigen::Matrix<double, 2, 3> H_R;
     Eigen::Matrix2d H_L;
     MeasurementJacobians(landmarks[static_cast<std::size_t>(a)], &H_R, &H_L);
-    W.middleCols<2>(2 * a).noalias() = P_.block(0, 0, dim_, 3) * H_R.transpose();
-    W.middleCols<2>(2 * a).noalias() += P_.block(0, l, dim_, 2) * H_L.transpose();
+    CrossColumns(l, H_R, H_L, W.middleCols<2>(2 * a));
   }
   const Eigen::LLT<Eigen::MatrixXd> llt(S);
   x_.head(dim_).noalias() += W * llt.solve(nu);
@@ -196,8 +214,7 @@ int EkfSlam::AddLandmark(const Eigen::Vector2d& z, const Eigen::Matrix2d& R) {
   x_.segment<2>(at) = l;
   first_landmarks_.segment<2>(at) = l;
   // P_Lx = G_R P_Rx (2 × dim): O(n).
-  P_.block(at, 0, 2, dim_) = G_R * P_.block(0, 0, 3, dim_);
-  P_.block(0, at, dim_, 2) = P_.block(at, 0, 2, dim_).transpose();
+  P_.block(at, 0, 2, dim_) = G_R * P_.block(0, 0, dim_, 3).transpose();
   const Eigen::Matrix2d P_LL =
       G_R * P_.topLeftCorner<3, 3>() * G_R.transpose() + G_z * R * G_z.transpose();
   P_.block<2, 2>(at, at) = 0.5 * (P_LL + P_LL.transpose());
@@ -221,15 +238,17 @@ void EkfSlam::RemoveLandmark(int index) {
 
 bool EkfSlam::IsFinite() const {
   if (!x_.head(dim_).allFinite()) return false;
-  if (!P_.topLeftCorner(3, dim_).allFinite()) return false;
+  if (!P_.block(0, 0, dim_, 3).allFinite()) return false;
   // A new landmark's rows: insertion writes them, not the robot's.
   if (dim_ > 3 && !P_.block(dim_ - 2, 0, 2, dim_).allFinite()) return false;
   return P_.diagonal().head(dim_).allFinite();
 }
 
 double EkfSlam::Asymmetry() const {
-  const auto P = P_.topLeftCorner(dim_, dim_);
-  return (P - P.transpose()).cwiseAbs().maxCoeff();
+  const Eigen::Matrix3d R = P_.topLeftCorner<3, 3>();
+  double most = (R - R.transpose()).cwiseAbs().maxCoeff();
+  for (int l = 3; l < dim_; l += 2) most = std::max(most, std::abs(P_(l, l + 1) - P_(l + 1, l)));
+  return most;
 }
 
 }  // namespace fullslam

@@ -140,6 +140,62 @@ TEST(EkfSlam, RemoveLandmarkDropsItsRowsAndColumns) {
   }
 }
 
+// The textbook EKF on the full state with dense matrices: P ← F P Fᵀ + G Q Gᵀ,
+// K = P Hᵀ S⁻¹, P ← (I − K H) P. The filter stores half of P and never forms
+// H; it must agree with this to rounding.
+struct DenseEkf {
+  Eigen::VectorXd x;
+  Eigen::MatrixXd P;
+  void Predict(const Pose2& u, const Eigen::Matrix3d& Q) {
+    Pose2::Jacobian F_R, G_u;
+    const Pose2 next = Pose2(x[0], x[1], x[2]).Compose(u, &F_R, &G_u);
+    const auto n = x.size();
+    Eigen::MatrixXd F = Eigen::MatrixXd::Identity(n, n), G = Eigen::MatrixXd::Zero(n, 3);
+    F.topLeftCorner<3, 3>() = F_R;
+    G.topRows<3>() = G_u;
+    x.head<3>() = next.ToVector();
+    P = F * P * F.transpose() + G * Q * G.transpose();
+  }
+  void Update(int landmark, const Eigen::Vector2d& z, const Eigen::Matrix2d& R) {
+    const int l = 3 + 2 * landmark;
+    Eigen::Matrix<double, 2, 3> H_R;
+    Eigen::Matrix2d H_L;
+    const Pose2 robot(x[0], x[1], x[2]);
+    const Eigen::Vector2d h = ObserveRangeBearing(robot, x.segment<2>(l), &H_R, &H_L);
+    Eigen::MatrixXd H = Eigen::MatrixXd::Zero(2, x.size());
+    H.leftCols<3>() = H_R;
+    H.middleCols<2>(l) = H_L;
+    const Eigen::Matrix2d S = H * P * H.transpose() + R;
+    const Eigen::MatrixXd K = P * H.transpose() * S.inverse();
+    x += K * Eigen::Vector2d(z.x() - h.x(), WrapAngle(z.y() - h.y()));
+    x[2] = WrapAngle(x[2]);
+    P = (Eigen::MatrixXd::Identity(x.size(), x.size()) - K * H) * P;
+  }
+};
+
+TEST(EkfSlam, HalfStoredCovarianceEqualsTheDenseTextbookFilter) {
+  EkfSlam ekf = TwoLandmarkFilter(false);
+  DenseEkf dense{ekf.state(), ekf.covariance()};
+  const Eigen::Matrix3d Q = Eigen::Vector3d(0.01, 0.02, 0.003).asDiagonal();
+  for (int step = 0; step < 20; ++step) {
+    const Pose2 u(0.3, 0.05 * std::sin(step), 0.1);
+    ekf.PredictOdometry(u, Q);
+    dense.Predict(u, Q);
+    ekf.BeginScan();
+    // Landmarks observed in varying order, so blocks above and below the
+    // diagonal are both read.
+    for (int l : {(step + 2) % 3, step % 3}) {
+      const Eigen::Vector2d z =
+          ObserveRangeBearing(ekf.pose(), ekf.landmark(l)) + Eigen::Vector2d(0.02, -0.01);
+      ekf.Update(l, z, kR);
+      dense.Update(l, z, kR);
+    }
+    ASSERT_TRUE(testing::MatricesNear(ekf.covariance(), dense.P, 1e-12)) << "step " << step;
+    ASSERT_TRUE(testing::MatricesNear(ekf.state(), dense.x, 1e-12)) << "step " << step;
+  }
+  EXPECT_TRUE(ekf.covariance().isApprox(ekf.covariance().transpose(), 0.0));
+}
+
 TEST(EkfSlam, GrowsPastItsInitialCapacity) {
   EkfSlam ekf(Pose2(), 1e-6 * Eigen::Matrix3d::Identity(), EkfSlam::Options());
   for (int i = 0; i < 300; ++i) ekf.AddLandmark(Eigen::Vector2d(5 + 0.01 * i, 0.001 * i), kR);

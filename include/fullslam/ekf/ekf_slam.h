@@ -3,10 +3,14 @@
 // EKF-SLAM (docs/design.md, "Conventions"): state x = [R, L₁ … Lₙ] with R = (x, y, θ)
 // and Lᵢ = (x, y), covariance P. What it promises:
 //  - prediction touches only R, P_RR and P_RM: O(n);
+//  - P is stored as its block lower triangle (the robot's 3×3 block and
+//    each landmark's 2×2 blocks on and below the block diagonal; the other
+//    half is never written or read), so a correction streams half of P;
 //  - a correction needs only the R and Lᵢ columns of P for PHᵀ and applies
 //    P ← P − (PHᵀ) S⁻¹ (PHᵀ)ᵀ as the symmetric downdate P ← P − U Uᵀ with
-//    U = PHᵀ C⁻ᵀ, S = C Cᵀ: one pass over P, O(n²), and P stays exactly
-//    symmetric (every (i, j) and (j, i) are computed by the same operations);
+//    U = PHᵀ C⁻ᵀ, S = C Cᵀ: one pass over the stored half of P, O(n²); P is
+//    symmetric by construction (covariance() mirrors it, and the diagonal
+//    blocks, stored whole, see the same operations in both triangles);
 //  - map insertion appends L = g(R, z) with P_LL = G_R P_RR G_Rᵀ + G_z R G_zᵀ,
 //    P_Lx = G_R P_Rx: O(n);
 //  - never a dense Jacobian of the whole state nor an n×n product; memory
@@ -88,14 +92,17 @@ class EkfSlam {
   Eigen::Matrix2d landmark_covariance(int i) const { return P_.block<2, 2>(3 + 2 * i, 3 + 2 * i); }
   // The full state and covariance (views of dimension 3 + 2n).
   Eigen::VectorXd state() const { return x_.head(dim_); }
-  Eigen::MatrixXd covariance() const { return P_.topLeftCorner(dim_, dim_); }
+  Eigen::MatrixXd covariance() const {
+    return P_.topLeftCorner(dim_, dim_).selfadjointView<Eigen::Lower>();
+  }
   // True when the state, the robot's rows of P and P's diagonal are all
   // finite: O(n). Every step writes the robot's rows (prediction) or the
   // diagonal (a correction, whose P ← P − U Uᵀ carries any non-finite entry
   // of U onto it; insertion writes the new landmark's rows and diagonal), so
   // a non-finite step is caught without an O(n²) scan of P.
   bool IsFinite() const;
-  // Largest |P(i,j) − P(j,i)|, for tests.
+  // Largest |P(i,j) − P(j,i)| inside the diagonal blocks (the only part
+  // stored in both triangles), for tests.
   double Asymmetry() const;
   const Options& options() const { return options_; }
 
@@ -105,13 +112,25 @@ class EkfSlam {
   void MeasurementJacobians(int landmark,
                             Eigen::Matrix<double, 2, 3>* H_R,
                             Eigen::Matrix2d* H_L) const;
-  // P ← P − U Uᵀ over the active block, column by column (symmetric).
+  // First row of the block holding column j: the stored part of column j.
+  static int BlockStart(int j) { return j < 3 ? 0 : 3 + 2 * ((j - 3) / 2); }
+  // The 2×2 block (la, lb) of P (la, lb: first rows of two landmarks),
+  // from whichever triangle stores it.
+  Eigen::Matrix2d LandmarkBlock(int la, int lb) const;
+  // W = P(:, R) H_Rᵀ + P(:, l) H_Lᵀ (dim × 2) from the stored half.
+  void CrossColumns(int l,
+                    const Eigen::Matrix<double, 2, 3>& H_R,
+                    const Eigen::Matrix2d& H_L,
+                    Eigen::Ref<Eigen::MatrixXd> W) const;
+  // P ← P − U Uᵀ over the stored half of the active block, column by column.
   void SymmetricDowndate(const Eigen::Ref<const Eigen::MatrixXd>& U);
 
   Options options_;
   int dim_ = 3;
   Eigen::VectorXd x_;
-  Eigen::MatrixXd P_;  // Capacity × capacity; the active block is dim_ × dim_.
+  // Capacity × capacity; the active block is dim_ × dim_, of which the
+  // block lower triangle is stored (see above).
+  Eigen::MatrixXd P_;
   // First estimates (FEJ): landmark positions at insertion, robot positions.
   Eigen::VectorXd first_landmarks_;
   Eigen::Vector2d previous_predicted_position_ = Eigen::Vector2d::Zero();
