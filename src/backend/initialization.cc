@@ -53,6 +53,16 @@ std::string InitReport::BriefReport() const {
 
 namespace {
 
+// Components of the enabled factors' residuals: the χ² expected near the
+// optimum when the stated noise is right.
+std::size_t ResidualComponents(const Graph& graph) {
+  std::size_t n = 0;
+  for (const auto& f : graph.factors()) {
+    if (f.enabled) n += static_cast<std::size_t>(f.dim);
+  }
+  return n;
+}
+
 Pose3 Pose3From(const std::array<double, 7>& v) {
   return Pose3(Eigen::Quaterniond(v[6], v[3], v[4], v[5]), Eigen::Vector3d(v[0], v[1], v[2]));
 }
@@ -248,20 +258,37 @@ Result<InitReport> Initialize(Graph* graph,
     report.chosen = InitMethod::kSpanningTree;
     return report;
   }
-  if (complete && report.file_chi2 <= report.spanning_tree_chi2) {
+  // A guess whose χ² is within the noise (≤ the number of residual
+  // components, what χ² is expected to be near the optimum) is in Gauss–
+  // Newton's quadratic basin: it is kept without computing chordal, which
+  // is dearer and on such graphs is no nearer in iterations (on the parking
+  // garage chordal's χ² 1.41 needs 12 iterations, the tree's 47.6 two).
+  const double noise_level = static_cast<double>(ResidualComponents(*graph));
+  const bool file_better = complete && report.file_chi2 <= report.spanning_tree_chi2;
+  if (complete && report.file_chi2 <= noise_level) {
     graph->mutable_variables() = std::move(file_values);
     report.chosen = InitMethod::kFile;
     return report;
   }
-  // The file lacks values or is worse than the tree: try chordal too.
+  if (report.spanning_tree_chi2 <= noise_level) {
+    report.chosen = InitMethod::kSpanningTree;
+    return report;
+  }
+  // Neither is close: the lowest χ² of the file, the tree and chordal.
   std::vector<Variable> tree_values = graph->variables();
   Graph& g = *graph;
   if (InitializeChordal(&g, gauge, robust_chordal, schedule).ok()) {
     report.chordal_chi2 = TotalChi2(g);
-    if (report.chordal_chi2 < report.spanning_tree_chi2) {
+    const double best_other = file_better ? report.file_chi2 : report.spanning_tree_chi2;
+    if (report.chordal_chi2 < best_other) {
       report.chosen = InitMethod::kChordal;
       return report;
     }
+  }
+  if (file_better) {
+    graph->mutable_variables() = std::move(file_values);
+    report.chosen = InitMethod::kFile;
+    return report;
   }
   graph->mutable_variables() = std::move(tree_values);
   report.chosen = InitMethod::kSpanningTree;

@@ -372,6 +372,42 @@ TEST(Initialization, AutoKeepsTheBetterGuess) {
   EXPECT_FALSE(Initialize(&incomplete, InitMethod::kFile, {0}).ok());
 }
 
+TEST(Initialization, AutoKeepsAGuessWithinTheNoiseAndTriesChordalOnlyWhenNoneIs) {
+  // The tree is exact (χ² 0) while the file's values are far off: the tree
+  // is kept and chordal is not even computed.
+  Graph g = ReadFixture("loop2d.g2o");
+  for (auto& v : g.mutable_variables()) {
+    if (v.id != 0) v.value[0] += 3.0;
+  }
+  auto close = Initialize(&g, InitMethod::kAuto, ChooseGauge(g, {}));
+  ASSERT_TRUE(close.ok());
+  EXPECT_GT(close->file_chi2, 100.0);
+  EXPECT_EQ(close->chosen, InitMethod::kSpanningTree);
+  EXPECT_EQ(close->chordal_chi2, -1.0);
+  // A loop closure 2 m off with a strong information: every guess is far
+  // beyond the noise (χ² ≫ the residual components), so chordal is tried
+  // and the lowest χ² wins.
+  Graph far = ReadFixture("loop2d.g2o");
+  for (auto& f : far.mutable_factors()) {
+    if (f.type != FactorType::kBetweenPose2) continue;
+    f.information.topLeftCorner<3, 3>() *= 1e4;
+  }
+  far.mutable_factors()[1].measurement[0] += 2.0;
+  auto report = Initialize(&far, InitMethod::kAuto, ChooseGauge(far, {}));
+  ASSERT_TRUE(report.ok());
+  std::size_t components = 0;
+  for (const auto& f : far.factors()) components += static_cast<std::size_t>(f.dim);
+  EXPECT_GT(report->spanning_tree_chi2, static_cast<double>(components));
+  EXPECT_GE(report->chordal_chi2, 0.0);
+  const double chosen = report->chosen == InitMethod::kChordal ? report->chordal_chi2
+                        : report->chosen == InitMethod::kFile  ? report->file_chi2
+                                                               : report->spanning_tree_chi2;
+  EXPECT_NEAR(TotalChi2(far), chosen, 1e-9 * chosen);
+  for (double other : {report->file_chi2, report->spanning_tree_chi2, report->chordal_chi2}) {
+    EXPECT_LE(chosen, other);
+  }
+}
+
 TEST(Initialization, SpanningTree3dFollowsEdgesBackwards) {
   Graph g;
   ASSERT_TRUE(g.AddVariable(Variable::FromPose3(0, Pose3())).ok());

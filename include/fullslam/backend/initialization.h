@@ -10,9 +10,14 @@
 //  - kOdometry: the poses chained along the odometry (between factors whose
 //    role is odometry), loop closures only for what odometry cannot reach.
 //  - kChordal: InitializeChordal below.
-//  - kAuto: the file's values when they are complete and no worse (χ²) than
-//    the spanning tree's; otherwise the lower-χ² of the spanning tree and
-//    chordal (so chordal costs nothing on files with good values).
+//  - kAuto: the first guess that is already close — χ² no more than the
+//    number of residual components, the χ² expected near the optimum — of
+//    the file's values (when complete) and the spanning tree; when neither
+//    is, the lowest χ² of those and chordal. A close guess converges in a
+//    few Gauss–Newton steps, and chordal's rotations are not always nearer
+//    in steps (parking garage: tree χ² 47.6 then 2 iterations, chordal 1.41
+//    then 12); a far one (χ² in the millions on sphere2500's file) gains
+//    from chordal.
 // Thread-safety: stateless functions; concurrent calls on different graphs
 // are safe.
 #ifndef FULLSLAM_BACKEND_INITIALIZATION_H_
