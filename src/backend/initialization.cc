@@ -263,7 +263,7 @@ Result<InitReport> Initialize(Graph* graph,
   // Newton's quadratic basin: it is kept without computing chordal, which
   // is dearer and on such graphs is no nearer in iterations (on the parking
   // garage chordal's χ² 1.41 needs 12 iterations, the tree's 47.6 two).
-  const double noise_level = static_cast<double>(ResidualComponents(*graph));
+  const auto noise_level = static_cast<double>(ResidualComponents(*graph));
   const bool file_better = complete && report.file_chi2 <= report.spanning_tree_chi2;
   if (complete && report.file_chi2 <= noise_level) {
     graph->mutable_variables() = std::move(file_values);
