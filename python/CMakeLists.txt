@@ -24,12 +24,18 @@ if(NOT pybind11_FOUND)
   return()
 endif()
 
-pybind11_add_module(fullslam_python MODULE
+# NO_EXTRAS: no link-time optimisation (minutes of linking on two cores for nothing measurable).
+pybind11_add_module(fullslam_python MODULE NO_EXTRAS
   src/module.cc src/common.cc src/geometry.cc src/graph.cc src/graph_class.cc
   src/custom_factor.cc src/io.cc src/optimizer.cc src/optimizer_class.cc src/mapper.cc
   src/simulation.cc src/estimators.cc src/eval.cc)
 target_link_libraries(fullslam_python PRIVATE fullslam::fullslam)
 fullslam_set_warnings(fullslam_python)
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+  # GCC 12 reports pybind11's Eigen type casters of fixed-size matrices (moved from
+  # a value it builds in every branch) as maybe-uninitialized: a false positive.
+  target_compile_options(fullslam_python PRIVATE -Wno-maybe-uninitialized)
+endif()
 set(FULLSLAM_PYTHON_PACKAGE_DIR ${CMAKE_BINARY_DIR}/python/fullslam)
 set_target_properties(fullslam_python PROPERTIES
   OUTPUT_NAME _fullslam

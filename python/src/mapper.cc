@@ -14,6 +14,7 @@
 
 #include "common.h"
 #include "fullslam/backend/mapper.h"
+#include "fullslam/graph/custom_factor.h"
 #include "graph_convert.h"
 #include "options.h"
 

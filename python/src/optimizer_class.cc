@@ -20,7 +20,7 @@ namespace fullslam::python {
 namespace {
 
 bool IsProperty(const py::object& type, const std::string& name) {
-  static const py::handle property = py::module_::import("builtins").attr("property").release();
+  static const py::handle property = py::object(py::module_::import("builtins").attr("property")).release();
   return py::hasattr(type, name.c_str()) &&
          py::isinstance(type.attr(name.c_str()), property) && name[0] != '_';
 }
@@ -95,7 +95,7 @@ Optimizer::Options Solving(const SolverOptions& options) {
 }
 
 void ApplyKwargs(const py::object& target, const py::kwargs& kwargs, const std::string& what) {
-  const py::object type = target.get_type();
+  const auto type = py::reinterpret_borrow<py::object>(target.get_type());
   for (const auto& item : kwargs) {
     const std::string name = py::str(item.first);
     if (!IsProperty(type, name)) {
@@ -106,7 +106,7 @@ void ApplyKwargs(const py::object& target, const py::kwargs& kwargs, const std::
 }
 
 std::string OptionsRepr(const py::object& self) {
-  const py::object type = self.get_type();
+  const auto type = py::reinterpret_borrow<py::object>(self.get_type());
   std::string text = py::str(type.attr("__name__"));
   text += "(";
   bool first = true;
