@@ -26,6 +26,7 @@
 #include <string>
 #include <type_traits>
 #include <utility>
+#include <vector>
 
 #include <pybind11/pybind11.h>
 
@@ -132,12 +133,11 @@ auto WithoutGil(Work&& work) -> decltype(work()) {
 
 // The enum value whose ToString is `name`, of those in `values`; an
 // InvalidArgument naming `what` and the accepted names otherwise.
-template <typename Enum>
-Enum EnumFromName(const std::string& name,
-                  std::initializer_list<Enum> values,
-                  const std::string& what) {
+template <typename Values>
+auto EnumFromName(const std::string& name, const Values& values, const std::string& what) ->
+    typename Values::value_type {
   std::string accepted;
-  for (Enum value : values) {
+  for (auto value : values) {
     if (name == ToString(value)) return value;
     accepted += (accepted.empty() ? "" : ", ") + std::string("\"") + ToString(value) + "\"";
   }

@@ -159,7 +159,7 @@ void BindFactorFields(py::class_<Factor>& c) {
       .def_readonly("dim", &Factor::dim, "Residual dimension.")
       .def_readonly("offset_id", &Factor::offset_id, "pose-point 3D: the SE3 offset id.")
       .def_property_readonly(
-          "custom",
+          "custom_factor",
           [](const Factor& f) { return std::const_pointer_cast<CustomFactor>(f.custom); },
           "The CustomFactor of a custom factor, else None.")
       .def("is_loop_closure", &Factor::IsLoopClosure)

@@ -40,8 +40,8 @@ void EnumField(py::class_<SolverOptions>& c,
   c.def_property(
       name,
       [member](const SolverOptions& o) { return std::string(ToString(o.options.*member)); },
-      [member, values, name](SolverOptions& o, const std::string& value) {
-        o.options.*member = EnumFromName(value, values, name);
+      [member, names = std::vector<Enum>(values), name](SolverOptions& o, const std::string& value) {
+        o.options.*member = EnumFromName(value, names, name);
       },
       doc);
 }

@@ -105,8 +105,8 @@ void EnumProperty(py::class_<Simulator::Options>& c,
   c.def_property(
       name,
       [member](const Simulator::Options& o) { return std::string(ToString(o.*member)); },
-      [member, values, name](Simulator::Options& o, const std::string& value) {
-        o.*member = EnumFromName(value, values, name);
+      [member, names = std::vector<Enum>(values), name](Simulator::Options& o, const std::string& value) {
+        o.*member = EnumFromName(value, names, name);
       },
       doc);
 }

@@ -45,7 +45,7 @@ def test_python_factor_is_solved(analytic):
     assert s.ok and s.final_chi2 < 1e-6
     np.testing.assert_allclose(g.pose2(1).translation, truth, atol=1e-6)
     f = g.factor(0)
-    assert f.type == "custom" and f.custom.keys == [1] and f.custom.types == ["Pose2"]
+    assert f.type == "custom" and f.custom_factor.keys == [1] and f.custom_factor.types == ["Pose2"]
 
 
 def test_python_factor_in_the_mapper():
