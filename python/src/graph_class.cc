@@ -70,7 +70,7 @@ void BindGraphVariables(py::class_<Graph>& c) {
           "add_variable",
           [](Graph& g, const Variable& v) { ThrowIfError(g.AddVariable(v)); },
           py::arg("variable"),
-          "Fails (InvalidArgumentError) on a duplicate id; the graph is unchanged then.")
+          "Fails (InvalidGraphError) on a duplicate id; the graph is unchanged then.")
       .def(
           "add_pose",
           [](Graph& g, Key id, const Pose2& p) { ThrowIfError(g.AddVariable(Variable::FromPose2(id, p))); },

@@ -68,7 +68,7 @@ void BindInitialization(py::module_& m) {
       py::arg("gauge") = py::none(),
       py::arg("robust_chordal") = false,
       py::arg("schedule") = GncSchedule(),
-      "Sets every variable's estimate: \"file\" (the file's values), \"spanning_tree\",\n"
+      "Sets every variable's estimate: \"file\" (the file's values), \"spanning-tree\",\n"
       "\"odometry\", \"chordal\", or \"auto\" (the file's values when complete and no worse\n"
       "than the spanning tree's, else the lower-χ² of spanning tree and chordal) — what\n"
       "`fullslam optimize` does before it solves. gauge: the roots (default\n"

@@ -86,7 +86,8 @@ def test_read_errors_carry_the_library_message(test_data, tmp_path):
         fullslam.read_graph(str(tmp_path / "missing.g2o"))
     with pytest.raises(fullslam.ParseError, match="unknown"):
         fullslam.read_graph_string("VERTEX_FOO 1 2 3\n")
-    assert fullslam.read_graph_string("VERTEX_FOO 1 2 3\n", skip_unknown=True).num_variables == 0
+    skipped = fullslam.read_graph_string("VERTEX_FOO 1 2 3\nVERTEX_SE2 0 0 0 0\n", skip_unknown=True)
+    assert skipped.keys() == [0]
 
 
 def test_graph_accessors_and_checks():
@@ -100,7 +101,7 @@ def test_graph_accessors_and_checks():
         g.variable(42)
     with pytest.raises(fullslam.InvalidArgumentError, match="is a Point2"):
         g.pose2(5)
-    with pytest.raises(fullslam.InvalidArgumentError, match="duplicate|already"):
+    with pytest.raises(fullslam.InvalidGraphError, match="duplicate variable id 0"):
         g.add_pose(0, fullslam.Pose2())
     with pytest.raises(IndexError):
         g.factor(7)

@@ -50,8 +50,8 @@ def test_keyword_options_have_the_cpp_names_and_defaults():
         fullslam.Optimizer(max_iteration=5)
     with pytest.raises(fullslam.InvalidArgumentError, match="gnc.*gn|expected one of"):
         fullslam.Optimizer(outliers="gncc")
-    with pytest.raises(fullslam.InvalidArgumentError, match="max_iterations"):
-        fullslam.Optimizer(max_iterations=0)
+    with pytest.raises(fullslam.InvalidArgumentError, match="num_threads.*must be >= 1"):
+        fullslam.Optimizer(num_threads=0)
     base = fullslam.OptimizerOptions(max_iterations=7)
     assert fullslam.Optimizer(base, num_threads=2).options.max_iterations == 7
     assert "max_iterations=7" in repr(base)
@@ -90,7 +90,7 @@ def test_failures_are_exceptions_with_the_summary():
     with pytest.raises(fullslam.InvalidGraphError, match="no estimate"):
         fullslam.Optimizer().optimize(uninitialised)
     report = fullslam.initialize(uninitialised)
-    assert isinstance(report, fullslam.InitReport) and report.chosen == "spanning_tree"
+    assert isinstance(report, fullslam.InitReport) and report.chosen == "spanning-tree"
     assert fullslam.Optimizer().optimize(uninitialised).ok
 
 
