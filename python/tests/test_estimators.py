@@ -104,3 +104,39 @@ def test_online_slam_solves_and_gives_marginals():
     assert graph_ate < dead_ate
     np.testing.assert_allclose(slam.marginal(last.newest_pose), last.newest_covariance, rtol=1e-9)
     assert slam.graph.num_poses == graph_traj.shape[0]
+
+
+def test_every_record_type_roundtrips_through_a_file(tmp_path):
+    log = fullslam.SensorLog()
+    log.name = "records"
+    gates = fullslam.AssociationOptions(gate_probability=0.95)
+    assert gates.gate_probability == 0.95 and gates.jcbb_node_budget == 200000
+    log.records = [
+        fullslam.VelocityRecord(time_s=0.5, v=1.0, omega=0.1, dt_s=0.5, var_v=0.01, var_omega=1e-4),
+        fullslam.PositionRecord(time_s=0.6, position=[1.0, 2.0]),
+        fullslam.TruthRecord(time_s=0.7, pose=fullslam.Pose2(0.5, 0, 0.05)),
+        fullslam.LaserScanRecord(time_s=0.8, angle_min_rad=-0.1, angle_increment_rad=0.1,
+                                 max_range=10.0, var_range=1e-4, ranges=[1.0, float("inf"), 2.0]),
+    ]
+    path = str(tmp_path / "records.log")
+    fullslam.write_sensor_log(log, path)
+    again = fullslam.read_sensor_log(path)
+    kinds = [type(r) for r in again.records]
+    assert kinds == [fullslam.VelocityRecord, fullslam.PositionRecord, fullslam.TruthRecord,
+                     fullslam.LaserScanRecord]
+    assert again.records[3].ranges[1] == float("inf") and again.records[0].omega == 0.1
+    np.testing.assert_allclose(again.records[1].position, [1, 2])
+    fe = fullslam.EkfFrontEnd(again)
+    fe.run(again)
+    first = fe.trajectory[0]
+    assert isinstance(first, fullslam.PoseEstimate) and first.covariance.shape == (3, 3)
+
+
+def test_front_end_landmarks_and_innovations():
+    log = small_log(steps=30)
+    fe = fullslam.EkfFrontEnd(log, association="known")
+    fe.run(log)
+    assert all(isinstance(l, fullslam.FrontEndLandmark) and l.confirmed for l in fe.landmarks)
+    ekf = fe.ekf
+    innovation = ekf.compute_innovation(0, [5.0, 0.1], np.diag([0.01, 1e-4]))
+    assert isinstance(innovation, fullslam.Innovation) and innovation.nu.shape == (2,)

@@ -87,6 +87,8 @@ def test_failures_are_exceptions_with_the_summary():
         fullslam.Optimizer().optimize(g)
     assert error.value.summary.termination == "invalid graph"
     uninitialised = fullslam.read_graph_string("EDGE_SE2 0 1 1 0 0 1 0 0 1 0 1\n")
+    assert issubclass(fullslam.SolverError, fullslam.Error)
+    assert issubclass(fullslam.CancelledError, fullslam.Error)
     with pytest.raises(fullslam.InvalidGraphError, match="no estimate"):
         fullslam.Optimizer().optimize(uninitialised)
     report = fullslam.initialize(uninitialised)
