@@ -4,7 +4,8 @@
 #   tools/quickstart.sh            # from the repository root
 #
 # - installs the Debian packages fullslam needs that are not installed yet
-#   (non-interactive apt-get; through sudo when not root);
+#   (non-interactive apt-get; through sudo when not root), the Python module's
+#   included (pybind11, numpy, pytest, matplotlib for /usr/bin/python3);
 # - configures and builds into build/ (Release unless CMAKE_BUILD_TYPE is set;
 #   FULLSLAM_WERROR=ON makes warnings errors, as CI does);
 # - runs the main job on the default data: online full SLAM (`fullslam run`:
@@ -19,7 +20,8 @@ cd "$(dirname "$0")/.."
 packages=(build-essential cmake ninja-build pkg-config
           libceres-dev libsuitesparse-dev libeigen3-dev libgoogle-glog-dev libgflags-dev
           libgtest-dev libgmock-dev libbenchmark-dev libcli11-dev nlohmann-json3-dev
-          libboost-math-dev zlib1g-dev)
+          libboost-math-dev zlib1g-dev
+          pybind11-dev python3-dev python3-pybind11 python3-numpy python3-pytest python3-matplotlib)
 tools/install_packages.sh "${packages[@]}"
 
 generator=()
