@@ -15,14 +15,11 @@ std::map<StatusCode, py::handle>& Classes() {
   return *classes;
 }
 
-py::handle NewException(py::module_& m,
-                        const char* name,
-                        py::handle base,
-                        py::handle extra_base,
-                        const char* doc) {
+py::handle NewException(
+    py::module_& m, const char* name, py::handle base, py::handle extra_base, const char* doc) {
   const std::string qualified = std::string("fullslam.") + name;
-  py::object bases = extra_base ? py::object(py::make_tuple(base, extra_base))
-                                : py::object(py::make_tuple(base));
+  py::object bases =
+      extra_base ? py::object(py::make_tuple(base, extra_base)) : py::object(py::make_tuple(base));
   PyObject* cls = PyErr_NewExceptionWithDoc(qualified.c_str(), doc, bases.ptr(), nullptr);
   if (cls == nullptr) throw py::error_already_set();
   m.add_object(name, py::handle(cls));  // add_object steals nothing: one reference stays ours.
@@ -58,8 +55,8 @@ void RegisterExceptions(py::module_& m) {
       m, "InvalidGraphError", error, PyExc_ValueError, "A graph that fails validation.");
   classes[StatusCode::kIoError] = NewException(
       m, "IoError", error, PyExc_OSError, "A file that cannot be opened, read or written.");
-  classes[StatusCode::kSolverFailure] = NewException(
-      m, "SolverError", error, py::handle(), "The solver diverged or produced NaN.");
+  classes[StatusCode::kSolverFailure] =
+      NewException(m, "SolverError", error, py::handle(), "The solver diverged or produced NaN.");
   classes[StatusCode::kCancelled] =
       NewException(m, "CancelledError", error, py::handle(), "The run was interrupted.");
 
@@ -113,8 +110,7 @@ void PendingError::Clear() {
   delete pending;
 }
 
-std::function<bool(const Optimizer::IterationReport&)> SolverCallback(
-    std::shared_ptr<PyRef> user) {
+std::function<bool(const Optimizer::IterationReport&)> SolverCallback(std::shared_ptr<PyRef> user) {
   return [user](const Optimizer::IterationReport& report) {
     py::gil_scoped_acquire gil;
     // A custom factor failed: stop at once, its exception is what to report.

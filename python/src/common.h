@@ -105,8 +105,7 @@ class PendingError {
 // signal handler that raised) stops the solve; then `user` (a Python
 // callable taking an IterationReport, may be None) is called and a False
 // return stops it. An exception from either is kept in PendingError.
-std::function<bool(const Optimizer::IterationReport&)> SolverCallback(
-    std::shared_ptr<PyRef> user);
+std::function<bool(const Optimizer::IterationReport&)> SolverCallback(std::shared_ptr<PyRef> user);
 
 // Runs `work` with the GIL released, then raises what Python code called
 // inside it raised (Ctrl-C as KeyboardInterrupt) before its result is looked

@@ -86,8 +86,8 @@ class PyCustomFactor final : public CustomFactor {
       if (r.is_none() || (py::isinstance<py::bool_>(r) && !py::bool_(r))) return false;
       const Array a = Array::ensure(r);
       if (!a || a.size() != residual_dim()) {
-        StoreValueError("custom factor: the residual must have " +
-                        std::to_string(residual_dim()) + " numbers");
+        StoreValueError("custom factor: the residual must have " + std::to_string(residual_dim()) +
+                        " numbers");
         return false;
       }
       std::copy(a.data(), a.data() + a.size(), residual);
@@ -161,9 +161,7 @@ std::shared_ptr<PyCustomFactor> MakeCustomFactor(std::vector<Key> keys,
 
 void BindCustomFactor(py::module_& m) {
   py::class_<CustomFactor, std::shared_ptr<CustomFactor>>(
-      m,
-      "CustomFactorBase",
-      "A user-defined residual as the library sees it (see CustomFactor).")
+      m, "CustomFactorBase", "A user-defined residual as the library sees it (see CustomFactor).")
       .def_property_readonly("keys", &CustomFactor::keys)
       .def_property_readonly("types",
                              [](const CustomFactor& f) {

@@ -51,7 +51,8 @@ void BindEkfSlam(py::module_& m) {
       .def_readonly("nu", &Innovation::nu)
       .def_readonly("S", &Innovation::S)
       .def_readonly("mahalanobis2", &Innovation::mahalanobis2);
-  py::class_<EkfSlam>(m, "EkfSlam",
+  py::class_<EkfSlam>(m,
+                      "EkfSlam",
                       "EKF-SLAM: state [x, y, θ, L1 ... Ln], covariance P; First-Estimates\n"
                       "Jacobians (fej) on by default. Observations z = (range, bearing).")
       .def(py::init([](const Pose2& start, const Eigen::Matrix3d& covariance, bool fej) {
@@ -60,40 +61,74 @@ void BindEkfSlam(py::module_& m) {
              options.fej = fej;
              return EkfSlam(start, covariance, options);
            }),
-           py::arg("start") = Pose2(), py::arg("start_covariance") = Eigen::Matrix3d::Zero().eval(),
+           py::arg("start") = Pose2(),
+           py::arg("start_covariance") = Eigen::Matrix3d::Zero().eval(),
            py::arg("fej") = true)
-      .def("predict_odometry", [](EkfSlam& e, const Pose2& u, const Eigen::Matrix3d& Q) {
-        CheckNoise(Q, false, "Q");
-        e.PredictOdometry(u, Q);
-      }, py::arg("increment"), py::arg("Q"), "x_R ← x_R ⊕ u, u in the robot frame.")
-      .def("predict_velocity", [](EkfSlam& e, double v, double w, double dt, double vv, double vw) {
-        CheckNoise(Eigen::Vector2d(vv, vw).asDiagonal().toDenseMatrix(), false, "velocity variances");
-        e.PredictVelocity(v, w, dt, vv, vw);
-      }, py::arg("v"), py::arg("omega"), py::arg("dt"), py::arg("var_v"), py::arg("var_omega"))
+      .def(
+          "predict_odometry",
+          [](EkfSlam& e, const Pose2& u, const Eigen::Matrix3d& Q) {
+            CheckNoise(Q, false, "Q");
+            e.PredictOdometry(u, Q);
+          },
+          py::arg("increment"),
+          py::arg("Q"),
+          "x_R ← x_R ⊕ u, u in the robot frame.")
+      .def(
+          "predict_velocity",
+          [](EkfSlam& e, double v, double w, double dt, double vv, double vw) {
+            CheckNoise(
+                Eigen::Vector2d(vv, vw).asDiagonal().toDenseMatrix(), false, "velocity variances");
+            e.PredictVelocity(v, w, dt, vv, vw);
+          },
+          py::arg("v"),
+          py::arg("omega"),
+          py::arg("dt"),
+          py::arg("var_v"),
+          py::arg("var_omega"))
       .def("begin_scan", &EkfSlam::BeginScan, "Marks a scan's start (FEJ linearises there).")
-      .def("compute_innovation", [](const EkfSlam& e, int i, const Eigen::Vector2d& z,
-                                    const Eigen::Matrix2d& R) {
-        CheckNoise(R, true, "R");
-        return e.ComputeInnovation(CheckLandmark(e, i), z, R);
-      }, py::arg("landmark"), py::arg("z"), py::arg("R"))
-      .def("update", [](EkfSlam& e, int i, const Eigen::Vector2d& z, const Eigen::Matrix2d& R) {
-        CheckNoise(R, true, "R");
-        return e.Update(CheckLandmark(e, i), z, R);
-      }, py::arg("landmark"), py::arg("z"), py::arg("R"), "One correction; returns its innovation.")
-      .def("add_landmark", [](EkfSlam& e, const Eigen::Vector2d& z, const Eigen::Matrix2d& R) {
-        CheckNoise(R, true, "R");
-        return e.AddLandmark(z, R);
-      }, py::arg("z"), py::arg("R"), "Appends a landmark from z; returns its index.")
-      .def("remove_landmark", [](EkfSlam& e, int i) { e.RemoveLandmark(CheckLandmark(e, i)); },
-           py::arg("index"))
+      .def(
+          "compute_innovation",
+          [](const EkfSlam& e, int i, const Eigen::Vector2d& z, const Eigen::Matrix2d& R) {
+            CheckNoise(R, true, "R");
+            return e.ComputeInnovation(CheckLandmark(e, i), z, R);
+          },
+          py::arg("landmark"),
+          py::arg("z"),
+          py::arg("R"))
+      .def(
+          "update",
+          [](EkfSlam& e, int i, const Eigen::Vector2d& z, const Eigen::Matrix2d& R) {
+            CheckNoise(R, true, "R");
+            return e.Update(CheckLandmark(e, i), z, R);
+          },
+          py::arg("landmark"),
+          py::arg("z"),
+          py::arg("R"),
+          "One correction; returns its innovation.")
+      .def(
+          "add_landmark",
+          [](EkfSlam& e, const Eigen::Vector2d& z, const Eigen::Matrix2d& R) {
+            CheckNoise(R, true, "R");
+            return e.AddLandmark(z, R);
+          },
+          py::arg("z"),
+          py::arg("R"),
+          "Appends a landmark from z; returns its index.")
+      .def(
+          "remove_landmark",
+          [](EkfSlam& e, int i) { e.RemoveLandmark(CheckLandmark(e, i)); },
+          py::arg("index"))
       .def_property_readonly("pose", &EkfSlam::pose)
       .def_property_readonly("pose_covariance", &EkfSlam::pose_covariance)
       .def_property_readonly("num_landmarks", &EkfSlam::num_landmarks)
-      .def("landmark", [](const EkfSlam& e, int i) { return e.landmark(CheckLandmark(e, i)); },
-           py::arg("index"))
-      .def("landmark_covariance", [](const EkfSlam& e, int i) {
-        return e.landmark_covariance(CheckLandmark(e, i));
-      }, py::arg("index"))
+      .def(
+          "landmark",
+          [](const EkfSlam& e, int i) { return e.landmark(CheckLandmark(e, i)); },
+          py::arg("index"))
+      .def(
+          "landmark_covariance",
+          [](const EkfSlam& e, int i) { return e.landmark_covariance(CheckLandmark(e, i)); },
+          py::arg("index"))
       .def_property_readonly("state", &EkfSlam::state)
       .def_property_readonly("covariance", &EkfSlam::covariance)
       .def("is_finite", &EkfSlam::IsFinite);
@@ -112,14 +147,19 @@ void BindFrontEndOptions(py::module_& m) {
   using O = EkfFrontEnd::Options;
   py::class_<O>(m, "EkfFrontEndOptions", "EkfFrontEnd::Options: the same names and defaults.")
       .def(py::init([](const py::kwargs& kw) { return NewFromKwargs<O>(kw); }))
-      .def_property("association",
-                    [](const O& o) { return std::string(ToString(o.association)); },
-                    [](O& o, const std::string& name) {
-                      o.association = Unwrap(AssociationMethodFromString(name));
-                    }, "\"known\" (the log's true ids), \"nn\" or \"jcbb\".")
+      .def_property(
+          "association",
+          [](const O& o) { return std::string(ToString(o.association)); },
+          [](O& o, const std::string& name) {
+            o.association = Unwrap(AssociationMethodFromString(name));
+          },
+          "\"known\" (the log's true ids), \"nn\" or \"jcbb\".")
       .def_readwrite("gates", &O::gates)
-      .def_property("fej", [](const O& o) { return o.ekf.fej; },
-                    [](O& o, bool fej) { o.ekf.fej = fej; }, "First-Estimates Jacobians.")
+      .def_property(
+          "fej",
+          [](const O& o) { return o.ekf.fej; },
+          [](O& o, bool fej) { o.ekf.fej = fej; },
+          "First-Estimates Jacobians.")
       .def_readwrite("confirm_sightings", &O::confirm_sightings)
       .def_readwrite("confirm_window_scans", &O::confirm_window_scans)
       .def_readwrite("batch_update", &O::batch_update)
@@ -144,23 +184,33 @@ void BindFrontEnd(py::module_& m) {
              F::Options o = options.is_none() ? F::Options() : options.cast<F::Options>();
              ApplyKwargs(py::cast(&o, py::return_value_policy::reference), kw, "EkfFrontEnd");
              return F(log, o);
-           }), py::arg("log"), py::arg("options") = py::none())
-      .def("process", [](F& f, const LogRecord& r) { ThrowIfError(f.Process(r)); },
-           py::arg("record"), "One record, in log order; an error names the step or scan.")
-      .def("run", [](F& f, const SensorLog& log) {
-        ThrowIfError(WithoutGil([&] { return f.Run(log); }));
-      }, py::arg("log"))
+           }),
+           py::arg("log"),
+           py::arg("options") = py::none())
+      .def(
+          "process",
+          [](F& f, const LogRecord& r) { ThrowIfError(f.Process(r)); },
+          py::arg("record"),
+          "One record, in log order; an error names the step or scan.")
+      .def(
+          "run",
+          [](F& f, const SensorLog& log) { ThrowIfError(WithoutGil([&] { return f.Run(log); })); },
+          py::arg("log"))
       .def_property_readonly("ekf", &F::ekf, "A copy of the filter.")
       .def_property_readonly("landmarks", &F::landmarks)
       .def_property_readonly("trajectory", &F::trajectory)
-      .def("trajectory_array", [](const F& f) {
-        Eigen::MatrixXd a(static_cast<Eigen::Index>(f.trajectory().size()), 4);
-        for (std::size_t i = 0; i < f.trajectory().size(); ++i) {
-          const auto& p = f.trajectory()[i];
-          a.row(static_cast<Eigen::Index>(i)) << p.time_s, p.pose.x(), p.pose.y(), p.pose.theta();
-        }
-        return a;
-      }, "Rows (t, x, y, θ).")
+      .def(
+          "trajectory_array",
+          [](const F& f) {
+            Eigen::MatrixXd a(static_cast<Eigen::Index>(f.trajectory().size()), 4);
+            for (std::size_t i = 0; i < f.trajectory().size(); ++i) {
+              const auto& p = f.trajectory()[i];
+              a.row(static_cast<Eigen::Index>(i)) << p.time_s, p.pose.x(), p.pose.y(),
+                  p.pose.theta();
+            }
+            return a;
+          },
+          "Rows (t, x, y, θ).")
       .def_property_readonly("num_confirmed", &F::num_confirmed)
       .def_property_readonly("notes", &F::notes);
 }
@@ -174,8 +224,10 @@ void BindOnlineSlam(py::module_& m) {
       .def_readwrite("pose_per_motion", &O::pose_per_motion)
       .def_readwrite("keep_problem", &O::keep_problem)
       .def_readwrite("marginals", &O::marginals, "Newest pose's marginal at every solve.")
-      .def_property("landmark_robust", [](const O& o) { return o.landmark_robust; },
-                    [](O& o, const py::object& r) { o.landmark_robust = RobustLossFromObject(r); })
+      .def_property(
+          "landmark_robust",
+          [](const O& o) { return o.landmark_robust; },
+          [](O& o, const py::object& r) { o.landmark_robust = RobustLossFromObject(r); })
       .def_readwrite("merge", &O::merge)
       .def_readwrite("association_every", &O::association_every)
       .def_readwrite("final_merge_rounds", &O::final_merge_rounds)
@@ -190,40 +242,62 @@ void BindOnlineSlam(py::module_& m) {
       .def_readonly("newest_pose", &R::newest_pose)
       .def_readonly("newest_estimate", &R::newest_estimate)
       .def_readonly("newest_covariance", &R::newest_covariance);
-  py::class_<OnlineSlam>(m, "OnlineSlam",
+  py::class_<OnlineSlam>(m,
+                         "OnlineSlam",
                          "The EKF front end plus a pose–landmark graph solved every solve_every\n"
                          "poses. OnlineSlam(log, options=None, solver=None, **kwargs).")
-      .def(py::init([](const SensorLog& log, const py::object& options, const py::object& solver,
+      .def(py::init([](const SensorLog& log,
+                       const py::object& options,
+                       const py::object& solver,
                        const py::kwargs& kw) {
              O o = options.is_none() ? O() : options.cast<O>();
              ApplyKwargs(py::cast(&o, py::return_value_policy::reference), kw, "OnlineSlam");
              o.solver = Solving(solver.is_none() ? SolverOptions() : solver.cast<SolverOptions>());
              ThrowIfError(o.Validate());
              return std::make_unique<OnlineSlam>(log, o);
-           }), py::arg("log"), py::arg("options") = py::none(), py::arg("solver") = py::none())
-      .def("process", [](OnlineSlam& s, const LogRecord& r) {
-        ThrowIfError(WithoutGil([&] { return s.Process(r); }));
-      }, py::arg("record"))
+           }),
+           py::arg("log"),
+           py::arg("options") = py::none(),
+           py::arg("solver") = py::none())
+      .def(
+          "process",
+          [](OnlineSlam& s, const LogRecord& r) {
+            ThrowIfError(WithoutGil([&] { return s.Process(r); }));
+          },
+          py::arg("record"))
       .def("finish", [](OnlineSlam& s) { ThrowIfError(WithoutGil([&] { return s.Finish(); })); })
-      .def("run", [](OnlineSlam& s, const SensorLog& log) {
-        ThrowIfError(WithoutGil([&] { return s.Run(log); }));
-      }, py::arg("log"), "Every record, then finish().")
-      .def_property_readonly("frontend_trajectory", [](const OnlineSlam& s) {
-        std::vector<TimedPose> poses;
-        for (const auto& p : s.frontend().trajectory()) {
-          poses.push_back(TimedPose2d(p.time_s, p.pose.x(), p.pose.y(), p.pose.theta()));
-        }
-        return PoseRows(poses);
-      }, "The EKF's trajectory, rows (t, x, y, θ).")
+      .def(
+          "run",
+          [](OnlineSlam& s, const SensorLog& log) {
+            ThrowIfError(WithoutGil([&] { return s.Run(log); }));
+          },
+          py::arg("log"),
+          "Every record, then finish().")
+      .def_property_readonly(
+          "frontend_trajectory",
+          [](const OnlineSlam& s) {
+            std::vector<TimedPose> poses;
+            for (const auto& p : s.frontend().trajectory()) {
+              poses.push_back(TimedPose2d(p.time_s, p.pose.x(), p.pose.y(), p.pose.theta()));
+            }
+            return PoseRows(poses);
+          },
+          "The EKF's trajectory, rows (t, x, y, θ).")
       .def_property_readonly("graph", [](const OnlineSlam& s) { return Graph(s.mapper().graph()); })
       .def_property_readonly("solves", &OnlineSlam::solves)
-      .def("graph_trajectory", [](const OnlineSlam& s) { return PoseRows(s.GraphTrajectory()); },
-           "The graph's trajectory, rows (t, x, y, θ).")
+      .def(
+          "graph_trajectory",
+          [](const OnlineSlam& s) { return PoseRows(s.GraphTrajectory()); },
+          "The graph's trajectory, rows (t, x, y, θ).")
       .def("dead_reckoning", [](const OnlineSlam& s) { return PoseRows(s.DeadReckoning()); })
       .def("graph_landmarks", &OnlineSlam::GraphLandmarks)
-      .def("marginal", [](OnlineSlam& s, Key id) {
-        return Unwrap(WithoutGil([&] { return s.mutable_mapper().Marginal(id); }));
-      }, py::arg("id"), "The graph's marginal covariance of a variable.")
+      .def(
+          "marginal",
+          [](OnlineSlam& s, Key id) {
+            return Unwrap(WithoutGil([&] { return s.mutable_mapper().Marginal(id); }));
+          },
+          py::arg("id"),
+          "The graph's marginal covariance of a variable.")
       .def_property_readonly("landmark_id_offset", &OnlineSlam::landmark_id_offset);
 }
 

@@ -9,10 +9,10 @@
 #include <utility>
 #include <vector>
 
-#include <Eigen/Cholesky>
 #include <pybind11/eigen.h>
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
+#include <Eigen/Cholesky>
 
 #include "common.h"
 #include "fullslam/eval/metrics.h"
@@ -45,7 +45,8 @@ std::vector<TimedPose> PosesFrom(const Rows& rows, const std::string& what, bool
     p.translation = Eigen::Vector3d(rows(i, 1), rows(i, 2), k == 8 ? rows(i, 3) : 0.0);
     if (k == 8) {
       const Eigen::Quaterniond q(rows(i, 7), rows(i, 4), rows(i, 5), rows(i, 6));
-      if (!(q.norm() > 1e-12)) ThrowInvalid(what + ": row " + std::to_string(i) + ": zero quaternion");
+      if (!(q.norm() > 1e-12))
+        ThrowInvalid(what + ": row " + std::to_string(i) + ": zero quaternion");
       p.rotation = q.normalized();
     }
     poses.push_back(p);
@@ -70,7 +71,8 @@ PairingOptions Pairing(double max_dt_s, double max_gap_s) {
 }
 
 std::vector<Eigen::Vector3d> Points(const Rows& rows, const std::string& what) {
-  if (rows.cols() != 2 && rows.cols() != 3) ThrowInvalid(what + ": expected (N, 2) or (N, 3) points");
+  if (rows.cols() != 2 && rows.cols() != 3)
+    ThrowInvalid(what + ": expected (N, 2) or (N, 3) points");
   std::vector<Eigen::Vector3d> points;
   for (Eigen::Index i = 0; i < rows.rows(); ++i) {
     points.emplace_back(rows(i, 0), rows(i, 1), rows.cols() == 3 ? rows(i, 2) : 0.0);
@@ -126,7 +128,8 @@ void BindStats(py::module_& m) {
       .def_readonly("fraction_inside", &MonteCarloSummary::fraction_inside)
       .def_readonly("overall_average", &MonteCarloSummary::overall_average);
   py::class_<TrajectoryEvaluation>(m, "TrajectoryEvaluation", "What `fullslam eval` reports.")
-      .def_property_readonly("align", [](const TrajectoryEvaluation& e) { return ToString(e.align); })
+      .def_property_readonly("align",
+                             [](const TrajectoryEvaluation& e) { return ToString(e.align); })
       .def_readonly("scale", &TrajectoryEvaluation::scale)
       .def_readonly("ate", &TrajectoryEvaluation::ate)
       .def_readonly("rpe", &TrajectoryEvaluation::rpe)
@@ -135,81 +138,131 @@ void BindStats(py::module_& m) {
 }
 
 void BindTrajectoryMetrics(py::module_& m) {
-  m.def("align", [](const Rows& estimate, const Rows& truth, const std::string& mode) {
-    return Unwrap(Align(Points(estimate, "estimate"), Points(truth, "truth"),
-                        Unwrap(AlignModeFromString(mode))));
-  }, py::arg("estimate"), py::arg("truth"), py::arg("mode") = "se2",
-     "Umeyama alignment of paired points: \"none\", \"se2\", \"se3\" or \"sim3\".");
-  m.def("absolute_trajectory_error", [](const Rows& estimate, const Rows& reference,
-                                        const std::string& align, double max_dt_s,
-                                        double max_gap_s, const std::optional<double>& reject_k) {
-    AteOptions options;
-    options.align = Unwrap(AlignModeFromString(align));
-    options.pairing = Pairing(max_dt_s, max_gap_s);
-    if (reject_k) {
-      options.rejection = RejectionOptions();
-      options.rejection->k = *reject_k;
-      ThrowIfError(options.rejection->Validate());
-    }
-    return Unwrap(AbsoluteTrajectoryError(PositionsFrom(estimate, "estimate"),
-                                          PositionsFrom(reference, "reference"), options));
-  }, py::arg("estimate"), py::arg("reference"), py::arg("align") = "se2",
-     py::arg("max_dt_s") = PairingOptions().max_dt_s, py::arg("max_gap_s") = PairingOptions().max_gap_s,
-     py::arg("reject_k") = py::none(),
-     "ATE of the positions paired by time (nearest within max_dt_s, else interpolated\n"
-     "across gaps up to max_gap_s) after the alignment; reject_k: blunder rejection.");
-  m.def("relative_pose_error", [](const Rows& estimate, const Rows& truth, int delta,
-                                  double max_dt_s, double max_gap_s) {
-    if (delta < 1) ThrowInvalid("relative_pose_error: delta must be >= 1");
-    return Unwrap(RelativePoseError(PosesFrom(estimate, "estimate", true),
-                                    PosesFrom(truth, "truth", true), delta,
-                                    Pairing(max_dt_s, max_gap_s)));
-  }, py::arg("estimate"), py::arg("truth"), py::arg("delta") = 1,
-     py::arg("max_dt_s") = PairingOptions().max_dt_s, py::arg("max_gap_s") = PairingOptions().max_gap_s,
-     "RPE over `delta` frames (needs no alignment).");
-  m.def("evaluate_trajectory", [](const Rows& estimate, const Rows& truth,
-                                  const std::optional<std::string>& align, int rpe_delta) {
-    TrajectoryEvalOptions options;
-    if (align) options.align = Unwrap(AlignModeFromString(*align));
-    options.rpe_delta = rpe_delta;
-    return Unwrap(EvaluateTrajectory(PosesFrom(estimate, "estimate", false),
-                                     PosesFrom(truth, "truth", false), options));
-  }, py::arg("estimate"), py::arg("truth"), py::arg("align") = py::none(), py::arg("rpe_delta") = 1,
-     "ATE and RPE as `fullslam eval` reports them (align None: SE3 off the plane, else SE2).");
-  m.def("read_trajectory", [](const std::string& path) {
-    const std::vector<TimedPose> poses = Unwrap(ReadTrajectoryFile(path));
-    Rows rows(static_cast<Eigen::Index>(poses.size()), 8);
-    for (std::size_t i = 0; i < poses.size(); ++i) {
-      const TimedPose& p = poses[i];
-      rows.row(static_cast<Eigen::Index>(i)) << p.time_s, p.translation.x(), p.translation.y(),
-          p.translation.z(), p.rotation.x(), p.rotation.y(), p.rotation.z(), p.rotation.w();
-    }
-    return rows;
-  }, py::arg("path"), "A TUM file (or a .g2o's poses, time = id) as rows (t, tx .. qw).");
+  m.def(
+      "align",
+      [](const Rows& estimate, const Rows& truth, const std::string& mode) {
+        return Unwrap(Align(Points(estimate, "estimate"),
+                            Points(truth, "truth"),
+                            Unwrap(AlignModeFromString(mode))));
+      },
+      py::arg("estimate"),
+      py::arg("truth"),
+      py::arg("mode") = "se2",
+      "Umeyama alignment of paired points: \"none\", \"se2\", \"se3\" or \"sim3\".");
+  m.def(
+      "absolute_trajectory_error",
+      [](const Rows& estimate,
+         const Rows& reference,
+         const std::string& align,
+         double max_dt_s,
+         double max_gap_s,
+         const std::optional<double>& reject_k) {
+        AteOptions options;
+        options.align = Unwrap(AlignModeFromString(align));
+        options.pairing = Pairing(max_dt_s, max_gap_s);
+        if (reject_k) {
+          options.rejection = RejectionOptions();
+          options.rejection->k = *reject_k;
+          ThrowIfError(options.rejection->Validate());
+        }
+        return Unwrap(AbsoluteTrajectoryError(
+            PositionsFrom(estimate, "estimate"), PositionsFrom(reference, "reference"), options));
+      },
+      py::arg("estimate"),
+      py::arg("reference"),
+      py::arg("align") = "se2",
+      py::arg("max_dt_s") = PairingOptions().max_dt_s,
+      py::arg("max_gap_s") = PairingOptions().max_gap_s,
+      py::arg("reject_k") = py::none(),
+      "ATE of the positions paired by time (nearest within max_dt_s, else interpolated\n"
+      "across gaps up to max_gap_s) after the alignment; reject_k: blunder rejection.");
+  m.def(
+      "relative_pose_error",
+      [](const Rows& estimate, const Rows& truth, int delta, double max_dt_s, double max_gap_s) {
+        if (delta < 1) ThrowInvalid("relative_pose_error: delta must be >= 1");
+        return Unwrap(RelativePoseError(PosesFrom(estimate, "estimate", true),
+                                        PosesFrom(truth, "truth", true),
+                                        delta,
+                                        Pairing(max_dt_s, max_gap_s)));
+      },
+      py::arg("estimate"),
+      py::arg("truth"),
+      py::arg("delta") = 1,
+      py::arg("max_dt_s") = PairingOptions().max_dt_s,
+      py::arg("max_gap_s") = PairingOptions().max_gap_s,
+      "RPE over `delta` frames (needs no alignment).");
+  m.def(
+      "evaluate_trajectory",
+      [](const Rows& estimate,
+         const Rows& truth,
+         const std::optional<std::string>& align,
+         int rpe_delta) {
+        TrajectoryEvalOptions options;
+        if (align) options.align = Unwrap(AlignModeFromString(*align));
+        options.rpe_delta = rpe_delta;
+        return Unwrap(EvaluateTrajectory(
+            PosesFrom(estimate, "estimate", false), PosesFrom(truth, "truth", false), options));
+      },
+      py::arg("estimate"),
+      py::arg("truth"),
+      py::arg("align") = py::none(),
+      py::arg("rpe_delta") = 1,
+      "ATE and RPE as `fullslam eval` reports them (align None: SE3 off the plane, else SE2).");
+  m.def(
+      "read_trajectory",
+      [](const std::string& path) {
+        const std::vector<TimedPose> poses = Unwrap(ReadTrajectoryFile(path));
+        Rows rows(static_cast<Eigen::Index>(poses.size()), 8);
+        for (std::size_t i = 0; i < poses.size(); ++i) {
+          const TimedPose& p = poses[i];
+          rows.row(static_cast<Eigen::Index>(i)) << p.time_s, p.translation.x(), p.translation.y(),
+              p.translation.z(), p.rotation.x(), p.rotation.y(), p.rotation.z(), p.rotation.w();
+        }
+        return rows;
+      },
+      py::arg("path"),
+      "A TUM file (or a .g2o's poses, time = id) as rows (t, tx .. qw).");
 }
 
 void BindConsistency(py::module_& m) {
-  m.def("nees", &Nees, py::arg("error"), py::arg("covariance"),
+  m.def("nees",
+        &Nees,
+        py::arg("error"),
+        py::arg("covariance"),
         "eᵀ Σ⁻¹ e (normalised estimation error squared).");
-  m.def("pose2_nees", [](const Pose2& estimate, const Pose2& truth, const Eigen::Matrix3d& cov) {
-    return Nees(estimate.Minus(truth), cov);
-  }, py::arg("estimate"), py::arg("truth"), py::arg("covariance"),
-     "NEES of a Pose2 estimate: e = estimate ⊟ truth (as `fullslam consistency`).");
-  m.def("chi_square_bounds", [](int dof, int runs, double probability) {
-    if (dof < 1 || runs < 1 || !(probability > 0.0 && probability < 1.0)) {
-      ThrowInvalid("chi_square_bounds: dof, runs >= 1 and 0 < probability < 1");
-    }
-    return ChiSquareBounds(dof, runs, probability);
-  }, py::arg("dof"), py::arg("runs"), py::arg("probability") = 0.95,
-     "Two-sided bounds of the average of `runs` χ²(dof) values.");
-  m.def("summarize_monte_carlo", [](const std::vector<std::vector<double>>& series, int dof,
-                                    double probability) {
-    if (dof < 1 || series.empty() || !(probability > 0.0 && probability < 1.0)) {
-      ThrowInvalid("summarize_monte_carlo: at least one run, dof >= 1, 0 < probability < 1");
-    }
-    return SummarizeMonteCarlo(series, dof, probability);
-  }, py::arg("series"), py::arg("dof"), py::arg("probability") = 0.95,
-     "series[r][k]: run r, step k; per-step averages against their χ² bounds.");
+  m.def(
+      "pose2_nees",
+      [](const Pose2& estimate, const Pose2& truth, const Eigen::Matrix3d& cov) {
+        return Nees(estimate.Minus(truth), cov);
+      },
+      py::arg("estimate"),
+      py::arg("truth"),
+      py::arg("covariance"),
+      "NEES of a Pose2 estimate: e = estimate ⊟ truth (as `fullslam consistency`).");
+  m.def(
+      "chi_square_bounds",
+      [](int dof, int runs, double probability) {
+        if (dof < 1 || runs < 1 || !(probability > 0.0 && probability < 1.0)) {
+          ThrowInvalid("chi_square_bounds: dof, runs >= 1 and 0 < probability < 1");
+        }
+        return ChiSquareBounds(dof, runs, probability);
+      },
+      py::arg("dof"),
+      py::arg("runs"),
+      py::arg("probability") = 0.95,
+      "Two-sided bounds of the average of `runs` χ²(dof) values.");
+  m.def(
+      "summarize_monte_carlo",
+      [](const std::vector<std::vector<double>>& series, int dof, double probability) {
+        if (dof < 1 || series.empty() || !(probability > 0.0 && probability < 1.0)) {
+          ThrowInvalid("summarize_monte_carlo: at least one run, dof >= 1, 0 < probability < 1");
+        }
+        return SummarizeMonteCarlo(series, dof, probability);
+      },
+      py::arg("series"),
+      py::arg("dof"),
+      py::arg("probability") = 0.95,
+      "series[r][k]: run r, step k; per-step averages against their χ² bounds.");
   m.def("summarize", &Summarize, py::arg("errors"), "ErrorStats of a list of errors.");
 }
 

@@ -37,8 +37,8 @@ std::string Pose3Repr(const Pose3& p) {
   const Eigen::Vector3d& t = p.translation();
   const Eigen::Vector4d q = QuaternionToArray(p.rotation());
   return "Pose3(translation=[" + FormatDouble(t.x()) + ", " + FormatDouble(t.y()) + ", " +
-         FormatDouble(t.z()) + "], quaternion=[" + FormatDouble(q[0]) + ", " +
-         FormatDouble(q[1]) + ", " + FormatDouble(q[2]) + ", " + FormatDouble(q[3]) + "])";
+         FormatDouble(t.z()) + "], quaternion=[" + FormatDouble(q[0]) + ", " + FormatDouble(q[1]) +
+         ", " + FormatDouble(q[2]) + ", " + FormatDouble(q[3]) + "])";
 }
 
 void BindPose2(py::module_& m) {
@@ -129,11 +129,12 @@ void BindPose2(py::module_& m) {
 }
 
 void BindPose3(py::module_& m) {
-  py::class_<Pose3>(m,
-                    "Pose3",
-                    "A rigid motion of space: a unit quaternion [qx, qy, qz, qw] and a translation.\n"
-                    "The tangent is (δt, δθ): translation additive in the world, rotation\n"
-                    "perturbed on the right, q ⊗ Exp(δθ).")
+  py::class_<Pose3>(
+      m,
+      "Pose3",
+      "A rigid motion of space: a unit quaternion [qx, qy, qz, qw] and a translation.\n"
+      "The tangent is (δt, δθ): translation additive in the world, rotation\n"
+      "perturbed on the right, q ⊗ Exp(δθ).")
       .def(py::init([](const Eigen::Vector3d& t, const Eigen::Vector4d& q) {
              return Pose3(QuaternionFromArray(q), t);
            }),
@@ -152,7 +153,8 @@ void BindPose3(py::module_& m) {
           "from_matrix",
           [](const Eigen::Matrix4d& T) {
             const Eigen::Matrix3d R = T.topLeftCorner<3, 3>();
-            if (!R.allFinite() || ((R.transpose() * R - Eigen::Matrix3d::Identity()).norm() > 1e-6)) {
+            if (!R.allFinite() ||
+                ((R.transpose() * R - Eigen::Matrix3d::Identity()).norm() > 1e-6)) {
               ThrowInvalid("from_matrix: the top-left 3x3 block is not a rotation");
             }
             return Pose3(Eigen::Quaterniond(R), T.topRightCorner<3, 1>());
@@ -210,9 +212,7 @@ void BindPose3(py::module_& m) {
       "Rotation vector → unit quaternion [qx, qy, qz, qw].");
   m.def(
       "quaternion_log",
-      [](const Eigen::Vector4d& q) {
-        return QuaternionLog(QuaternionFromArray(q).normalized());
-      },
+      [](const Eigen::Vector4d& q) { return QuaternionLog(QuaternionFromArray(q).normalized()); },
       py::arg("quaternion"),
       "Unit quaternion [qx, qy, qz, qw] → rotation vector of angle in [0, pi].");
   m.def("skew", &Skew, py::arg("v"), "[v]× such that [v]× w = v × w.");

@@ -22,13 +22,13 @@ namespace fullslam::python {
 namespace {
 
 const std::initializer_list<FactorType> kFactorTypes = {FactorType::kPrior,
-                                                       FactorType::kBetweenPose2,
-                                                       FactorType::kBetweenPose3,
-                                                       FactorType::kPosePoint2,
-                                                       FactorType::kPosePoint3,
-                                                       FactorType::kRangeBearing2,
-                                                       FactorType::kBetweenPoint2,
-                                                       FactorType::kCustom};
+                                                        FactorType::kBetweenPose2,
+                                                        FactorType::kBetweenPose3,
+                                                        FactorType::kPosePoint2,
+                                                        FactorType::kPosePoint3,
+                                                        FactorType::kRangeBearing2,
+                                                        FactorType::kBetweenPoint2,
+                                                        FactorType::kCustom};
 
 // How many doubles of Factor::measurement a factor uses.
 int MeasurementSize(const Factor& f) {
@@ -52,11 +52,12 @@ int MeasurementSize(const Factor& f) {
 }
 
 void BindVariable(py::module_& m) {
-  py::class_<Variable>(m,
-                       "Variable",
-                       "A graph variable: id, type (\"Pose2\", \"Pose3\", \"Point2\", \"Point3\"),\n"
-                       "value (Pose2 x y θ; Pose3 tx ty tz qx qy qz qw; points x y [z]), fixed,\n"
-                       "has_estimate (false until a file or an initialiser gives one).")
+  py::class_<Variable>(
+      m,
+      "Variable",
+      "A graph variable: id, type (\"Pose2\", \"Pose3\", \"Point2\", \"Point3\"),\n"
+      "value (Pose2 x y θ; Pose3 tx ty tz qx qy qz qw; points x y [z]), fixed,\n"
+      "has_estimate (false until a file or an initialiser gives one).")
       .def(py::init([](Key id, const std::string& type) {
              return Variable::Uninitialized(id, VariableTypeFromName(type));
            }),
@@ -109,8 +110,8 @@ void BindRobustLoss(py::module_& m) {
       .def_property_readonly("kernel", [](const RobustLoss& r) { return ToString(r.kernel); })
       .def_readonly("scale", &RobustLoss::scale)
       .def("__repr__", [](const RobustLoss& r) {
-        return std::string("RobustLoss(\"") + ToString(r.kernel) + "\", " +
-               FormatDouble(r.scale) + ")";
+        return std::string("RobustLoss(\"") + ToString(r.kernel) + "\", " + FormatDouble(r.scale) +
+               ")";
       });
 }
 
@@ -166,8 +167,8 @@ void BindFactorFields(py::class_<Factor>& c) {
       .def("__repr__", [](const Factor& f) {
         std::string keys;
         for (int i = 0; i < f.num_keys(); ++i) keys += (i ? ", " : "") + std::to_string(f.key(i));
-        return std::string("Factor(") + ToString(f.type) + ", keys=[" + keys + "], role=" +
-               ToString(f.role) + (f.enabled ? "" : ", disabled") + ")";
+        return std::string("Factor(") + ToString(f.type) + ", keys=[" + keys +
+               "], role=" + ToString(f.role) + (f.enabled ? "" : ", disabled") + ")";
       });
 }
 
@@ -200,21 +201,45 @@ void BindFactorConstructors(py::class_<Factor>& c) {
           },
           py::arg("factor"),
           py::arg("role") = "other")
-      .def_static("pose_point2", &Factor::PosePoint2, py::arg("pose"), py::arg("point"),
-                  py::arg("z"), py::arg("information"))
-      .def_static("pose_point3", &Factor::PosePoint3, py::arg("pose"), py::arg("point"),
-                  py::arg("z"), py::arg("information"), py::arg("offset_id"))
-      .def_static("between_point2", &Factor::BetweenPoint2, py::arg("from_"), py::arg("to"),
-                  py::arg("z"), py::arg("information"))
-      .def_static("range_bearing2", &Factor::RangeBearing2, py::arg("pose"), py::arg("point"),
-                  py::arg("range"), py::arg("bearing"), py::arg("information"))
-      .def_static("prior_pose2", &Factor::PriorPose2, py::arg("key"), py::arg("z"),
+      .def_static("pose_point2",
+                  &Factor::PosePoint2,
+                  py::arg("pose"),
+                  py::arg("point"),
+                  py::arg("z"),
                   py::arg("information"))
-      .def_static("prior_pose3", &Factor::PriorPose3, py::arg("key"), py::arg("z"),
+      .def_static("pose_point3",
+                  &Factor::PosePoint3,
+                  py::arg("pose"),
+                  py::arg("point"),
+                  py::arg("z"),
+                  py::arg("information"),
+                  py::arg("offset_id"))
+      .def_static("between_point2",
+                  &Factor::BetweenPoint2,
+                  py::arg("from_"),
+                  py::arg("to"),
+                  py::arg("z"),
                   py::arg("information"))
-      .def_static("prior_point2", &Factor::PriorPoint2, py::arg("key"), py::arg("z"),
+      .def_static("range_bearing2",
+                  &Factor::RangeBearing2,
+                  py::arg("pose"),
+                  py::arg("point"),
+                  py::arg("range"),
+                  py::arg("bearing"),
                   py::arg("information"))
-      .def_static("prior_point3", &Factor::PriorPoint3, py::arg("key"), py::arg("z"),
+      .def_static(
+          "prior_pose2", &Factor::PriorPose2, py::arg("key"), py::arg("z"), py::arg("information"))
+      .def_static(
+          "prior_pose3", &Factor::PriorPose3, py::arg("key"), py::arg("z"), py::arg("information"))
+      .def_static("prior_point2",
+                  &Factor::PriorPoint2,
+                  py::arg("key"),
+                  py::arg("z"),
+                  py::arg("information"))
+      .def_static("prior_point3",
+                  &Factor::PriorPoint3,
+                  py::arg("key"),
+                  py::arg("z"),
                   py::arg("information"));
 }
 

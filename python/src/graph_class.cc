@@ -73,12 +73,16 @@ void BindGraphVariables(py::class_<Graph>& c) {
           "Fails (InvalidGraphError) on a duplicate id; the graph is unchanged then.")
       .def(
           "add_pose",
-          [](Graph& g, Key id, const Pose2& p) { ThrowIfError(g.AddVariable(Variable::FromPose2(id, p))); },
+          [](Graph& g, Key id, const Pose2& p) {
+            ThrowIfError(g.AddVariable(Variable::FromPose2(id, p)));
+          },
           py::arg("id"),
           py::arg("pose"))
       .def(
           "add_pose",
-          [](Graph& g, Key id, const Pose3& p) { ThrowIfError(g.AddVariable(Variable::FromPose3(id, p))); },
+          [](Graph& g, Key id, const Pose3& p) {
+            ThrowIfError(g.AddVariable(Variable::FromPose3(id, p)));
+          },
           py::arg("id"),
           py::arg("pose"))
       .def(
@@ -126,19 +130,26 @@ void BindGraphVariables(py::class_<Graph>& c) {
             return values;
           },
           py::arg("type"),
-          "The values of every variable of `type`, one row each, in the order of keys(type).")
-      .def("pose2",
-           [](const Graph& g, Key id) { return FindTyped(g, id, VariableType::kPose2).AsPose2(); },
-           py::arg("id"))
-      .def("pose3",
-           [](const Graph& g, Key id) { return FindTyped(g, id, VariableType::kPose3).AsPose3(); },
-           py::arg("id"))
-      .def("point2",
-           [](const Graph& g, Key id) { return FindTyped(g, id, VariableType::kPoint2).AsPoint2(); },
-           py::arg("id"))
-      .def("point3",
-           [](const Graph& g, Key id) { return FindTyped(g, id, VariableType::kPoint3).AsPoint3(); },
-           py::arg("id"))
+          "The values of every variable of `type`, one row each, in the order of keys(type).");
+}
+
+void BindGraphValues(py::class_<Graph>& c) {
+  c.def(
+       "pose2",
+       [](const Graph& g, Key id) { return FindTyped(g, id, VariableType::kPose2).AsPose2(); },
+       py::arg("id"))
+      .def(
+          "pose3",
+          [](const Graph& g, Key id) { return FindTyped(g, id, VariableType::kPose3).AsPose3(); },
+          py::arg("id"))
+      .def(
+          "point2",
+          [](const Graph& g, Key id) { return FindTyped(g, id, VariableType::kPoint2).AsPoint2(); },
+          py::arg("id"))
+      .def(
+          "point3",
+          [](const Graph& g, Key id) { return FindTyped(g, id, VariableType::kPoint3).AsPoint3(); },
+          py::arg("id"))
       .def(
           "set_value",
           [](Graph& g, Key id, const Eigen::VectorXd& value) {
@@ -162,7 +173,9 @@ void BindGraphVariables(py::class_<Graph>& c) {
 }
 
 void BindGraphFactors(py::class_<Graph>& c) {
-  c.def("add_factor", &Graph::AddFactor, py::arg("factor"),
+  c.def("add_factor",
+        &Graph::AddFactor,
+        py::arg("factor"),
         "Returns its index. Keys are checked by validate(), not here.")
       .def_property_readonly("factors", &Graph::factors, "Copies, in graph order.")
       .def_property_readonly("num_factors", [](const Graph& g) { return g.factors().size(); })
@@ -172,7 +185,9 @@ void BindGraphFactors(py::class_<Graph>& c) {
           py::arg("index"))
       .def(
           "set_factor",
-          [](Graph& g, std::size_t i, const Factor& f) { g.mutable_factors()[CheckIndex(g, i)] = f; },
+          [](Graph& g, std::size_t i, const Factor& f) {
+            g.mutable_factors()[CheckIndex(g, i)] = f;
+          },
           py::arg("index"),
           py::arg("factor"))
       .def(
@@ -226,8 +241,8 @@ void BindGraphChi2(py::class_<Graph>& c) {
               const Factor& f = g.factors()[i];
               for (int k = 0; k < f.num_keys(); ++k) {
                 if (!g.HasVariable(f.key(k))) {
-                  ThrowIfError(Status::InvalidGraph("factor " + std::to_string(i) +
-                                                    ": variable " + std::to_string(f.key(k)) +
+                  ThrowIfError(Status::InvalidGraph("factor " + std::to_string(i) + ": variable " +
+                                                    std::to_string(f.key(k)) +
                                                     " is not in the graph"));
                 }
               }
@@ -237,7 +252,8 @@ void BindGraphChi2(py::class_<Graph>& c) {
           "Σ χ² over enabled factors whose variables all have estimates (g2o's χ²).")
       .def("copy", [](const Graph& g) { return Graph(g); })
       .def("__copy__", [](const Graph& g) { return Graph(g); })
-      .def("__deepcopy__", [](const Graph& g, const py::dict&) { return Graph(g); }, py::arg("memo"))
+      .def(
+          "__deepcopy__", [](const Graph& g, const py::dict&) { return Graph(g); }, py::arg("memo"))
       .def("__repr__", [](const Graph& g) {
         return "Graph(" + std::to_string(g.variables().size()) + " variables, " +
                std::to_string(g.factors().size()) + " factors)";
@@ -266,6 +282,7 @@ void BindGraphClass(py::module_& m) {
                       "Solvers read a Graph and write estimates back; validate() names everything\n"
                       "wrong with it before a solver sees it. Copy it with copy().");
   BindGraphVariables(c);
+  BindGraphValues(c);
   BindGraphFactors(c);
   BindGraphChi2(c);
 }

@@ -9,8 +9,8 @@
 
 #include <string>
 
-#include <Eigen/Core>
 #include <pybind11/pybind11.h>
+#include <Eigen/Core>
 
 #include "fullslam/graph/graph.h"
 

@@ -79,7 +79,10 @@ void BindGraphFiles(py::module_& m) {
       "Variables only edges mention have no estimate (initialize() gives them one).");
   m.def(
       "read_graph_string",
-      [](const std::string& text, const std::string& name, bool skip_unknown, bool skip_self_edges) {
+      [](const std::string& text,
+         const std::string& name,
+         bool skip_unknown,
+         bool skip_self_edges) {
         std::istringstream in(text);
         return Unwrap(ReadGraph(in, name, ReadOptions(skip_unknown, skip_self_edges))).graph;
       },

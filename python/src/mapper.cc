@@ -95,9 +95,11 @@ void BindMergeTypes(py::module_& m) {
   py::class_<MapperOptions>(m, "MapperOptions", "Mapper::Options: solver, solve_every, ...")
       .def(py::init([](const py::kwargs& kwargs) { return NewFromKwargs<MapperOptions>(kwargs); }))
       .def_readwrite("solver", &MapperOptions::solver, "OptimizerOptions of every solve.")
-      .def_readwrite("solve_every", &MapperOptions::solve_every,
+      .def_readwrite("solve_every",
+                     &MapperOptions::solve_every,
                      "Solve by itself every this many new poses (0: only on solve()).")
-      .def_readwrite("keep_problem", &MapperOptions::keep_problem,
+      .def_readwrite("keep_problem",
+                     &MapperOptions::keep_problem,
                      "Keep the Ceres problem between solves (False: rebuild each solve).")
       .def_readwrite("merge", &MapperOptions::merge, "Landmark merging (off by default).")
       .def("__repr__", &OptionsRepr);
@@ -110,103 +112,222 @@ Mapper MakeMapper(const py::object& options, const py::kwargs& kwargs) {
 }
 
 void BindMapperAdd(py::class_<Mapper>& c) {
-  c.def("add_pose", [](Mapper& m, Key id, const Pose2& p) {
-     ThrowIfError(WithoutGil([&] { return m.AddPose(id, p); }));
-   }, py::arg("id"), py::arg("initial"), "Fails on a duplicate id or a non-finite value.")
-      .def("add_pose", [](Mapper& m, Key id, const Pose3& p) {
-        ThrowIfError(WithoutGil([&] { return m.AddPose(id, p); }));
-      }, py::arg("id"), py::arg("initial"))
-      .def("add_point2", [](Mapper& m, Key id, const Eigen::Vector2d& p) {
-        ThrowIfError(m.AddPoint2(id, p));
-      }, py::arg("id"), py::arg("initial"))
-      .def("add_point3", [](Mapper& m, Key id, const Eigen::Vector3d& p) {
-        ThrowIfError(m.AddPoint3(id, p));
-      }, py::arg("id"), py::arg("initial"))
-      .def("add_variable", [](Mapper& m, const Variable& v) { ThrowIfError(m.AddVariable(v)); },
-           py::arg("variable"))
-      .def("set_fixed", [](Mapper& m, Key id, bool fixed) { ThrowIfError(m.SetFixed(id, fixed)); },
-           py::arg("id"), py::arg("fixed") = true, "Holds a variable constant or frees it.")
-      .def("add_factor", [](Mapper& m, const Factor& f) { return Unwrap(m.AddFactor(f)); },
-           py::arg("factor"), "Any factor on variables already added; returns its id.")
-      .def("add_odometry", [](Mapper& m, Key a, Key b, const Pose2& z, const Eigen::Matrix3d& info) {
-        return Unwrap(WithoutGil([&] { return m.AddOdometry(a, b, z, info); }));
-      }, py::arg("from_"), py::arg("to"), py::arg("z"), py::arg("information"),
-         "Odometry from → to; a new `to` starts at estimate(from) ⊕ z. Returns the factor id.")
-      .def("add_odometry", [](Mapper& m, Key a, Key b, const Pose3& z, const Matrix6d& info) {
-        return Unwrap(WithoutGil([&] { return m.AddOdometry(a, b, z, info); }));
-      }, py::arg("from_"), py::arg("to"), py::arg("z"), py::arg("information"))
-      .def("add_loop_closure", [](Mapper& m, Key a, Key b, const Pose2& z,
-                                  const Eigen::Matrix3d& info, const py::object& robust) {
-        return Unwrap(m.AddLoopClosure(a, b, z, info, RobustLossFromObject(robust)));
-      }, py::arg("from_"), py::arg("to"), py::arg("z"), py::arg("information"),
-         py::arg("robust") = py::none(),
-         "A loop closure between two poses already added (the outlier method may reject it).")
-      .def("add_loop_closure", [](Mapper& m, Key a, Key b, const Pose3& z, const Matrix6d& info,
-                                  const py::object& robust) {
-        return Unwrap(m.AddLoopClosure(a, b, z, info, RobustLossFromObject(robust)));
-      }, py::arg("from_"), py::arg("to"), py::arg("z"), py::arg("information"),
-         py::arg("robust") = py::none())
-      .def("add_range_bearing", [](Mapper& m, Key pose, Key point, double range, double bearing,
-                                   const Eigen::Matrix2d& info, const py::object& robust) {
-        return Unwrap(m.AddRangeBearing(pose, point, range, bearing, info,
-                                        RobustLossFromObject(robust)));
-      }, py::arg("pose"), py::arg("point"), py::arg("range"), py::arg("bearing"),
-         py::arg("information"), py::arg("robust") = py::none(),
-         "A range–bearing sighting; a new `point` starts where the sighting puts it.")
-      .def("add_custom_factor", [](Mapper& m, std::shared_ptr<CustomFactor> f,
-                                   const std::string& role, const py::object& robust) {
-        if (!f) ThrowInvalid("add_custom_factor needs a CustomFactor");
-        return Unwrap(m.AddCustomFactor(std::move(f), FactorRoleFromName(role),
-                                        RobustLossFromObject(robust)));
-      }, py::arg("factor"), py::arg("role") = "other", py::arg("robust") = py::none());
+  c.def(
+       "add_pose",
+       [](Mapper& m, Key id, const Pose2& p) {
+         ThrowIfError(WithoutGil([&] { return m.AddPose(id, p); }));
+       },
+       py::arg("id"),
+       py::arg("initial"),
+       "Fails on a duplicate id or a non-finite value.")
+      .def(
+          "add_pose",
+          [](Mapper& m, Key id, const Pose3& p) {
+            ThrowIfError(WithoutGil([&] { return m.AddPose(id, p); }));
+          },
+          py::arg("id"),
+          py::arg("initial"))
+      .def(
+          "add_point2",
+          [](Mapper& m, Key id, const Eigen::Vector2d& p) { ThrowIfError(m.AddPoint2(id, p)); },
+          py::arg("id"),
+          py::arg("initial"))
+      .def(
+          "add_point3",
+          [](Mapper& m, Key id, const Eigen::Vector3d& p) { ThrowIfError(m.AddPoint3(id, p)); },
+          py::arg("id"),
+          py::arg("initial"))
+      .def(
+          "add_variable",
+          [](Mapper& m, const Variable& v) { ThrowIfError(m.AddVariable(v)); },
+          py::arg("variable"))
+      .def(
+          "set_fixed",
+          [](Mapper& m, Key id, bool fixed) { ThrowIfError(m.SetFixed(id, fixed)); },
+          py::arg("id"),
+          py::arg("fixed") = true,
+          "Holds a variable constant or frees it.")
+      .def(
+          "add_factor",
+          [](Mapper& m, const Factor& f) { return Unwrap(m.AddFactor(f)); },
+          py::arg("factor"),
+          "Any factor on variables already added; returns its id.")
+      .def(
+          "add_odometry",
+          [](Mapper& m, Key a, Key b, const Pose2& z, const Eigen::Matrix3d& info) {
+            return Unwrap(WithoutGil([&] { return m.AddOdometry(a, b, z, info); }));
+          },
+          py::arg("from_"),
+          py::arg("to"),
+          py::arg("z"),
+          py::arg("information"),
+          "Odometry from → to; a new `to` starts at estimate(from) ⊕ z. Returns the factor id.")
+      .def(
+          "add_odometry",
+          [](Mapper& m, Key a, Key b, const Pose3& z, const Matrix6d& info) {
+            return Unwrap(WithoutGil([&] { return m.AddOdometry(a, b, z, info); }));
+          },
+          py::arg("from_"),
+          py::arg("to"),
+          py::arg("z"),
+          py::arg("information"))
+      .def(
+          "add_loop_closure",
+          [](Mapper& m,
+             Key a,
+             Key b,
+             const Pose2& z,
+             const Eigen::Matrix3d& info,
+             const py::object& robust) {
+            return Unwrap(m.AddLoopClosure(a, b, z, info, RobustLossFromObject(robust)));
+          },
+          py::arg("from_"),
+          py::arg("to"),
+          py::arg("z"),
+          py::arg("information"),
+          py::arg("robust") = py::none(),
+          "A loop closure between two poses already added (the outlier method may reject it).")
+      .def(
+          "add_loop_closure",
+          [](Mapper& m,
+             Key a,
+             Key b,
+             const Pose3& z,
+             const Matrix6d& info,
+             const py::object& robust) {
+            return Unwrap(m.AddLoopClosure(a, b, z, info, RobustLossFromObject(robust)));
+          },
+          py::arg("from_"),
+          py::arg("to"),
+          py::arg("z"),
+          py::arg("information"),
+          py::arg("robust") = py::none())
+      .def(
+          "add_range_bearing",
+          [](Mapper& m,
+             Key pose,
+             Key point,
+             double range,
+             double bearing,
+             const Eigen::Matrix2d& info,
+             const py::object& robust) {
+            return Unwrap(
+                m.AddRangeBearing(pose, point, range, bearing, info, RobustLossFromObject(robust)));
+          },
+          py::arg("pose"),
+          py::arg("point"),
+          py::arg("range"),
+          py::arg("bearing"),
+          py::arg("information"),
+          py::arg("robust") = py::none(),
+          "A range–bearing sighting; a new `point` starts where the sighting puts it.")
+      .def(
+          "add_custom_factor",
+          [](Mapper& m,
+             std::shared_ptr<CustomFactor> f,
+             const std::string& role,
+             const py::object& robust) {
+            if (!f) ThrowInvalid("add_custom_factor needs a CustomFactor");
+            return Unwrap(m.AddCustomFactor(
+                std::move(f), FactorRoleFromName(role), RobustLossFromObject(robust)));
+          },
+          py::arg("factor"),
+          py::arg("role") = "other",
+          py::arg("robust") = py::none());
 }
 
 void BindMapperState(py::class_<Mapper>& c) {
-  c.def("set_factor_enabled", [](Mapper& m, FactorId id, bool enabled) {
-     ThrowIfError(m.SetFactorEnabled(id, enabled));
-   }, py::arg("id"), py::arg("enabled"), "Puts a factor in the solve or takes it out.")
-      .def("enable_factor", [](Mapper& m, FactorId id) { ThrowIfError(m.SetFactorEnabled(id, true)); },
-           py::arg("id"))
-      .def("disable_factor", [](Mapper& m, FactorId id) { ThrowIfError(m.SetFactorEnabled(id, false)); },
-           py::arg("id"))
-      .def("remove_factor", [](Mapper& m, FactorId id) { ThrowIfError(m.RemoveFactor(id)); },
-           py::arg("id"), "Disables the factor for good.")
-      .def("solve", [](Mapper& m) { return CheckSummary(WithoutGil([&] { return m.Solve(); })); },
-           "Solves from the last estimates. Raises as Optimizer.optimize does.")
+  c.def(
+       "set_factor_enabled",
+       [](Mapper& m, FactorId id, bool enabled) { ThrowIfError(m.SetFactorEnabled(id, enabled)); },
+       py::arg("id"),
+       py::arg("enabled"),
+       "Puts a factor in the solve or takes it out.")
+      .def(
+          "enable_factor",
+          [](Mapper& m, FactorId id) { ThrowIfError(m.SetFactorEnabled(id, true)); },
+          py::arg("id"))
+      .def(
+          "disable_factor",
+          [](Mapper& m, FactorId id) { ThrowIfError(m.SetFactorEnabled(id, false)); },
+          py::arg("id"))
+      .def(
+          "remove_factor",
+          [](Mapper& m, FactorId id) { ThrowIfError(m.RemoveFactor(id)); },
+          py::arg("id"),
+          "Disables the factor for good.")
+      .def(
+          "solve",
+          [](Mapper& m) { return CheckSummary(WithoutGil([&] { return m.Solve(); })); },
+          "Solves from the last estimates. Raises as Optimizer.optimize does.")
       .def_property_readonly("solves", &Mapper::solves, "Every solve's Summary, in order.")
-      .def_property_readonly("last_scheduled_solve", [](const Mapper& m) -> py::object {
-        const Optimizer::Summary* s = m.last_scheduled_solve();
-        return s == nullptr ? py::none() : py::cast(*s);
-      }, "The scheduled solve the last add call triggered, or None.")
-      .def_property_readonly("graph", [](const Mapper& m) { return Graph(m.graph()); },
-                             "A copy of the graph.")
-      .def("pose2", [](const Mapper& m, Key id) { return Unwrap(m.Pose2Estimate(id)); }, py::arg("id"))
-      .def("pose3", [](const Mapper& m, Key id) { return Unwrap(m.Pose3Estimate(id)); }, py::arg("id"))
-      .def("point2", [](const Mapper& m, Key id) { return Unwrap(m.Point2Estimate(id)); }, py::arg("id"))
-      .def("point3", [](const Mapper& m, Key id) { return Unwrap(m.Point3Estimate(id)); }, py::arg("id"))
-      .def("marginal", [](Mapper& m, Key id) {
-        return Unwrap(WithoutGil([&] { return m.Marginal(id); }));
-      }, py::arg("id"), "Marginal covariance (tangent size square) at the current estimate.")
-      .def("marginals", [](Mapper& m, const std::vector<Key>& ids) {
-        return Unwrap(WithoutGil([&] { return m.Marginals(ids); }));
-      }, py::arg("ids"), "Marginals of many variables from one factorisation.")
-      .def("joint_marginal", [](Mapper& m, const std::vector<Key>& ids) {
-        return Unwrap(WithoutGil([&] { return m.JointMarginal(ids); }));
-      }, py::arg("ids"), "Joint covariance, blocks in the order given.")
-      .def("joint_marginals", [](Mapper& m, const std::vector<std::vector<Key>>& groups) {
-        return Unwrap(WithoutGil([&] { return m.JointMarginals(groups); }));
-      }, py::arg("groups"), "The joint covariance of each group, from one factorisation.");
+      .def_property_readonly(
+          "last_scheduled_solve",
+          [](const Mapper& m) -> py::object {
+            const Optimizer::Summary* s = m.last_scheduled_solve();
+            return s == nullptr ? py::none() : py::cast(*s);
+          },
+          "The scheduled solve the last add call triggered, or None.")
+      .def_property_readonly(
+          "graph", [](const Mapper& m) { return Graph(m.graph()); }, "A copy of the graph.")
+      .def(
+          "pose2",
+          [](const Mapper& m, Key id) { return Unwrap(m.Pose2Estimate(id)); },
+          py::arg("id"))
+      .def(
+          "pose3",
+          [](const Mapper& m, Key id) { return Unwrap(m.Pose3Estimate(id)); },
+          py::arg("id"))
+      .def(
+          "point2",
+          [](const Mapper& m, Key id) { return Unwrap(m.Point2Estimate(id)); },
+          py::arg("id"))
+      .def(
+          "point3",
+          [](const Mapper& m, Key id) { return Unwrap(m.Point3Estimate(id)); },
+          py::arg("id"))
+      .def(
+          "marginal",
+          [](Mapper& m, Key id) { return Unwrap(WithoutGil([&] { return m.Marginal(id); })); },
+          py::arg("id"),
+          "Marginal covariance (tangent size square) at the current estimate.")
+      .def(
+          "marginals",
+          [](Mapper& m, const std::vector<Key>& ids) {
+            return Unwrap(WithoutGil([&] { return m.Marginals(ids); }));
+          },
+          py::arg("ids"),
+          "Marginals of many variables from one factorisation.")
+      .def(
+          "joint_marginal",
+          [](Mapper& m, const std::vector<Key>& ids) {
+            return Unwrap(WithoutGil([&] { return m.JointMarginal(ids); }));
+          },
+          py::arg("ids"),
+          "Joint covariance, blocks in the order given.")
+      .def(
+          "joint_marginals",
+          [](Mapper& m, const std::vector<std::vector<Key>>& groups) {
+            return Unwrap(WithoutGil([&] { return m.JointMarginals(groups); }));
+          },
+          py::arg("groups"),
+          "The joint covariance of each group, from one factorisation.");
 }
 
 void BindMapperMerging(py::class_<Mapper>& c) {
-  c.def("add_landmark_descriptor", [](Mapper& m, Key id, double value) {
-     ThrowIfError(m.AddLandmarkDescriptor(id, value));
-   }, py::arg("landmark"), py::arg("value"))
-      .def("merge_landmarks", [](Mapper& m) {
-        return Unwrap(WithoutGil([&] { return m.MergeLandmarks(); }));
-      }, "One merge pass at the current estimates (call after a solve).")
-      .def("undo_merge", [](Mapper& m, std::size_t i) { ThrowIfError(m.UndoMerge(i)); },
-           py::arg("index"))
+  c.def(
+       "add_landmark_descriptor",
+       [](Mapper& m, Key id, double value) { ThrowIfError(m.AddLandmarkDescriptor(id, value)); },
+       py::arg("landmark"),
+       py::arg("value"))
+      .def(
+          "merge_landmarks",
+          [](Mapper& m) { return Unwrap(WithoutGil([&] { return m.MergeLandmarks(); })); },
+          "One merge pass at the current estimates (call after a solve).")
+      .def(
+          "undo_merge",
+          [](Mapper& m, std::size_t i) { ThrowIfError(m.UndoMerge(i)); },
+          py::arg("index"))
       .def_property_readonly("merges", &Mapper::merges)
       .def_property_readonly("merge_passes", &Mapper::merge_passes)
       .def("merged_into", &Mapper::MergedInto, py::arg("id"));
@@ -225,11 +346,14 @@ void BindMapper(py::module_& m) {
       "Mapper(options=None, **kwargs): MapperOptions' names (solve_every, keep_problem,\n"
       "merge, solver) and OptimizerOptions' (max_iterations, outliers, ...) for the solver.");
   c.def(py::init(&MakeMapper), py::arg("options") = py::none());
-  c.def_static("from_graph", [](const Graph& graph, const py::object& options,
-                                const py::kwargs& kwargs) {
-    return Unwrap(Mapper::FromGraph(graph, OptionsFrom(options, kwargs).ToLibrary()));
-  }, py::arg("graph"), py::arg("options") = py::none(),
-     "Starts from an existing graph (every variable must have an estimate).");
+  c.def_static(
+      "from_graph",
+      [](const Graph& graph, const py::object& options, const py::kwargs& kwargs) {
+        return Unwrap(Mapper::FromGraph(graph, OptionsFrom(options, kwargs).ToLibrary()));
+      },
+      py::arg("graph"),
+      py::arg("options") = py::none(),
+      "Starts from an existing graph (every variable must have an estimate).");
   BindMapperAdd(c);
   BindMapperState(c);
   BindMapperMerging(c);

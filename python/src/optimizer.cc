@@ -40,7 +40,8 @@ void EnumField(py::class_<SolverOptions>& c,
   c.def_property(
       name,
       [member](const SolverOptions& o) { return std::string(ToString(o.options.*member)); },
-      [member, names = std::vector<Enum>(values), name](SolverOptions& o, const std::string& value) {
+      [member, names = std::vector<Enum>(values), name](SolverOptions& o,
+                                                        const std::string& value) {
         o.options.*member = EnumFromName(value, names, name);
       },
       doc);
@@ -70,38 +71,68 @@ void BindOptimizerOptions(py::module_& m) {
       "Optimizer::Options: the same names and defaults; enum options by the library's\n"
       "names. OptimizerOptions(**kwargs) sets any of them.");
   c.def(py::init([](const py::kwargs& kwargs) { return NewFromKwargs<SolverOptions>(kwargs); }));
-  EnumField(c, "minimizer", &Optimizer::Options::minimizer,
-            {MinimizerType::kLevenbergMarquardt, MinimizerType::kDogleg, MinimizerType::kGaussNewton},
-            "\"gn\" (default: LM started with a huge trust region), \"lm\" or \"dogleg\".");
-  EnumField(c, "linear_solver", &Optimizer::Options::linear_solver,
-            {LinearSolverChoice::kAuto, LinearSolverChoice::kCholmod, LinearSolverChoice::kSchur},
-            "\"auto\": Schur when landmarks outnumber poses, else CHOLMOD; \"cholmod\"; \"schur\".");
-  Field(c, "max_iterations", &Optimizer::Options::max_iterations,
+  EnumField(
+      c,
+      "minimizer",
+      &Optimizer::Options::minimizer,
+      {MinimizerType::kLevenbergMarquardt, MinimizerType::kDogleg, MinimizerType::kGaussNewton},
+      "\"gn\" (default: LM started with a huge trust region), \"lm\" or \"dogleg\".");
+  EnumField(
+      c,
+      "linear_solver",
+      &Optimizer::Options::linear_solver,
+      {LinearSolverChoice::kAuto, LinearSolverChoice::kCholmod, LinearSolverChoice::kSchur},
+      "\"auto\": Schur when landmarks outnumber poses, else CHOLMOD; \"cholmod\"; \"schur\".");
+  Field(c,
+        "max_iterations",
+        &Optimizer::Options::max_iterations,
         "Most iterations; reaching it is reported as \"no convergence\".");
-  Field(c, "num_threads", &Optimizer::Options::num_threads,
+  Field(c,
+        "num_threads",
+        &Optimizer::Options::num_threads,
         "Threads for Jacobian evaluation and the linear solver.");
-  Field(c, "function_tolerance", &Optimizer::Options::function_tolerance,
+  Field(c,
+        "function_tolerance",
+        &Optimizer::Options::function_tolerance,
         "Stop when an iteration lowers χ² by less than this fraction.");
-  Field(c, "gradient_tolerance", &Optimizer::Options::gradient_tolerance,
-        "Stop when the largest gradient entry is below this (in units of the information's scale).");
-  Field(c, "parameter_tolerance", &Optimizer::Options::parameter_tolerance,
+  Field(
+      c,
+      "gradient_tolerance",
+      &Optimizer::Options::gradient_tolerance,
+      "Stop when the largest gradient entry is below this (in units of the information's scale).");
+  Field(c,
+        "parameter_tolerance",
+        &Optimizer::Options::parameter_tolerance,
         "Stop when ‖Δx‖ ≤ tolerance · (‖x‖ + tolerance).");
   Field(c, "fixed", &Optimizer::Options::fixed, "Extra variables to hold constant.");
-  EnumField(c, "outliers", &Optimizer::Options::outliers,
-            {OutlierMethod::kNone, OutlierMethod::kSwitchable, OutlierMethod::kDcs, OutlierMethod::kGnc},
-            "Outlier method on loop closures: \"none\", \"switchable\", \"dcs\", \"gnc\".");
-  Field(c, "inlier_probability", &Optimizer::Options::inlier_probability,
+  EnumField(
+      c,
+      "outliers",
+      &Optimizer::Options::outliers,
+      {OutlierMethod::kNone, OutlierMethod::kSwitchable, OutlierMethod::kDcs, OutlierMethod::kGnc},
+      "Outlier method on loop closures: \"none\", \"switchable\", \"dcs\", \"gnc\".");
+  Field(c,
+        "inlier_probability",
+        &Optimizer::Options::inlier_probability,
         "A loop closure is an inlier when its χ² is below this chi-square quantile.");
   Field(c, "dcs_phi", &Optimizer::Options::dcs_phi, "Φ of DCS.");
   Field(c, "switch_sigma", &Optimizer::Options::switch_sigma, "σ of the switch prior.");
   Field(c, "gnc_schedule", &Optimizer::Options::gnc_schedule, "GNC's rounds.");
-  Field(c, "gnc_trust_initial_guess", &Optimizer::Options::gnc_trust_initial_guess,
+  Field(c,
+        "gnc_trust_initial_guess",
+        &Optimizer::Options::gnc_trust_initial_guess,
         "GNC starts at its TLS end (for a guess false loops did not bend).");
-  Field(c, "gnc_starts", &Optimizer::Options::gnc_starts,
+  Field(c,
+        "gnc_starts",
+        &Optimizer::Options::gnc_starts,
         "With a trusted guess: solve from the guess and the odometry chain (2) or the guess (1).");
-  Field(c, "gnc_verify_probability", &Optimizer::Options::gnc_verify_probability,
+  Field(c,
+        "gnc_verify_probability",
+        &Optimizer::Options::gnc_verify_probability,
         "Deletion-χ² quantile above which GNC's verification rejects an accepted loop.");
-  Field(c, "gnc_verify_rounds", &Optimizer::Options::gnc_verify_rounds,
+  Field(c,
+        "gnc_verify_rounds",
+        &Optimizer::Options::gnc_verify_rounds,
         "Verification re-solves at most (0: none).");
   c.def_property(
       "callback",
@@ -112,8 +143,10 @@ void BindOptimizerOptions(py::module_& m) {
       },
       "Called with an IterationReport after every iteration; return False to stop (the\n"
       "graph is then left unchanged).");
-  c.def("validate", [](const SolverOptions& o) { ThrowIfError(o.options.Validate()); },
-        "Raises InvalidArgumentError naming the field, value and rule when one is out of range.");
+  c.def(
+      "validate",
+      [](const SolverOptions& o) { ThrowIfError(o.options.Validate()); },
+      "Raises InvalidArgumentError naming the field, value and rule when one is out of range.");
   c.def("__repr__", &OptionsRepr);
 }
 

@@ -20,9 +20,10 @@ namespace fullslam::python {
 namespace {
 
 bool IsProperty(const py::object& type, const std::string& name) {
-  static const py::handle property = py::object(py::module_::import("builtins").attr("property")).release();
-  return py::hasattr(type, name.c_str()) &&
-         py::isinstance(type.attr(name.c_str()), property) && name[0] != '_';
+  static const py::handle property =
+      py::object(py::module_::import("builtins").attr("property")).release();
+  return py::hasattr(type, name.c_str()) && py::isinstance(type.attr(name.c_str()), property) &&
+         name[0] != '_';
 }
 
 struct PyOptimizer {
@@ -59,9 +60,8 @@ void BindInitialization(py::module_& m) {
         const ValidationReport report = graph.Validate();
         if (!report.ok()) ThrowIfError(Status::InvalidGraph(report.ToString(5)));
         const std::vector<Key> roots = gauge ? *gauge : ChooseGauge(graph, {});
-        return Unwrap(WithoutGil([&] {
-          return Initialize(&graph, init, roots, robust_chordal, schedule);
-        }));
+        return Unwrap(
+            WithoutGil([&] { return Initialize(&graph, init, roots, robust_chordal, schedule); }));
       },
       py::arg("graph"),
       py::arg("method") = "auto",
@@ -136,9 +136,10 @@ Optimizer::Summary CheckSummary(Optimizer::Summary summary) {
 void BindSummary(py::module_& m) {
   using Summary = Optimizer::Summary;
   py::class_<Summary>(m, "Summary", "What a solve did (Optimizer::Summary).")
-      .def_property_readonly("termination",
-                             [](const Summary& s) { return ToString(s.termination); },
-                             "\"converged\", \"no convergence\", \"failure\", \"user abort\" ...")
+      .def_property_readonly(
+          "termination",
+          [](const Summary& s) { return ToString(s.termination); },
+          "\"converged\", \"no convergence\", \"failure\", \"user abort\" ...")
       .def_readonly("message", &Summary::message)
       .def_readonly("initial_chi2", &Summary::initial_chi2, "g2o's χ² before the solve.")
       .def_readonly("final_chi2", &Summary::final_chi2, "g2o's χ² after it.")

@@ -20,7 +20,7 @@
 namespace fullslam::python {
 
 struct SolverOptions {
-  Optimizer::Options options;     // callback unused: see `callback`.
+  Optimizer::Options options;       // callback unused: see `callback`.
   std::shared_ptr<PyRef> callback;  // The user's Python callable, or null.
 };
 

@@ -48,10 +48,14 @@ void BindRecords(py::module_& m) {
       .def_readwrite("var_range", &ScanRecord::var_range)
       .def_readwrite("var_bearing", &ScanRecord::var_bearing)
       .def_readwrite("observations", &ScanRecord::observations)
-      .def("covariance", [](const ScanRecord& s, std::size_t i) {
-        if (i >= s.observations.size()) throw py::index_error("no observation " + std::to_string(i));
-        return s.Covariance(i);
-      }, py::arg("i"));
+      .def(
+          "covariance",
+          [](const ScanRecord& s, std::size_t i) {
+            if (i >= s.observations.size())
+              throw py::index_error("no observation " + std::to_string(i));
+            return s.Covariance(i);
+          },
+          py::arg("i"));
   RecordClass<TruthRecord>(m, "TruthRecord", "TRUTH: the true pose at time_s.")
       .def_readwrite("pose", &TruthRecord::pose);
   RecordClass<PositionRecord>(m, "PositionRecord", "POSITION: a reference position (e.g. GPS).")
@@ -75,25 +79,36 @@ void BindSensorLog(py::module_& m) {
       .def_property_readonly("num_scans", &SensorLog::NumScans)
       .def_property_readonly("num_observations", &SensorLog::NumObservations)
       .def_property_readonly("num_motions", &SensorLog::NumMotions)
-      .def("truth_array", [](const SensorLog& log) {
-        std::vector<Eigen::Vector4d> rows;
-        for (const LogRecord& r : log.records) {
-          if (const auto* t = std::get_if<TruthRecord>(&r)) {
-            rows.emplace_back(t->time_s, t->pose.x(), t->pose.y(), t->pose.theta());
-          }
-        }
-        Eigen::MatrixXd a(static_cast<Eigen::Index>(rows.size()), 4);
-        for (std::size_t i = 0; i < rows.size(); ++i) {
-          a.row(static_cast<Eigen::Index>(i)) = rows[i].transpose();
-        }
-        return a;
-      }, "The TRUTH records as rows (t, x, y, θ).")
+      .def(
+          "truth_array",
+          [](const SensorLog& log) {
+            std::vector<Eigen::Vector4d> rows;
+            for (const LogRecord& r : log.records) {
+              if (const auto* t = std::get_if<TruthRecord>(&r)) {
+                rows.emplace_back(t->time_s, t->pose.x(), t->pose.y(), t->pose.theta());
+              }
+            }
+            Eigen::MatrixXd a(static_cast<Eigen::Index>(rows.size()), 4);
+            for (std::size_t i = 0; i < rows.size(); ++i) {
+              a.row(static_cast<Eigen::Index>(i)) = rows[i].transpose();
+            }
+            return a;
+          },
+          "The TRUTH records as rows (t, x, y, θ).")
       .def("validate", [](const SensorLog& log) { ThrowIfError(ValidateSensorLog(log)); });
-  m.def("read_sensor_log", [](const std::string& path) { return Unwrap(ReadSensorLogFile(path)); },
-        py::arg("path"), "Reads a FULLSLAM_LOG file; errors name the file, line and field.");
-  m.def("write_sensor_log", [](const SensorLog& log, const std::string& path) {
-    ThrowIfError(WriteSensorLogFile(log, path));
-  }, py::arg("log"), py::arg("path"), "Writes atomically; refuses a log that does not validate.");
+  m.def(
+      "read_sensor_log",
+      [](const std::string& path) { return Unwrap(ReadSensorLogFile(path)); },
+      py::arg("path"),
+      "Reads a FULLSLAM_LOG file; errors name the file, line and field.");
+  m.def(
+      "write_sensor_log",
+      [](const SensorLog& log, const std::string& path) {
+        ThrowIfError(WriteSensorLogFile(log, path));
+      },
+      py::arg("log"),
+      py::arg("path"),
+      "Writes atomically; refuses a log that does not validate.");
 }
 
 template <typename Enum>
@@ -105,7 +120,8 @@ void EnumProperty(py::class_<Simulator::Options>& c,
   c.def_property(
       name,
       [member](const Simulator::Options& o) { return std::string(ToString(o.*member)); },
-      [member, names = std::vector<Enum>(values), name](Simulator::Options& o, const std::string& value) {
+      [member, names = std::vector<Enum>(values), name](Simulator::Options& o,
+                                                        const std::string& value) {
         o.*member = EnumFromName(value, names, name);
       },
       doc);
@@ -115,11 +131,17 @@ void BindSimulator(py::module_& m) {
   using O = Simulator::Options;
   py::class_<O> c(m, "SimulatorOptions", "Simulator::Options: the same names and defaults.");
   c.def(py::init([](const py::kwargs& kwargs) { return NewFromKwargs<O>(kwargs); }));
-  EnumProperty(c, "world", &O::world, {WorldType::kUniform, WorldType::kManhattan, WorldType::kVictoria},
+  EnumProperty(c,
+               "world",
+               &O::world,
+               {WorldType::kUniform, WorldType::kManhattan, WorldType::kVictoria},
                "\"uniform\", \"manhattan\" or \"victoria\".");
-  EnumProperty(c, "route", &O::route,
-               {RouteType::kDefault, RouteType::kLoop, RouteType::kFigureEight, RouteType::kGridWalk},
-               "\"default\", \"loop\", \"figure8\" or \"grid\".");
+  EnumProperty(
+      c,
+      "route",
+      &O::route,
+      {RouteType::kDefault, RouteType::kLoop, RouteType::kFigureEight, RouteType::kGridWalk},
+      "\"default\", \"loop\", \"figure8\" or \"grid\".");
   c.def_readwrite("steps", &O::steps)
       .def_readwrite("seed", &O::seed, "Fixes the world, the route and all noise.")
       .def_readwrite("dt_s", &O::dt_s)
@@ -142,7 +164,8 @@ void BindSimulator(py::module_& m) {
       .def("validate", [](const O& o) { ThrowIfError(o.Validate()); })
       .def("__repr__", &OptionsRepr);
 
-  py::class_<Simulator>(m, "Simulator",
+  py::class_<Simulator>(m,
+                        "Simulator",
                         "Simulated 2D worlds with ground truth; every run is fixed by its seed.\n"
                         "Simulator(options=None, **kwargs) with SimulatorOptions' names.")
       .def(py::init([](const py::object& options, const py::kwargs& kwargs) {
@@ -152,8 +175,10 @@ void BindSimulator(py::module_& m) {
              return Simulator(o);
            }),
            py::arg("options") = py::none())
-      .def("run", [](const Simulator& s) { return Unwrap(WithoutGil([&] { return s.Run(); })); },
-           "The world, the route and the log of one run.");
+      .def(
+          "run",
+          [](const Simulator& s) { return Unwrap(WithoutGil([&] { return s.Run(); })); },
+          "The world, the route and the log of one run.");
 }
 
 }  // namespace

@@ -21,7 +21,10 @@ namespace {
 using fullslam::FormatDouble;
 
 void Print(const std::string& label, const std::string& key, const Eigen::MatrixXd& m) {
-  std::printf("%s %s %ld %ld", label.c_str(), key.c_str(), static_cast<long>(m.rows()),
+  std::printf("%s %s %ld %ld",
+              label.c_str(),
+              key.c_str(),
+              static_cast<long>(m.rows()),
               static_cast<long>(m.cols()));
   for (Eigen::Index r = 0; r < m.rows(); ++r) {
     for (Eigen::Index c = 0; c < m.cols(); ++c) std::printf(" %s", FormatDouble(m(r, c)).c_str());
@@ -48,8 +51,8 @@ int main(int argc, char** argv) {
   for (int i = 2; i < argc; ++i) keys.push_back(std::strtoll(argv[i], nullptr, 10));
 
   const fullslam::Optimizer optimizer;
-  auto init = fullslam::Initialize(
-      &graph, fullslam::InitMethod::kAuto, fullslam::ChooseGauge(graph, {}));
+  auto init =
+      fullslam::Initialize(&graph, fullslam::InitMethod::kAuto, fullslam::ChooseGauge(graph, {}));
   if (!init.ok()) return Fail(init.status());
   const fullslam::Optimizer::Summary summary = optimizer.Optimize(&graph);
   if (!summary.ok()) return Fail(fullslam::Status::SolverFailure(summary.message));

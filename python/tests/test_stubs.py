@@ -1,5 +1,5 @@
 """The type stub and the coverage of the suites: __init__.pyi is what
-python/make_stubs.py derives from the built module (regenerate it when a
+python/tools/make_stubs.py derives from the built module (regenerate it when a
 binding changes), and every class the module binds is exercised by name in
 some test file."""
 
@@ -16,12 +16,12 @@ PYTHON_DIR = HERE.parent
 
 
 def test_stub_is_current():
-    generated = subprocess.run([sys.executable, str(PYTHON_DIR / "make_stubs.py")], check=True,
+    generated = subprocess.run([sys.executable, str(PYTHON_DIR / "tools" / "make_stubs.py")], check=True,
                                capture_output=True, text=True, env=os.environ).stdout
     committed = (PYTHON_DIR / "fullslam" / "__init__.pyi").read_text()
     assert generated == committed, (
         "python/fullslam/__init__.pyi is stale: PYTHONPATH=build/python /usr/bin/python3 "
-        "python/make_stubs.py > python/fullslam/__init__.pyi")
+        "python/tools/make_stubs.py > python/fullslam/__init__.pyi")
 
 
 def test_every_public_name_is_in_the_stub_and_exported():
