@@ -177,7 +177,7 @@ def test_ctrl_c_interrupts_a_solve():
     """)
     child = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True)
     assert child.stdout.readline().strip() == "solving"
-    time.sleep(0.5)  # Well inside the solve (it runs for many seconds uninterrupted).
+    time.sleep(0.5)  # Well inside the solve (uninterrupted: 140 iterations, about 6 s).
     start = time.perf_counter()
     child.send_signal(signal.SIGINT)
     out, _ = child.communicate(timeout=30)
