@@ -31,6 +31,10 @@ pybind11_add_module(fullslam_python MODULE NO_EXTRAS
   src/simulation.cc src/estimators.cc src/eval.cc)
 target_link_libraries(fullslam_python PRIVATE fullslam::fullslam)
 fullslam_set_warnings(fullslam_python)
+# Two unity batches (one per core): every binding file parses pybind11, Eigen
+# and the library's headers, so compiling them in two translation units
+# instead of thirteen saves minutes of a cold build on two cores.
+set_target_properties(fullslam_python PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE 7)
 if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
   # GCC 12 reports pybind11's Eigen type casters of fixed-size matrices (moved from
   # a value it builds in every branch) as maybe-uninitialized: a false positive.

@@ -39,7 +39,7 @@ struct MapperOptions {
 
 // Mapper(options=None, **kwargs): MapperOptions' names, and Optimizer's
 // names for its `solver`.
-MapperOptions OptionsFrom(const py::object& options, const py::kwargs& kwargs) {
+MapperOptions MapperOptionsFrom(const py::object& options, const py::kwargs& kwargs) {
   if (!options.is_none() && !py::isinstance<MapperOptions>(options)) {
     throw py::type_error("Mapper: options must be a MapperOptions or None");
   }
@@ -106,7 +106,7 @@ void BindMergeTypes(py::module_& m) {
 }
 
 Mapper MakeMapper(const py::object& options, const py::kwargs& kwargs) {
-  Mapper mapper(OptionsFrom(options, kwargs).ToLibrary());
+  Mapper mapper(MapperOptionsFrom(options, kwargs).ToLibrary());
   ThrowIfError(mapper.status());
   return mapper;
 }
@@ -349,7 +349,7 @@ void BindMapper(py::module_& m) {
   c.def_static(
       "from_graph",
       [](const Graph& graph, const py::object& options, const py::kwargs& kwargs) {
-        return Unwrap(Mapper::FromGraph(graph, OptionsFrom(options, kwargs).ToLibrary()));
+        return Unwrap(Mapper::FromGraph(graph, MapperOptionsFrom(options, kwargs).ToLibrary()));
       },
       py::arg("graph"),
       py::arg("options") = py::none(),

@@ -30,7 +30,7 @@ struct PyOptimizer {
   SolverOptions options;
 };
 
-SolverOptions OptionsFrom(const py::object& options, const py::kwargs& kwargs) {
+SolverOptions SolverOptionsFrom(const py::object& options, const py::kwargs& kwargs) {
   if (!options.is_none() && !py::isinstance<SolverOptions>(options)) {
     throw py::type_error("Optimizer: options must be an OptimizerOptions or None");
   }
@@ -182,7 +182,7 @@ void BindOptimizerClass(py::module_& m) {
       "Optimizer(options=None, **kwargs): keyword arguments of OptimizerOptions' names,\n"
       "checked at once (InvalidArgumentError).")
       .def(py::init([](const py::object& options, const py::kwargs& kwargs) {
-             return PyOptimizer{OptionsFrom(options, kwargs)};
+             return PyOptimizer{SolverOptionsFrom(options, kwargs)};
            }),
            py::arg("options") = py::none())
       .def_property_readonly(
