@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <limits>
 #include <string>
 #include <tuple>
@@ -868,6 +869,9 @@ Status CorrelativeOptions::Validate() const {
       {Positive(sigma), {"sigma", sigma, "> 0"}},
       {min_score >= 0 && min_score <= 1, {"min_score", min_score, "in [0, 1]"}},
       {Positive(inlier_distance), {"inlier_distance", inlier_distance, "> 0"}},
+      {NonNegative(ambiguity_radius), {"ambiguity_radius", ambiguity_radius, ">= 0"}},
+      {ambiguity_ratio > 0 && ambiguity_ratio <= 1,
+       {"ambiguity_ratio", ambiguity_ratio, "in (0, 1]"}},
       {max_grid_cells >= 1, {"max_grid_cells", static_cast<double>(max_grid_cells), ">= 1"}},
       {max_candidates >= 1, {"max_candidates", static_cast<double>(max_candidates), ">= 1"}},
   };
@@ -987,16 +991,9 @@ struct Search {
     return sum / static_cast<double>(cells[static_cast<std::size_t>(angle)].size());
   }
 
-  // Depth first, best child first; a block whose bound does not beat the
-  // best finest candidate so far cannot hold a better one.
-  void Branch(const Candidate& node) {
-    if (node.score <= best.score) return;
-    if (node.level == 0) {
-      best = node;
-      return;
-    }
+  // The (up to four) blocks one level down, scored, best first.
+  int Children(const Candidate& node, Candidate children[4]) {
     const long half = 1L << (node.level - 1);
-    Candidate children[4];
     int count = 0;
     for (long di = 0; di <= half; di += half) {
       for (long dj = 0; dj <= half; dj += half) {
@@ -1006,13 +1003,54 @@ struct Search {
         child.score = Score(child.angle, child.i, child.j, child.level);
       }
     }
-    // Best first (insertion sort of at most four).
+    // Insertion sort of at most four.
     for (int k = 1; k < count; ++k) {
       for (int m = k; m > 0 && children[m].score > children[m - 1].score; --m) {
         std::swap(children[m], children[m - 1]);
       }
     }
+    return count;
+  }
+
+  // Depth first, best child first; a block whose bound does not beat the
+  // best finest candidate so far cannot hold a better one.
+  void Branch(const Candidate& node) {
+    if (node.score <= best.score) return;
+    if (node.level == 0) {
+      best = node;
+      return;
+    }
+    Candidate children[4];
+    const int count = Children(node, children);
     for (int k = 0; k < count; ++k) Branch(children[k]);
+  }
+
+  // The ambiguity search: is there a finest candidate scoring at least
+  // `rival_threshold` whose translation is farther than the exclusion
+  // radius (cells) from the best's? A block wholly inside the exclusion
+  // disk, or whose bound is below the threshold, holds none.
+  double exclusion2 = 0.0;
+  double rival_threshold = 0.0;
+  bool rival = false;
+
+  bool InsideExclusion(const Candidate& node) const {
+    const long last = (1L << node.level) - 1;
+    const auto dx =
+        static_cast<double>(std::max(std::abs(node.i - best.i), std::abs(node.i + last - best.i)));
+    const auto dy =
+        static_cast<double>(std::max(std::abs(node.j - best.j), std::abs(node.j + last - best.j)));
+    return dx * dx + dy * dy <= exclusion2;
+  }
+
+  void Rival(const Candidate& node) {
+    if (rival || node.score < rival_threshold || InsideExclusion(node)) return;
+    if (node.level == 0) {
+      rival = true;
+      return;
+    }
+    Candidate children[4];
+    const int count = Children(node, children);
+    for (int k = 0; k < count && !rival; ++k) Rival(children[k]);
   }
 };
 
@@ -1082,6 +1120,16 @@ Result<ScanMatch> SearchWindow(const MatchReference& reference,
   }
   if (search.best.level != 0) return Status::InvalidArgument("no pose in the window overlaps");
   ScanMatch match;
+  if (options.ambiguity_radius > 0) {
+    const double radius_cells = options.ambiguity_radius / res;
+    search.exclusion2 = radius_cells * radius_cells;
+    search.rival_threshold = options.ambiguity_ratio * search.best.score;
+    for (const Candidate& candidate : tops) {
+      if (candidate.score < search.rival_threshold || search.rival) break;
+      search.Rival(candidate);
+    }
+    match.ambiguous = search.rival;
+  }
   match.relative = Pose2(initial.x() + static_cast<double>(search.best.i) * res,
                          initial.y() + static_cast<double>(search.best.j) * res,
                          initial.theta() + (search.best.angle - n_theta) * dtheta);
@@ -1091,6 +1139,9 @@ Result<ScanMatch> SearchWindow(const MatchReference& reference,
 }
 
 }  // namespace
+
+// How far [cells, angle steps] the ICP refinement may move the grid's pose.
+constexpr double kRefineCells = 4.0;
 
 ScanMatch MatchCorrelative(const MatchReference& reference,
                            const std::vector<Eigen::Vector2d>& current,
@@ -1115,8 +1166,17 @@ ScanMatch MatchCorrelative(const MatchReference& reference,
                          reference, current, refined.relative, options.inlier_distance)) /
                          static_cast<double>(current.size())
                    : 0.0;
-    // The refinement must not lose what the grid found.
-    if (refined.ok && refined_score >= coarse_score - 0.05) {
+    // The refinement must not lose what the grid found, nor leave it: ICP
+    // polishes the grid's optimum; one that slides farther than a few cells
+    // (along a corridor, into the next period of a periodic world) has left
+    // the place the search chose.
+    const double moved = (refined.relative.translation() - match.relative.translation()).norm();
+    const double turned = std::abs(WrapAngle(refined.relative.theta() - match.relative.theta()));
+    const bool stayed = moved <= kRefineCells * res && turned <= kRefineCells * angle_step;
+    if (refined.ok && !stayed) {
+      match.message = "refinement moved " + Number(moved) + " m, " + Number(turned) +
+                      " rad from the grid pose; grid pose and covariance kept";
+    } else if (refined.ok && refined_score >= coarse_score - 0.05) {
       match.relative = refined.relative;
       match.covariance = refined.covariance;
       match.iterations = refined.iterations;
@@ -1131,8 +1191,12 @@ ScanMatch MatchCorrelative(const MatchReference& reference,
   }
   match.inliers = CountInliers(reference, current, match.relative, options.inlier_distance);
   match.score = static_cast<double>(match.inliers) / static_cast<double>(current.size());
-  match.ok = match.score >= options.min_score;
-  if (!match.ok) {
+  match.ok = match.score >= options.min_score && !match.ambiguous;
+  if (match.ambiguous) {
+    match.message = "ambiguous: a pose more than " + Number(options.ambiguity_radius) +
+                    " m from the best scores at least " + Number(options.ambiguity_ratio) +
+                    " of its correlation" + (match.message.empty() ? "" : "; " + match.message);
+  } else if (!match.ok) {
     match.message = "best score " + Number(match.score) + " below min_score " +
                     Number(options.min_score) + (match.message.empty() ? "" : "; " + match.message);
   }

@@ -47,6 +47,11 @@ Status LaserSlam::Options::Validate() const {
   }
   if (Status s = icp.Validate(); !s.ok()) return s;
   if (Status s = loop_search.Validate(); !s.ok()) return s;
+  CorrelativeOptions loop_window = loop_search;
+  loop_window.ambiguity_radius = loop_ambiguity_radius;
+  loop_window.ambiguity_ratio = loop_ambiguity_ratio;
+  if (Status s = loop_window.Validate(); !s.ok())
+    return Status::InvalidArgument("loop_" + s.message());
   return solver.Validate();
 }
 
@@ -161,8 +166,11 @@ Status LaserSlam::AddKeyframe(const LaserScanRecord& scan) {
 
 namespace {
 
-// A loop candidate inside the gate: its keyframe, d² and the Σ of the
-// position difference (x, y) and of the heading difference.
+// A loop candidate inside the gate: its keyframe, d², and the sums of the
+// two poses' marginal covariances of position (x, y) and heading — a bound
+// on the uncertainty of their difference, which sizes the search window
+// (the gate's overlap radius does not: it says which keyframes may see the
+// same place, not how far the estimate may be off).
 struct LoopCandidate {
   Key keyframe;
   double d2;
@@ -197,11 +205,12 @@ Result<std::vector<LoopCandidate>> GateLoopCandidates(Mapper* mapper,
   const double gate = ChiSquareQuantile(o.loop_gate_probability, 2);
   for (std::size_t i = 0; i < near.size(); ++i) {
     const Pose2 y = mapper->Pose2Estimate(near[i]).value();
-    const Eigen::Matrix2d S = sc + (*marginals)[i].topLeftCorner<2, 2>() +
-                              o.overlap_radius * o.overlap_radius * Eigen::Matrix2d::Identity();
+    const Eigen::Matrix2d sum = sc + (*marginals)[i].topLeftCorner<2, 2>();
+    const Eigen::Matrix2d S =
+        sum + o.overlap_radius * o.overlap_radius * Eigen::Matrix2d::Identity();
     const Eigen::Vector2d d(y.x() - x.x(), y.y() - x.y());
     const double d2 = d.dot(S.ldlt().solve(d));
-    if (d2 <= gate) out.push_back({near[i], d2, S, (*own)(2, 2) + (*marginals)[i](2, 2)});
+    if (d2 <= gate) out.push_back({near[i], d2, sum, (*own)(2, 2) + (*marginals)[i](2, 2)});
   }
   std::sort(out.begin(), out.end(), [](const LoopCandidate& a, const LoopCandidate& b) {
     return a.d2 < b.d2 || (a.d2 == b.d2 && a.keyframe < b.keyframe);
@@ -222,6 +231,8 @@ std::optional<ScanMatch> LaserSlam::VerifyLoop(Key candidate,
     return std::nullopt;
   }
   CorrelativeOptions window = options_.loop_search;
+  window.ambiguity_radius = options_.loop_ambiguity_radius;
+  window.ambiguity_ratio = options_.loop_ambiguity_ratio;
   window.search_xy = std::min(window_xy, options_.loop_max_window_xy);
   window.search_theta = std::min(window_theta, options_.loop_max_window_theta);
   // The candidate's neighbours, none of them closer to `current` than the
@@ -248,11 +259,12 @@ Status LaserSlam::SearchLoops(Key current) {
   const auto verify = [&](const LoopCandidate& c) {
     const Pose2 predicted = mapper_.Pose2Estimate(c.keyframe).value().Inverse() *
                             mapper_.Pose2Estimate(current).value();
-    const double sxy = std::sqrt(c.position_covariance.eigenvalues().real().maxCoeff());
+    const double sxy =
+        std::sqrt(std::max(c.position_covariance.eigenvalues().real().maxCoeff(), 0.0));
     return VerifyLoop(c.keyframe,
                       current,
                       predicted,
-                      3.0 * sxy,
+                      std::max(3.0 * sxy, options_.loop_min_window_xy),
                       3.0 * std::sqrt(std::max(c.heading_variance, 0.0)) + 0.05);
   };
   const std::size_t tries =

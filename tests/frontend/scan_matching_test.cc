@@ -235,6 +235,59 @@ TEST(ScanMatching, CorrelativeFindsTheMatchFromTwoMetresAndThirtyDegreesAway) {
   EXPECT_LT(std::abs(e.z()), 0.02);
 }
 
+// A corridor 2 m wide between x = −20 and 20 with posts at `post_x`: its
+// points, and the ones within 3 m of the origin in x (what a scan there sees).
+std::pair<std::vector<Eigen::Vector2d>, std::vector<Eigen::Vector2d>> Corridor(
+    const std::vector<double>& post_x) {
+  std::vector<Eigen::Vector2d> all, near;
+  for (double x = -20; x <= 20; x += 0.05) {
+    all.emplace_back(x, -1.0);
+    all.emplace_back(x, 1.0);
+  }
+  for (double c : post_x) {
+    for (int k = 0; k < 40; ++k) {  // A post as wide as a pillar: 40 returns.
+      const double a = 2 * kPi * k / 40;
+      all.emplace_back(c + 0.15 * std::cos(a), 0.5 + 0.15 * std::sin(a));
+    }
+  }
+  for (const auto& p : all) {
+    if (std::abs(p.x()) <= 3.0) near.push_back(p);
+  }
+  return {all, near};
+}
+
+TEST(ScanMatching, CorrelativeFlagsAWindowThatHoldsTwoPlacesThatFit) {
+  std::vector<double> periodic, irregular;
+  for (int k = -9; k <= 9; ++k) periodic.push_back(2.0 * k);
+  irregular = {-17.0, -11.5, -8.2, -3.1, -0.4, 1.3, 2.2, 6.9, 12.4, 18.0};
+  CorrelativeOptions options;
+  options.ambiguity_radius = 1.0;
+  const Pose2 initial(0.3, 0.1, 0.02);
+  // Every 2 m the periodic corridor looks the same: the window (±3 m)
+  // holds three poses that explain the whole scan.
+  const auto [periodic_map, periodic_scan] = Corridor(periodic);
+  const ScanMatch aliased =
+      MatchCorrelative(MatchReference(periodic_map), periodic_scan, initial, options);
+  EXPECT_TRUE(aliased.ambiguous);
+  EXPECT_FALSE(aliased.ok);
+  EXPECT_NE(aliased.message.find("ambiguous"), std::string::npos) << aliased.message;
+  // Without the test the same search returns one of them as a match.
+  options.ambiguity_radius = 0.0;
+  const ScanMatch unchecked =
+      MatchCorrelative(MatchReference(periodic_map), periodic_scan, initial, options);
+  EXPECT_TRUE(unchecked.ok) << unchecked.message;
+  EXPECT_FALSE(unchecked.ambiguous);
+  // Irregular posts fix the place along the corridor: not ambiguous, and
+  // the match is the true one.
+  options.ambiguity_radius = 1.0;
+  const auto [irregular_map, irregular_scan] = Corridor(irregular);
+  const ScanMatch unique =
+      MatchCorrelative(MatchReference(irregular_map), irregular_scan, initial, options);
+  EXPECT_TRUE(unique.ok) << unique.message;
+  EXPECT_FALSE(unique.ambiguous);
+  EXPECT_LT(unique.relative.translation().norm(), 0.05);
+}
+
 TEST(ScanMatching, CorrelativeRefusesAScanOfAnotherRoom) {
   Gaussian noise(23);
   const MatchReference reference(Scan(Room(), kReferencePose, 0.02, &noise));
@@ -289,6 +342,8 @@ TEST(ScanMatching, HostileInputGivesAMessageNeverACrash) {
   expect_refused(reference, current, initial, bad_icp, bad_cor, "max_correspondence_distance");
   for (auto mutate :
        {+[](CorrelativeOptions* o) { o->resolution = 0; },
+        +[](CorrelativeOptions* o) { o->ambiguity_radius = -1; },
+        +[](CorrelativeOptions* o) { o->ambiguity_ratio = 0; },
         +[](CorrelativeOptions* o) { o->levels = 40; },
         +[](CorrelativeOptions* o) { o->search_theta = -1; },
         +[](CorrelativeOptions* o) { o->min_score = 2; },

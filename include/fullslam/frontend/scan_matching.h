@@ -180,6 +180,11 @@ struct ScanMatch {
   // refinement), in [0, 1], and the search nodes scored.
   double correlation = 0.0;
   std::size_t candidates = 0;
+  // MatchCorrelative with an ambiguity test (CorrelativeOptions): a pose
+  // farther than ambiguity_radius from the best scores at least
+  // ambiguity_ratio of it, so the window holds two places that fit (a
+  // periodic world, a corridor's length); then ok is false.
+  bool ambiguous = false;
 };
 
 struct IcpOptions {
@@ -246,12 +251,19 @@ struct CorrelativeOptions {
   double min_score = 0.5;        // ok only when score (the inlier fraction) reaches this.
   double inlier_distance = 0.1;  // For the score [m].
   bool refine = true;            // Refine by MatchPointToLine (and take its covariance).
-  IcpOptions icp;                // For the refinement.
+  // The ambiguity test (ScanMatch::ambiguous), off when the radius is 0: a
+  // second branch and bound over the translations farther than this [m]
+  // from the best, pruned at ambiguity_ratio × the best correlation (so it
+  // stops at the first rival and costs little when there is none).
+  double ambiguity_radius = 0.0;
+  double ambiguity_ratio = 0.9;
+  IcpOptions icp;  // For the refinement.
   // Work limits: the likelihood grid's cells and the top-level candidates.
   std::size_t max_grid_cells = std::size_t{1} << 26;
   std::size_t max_candidates = std::size_t{1} << 26;
   // Lengths positive and finite, search_theta in [0, π], levels in
-  // [1, 16], min_score in [0, 1], icp valid. The error names the field.
+  // [1, 16], min_score in [0, 1], ambiguity_radius ≥ 0 and finite,
+  // ambiguity_ratio in (0, 1], icp valid. The error names the field.
   Status Validate() const;
 };
 

@@ -76,8 +76,17 @@ class LaserSlam {
     int loop_local_map = 2;       // Keyframes each side of a candidate.
     // Of the verified match (Intel: 0.6 gave 1.31 m ATE, 0.75 0.91, 0.85 1.25).
     double loop_min_score = 0.75;
-    double loop_max_window_xy = 3.0;     // Cap of the correlative window [m].
+    // The correlative window: ±3σ of the two poses' summed position
+    // marginals, no less than the floor, no more than the cap [m].
+    double loop_min_window_xy = 0.5;
+    double loop_max_window_xy = 3.0;
     double loop_max_window_theta = 0.6;  // [rad]
+    // A loop match is refused when a pose farther than this [m] from the
+    // best in its window correlates at least loop_ambiguity_ratio as well
+    // (CorrelativeOptions::ambiguity_radius): two places fit, as along a
+    // corridor or in a periodic world; 0 turns the test off.
+    double loop_ambiguity_radius = 1.0;
+    double loop_ambiguity_ratio = 0.9;
 
     static Optimizer::Options DefaultSolver();
     Status Validate() const;
