@@ -2,10 +2,12 @@
 INTEL and sphere2500 gives the CLI's χ² exactly (same reading, initialisation
 and default options as `fullslam optimize`), and Python's marginals equal the
 C++ Optimizer's and Mapper's (computed by fullslam_python_marginals_reference,
-a small C++ program). The marginals are compared to 1e-8 relative, not bit for
-bit: the library's own marginals move by up to ~1e-10 relative with the heap
+a small C++ program). The marginals are compared to 1e-9 relative, not bit for
+bit: the library's own marginals move by up to ~1.2e-10 relative with the heap
 layout (the C++ program alone, run under MALLOC_MMAP_THRESHOLD_=4096, prints
-different last digits), and Python's heap is laid out differently."""
+different last digits; it is clean under valgrind, so no uninitialised read:
+the BLAS under CHOLMOD picks kernels by the alignment of its buffers), and
+Python's heap is laid out differently (seen: 1.3e-12 relative)."""
 
 import json
 import os
@@ -65,7 +67,7 @@ def test_python_marginals_equal_cpp(dataset):
     optimizer_marginals = fullslam.Optimizer().marginals(g, keys)
     mapper = fullslam.Mapper.from_graph(g)
     def same(a, b):
-        np.testing.assert_allclose(a, b, rtol=1e-8, atol=1e-12 * np.abs(b).max())
+        np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-12 * np.abs(b).max())
 
     for key, cov in zip(keys, optimizer_marginals):
         same(cov, reference[("optimizer", str(key))])
