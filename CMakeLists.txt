@@ -60,8 +60,12 @@ fullslam_add_module(io
           src/io/sensor_log.cc src/io/log_graph.cc src/io/dataset_import.cc src/io/data_lines.cc
   DEPS fullslam::graph
   PRIVATE_DEPS ZLIB::ZLIB)
+# The online filters (EKF and estimators/: one interface, the models, UKF, EIF, SEIF, FastSLAM 2.0).
 fullslam_add_module(ekf
-  SOURCES src/ekf/ekf_slam.cc
+  SOURCES src/ekf/ekf_slam.cc src/estimators/online_estimator.cc src/estimators/slam_model.cc
+          src/estimators/dense_gaussian.cc src/estimators/unscented.cc src/estimators/ukf_slam.cc
+          src/estimators/eif_slam.cc src/estimators/seif_slam.cc src/estimators/fastslam2.cc
+          src/estimators/estimator_factory.cc
   DEPS fullslam::geometry)
 fullslam_add_module(frontend
   SOURCES src/frontend/association.cc src/frontend/ekf_frontend.cc src/frontend/extraction.cc

@@ -18,6 +18,8 @@ endfunction()
 
 fullslam_add_test(geometry_test geometry/pose2_test.cc geometry/pose3_test.cc geometry/range_bearing_test.cc)
 fullslam_add_test(ekf_test ekf/ekf_slam_test.cc)
+fullslam_add_test(estimators_test estimators/exactness_test.cc estimators/models_test.cc
+                  estimators/seif_fastslam_test.cc)
 fullslam_add_test(frontend_test frontend/frontend_test.cc frontend/extraction_test.cc
                   frontend/scan_matching_test.cc)
 fullslam_add_test(eval_test eval/metrics_test.cc eval/outlier_eval_test.cc eval/pairing_test.cc

@@ -5,12 +5,11 @@
 
 #include <Eigen/Cholesky>
 
-#include "fullslam/geometry/range_bearing.h"
-
 namespace fullslam {
 
 EkfSlam::EkfSlam(const Pose2& start, const Eigen::Matrix3d& start_covariance, Options options)
-    : options_(options), scan_pose_(start) {
+    : options_(std::move(options)), scan_pose_(start) {
+  if (options_.model == nullptr) options_.model = RangeBearingModel();
   Reserve(3 + 2 * 64);
   x_.head<3>() = start.ToVector();
   P_.topLeftCorner<3, 3>() = start_covariance;
@@ -32,11 +31,11 @@ void EkfSlam::Reserve(int dim) {
 
 void EkfSlam::PredictOdometry(const Pose2& increment, const Eigen::Matrix3d& Q) {
   Pose2::Jacobian F, G;
-  const Pose2 predicted = pose().Compose(increment, &F, &G);
+  const Pose2 predicted = Pose2::FromVector(options_.model->Move(x_.head<3>(), increment, &F, &G));
   if (options_.fej) {
     // Φ from the propagated positions t̂_{k+1|k} − t̂_{k|k−1} (Huang et al. 2010, eq. 31).
-    F(0, 2) = -(predicted.y() - previous_predicted_position_.y());
-    F(1, 2) = predicted.x() - previous_predicted_position_.x();
+    options_.model->FirstEstimatesMotionJacobian(
+        previous_predicted_position_, predicted.ToVector(), &F);
   }
   previous_predicted_position_ = predicted.translation();
   x_.head<3>() = predicted.ToVector();
@@ -50,12 +49,6 @@ void EkfSlam::PredictOdometry(const Pose2& increment, const Eigen::Matrix3d& Q) 
   }
 }
 
-void EkfSlam::PredictVelocity(double v, double omega, double dt, double var_v, double var_omega) {
-  Eigen::Matrix<double, 3, 2> J;
-  const Pose2 increment = UnicycleIncrement(v, omega, dt, &J);
-  PredictOdometry(increment, J * Eigen::Vector2d(var_v, var_omega).asDiagonal() * J.transpose());
-}
-
 void EkfSlam::BeginScan() { scan_pose_ = pose(); }
 
 void EkfSlam::MeasurementJacobians(int landmark,
@@ -63,9 +56,9 @@ void EkfSlam::MeasurementJacobians(int landmark,
                                    Eigen::Matrix2d* H_L) const {
   const int l = 3 + 2 * landmark;
   if (options_.fej) {
-    ObserveRangeBearing(scan_pose_, first_landmarks_.segment<2>(l), H_R, H_L);
+    options_.model->Observe(scan_pose_.ToVector(), first_landmarks_.segment<2>(l), H_R, H_L);
   } else {
-    ObserveRangeBearing(pose(), x_.segment<2>(l), H_R, H_L);
+    options_.model->Observe(x_.head<3>(), x_.segment<2>(l), H_R, H_L);
   }
 }
 
@@ -74,8 +67,8 @@ EkfSlam::Innovation EkfSlam::ComputeInnovation(int landmark,
                                                const Eigen::Matrix2d& R) const {
   const int l = 3 + 2 * landmark;
   Innovation out;
-  const Eigen::Vector2d h = ObserveRangeBearing(pose(), x_.segment<2>(l));
-  out.nu = Eigen::Vector2d(z.x() - h.x(), WrapAngle(z.y() - h.y()));
+  const Eigen::Vector2d h = options_.model->Observe(x_.head<3>(), x_.segment<2>(l));
+  out.nu = options_.model->MeasurementDifference(z, h);
   Eigen::Matrix<double, 2, 3> H_R;
   Eigen::Matrix2d H_L;
   MeasurementJacobians(landmark, &H_R, &H_L);
@@ -99,8 +92,8 @@ void EkfSlam::ComputeJointInnovation(const std::vector<int>& landmarks,
   for (int a = 0; a < m; ++a) {
     const auto ua = static_cast<std::size_t>(a);
     const int l = 3 + 2 * landmarks[ua];
-    const Eigen::Vector2d h = ObserveRangeBearing(pose(), x_.segment<2>(l));
-    nu->segment<2>(2 * a) = Eigen::Vector2d(z[ua].x() - h.x(), WrapAngle(z[ua].y() - h.y()));
+    const Eigen::Vector2d h = options_.model->Observe(x_.head<3>(), x_.segment<2>(l));
+    nu->segment<2>(2 * a) = options_.model->MeasurementDifference(z[ua], h);
     MeasurementJacobians(landmarks[ua], &H_R[ua], &H_L[ua]);
   }
   // S_ab = H_a P H_bᵀ from the robot and the two landmarks' blocks: O(m²).
@@ -171,7 +164,7 @@ EkfSlam::Innovation EkfSlam::Update(int landmark,
   // x ← x + W S⁻¹ ν.
   const Eigen::Vector2d s_nu = llt.solve(innovation.nu);
   x_.head(dim_).noalias() += W * s_nu;
-  x_[2] = WrapAngle(x_[2]);
+  x_.head<3>() = options_.model->Normalize(x_.head<3>());
   // U = W C⁻ᵀ (S = C Cᵀ), in place: P ← P − U Uᵀ = P − W S⁻¹ Wᵀ.
   llt.matrixU().solveInPlace<Eigen::OnTheRight>(W);
   SymmetricDowndate(W);
@@ -199,7 +192,7 @@ void EkfSlam::UpdateBatch(const std::vector<int>& landmarks,
   }
   const Eigen::LLT<Eigen::MatrixXd> llt(S);
   x_.head(dim_).noalias() += W * llt.solve(nu);
-  x_[2] = WrapAngle(x_[2]);
+  x_.head<3>() = options_.model->Normalize(x_.head<3>());
   // U = W C⁻ᵀ in place (U Cᵀ = W), then P ← P − U Uᵀ.
   llt.matrixU().solveInPlace<Eigen::OnTheRight>(W);
   SymmetricDowndate(W);
@@ -208,7 +201,7 @@ void EkfSlam::UpdateBatch(const std::vector<int>& landmarks,
 int EkfSlam::AddLandmark(const Eigen::Vector2d& z, const Eigen::Matrix2d& R) {
   Eigen::Matrix<double, 2, 3> G_R;
   Eigen::Matrix2d G_z;
-  const Eigen::Vector2d l = InverseRangeBearing(pose(), z, &G_R, &G_z);
+  const Eigen::Vector2d l = options_.model->Insert(x_.head<3>(), z, &G_R, &G_z);
   Reserve(dim_ + 2);
   const int at = dim_;
   x_.segment<2>(at) = l;
@@ -234,6 +227,18 @@ void EkfSlam::RemoveLandmark(int index) {
     first_landmarks_[i] = first_landmarks_[i + 2];
   }
   dim_ -= 2;
+}
+
+Eigen::MatrixXd EkfSlam::JointLandmarkCovariance(const std::vector<int>& landmarks) const {
+  const auto k = static_cast<Eigen::Index>(landmarks.size());
+  Eigen::MatrixXd out(2 * k, 2 * k);
+  for (Eigen::Index a = 0; a < k; ++a) {
+    for (Eigen::Index b = 0; b < k; ++b) {
+      out.block<2, 2>(2 * a, 2 * b) = LandmarkBlock(3 + 2 * landmarks[static_cast<std::size_t>(a)],
+                                                    3 + 2 * landmarks[static_cast<std::size_t>(b)]);
+    }
+  }
+  return out;
 }
 
 bool EkfSlam::IsFinite() const {

@@ -44,10 +44,10 @@ struct Candidate {
   double d2;
 };
 
-// The filter's innovations: EkfSlam's own (its state covariance).
+// The filter's innovations: the online estimator's own.
 class EkfInnovations final : public InnovationModel {
  public:
-  explicit EkfInnovations(const EkfSlam& ekf) : ekf_(ekf) {}
+  explicit EkfInnovations(const OnlineEstimator& ekf) : ekf_(ekf) {}
   double Mahalanobis2(int landmark,
                       const Eigen::Vector2d& z,
                       const Eigen::Matrix2d& R) const override {
@@ -62,7 +62,7 @@ class EkfInnovations final : public InnovationModel {
   }
 
  private:
-  const EkfSlam& ekf_;
+  const OnlineEstimator& ekf_;
 };
 
 class Jcbb {
@@ -287,7 +287,7 @@ void NearestNeighbour(const std::vector<std::vector<Candidate>>& compatible,
 
 }  // namespace
 
-AssociationResult Associate(const EkfSlam& ekf,
+AssociationResult Associate(const OnlineEstimator& ekf,
                             const std::vector<Eigen::Vector2d>& z,
                             const std::vector<Eigen::Matrix2d>& R,
                             const std::vector<int>& candidates,

@@ -60,7 +60,8 @@ Status CheckNoiseCovariance(const Eigen::Ref<const Eigen::MatrixXd>& covariance,
 
 EkfFrontEnd::EkfFrontEnd(const SensorLog& log, Options options)
     : options_(std::move(options)),
-      ekf_(log.start.value_or(Pose2()), options_.start_covariance, options_.ekf) {
+      ekf_(MakeEstimator(
+          options_.estimator, log.start.value_or(Pose2()), options_.start_covariance)) {
   RecordPose(log.start_time_s.value_or(0.0));
 }
 
@@ -70,7 +71,7 @@ int EkfFrontEnd::num_confirmed() const {
 }
 
 void EkfFrontEnd::RecordPose(double time_s) {
-  PoseEstimate e{time_s, ekf_.pose(), ekf_.pose_covariance()};
+  PoseEstimate e{time_s, ekf_->pose(), ekf_->pose_covariance()};
   if (!trajectory_.empty() && trajectory_.back().time_s == time_s) {
     trajectory_.back() = e;
   } else {
@@ -96,7 +97,7 @@ Status EkfFrontEnd::ProcessMotion(const LogRecord& record) {
     input = "odometry " + Join({o->increment.x(), o->increment.y(), o->increment.theta()});
     s = CheckFinite({o->increment.x(), o->increment.y(), o->increment.theta()}, "odometry");
     if (s.ok()) s = CheckNoiseCovariance(o->covariance, false, "odometry covariance");
-    if (s.ok()) ekf_.PredictOdometry(o->increment, o->covariance);
+    if (s.ok()) ekf_->PredictOdometry(o->increment, o->covariance);
   } else {
     const auto& v = std::get<VelocityRecord>(record);
     where = MotionWhere("VEL", v.time_s);
@@ -107,10 +108,10 @@ Status EkfFrontEnd::ProcessMotion(const LogRecord& record) {
                                false,
                                "velocity covariance diag(var_v, var_omega)");
     }
-    if (s.ok()) ekf_.PredictVelocity(v.v, v.omega, v.dt_s, v.var_v, v.var_omega);
+    if (s.ok()) ekf_->PredictVelocity(v.v, v.omega, v.dt_s, v.var_v, v.var_omega);
   }
   if (!s.ok()) return Status(s.code(), where + ": " + s.message());
-  if (!ekf_.IsFinite()) {
+  if (!ekf_->IsFinite()) {
     return Status::SolverFailure(where + ": the EKF state is not finite after the motion " +
                                  "prediction (" + input + ")");
   }
@@ -209,7 +210,7 @@ std::vector<int> EkfFrontEnd::DecideByAssociation(const Measurements& m, ScanRes
   std::vector<int> candidates(landmarks_.size());
   for (std::size_t k = 0; k < candidates.size(); ++k) candidates[k] = static_cast<int>(k);
   const AssociationResult a =
-      Associate(ekf_, m.z, m.R, candidates, options_.association, options_.gates);
+      Associate(*ekf_, m.z, m.R, candidates, options_.association, options_.gates);
   jcbb_exhaustions_ += a.jcbb_budget_exhausted ? 1 : 0;
   unsupported_ += a.unsupported;
   result->note = a.note;
@@ -240,13 +241,13 @@ void EkfFrontEnd::CorrectAssociated(const std::vector<int>& decision,
   }
   for (std::size_t k = 0; k < update_landmarks.size(); ++k) {
     result->nis.push_back(
-        ekf_.ComputeInnovation(update_landmarks[k], update_z[k], update_noise[k]).mahalanobis2);
+        ekf_->ComputeInnovation(update_landmarks[k], update_z[k], update_noise[k]).mahalanobis2);
   }
   if (options_.batch_update) {
-    ekf_.UpdateBatch(update_landmarks, update_z, update_noise);
+    ekf_->UpdateBatch(update_landmarks, update_z, update_noise);
   } else {
     for (std::size_t k = 0; k < update_landmarks.size(); ++k) {
-      ekf_.Update(update_landmarks[k], update_z[k], update_noise[k]);
+      ekf_->Update(update_landmarks[k], update_z[k], update_noise[k]);
     }
   }
 }
@@ -277,7 +278,7 @@ void EkfFrontEnd::InsertNewLandmarks(const ScanRecord& scan,
         continue;
       }
     }
-    const int index = ekf_.AddLandmark(m.z[i], m.R[i]);
+    const int index = ekf_->AddLandmark(m.z[i], m.R[i]);
     Landmark l;
     l.id = known ? true_id : next_id_++;
     l.true_id = true_id;
@@ -305,7 +306,7 @@ void EkfFrontEnd::DropExpiredTentative(int scan_index, ScanResult* result) {
     const Landmark& l = landmarks_[static_cast<std::size_t>(k)];
     if (!l.confirmed && scan_index - l.created_scan >= options_.confirm_window_scans) {
       result->removed_ids.push_back(l.id);
-      ekf_.RemoveLandmark(k);
+      ekf_->RemoveLandmark(k);
       landmarks_.erase(landmarks_.begin() + k);
     }
   }
@@ -313,7 +314,7 @@ void EkfFrontEnd::DropExpiredTentative(int scan_index, ScanResult* result) {
 
 Status EkfFrontEnd::ProcessScan(const ScanRecord& scan) {
   if (Status s = CheckScan(scan); !s.ok()) return s;
-  ekf_.BeginScan();
+  ekf_->BeginScan();
   const int scan_index = static_cast<int>(scans_.size());
   ScanResult result;
   const Measurements m = ReadObservations(scan, &result);
@@ -336,12 +337,12 @@ Status EkfFrontEnd::ProcessScan(const ScanRecord& scan) {
           "): the EKF covariance lost its definiteness; the noise model is far from the data");
     }
   }
-  if (!ekf_.IsFinite()) {
+  if (!ekf_->IsFinite()) {
     return Status::SolverFailure(ScanWhere(scan.time_s) +
                                  ": the EKF state is not finite after the correction");
   }
   InsertNewLandmarks(scan, scan_index, decision, m, &result);
-  if (!ekf_.IsFinite()) {
+  if (!ekf_->IsFinite()) {
     return Status::SolverFailure(ScanWhere(scan.time_s) +
                                  ": the EKF state is not finite after the map insertion");
   }

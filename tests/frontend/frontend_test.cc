@@ -23,7 +23,7 @@ RunMetrics RunFilter(const SensorLog& log,
                      double unmapped_density = AssociationOptions().unmapped_density) {
   EkfFrontEnd::Options options;
   options.association = method;
-  options.ekf.fej = fej;
+  options.estimator.ekf.fej = fej;
   options.gates.unmapped_density = unmapped_density;
   EkfFrontEnd frontend(log, options);
   EXPECT_TRUE(frontend.Run(log).ok());

@@ -44,7 +44,7 @@ Status ApplyFrontEndArgs(const FrontEndArgs& args, EkfFrontEnd::Options* options
   auto method = AssociationMethodFromString(args.association);
   if (!method.ok()) return method.status();
   options->association = *method;
-  options->ekf.fej = args.fej;
+  options->estimator.ekf.fej = args.fej;
   options->gates.gate_probability = args.gate;
   options->gates.new_landmark_probability = args.new_gate;
   options->gates.unmapped_density = args.unmapped_density;

@@ -22,21 +22,28 @@
 //    robot pose predicted for this scan and each landmark's first estimate,
 //    so the filter does not gain spurious information along the
 //    unobservable directions; innovations still use the current estimate.
+// The motion and sensor models are Options::model (estimators/slam_model.h;
+// the range–bearing one by default), so the same filter is the Kalman filter
+// of the linear world in the exactness tests; it implements the online
+// estimator interface (estimators/online_estimator.h).
 // Thread-safety: none; one EkfSlam per thread. The const methods write
 // nothing (the work space belongs to the updates), so they are safe
 // concurrently while no thread modifies the filter.
 #ifndef FULLSLAM_EKF_EKF_SLAM_H_
 #define FULLSLAM_EKF_EKF_SLAM_H_
 
+#include <memory>
 #include <vector>
 
 #include <Eigen/Core>
 
+#include "fullslam/estimators/online_estimator.h"
+#include "fullslam/estimators/slam_model.h"
 #include "fullslam/geometry/pose2.h"
 
 namespace fullslam {
 
-class EkfSlam {
+class EkfSlam final : public OnlineEstimator {
  public:
   struct Options {
     // First-Estimates Jacobians (see above): on by default — the filter is
@@ -44,52 +51,48 @@ class EkfSlam {
     // data/sim_victoria.log: pose NEES 40.6 without, 5.3 with), and its
     // association gates rely on that.
     bool fej = true;
-  };
-
-  // The innovation of one observation against one landmark.
-  struct Innovation {
-    Eigen::Vector2d nu = Eigen::Vector2d::Zero();  // z − h(x̂), bearing wrapped.
-    Eigen::Matrix2d S = Eigen::Matrix2d::Zero();   // H P Hᵀ + R.
-    double mahalanobis2 = 0.0;                     // νᵀ S⁻¹ ν.
+    // The motion and sensor models; null: RangeBearingModel().
+    std::shared_ptr<const SlamModel> model;
   };
 
   EkfSlam(const Pose2& start, const Eigen::Matrix3d& start_covariance, Options options);
 
   // x_R ← x_R ⊕ u, u an increment in the robot frame with covariance Q.
-  void PredictOdometry(const Pose2& increment, const Eigen::Matrix3d& Q);
-  // Unicycle command (v, ω) for dt with variances on v and ω.
-  void PredictVelocity(double v, double omega, double dt, double var_v, double var_omega);
+  const char* name() const override { return "ekf"; }
+  void PredictOdometry(const Pose2& increment, const Eigen::Matrix3d& Q) override;
   // Marks the start of a scan: FEJ linearises this scan's corrections at the
   // robot pose predicted for it.
-  void BeginScan();
+  void BeginScan() override;
 
   Innovation ComputeInnovation(int landmark,
                                const Eigen::Vector2d& z,
-                               const Eigen::Matrix2d& R) const;
+                               const Eigen::Matrix2d& R) const override;
   // Joint innovation of several (landmark, z, R) triples: ν stacked, S (2m×2m).
   void ComputeJointInnovation(const std::vector<int>& landmarks,
                               const std::vector<Eigen::Vector2d>& z,
                               const std::vector<Eigen::Matrix2d>& R,
                               Eigen::VectorXd* nu,
-                              Eigen::MatrixXd* S) const;
+                              Eigen::MatrixXd* S) const override;
 
   // One correction; returns its innovation (NIS = mahalanobis2).
-  Innovation Update(int landmark, const Eigen::Vector2d& z, const Eigen::Matrix2d& R);
+  Innovation Update(int landmark, const Eigen::Vector2d& z, const Eigen::Matrix2d& R) override;
   // All pairs at once (one pass over P for the whole scan); R[a] is the
   // covariance of z[a].
   void UpdateBatch(const std::vector<int>& landmarks,
                    const std::vector<Eigen::Vector2d>& z,
-                   const std::vector<Eigen::Matrix2d>& R);
+                   const std::vector<Eigen::Matrix2d>& R) override;
   // Appends a landmark from observation z; returns its index.
-  int AddLandmark(const Eigen::Vector2d& z, const Eigen::Matrix2d& R);
+  int AddLandmark(const Eigen::Vector2d& z, const Eigen::Matrix2d& R) override;
   // Removes landmark `index` (later indices shift down by one). O(n²).
-  void RemoveLandmark(int index);
+  void RemoveLandmark(int index) override;
 
-  Pose2 pose() const { return Pose2(x_[0], x_[1], x_[2]); }
-  Eigen::Matrix3d pose_covariance() const { return P_.topLeftCorner<3, 3>(); }
-  int num_landmarks() const { return (dim_ - 3) / 2; }
-  Eigen::Vector2d landmark(int i) const { return x_.segment<2>(3 + 2 * i); }
-  Eigen::Matrix2d landmark_covariance(int i) const { return P_.block<2, 2>(3 + 2 * i, 3 + 2 * i); }
+  Pose2 pose() const override { return Pose2(x_[0], x_[1], x_[2]); }
+  Eigen::Matrix3d pose_covariance() const override { return P_.topLeftCorner<3, 3>(); }
+  int num_landmarks() const override { return (dim_ - 3) / 2; }
+  Eigen::Vector2d landmark(int i) const override { return x_.segment<2>(3 + 2 * i); }
+  Eigen::Matrix2d landmark_covariance(int i) const override {
+    return P_.block<2, 2>(3 + 2 * i, 3 + 2 * i);
+  }
   // The full state and covariance (views of dimension 3 + 2n).
   Eigen::VectorXd state() const { return x_.head(dim_); }
   Eigen::MatrixXd covariance() const {
@@ -100,7 +103,9 @@ class EkfSlam {
   // diagonal (a correction, whose P ← P − U Uᵀ carries any non-finite entry
   // of U onto it; insertion writes the new landmark's rows and diagonal), so
   // a non-finite step is caught without an O(n²) scan of P.
-  bool IsFinite() const;
+  bool IsFinite() const override;
+  // The listed landmarks' blocks of P, from the stored triangle.
+  Eigen::MatrixXd JointLandmarkCovariance(const std::vector<int>& landmarks) const override;
   // Largest |P(i,j) − P(j,i)| inside the diagonal blocks (the only part
   // stored in both triangles), for tests.
   double Asymmetry() const;

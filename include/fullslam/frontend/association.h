@@ -19,7 +19,7 @@
 // Every observation gets a decision: a landmark, "new" (D² beyond the
 // new-landmark gate χ²₂(p_new) for every landmark) or "ambiguous" (between
 // the gates: dropped, not guessed).
-// Thread-safety: stateless functions that only read the model (EkfSlam);
+// Thread-safety: stateless functions that only read the model (an estimator);
 // safe to call concurrently while no thread modifies it.
 #ifndef FULLSLAM_FRONTEND_ASSOCIATION_H_
 #define FULLSLAM_FRONTEND_ASSOCIATION_H_
@@ -30,7 +30,7 @@
 #include <Eigen/Core>
 
 #include "fullslam/common/status.h"
-#include "fullslam/ekf/ekf_slam.h"
+#include "fullslam/estimators/online_estimator.h"
 
 namespace fullslam {
 
@@ -106,8 +106,8 @@ AssociationResult Associate(const InnovationModel& model,
                             const std::vector<int>& candidates,
                             AssociationMethod method,
                             const AssociationOptions& options);
-// The same against the filter's state.
-AssociationResult Associate(const EkfSlam& ekf,
+// The same against an online estimator's state (estimators/online_estimator.h).
+AssociationResult Associate(const OnlineEstimator& ekf,
                             const std::vector<Eigen::Vector2d>& z,
                             const std::vector<Eigen::Matrix2d>& R,
                             const std::vector<int>& candidates,

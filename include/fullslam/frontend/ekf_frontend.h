@@ -23,6 +23,9 @@
 // (association.h) and at most `max_new_landmarks_per_scan` landmarks enter the state per scan (the
 // state's covariance is dense, O(n²)); what a limit dropped is noted in ScanResult::note.
 //
+// The filter is any online estimator (estimators/estimator_factory.h:
+// Options::estimator.kind, the EKF by default); the front end is the same
+// for all of them.
 // Thread-safety: none; one EkfFrontEnd per thread. The const accessors are
 // safe concurrently while no thread calls Process or Run.
 #ifndef FULLSLAM_FRONTEND_EKF_FRONTEND_H_
@@ -30,11 +33,13 @@
 
 #include <initializer_list>
 #include <map>
+#include <memory>
 #include <string>
 #include <vector>
 
 #include "fullslam/common/status.h"
 #include "fullslam/ekf/ekf_slam.h"
+#include "fullslam/estimators/estimator_factory.h"
 #include "fullslam/frontend/association.h"
 #include "fullslam/io/sensor_log.h"
 
@@ -45,7 +50,8 @@ class EkfFrontEnd {
   struct Options {
     AssociationMethod association = AssociationMethod::kJcbb;
     AssociationOptions gates;
-    EkfSlam::Options ekf;
+    // Which filter and its options (estimator.ekf: the EKF's).
+    EstimatorOptions estimator;
     int confirm_sightings = 3;
     int confirm_window_scans = 10;
     // Correct each scan with one joint update (true) or one observation at a
@@ -105,7 +111,9 @@ class EkfFrontEnd {
   // Processes the whole log.
   Status Run(const SensorLog& log);
 
-  const EkfSlam& ekf() const { return ekf_; }
+  // The filter (named for the default, the EKF).
+  const OnlineEstimator& ekf() const { return *ekf_; }
+  const OnlineEstimator& estimator() const { return *ekf_; }
   const std::vector<Landmark>& landmarks() const { return landmarks_; }  // By state index.
   const std::vector<PoseEstimate>& trajectory() const { return trajectory_; }
   const std::vector<ScanResult>& scans() const { return scans_; }
@@ -146,7 +154,7 @@ class EkfFrontEnd {
   std::string ScanWhere(double time_s) const;
 
   Options options_;
-  EkfSlam ekf_;
+  std::unique_ptr<OnlineEstimator> ekf_;
   std::vector<Landmark> landmarks_;
   std::map<int, int> index_of_true_id_;  // Known mode.
   int next_id_ = 0;

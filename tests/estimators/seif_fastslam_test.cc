@@ -1,0 +1,159 @@
+// SEIF and FastSLAM 2.0 against their exact references (docs/estimators.md).
+#include <memory>
+#include <vector>
+
+#include <gtest/gtest.h>
+#include <Eigen/Dense>
+
+#include "estimators/linear_world.h"
+#include "fullslam/ekf/ekf_slam.h"
+#include "fullslam/estimators/eif_slam.h"
+#include "fullslam/estimators/estimator_factory.h"
+#include "fullslam/estimators/fastslam2.h"
+#include "fullslam/estimators/seif_slam.h"
+#include "testing/numeric_jacobian.h"
+
+namespace fullslam {
+namespace {
+
+std::vector<int> AllLandmarks(const OnlineEstimator& f) {
+  std::vector<int> all(static_cast<std::size_t>(f.num_landmarks()));
+  for (std::size_t i = 0; i < all.size(); ++i) all[i] = static_cast<int>(i);
+  return all;
+}
+
+// Without sparsification the SEIF's updates are the EIF's: the same Ω and ξ
+// (linear world: they do not depend on the mean), and relaxation converges
+// to the EIF's mean.
+TEST(Seif, WithoutSparsificationItsInformationIsTheEifs) {
+  const testing::LinearWorld w = testing::MakeLinearWorld(30, 6, 5);
+  const Pose2 start = Pose2::FromVector(w.start);
+  SeifSlam::Options seif_options;
+  seif_options.model = LinearModel();
+  seif_options.max_active_landmarks = 0;
+  EifSlam::Options eif_options;
+  eif_options.model = LinearModel();
+  SeifSlam seif(start, w.P0, seif_options);
+  EifSlam eif(start, w.P0, eif_options);
+  testing::RunLinearWorld(w, &seif);
+  testing::RunLinearWorld(w, &eif);
+  EXPECT_TRUE(testing::MatricesNear(seif.information_matrix(), eif.information_matrix(), 1e-9));
+  EXPECT_TRUE(testing::MatricesNear(seif.information_vector(), eif.information_vector(), 1e-9));
+  seif.Relax(2000);
+  EXPECT_LT((seif.pose().ToVector() - eif.pose().ToVector()).norm(), 1e-9);
+  for (int i : AllLandmarks(eif)) EXPECT_LT((seif.landmark(i) - eif.landmark(i)).norm(), 1e-9);
+}
+
+// On the nonlinear models, without sparsification and with exact recovery,
+// the SEIF linearises where the EIF does: one filter.
+TEST(Seif, WithoutSparsificationAndExactRecoveryItIsTheEifOnRangeBearing) {
+  SeifSlam::Options seif_options;
+  seif_options.max_active_landmarks = 0;
+  seif_options.exact_recovery = true;
+  const Eigen::Matrix3d P0 = Eigen::Vector3d(0.01, 0.02, 0.003).asDiagonal();
+  SeifSlam seif(Pose2(1, 2, 0.3), P0, seif_options);
+  EifSlam eif(Pose2(1, 2, 0.3), P0, EifSlam::Options());
+  const Eigen::Matrix2d R = Eigen::Vector2d(0.01, 1e-4).asDiagonal();
+  const Eigen::Matrix3d Q = Eigen::Vector3d(1e-3, 5e-4, 1e-4).asDiagonal();
+  for (OnlineEstimator* f : std::vector<OnlineEstimator*>{&seif, &eif}) {
+    f->AddLandmark(Eigen::Vector2d(5, 0.3), R);
+    f->AddLandmark(Eigen::Vector2d(7, -0.5), R);
+    f->AddLandmark(Eigen::Vector2d(4, 1.2), R);
+    for (int step = 0; step < 20; ++step) {
+      f->PredictOdometry(Pose2(0.3, 0.02, 0.05), Q);
+      f->BeginScan();
+      f->UpdateBatch({0, 2},
+                     {Eigen::Vector2d(5 - 0.1 * step, 0.3 - 0.04 * step),
+                      Eigen::Vector2d(4 - 0.1 * step, 1.2 - 0.05 * step)},
+                     {R, R});
+      if (step == 10) f->AddLandmark(Eigen::Vector2d(3, -1.0), R);
+      if (step == 15) f->RemoveLandmark(1);
+    }
+  }
+  EXPECT_TRUE(testing::MatricesNear(seif.information_matrix(), eif.information_matrix(), 1e-8));
+  EXPECT_LT((seif.pose().ToVector() - eif.pose().ToVector()).norm(), 1e-9);
+  EXPECT_TRUE(testing::MatricesNear(seif.pose_covariance(), eif.pose_covariance(), 1e-9));
+  EXPECT_TRUE(testing::MatricesNear(seif.JointLandmarkCovariance(AllLandmarks(eif)),
+                                    eif.JointLandmarkCovariance(AllLandmarks(eif)),
+                                    1e-9));
+}
+
+// Sparsification bounds the robot's links and removes exactly the
+// deactivated ones; μ stays the fixed point of the new (Ω̃, ξ̃).
+TEST(Seif, SparsificationBoundsTheActiveLandmarks) {
+  const testing::LinearWorld w = testing::MakeLinearWorld(40, 12, 7);
+  SeifSlam::Options o;
+  o.model = LinearModel();
+  o.max_active_landmarks = 3;
+  SeifSlam seif(Pose2::FromVector(w.start), w.P0, o);
+  testing::RunLinearWorld(w, &seif);
+  EXPECT_LE(seif.active().size(), 3u);
+  const Eigen::MatrixXd Omega = seif.information_matrix();
+  int linked = 0;
+  for (int j = 0; j < seif.num_landmarks(); ++j) {
+    if (!Omega.block(0, 3 + 2 * j, 3, 2).isZero(0.0)) ++linked;
+  }
+  EXPECT_LE(linked, 3);
+  // Still a valid information matrix, and its mean close to the relaxed one.
+  Eigen::LLT<Eigen::MatrixXd> llt(Omega);
+  ASSERT_EQ(llt.info(), Eigen::Success);
+  seif.Relax(3000);
+  const Eigen::VectorXd mean = llt.solve(seif.information_vector());
+  EXPECT_LT((mean.head<2>() - seif.pose().translation()).norm(), 1e-8);
+}
+
+// FastSLAM 2.0 with known association on a short linear run: with many
+// particles its mixture mean is the Kalman filter's. The tolerance is a few
+// standard errors of a 3000-particle estimate (the posterior's σ ≈ 0.1–0.3 m
+// over a 10-step run gives ≈ 0.01 m): 0.03 m.
+TEST(FastSlam2, ManyParticlesConvergeToTheKalmanFiltersMean) {
+  const testing::LinearWorld w = testing::MakeLinearWorld(10, 4, 11);
+  const Pose2 start = Pose2::FromVector(w.start);
+  EkfSlam::Options ekf_options;
+  ekf_options.model = LinearModel();
+  EkfSlam kf(start, w.P0, ekf_options);
+  FastSlam2::Options o;
+  o.model = LinearModel();
+  o.particles = 3000;
+  o.seed = 4;
+  FastSlam2 fs(start, w.P0, o);
+  testing::RunLinearWorld(w, &kf);
+  testing::RunLinearWorld(w, &fs);
+  EXPECT_LT((fs.pose().translation() - kf.pose().translation()).norm(), 0.03);
+  for (int i : AllLandmarks(kf)) EXPECT_LT((fs.landmark(i) - kf.landmark(i)).norm(), 0.03) << i;
+  // Its covariance is the KF's within the sampling error too (20%).
+  const Eigen::Matrix2d ratio = kf.pose_covariance().topLeftCorner<2, 2>().inverse() *
+                                fs.pose_covariance().topLeftCorner<2, 2>();
+  EXPECT_NEAR(ratio.trace() / 2, 1.0, 0.2);
+}
+
+TEST(FastSlam2, IsDeterministicForASeedAndSharesItsMaps) {
+  const testing::LinearWorld w = testing::MakeLinearWorld(40, 30, 2);
+  FastSlam2::Options o;
+  o.model = LinearModel();
+  o.particles = 50;
+  FastSlam2 a(Pose2::FromVector(w.start), w.P0, o), b(Pose2::FromVector(w.start), w.P0, o);
+  testing::RunLinearWorld(w, &a);
+  testing::RunLinearWorld(w, &b);
+  EXPECT_EQ(a.pose().ToVector(), b.pose().ToVector());
+  EXPECT_EQ(a.landmark(3), b.landmark(3));
+  EXPECT_GT(a.resamplings(), 0);
+  // 50 particles × 30 landmarks unshared would be 50 × (2·32 − 1) nodes.
+  EXPECT_LT(a.CountMapNodes(), 50 * 63 / 2);
+}
+
+TEST(EstimatorFactory, UnknownNamesListTheValidOnes) {
+  const auto bad = EstimatorKindFromString("kalman");
+  ASSERT_FALSE(bad.ok());
+  EXPECT_EQ(bad.status().message(),
+            "unknown estimator 'kalman'; expected one of ekf, ukf, eif, seif, fastslam2");
+  for (EstimatorKind k : AllEstimatorKinds()) {
+    EXPECT_EQ(EstimatorKindFromString(ToString(k)).value(), k);
+    EstimatorOptions o;
+    o.kind = k;
+    EXPECT_STREQ(MakeEstimator(o, Pose2(), Eigen::Matrix3d::Identity())->name(), ToString(k));
+  }
+}
+
+}  // namespace
+}  // namespace fullslam
