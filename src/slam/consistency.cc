@@ -1,5 +1,7 @@
 #include "fullslam/slam/consistency.h"
 
+#include <chrono>
+#include <cmath>
 #include <map>
 #include <utility>
 
@@ -26,11 +28,91 @@ nlohmann::json SummaryJson(const MonteCarloSummary& s, int dof) {
           {"overall_average", s.overall_average}};
 }
 
+// One estimator's figures on one run.
+struct RunScores {
+  std::vector<double> pose;       // NEES at the sample times.
+  std::vector<double> landmarks;  // NEES per landmark.
+  double joint = 0.0;             // eᵀ P⁻¹ e over all landmarks jointly …
+  int joint_dof = 0;              // … with 2L dof.
+  double ate = 0.0, map = 0.0, time_s = 0.0;
+};
+
 // What one run adds to the campaign.
 struct RunNees {
   std::vector<double> ekf, graph, times;
   std::vector<double> ekf_landmarks, graph_landmarks;  // Per landmark.
+  std::vector<RunScores> filters;                      // CampaignOptions::filters.
+  RunScores graph_scores;
 };
+
+std::map<double, Pose2> TruthPoses(const SensorLog& log) {
+  std::map<double, Pose2> truth;
+  for (const auto& rec : log.records) {
+    if (const auto* t = std::get_if<TruthRecord>(&rec)) truth[t->time_s] = t->pose;
+  }
+  return truth;
+}
+
+// Position RMSE of (time, position) estimates against the truth at the same times.
+template <typename Poses, typename Get>
+double PositionRmse(const Poses& poses, const std::map<double, Pose2>& truth, Get get) {
+  double sum = 0.0;
+  int n = 0;
+  for (const auto& p : poses) {
+    const auto [time_s, position] = get(p);
+    auto gt = truth.find(time_s);
+    if (gt == truth.end()) continue;
+    sum += (position - gt->second.translation()).squaredNorm();
+    ++n;
+  }
+  return n > 0 ? std::sqrt(sum / n) : 0.0;
+}
+
+// One online estimator behind the front end on the log, scored at `times`.
+RunScores ScoreFilter(const EkfFrontEnd::Options& frontend_options,
+                      const SensorLog& log,
+                      const std::vector<double>& times) {
+  RunScores out;
+  EkfFrontEnd frontend(log, frontend_options);
+  const auto start = std::chrono::steady_clock::now();
+  const Status status = frontend.Run(log);
+  out.time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  if (!status.ok()) return out;  // Scored as far as it went.
+  const std::map<double, Pose2> truth = TruthPoses(log);
+  std::map<double, const EkfFrontEnd::PoseEstimate*> at;
+  for (const auto& e : frontend.trajectory()) at[e.time_s] = &e;
+  for (double t : times) {
+    auto gt = truth.find(t);
+    auto e = at.find(t);
+    if (gt == truth.end() || e == at.end()) continue;
+    out.pose.push_back(Nees(e->second->pose.Minus(gt->second), e->second->covariance));
+  }
+  out.ate = PositionRmse(frontend.trajectory(), truth, [](const EkfFrontEnd::PoseEstimate& e) {
+    return std::make_pair(e.time_s, e.pose.translation());
+  });
+  const OnlineEstimator& f = frontend.estimator();
+  std::vector<int> indices;
+  std::vector<Eigen::Vector2d> errors;
+  for (std::size_t k = 0; k < frontend.landmarks().size(); ++k) {
+    auto gt = log.landmarks.find(frontend.landmarks()[k].true_id);
+    if (gt == log.landmarks.end()) continue;
+    const int i = static_cast<int>(k);
+    errors.push_back(f.landmark(i) - gt->second);
+    indices.push_back(i);
+    out.landmarks.push_back(Nees(errors.back(), f.landmark_covariance(i)));
+    out.map += errors.back().squaredNorm();
+  }
+  if (!indices.empty()) {
+    Eigen::VectorXd e(2 * static_cast<Eigen::Index>(errors.size()));
+    for (std::size_t k = 0; k < errors.size(); ++k) {
+      e.segment<2>(2 * static_cast<Eigen::Index>(k)) = errors[k];
+    }
+    out.joint = Nees(e, f.JointLandmarkCovariance(indices));
+    out.joint_dof = static_cast<int>(e.size());
+    out.map = std::sqrt(out.map / static_cast<double>(errors.size()));
+  }
+  return out;
+}
 
 // The newest pose's NEES at every solve with a marginal, by both.
 void PoseNees(const OnlineSlam& slam, const SensorLog& log, RunNees* out) {
@@ -82,6 +164,43 @@ Status LandmarkNees(OnlineSlam* slam, const SensorLog& log, RunNees* out) {
   return Status::Ok();
 }
 
+// The graph's landmark scores over every final landmark with a truth: per
+// landmark, jointly (its joint marginal), the map error and the ATE.
+Status GraphScores(OnlineSlam* slam, const SensorLog& log, RunNees* out) {
+  RunScores& g = out->graph_scores;
+  g.pose = out->graph;
+  const std::map<double, Pose2> truth = TruthPoses(log);
+  g.ate = PositionRmse(slam->GraphTrajectory(), truth, [](const TimedPose& p) {
+    return std::make_pair(p.time_s, Eigen::Vector2d(p.translation.head<2>()));
+  });
+  std::map<int, int> true_id_of;
+  for (const auto& l : slam->frontend().landmarks()) true_id_of[l.id] = l.true_id;
+  std::vector<Key> keys;
+  std::vector<Eigen::Vector2d> errors;
+  for (const auto& [id, p] : slam->GraphLandmarks()) {
+    auto t = true_id_of.find(id);
+    if (t == true_id_of.end()) continue;
+    auto gt = log.landmarks.find(t->second);
+    if (gt == log.landmarks.end()) continue;
+    keys.push_back(slam->landmark_id_offset() + id);
+    errors.push_back(p - gt->second);
+  }
+  if (keys.empty()) return Status::Ok();
+  auto joint = slam->mutable_mapper().JointMarginal(keys);
+  if (!joint.ok()) return joint.status();
+  Eigen::VectorXd e(2 * static_cast<Eigen::Index>(errors.size()));
+  for (std::size_t k = 0; k < errors.size(); ++k) {
+    const auto b = 2 * static_cast<Eigen::Index>(k);
+    e.segment<2>(b) = errors[k];
+    g.landmarks.push_back(Nees(errors[k], joint->block<2, 2>(b, b)));
+    g.map += errors[k].squaredNorm();
+  }
+  g.joint = Nees(e, *joint);
+  g.joint_dof = static_cast<int>(e.size());
+  g.map = std::sqrt(g.map / static_cast<double>(errors.size()));
+  return Status::Ok();
+}
+
 Result<RunNees> RunOne(const CampaignOptions& options, int r) {
   Simulator::Options sim;
   sim.world = options.world;
@@ -98,11 +217,69 @@ Result<RunNees> RunOne(const CampaignOptions& options, int r) {
                                        const Optimizer::IterationReport&) { return keep_going(); };
   }
   OnlineSlam slam(*log, slam_options);
+  const auto start = std::chrono::steady_clock::now();
   if (Status s = slam.Run(*log); !s.ok()) return s;
+  const double graph_time_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   RunNees nees;
   PoseNees(slam, *log, &nees);
   if (Status s = LandmarkNees(&slam, *log, &nees); !s.ok()) return s;
+  if (!options.filters.empty()) {
+    if (Status s = GraphScores(&slam, *log, &nees); !s.ok()) return s;
+    nees.graph_scores.time_s = graph_time_s;
+  }
+  for (EstimatorKind kind : options.filters) {
+    EkfFrontEnd::Options frontend = slam_options.frontend;
+    frontend.estimator = options.filter_options;
+    frontend.estimator.kind = kind;
+    nees.filters.push_back(ScoreFilter(frontend, *log, nees.times));
+  }
   return nees;
+}
+
+// One estimator's runs summed into its campaign scores.
+ConsistencyCampaign::EstimatorScores Summarize(const std::string& name,
+                                               const std::vector<RunScores>& runs,
+                                               double probability) {
+  ConsistencyCampaign::EstimatorScores s;
+  s.name = name;
+  std::vector<std::vector<double>> series;
+  std::vector<double> run_averages;
+  double landmark_sum = 0.0, joint_sum = 0.0;
+  long landmarks = 0, joint_dof = 0;
+  for (const RunScores& r : runs) {
+    series.push_back(r.pose);
+    double run_sum = 0.0;
+    for (double nees : r.landmarks) run_sum += nees;
+    landmark_sum += run_sum;
+    landmarks += static_cast<long>(r.landmarks.size());
+    if (!r.landmarks.empty())
+      run_averages.push_back(run_sum / static_cast<double>(r.landmarks.size()));
+    joint_sum += r.joint;
+    joint_dof += r.joint_dof;
+    s.ate_rmse += r.ate / static_cast<double>(runs.size());
+    s.map_rmse += r.map / static_cast<double>(runs.size());
+    s.time_s += r.time_s / static_cast<double>(runs.size());
+  }
+  s.pose = SummarizeMonteCarlo(series, 3, probability);
+  if (landmarks > 0) s.landmark_nees = landmark_sum / static_cast<double>(landmarks);
+  if (!run_averages.empty()) {
+    const auto m = static_cast<double>(run_averages.size());
+    double mean = 0.0, var = 0.0;
+    for (double a : run_averages) mean += a / m;
+    for (double a : run_averages) var += (a - mean) * (a - mean) / std::max(m - 1.0, 1.0);
+    const double half = 1.96 * std::sqrt(var / m);
+    s.run_average_mean = mean;
+    s.run_average_lower = mean - half;
+    s.run_average_upper = mean + half;
+  }
+  if (joint_dof > 0) {
+    const auto n = static_cast<double>(joint_dof);
+    s.joint_nees_per_dof = joint_sum / n;
+    s.joint_lower = ChiSquareQuantile((1.0 - probability) / 2, static_cast<int>(joint_dof)) / n;
+    s.joint_upper = ChiSquareQuantile((1.0 + probability) / 2, static_cast<int>(joint_dof)) / n;
+  }
+  return s;
 }
 
 }  // namespace
@@ -122,6 +299,8 @@ Result<ConsistencyCampaign> RunConsistencyCampaign(const CampaignOptions& option
   ConsistencyCampaign c;
   c.options = options;
   std::vector<std::vector<double>> ekf_series, graph_series;
+  std::vector<std::vector<RunScores>> filter_runs(options.filters.size());
+  std::vector<RunScores> graph_runs;
   double ekf_landmark_sum = 0, graph_landmark_sum = 0;
   for (int r = 0; r < options.runs; ++r) {
     auto run = RunOne(options, r);
@@ -139,6 +318,10 @@ Result<ConsistencyCampaign> RunConsistencyCampaign(const CampaignOptions& option
       continue;
     }
     if (ekf_series.empty()) c.step_times_s = run->times;
+    for (std::size_t f = 0; f < options.filters.size(); ++f) {
+      filter_runs[f].push_back(std::move(run->filters[f]));
+    }
+    graph_runs.push_back(std::move(run->graph_scores));
     ekf_series.push_back(std::move(run->ekf));
     graph_series.push_back(std::move(run->graph));
     // Summed in the order they come, over all runs.
@@ -152,6 +335,13 @@ Result<ConsistencyCampaign> RunConsistencyCampaign(const CampaignOptions& option
     const auto& first = c.failed_runs.front();
     return Status::SolverFailure("every run failed; run " + std::to_string(first.run) + " (seed " +
                                  std::to_string(first.seed) + "): " + first.reason);
+  }
+  for (std::size_t f = 0; f < options.filters.size(); ++f) {
+    c.estimators.push_back(
+        Summarize(ToString(options.filters[f]), filter_runs[f], options.probability));
+  }
+  if (!options.filters.empty()) {
+    c.estimators.push_back(Summarize("graph", graph_runs, options.probability));
   }
   c.ekf_pose = SummarizeMonteCarlo(ekf_series, 3, options.probability);
   c.graph_pose = SummarizeMonteCarlo(graph_series, 3, options.probability);
@@ -190,6 +380,24 @@ std::string ConsistencyCampaign::ToJson() const {
                         {"graph", graph_landmark_nees},
                         {"lower", landmark_lower},
                         {"upper", landmark_upper}};
+  nlohmann::json estimators_json = nlohmann::json::array();
+  for (const auto& e : estimators) {
+    estimators_json.push_back({{"name", e.name},
+                               {"pose_nees", SummaryJson(e.pose, 3)},
+                               {"landmark_nees", e.landmark_nees},
+                               {"run_average",
+                                {{"mean", e.run_average_mean},
+                                 {"lower", e.run_average_lower},
+                                 {"upper", e.run_average_upper}}},
+                               {"joint",
+                                {{"nees_per_dof", e.joint_nees_per_dof},
+                                 {"lower", e.joint_lower},
+                                 {"upper", e.joint_upper}}},
+                               {"ate_rmse", e.ate_rmse},
+                               {"map_rmse", e.map_rmse},
+                               {"time_s", e.time_s}});
+  }
+  j["estimators"] = estimators_json;
   return j.dump(2);
 }
 
@@ -199,6 +407,21 @@ void ConsistencyCampaign::WriteCsv(std::ostream& csv) const {
     csv << FormatDouble(k < step_times_s.size() ? step_times_s[k] : 0.0) << ','
         << FormatDouble(ekf_pose.average[k]) << ',' << FormatDouble(graph_pose.average[k]) << ','
         << FormatDouble(ekf_pose.lower) << ',' << FormatDouble(ekf_pose.upper) << '\n';
+  }
+}
+
+void ConsistencyCampaign::WriteEstimatorsCsv(std::ostream& csv) const {
+  csv << "time_s";
+  for (const auto& e : estimators) csv << ',' << e.name;
+  csv << ",lower,upper\n";
+  const std::size_t steps = estimators.empty() ? 0 : estimators.front().pose.average.size();
+  for (std::size_t k = 0; k < steps; ++k) {
+    csv << FormatDouble(k < step_times_s.size() ? step_times_s[k] : 0.0);
+    for (const auto& e : estimators) {
+      csv << ',' << FormatDouble(k < e.pose.average.size() ? e.pose.average[k] : 0.0);
+    }
+    csv << ',' << FormatDouble(estimators.front().pose.lower) << ','
+        << FormatDouble(estimators.front().pose.upper) << '\n';
   }
 }
 

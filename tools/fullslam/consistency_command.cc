@@ -1,8 +1,12 @@
 // fullslam consistency --world W --runs M --seed S -o OUTDIR: Monte Carlo
 // NEES of the EKF and of the graph (its marginal covariances) on simulated
 // runs, run r with seed S + r (slam/consistency.h); writes consistency.json
-// and nees.csv. A run that fails is recorded and left out; the command
+// and nees.csv; with --estimators ekf,ukf,eif,seif,fastslam2,graph every
+// listed online estimator is scored beside the graph on the same runs
+// (estimators.csv: the average pose NEES over time per estimator, and a table
+// line per estimator). A run that fails is recorded and left out; the command
 // fails (exit 1, nothing written) only when no run succeeded.
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -29,8 +33,33 @@ struct ConsistencyArgs {
   int solve_every = 10;
   std::string association = "known";
   std::string output_dir;
+  std::string estimators;  // Comma-separated; empty: the EKF and the graph only.
+  int particles = 100;
+  int seif_active = 12;
+  bool seif_exact = false;
   bool quiet = false;
 };
+
+// "ekf,ukf,graph" → the filters (the graph always runs: it is the reference).
+Result<std::vector<EstimatorKind>> ParseEstimators(const std::string& list) {
+  std::vector<EstimatorKind> kinds;
+  std::size_t begin = 0;
+  while (begin <= list.size() && !list.empty()) {
+    const std::size_t end = std::min(list.find(',', begin), list.size());
+    const std::string name = list.substr(begin, end - begin);
+    if (name != "graph") {
+      auto kind = EstimatorKindFromString(name);
+      if (!kind.ok()) {
+        return Status::InvalidArgument("--estimators: unknown estimator '" + name +
+                                       "'; expected a comma-separated list of " + EstimatorNames() +
+                                       ", graph");
+      }
+      kinds.push_back(*kind);
+    }
+    begin = end + 1;
+  }
+  return kinds;
+}
 
 int RunConsistency(const ConsistencyArgs& args) {
   const auto start = std::chrono::steady_clock::now();
@@ -47,6 +76,12 @@ int RunConsistency(const ConsistencyArgs& args) {
   options.seed = args.seed;
   options.steps = args.steps;
   options.solve_every = args.solve_every;
+  auto filters = ParseEstimators(args.estimators);
+  if (!filters.ok()) return console.UsageError(filters.status());
+  options.filters = *filters;
+  options.filter_options.fastslam2.particles = args.particles;
+  options.filter_options.seif.max_active_landmarks = args.seif_active;
+  options.filter_options.seif.exact_recovery = args.seif_exact;
   options.keep_going = [] { return !Interrupted(); };
   options.progress = [&console](int done, int runs) {
     console.Progress("fullslam consistency: run %d/%d done", done, runs);
@@ -58,6 +93,8 @@ int RunConsistency(const ConsistencyArgs& args) {
   auto csv_file = out.Open("nees.csv");
   if (!json_file.ok()) return console.Error(json_file.status());
   if (!csv_file.ok()) return console.Error(csv_file.status());
+  auto estimators_file = out.Open("estimators.csv");
+  if (!estimators_file.ok()) return console.Error(estimators_file.status());
 
   auto campaign = RunConsistencyCampaign(options);
   if (!campaign.ok()) {
@@ -69,6 +106,7 @@ int RunConsistency(const ConsistencyArgs& args) {
   j["time_s"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   WriteJson(j, *json_file.value());
   c.WriteCsv(*csv_file.value());
+  c.WriteEstimatorsCsv(*estimators_file.value());
   if (Status s = out.Commit(); !s.ok()) return console.Error(s);
   // A failed run is reported, not fatal: the figures are over the others.
   for (const auto& f : c.failed_runs) {
@@ -99,6 +137,26 @@ int RunConsistency(const ConsistencyArgs& args) {
       c.ekf_landmark_nees,
       c.graph_landmark_nees,
       args.output_dir.c_str());
+  for (const auto& e : c.estimators) {
+    console.Result(
+        "  %-9s pose NEES %9.3f (%3.0f%% inside [%.3f, %.3f]); landmark NEES %9.3f (per-run "
+        "band [%.3f, %.3f]); joint %8.3f/dof (bounds [%.3f, %.3f]); ATE %.3f m; map %.3f m; "
+        "%.3f s/run",
+        e.name.c_str(),
+        e.pose.overall_average,
+        100 * e.pose.fraction_inside,
+        e.pose.lower,
+        e.pose.upper,
+        e.landmark_nees,
+        e.run_average_lower,
+        e.run_average_upper,
+        e.joint_nees_per_dof,
+        e.joint_lower,
+        e.joint_upper,
+        e.ate_rmse,
+        e.map_rmse,
+        e.time_s);
+  }
   return kExitOk;
 }
 
@@ -126,6 +184,19 @@ void AddConsistencyCommand(CLI::App* app, std::function<int()>* run) {
   cmd->add_option("--association", args->association, "Data association")
       ->check(OneOf({"known", "nn", "jcbb"}))
       ->capture_default_str();
+  cmd->add_option(
+      "--estimators",
+      args->estimators,
+      "Estimators to score beside the graph, comma-separated: " + EstimatorNames() + ", graph");
+  cmd->add_option("--particles", args->particles, "FastSLAM 2.0 particles")
+      ->check(Integer(1, 1000000))
+      ->capture_default_str();
+  cmd->add_option(
+         "--seif-active", args->seif_active, "SEIF active landmarks (0: no sparsification)")
+      ->check(Integer(0, 100000))
+      ->capture_default_str();
+  cmd->add_flag(
+      "--seif-exact", args->seif_exact, "SEIF: exact (dense) mean and covariance recovery");
   cmd->add_option("-o,--output", args->output_dir, "Output folder")->required();
   AddQuietFlag(cmd, &args->quiet);
   cmd->callback([run, args] { *run = [args] { return RunConsistency(*args); }; });

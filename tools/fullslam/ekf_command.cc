@@ -1,4 +1,6 @@
-// fullslam ekf LOG -o OUTDIR: the EKF-SLAM baseline on a sensor log.
+// fullslam ekf LOG -o OUTDIR: the online filter command — the EKF-SLAM
+// baseline, or any online estimator (--estimator ekf|ukf|eif|seif|fastslam2),
+// behind the same front end on a sensor log.
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -72,6 +74,7 @@ int RunEkf(const EkfArgs& args) {
   nlohmann::json j = EkfSummary(frontend, metrics);
   j["log"] = args.log;
   j["association"] = args.frontend.association;
+  j["estimator"] = args.frontend.estimator;
   j["fej"] = args.frontend.fej;
   j["run_time_s"] = run_s;
   j["time_s"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
@@ -81,10 +84,11 @@ int RunEkf(const EkfArgs& args) {
     return v ? std::to_string(*v) : std::string("n/a");
   };
   console.Result(
-      "ekf (%s%s): %zu scans in %.3f s; %d landmarks; ATE %s m; NEES pose %s, NIS %s; "
+      "%s (%s%s): %zu scans in %.3f s; %d landmarks; ATE %s m; NEES pose %s, NIS %s; "
       "precision %s, recall %s -> %s",
+      args.frontend.estimator.c_str(),
       args.frontend.association.c_str(),
-      args.frontend.fej ? ", FEJ" : "",
+      args.frontend.fej && args.frontend.estimator == "ekf" ? ", FEJ" : "",
       frontend.scans().size(),
       run_s,
       frontend.num_confirmed(),
@@ -101,7 +105,8 @@ int RunEkf(const EkfArgs& args) {
 
 void AddEkfCommand(CLI::App* app, std::function<int()>* run) {
   auto args = std::make_shared<EkfArgs>();
-  CLI::App* cmd = app->add_subcommand("ekf", "Run the EKF-SLAM baseline on a sensor log");
+  CLI::App* cmd = app->add_subcommand(
+      "ekf", "Run an online filter (the EKF-SLAM baseline by default) on a sensor log");
   cmd->add_option("log", args->log, "Sensor log (fullslam format)")->required();
   cmd->add_option("-o,--output", args->output_dir, "Output folder")->required();
   AddFrontEndFlags(cmd, &args->frontend);

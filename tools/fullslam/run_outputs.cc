@@ -38,13 +38,32 @@ void AddFrontEndFlags(CLI::App* cmd, FrontEndArgs* args) {
   cmd->add_option("--confirm", args->confirm, "Sightings that confirm a tentative landmark")
       ->check(Integer(1, 1000))
       ->capture_default_str();
+  // Checked by ApplyFrontEndArgs, whose error lists the valid names.
+  cmd->add_option("--estimator", args->estimator, "Online filter: " + EstimatorNames())
+      ->capture_default_str();
+  cmd->add_option("--particles", args->particles, "FastSLAM 2.0 particles")
+      ->check(Integer(1, 1000000))
+      ->capture_default_str();
+  cmd->add_option("--particle-seed", args->particle_seed, "FastSLAM 2.0 random seed")
+      ->check(Integer(0, 1e18))
+      ->capture_default_str();
+  cmd->add_option(
+         "--seif-active", args->seif_active, "SEIF active landmarks (0: no sparsification)")
+      ->check(Integer(0, 100000))
+      ->capture_default_str();
 }
 
 Status ApplyFrontEndArgs(const FrontEndArgs& args, EkfFrontEnd::Options* options) {
   auto method = AssociationMethodFromString(args.association);
   if (!method.ok()) return method.status();
   options->association = *method;
+  auto kind = EstimatorKindFromString(args.estimator);
+  if (!kind.ok()) return Status(kind.status().code(), "--estimator: " + kind.status().message());
+  options->estimator.kind = *kind;
   options->estimator.ekf.fej = args.fej;
+  options->estimator.fastslam2.particles = args.particles;
+  options->estimator.fastslam2.seed = args.particle_seed;
+  options->estimator.seif.max_active_landmarks = args.seif_active;
   options->gates.gate_probability = args.gate;
   options->gates.new_landmark_probability = args.new_gate;
   options->gates.unmapped_density = args.unmapped_density;

@@ -4,6 +4,7 @@
 #ifndef FULLSLAM_TOOLS_RUN_OUTPUTS_H_
 #define FULLSLAM_TOOLS_RUN_OUTPUTS_H_
 
+#include <cstdint>
 #include <deque>
 #include <optional>
 #include <ostream>
@@ -29,9 +30,15 @@ struct FrontEndArgs {
   double new_gate = 0.9999;
   double unmapped_density = 0.1;
   int confirm = 3;
+  // The online filter (estimators/estimator_factory.h) and its own knobs.
+  std::string estimator = "ekf";
+  int particles = 100;
+  std::uint64_t particle_seed = 1;
+  int seif_active = 12;
 };
 // Adds --association, --fej/--no-fej, --gate, --new-gate,
-// --unmapped-density and --confirm to `cmd`.
+// --unmapped-density, --confirm, --estimator, --particles, --particle-seed
+// and --seif-active to `cmd`.
 void AddFrontEndFlags(CLI::App* cmd, FrontEndArgs* args);
 // Sets the front end's options from the flags (an error for a bad value).
 Status ApplyFrontEndArgs(const FrontEndArgs& args, EkfFrontEnd::Options* options);

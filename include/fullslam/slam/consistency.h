@@ -7,6 +7,15 @@
 // the graph's marginal (3 dof), and at the end every landmark's by both
 // (2 dof). Averages over runs are compared with their two-sided chi-square
 // bounds (eval/metrics.h). What `fullslam consistency` runs and reports.
+// With `filters`, every listed online estimator (estimators/) also runs on
+// each run's log behind the same front end, and is scored the same way at
+// the same times, with its ATE, map error and run time (`estimators`).
+// Two landmark tests per estimator: the per-landmark average NEES with a
+// band from the M per-run averages (mean ± 1.96 standard errors — the
+// landmarks of one run share its pose error, so they are not independent
+// draws), and the joint test: per run eᵀ P⁻¹ e over all its landmarks with
+// their full joint covariance, χ²(2L), summed over the runs against the
+// χ²(Σ 2L) bounds (reported per degree of freedom).
 // Thread-safety: stateless; campaigns may run concurrently. The callbacks
 // (keep_going, progress) are called on the thread that runs the campaign.
 #ifndef FULLSLAM_SLAM_CONSISTENCY_H_
@@ -19,6 +28,7 @@
 #include <vector>
 
 #include "fullslam/common/status.h"
+#include "fullslam/estimators/estimator_factory.h"
 #include "fullslam/eval/metrics.h"
 #include "fullslam/frontend/association.h"
 #include "fullslam/sim/simulator.h"
@@ -33,6 +43,9 @@ struct CampaignOptions {
   int solve_every = 10;  // Graph solve (and NEES sample) every K steps.
   AssociationMethod association = AssociationMethod::kKnown;
   double probability = 0.95;  // Of the two-sided chi-square bounds.
+  // Online estimators scored beside the graph (may include kEkf again).
+  std::vector<EstimatorKind> filters;
+  EstimatorOptions filter_options;  // Their options (kind is set per filter).
   // Asked between solver iterations; false stops the campaign (an error).
   std::function<bool()> keep_going;
   // After each run: (runs done, runs).
@@ -58,15 +71,35 @@ struct ConsistencyCampaign {
   double ekf_landmark_nees = 0.0, graph_landmark_nees = 0.0;  // Averages (2 dof).
   double landmark_lower = 0.0, landmark_upper = 0.0;          // Their bounds.
 
+  // One estimator's scores (the filters in order, then "graph").
+  struct EstimatorScores {
+    std::string name;
+    MonteCarloSummary pose;          // 3 dof, at the graph's sample times.
+    double landmark_nees = 0.0;      // Average over every landmark of every run.
+    double run_average_mean = 0.0;   // Mean of the per-run averages …
+    double run_average_lower = 0.0;  // … and its band (± 1.96 standard errors).
+    double run_average_upper = 0.0;
+    double joint_nees_per_dof = 0.0;              // Σ_r e_rᵀ P_r⁻¹ e_r / Σ_r 2L_r.
+    double joint_lower = 0.0, joint_upper = 0.0;  // χ²(Σ 2L) bounds per dof.
+    double ate_rmse = 0.0;                        // Mean over runs of the position RMSE.
+    double map_rmse = 0.0;                        // Mean over runs of the landmark RMSE.
+    double time_s = 0.0;                          // Mean run time of the estimator.
+  };
+  std::vector<EstimatorScores> estimators;
+
   // {"world", "runs", "succeeded_runs", "failed_runs": {"count", "runs":
   //  [{"run", "seed", "reason"}]}, "seed", "steps", "solve_every", "association",
   //  "probability", "step_times_s", "pose_nees": {"ekf", "graph"} each
   //  {"dof", "average", "runs", "lower", "upper", "fraction_inside",
   //  "overall_average"}, "landmark_nees": {"count", "ekf", "graph",
-  //  "lower", "upper"}}.
+  //  "lower", "upper"}, "estimators": [{"name", "pose_nees": {…},
+  //  "landmark_nees", "run_average": {"mean", "lower", "upper"}, "joint":
+  //  {"nees_per_dof", "lower", "upper"}, "ate_rmse", "map_rmse", "time_s"}]}.
   std::string ToJson() const;
   // "time_s,ekf_nees,graph_nees,lower,upper" per sample step.
   void WriteCsv(std::ostream& out) const;
+  // "time_s,<name>..." per sample step: each estimator's average pose NEES.
+  void WriteEstimatorsCsv(std::ostream& out) const;
 };
 
 // A run that fails is recorded in failed_runs and the campaign goes on; it
