@@ -1,6 +1,6 @@
 # fullslam_benchmarks: Google Benchmark figures (built by default, not run by ctest).
 find_package(benchmark REQUIRED)
-add_executable(fullslam_benchmarks ekf_benchmark.cc extraction_benchmark.cc marginals_benchmark.cc
+add_executable(fullslam_benchmarks ekf_benchmark.cc estimators_benchmark.cc extraction_benchmark.cc marginals_benchmark.cc
                                   scan_matching_benchmark.cc occupancy_grid_benchmark.cc)
 target_link_libraries(fullslam_benchmarks PRIVATE fullslam::fullslam benchmark::benchmark)
 target_compile_definitions(fullslam_benchmarks PRIVATE FULLSLAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
