@@ -274,12 +274,24 @@ void FastSlam2::ComputeJointInnovation(const std::vector<int>& landmarks,
 FastSlam2::Innovation FastSlam2::ComputeInnovation(int landmark,
                                                    const Eigen::Vector2d& z,
                                                    const Eigen::Matrix2d& R) const {
-  Eigen::VectorXd nu;
-  Eigen::MatrixXd S;
-  ComputeJointInnovation({landmark}, {z}, {R}, &nu, &S);
+  // The joint form for one pair, in one pass without allocation (the gate
+  // asks this of every (observation, landmark) pair): S = E[S_p] + E[ν νᵀ] − ν̄ ν̄ᵀ.
+  const SlamModel& model = *options_.model;
   Innovation out;
-  out.nu = nu;
-  out.S = S;
+  Eigen::Matrix2d second = Eigen::Matrix2d::Zero();
+  out.S = R;
+  for (const Particle& p : particles_) {
+    const LandmarkEstimate& l = Get(p, landmark);
+    SlamModel::RobotJacobian H_R;
+    Eigen::Matrix2d H_L;
+    const Eigen::Vector2d nu =
+        model.MeasurementDifference(z, model.Observe(p.pose, l.mean, &H_R, &H_L));
+    out.nu += p.weight * nu;
+    second += p.weight * nu * nu.transpose();
+    out.S += p.weight *
+             (H_L * l.covariance * H_L.transpose() + H_R * p.pose_covariance * H_R.transpose());
+  }
+  out.S += second - out.nu * out.nu.transpose();
   out.mahalanobis2 = out.nu.dot(out.S.ldlt().solve(out.nu));
   return out;
 }
