@@ -29,12 +29,12 @@ void EifSlam::PredictOdometry(const Pose2& increment, const Eigen::Matrix3d& Q) 
   const int dim = information_.dim();
   // Ψ = A⁻ᵀ Ω A⁻¹: the robot's rows and columns only.
   const Eigen::Matrix3d F_inv_t = F.inverse().transpose();
-  const Eigen::Matrix3d Psi_RR =
+  const Eigen::Matrix3d psi_rr =
       F_inv_t * information_.P().topLeftCorner<3, 3>() * F_inv_t.transpose();
-  information_.TransformRobot(F_inv_t, Psi_RR);
+  information_.TransformRobot(F_inv_t, psi_rr);
   // Ω' = Ψ − Ψ_R M Ψ_Rᵀ, M = Q̃ (I + Ψ_RR Q̃)⁻¹ (symmetric PSD): with
   // M = V Λ Vᵀ, the downdate's U = Ψ_R V Λ^½.
-  Eigen::Matrix3d M = Q_state * (Eigen::Matrix3d::Identity() + Psi_RR * Q_state).inverse();
+  Eigen::Matrix3d M = Q_state * (Eigen::Matrix3d::Identity() + psi_rr * Q_state).inverse();
   M = 0.5 * (M + M.transpose());
   const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(M);
   const Eigen::MatrixXd U = information_.P().block(0, 0, dim, 3) * eig.eigenvectors() *
@@ -81,12 +81,12 @@ void EifSlam::AddObservationInformation(int landmark,
                                         const Eigen::Matrix2d& H_L) {
   const int l = 3 + 2 * landmark;
   const Eigen::Matrix2d R_inv = R.inverse();
-  Eigen::MatrixXd& Omega = information_.P();
-  Omega.topLeftCorner<3, 3>() += H_R.transpose() * R_inv * H_R;
+  Eigen::MatrixXd& omega = information_.P();
+  omega.topLeftCorner<3, 3>() += H_R.transpose() * R_inv * H_R;
   const Eigen::Matrix<double, 3, 2> RL = H_R.transpose() * R_inv * H_L;
-  Omega.block<3, 2>(0, l) += RL;
-  Omega.block<2, 3>(l, 0) += RL.transpose();
-  Omega.block<2, 2>(l, l) += H_L.transpose() * R_inv * H_L;
+  omega.block<3, 2>(0, l) += RL;
+  omega.block<2, 3>(l, 0) += RL.transpose();
+  omega.block<2, 2>(l, l) += H_L.transpose() * R_inv * H_L;
   const Eigen::Vector2d target =
       nu + H_R * recovered_.x().head<3>() + H_L * recovered_.x().segment<2>(l);
   information_.x().head<3>() += H_R.transpose() * R_inv * target;
@@ -112,8 +112,8 @@ void EifSlam::UpdateBatch(const std::vector<int>& landmarks,
 
 void EifSlam::Recover() {
   const int dim = information_.dim();
-  const auto Omega = information_.P().topLeftCorner(dim, dim);
-  const Eigen::LLT<Eigen::MatrixXd> llt(Omega);
+  const auto omega = information_.P().topLeftCorner(dim, dim);
+  const Eigen::LLT<Eigen::MatrixXd> llt(omega);
   recovered_.x().head(dim) = llt.solve(information_.x().head(dim));
   recovered_.P().topLeftCorner(dim, dim) = llt.solve(Eigen::MatrixXd::Identity(dim, dim));
   const Eigen::Vector3d robot = recovered_.x().head<3>();
@@ -121,7 +121,7 @@ void EifSlam::Recover() {
   if (wrapped != robot) {
     // ξ = Ω μ must hold for the wrapped mean.
     recovered_.x().head<3>() = wrapped;
-    information_.x().head(dim).noalias() += Omega.leftCols<3>() * (wrapped - robot);
+    information_.x().head(dim).noalias() += omega.leftCols<3>() * (wrapped - robot);
   }
 }
 

@@ -121,8 +121,8 @@ void FastSlam2::UpdateBatch(const std::vector<int>& landmarks,
       const Eigen::Matrix2d K = l.covariance * H_L.transpose() * S.inverse();
       l.mean += K * nu;
       // Joseph form: stays symmetric positive definite.
-      const Eigen::Matrix2d IKH = Eigen::Matrix2d::Identity() - K * H_L;
-      l.covariance = IKH * l.covariance * IKH.transpose() + K * R[a] * K.transpose();
+      const Eigen::Matrix2d I_KH = Eigen::Matrix2d::Identity() - K * H_L;
+      l.covariance = I_KH * l.covariance * I_KH.transpose() + K * R[a] * K.transpose();
       Set(&p, landmarks[a], l);
     }
   }

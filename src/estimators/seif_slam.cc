@@ -185,14 +185,14 @@ void SeifSlam::PredictOdometry(const Pose2& increment, const Eigen::Matrix3d& Q)
   B.insert(B.end(), active_.begin(), active_.end());
   const Eigen::MatrixXd D = Gather(B);
   const Eigen::Matrix3d F_inv_t = F.inverse().transpose();
-  Eigen::MatrixXd Psi = D;
-  Psi.topRows<3>() = F_inv_t * D.topRows<3>();
-  Psi.leftCols<3>() = Psi.topRows<3>().transpose();
-  Psi.topLeftCorner<3, 3>() = F_inv_t * D.topLeftCorner<3, 3>() * F_inv_t.transpose();
-  const Eigen::Matrix3d Psi_RR = Psi.topLeftCorner<3, 3>();
-  Eigen::Matrix3d M = Q_state * (Eigen::Matrix3d::Identity() + Psi_RR * Q_state).inverse();
+  Eigen::MatrixXd psi = D;
+  psi.topRows<3>() = F_inv_t * D.topRows<3>();
+  psi.leftCols<3>() = psi.topRows<3>().transpose();
+  psi.topLeftCorner<3, 3>() = F_inv_t * D.topLeftCorner<3, 3>() * F_inv_t.transpose();
+  const Eigen::Matrix3d psi_rr = psi.topLeftCorner<3, 3>();
+  Eigen::Matrix3d M = Q_state * (Eigen::Matrix3d::Identity() + psi_rr * Q_state).inverse();
   M = 0.5 * (M + M.transpose());
-  const Eigen::MatrixXd D_new = Psi - Psi.leftCols<3>() * M * Psi.topRows<3>();
+  const Eigen::MatrixXd D_new = psi - psi.leftCols<3>() * M * psi.topRows<3>();
   const Eigen::MatrixXd delta = D_new - D;
   // ξ' = ξ + (Ω' − Ω) μ + Ω' (μ' − μ): rows [R, active] only.
   const Eigen::Vector3d step = options_.model->StateDifference(predicted, robot);
@@ -346,9 +346,9 @@ void SeifSlam::Relax(int sweeps) {
 }
 
 void SeifSlam::RecoverExactly() {
-  const Eigen::MatrixXd Omega = information_matrix();
-  const auto dim = Omega.rows();
-  const Eigen::LLT<Eigen::MatrixXd> llt(Omega);
+  const Eigen::MatrixXd omega = information_matrix();
+  const auto dim = omega.rows();
+  const Eigen::LLT<Eigen::MatrixXd> llt(omega);
   const Eigen::VectorXd mu = llt.solve(xi_);
   mu_.tail(dim - 3) = mu.tail(dim - 3);
   exact_.P().topLeftCorner(dim, dim) = llt.solve(Eigen::MatrixXd::Identity(dim, dim));

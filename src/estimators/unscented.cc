@@ -11,7 +11,7 @@ SigmaPoints MakeSigmaPoints(const Eigen::VectorXd& mean,
                             const Eigen::MatrixXd& cov,
                             const UnscentedParameters& parameters) {
   const auto d = mean.size();
-  const double n = static_cast<double>(d);
+  const auto n = static_cast<double>(d);
   const double lambda = parameters.alpha * parameters.alpha * (n + parameters.kappa) - n;
   Eigen::MatrixXd root;
   const Eigen::LLT<Eigen::MatrixXd> llt(cov);

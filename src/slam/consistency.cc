@@ -97,7 +97,7 @@ RunScores ScoreFilter(const EkfFrontEnd::Options& frontend_options,
     auto gt = log.landmarks.find(frontend.landmarks()[k].true_id);
     if (gt == log.landmarks.end()) continue;
     const int i = static_cast<int>(k);
-    errors.push_back(f.landmark(i) - gt->second);
+    errors.emplace_back(f.landmark(i) - gt->second);
     indices.push_back(i);
     out.landmarks.push_back(Nees(errors.back(), f.landmark_covariance(i)));
     out.map += errors.back().squaredNorm();
@@ -183,7 +183,7 @@ Status GraphScores(OnlineSlam* slam, const SensorLog& log, RunNees* out) {
     auto gt = log.landmarks.find(t->second);
     if (gt == log.landmarks.end()) continue;
     keys.push_back(slam->landmark_id_offset() + id);
-    errors.push_back(p - gt->second);
+    errors.emplace_back(p - gt->second);
   }
   if (keys.empty()) return Status::Ok();
   auto joint = slam->mutable_mapper().JointMarginal(keys);

@@ -90,6 +90,27 @@ inline std::vector<int> RunLinearWorld(const LinearWorld& w, OnlineEstimator* f)
   return index;
 }
 
+// A short run on the range–bearing models with known correspondences, an
+// insertion and a removal: where two filters that linearise at the same
+// points must agree.
+inline void DriveRangeBearing(OnlineEstimator* f) {
+  const Eigen::Matrix2d R = Eigen::Vector2d(0.01, 1e-4).asDiagonal();
+  const Eigen::Matrix3d Q = Eigen::Vector3d(1e-3, 5e-4, 1e-4).asDiagonal();
+  f->AddLandmark(Eigen::Vector2d(5, 0.3), R);
+  f->AddLandmark(Eigen::Vector2d(7, -0.5), R);
+  f->AddLandmark(Eigen::Vector2d(4, 1.2), R);
+  for (int step = 0; step < 20; ++step) {
+    f->PredictOdometry(Pose2(0.3, 0.02, 0.05), Q);
+    f->BeginScan();
+    f->UpdateBatch({0, 2},
+                   {Eigen::Vector2d(5 - 0.1 * step, 0.3 - 0.04 * step),
+                    Eigen::Vector2d(4 - 0.1 * step, 1.2 - 0.05 * step)},
+                   {R, R});
+    if (step == 10) f->AddLandmark(Eigen::Vector2d(3, -1.0), R);
+    if (step == 15) f->RemoveLandmark(1);
+  }
+}
+
 }  // namespace fullslam::testing
 
 #endif  // FULLSLAM_TESTS_ESTIMATORS_LINEAR_WORLD_H_

@@ -53,22 +53,8 @@ TEST(Seif, WithoutSparsificationAndExactRecoveryItIsTheEifOnRangeBearing) {
   const Eigen::Matrix3d P0 = Eigen::Vector3d(0.01, 0.02, 0.003).asDiagonal();
   SeifSlam seif(Pose2(1, 2, 0.3), P0, seif_options);
   EifSlam eif(Pose2(1, 2, 0.3), P0, EifSlam::Options());
-  const Eigen::Matrix2d R = Eigen::Vector2d(0.01, 1e-4).asDiagonal();
-  const Eigen::Matrix3d Q = Eigen::Vector3d(1e-3, 5e-4, 1e-4).asDiagonal();
   for (OnlineEstimator* f : std::vector<OnlineEstimator*>{&seif, &eif}) {
-    f->AddLandmark(Eigen::Vector2d(5, 0.3), R);
-    f->AddLandmark(Eigen::Vector2d(7, -0.5), R);
-    f->AddLandmark(Eigen::Vector2d(4, 1.2), R);
-    for (int step = 0; step < 20; ++step) {
-      f->PredictOdometry(Pose2(0.3, 0.02, 0.05), Q);
-      f->BeginScan();
-      f->UpdateBatch({0, 2},
-                     {Eigen::Vector2d(5 - 0.1 * step, 0.3 - 0.04 * step),
-                      Eigen::Vector2d(4 - 0.1 * step, 1.2 - 0.05 * step)},
-                     {R, R});
-      if (step == 10) f->AddLandmark(Eigen::Vector2d(3, -1.0), R);
-      if (step == 15) f->RemoveLandmark(1);
-    }
+    testing::DriveRangeBearing(f);
   }
   EXPECT_TRUE(testing::MatricesNear(seif.information_matrix(), eif.information_matrix(), 1e-8));
   EXPECT_LT((seif.pose().ToVector() - eif.pose().ToVector()).norm(), 1e-9);
