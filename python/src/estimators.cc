@@ -13,6 +13,7 @@
 
 #include "common.h"
 #include "fullslam/ekf/ekf_slam.h"
+#include "fullslam/estimators/estimator_factory.h"
 #include "fullslam/frontend/ekf_frontend.h"
 #include "fullslam/slam/online_slam.h"
 #include "graph_convert.h"
@@ -157,9 +158,17 @@ void BindFrontEndOptions(py::module_& m) {
       .def_readwrite("gates", &O::gates)
       .def_property(
           "fej",
-          [](const O& o) { return o.ekf.fej; },
-          [](O& o, bool fej) { o.ekf.fej = fej; },
-          "First-Estimates Jacobians.")
+          [](const O& o) { return o.estimator.ekf.fej; },
+          [](O& o, bool fej) { o.estimator.ekf.fej = fej; },
+          "First-Estimates Jacobians (of the EKF).")
+      .def_property(
+          "estimator",
+          [](const O& o) { return std::string(ToString(o.estimator.kind)); },
+          [](O& o, const std::string& name) {
+            o.estimator.kind = Unwrap(EstimatorKindFromString(name));
+          },
+          "Which filter drives the front end: \"ekf\", \"ukf\", \"eif\", \"seif\" or "
+          "\"fastslam2\" (each with its library defaults).")
       .def_readwrite("confirm_sightings", &O::confirm_sightings)
       .def_readwrite("confirm_window_scans", &O::confirm_window_scans)
       .def_readwrite("batch_update", &O::batch_update)
@@ -196,7 +205,16 @@ void BindFrontEnd(py::module_& m) {
           "run",
           [](F& f, const SensorLog& log) { ThrowIfError(WithoutGil([&] { return f.Run(log); })); },
           py::arg("log"))
-      .def_property_readonly("ekf", &F::ekf, "A copy of the filter.")
+      .def_property_readonly(
+          "ekf",
+          [](const F& f) {
+            const auto* ekf = dynamic_cast<const EkfSlam*>(&f.estimator());
+            if (ekf == nullptr) {
+              throw py::value_error("the front end runs another estimator than the EKF");
+            }
+            return *ekf;
+          },
+          "A copy of the filter (the front end's estimator must be the EKF).")
       .def_property_readonly("landmarks", &F::landmarks)
       .def_property_readonly("trajectory", &F::trajectory)
       .def(
