@@ -132,7 +132,7 @@ if(FULLSLAM_BUILD_EXAMPLES)
   target_link_libraries(fullslam_loop_closing PRIVATE fullslam::fullslam)
   target_include_directories(fullslam_loop_closing PRIVATE ${PROJECT_SOURCE_DIR}/examples)
   fullslam_set_warnings(fullslam_loop_closing)
-  fullslam_set_sanitizers(fullslam_loop_closing)
+  fullslam_set_sanitizers(fullslam_loop_closing NO_FUZZ_COVERAGE)
   set_target_properties(fullslam_loop_closing PROPERTIES RUNTIME_OUTPUT_DIRECTORY
                         ${CMAKE_BINARY_DIR}/examples/loop_closing)
 endif()

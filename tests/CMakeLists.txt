@@ -9,7 +9,7 @@ function(fullslam_add_test name)
   add_executable(${name} ${ARGN})
   target_link_libraries(${name} PRIVATE fullslam_testing)
   fullslam_set_warnings(${name})
-  fullslam_set_sanitizers(${name})
+  fullslam_set_sanitizers(${name} NO_FUZZ_COVERAGE)
   target_compile_definitions(${name} PRIVATE
     FULLSLAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     FULLSLAM_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/tests/data")

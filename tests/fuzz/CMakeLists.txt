@@ -12,7 +12,7 @@ function(fullslam_add_fuzzer name source)
   add_executable(${name}_replay ${source} replay_main.cc)
   target_link_libraries(${name}_replay PRIVATE ${ARG_LIBRARY})
   fullslam_set_warnings(${name}_replay)
-  fullslam_set_sanitizers(${name}_replay)
+  fullslam_set_sanitizers(${name}_replay NO_FUZZ_COVERAGE)
   add_test(NAME ${name}_replays_seeds_and_regressions
            COMMAND ${name}_replay ${seeds}
                    ${CMAKE_CURRENT_SOURCE_DIR}/regressions/${name})
