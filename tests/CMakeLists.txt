@@ -5,15 +5,23 @@ add_library(fullslam_testing INTERFACE)
 target_include_directories(fullslam_testing INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(fullslam_testing INTERFACE fullslam::fullslam GTest::gmock GTest::gtest GTest::gtest_main)
 
+# fullslam_add_test(name SOURCES... [COST C]): COST puts the executable's tests
+# first in a parallel ctest run (ctest starts the dearest first), so a long
+# test does not start last and run alone at the end.
 function(fullslam_add_test name)
-  add_executable(${name} ${ARGN})
+  cmake_parse_arguments(ARG "" "COST" "" ${ARGN})
+  add_executable(${name} ${ARG_UNPARSED_ARGUMENTS})
   target_link_libraries(${name} PRIVATE fullslam_testing)
   fullslam_set_warnings(${name})
   fullslam_set_sanitizers(${name} NO_FUZZ_COVERAGE)
   target_compile_definitions(${name} PRIVATE
     FULLSLAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     FULLSLAM_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/tests/data")
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
+  if(ARG_COST)
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES COST ${ARG_COST})
+  else()
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
+  endif()
 endfunction()
 
 fullslam_add_test(geometry_test geometry/pose2_test.cc geometry/pose3_test.cc geometry/range_bearing_test.cc)
