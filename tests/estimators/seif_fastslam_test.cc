@@ -124,8 +124,11 @@ TEST(FastSlam2, IsDeterministicForASeedAndSharesItsMaps) {
   EXPECT_EQ(a.pose().ToVector(), b.pose().ToVector());
   EXPECT_EQ(a.landmark(3), b.landmark(3));
   EXPECT_GT(a.resamplings(), 0);
-  // 50 particles × 30 landmarks unshared would be 50 × (2·32 − 1) nodes.
-  EXPECT_LT(a.CountMapNodes(), 50 * 63 / 2);
+  // 50 particles × 30 landmarks unshared would be 50 × (2·32 − 1) nodes;
+  // how much is shared depends on the resampling history, which rounding
+  // changes between compilers (gcc -O3: under half; clang -O1 with the
+  // sanitizers: 2164 of 3150), so the bound is three quarters.
+  EXPECT_LT(a.CountMapNodes(), 50 * 63 * 3 / 4);
 }
 
 TEST(EstimatorFactory, UnknownNamesListTheValidOnes) {
