@@ -5,6 +5,8 @@
 
 #include <Eigen/Cholesky>
 
+#include "ekf/grow_covariance.h"
+
 namespace fullslam {
 
 EkfSlam::EkfSlam(const Pose2& start, const Eigen::Matrix3d& start_covariance, Options options)
@@ -18,12 +20,8 @@ EkfSlam::EkfSlam(const Pose2& start, const Eigen::Matrix3d& start_covariance, Op
 
 void EkfSlam::Reserve(int dim) {
   const auto capacity = static_cast<int>(P_.rows());
-  if (dim <= capacity) return;
-  const int grown = std::max({dim, 2 * capacity, 16});
-  Eigen::MatrixXd P = Eigen::MatrixXd::Zero(grown, grown);
-  const int kept = std::min(dim_, capacity);
-  P.topLeftCorner(kept, kept) = P_.topLeftCorner(kept, kept);
-  P_.swap(P);
+  const int grown = internal::GrowCovariance(dim, dim_, &P_);
+  if (grown == capacity) return;
   x_.conservativeResize(grown);
   first_landmarks_.conservativeResize(grown);
   work_.resize(grown, 2);

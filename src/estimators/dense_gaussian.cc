@@ -4,6 +4,8 @@
 
 #include <Eigen/Cholesky>
 
+#include "ekf/grow_covariance.h"
+
 namespace fullslam {
 
 DenseGaussian::DenseGaussian(const Eigen::Vector3d& robot, const Eigen::Matrix3d& P_RR) {
@@ -14,13 +16,8 @@ DenseGaussian::DenseGaussian(const Eigen::Vector3d& robot, const Eigen::Matrix3d
 
 void DenseGaussian::Reserve(int dim) {
   const int capacity = this->capacity();
-  if (dim <= capacity) return;
-  const int grown = std::max({dim, 2 * capacity, 16});
-  Eigen::MatrixXd P = Eigen::MatrixXd::Zero(grown, grown);
-  const int kept = std::min(dim_, capacity);
-  P.topLeftCorner(kept, kept) = P_.topLeftCorner(kept, kept);
-  P_.swap(P);
-  x_.conservativeResize(grown);
+  const int grown = internal::GrowCovariance(dim, dim_, &P_);
+  if (grown != capacity) x_.conservativeResize(grown);
 }
 
 void DenseGaussian::TransformRobot(const Eigen::Matrix3d& F, const Eigen::Matrix3d& P_RR_new) {
