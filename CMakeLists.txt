@@ -103,10 +103,17 @@ fullslam_add_module(slam
   DEPS fullslam::frontend fullslam::backend fullslam::eval fullslam::sim
   PRIVATE_DEPS nlohmann_json::nlohmann_json)
 
+# Campaigns: a consistency study's shards, their store, merge and executors (local, Slurm).
+fullslam_add_module(campaign
+  SOURCES src/campaign/campaign_spec.cc src/campaign/campaign_folder.cc
+          src/campaign/campaign_merge.cc src/campaign/campaign_report.cc src/campaign/executors.cc
+  DEPS fullslam::slam fullslam::report
+  PRIVATE_DEPS nlohmann_json::nlohmann_json ZLIB::ZLIB)
+
 add_library(fullslam INTERFACE)
 add_library(fullslam::fullslam ALIAS fullslam)
 target_link_libraries(fullslam INTERFACE
-  fullslam::common fullslam::geometry fullslam::graph fullslam::io fullslam::sim fullslam::ekf fullslam::frontend fullslam::eval fullslam::report fullslam::backend fullslam::slam)
+  fullslam::common fullslam::geometry fullslam::graph fullslam::io fullslam::sim fullslam::ekf fullslam::frontend fullslam::eval fullslam::report fullslam::backend fullslam::slam fullslam::campaign)
 set_target_properties(fullslam PROPERTIES EXPORT_NAME fullslam)
 install(TARGETS fullslam EXPORT fullslamTargets)
 install(DIRECTORY include/fullslam DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})

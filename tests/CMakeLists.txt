@@ -50,6 +50,12 @@ if(TARGET fullslam_cli)
   target_compile_definitions(consistency_test PRIVATE FULLSLAM_CLI="$<TARGET_FILE:fullslam_cli>")
   add_dependencies(consistency_test fullslam_cli)
 endif()
+fullslam_add_test(campaign_test campaign/campaign_test.cc)
+target_link_libraries(campaign_test PRIVATE nlohmann_json::nlohmann_json)
+if(TARGET fullslam_cli)
+  target_compile_definitions(campaign_test PRIVATE FULLSLAM_CLI="$<TARGET_FILE:fullslam_cli>")
+  add_dependencies(campaign_test fullslam_cli)
+endif()
 fullslam_add_test(backend_test backend/optimizer_test.cc backend/manifolds_test.cc
                   backend/mapper_test.cc backend/robust_test.cc backend/selected_inverse_test.cc
                   backend/engine_test.cc backend/landmark_merge_test.cc)

@@ -14,6 +14,7 @@ add_library(fullslam_commands STATIC
   fullslam/plot_command.cc
   fullslam/run_command.cc
   fullslam/consistency_command.cc
+  fullslam/campaign_command.cc
   fullslam/corrupt_command.cc
   fullslam/run_outputs.cc
   fullslam/run_calibration.cc

@@ -14,6 +14,7 @@
 #include "backend/cost_functions.h"
 #include "backend/selected_inverse.h"
 #include "backend/solve.h"
+#include "fullslam/common/check.h"
 #include "fullslam/graph/factor_errors.h"
 
 namespace fullslam::internal {
@@ -26,7 +27,8 @@ struct SolveEngine::Slot {
   std::unique_ptr<ceres::LossFunction> loss;
   std::unique_ptr<ceres::LossFunction> scaled;  // `loss` times the cost scale.
   WeightLoss* gnc = nullptr;                    // GNC: the weight, inside `loss`.
-  double* switch_value = nullptr;               // Switchable constraints.
+  double* switch_value = nullptr;               // Switchable constraints …
+  std::size_t switch_block = 0;                 // … in blocks_[switch_block].
   bool gnc_out = false;                         // GNC: out of the problem at weight 0.
 };
 
@@ -87,6 +89,35 @@ SolveEngine::SolveEngine(Graph* graph, const Optimizer::Options& options, bool f
   problem_options.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
   problem_options.enable_fast_removal = fast_removal;
   problem_ = std::make_unique<ceres::Problem>(problem_options);
+  fast_removal_ = fast_removal;
+  blocks_.reserve(64);
+}
+
+// Room for `blocks` parameter blocks without moving one. A move would
+// leave Ceres with stale addresses: the blocks go to a bigger buffer (in
+// the same order) and the problem is built again with the residuals it had.
+void SolveEngine::Reserve(std::size_t blocks) {
+  if (blocks <= blocks_.capacity()) return;
+  std::vector<std::array<double, 7>> bigger;
+  bigger.reserve(std::max(blocks, 2 * blocks_.capacity()));
+  bigger.assign(blocks_.begin(), blocks_.end());
+  std::vector<std::size_t> present;
+  for (std::size_t k = 0; k < slots_.size(); ++k) {
+    if (slots_[k].residual != nullptr) present.push_back(k);
+    slots_[k].residual = nullptr;
+    slots_[k].switch_prior = nullptr;
+  }
+  ceres::Problem::Options problem_options;
+  problem_options.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  problem_options.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  problem_options.enable_fast_removal = fast_removal_;
+  problem_ = std::make_unique<ceres::Problem>(problem_options);
+  blocks_.swap(bigger);
+  for (Slot& slot : slots_) {
+    if (slot.switch_value != nullptr) slot.switch_value = blocks_[slot.switch_block].data();
+  }
+  std::fill(active_.begin(), active_.end(), 0);
+  for (std::size_t k : present) AddResidual(k);
 }
 
 std::size_t SolveEngine::IndexOf(Key id) const {
@@ -102,12 +133,22 @@ SolveEngine::~SolveEngine() {
 
 void SolveEngine::Sync() {
   const auto& variables = graph_->variables();
-  while (values_.size() < variables.size()) {
-    values_.push_back(variables[values_.size()].value);
+  const auto& factors = graph_->factors();
+  // Every block this pass may make (a switch per new loop closure at most)
+  // fits before any is made: no rebuild in the middle of adding residuals.
+  std::size_t switches = 0;
+  if (options_.outliers == OutlierMethod::kSwitchable) {
+    for (std::size_t k = slots_.size(); k < factors.size(); ++k)
+      switches += factors[k].IsLoopClosure();
+    for (std::size_t k = 0; k < slots_.size(); ++k) switches += slots_[k].switch_value == nullptr;
+  }
+  Reserve(blocks_.size() + (variables.size() - value_block_.size()) + switches);
+  while (value_block_.size() < variables.size()) {
+    value_block_.push_back(blocks_.size());
+    blocks_.push_back(variables[value_block_.size() - 1].value);
     active_.push_back(0);
     constant_.push_back(0);
   }
-  const auto& factors = graph_->factors();
   slots_.resize(factors.size());
   for (std::size_t k = 0; k < factors.size(); ++k) {
     const bool want = factors[k].enabled && !slots_[k].gnc_out;
@@ -118,7 +159,7 @@ void SolveEngine::Sync() {
 }
 
 void SolveEngine::AddParameter(std::size_t i) {
-  double* block = values_[i].data();
+  double* block = value(i).data();
   switch (graph_->variables()[i].type) {
     case VariableType::kPose2:
       problem_->AddParameterBlock(block, 3, &pose2_manifold_);
@@ -141,7 +182,7 @@ std::vector<double*> SolveEngine::Blocks(std::size_t k) {
   for (int slot = 0; slot < f.num_keys(); ++slot) {
     const std::size_t i = IndexOf(f.key(slot));
     if (active_[i]++ == 0) AddParameter(i);
-    blocks.push_back(values_[i].data());
+    blocks.push_back(value(i).data());
   }
   return blocks;
 }
@@ -174,8 +215,10 @@ void SolveEngine::AddResidual(std::size_t k) {
       break;
     case OutlierMethod::kSwitchable: {
       if (slot.switch_value == nullptr) {
-        switches_.push_back(1.0);
-        slot.switch_value = &switches_.back();
+        FULLSLAM_CHECK(blocks_.size() < blocks_.capacity());  // Sync reserved it.
+        slot.switch_block = blocks_.size();
+        blocks_.push_back({1.0});
+        slot.switch_value = blocks_.back().data();
       }
       double* s = slot.switch_value;
       blocks.push_back(s);
@@ -212,7 +255,7 @@ void SolveEngine::RemoveResidual(std::size_t k) {
   const Factor& f = graph_->factors()[k];
   for (int s = 0; s < f.num_keys(); ++s) {
     const std::size_t i = IndexOf(f.key(s));
-    if (--active_[i] == 0) problem_->RemoveParameterBlock(values_[i].data());
+    if (--active_[i] == 0) problem_->RemoveParameterBlock(value(i).data());
   }
 }
 
@@ -225,9 +268,9 @@ std::vector<Key> SolveEngine::UpdateGauge() {
     const char want = hold.count(variables[i].id) != 0 ? 1 : 0;
     if (active_[i] > 0 && want != constant_[i]) {
       if (want) {
-        problem_->SetParameterBlockConstant(values_[i].data());
+        problem_->SetParameterBlockConstant(value(i).data());
       } else {
-        problem_->SetParameterBlockVariable(values_[i].data());
+        problem_->SetParameterBlockVariable(value(i).data());
       }
     }
     constant_[i] = want;
@@ -237,14 +280,14 @@ std::vector<Key> SolveEngine::UpdateGauge() {
 
 void SolveEngine::CopyGraphToValues() {
   const auto& variables = graph_->variables();
-  for (std::size_t i = 0; i < variables.size(); ++i) values_[i] = variables[i].value;
+  for (std::size_t i = 0; i < variables.size(); ++i) value(i) = variables[i].value;
 }
 
 bool SolveEngine::ValuesFinite() const {
   const auto& variables = graph_->variables();
   for (std::size_t i = 0; i < variables.size(); ++i) {
     for (int d = 0; d < AmbientSize(variables[i].type); ++d) {
-      if (!std::isfinite(values_[i][static_cast<std::size_t>(d)])) return false;
+      if (!std::isfinite(value(i)[static_cast<std::size_t>(d)])) return false;
     }
   }
   return true;
@@ -256,7 +299,7 @@ double SolveEngine::Chi2AtValues(std::size_t k) const {
   std::vector<const double*> blocks;
   blocks.reserve(static_cast<std::size_t>(f.num_keys()));
   for (int slot = 0; slot < f.num_keys(); ++slot) {
-    blocks.push_back(values_[IndexOf(f.key(slot))].data());
+    blocks.push_back(value(IndexOf(f.key(slot))).data());
   }
   const auto cost = MakeCostFunction(f, *graph_);
   std::vector<double> r(static_cast<std::size_t>(cost->num_residuals()));
@@ -280,7 +323,7 @@ ceres::Solver::Options SolveEngine::SolverOptions(Optimizer::Summary* summary) {
   for (std::size_t i = 0; i < variables.size(); ++i) {
     if (active_[i] == 0) continue;
     const bool pose = IsPose(variables[i].type);
-    (pose ? pose_blocks : landmark_blocks).push_back(values_[i].data());
+    (pose ? pose_blocks : landmark_blocks).push_back(value(i).data());
     if (constant_[i]) continue;
     ++summary->num_variables;
     (pose ? poses : landmarks) += 1;
@@ -482,7 +525,7 @@ void SolveEngine::WriteBack(Optimizer::Summary* summary) {
     backup.reserve(variables.size());
     for (std::size_t i = 0; i < variables.size(); ++i) {
       backup.push_back(variables[i].value);
-      variables[i].value = values_[i];
+      variables[i].value = value(i);
     }
     summary->final_chi2 = TotalChi2(*graph_);
     if (!std::isfinite(summary->final_chi2)) {
@@ -555,7 +598,7 @@ double SolveEngine::DeletionChi2(std::size_t k, const MarginalTable& marginals) 
   const Factor& f = graph_->factors()[k];
   const auto cost = MakeCostFunction(f, *graph_);
   const int m = cost->num_residuals();
-  const double* x[2] = {values_[IndexOf(f.keys[0])].data(), values_[IndexOf(f.keys[1])].data()};
+  const double* x[2] = {value(IndexOf(f.keys[0])).data(), value(IndexOf(f.keys[1])).data()};
   const VariableType type = graph_->variable(f.keys[0]).type;
   const int ambient = AmbientSize(type), tangent = TangentSize(type);
   using RowMajor = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
@@ -616,7 +659,7 @@ Status SolveEngine::LookUpBlocks(const std::vector<Key>& ids,
       return Status::InvalidArgument("variable " + std::to_string(id) +
                                      " is in no enabled factor: its covariance is not defined");
     }
-    blocks->push_back(values_[i].data());
+    blocks->push_back(value(i).data());
     dims->push_back(TangentSize(v->type));
   }
   return Status::Ok();

@@ -120,13 +120,22 @@ class SolveEngine {
   std::function<bool(const Optimizer::IterationReport&)> user_callback_;
   Pose2Manifold pose2_manifold_;
   Pose3Manifold pose3_manifold_;
-  // Parameter blocks parallel to graph_->variables() (a deque: stable
-  // addresses as variables are added).
-  std::deque<std::array<double, 7>> values_;
-  std::vector<int> active_;      // Per variable: residual blocks in the problem on it.
-  std::vector<char> constant_;   // Per variable: held constant.
-  std::vector<Slot> slots_;      // Per factor.
-  std::deque<double> switches_;  // Switch values (stable addresses).
+  // Every parameter block (the variables' and the switches') in one
+  // buffer, in the order they were made. Ceres orders the blocks of an
+  // elimination group by address (a std::set<double*>): in one buffer that
+  // is this order, the same in every process, so a solve gives the same
+  // bits wherever it runs (with blocks scattered over the heap it depended
+  // on the process's allocation history). When the buffer is full, a
+  // bigger one is made and the problem rebuilt on it (Reserve).
+  std::vector<std::array<double, 7>> blocks_;
+  std::vector<std::size_t> value_block_;  // Per variable: its block.
+  std::array<double, 7>& value(std::size_t i) { return blocks_[value_block_[i]]; }
+  const std::array<double, 7>& value(std::size_t i) const { return blocks_[value_block_[i]]; }
+  void Reserve(std::size_t blocks);
+  bool fast_removal_ = false;
+  std::vector<int> active_;     // Per variable: residual blocks in the problem on it.
+  std::vector<char> constant_;  // Per variable: held constant.
+  std::vector<Slot> slots_;     // Per factor.
   // The problem is Ceres's with every residual block's cost multiplied by
   // cost_scale_ = 1 / InformationScale (solve.h), fixed when the first
   // block is added: Ceres's gradient tolerance, LM diagonal clamps and

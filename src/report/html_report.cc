@@ -42,22 +42,6 @@ std::string Slurp(const std::string& path) {
   return s.str();
 }
 
-std::string HtmlEscape(const std::string& text) {
-  std::string out;
-  for (char c : text) {
-    if (c == '<') {
-      out += "&lt;";
-    } else if (c == '>') {
-      out += "&gt;";
-    } else if (c == '&') {
-      out += "&amp;";
-    } else {
-      out += c;
-    }
-  }
-  return out;
-}
-
 // RFC 4648 base64, for the data: URIs of embedded images.
 std::string Base64(const std::string& bytes) {
   constexpr char kAlphabet[] = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
@@ -210,10 +194,10 @@ std::string ComparisonTable(const std::vector<ComparisonRow>& rows) {
   }
   std::ostringstream html;
   html << "<table id=\"comparison\">\n<tr><th>estimator</th>";
-  for (const auto& [heading, field] : shown) html << "<th>" << HtmlEscape(heading) << "</th>";
+  for (const auto& [heading, field] : shown) html << "<th>" << XmlEscape(heading) << "</th>";
   html << "</tr>\n";
   for (const auto& r : rows) {
-    html << "<tr><th>" << HtmlEscape(r.estimator) << "</th>";
+    html << "<tr><th>" << XmlEscape(r.estimator) << "</th>";
     for (const auto& [heading, field] : shown) {
       html << "<td class=\"num\">" << FormatFigure(r.*field) << "</td>";
     }
@@ -229,7 +213,7 @@ void KeyValueTable(const char* id,
                    std::ostream& html) {
   html << "<table id=\"" << id << "\"><tr><th>" << key_heading << "</th><th>value</th></tr>\n";
   for (const auto& [key, value] : rows) {
-    html << "<tr><td>" << HtmlEscape(key) << "</td><td>" << HtmlEscape(value) << "</td></tr>\n";
+    html << "<tr><td>" << XmlEscape(key) << "</td><td>" << XmlEscape(value) << "</td></tr>\n";
   }
   html << "</table>\n";
 }
@@ -253,20 +237,20 @@ std::string HtmlReport::ToHtml() const {
        << "figure img{max-width:100%;height:auto;image-rendering:pixelated;"
        << "border:1px solid #bbb}figcaption{color:#444;max-width:60em}"
        << "p.note{color:#444;max-width:60em}details{margin-top:2em}</style></head><body>\n"
-       << "<h1>fullslam report: " << HtmlEscape(title) << "</h1>\n";
+       << "<h1>fullslam report: " << XmlEscape(title) << "</h1>\n";
   if (!comparison.empty()) html << "<h2>Comparison</h2>\n" << ComparisonTable(comparison);
-  if (!note.empty()) html << "<p class=\"note\">" << HtmlEscape(note) << "</p>\n";
+  if (!note.empty()) html << "<p class=\"note\">" << XmlEscape(note) << "</p>\n";
   for (const auto& f : figures) {
     const std::size_t start = f.svg.find("<svg");
-    html << "<h2>" << HtmlEscape(f.heading) << "</h2>\n<figure>"
+    html << "<h2>" << XmlEscape(f.heading) << "</h2>\n<figure>"
          << (start == std::string::npos ? f.svg : f.svg.substr(start)) << "</figure>\n";
   }
   for (const auto& image : images) {
-    html << "<h2>" << HtmlEscape(image.heading) << "</h2>\n<figure><img alt=\""
-         << HtmlEscape(image.heading) << "\" src=\"data:image/png;base64," << Base64(image.png)
+    html << "<h2>" << XmlEscape(image.heading) << "</h2>\n<figure><img alt=\""
+         << XmlEscape(image.heading) << "\" src=\"data:image/png;base64," << Base64(image.png)
          << "\">";
     if (!image.caption.empty()) {
-      html << "<figcaption>" << HtmlEscape(image.caption) << "</figcaption>";
+      html << "<figcaption>" << XmlEscape(image.caption) << "</figcaption>";
     }
     html << "</figure>\n";
   }

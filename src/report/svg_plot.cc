@@ -12,9 +12,7 @@
 
 namespace fullslam {
 
-namespace {
-
-std::string Escape(const std::string& text) {
+std::string XmlEscape(const std::string& text) {
   std::string out;
   for (char c : text) {
     switch (c) {
@@ -36,6 +34,8 @@ std::string Escape(const std::string& text) {
   }
   return out;
 }
+
+namespace {
 
 // A "nice" tick step (1, 2 or 5 × 10^k) giving about `target` ticks.
 double TickStep(double span, int target) {
@@ -162,9 +162,9 @@ void SvgPlot::WriteAxes(const Frame& f, std::ostream& out) const {
   out << "</g>\n<rect x=\"" << left << "\" y=\"" << top << "\" width=\"" << w << "\" height=\"" << h
       << "\" fill=\"none\" stroke=\"#333333\"/>\n"
       << "<text x=\"" << left + w / 2 << "\" y=\"" << options_.height - 15
-      << "\" text-anchor=\"middle\">" << Escape(options_.x_label) << "</text>\n"
+      << "\" text-anchor=\"middle\">" << XmlEscape(options_.x_label) << "</text>\n"
       << "<text transform=\"translate(20," << top + h / 2
-      << ") rotate(-90)\" text-anchor=\"middle\">" << Escape(options_.y_label) << "</text>\n";
+      << ") rotate(-90)\" text-anchor=\"middle\">" << XmlEscape(options_.y_label) << "</text>\n";
 }
 
 void SvgPlot::WriteSeries(const Series& s, const Frame& f, std::ostream& out) {
@@ -257,7 +257,8 @@ void SvgPlot::WriteLegend(const Frame& f, std::ostream& out) const {
       out << "<rect x=\"" << lx << "\" y=\"" << ly - 4 << "\" width=\"18\" height=\"8\" fill=\""
           << s.color << "\"/>\n";
     }
-    out << "<text x=\"" << lx + 26 << "\" y=\"" << ly + 4 << "\">" << Escape(s.name) << "</text>\n";
+    out << "<text x=\"" << lx + 26 << "\" y=\"" << ly + 4 << "\">" << XmlEscape(s.name)
+        << "</text>\n";
     ly += 20;
   }
   out << "</g>\n";
@@ -275,7 +276,7 @@ std::string SvgPlot::ToSvg() const {
       << options_.height << "\" font-family=\"sans-serif\" font-size=\"13\">\n"
       << "<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n"
       << "<text x=\"" << options_.width / 2
-      << "\" y=\"28\" text-anchor=\"middle\" font-size=\"17\">" << Escape(options_.title)
+      << "\" y=\"28\" text-anchor=\"middle\" font-size=\"17\">" << XmlEscape(options_.title)
       << "</text>\n";
   WriteAxes(f, out);
   // Series, clipped to the plot area; the clip id is unique to this plot so
@@ -286,7 +287,7 @@ std::string SvgPlot::ToSvg() const {
       << "\" width=\"" << f.w << "\" height=\"" << f.h
       << "\"/></clipPath></defs>\n<g clip-path=\"url(#" << clip_id << ")\">\n";
   for (const auto& s : series_) {
-    out << "<g class=\"series\" data-name=\"" << Escape(s.name) << "\">\n";
+    out << "<g class=\"series\" data-name=\"" << XmlEscape(s.name) << "\">\n";
     WriteSeries(s, f, out);
     out << "</g>\n";
   }

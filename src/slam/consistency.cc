@@ -2,6 +2,7 @@
 
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <map>
 #include <utility>
 
@@ -28,22 +29,8 @@ nlohmann::json SummaryJson(const MonteCarloSummary& s, int dof) {
           {"overall_average", s.overall_average}};
 }
 
-// One estimator's figures on one run.
-struct RunScores {
-  std::vector<double> pose;       // NEES at the sample times.
-  std::vector<double> landmarks;  // NEES per landmark.
-  double joint = 0.0;             // eᵀ P⁻¹ e over all landmarks jointly …
-  int joint_dof = 0;              // … with 2L dof.
-  double ate = 0.0, map = 0.0, time_s = 0.0;
-};
-
-// What one run adds to the campaign.
-struct RunNees {
-  std::vector<double> ekf, graph, times;
-  std::vector<double> ekf_landmarks, graph_landmarks;  // Per landmark.
-  std::vector<RunScores> filters;                      // CampaignOptions::filters.
-  RunScores graph_scores;
-};
+using RunScores = ConsistencyRunScores;
+using RunNees = ConsistencyRun;
 
 std::map<double, Pose2> TruthPoses(const SensorLog& log) {
   std::map<double, Pose2> truth;
@@ -201,12 +188,28 @@ Status GraphScores(OnlineSlam* slam, const SensorLog& log, RunNees* out) {
   return Status::Ok();
 }
 
-Result<RunNees> RunOne(const CampaignOptions& options, int r) {
+// The log of run r: its own seed, the noise scaled.
+Result<SensorLog> SimulateRun(const CampaignOptions& options, int r) {
   Simulator::Options sim;
   sim.world = options.world;
   sim.steps = options.steps;
   sim.seed = options.seed + static_cast<std::uint64_t>(r);
-  auto log = Simulator(sim).Run();
+  sim.odom_sigma_xy *= options.noise_scale;
+  sim.odom_sigma_theta *= options.noise_scale;
+  sim.range_sigma *= options.noise_scale;
+  sim.bearing_sigma *= options.noise_scale;
+  return Simulator(sim).Run();
+}
+
+}  // namespace
+
+Result<ConsistencyRun> RunConsistencyRun(const CampaignOptions& options, int r) {
+  if (Status s = options.Validate(); !s.ok()) return s;
+  if (r < 0 || r >= options.runs) {
+    return Status::InvalidArgument("run " + std::to_string(r) + " is not in [0, " +
+                                   std::to_string(options.runs) + ")");
+  }
+  auto log = SimulateRun(options, r);
   if (!log.ok()) return log.status();
   OnlineSlam::Options slam_options;
   slam_options.frontend.association = options.association;
@@ -236,6 +239,8 @@ Result<RunNees> RunOne(const CampaignOptions& options, int r) {
   }
   return nees;
 }
+
+namespace {
 
 // One estimator's runs summed into its campaign scores.
 ConsistencyCampaign::EstimatorScores Summarize(const std::string& name,
@@ -291,10 +296,39 @@ Status CampaignOptions::Validate() const {
   if (!(probability > 0 && probability < 1)) {
     return Status::InvalidArgument("probability must be in (0, 1)");
   }
+  if (!(noise_scale > 0 && noise_scale <= 1e3)) {
+    return Status::InvalidArgument("noise_scale must be in (0, 1000]");
+  }
   return Status::Ok();
 }
 
 Result<ConsistencyCampaign> RunConsistencyCampaign(const CampaignOptions& options) {
+  if (Status s = options.Validate(); !s.ok()) return s;
+  std::vector<ConsistencyRunOutcome> outcomes;
+  for (int r = 0; r < options.runs; ++r) {
+    auto run = RunConsistencyRun(options, r);
+    // Cancellation ends the campaign; any other failure (a rank-deficient
+    // marginal, say) is one run's: recorded, and the campaign goes on.
+    if (!run.ok() && (run.status().code() == StatusCode::kCancelled ||
+                      (options.keep_going && !options.keep_going()))) {
+      return Status(run.status().code(),
+                    "run " + std::to_string(r) + ": " + run.status().message());
+    }
+    ConsistencyRunOutcome outcome;
+    outcome.run = r;
+    if (run.ok()) {
+      outcome.result = std::move(*run);
+    } else {
+      outcome.failure = run.status().message();
+    }
+    outcomes.push_back(std::move(outcome));
+    if (options.progress) options.progress(r + 1, options.runs);
+  }
+  return SummarizeConsistencyRuns(options, outcomes);
+}
+
+Result<ConsistencyCampaign> SummarizeConsistencyRuns(
+    const CampaignOptions& options, const std::vector<ConsistencyRunOutcome>& outcomes) {
   if (Status s = options.Validate(); !s.ok()) return s;
   ConsistencyCampaign c;
   c.options = options;
@@ -302,36 +336,32 @@ Result<ConsistencyCampaign> RunConsistencyCampaign(const CampaignOptions& option
   std::vector<std::vector<RunScores>> filter_runs(options.filters.size());
   std::vector<RunScores> graph_runs;
   double ekf_landmark_sum = 0, graph_landmark_sum = 0;
-  for (int r = 0; r < options.runs; ++r) {
-    auto run = RunOne(options, r);
-    if (!run.ok()) {
-      // Cancellation ends the campaign; any other failure (a rank-deficient
-      // marginal, say) is one run's: recorded, and the campaign goes on.
-      if (run.status().code() == StatusCode::kCancelled ||
-          (options.keep_going && !options.keep_going())) {
-        return Status(run.status().code(),
-                      "run " + std::to_string(r) + ": " + run.status().message());
-      }
+  for (const ConsistencyRunOutcome& outcome : outcomes) {
+    if (!outcome.result) {
       c.failed_runs.push_back(
-          {r, options.seed + static_cast<std::uint64_t>(r), run.status().message()});
-      if (options.progress) options.progress(r + 1, options.runs);
+          {outcome.run, options.seed + static_cast<std::uint64_t>(outcome.run), outcome.failure});
       continue;
     }
-    if (ekf_series.empty()) c.step_times_s = run->times;
-    for (std::size_t f = 0; f < options.filters.size(); ++f) {
-      filter_runs[f].push_back(std::move(run->filters[f]));
+    const ConsistencyRun& run = *outcome.result;
+    if (run.filters.size() != options.filters.size()) {
+      return Status::InvalidArgument("run " + std::to_string(outcome.run) + " scored " +
+                                     std::to_string(run.filters.size()) + " filters, expected " +
+                                     std::to_string(options.filters.size()));
     }
-    graph_runs.push_back(std::move(run->graph_scores));
-    ekf_series.push_back(std::move(run->ekf));
-    graph_series.push_back(std::move(run->graph));
+    if (ekf_series.empty()) c.step_times_s = run.times;
+    for (std::size_t f = 0; f < options.filters.size(); ++f)
+      filter_runs[f].push_back(run.filters[f]);
+    graph_runs.push_back(run.graph_scores);
+    ekf_series.push_back(run.ekf);
+    graph_series.push_back(run.graph);
     // Summed in the order they come, over all runs.
-    for (double nees : run->ekf_landmarks) ekf_landmark_sum += nees;
-    for (double nees : run->graph_landmarks) graph_landmark_sum += nees;
-    c.landmark_count += run->ekf_landmarks.size();
-    if (options.progress) options.progress(r + 1, options.runs);
+    for (double nees : run.ekf_landmarks) ekf_landmark_sum += nees;
+    for (double nees : run.graph_landmarks) graph_landmark_sum += nees;
+    c.landmark_count += run.ekf_landmarks.size();
   }
   c.succeeded_runs = static_cast<int>(ekf_series.size());
   if (c.succeeded_runs == 0) {
+    if (c.failed_runs.empty()) return Status::InvalidArgument("no run to summarize");
     const auto& first = c.failed_runs.front();
     return Status::SolverFailure("every run failed; run " + std::to_string(first.run) + " (seed " +
                                  std::to_string(first.seed) + "): " + first.reason);
@@ -358,7 +388,7 @@ Result<ConsistencyCampaign> RunConsistencyCampaign(const CampaignOptions& option
   return c;
 }
 
-std::string ConsistencyCampaign::ToJson() const {
+std::string ConsistencyCampaign::ToJson(bool times) const {
   nlohmann::json j;
   j["world"] = ToString(options.world);
   j["runs"] = options.runs;
@@ -371,6 +401,7 @@ std::string ConsistencyCampaign::ToJson() const {
   j["seed"] = options.seed;
   j["steps"] = options.steps;
   j["solve_every"] = options.solve_every;
+  if (options.noise_scale != 1.0) j["noise_scale"] = options.noise_scale;
   j["association"] = ToString(options.association);
   j["probability"] = options.probability;
   j["step_times_s"] = step_times_s;
@@ -394,8 +425,8 @@ std::string ConsistencyCampaign::ToJson() const {
                                  {"lower", e.joint_lower},
                                  {"upper", e.joint_upper}}},
                                {"ate_rmse", e.ate_rmse},
-                               {"map_rmse", e.map_rmse},
-                               {"time_s", e.time_s}});
+                               {"map_rmse", e.map_rmse}});
+    if (times) estimators_json.back()["time_s"] = e.time_s;
   }
   j["estimators"] = estimators_json;
   return j.dump(2);
@@ -423,6 +454,131 @@ void ConsistencyCampaign::WriteEstimatorsCsv(std::ostream& csv) const {
     csv << ',' << FormatDouble(estimators.front().pose.lower) << ','
         << FormatDouble(estimators.front().pose.upper) << '\n';
   }
+}
+
+}  // namespace fullslam
+
+namespace fullslam {
+namespace {
+
+// A double as JSON that reads back to the same bits: nlohmann writes the
+// shortest round-trip form; it would write a non-finite one as null.
+nlohmann::json ExactNumber(double v) {
+  if (std::isfinite(v)) return v;
+  if (std::isnan(v)) return "nan";
+  return v > 0 ? "inf" : "-inf";
+}
+
+nlohmann::json ExactNumbers(const std::vector<double>& values) {
+  nlohmann::json out = nlohmann::json::array();
+  for (double v : values) out.push_back(ExactNumber(v));
+  return out;
+}
+
+Result<double> ReadNumber(const nlohmann::json& v, const std::string& field) {
+  if (v.is_number()) return v.get<double>();
+  if (v.is_string()) {
+    const auto& s = v.get_ref<const std::string&>();
+    if (s == "nan") return std::numeric_limits<double>::quiet_NaN();
+    if (s == "inf") return std::numeric_limits<double>::infinity();
+    if (s == "-inf") return -std::numeric_limits<double>::infinity();
+  }
+  return Status::InvalidArgument("'" + field + "': expected a number, got " + v.dump());
+}
+
+Result<double> ReadNumberField(const nlohmann::json& j, const std::string& field) {
+  if (!j.is_object() || !j.contains(field)) {
+    return Status::InvalidArgument("missing field '" + field + "'");
+  }
+  return ReadNumber(j.at(field), field);
+}
+
+Status ReadNumbers(const nlohmann::json& j, const std::string& field, std::vector<double>* out) {
+  if (!j.is_object() || !j.contains(field) || !j.at(field).is_array()) {
+    return Status::InvalidArgument("missing array '" + field + "'");
+  }
+  out->clear();
+  for (const auto& v : j.at(field)) {
+    auto x = ReadNumber(v, field);
+    if (!x.ok()) return x.status();
+    out->push_back(*x);
+  }
+  return Status::Ok();
+}
+
+nlohmann::json ScoresJson(const ConsistencyRunScores& s) {
+  return {{"pose", ExactNumbers(s.pose)},
+          {"landmarks", ExactNumbers(s.landmarks)},
+          {"joint", ExactNumber(s.joint)},
+          {"joint_dof", s.joint_dof},
+          {"ate", ExactNumber(s.ate)},
+          {"map", ExactNumber(s.map)},
+          {"time_s", ExactNumber(s.time_s)}};
+}
+
+Result<ConsistencyRunScores> ReadScores(const nlohmann::json& j) {
+  ConsistencyRunScores s;
+  if (Status st = ReadNumbers(j, "pose", &s.pose); !st.ok()) return st;
+  if (Status st = ReadNumbers(j, "landmarks", &s.landmarks); !st.ok()) return st;
+  if (!j.contains("joint_dof") || !j.at("joint_dof").is_number_integer()) {
+    return Status::InvalidArgument("missing integer 'joint_dof'");
+  }
+  s.joint_dof = j.at("joint_dof").get<int>();
+  double* fields[] = {&s.joint, &s.ate, &s.map, &s.time_s};
+  const char* names[] = {"joint", "ate", "map", "time_s"};
+  for (int k = 0; k < 4; ++k) {
+    auto v = ReadNumberField(j, names[k]);
+    if (!v.ok()) return v.status();
+    *fields[k] = *v;
+  }
+  return s;
+}
+
+}  // namespace
+
+std::string ConsistencyRun::ToJson() const {
+  nlohmann::json j = {{"ekf", ExactNumbers(ekf)},
+                      {"graph", ExactNumbers(graph)},
+                      {"times", ExactNumbers(times)},
+                      {"ekf_landmarks", ExactNumbers(ekf_landmarks)},
+                      {"graph_landmarks", ExactNumbers(graph_landmarks)},
+                      {"graph_scores", ScoresJson(graph_scores)},
+                      {"filters", nlohmann::json::array()}};
+  for (const auto& f : filters) j["filters"].push_back(ScoresJson(f));
+  return j.dump();
+}
+
+Result<ConsistencyRun> ConsistencyRun::FromJson(const std::string& text) {
+  const nlohmann::json j = nlohmann::json::parse(text, nullptr, /*allow_exceptions=*/false);
+  if (j.is_discarded() || !j.is_object()) {
+    return Status::InvalidArgument("a consistency run: not a JSON object");
+  }
+  ConsistencyRun run;
+  const std::pair<const char*, std::vector<double>*> arrays[] = {
+      {"ekf", &run.ekf},
+      {"graph", &run.graph},
+      {"times", &run.times},
+      {"ekf_landmarks", &run.ekf_landmarks},
+      {"graph_landmarks", &run.graph_landmarks}};
+  for (const auto& [name, target] : arrays) {
+    if (Status s = ReadNumbers(j, name, target); !s.ok()) {
+      return Status::InvalidArgument("a consistency run: " + s.message());
+    }
+  }
+  if (!j.contains("graph_scores") || !j.contains("filters") || !j.at("filters").is_array()) {
+    return Status::InvalidArgument("a consistency run: missing 'graph_scores' or 'filters'");
+  }
+  auto graph = ReadScores(j.at("graph_scores"));
+  if (!graph.ok())
+    return Status::InvalidArgument("a consistency run: graph_scores: " + graph.status().message());
+  run.graph_scores = *graph;
+  for (const auto& f : j.at("filters")) {
+    auto scores = ReadScores(f);
+    if (!scores.ok())
+      return Status::InvalidArgument("a consistency run: filters: " + scores.status().message());
+    run.filters.push_back(*scores);
+  }
+  return run;
 }
 
 }  // namespace fullslam

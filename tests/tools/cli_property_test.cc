@@ -440,6 +440,9 @@ void CliPropertyTest::SetUpTestSuite() {
   WriteAll(in_ + "/garbage.bin", garbage);
   WriteAll(in_ + "/long_token.txt", "VERTEX_SE2 " + std::string(1 << 20, '7') + " 0 0\n");
   ASSERT_EQ(::mkfifo((in_ + "/fifo").c_str(), 0644), 0);
+  WriteAll(in_ + "/spec.json",
+           R"({"worlds": ["uniform"], "steps": 10, "estimators": ["ekf", "graph"], "runs": 2,
+               "seed": 3})");
 
   using V = std::vector<std::string>;
   // Every subcommand: a base invocation, its input and output variants,
@@ -485,6 +488,20 @@ void CliPropertyTest::SetUpTestSuite() {
   const V consistency{"consistency", "--runs", "1", "--steps", "10", "-o", "out/c"};
   AddOutputVariants(consistency, 6, "", true);
   AddNumericOptionVariants(consistency);
+
+  const V campaign{"campaign", "in/spec.json", "-o", "out/cp", "--jobs", "2"};
+  AddOutputVariants(campaign, 3, "", true);
+  AddNumericOptionVariants(campaign);
+  for (const char* spec :
+       {"in/garbage.bin", "in/empty.txt", "in/fifo", "in/folder", "in/nope.json", "in/sim.log"}) {
+    Add({"campaign", spec, "-o", "out/cp"}, Expect::kRefused, spec);
+  }
+  Add({"campaign", "in/spec.json", "-o", "out/cp", "--partition", "debug"},
+      Expect::kRefused,
+      "--slurm");
+  Add({"campaign", "in/spec.json"}, Expect::kRefused, "-o");
+  Add({"campaign", "merge", "in/folder"}, Expect::kRefused, "in/folder");
+  Add({"campaign", "shard", "in/folder", "0"}, Expect::kRefused, "in/folder");
 
   const V corrupt{"corrupt", "in/loop2d.g2o", "-o", "out/c.g2o", "--labels", "out/l.txt"};
   AddInputVariants({"corrupt"}, {"-o", "out/c.g2o"}, "loop2d.g2o", true);

@@ -10,6 +10,7 @@ void AddAllCommands(CLI::App* app, std::function<int()>* run) {
   AddEkfCommand(app, run);
   AddRunCommand(app, run);
   AddConsistencyCommand(app, run);
+  AddCampaignCommand(app, run);
   AddCorruptCommand(app, run);
   AddEvalCommand(app, run);
   AddPlotCommand(app, run);

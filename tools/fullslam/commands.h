@@ -20,7 +20,8 @@ void AddRunCommand(CLI::App* app, std::function<int()>* run);
 void AddConsistencyCommand(CLI::App* app, std::function<int()>* run);
 void AddCorruptCommand(CLI::App* app, std::function<int()>* run);
 void AddExtractCommand(CLI::App* app, std::function<int()>* run);
-// All ten, in the order --help lists them.
+void AddCampaignCommand(CLI::App* app, std::function<int()>* run);
+// All eleven, in the order --help lists them.
 void AddAllCommands(CLI::App* app, std::function<int()>* run);
 
 }  // namespace fullslam::tools

@@ -1,11 +1,12 @@
 // fullslam consistency --world W --runs M --seed S -o OUTDIR: Monte Carlo
 // NEES of the EKF and of the graph (its marginal covariances) on simulated
 // runs, run r with seed S + r (slam/consistency.h); writes consistency.json
-// and nees.csv; with --estimators ekf,ukf,eif,seif,fastslam2,graph every
-// listed online estimator is scored beside the graph on the same runs
-// (estimators.csv: the average pose NEES over time per estimator, and a table
-// line per estimator). A run that fails is recorded and left out; the command
-// fails (exit 1, nothing written) only when no run succeeded.
+// nees.csv and campaign.json (the runs merged as `fullslam campaign` merges
+// its shards: the same bytes for the same seeds); with --estimators
+// ekf,ukf,eif,seif,fastslam2,graph every listed online estimator is scored beside the graph on the
+// same runs (estimators.csv: the average pose NEES over time per estimator, and a table line per
+// estimator). A run that fails is recorded and left out; the command fails (exit 1, nothing
+// written) only when no run succeeded.
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -16,6 +17,7 @@
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
 
+#include "fullslam/campaign/campaign.h"
 #include "fullslam/cli.h"
 #include "fullslam/commands.h"
 #include "fullslam/interrupt.h"
@@ -34,6 +36,7 @@ struct ConsistencyArgs {
   std::string association = "known";
   std::string output_dir;
   std::string estimators;  // Comma-separated; empty: the EKF and the graph only.
+  double noise = 1.0;
   int particles = 100;
   int seif_active = 12;
   bool seif_exact = false;
@@ -61,32 +64,55 @@ Result<std::vector<EstimatorKind>> ParseEstimators(const std::string& list) {
   return kinds;
 }
 
+// The campaign spec of these flags: one cell, a shard per run.
+Result<CampaignSpec> SpecOf(const ConsistencyArgs& args) {
+  CampaignSpec spec;
+  auto world = WorldTypeFromString(args.world);
+  if (!world.ok()) return world.status();
+  spec.worlds = {*world};
+  auto method = AssociationMethodFromString(args.association);
+  if (!method.ok()) return method.status();
+  spec.association = *method;
+  auto filters = ParseEstimators(args.estimators);
+  if (!filters.ok()) return filters.status();
+  if (!args.estimators.empty()) {
+    for (EstimatorKind kind : *filters) spec.estimators.push_back(ToString(kind));
+    if (args.estimators.find("graph") != std::string::npos) spec.estimators.push_back("graph");
+  }
+  spec.steps = {args.steps};
+  spec.noise = {args.noise};
+  spec.runs = args.runs;
+  spec.seed = args.seed;
+  spec.solve_every = args.solve_every;
+  spec.particles = args.particles;
+  spec.seif_active = args.seif_active;
+  spec.seif_exact = args.seif_exact;
+  auto options = CellOptions(spec, CampaignCells(spec).front());
+  if (!options.ok()) return options.status();
+  return spec;
+}
+
+// Every run in this process, in order, merged as a campaign's shards are.
+Result<CampaignMerge> RunShards(const CampaignSpec& spec, const Console& console) {
+  std::vector<std::optional<ShardRecord>> records;
+  const std::vector<Shard> shards = CampaignShards(spec);
+  for (const Shard& shard : shards) {
+    auto record = RunShard(spec, shard, [] { return !Interrupted(); });
+    if (!record.ok())
+      return Status(record.status().code(),
+                    "run " + std::to_string(shard.run) + ": " + record.status().message());
+    records.emplace_back(std::move(*record));
+    console.Progress("fullslam consistency: run %d/%zu done", shard.run + 1, shards.size());
+  }
+  return MergeCampaign(spec, records);
+}
+
 int RunConsistency(const ConsistencyArgs& args) {
   const auto start = std::chrono::steady_clock::now();
   const Console console("consistency", args.quiet);
   EnableGracefulStop();
-  CampaignOptions options;
-  auto world = WorldTypeFromString(args.world);
-  if (!world.ok()) return console.UsageError(world.status());
-  options.world = *world;
-  auto method = AssociationMethodFromString(args.association);
-  if (!method.ok()) return console.UsageError(method.status());
-  options.association = *method;
-  options.runs = args.runs;
-  options.seed = args.seed;
-  options.steps = args.steps;
-  options.solve_every = args.solve_every;
-  auto filters = ParseEstimators(args.estimators);
-  if (!filters.ok()) return console.UsageError(filters.status());
-  options.filters = *filters;
-  options.filter_options.fastslam2.particles = args.particles;
-  options.filter_options.seif.max_active_landmarks = args.seif_active;
-  options.filter_options.seif.exact_recovery = args.seif_exact;
-  options.keep_going = [] { return !Interrupted(); };
-  options.progress = [&console](int done, int runs) {
-    console.Progress("fullslam consistency: run %d/%d done", done, runs);
-  };
-  if (Status s = options.Validate(); !s.ok()) return console.UsageError(s);
+  auto spec = SpecOf(args);
+  if (!spec.ok()) return console.UsageError(spec.status());
   OutputFolder out;
   if (Status s = out.Create(args.output_dir); !s.ok()) return console.Error(s);
   auto json_file = out.Open("consistency.json");
@@ -95,13 +121,23 @@ int RunConsistency(const ConsistencyArgs& args) {
   if (!csv_file.ok()) return console.Error(csv_file.status());
   auto estimators_file = out.Open("estimators.csv");
   if (!estimators_file.ok()) return console.Error(estimators_file.status());
+  auto campaign_file = out.Open("campaign.json");
+  if (!campaign_file.ok()) return console.Error(campaign_file.status());
 
-  auto campaign = RunConsistencyCampaign(options);
-  if (!campaign.ok()) {
+  auto merge = RunShards(*spec, console);
+  if (!merge.ok()) {
     if (Interrupted()) return console.Error("interrupted; no output written");
-    return console.Error(campaign.status());
+    return console.Error(merge.status());
   }
-  const ConsistencyCampaign& c = *campaign;
+  if (!merge->cells.front()) {
+    // Every run failed: the merge names the first failure.
+    const ShardRecord& first = merge->records.front();
+    return console.Error(Status::SolverFailure("every run failed; run 0 (seed " +
+                                               std::to_string(first.shard.seed) +
+                                               "): " + first.outcome.failure));
+  }
+  *campaign_file.value() << merge->json;
+  const ConsistencyCampaign& c = *merge->cells.front();
   nlohmann::json j = nlohmann::json::parse(c.ToJson());
   j["time_s"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   WriteJson(j, *json_file.value());
@@ -180,6 +216,10 @@ void AddConsistencyCommand(CLI::App* app, std::function<int()>* run) {
       ->capture_default_str();
   cmd->add_option("--solve-every", args->solve_every, "Graph solve (and NEES sample) every K steps")
       ->check(Integer(1, 1e9))
+      ->capture_default_str();
+  cmd->add_option("--noise", args->noise, "Every simulated noise sigma times this")
+      ->check(Above(0.0))
+      ->check(InRange(0.0, 1000.0))
       ->capture_default_str();
   cmd->add_option("--association", args->association, "Data association")
       ->check(OneOf({"known", "nn", "jcbb"}))

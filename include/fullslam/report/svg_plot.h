@@ -24,6 +24,10 @@
 
 namespace fullslam {
 
+// `text` with & < > " as XML entities: for text and attribute values of
+// SVG and HTML.
+std::string XmlEscape(const std::string& text);
+
 class SvgPlot {
  public:
   struct Options {

@@ -16,6 +16,12 @@
 // draws), and the joint test: per run eᵀ P⁻¹ e over all its landmarks with
 // their full joint covariance, χ²(2L), summed over the runs against the
 // χ²(Σ 2L) bounds (reported per degree of freedom).
+// A campaign is the sum of independent runs: RunConsistencyRun computes one
+// (everything the statistics are sums of, storable exactly as JSON) and
+// SummarizeConsistencyRuns sums them in run order. RunConsistencyCampaign is
+// the two in one process; campaign/ runs the runs as shards of a campaign
+// elsewhere (other processes, a Slurm cluster) and sums the same records,
+// so every executor gives the same figures to the last bit.
 // Thread-safety: stateless; campaigns may run concurrently. The callbacks
 // (keep_going, progress) are called on the thread that runs the campaign.
 #ifndef FULLSLAM_SLAM_CONSISTENCY_H_
@@ -23,6 +29,7 @@
 
 #include <cstdint>
 #include <functional>
+#include <optional>
 #include <ostream>
 #include <string>
 #include <vector>
@@ -41,6 +48,9 @@ struct CampaignOptions {
   std::uint64_t seed = 1;
   int steps = 300;       // Per run.
   int solve_every = 10;  // Graph solve (and NEES sample) every K steps.
+  // Every simulated noise sigma (odometry, range, bearing) times this; the
+  // log carries the scaled noise, so the estimators are told the truth.
+  double noise_scale = 1.0;
   AssociationMethod association = AssociationMethod::kKnown;
   double probability = 0.95;  // Of the two-sided chi-square bounds.
   // Online estimators scored beside the graph (may include kEkf again).
@@ -94,13 +104,56 @@ struct ConsistencyCampaign {
   //  "overall_average"}, "landmark_nees": {"count", "ekf", "graph",
   //  "lower", "upper"}, "estimators": [{"name", "pose_nees": {…},
   //  "landmark_nees", "run_average": {"mean", "lower", "upper"}, "joint":
-  //  {"nees_per_dof", "lower", "upper"}, "ate_rmse", "map_rmse", "time_s"}]}.
-  std::string ToJson() const;
+  //  {"nees_per_dof", "lower", "upper"}, "ate_rmse", "map_rmse", "time_s"}]}
+  // ("noise_scale" too where it is not 1). Without `times`, no "time_s":
+  // the figures that are the same on every machine and every rerun.
+  std::string ToJson(bool times = true) const;
   // "time_s,ekf_nees,graph_nees,lower,upper" per sample step.
   void WriteCsv(std::ostream& out) const;
   // "time_s,<name>..." per sample step: each estimator's average pose NEES.
   void WriteEstimatorsCsv(std::ostream& out) const;
 };
+
+// One estimator's figures on one run.
+struct ConsistencyRunScores {
+  std::vector<double> pose;       // NEES at the sample times.
+  std::vector<double> landmarks;  // NEES per landmark.
+  double joint = 0.0;             // eᵀ P⁻¹ e over all landmarks jointly …
+  int joint_dof = 0;              // … with 2L dof.
+  double ate = 0.0, map = 0.0;    // Position RMSE and landmark RMSE [m].
+  double time_s = 0.0;            // Wall time of the estimator's run.
+};
+
+// What one run adds to the campaign.
+struct ConsistencyRun {
+  std::vector<double> ekf, graph, times;               // Pose NEES at the solves; their times.
+  std::vector<double> ekf_landmarks, graph_landmarks;  // Per landmark.
+  std::vector<ConsistencyRunScores> filters;           // CampaignOptions::filters.
+  ConsistencyRunScores graph_scores;                   // With filters only.
+
+  // Exact: every double written so that it reads back to the same bits
+  // (non-finite ones as the strings "nan", "inf", "-inf").
+  std::string ToJson() const;
+  // Errors name the missing or ill-typed field.
+  static Result<ConsistencyRun> FromJson(const std::string& text);
+};
+
+// Run `run` of the campaign (seed options.seed + run). An error is that
+// run's failure (a rank-deficient marginal, say), or kCancelled.
+Result<ConsistencyRun> RunConsistencyRun(const CampaignOptions& options, int run);
+
+// A run's outcome: its figures, or why it failed.
+struct ConsistencyRunOutcome {
+  int run = 0;
+  std::optional<ConsistencyRun> result;
+  std::string failure;  // When !result.
+};
+// The campaign's statistics from its runs' outcomes, taken in the order
+// given (the campaign's: run 0 first). options.runs is the campaign's size;
+// runs not among the outcomes are neither succeeded nor failed. An error
+// when no outcome succeeded (naming the first failure).
+Result<ConsistencyCampaign> SummarizeConsistencyRuns(
+    const CampaignOptions& options, const std::vector<ConsistencyRunOutcome>& outcomes);
 
 // A run that fails is recorded in failed_runs and the campaign goes on; it
 // is an error only when every run failed (naming the first: "every run

@@ -1,0 +1,162 @@
+// fullslam/campaign/campaign.h
+//
+// A campaign: a Monte Carlo consistency study too big for one process —
+// worlds × steps × noise scalings × runs, every run scoring the same
+// estimators (slam/consistency.h). A JSON spec names the axes; the campaign
+// expands into shards, one simulated run each, with an id and a seed that
+// depend on the spec alone; each shard's record is stored in the campaign
+// folder, checksummed, by whichever process ran it (campaign/executors.h:
+// local processes or a Slurm array job); the merge sums the records cell by
+// cell in shard order, so campaign.json is the same bytes whatever ran the
+// shards and in whatever order, and the same as `fullslam consistency` for
+// the same seeds.
+//
+// The folder:
+//   DIR/spec.json               the normalized spec (every key, defaults filled)
+//   DIR/shards/<id>.json        a finished shard: its record and checksum
+//   DIR/shards/<id>.failed.json the attempts that failed (error, host)
+//   DIR/campaign.json …         what MergeCampaign's outputs write
+// A shard counts as done only when its record reads back with a valid
+// checksum; a resubmission runs the others.
+//
+// Thread-safety: the functions are stateless. Two processes may run
+// different shards of one folder at once (each writes only its own files,
+// atomically); running the same shard twice at once is not supported (the
+// executors never do).
+#ifndef FULLSLAM_CAMPAIGN_CAMPAIGN_H_
+#define FULLSLAM_CAMPAIGN_CAMPAIGN_H_
+
+#include <cstdint>
+#include <functional>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "fullslam/common/status.h"
+#include "fullslam/slam/consistency.h"
+
+namespace fullslam {
+
+struct CampaignSpec {
+  std::vector<WorldType> worlds;
+  std::vector<int> steps;               // Per run; "steps": an integer or a list.
+  std::vector<double> noise{1.0};       // Noise scalings (CampaignOptions::noise_scale).
+  std::vector<std::string> estimators;  // As given: online estimators and "graph".
+  int runs = 0;                         // Per cell; run r has seed `seed + r`.
+  std::uint64_t seed = 0;
+  int solve_every = 10;
+  AssociationMethod association = AssociationMethod::kKnown;
+  double probability = 0.95;
+  int particles = 100;   // FastSLAM 2.0.
+  int seif_active = 12;  // SEIF active landmarks (0: no sparsification).
+  bool seif_exact = false;
+
+  // Required keys: "worlds", "steps", "estimators", "runs", "seed";
+  // optional: "noise", "solve_every", "association", "probability",
+  // "particles", "seif_active", "seif_exact". An unknown key, a wrong type
+  // or a value out of range is an error naming `source`, the key and what
+  // was expected (a JSON syntax error: its line and column).
+  static Result<CampaignSpec> Parse(const std::string& text, const std::string& source);
+  // Every key, defaults filled, in a fixed order: equal specs, equal text.
+  std::string ToJson() const;
+};
+
+// One point of the grid: every run of it is one shard.
+struct CampaignCell {
+  std::string name;  // "uniform-s200-n1": world, steps, noise scaling.
+  WorldType world = WorldType::kUniform;
+  int steps = 0;
+  double noise = 1.0;
+};
+
+struct Shard {
+  std::string id;  // "<cell>-r0007".
+  int index = 0;   // cell · runs + run: the Slurm array index.
+  int cell = 0;
+  int run = 0;
+  std::uint64_t seed = 0;
+};
+
+// Worlds, then steps, then noise: the cells in campaign order.
+std::vector<CampaignCell> CampaignCells(const CampaignSpec& spec);
+// Cell by cell, run by run: shard k has index k.
+std::vector<Shard> CampaignShards(const CampaignSpec& spec);
+// What `fullslam consistency` would be given for the cell.
+Result<CampaignOptions> CellOptions(const CampaignSpec& spec, const CampaignCell& cell);
+
+// One shard's result as stored: the run's figures or why the run failed
+// (a failed run is a result: the same seed fails the same way again).
+struct ShardRecord {
+  Shard shard;
+  ConsistencyRunOutcome outcome;
+  double time_s = 0.0;  // Wall time; not part of the merge's figures.
+  std::string host;
+};
+
+// Runs the shard in this process (no files).
+Result<ShardRecord> RunShard(const CampaignSpec& spec,
+                             const Shard& shard,
+                             const std::function<bool()>& keep_going = {});
+
+class CampaignFolder {
+ public:
+  // Creates DIR with spec.json, or opens DIR when it holds the same spec
+  // (a resubmission); a folder holding another spec is an error.
+  static Result<CampaignFolder> Create(const std::string& dir, const CampaignSpec& spec);
+  // Opens DIR from its spec.json.
+  static Result<CampaignFolder> Open(const std::string& dir);
+
+  const std::string& dir() const { return dir_; }
+  const CampaignSpec& spec() const { return spec_; }
+  const std::vector<Shard>& shards() const { return shards_; }
+  // The shard with this id or index ("12" or "uniform-s200-n1-r0012").
+  Result<Shard> FindShard(const std::string& id_or_index) const;
+
+  // Its stored record; an error when absent, unreadable or its checksum
+  // does not hold.
+  Result<ShardRecord> ReadRecord(const Shard& shard) const;
+  bool Done(const Shard& shard) const { return ReadRecord(shard).ok(); }
+  std::vector<Shard> Pending() const;  // Not Done, in index order.
+  // Runs the shard unless it is done and stores its record atomically (and
+  // removes its failure file); an error is appended to <id>.failed.json and
+  // returned.
+  Status RunAndStore(const Shard& shard, const std::function<bool()>& keep_going = {}) const;
+  // Appends one failed attempt (what an executor saw: a crash, a signal).
+  Status RecordFailure(const Shard& shard, const std::string& error) const;
+  // The failed attempts' errors, oldest first (none: empty).
+  std::vector<std::string> Failures(const Shard& shard) const;
+
+ private:
+  std::string dir_;
+  CampaignSpec spec_;
+  std::vector<Shard> shards_;
+};
+
+// The merge of a campaign's records.
+struct CampaignMerge {
+  std::string json;  // campaign.json: the same bytes for the same records.
+  struct Missing {
+    Shard shard;
+    std::vector<std::string> failures;  // Its failed attempts, if any ran.
+  };
+  std::vector<Missing> missing;
+  std::vector<ShardRecord> records;                       // The shards done, in index order.
+  std::vector<std::optional<ConsistencyCampaign>> cells;  // Per cell; none when no run is done.
+};
+// `records[k]`: shard k's record, or none when it is missing.
+Result<CampaignMerge> MergeCampaign(const CampaignSpec& spec,
+                                    const std::vector<std::optional<ShardRecord>>& records,
+                                    const std::vector<std::vector<std::string>>& failures = {});
+// Reads every record of the folder and merges them.
+Result<CampaignMerge> MergeCampaign(const CampaignFolder& folder);
+// Writes campaign.json, cells.csv (a line per cell and estimator), nees.csv
+// (average pose NEES per cell, estimator and sample time, with the bounds),
+// shards.csv (per shard: status, seed, time, host) and report.html (NEES
+// bands per estimator, ATE distributions, times) into `dir`, each atomically.
+Status WriteCampaignOutputs(const CampaignSpec& spec,
+                            const CampaignMerge& merge,
+                            const std::string& dir);
+
+}  // namespace fullslam
+
+#endif  // FULLSLAM_CAMPAIGN_CAMPAIGN_H_
