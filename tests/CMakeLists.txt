@@ -55,6 +55,10 @@ target_link_libraries(campaign_test PRIVATE nlohmann_json::nlohmann_json)
 if(TARGET fullslam_cli)
   target_compile_definitions(campaign_test PRIVATE FULLSLAM_CLI="$<TARGET_FILE:fullslam_cli>")
   add_dependencies(campaign_test fullslam_cli)
+  # Through a real Slurm cluster (skipped without one: tools/start_slurm.sh).
+  add_test(NAME campaign_slurm
+           COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/campaign/slurm_campaign_test.sh $<TARGET_FILE:fullslam_cli>)
+  set_tests_properties(campaign_slurm PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 600 COST 800)
 endif()
 fullslam_add_test(backend_test backend/optimizer_test.cc backend/manifolds_test.cc
                   backend/mapper_test.cc backend/robust_test.cc backend/selected_inverse_test.cc

@@ -29,6 +29,11 @@ std::string HostName() {
 }
 
 Result<std::string> ReadText(const std::string& path) {
+  struct stat st {};
+  if (::stat(path.c_str(), &st) != 0) {
+    return Status::IoError("cannot read '" + path + "': " + std::strerror(errno));
+  }
+  if (!S_ISREG(st.st_mode)) return Status::IoError("'" + path + "' is not a regular file");
   std::ifstream in(path, std::ios::binary);
   if (!in) return Status::IoError("cannot read '" + path + "': " + std::strerror(errno));
   std::ostringstream text;

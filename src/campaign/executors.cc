@@ -213,24 +213,51 @@ std::string Directives(const std::string& name, const SlurmOptions& options) {
 
 }  // namespace
 
+int SlurmTasks(const std::vector<Shard>& shards, const SlurmOptions& options) {
+  const auto k = static_cast<std::size_t>(std::max(options.shards_per_task, 1));
+  return static_cast<int>((shards.size() + k - 1) / k);
+}
+
 std::string SlurmShardScript(const CampaignFolder& folder,
                              const std::vector<Shard>& shards,
                              const SlurmOptions& options) {
   const std::string dir = folder.dir();
+  const int k = std::max(options.shards_per_task, 1);
   std::ostringstream s;
   s << "#!/bin/bash\n"
-    << "# A fullslam campaign: one array task per pending shard (the array index is the\n"
-    << "# shard's index in " << dir << "/spec.json). Written by `fullslam campaign --slurm`.\n"
-    << Directives("fullslam-shards", options) << "#SBATCH --array=" << SlurmArrayList(shards)
-    << "\n#SBATCH --ntasks=1\n#SBATCH --cpus-per-task=1\n"
+    << "# A fullslam campaign: the pending shards as a Slurm array job. Written by\n"
+    << "# `fullslam campaign --slurm`; the shards are those of " << dir << "/spec.json.\n"
+    << Directives("fullslam-shards", options);
+  if (k == 1) {
+    s << "# One task per shard: the array index is the shard's index.\n"
+      << "#SBATCH --array=" << SlurmArrayList(shards) << "\n";
+  } else {
+    s << "# " << k << " shards per task: task t runs lines t*" << k << "+1 to (t+1)*" << k
+      << " of slurm/pending.txt.\n"
+      << "#SBATCH --array=0-" << SlurmTasks(shards, options) - 1 << "\n";
+  }
+  s << "#SBATCH --ntasks=1\n#SBATCH --cpus-per-task=1\n"
     << "#SBATCH --chdir=" << dir << "\n"
-    << "#SBATCH --output=" << dir << "/slurm/shard-%a.out\n"
-    << "# The shard is retried here, " << options.retries
+    << "#SBATCH --output=" << dir << "/slurm/task-%a.out\n";
+  if (k == 1) {
+    s << "shards=$SLURM_ARRAY_TASK_ID\n";
+  } else {
+    s << "first=$((SLURM_ARRAY_TASK_ID * " << k << " + 1))\n"
+      << "shards=$(sed -n \"${first},$((first + " << k - 1 << "))p\" "
+      << Quote(dir + "/slurm/pending.txt") << ")\n";
+  }
+  s << "# Each shard is retried here, " << options.retries
     << " more time(s) after a failure, as the local executor does.\n"
-    << "for attempt in $(seq 0 " << options.retries << "); do\n"
-    << "  " << Quote(options.program) << " campaign shard " << Quote(dir)
-    << " \"$SLURM_ARRAY_TASK_ID\" --quiet && exit 0\n"
-    << "done\nexit 1\n";
+    << "status=0\n"
+    << "for shard in $shards; do\n"
+    << "  done_=0\n"
+    << "  for attempt in $(seq 0 " << options.retries << "); do\n"
+    << "    if " << Quote(options.program) << " campaign shard " << Quote(dir)
+    << " \"$shard\" --quiet; then done_=1; break; fi\n"
+    << "  done\n"
+    << "  [[ $done_ == 1 ]] || status=1\n"
+    << "done\n"
+    << "exit $status\n";
   return s.str();
 }
 
@@ -293,6 +320,7 @@ Result<SlurmSubmission> SubmitToSlurm(const CampaignFolder& folder,
                                    "' is done; nothing to submit (run `fullslam campaign merge`)");
   }
   if (options.retries < 0) return Status::InvalidArgument("--retries must be >= 0");
+  if (options.shards_per_task < 1) return Status::InvalidArgument("--shards-per-task must be >= 1");
   auto dir = AbsolutePath(folder.dir());
   if (!dir.ok()) return dir.status();
   auto absolute = CampaignFolder::Open(*dir);
@@ -300,11 +328,15 @@ Result<SlurmSubmission> SubmitToSlurm(const CampaignFolder& folder,
   if (Status s = MakeFolder(*dir + "/slurm"); !s.ok()) return s;
   const std::string shard_script = *dir + "/slurm/shards.sh";
   const std::string merge_script = *dir + "/slurm/merge.sh";
+  std::ostringstream list;
+  for (const Shard& shard : pending) list << shard.index << "\n";
+  if (Status s = WriteScript(*dir + "/slurm/pending.txt", list.str()); !s.ok()) return s;
   if (Status s = WriteScript(shard_script, SlurmShardScript(*absolute, pending, options)); !s.ok())
     return s;
   if (Status s = WriteScript(merge_script, SlurmMergeScript(*absolute, options)); !s.ok()) return s;
   SlurmSubmission submission;
-  submission.tasks = static_cast<int>(pending.size());
+  submission.tasks = SlurmTasks(pending, options);
+  submission.shards = static_cast<int>(pending.size());
   auto array = Sbatch(options, {}, shard_script, nullptr);
   if (!array.ok()) return array.status();
   submission.array_job = *array;

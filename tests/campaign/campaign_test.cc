@@ -276,6 +276,12 @@ TEST(SlurmScripts, TheArrayListsThePendingIndicesAndTheScriptsUseAbsolutePaths) 
   EXPECT_THAT(script, HasSubstr("$(seq 0 2)"));
   EXPECT_THAT(script, HasSubstr("'/opt/fullslam/bin/fullslam' campaign shard"));
   EXPECT_THAT(SlurmMergeScript(*folder, options), HasSubstr("campaign merge"));
+  options.shards_per_task = 3;
+  EXPECT_EQ(SlurmTasks(some, options), 2);
+  const std::string packed = SlurmShardScript(*folder, some, options);
+  EXPECT_THAT(packed, HasSubstr("#SBATCH --array=0-1\n"));
+  EXPECT_THAT(packed, HasSubstr("pending.txt"));
+  options.shards_per_task = 1;
   // Nothing pending: nothing to submit.
   EXPECT_FALSE(SubmitToSlurm(*folder, {}, options).ok());
   // No sbatch: a clear error, not a hang.

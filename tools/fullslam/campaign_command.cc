@@ -39,6 +39,7 @@ struct CampaignArgs {
   int jobs = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   int retries = 1;
   bool slurm = false;
+  int shards_per_task = 1;
   std::string partition, time, mem;
   bool wait = false;
   bool quiet = false;
@@ -124,15 +125,18 @@ int Submit(const CampaignFolder& folder, const CampaignArgs& args, const Console
   options.time = args.time;
   options.mem = args.mem;
   options.retries = args.retries;
+  options.shards_per_task = args.shards_per_task;
   options.wait = args.wait;
   const std::vector<Shard> pending = folder.Pending();
   if (pending.empty()) return MergeAndReport(folder, console);
   auto submission = SubmitToSlurm(folder, pending, options);
   if (!submission.ok()) return console.Error(submission.status());
-  console.Result("submitted %d shards as Slurm array job %s; the merge is job %s (after it)",
-                 submission->tasks,
-                 submission->array_job.c_str(),
-                 submission->merge_job.c_str());
+  console.Result(
+      "submitted %d shards in %d tasks as Slurm array job %s; the merge is job %s (after it)",
+      submission->shards,
+      submission->tasks,
+      submission->array_job.c_str(),
+      submission->merge_job.c_str());
   if (!args.wait) return kExitOk;
   // The merge job has ended: report what it wrote.
   return MergeAndReport(folder, console);
@@ -210,6 +214,10 @@ void AddCampaignCommand(CLI::App* app, std::function<int()>* run) {
   cmd->add_option("--partition", args->partition, "Slurm partition (--slurm)");
   cmd->add_option("--time", args->time, "Slurm time limit per task, e.g. 00:10:00 (--slurm)");
   cmd->add_option("--mem", args->mem, "Slurm memory per task, e.g. 1G (--slurm)");
+  cmd->add_option(
+         "--shards-per-task", args->shards_per_task, "Shards per Slurm array task (--slurm)")
+      ->check(Integer(1, 1000000))
+      ->capture_default_str();
   cmd->add_flag("--wait", args->wait, "Wait for the Slurm merge job to end (--slurm)");
   AddQuietFlag(cmd, &args->quiet);
   AddSubcommands(cmd, run, args);

@@ -8,7 +8,11 @@
 //    process that fails (an error, a crash, a signal) is started again up
 //    to `retries` more times; its output goes to DIR/logs/<id>.out.
 //  - SubmitToSlurm: writes DIR/slurm/shards.sh, an array job with one task
-//    per pending shard (the array indices are the shard indices), and
+//    per pending shard (the array indices are the shard indices) or, with
+//    shards_per_task K > 1, one task per K of them (DIR/slurm/pending.txt
+//    lists them: fewer, longer tasks for short shards, whose start-up on a
+//    cluster would otherwise cost more than their run, and arrays within
+//    Slurm's MaxArraySize), and
 //    DIR/slurm/merge.sh, then submits both with Slurm's own sbatch — the
 //    merge as a job that depends on the array (afterany), so it runs once
 //    every task has ended, however it ended. Slurm does placement,
@@ -52,11 +56,14 @@ struct SlurmOptions {
   std::string program;               // The fullslam executable, as the nodes see it.
   std::string partition, time, mem;  // sbatch's --partition, --time, --mem when set.
   int retries = 1;                   // Attempts after a shard's first failure, in its task.
+  int shards_per_task = 1;           // Shards one array task runs, one after the other.
   bool wait = false;                 // Block until the merge job has ended (sbatch --wait).
   std::string sbatch = "sbatch";     // The sbatch command (found on PATH).
 };
 
 // "0-3,7,9-10": Slurm's --array list for the indices (ascending).
+// Array tasks for the shards: ⌈shards / shards_per_task⌉.
+int SlurmTasks(const std::vector<Shard>& shards, const SlurmOptions& options);
 std::string SlurmArrayList(const std::vector<Shard>& shards);
 // The two job scripts, as SubmitToSlurm writes them (paths absolute).
 std::string SlurmShardScript(const CampaignFolder& folder,
@@ -67,7 +74,8 @@ std::string SlurmMergeScript(const CampaignFolder& folder, const SlurmOptions& o
 struct SlurmSubmission {
   std::string array_job;  // Slurm's job ids.
   std::string merge_job;
-  int tasks = 0;
+  int tasks = 0;             // Array tasks …
+  int shards = 0;            // … for this many shards.
   int merge_exit_code = -1;  // With `wait`: the merge job's exit code.
 };
 // Nothing pending: an error (there is nothing to submit; merge instead).
