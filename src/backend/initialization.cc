@@ -296,3 +296,33 @@ Result<InitReport> Initialize(Graph* graph,
 }
 
 }  // namespace fullslam
+
+namespace fullslam {
+
+Result<InitReport> InitializeForOptimizer(Graph* graph,
+                                          InitMethod method,
+                                          bool kernel_on_loops,
+                                          Optimizer::Options* options) {
+  const std::vector<Key> gauge = ChooseGauge(*graph, options->fixed);
+  // With an outlier method or a kernel on the loops, the chordal guess
+  // weighs loop closures by GNC too.
+  const bool robust_guess = options->outliers != OutlierMethod::kNone || kernel_on_loops;
+  auto report = Initialize(graph, method, gauge, robust_guess);
+  if (!report.ok()) return report.status();
+  // A robust chordal guess is trusted by GNC (optimizer.h); with GNC the
+  // optimizer also solves from the odometry chain and keeps the lower final
+  // TLS cost (Options::gnc_starts).
+  if (report->chosen == InitMethod::kChordal && robust_guess) {
+    options->gnc_trust_initial_guess = true;
+  }
+  return report;
+}
+
+void ApplyRobustKernel(Graph* graph, const RobustLoss& robust, bool all_factors) {
+  if (robust.kernel == RobustKernel::kNone) return;
+  for (Factor& f : graph->mutable_factors()) {
+    if (all_factors || f.IsLoopClosure()) f.robust = robust;
+  }
+}
+
+}  // namespace fullslam

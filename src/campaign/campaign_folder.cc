@@ -63,7 +63,10 @@ Status MakeFolder(const std::string& dir) {
 // What the checksum covers: the record's deterministic part.
 json RecordBody(const ShardRecord& r) {
   json body = {{"id", r.shard.id}, {"index", r.shard.index}, {"seed", r.shard.seed}};
-  if (r.outcome.result) {
+  if (r.sweep) {
+    body["status"] = "ok";
+    body["sweep"] = json::parse(r.sweep->ToJson());
+  } else if (r.outcome.result) {
     body["status"] = "ok";
     body["result"] = json::parse(r.outcome.result->ToJson());
   } else {
@@ -100,7 +103,11 @@ Result<ShardRecord> ParseRecord(const std::string& text,
   ShardRecord r;
   r.shard = shard;
   r.outcome.run = shard.run;
-  if (body.value("status", "") == "ok" && body.contains("result")) {
+  if (body.value("status", "") == "ok" && body.contains("sweep")) {
+    auto sweep = SweepResult::FromJson(body["sweep"].dump());
+    if (!sweep.ok()) return Status::ParseError(path + ": " + sweep.status().message());
+    r.sweep = std::move(*sweep);
+  } else if (body.value("status", "") == "ok" && body.contains("result")) {
     auto run = ConsistencyRun::FromJson(body["result"].dump());
     if (!run.ok()) return Status::ParseError(path + ": " + run.status().message());
     r.outcome.result = std::move(*run);
@@ -121,14 +128,30 @@ Result<ShardRecord> RunShard(const CampaignSpec& spec,
   if (shard.cell < 0 || static_cast<std::size_t>(shard.cell) >= cells.size()) {
     return Status::InvalidArgument("shard " + shard.id + ": no cell " + std::to_string(shard.cell));
   }
-  auto options = CellOptions(spec, cells[static_cast<std::size_t>(shard.cell)]);
-  if (!options.ok()) return options.status();
-  options->keep_going = keep_going;
+  const CampaignCell& cell = cells[static_cast<std::size_t>(shard.cell)];
   const auto start = std::chrono::steady_clock::now();
-  auto run = RunConsistencyRun(*options, shard.run);
   ShardRecord record;
   record.shard = shard;
   record.outcome.run = shard.run;
+  if (spec.kind == CampaignKind::kSweep) {
+    auto result = RunSweepSolve(spec.datasets[static_cast<std::size_t>(cell.dataset)],
+                                spec.optimizers[static_cast<std::size_t>(cell.optimizer)]);
+    // A file that cannot be read is this shard's failure (retried); one
+    // that does not parse or solve is the result.
+    if (!result.ok() && result.status().code() == StatusCode::kIoError) return result.status();
+    if (result.ok()) {
+      record.sweep = std::move(*result);
+    } else {
+      record.outcome.failure = result.status().message();
+    }
+    record.time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    record.host = HostName();
+    return record;
+  }
+  auto options = CellOptions(spec, cell);
+  if (!options.ok()) return options.status();
+  options->keep_going = keep_going;
+  auto run = RunConsistencyRun(*options, shard.run);
   if (run.ok()) {
     record.outcome.result = std::move(*run);
   } else if (run.status().code() == StatusCode::kCancelled || (keep_going && !keep_going())) {

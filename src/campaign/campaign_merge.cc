@@ -37,6 +37,23 @@ json CellJson(const CampaignCell& cell,
   return j;
 }
 
+// A sweep's cell: the solve's figures or its error.
+json SweepCellJson(const CampaignSpec& spec, const CampaignCell& cell, const ShardRecord* record) {
+  json j = {{"name", cell.name},
+            {"dataset", spec.datasets[static_cast<std::size_t>(cell.dataset)]},
+            {"optimizer", spec.optimizers[static_cast<std::size_t>(cell.optimizer)].name}};
+  if (record == nullptr) {
+    j["status"] = "missing";
+  } else if (record->sweep) {
+    j["status"] = "ok";
+    j["result"] = json::parse(record->sweep->ToJson());
+  } else {
+    j["status"] = "failed";
+    j["error"] = record->outcome.failure;
+  }
+  return j;
+}
+
 }  // namespace
 
 Result<CampaignMerge> MergeCampaign(const CampaignSpec& spec,
@@ -60,7 +77,12 @@ Result<CampaignMerge> MergeCampaign(const CampaignSpec& spec,
     }
   }
   json cells_json = json::array();
-  for (std::size_t c = 0; c < cells.size(); ++c) {
+  for (std::size_t c = 0; c < cells.size() && spec.kind == CampaignKind::kSweep; ++c) {
+    const ShardRecord* record = records[c] ? &*records[c] : nullptr;  // One shard per cell.
+    cells_json.push_back(SweepCellJson(spec, cells[c], record));
+    merge.cells.emplace_back();
+  }
+  for (std::size_t c = 0; c < cells.size() && spec.kind == CampaignKind::kConsistency; ++c) {
     std::string error = "no shard of the cell is done";
     std::optional<ConsistencyCampaign> result;
     if (!outcomes[c].empty()) {

@@ -212,17 +212,87 @@ std::string CellSection(const CampaignSpec& spec,
   return html.str();
 }
 
+std::string SweepHtml(const CampaignSpec& spec, const CampaignMerge& merge);
+
 std::string ReportHtml(const CampaignSpec& spec, const CampaignMerge& merge) {
   const std::vector<CampaignCell> cells = CampaignCells(spec);
   std::ostringstream html;
+  const bool sweep = spec.kind == CampaignKind::kSweep;
   html << "<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>fullslam campaign</title>\n"
           "<style>body{font-family:sans-serif;max-width:1000px;margin:auto}"
           "table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:3px 8px}</style>"
-          "</head><body>\n<h1>Consistency campaign</h1>\n<pre>"
+          "</head><body>\n<h1>"
+       << (sweep ? "Benchmark sweep" : "Consistency campaign") << "</h1>\n<pre>"
        << XmlEscape(spec.ToJson()) << "</pre>\n"
        << TimeTable(merge);
-  for (std::size_t c = 0; c < cells.size(); ++c) html << CellSection(spec, merge, cells, c);
+  if (sweep) html << SweepHtml(spec, merge);
+  for (std::size_t c = 0; c < cells.size() && !sweep; ++c)
+    html << CellSection(spec, merge, cells, c);
   html << "</body></html>\n";
+  return html.str();
+}
+
+// The record of each cell of a sweep (one shard per cell), or none.
+std::vector<const ShardRecord*> SweepRecords(const CampaignSpec& spec, const CampaignMerge& merge) {
+  std::vector<const ShardRecord*> by_cell(CampaignCells(spec).size(), nullptr);
+  for (const ShardRecord& r : merge.records) by_cell[static_cast<std::size_t>(r.shard.cell)] = &r;
+  return by_cell;
+}
+
+void WriteResultsCsv(const CampaignSpec& spec, const CampaignMerge& merge, std::ostream& csv) {
+  csv << "cell,dataset,optimizer,status,poses,landmarks,factors,init,initial_chi2,final_chi2,"
+         "iterations,termination,outliers,error\n";
+  const std::vector<CampaignCell> cells = CampaignCells(spec);
+  const std::vector<const ShardRecord*> records = SweepRecords(spec, merge);
+  for (std::size_t c = 0; c < cells.size(); ++c) {
+    csv << cells[c].name << ',' << spec.datasets[static_cast<std::size_t>(cells[c].dataset)] << ','
+        << spec.optimizers[static_cast<std::size_t>(cells[c].optimizer)].name << ',';
+    const ShardRecord* r = records[c];
+    if (r == nullptr) {
+      csv << "missing,,,,,,,,,,\n";
+    } else if (!r->sweep) {
+      std::string error = r->outcome.failure;
+      for (char& ch : error) ch = ch == '"' || ch == '\n' ? ' ' : ch;
+      csv << "failed,,,,,,,,,,\"" << error << "\"\n";
+    } else {
+      const SweepResult& x = *r->sweep;
+      csv << "ok," << x.poses << ',' << x.landmarks << ',' << x.factors << ',' << x.init << ','
+          << FormatDouble(x.initial_chi2) << ',' << FormatDouble(x.final_chi2) << ','
+          << x.iterations << ',' << x.termination << ',' << x.outliers << ",\n";
+    }
+  }
+}
+
+// A table per dataset: a row per configuration.
+std::string SweepHtml(const CampaignSpec& spec, const CampaignMerge& merge) {
+  const std::vector<CampaignCell> cells = CampaignCells(spec);
+  const std::vector<const ShardRecord*> records = SweepRecords(spec, merge);
+  std::ostringstream html;
+  for (std::size_t d = 0; d < spec.datasets.size(); ++d) {
+    html
+        << "<h2>" << XmlEscape(spec.datasets[d]) << "</h2>\n<table><tr><th>optimizer</th>"
+        << "<th>guess</th><th>initial &chi;&sup2;</th><th>final &chi;&sup2;</th><th>iterations</th>"
+        << "<th>termination</th><th>outliers</th><th>time [s]</th></tr>\n";
+    for (std::size_t c = 0; c < cells.size(); ++c) {
+      if (cells[c].dataset != static_cast<int>(d)) continue;
+      const ShardRecord* r = records[c];
+      html << "<tr><td>"
+           << XmlEscape(spec.optimizers[static_cast<std::size_t>(cells[c].optimizer)].name)
+           << "</td>";
+      if (r == nullptr || !r->sweep) {
+        html << "<td colspan=\"7\">"
+             << XmlEscape(r == nullptr ? "missing" : "failed: " + r->outcome.failure) << "</td>";
+      } else {
+        const SweepResult& x = *r->sweep;
+        html << "<td>" << x.init << "</td><td>" << FormatDouble(x.initial_chi2) << "</td><td>"
+             << FormatDouble(x.final_chi2) << "</td><td>" << x.iterations << "</td><td>"
+             << x.termination << "</td><td>" << x.outliers << "</td><td>" << FormatDouble(r->time_s)
+             << "</td>";
+      }
+      html << "</tr>\n";
+    }
+    html << "</table>\n";
+  }
   return html.str();
 }
 
@@ -235,16 +305,24 @@ Status WriteCampaignOutputs(const CampaignSpec& spec,
   if (merge.cells.size() != cells.size()) {
     return Status::InvalidArgument("the merge is not of this spec");
   }
-  AtomicFile files[5];
-  const char* names[] = {"campaign.json", "cells.csv", "nees.csv", "shards.csv", "report.html"};
-  for (int k = 0; k < 5; ++k) {
+  const bool sweep = spec.kind == CampaignKind::kSweep;
+  const std::vector<std::string> names =
+      sweep ? std::vector<std::string>{"campaign.json", "shards.csv", "report.html", "results.csv"}
+            : std::vector<std::string>{
+                  "campaign.json", "shards.csv", "report.html", "cells.csv", "nees.csv"};
+  std::vector<AtomicFile> files(names.size());
+  for (std::size_t k = 0; k < names.size(); ++k) {
     if (Status s = files[k].Open(dir + "/" + names[k]); !s.ok()) return s;
   }
   files[0].stream() << merge.json;
-  WriteCellsCsv(cells, merge, files[1].stream());
-  WriteNeesCsv(cells, merge, files[2].stream());
-  WriteShardsCsv(merge, files[3].stream());
-  files[4].stream() << ReportHtml(spec, merge);
+  WriteShardsCsv(merge, files[1].stream());
+  files[2].stream() << ReportHtml(spec, merge);
+  if (sweep) {
+    WriteResultsCsv(spec, merge, files[3].stream());
+  } else {
+    WriteCellsCsv(cells, merge, files[3].stream());
+    WriteNeesCsv(cells, merge, files[4].stream());
+  }
   for (auto& f : files) {
     if (Status s = f.Commit(); !s.ok()) return s;
   }

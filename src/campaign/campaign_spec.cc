@@ -1,11 +1,13 @@
 // The campaign spec: parsed strictly (every error names the key and what
 // was expected), normalized, expanded into cells and shards.
+#include <cctype>
 #include <cmath>
 #include <cstdio>
 #include <set>
 
 #include <nlohmann/json.hpp>
 
+#include "fullslam/backend/initialization.h"
 #include "fullslam/campaign/campaign.h"
 #include "fullslam/estimators/estimator_factory.h"
 #include "fullslam/io/graph_io.h"
@@ -173,17 +175,178 @@ std::string NoiseName(double noise) {
 
 constexpr long long kMaxShards = 10000000;
 
+Result<std::string> ReadString(const json& j, const std::string& source, const std::string& key) {
+  if (!j.is_string()) return SpecError(source, key, "expected a string, got " + j.dump());
+  return j.get<std::string>();
+}
+
+// Every field of one optimizer object, checked as `fullslam optimize`
+// checks its flags.
+Result<SweepOptimizer> ReadOptimizer(const json& j, const std::string& source, std::size_t index) {
+  const std::string where = "optimizers[" + std::to_string(index) + "]";
+  if (!j.is_object()) return SpecError(source, where, "expected an object, got " + j.dump());
+  static const std::set<std::string> kKeys = {"name",
+                                              "solver",
+                                              "linear_solver",
+                                              "max_iterations",
+                                              "init",
+                                              "outliers",
+                                              "robust",
+                                              "robust_on",
+                                              "gnc_starts"};
+  for (const auto& item : j.items()) {
+    if (kKeys.count(item.key()) == 0) {
+      return SpecError(source,
+                       where + "." + item.key(),
+                       "unknown key (an optimizer knows name, solver, linear_solver, "
+                       "max_iterations, init, outliers, robust, robust_on, gnc_starts)");
+    }
+  }
+  if (!j.contains("name")) return SpecError(source, where + ".name", "required key is missing");
+  SweepOptimizer o;
+  const std::pair<const char*, std::string*> strings[] = {{"name", &o.name},
+                                                          {"solver", &o.solver},
+                                                          {"linear_solver", &o.linear_solver},
+                                                          {"init", &o.init},
+                                                          {"outliers", &o.outliers},
+                                                          {"robust", &o.robust},
+                                                          {"robust_on", &o.robust_on}};
+  for (const auto& [key, target] : strings) {
+    if (!j.contains(key)) continue;
+    auto v = ReadString(j[key], source, where + "." + key);
+    if (!v.ok()) return v.status();
+    *target = *v;
+  }
+  if (o.name.empty() ||
+      o.name.find_first_not_of("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ"
+                               "0123456789_.-") != std::string::npos) {
+    return SpecError(
+        source, where + ".name", "expected letters, digits, '_', '.' or '-', got '" + o.name + "'");
+  }
+  if (j.contains("max_iterations")) {
+    auto v = ReadInteger(j["max_iterations"], source, where + ".max_iterations", 0, 1000000);
+    if (!v.ok()) return v.status();
+    o.max_iterations = static_cast<int>(*v);
+  }
+  if (j.contains("gnc_starts")) {
+    auto v = ReadInteger(j["gnc_starts"], source, where + ".gnc_starts", 1, 2);
+    if (!v.ok()) return v.status();
+    o.gnc_starts = static_cast<int>(*v);
+  }
+  if (o.robust_on != "loops" && o.robust_on != "all") {
+    return SpecError(
+        source, where + ".robust_on", "expected loops or all, got '" + o.robust_on + "'");
+  }
+  if (auto options = SweepOptimizerOptions(o); !options.ok()) {
+    return SpecError(source, where, options.status().message());
+  }
+  return o;
+}
+
+// The file's name without its folder and extension, in the characters of a shard id.
+std::string FileStem(const std::string& path) {
+  std::string name = path.substr(path.find_last_of('/') + 1);
+  if (const auto dot = name.find('.'); dot != std::string::npos && dot > 0) name.resize(dot);
+  for (char& c : name) {
+    if (!std::isalnum(static_cast<unsigned char>(c)) && c != '_' && c != '-') c = '_';
+  }
+  return name;
+}
+
+Status ParseSweep(const json& j,
+                  const std::string& source,
+                  const std::string& base_dir,
+                  CampaignSpec* spec) {
+  for (const auto& item : j.items()) {
+    if (item.key() != "datasets" && item.key() != "optimizers") {
+      return SpecError(source, item.key(), "unknown key (a sweep knows datasets and optimizers)");
+    }
+  }
+  if (!j.contains("optimizers")) return SpecError(source, "optimizers", "required key is missing");
+  auto names = ReadNames(j["datasets"], source, "datasets");
+  if (!names.ok()) return names.status();
+  for (const std::string& name : *names) {
+    if (name.empty()) return SpecError(source, "datasets", "an empty path");
+    spec->datasets.push_back(name[0] == '/' || base_dir.empty() ? name : base_dir + "/" + name);
+  }
+  const json& list = j["optimizers"];
+  if (!list.is_array() || list.empty()) {
+    return SpecError(
+        source, "optimizers", "expected a non-empty list of objects, got " + list.dump());
+  }
+  for (std::size_t k = 0; k < list.size(); ++k) {
+    auto o = ReadOptimizer(list[k], source, k);
+    if (!o.ok()) return o.status();
+    spec->optimizers.push_back(*o);
+  }
+  spec->kind = CampaignKind::kSweep;
+  return Status::Ok();
+}
+
+Status CheckCellNames(const CampaignSpec& spec, const std::string& source) {
+  std::set<std::string> names;
+  for (const CampaignCell& cell : CampaignCells(spec)) {
+    if (!names.insert(cell.name).second) {
+      return SpecError(
+          source,
+          spec.kind == CampaignKind::kSweep ? "datasets/optimizers" : "worlds/steps/noise",
+          "two cells are both named " + cell.name +
+              " (an axis lists a value twice, or two files have the same name)");
+    }
+  }
+  const int runs = spec.kind == CampaignKind::kSweep ? 1 : spec.runs;
+  const long long shards = static_cast<long long>(names.size()) * runs;
+  if (shards > kMaxShards) {
+    return SpecError(source,
+                     "runs",
+                     "the campaign has " + std::to_string(shards) + " shards; at most " +
+                         std::to_string(kMaxShards));
+  }
+  return Status::Ok();
+}
+
 }  // namespace
 
-Result<CampaignSpec> CampaignSpec::Parse(const std::string& text, const std::string& source) {
+Result<Optimizer::Options> SweepOptimizerOptions(const SweepOptimizer& o) {
+  Optimizer::Options options;
+  auto minimizer = MinimizerTypeFromString(o.solver);
+  if (!minimizer.ok()) return minimizer.status();
+  options.minimizer = *minimizer;
+  auto linear = LinearSolverChoiceFromString(o.linear_solver);
+  if (!linear.ok()) return linear.status();
+  options.linear_solver = *linear;
+  auto outliers = OutlierMethodFromString(o.outliers);
+  if (!outliers.ok()) return outliers.status();
+  options.outliers = *outliers;
+  if (auto init = InitMethodFromString(o.init); !init.ok()) return init.status();
+  if (!o.robust.empty()) {
+    if (auto robust = RobustLossFromString(o.robust); !robust.ok()) return robust.status();
+  }
+  options.max_iterations = o.max_iterations;
+  options.gnc_starts = o.gnc_starts;
+  options.num_threads = 1;  // The same bits in every process.
+  if (Status s = options.Validate(); !s.ok()) return s;
+  return options;
+}
+
+Result<CampaignSpec> CampaignSpec::Parse(const std::string& text,
+                                         const std::string& source,
+                                         const std::string& base_dir) {
   json j;
   try {
     j = json::parse(text);
   } catch (const json::parse_error& e) {
     return Status::ParseError(source + ": not valid JSON: " + e.what());
   }
-  if (!j.is_object())
+  if (!j.is_object()) {
     return Status::ParseError(source + ": expected a JSON object of the campaign's axes");
+  }
+  if (j.contains("datasets")) {
+    CampaignSpec sweep;
+    if (Status s = ParseSweep(j, source, base_dir, &sweep); !s.ok()) return s;
+    if (Status s = CheckCellNames(sweep, source); !s.ok()) return s;
+    return sweep;
+  }
   static const std::set<std::string> kKnown = {"worlds",
                                                "steps",
                                                "estimators",
@@ -219,28 +382,28 @@ Result<CampaignSpec> CampaignSpec::Parse(const std::string& text, const std::str
   if (!seed.ok()) return seed.status();
   spec.seed = static_cast<std::uint64_t>(*seed);
   if (Status s = ReadOptional(j, source, &spec); !s.ok()) return s;
-  std::set<std::string> names;
-  for (const CampaignCell& cell : CampaignCells(spec)) {
-    if (!names.insert(cell.name).second) {
-      return SpecError(source,
-                       "worlds/steps/noise",
-                       "two cells are both named " + cell.name +
-                           " (a world, steps or noise scaling is "
-                           "listed twice)");
-    }
-  }
-  const long long shards = static_cast<long long>(names.size()) * spec.runs;
-  if (shards > kMaxShards) {
-    return SpecError(source,
-                     "runs",
-                     "the campaign has " + std::to_string(shards) + " shards; at most " +
-                         std::to_string(kMaxShards));
-  }
+  if (Status s = CheckCellNames(spec, source); !s.ok()) return s;
   return spec;
 }
 
 std::string CampaignSpec::ToJson() const {
   json j;
+  if (kind == CampaignKind::kSweep) {
+    j["datasets"] = datasets;
+    j["optimizers"] = json::array();
+    for (const SweepOptimizer& o : optimizers) {
+      j["optimizers"].push_back({{"name", o.name},
+                                 {"solver", o.solver},
+                                 {"linear_solver", o.linear_solver},
+                                 {"max_iterations", o.max_iterations},
+                                 {"init", o.init},
+                                 {"outliers", o.outliers},
+                                 {"robust", o.robust},
+                                 {"robust_on", o.robust_on},
+                                 {"gnc_starts", o.gnc_starts}});
+    }
+    return j.dump(2);
+  }
   j["worlds"] = json::array();
   for (WorldType w : worlds) j["worlds"].push_back(ToString(w));
   j["steps"] = steps;
@@ -259,6 +422,15 @@ std::string CampaignSpec::ToJson() const {
 
 std::vector<CampaignCell> CampaignCells(const CampaignSpec& spec) {
   std::vector<CampaignCell> cells;
+  for (std::size_t d = 0; d < spec.datasets.size(); ++d) {
+    for (std::size_t o = 0; o < spec.optimizers.size(); ++o) {
+      CampaignCell cell;
+      cell.dataset = static_cast<int>(d);
+      cell.optimizer = static_cast<int>(o);
+      cell.name = FileStem(spec.datasets[d]) + "-" + spec.optimizers[o].name;
+      cells.push_back(cell);
+    }
+  }
   for (WorldType world : spec.worlds) {
     for (int steps : spec.steps) {
       for (double noise : spec.noise) {
@@ -278,16 +450,17 @@ std::vector<CampaignCell> CampaignCells(const CampaignSpec& spec) {
 std::vector<Shard> CampaignShards(const CampaignSpec& spec) {
   std::vector<Shard> shards;
   const std::vector<CampaignCell> cells = CampaignCells(spec);
+  const bool sweep = spec.kind == CampaignKind::kSweep;
   for (std::size_t c = 0; c < cells.size(); ++c) {
-    for (int r = 0; r < spec.runs; ++r) {
+    for (int r = 0; r < (sweep ? 1 : spec.runs); ++r) {
       Shard shard;
       shard.index = static_cast<int>(shards.size());
       shard.cell = static_cast<int>(c);
       shard.run = r;
-      shard.seed = spec.seed + static_cast<std::uint64_t>(r);
+      shard.seed = sweep ? 0 : spec.seed + static_cast<std::uint64_t>(r);
       char run[16];
       std::snprintf(run, sizeof run, "-r%04d", r);
-      shard.id = cells[c].name + run;
+      shard.id = sweep ? cells[c].name : cells[c].name + run;
       shards.push_back(shard);
     }
   }
@@ -295,6 +468,9 @@ std::vector<Shard> CampaignShards(const CampaignSpec& spec) {
 }
 
 Result<CampaignOptions> CellOptions(const CampaignSpec& spec, const CampaignCell& cell) {
+  if (spec.kind != CampaignKind::kConsistency) {
+    return Status::InvalidArgument("a sweep has no consistency options");
+  }
   CampaignOptions options;
   options.world = cell.world;
   options.runs = spec.runs;

@@ -335,3 +335,87 @@ TEST(LocalExecutor, TwoProcessesGiveTheInProcessMergeAndFailuresAreRetried) {
 
 }  // namespace
 }  // namespace fullslam
+
+namespace fullslam {
+namespace {
+
+std::string SweepSpecText() {
+  return R"({"datasets": ["loop2d.g2o", "loop3d.g2o", "duplicate_vertex.g2o"],
+             "optimizers": [{"name": "gn"}, {"name": "lm-schur", "solver": "lm",
+                             "linear_solver": "schur", "max_iterations": 50}]})";
+}
+
+TEST(SweepSpec, DatasetsAreTakenFromTheSpecsFolderAndOptimizersChecked) {
+  auto spec = CampaignSpec::Parse(SweepSpecText(), "sweep.json", FULLSLAM_TEST_DATA_DIR);
+  ASSERT_TRUE(spec.ok()) << spec.status().ToString();
+  EXPECT_EQ(spec->kind, CampaignKind::kSweep);
+  EXPECT_EQ(spec->datasets[0], std::string(FULLSLAM_TEST_DATA_DIR) + "/loop2d.g2o");
+  const auto shards = CampaignShards(*spec);
+  ASSERT_EQ(shards.size(), 6U);
+  EXPECT_EQ(shards[1].id, "loop2d-lm-schur");
+  EXPECT_EQ(shards[5].id, "duplicate_vertex-lm-schur");
+  auto again = CampaignSpec::Parse(spec->ToJson(), "normalized");
+  ASSERT_TRUE(again.ok()) << again.status().ToString();
+  EXPECT_EQ(again->ToJson(), spec->ToJson());
+
+  const std::pair<const char*, const char*> cases[] = {
+      {R"({"datasets": ["a.g2o"]})", "'optimizers': required"},
+      {R"({"datasets": [], "optimizers": [{"name": "x"}]})", "'datasets': expected a non-empty"},
+      {R"({"datasets": ["a.g2o"], "optimizers": [{"solver": "lm"}]})", "optimizers[0].name"},
+      {R"({"datasets": ["a.g2o"], "optimizers": [{"name": "x", "solvr": "lm"}]})",
+       "optimizers[0].solvr': unknown key"},
+      {R"({"datasets": ["a.g2o"], "optimizers": [{"name": "x", "solver": "newton"}]})", "newton"},
+      {R"({"datasets": ["a.g2o"], "optimizers": [{"name": "x", "max_iterations": -1}]})",
+       "max_iterations"},
+      {R"({"datasets": ["a.g2o"], "optimizers": [{"name": "a b"}]})", "letters, digits"},
+      {R"({"datasets": ["a.g2o"], "optimizers": [{"name": "x"}, {"name": "x"}]})",
+       "both named a-x"},
+      {R"({"datasets": ["a.g2o"], "optimizers": [{"name": "x", "robust": "tukey:-1"}]})",
+       "optimizers[0]"},
+      {R"({"datasets": ["a.g2o"], "optimizers": [{"name": "x"}], "runs": 3})",
+       "'runs': unknown key"},
+  };
+  for (const auto& [text, expected] : cases) {
+    auto bad = CampaignSpec::Parse(text, "bad.json");
+    ASSERT_FALSE(bad.ok()) << text;
+    EXPECT_THAT(bad.status().message(), HasSubstr(expected)) << text;
+  }
+}
+
+// Every solve ends where the optimizer ends on the file; a file that does
+// not parse is a result (failed), a file gone is the shard's failure.
+TEST(Sweep, EachCellIsTheOptimizersSolveAndAGoneFileFailsTheShard) {
+  auto spec = CampaignSpec::Parse(SweepSpecText(), "sweep.json", FULLSLAM_TEST_DATA_DIR);
+  ASSERT_TRUE(spec.ok());
+  const std::string dir = TempDir("sweep");
+  auto folder = CampaignFolder::Create(dir, *spec);
+  ASSERT_TRUE(folder.ok());
+  for (const Shard& s : folder->shards()) ASSERT_TRUE(folder->RunAndStore(s).ok()) << s.id;
+  auto merged = MergeCampaign(*folder);
+  ASSERT_TRUE(merged.ok()) << merged.status().ToString();
+  ASSERT_TRUE(WriteCampaignOutputs(*spec, *merged, dir).ok());
+  const auto j = nlohmann::json::parse(merged->json);
+  EXPECT_TRUE(j["complete"].get<bool>());
+  ASSERT_EQ(j["cells"].size(), 6U);
+  for (int c = 0; c < 4; ++c) {
+    const auto& r = j["cells"][c]["result"];
+    EXPECT_EQ(j["cells"][c]["status"], "ok");
+    EXPECT_LE(r["final_chi2"].get<double>(), r["initial_chi2"].get<double>());
+    EXPECT_LT(r["final_chi2"].get<double>(), 1e-6);  // The fixtures are consistent loops.
+    EXPECT_EQ(r["termination"], "converged");
+  }
+  EXPECT_EQ(j["cells"][4]["status"], "failed");
+  EXPECT_THAT(j["cells"][4]["error"].get<std::string>(), HasSubstr("duplicate_vertex.g2o"));
+  EXPECT_THAT(Slurp(dir + "/results.csv"), HasSubstr("loop3d-gn,"));
+  EXPECT_THAT(Slurp(dir + "/report.html"), HasSubstr("Benchmark sweep"));
+
+  CampaignSpec gone = *spec;
+  gone.datasets[0] = dir + "/no_such.g2o";
+  auto record = RunShard(gone, CampaignShards(gone)[0]);
+  ASSERT_FALSE(record.ok());
+  EXPECT_EQ(record.status().code(), StatusCode::kIoError);
+  std::system(("rm -rf '" + dir + "'").c_str());
+}
+
+}  // namespace
+}  // namespace fullslam

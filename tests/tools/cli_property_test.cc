@@ -443,6 +443,11 @@ void CliPropertyTest::SetUpTestSuite() {
   WriteAll(in_ + "/spec.json",
            R"({"worlds": ["uniform"], "steps": 10, "estimators": ["ekf", "graph"], "runs": 2,
                "seed": 3})");
+  WriteAll(
+      in_ + "/sweep.json",
+      R"({"datasets": ["loop2d.g2o"], "optimizers": [{"name": "gn"}, {"name": "lm", "solver": "lm"}]})");
+  WriteAll(in_ + "/sweep_missing.json",
+           R"({"datasets": ["nope.g2o"], "optimizers": [{"name": "gn"}]})");
 
   using V = std::vector<std::string>;
   // Every subcommand: a base invocation, its input and output variants,
@@ -500,6 +505,8 @@ void CliPropertyTest::SetUpTestSuite() {
       Expect::kRefused,
       "--slurm");
   Add({"campaign", "in/spec.json"}, Expect::kRefused, "-o");
+  Add({"campaign", "in/sweep.json", "-o", "out/cp", "-q"}, Expect::kAccepted);
+  Add({"campaign", "in/sweep_missing.json", "-o", "out/cp"}, Expect::kRefused, "nope.g2o");
   Add({"campaign", "merge", "in/folder"}, Expect::kRefused, "in/folder");
   Add({"campaign", "shard", "in/folder", "0"}, Expect::kRefused, "in/folder");
 

@@ -16,6 +16,7 @@
 
 #include <algorithm>
 #include <climits>
+#include <cstdlib>
 #include <fstream>
 #include <memory>
 #include <sstream>
@@ -66,7 +67,20 @@ Result<CampaignSpec> ReadSpec(const std::string& path) {
   if (!in) return Status::IoError("cannot read the spec '" + path + "'");
   std::ostringstream text;
   text << in.rdbuf();
-  return CampaignSpec::Parse(text.str(), path);
+  // A sweep's relative paths are the spec's folder's; the folder keeps them absolute.
+  char* real = ::realpath(path.c_str(), nullptr);
+  std::string folder = real != nullptr ? real : path;
+  std::free(real);
+  folder = folder.substr(0, folder.find_last_of('/'));
+  auto spec = CampaignSpec::Parse(text.str(), path, folder);
+  if (!spec.ok()) return spec.status();
+  for (const std::string& dataset : spec->datasets) {
+    if (::stat(dataset.c_str(), &st) != 0 || !S_ISREG(st.st_mode) ||
+        ::access(dataset.c_str(), R_OK) != 0) {
+      return Status::IoError(path + ": 'datasets': '" + dataset + "' is not a readable file");
+    }
+  }
+  return spec;
 }
 
 // Merges the folder and reports; kExitFailure when shards are missing.

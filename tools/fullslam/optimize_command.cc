@@ -205,32 +205,21 @@ class OptimizeRun {
       console_.Note(std::to_string(untouched) +
                     " vertices are not touched by any edge; they keep their values");
     }
-    if (robust_.kernel != RobustKernel::kNone) {
-      for (Factor& f : graph.mutable_factors()) {
-        if (args_.robust_on == "all" || f.IsLoopClosure()) f.robust = robust_;
-      }
-    }
+    ApplyRobustKernel(&graph, robust_, args_.robust_on == "all");
     return kExitOk;
   }
 
   int Initialise() {
     Graph& graph = doc_.graph;
-    const std::vector<Key> gauge = ChooseGauge(graph, options_.fixed);
     int num_components = 0;
     graph.ConnectedComponents(&num_components);
-    // With an outlier method or a kernel on the loops, the chordal guess
-    // weighs loop closures by GNC too.
-    const bool robust_guess = options_.outliers != OutlierMethod::kNone ||
-                              (robust_.kernel != RobustKernel::kNone && args_.robust_on == "loops");
-    auto init_report = Initialize(&graph, init_method_, gauge, robust_guess);
+    auto init_report =
+        InitializeForOptimizer(&graph,
+                               init_method_,
+                               robust_.kernel != RobustKernel::kNone && args_.robust_on == "loops",
+                               &options_);
     if (!init_report.ok()) return console_.Error(init_report.status());
     init_report_ = *init_report;
-    // A robust chordal guess is trusted by GNC (optimizer.h); with GNC the
-    // library also solves from the odometry chain and keeps the lower final
-    // TLS cost (Options::gnc_starts).
-    if (init_report_.chosen == InitMethod::kChordal && robust_guess) {
-      options_.gnc_trust_initial_guess = true;
-    }
     console_.Progress("read %s: %zu poses, %zu landmarks, %zu edges in %.3f s; %s",
                       args_.input.c_str(),
                       graph.NumPoses(),

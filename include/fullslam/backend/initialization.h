@@ -54,6 +54,19 @@ Result<InitReport> Initialize(Graph* graph,
                               bool robust_chordal = false,
                               const GncSchedule& schedule = GncSchedule());
 
+// What `fullslam optimize` does before it solves a graph read from a file,
+// for every program that solves such graphs the same way (the campaigns'
+// benchmark sweeps): the gauge from options->fixed (ChooseGauge); with an
+// outlier method, or `kernel_on_loops`, the chordal guess weighs the loop
+// closures by GNC, and a robust chordal guess chosen is trusted by GNC
+// (sets options->gnc_trust_initial_guess).
+Result<InitReport> InitializeForOptimizer(Graph* graph,
+                                          InitMethod method,
+                                          bool kernel_on_loops,
+                                          Optimizer::Options* options);
+// `robust` on every loop closure, or (all_factors) on every factor.
+void ApplyRobustKernel(Graph* graph, const RobustLoss& robust, bool all_factors);
+
 // The spanning-tree guess alone, overwriting estimates of all non-root
 // variables it reaches. Returns the number of variables it could not reach.
 // With `odometry_first` the tree grows over odometry (between factors that

@@ -1,9 +1,12 @@
 // fullslam/campaign/campaign.h
 //
-// A campaign: a Monte Carlo consistency study too big for one process —
-// worlds × steps × noise scalings × runs, every run scoring the same
-// estimators (slam/consistency.h). A JSON spec names the axes; the campaign
-// expands into shards, one simulated run each, with an id and a seed that
+// A campaign: a study too big for one process, of one of two kinds —
+//  - consistency: a Monte Carlo study, worlds × steps × noise scalings ×
+//    runs, every run scoring the same estimators (slam/consistency.h);
+//  - sweep: a benchmark sweep, graph files × optimizer configurations, each
+//    file read, initialised and solved as `fullslam optimize` does.
+// A JSON spec names the axes; the campaign
+// expands into shards, one simulated run (or one solve) each, with an id and a seed that
 // depend on the spec alone; each shard's record is stored in the campaign
 // folder, checksummed, by whichever process ran it (campaign/executors.h:
 // local processes or a Slurm array job); the merge sums the records cell by
@@ -32,12 +35,37 @@
 #include <string>
 #include <vector>
 
+#include "fullslam/backend/optimizer.h"
 #include "fullslam/common/status.h"
 #include "fullslam/slam/consistency.h"
 
 namespace fullslam {
 
+// One optimizer configuration of a sweep, by the names and defaults of
+// `fullslam optimize`'s flags (docs/optimize.md).
+struct SweepOptimizer {
+  std::string name;  // Unique in the spec: letters, digits, '_', '.', '-'.
+  std::string solver = "gn";
+  std::string linear_solver = "auto";
+  int max_iterations = 100;
+  std::string init = "auto";
+  std::string outliers = "none";
+  std::string robust;               // KERNEL[:SCALE]; empty: none.
+  std::string robust_on = "loops";  // loops | all
+  int gnc_starts = 2;
+};
+
+// The Optimizer options a configuration names (an error names what is wrong).
+Result<Optimizer::Options> SweepOptimizerOptions(const SweepOptimizer& optimizer);
+
+enum class CampaignKind { kConsistency, kSweep };
+
 struct CampaignSpec {
+  CampaignKind kind = CampaignKind::kConsistency;
+  // A sweep: the graph files (absolute paths) and the configurations.
+  std::vector<std::string> datasets;
+  std::vector<SweepOptimizer> optimizers;
+  // A consistency campaign.
   std::vector<WorldType> worlds;
   std::vector<int> steps;               // Per run; "steps": an integer or a list.
   std::vector<double> noise{1.0};       // Noise scalings (CampaignOptions::noise_scale).
@@ -51,22 +79,29 @@ struct CampaignSpec {
   int seif_active = 12;  // SEIF active landmarks (0: no sparsification).
   bool seif_exact = false;
 
-  // Required keys: "worlds", "steps", "estimators", "runs", "seed";
-  // optional: "noise", "solve_every", "association", "probability",
-  // "particles", "seif_active", "seif_exact". An unknown key, a wrong type
-  // or a value out of range is an error naming `source`, the key and what
-  // was expected (a JSON syntax error: its line and column).
-  static Result<CampaignSpec> Parse(const std::string& text, const std::string& source);
+  // A consistency campaign: required keys "worlds", "steps",
+  // "estimators", "runs", "seed"; optional: "noise", "solve_every",
+  // "association", "probability", "particles", "seif_active", "seif_exact".
+  // A sweep: "datasets" (graph files; a relative path is taken from
+  // `base_dir`) and "optimizers" (objects with "name" and any of
+  // SweepOptimizer's fields). An unknown key, a wrong type or a value out
+  // of range is an error naming `source`, the key and what was expected (a
+  // JSON syntax error: its line and column).
+  static Result<CampaignSpec> Parse(const std::string& text,
+                                    const std::string& source,
+                                    const std::string& base_dir = "");
   // Every key, defaults filled, in a fixed order: equal specs, equal text.
   std::string ToJson() const;
 };
 
-// One point of the grid: every run of it is one shard.
+// One point of the grid: every run of it is one shard (a sweep: one shard
+// per cell).
 struct CampaignCell {
-  std::string name;  // "uniform-s200-n1": world, steps, noise scaling.
+  std::string name;  // "uniform-s200-n1": world, steps, noise; a sweep: "<file stem>-<optimizer>".
   WorldType world = WorldType::kUniform;
   int steps = 0;
   double noise = 1.0;
+  int dataset = -1, optimizer = -1;  // A sweep's.
 };
 
 struct Shard {
@@ -84,12 +119,32 @@ std::vector<Shard> CampaignShards(const CampaignSpec& spec);
 // What `fullslam consistency` would be given for the cell.
 Result<CampaignOptions> CellOptions(const CampaignSpec& spec, const CampaignCell& cell);
 
+// One solve of a sweep: the graph, the guess and what the optimizer reached.
+struct SweepResult {
+  std::size_t poses = 0, landmarks = 0, factors = 0;
+  std::string init;  // The guess chosen (InitMethod).
+  double initial_chi2 = 0.0, final_chi2 = 0.0;
+  int iterations = 0;
+  std::string termination;
+  std::size_t outliers = 0;  // Loop closures classified outliers.
+
+  std::string ToJson() const;  // Exact, as ConsistencyRun::ToJson.
+  static Result<SweepResult> FromJson(const std::string& text);
+};
+// The graph file read, initialised and solved with the configuration as
+// `fullslam optimize` would (one thread: the same bits everywhere). An
+// unreadable file is an I/O error (the shard's failure); a file that does
+// not parse, an invalid graph or a failed solve is a SweepResult-less
+// outcome: the error, deterministic.
+Result<SweepResult> RunSweepSolve(const std::string& path, const SweepOptimizer& optimizer);
+
 // One shard's result as stored: the run's figures or why the run failed
 // (a failed run is a result: the same seed fails the same way again).
 struct ShardRecord {
   Shard shard;
-  ConsistencyRunOutcome outcome;
-  double time_s = 0.0;  // Wall time; not part of the merge's figures.
+  ConsistencyRunOutcome outcome;     // A sweep: outcome.failure only.
+  std::optional<SweepResult> sweep;  // A sweep's solve that succeeded.
+  double time_s = 0.0;               // Wall time; not part of the merge's figures.
   std::string host;
 };
 
