@@ -140,7 +140,7 @@ void SolveEngine::Sync() {
   if (options_.outliers == OutlierMethod::kSwitchable) {
     for (std::size_t k = slots_.size(); k < factors.size(); ++k)
       switches += factors[k].IsLoopClosure();
-    for (std::size_t k = 0; k < slots_.size(); ++k) switches += slots_[k].switch_value == nullptr;
+    for (const Slot& slot : slots_) switches += slot.switch_value == nullptr;
   }
   Reserve(blocks_.size() + (variables.size() - value_block_.size()) + switches);
   while (value_block_.size() < variables.size()) {

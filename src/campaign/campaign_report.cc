@@ -12,7 +12,7 @@
 namespace fullslam {
 namespace {
 
-const char* const kColors[] = {
+constexpr const char* kColors[] = {
     "#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#17becf"};
 
 // One estimator's pose NEES series and scores, as the cell reports them.

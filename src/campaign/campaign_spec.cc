@@ -185,17 +185,17 @@ Result<std::string> ReadString(const json& j, const std::string& source, const s
 Result<SweepOptimizer> ReadOptimizer(const json& j, const std::string& source, std::size_t index) {
   const std::string where = "optimizers[" + std::to_string(index) + "]";
   if (!j.is_object()) return SpecError(source, where, "expected an object, got " + j.dump());
-  static const std::set<std::string> kKeys = {"name",
-                                              "solver",
-                                              "linear_solver",
-                                              "max_iterations",
-                                              "init",
-                                              "outliers",
-                                              "robust",
-                                              "robust_on",
-                                              "gnc_starts"};
+  static const std::set<std::string> optimizer_keys = {"name",
+                                                       "solver",
+                                                       "linear_solver",
+                                                       "max_iterations",
+                                                       "init",
+                                                       "outliers",
+                                                       "robust",
+                                                       "robust_on",
+                                                       "gnc_starts"};
   for (const auto& item : j.items()) {
-    if (kKeys.count(item.key()) == 0) {
+    if (optimizer_keys.count(item.key()) == 0) {
       return SpecError(source,
                        where + "." + item.key(),
                        "unknown key (an optimizer knows name, solver, linear_solver, "
@@ -347,20 +347,20 @@ Result<CampaignSpec> CampaignSpec::Parse(const std::string& text,
     if (Status s = CheckCellNames(sweep, source); !s.ok()) return s;
     return sweep;
   }
-  static const std::set<std::string> kKnown = {"worlds",
-                                               "steps",
-                                               "estimators",
-                                               "runs",
-                                               "seed",
-                                               "noise",
-                                               "solve_every",
-                                               "association",
-                                               "probability",
-                                               "particles",
-                                               "seif_active",
-                                               "seif_exact"};
+  static const std::set<std::string> known_keys = {"worlds",
+                                                   "steps",
+                                                   "estimators",
+                                                   "runs",
+                                                   "seed",
+                                                   "noise",
+                                                   "solve_every",
+                                                   "association",
+                                                   "probability",
+                                                   "particles",
+                                                   "seif_active",
+                                                   "seif_exact"};
   for (const auto& item : j.items()) {
-    if (kKnown.count(item.key()) == 0) {
+    if (known_keys.count(item.key()) == 0) {
       return SpecError(source,
                        item.key(),
                        "unknown key (a campaign knows worlds, steps, estimators, "

@@ -3,7 +3,6 @@
 #include "fullslam/campaign/executors.h"
 
 #include <fcntl.h>
-#include <signal.h>
 #include <spawn.h>
 #include <sys/stat.h>
 #include <sys/wait.h>
@@ -11,6 +10,7 @@
 
 #include <cerrno>
 #include <chrono>
+#include <csignal>
 #include <cstring>
 #include <deque>
 #include <map>
@@ -19,8 +19,6 @@
 
 #include "fullslam/io/atomic_file.h"
 
-extern char** environ;
-
 namespace fullslam {
 namespace {
 
@@ -28,6 +26,7 @@ namespace {
 // stderr go to `output_fd` when it is >= 0.
 Result<pid_t> Spawn(const std::vector<std::string>& args, int output_fd) {
   std::vector<char*> argv;
+  argv.reserve(args.size() + 1);
   for (const std::string& a : args) argv.push_back(const_cast<char*>(a.c_str()));
   argv.push_back(nullptr);
   posix_spawn_file_actions_t actions;
@@ -221,7 +220,7 @@ int SlurmTasks(const std::vector<Shard>& shards, const SlurmOptions& options) {
 std::string SlurmShardScript(const CampaignFolder& folder,
                              const std::vector<Shard>& shards,
                              const SlurmOptions& options) {
-  const std::string dir = folder.dir();
+  const std::string& dir = folder.dir();
   const int k = std::max(options.shards_per_task, 1);
   std::ostringstream s;
   s << "#!/bin/bash\n"
@@ -262,7 +261,7 @@ std::string SlurmShardScript(const CampaignFolder& folder,
 }
 
 std::string SlurmMergeScript(const CampaignFolder& folder, const SlurmOptions& options) {
-  const std::string dir = folder.dir();
+  const std::string& dir = folder.dir();
   std::ostringstream s;
   s << "#!/bin/bash\n"
     << "# Merges the campaign once every shard task has ended (a dependent job).\n"
@@ -341,7 +340,7 @@ Result<SlurmSubmission> SubmitToSlurm(const CampaignFolder& folder,
   if (!array.ok()) return array.status();
   submission.array_job = *array;
   std::vector<std::string> merge_args = {"--dependency=afterany:" + *array};
-  if (options.wait) merge_args.push_back("--wait");
+  if (options.wait) merge_args.emplace_back("--wait");
   auto merge = Sbatch(
       options, merge_args, merge_script, options.wait ? &submission.merge_exit_code : nullptr);
   if (!merge.ok()) return merge.status();

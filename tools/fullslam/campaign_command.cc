@@ -195,7 +195,9 @@ int RunOneShard(const CampaignArgs& args) {
   return kExitOk;
 }
 
-void AddSubcommands(CLI::App* cmd, std::function<int()>* run, std::shared_ptr<CampaignArgs> args) {
+void AddSubcommands(CLI::App* cmd,
+                    std::function<int()>* run,
+                    const std::shared_ptr<CampaignArgs>& args) {
   CLI::App* merge = cmd->add_subcommand(
       "merge", "Merge a campaign folder's shards into campaign.json, CSV tables and report.html");
   merge->add_option("DIR", args->dir, "Campaign folder")->required();

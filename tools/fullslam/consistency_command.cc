@@ -76,8 +76,8 @@ Result<CampaignSpec> SpecOf(const ConsistencyArgs& args) {
   auto filters = ParseEstimators(args.estimators);
   if (!filters.ok()) return filters.status();
   if (!args.estimators.empty()) {
-    for (EstimatorKind kind : *filters) spec.estimators.push_back(ToString(kind));
-    if (args.estimators.find("graph") != std::string::npos) spec.estimators.push_back("graph");
+    for (EstimatorKind kind : *filters) spec.estimators.emplace_back(ToString(kind));
+    if (args.estimators.find("graph") != std::string::npos) spec.estimators.emplace_back("graph");
   }
   spec.steps = {args.steps};
   spec.noise = {args.noise};
