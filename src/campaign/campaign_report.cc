@@ -310,9 +310,26 @@ Status WriteCampaignOutputs(const CampaignSpec& spec,
       sweep ? std::vector<std::string>{"campaign.json", "shards.csv", "report.html", "results.csv"}
             : std::vector<std::string>{
                   "campaign.json", "shards.csv", "report.html", "cells.csv", "nees.csv"};
-  std::vector<AtomicFile> files(names.size());
-  for (std::size_t k = 0; k < names.size(); ++k) {
-    if (Status s = files[k].Open(dir + "/" + names[k]); !s.ok()) return s;
+  std::vector<std::string> paths;
+  for (const std::string& name : names) paths.push_back(dir + "/" + name);
+  // Each cell's figures as SVG files beside the report (for papers).
+  for (std::size_t c = 0; c < cells.size() && !sweep; ++c) {
+    if (!merge.cells[c]) continue;
+    paths.push_back(dir + "/" + cells[c].name + "_nees.svg");
+    if (!merge.cells[c]->estimators.empty())
+      paths.push_back(dir + "/" + cells[c].name + "_ate.svg");
+  }
+  std::vector<AtomicFile> files(paths.size());
+  for (std::size_t k = 0; k < paths.size(); ++k) {
+    if (Status s = files[k].Open(paths[k]); !s.ok()) return s;
+  }
+  std::size_t next = names.size();
+  for (std::size_t c = 0; c < cells.size() && !sweep; ++c) {
+    if (!merge.cells[c]) continue;
+    files[next++].stream() << NeesPlot(cells[c], *merge.cells[c]);
+    if (!merge.cells[c]->estimators.empty()) {
+      files[next++].stream() << AtePlot(spec, merge, static_cast<int>(c));
+    }
   }
   files[0].stream() << merge.json;
   WriteShardsCsv(merge, files[1].stream());

@@ -111,10 +111,10 @@ int RunLocally(const CampaignFolder& folder, const CampaignArgs& args, const Con
                    pending.size(),
                    folder.shards().size(),
                    args.jobs);
-  auto self = SelfPath();
-  if (!self.ok()) return console.Error(self.status());
   LocalExecutorOptions options;
-  options.program = *self;
+  // This very executable, even if a rebuild replaces the file meanwhile:
+  // every shard of the run is computed by the same program.
+  options.program = "/proc/self/exe";
   options.jobs = args.jobs;
   options.retries = args.retries;
   options.keep_going = [] { return !Interrupted(); };

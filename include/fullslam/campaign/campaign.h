@@ -206,8 +206,10 @@ Result<CampaignMerge> MergeCampaign(const CampaignSpec& spec,
 Result<CampaignMerge> MergeCampaign(const CampaignFolder& folder);
 // Writes campaign.json, cells.csv (a line per cell and estimator), nees.csv
 // (average pose NEES per cell, estimator and sample time, with the bounds),
-// shards.csv (per shard: status, seed, time, host) and report.html (NEES
-// bands per estimator, ATE distributions, times) into `dir`, each atomically.
+// shards.csv (per shard: status, seed, time, host), report.html (NEES
+// bands per estimator, ATE distributions, times) and each cell's figures,
+// <cell>_nees.svg and <cell>_ate.svg, into `dir`, each atomically. A
+// sweep: campaign.json, results.csv, shards.csv and report.html.
 Status WriteCampaignOutputs(const CampaignSpec& spec,
                             const CampaignMerge& merge,
                             const std::string& dir);
