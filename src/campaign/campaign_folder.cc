@@ -14,6 +14,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "campaign/json_text.h"
 #include "fullslam/campaign/campaign.h"
 #include "fullslam/io/atomic_file.h"
 
@@ -60,9 +61,11 @@ Status MakeFolder(const std::string& dir) {
   return Status::Ok();
 }
 
-// What the checksum covers: the record's deterministic part.
-json RecordBody(const ShardRecord& r) {
-  json body = {{"id", r.shard.id}, {"index", r.shard.index}, {"seed", r.shard.seed}};
+// What the checksum covers: the record's deterministic part, with the
+// campaign's fingerprint (a record of another spec is not this one's).
+json RecordBody(const ShardRecord& r, const std::string& campaign) {
+  json body = {
+      {"id", r.shard.id}, {"index", r.shard.index}, {"seed", r.shard.seed}, {"campaign", campaign}};
   if (r.sweep) {
     body["status"] = "ok";
     body["sweep"] = json::parse(r.sweep->ToJson());
@@ -87,18 +90,24 @@ std::string Checksum(const std::string& text) {
 
 Result<ShardRecord> ParseRecord(const std::string& text,
                                 const Shard& shard,
-                                const std::string& path) {
-  const json j = json::parse(text, nullptr, /*allow_exceptions=*/false);
-  if (j.is_discarded() || !j.is_object() || !j.contains("body") || !j.contains("checksum") ||
+                                const std::string& path,
+                                const std::string& campaign) {
+  auto parsed = internal::ParseJson(text, path);
+  if (!parsed.ok()) return parsed.status();
+  const json& j = *parsed;
+  if (!j.is_object() || !j.contains("body") || !j.contains("checksum") ||
       !j["checksum"].is_string()) {
     return Status::ParseError(path + ": not a shard record");
   }
   const json& body = j["body"];
-  if (Checksum(body.dump()) != j["checksum"].get<std::string>()) {
+  if (Checksum(internal::DumpJson(body)) != j["checksum"].get<std::string>()) {
     return Status::ParseError(path + ": the checksum does not hold (a torn or edited record)");
   }
   if (body.value("id", "") != shard.id || body.value("seed", std::uint64_t{0}) != shard.seed) {
     return Status::ParseError(path + ": the record is of another shard");
+  }
+  if (body.value("campaign", "") != campaign) {
+    return Status::ParseError(path + ": the record is of another campaign (its spec differs)");
   }
   ShardRecord r;
   r.shard = shard;
@@ -212,7 +221,7 @@ Result<ShardRecord> CampaignFolder::ReadRecord(const Shard& shard) const {
   const std::string path = dir_ + "/shards/" + shard.id + ".json";
   auto text = ReadText(path);
   if (!text.ok()) return text.status();
-  return ParseRecord(*text, shard, path);
+  return ParseRecord(*text, shard, path, Checksum(spec_.ToJson()));
 }
 
 std::vector<Shard> CampaignFolder::Pending() const {
@@ -229,12 +238,12 @@ Status CampaignFolder::RunAndStore(const Shard& shard,
   auto record = RunShard(spec_, shard, keep_going);
   Status stored = record.status();
   if (record.ok()) {
-    const json body = RecordBody(*record);
+    const json body = RecordBody(*record, Checksum(spec_.ToJson()));
     const json file = {{"body", body},
-                       {"checksum", Checksum(body.dump())},
+                       {"checksum", Checksum(internal::DumpJson(body))},
                        {"time_s", record->time_s},
                        {"host", record->host}};
-    stored = WriteText(dir_ + "/shards/" + shard.id + ".json", file.dump() + "\n");
+    stored = WriteText(dir_ + "/shards/" + shard.id + ".json", internal::DumpJson(file) + "\n");
   }
   if (!stored.ok()) {
     // Cancellation is not the shard's failure: it is run again next time.
@@ -253,23 +262,26 @@ Status CampaignFolder::RecordFailure(const Shard& shard, const std::string& erro
   const std::string path = dir_ + "/shards/" + shard.id + ".failed.json";
   json attempts = json::array();
   if (auto old = ReadText(path); old.ok()) {
-    const json j = json::parse(*old, nullptr, /*allow_exceptions=*/false);
-    if (!j.is_discarded() && j.contains("attempts") && j["attempts"].is_array()) {
-      attempts = j["attempts"];
+    auto j = internal::ParseJson(*old, path);
+    if (j.ok() && j->is_object() && j->contains("attempts") && (*j)["attempts"].is_array()) {
+      attempts = (*j)["attempts"];
     }
   }
   attempts.push_back({{"error", error}, {"host", HostName()}});
   const json file = {{"id", shard.id}, {"seed", shard.seed}, {"attempts", attempts}};
-  return WriteText(path, file.dump(2) + "\n");
+  return WriteText(path, internal::DumpJson(file, 2) + "\n");
 }
 
 std::vector<std::string> CampaignFolder::Failures(const Shard& shard) const {
   auto text = ReadText(dir_ + "/shards/" + shard.id + ".failed.json");
   if (!text.ok()) return {};
-  const json j = json::parse(*text, nullptr, false);
+  auto parsed = internal::ParseJson(*text, "failures");
   std::vector<std::string> errors;
-  if (j.is_discarded() || !j.contains("attempts") || !j["attempts"].is_array()) return errors;
-  for (const json& a : j["attempts"]) {
+  if (!parsed.ok() || !parsed->is_object() || !parsed->contains("attempts") ||
+      !(*parsed)["attempts"].is_array()) {
+    return errors;
+  }
+  for (const json& a : (*parsed)["attempts"]) {
     if (a.is_object() && a.contains("error") && a["error"].is_string()) {
       errors.push_back(a["error"].get<std::string>());
     }

@@ -2,6 +2,7 @@
 // for every executor and for `fullslam consistency`), and its outputs.
 #include <nlohmann/json.hpp>
 
+#include "campaign/json_text.h"
 #include "fullslam/campaign/campaign.h"
 #include "fullslam/io/atomic_file.h"
 #include "fullslam/io/graph_io.h"
@@ -106,7 +107,7 @@ Result<CampaignMerge> MergeCampaign(const CampaignSpec& spec,
   j["complete"] = merge.missing.empty();
   j["shards"] = {{"total", shards.size()}, {"done", merge.records.size()}, {"missing", missing}};
   j["cells"] = cells_json;
-  merge.json = j.dump(2) + "\n";
+  merge.json = internal::DumpJson(j, 2) + "\n";
   return merge;
 }
 

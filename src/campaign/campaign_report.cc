@@ -76,20 +76,30 @@ void WriteNeesCsv(const std::vector<CampaignCell>& cells,
   }
 }
 
+// A CSV field (RFC 4180): quoted, with its quotes doubled, when it holds a
+// comma, a quote or a line break.
+std::string Csv(const std::string& field) {
+  if (field.find_first_of(",\"\r\n") == std::string::npos) return field;
+  std::string out = "\"";
+  for (char c : field) out += c == '"' ? std::string("\"\"") : std::string(1, c);
+  return out + "\"";
+}
+
 void WriteShardsCsv(const CampaignMerge& merge, std::ostream& csv) {
   csv << "index,id,seed,status,time_s,host,error\n";
   std::vector<std::pair<int, std::string>> lines;
   for (const ShardRecord& r : merge.records) {
     std::ostringstream line;
     line << r.shard.index << ',' << r.shard.id << ',' << r.shard.seed << ','
-         << (r.outcome.result ? "ok" : "run_failed") << ',' << FormatDouble(r.time_s) << ','
-         << r.host << ",\"" << (r.outcome.result ? "" : r.outcome.failure) << "\"\n";
+         << (r.outcome.result || r.sweep ? "ok" : "run_failed") << ',' << FormatDouble(r.time_s)
+         << ',' << Csv(r.host) << ',' << Csv(r.outcome.result || r.sweep ? "" : r.outcome.failure)
+         << "\n";
     lines.emplace_back(r.shard.index, line.str());
   }
   for (const auto& m : merge.missing) {
     std::ostringstream line;
-    line << m.shard.index << ',' << m.shard.id << ',' << m.shard.seed << ",missing,,,\""
-         << (m.failures.empty() ? "" : m.failures.back()) << "\"\n";
+    line << m.shard.index << ',' << m.shard.id << ',' << m.shard.seed << ",missing,,,"
+         << Csv(m.failures.empty() ? "" : m.failures.back()) << "\n";
     lines.emplace_back(m.shard.index, line.str());
   }
   std::sort(lines.begin(), lines.end());
@@ -245,15 +255,13 @@ void WriteResultsCsv(const CampaignSpec& spec, const CampaignMerge& merge, std::
   const std::vector<CampaignCell> cells = CampaignCells(spec);
   const std::vector<const ShardRecord*> records = SweepRecords(spec, merge);
   for (std::size_t c = 0; c < cells.size(); ++c) {
-    csv << cells[c].name << ',' << spec.datasets[static_cast<std::size_t>(cells[c].dataset)] << ','
-        << spec.optimizers[static_cast<std::size_t>(cells[c].optimizer)].name << ',';
+    csv << cells[c].name << ',' << Csv(spec.datasets[static_cast<std::size_t>(cells[c].dataset)])
+        << ',' << spec.optimizers[static_cast<std::size_t>(cells[c].optimizer)].name << ',';
     const ShardRecord* r = records[c];
     if (r == nullptr) {
       csv << "missing,,,,,,,,,,\n";
     } else if (!r->sweep) {
-      std::string error = r->outcome.failure;
-      for (char& ch : error) ch = ch == '"' || ch == '\n' ? ' ' : ch;
-      csv << "failed,,,,,,,,,,\"" << error << "\"\n";
+      csv << "failed,,,,,,,,,," << Csv(r->outcome.failure) << "\n";
     } else {
       const SweepResult& x = *r->sweep;
       csv << "ok," << x.poses << ',' << x.landmarks << ',' << x.factors << ',' << x.init << ','

@@ -4,9 +4,11 @@
 #include <cmath>
 #include <cstdio>
 #include <set>
+#include <utility>
 
 #include <nlohmann/json.hpp>
 
+#include "campaign/json_text.h"
 #include "fullslam/backend/initialization.h"
 #include "fullslam/campaign/campaign.h"
 #include "fullslam/estimators/estimator_factory.h"
@@ -27,7 +29,7 @@ Result<long long> ReadInteger(
   const bool integral = v.is_number_integer() ||
                         (v.is_number_float() && std::floor(v.get<double>()) == v.get<double>() &&
                          std::fabs(v.get<double>()) < 9e15);
-  if (!integral) return SpecError(source, key, "expected an integer, got " + v.dump());
+  if (!integral) return SpecError(source, key, "expected an integer, got " + internal::DumpJson(v));
   const long long x =
       v.is_number_unsigned() && v.get<unsigned long long>() > 9000000000000000000ULL
           ? hi + 1
@@ -36,7 +38,7 @@ Result<long long> ReadInteger(
     return SpecError(source,
                      key,
                      "expected an integer in [" + std::to_string(lo) + ", " + std::to_string(hi) +
-                         "], got " + v.dump());
+                         "], got " + internal::DumpJson(v));
   }
   return x;
 }
@@ -47,13 +49,15 @@ Result<double> ReadReal(const json& v,
                         double lo,
                         double hi,
                         bool open_low) {
-  if (!v.is_number()) return SpecError(source, key, "expected a number, got " + v.dump());
+  if (!v.is_number())
+    return SpecError(source, key, "expected a number, got " + internal::DumpJson(v));
   const double x = v.get<double>();
   if (!(open_low ? x > lo : x >= lo) || !(x <= hi)) {
     return SpecError(source,
                      key,
                      std::string("expected a number in ") + (open_low ? "(" : "[") +
-                         FormatDouble(lo) + ", " + FormatDouble(hi) + "], got " + v.dump());
+                         FormatDouble(lo) + ", " + FormatDouble(hi) + "], got " +
+                         internal::DumpJson(v));
   }
   return x;
 }
@@ -65,10 +69,12 @@ Result<std::vector<std::string>> ReadNames(const json& v,
   std::vector<std::string> names;
   const json list = v.is_string() ? json::array({v}) : v;
   if (!list.is_array() || list.empty()) {
-    return SpecError(source, key, "expected a non-empty list of names, got " + v.dump());
+    return SpecError(
+        source, key, "expected a non-empty list of names, got " + internal::DumpJson(v));
   }
   for (const json& name : list) {
-    if (!name.is_string()) return SpecError(source, key, "expected names, got " + name.dump());
+    if (!name.is_string())
+      return SpecError(source, key, "expected names, got " + internal::DumpJson(name));
     names.push_back(name.get<std::string>());
   }
   return names;
@@ -148,7 +154,8 @@ Status ReadOptional(const json& j, const std::string& source, CampaignSpec* spec
     auto method = a.is_string() ? AssociationMethodFromString(a.get<std::string>())
                                 : Result<AssociationMethod>(Status::InvalidArgument(""));
     if (!method.ok())
-      return SpecError(source, "association", "expected known, nn or jcbb, got " + a.dump());
+      return SpecError(
+          source, "association", "expected known, nn or jcbb, got " + internal::DumpJson(a));
     spec->association = *method;
   }
   if (j.contains("probability")) {
@@ -158,8 +165,9 @@ Status ReadOptional(const json& j, const std::string& source, CampaignSpec* spec
   }
   if (j.contains("seif_exact")) {
     if (!j["seif_exact"].is_boolean()) {
-      return SpecError(
-          source, "seif_exact", "expected true or false, got " + j["seif_exact"].dump());
+      return SpecError(source,
+                       "seif_exact",
+                       "expected true or false, got " + internal::DumpJson(j["seif_exact"]));
     }
     spec->seif_exact = j["seif_exact"].get<bool>();
   }
@@ -176,7 +184,8 @@ std::string NoiseName(double noise) {
 constexpr long long kMaxShards = 10000000;
 
 Result<std::string> ReadString(const json& j, const std::string& source, const std::string& key) {
-  if (!j.is_string()) return SpecError(source, key, "expected a string, got " + j.dump());
+  if (!j.is_string())
+    return SpecError(source, key, "expected a string, got " + internal::DumpJson(j));
   return j.get<std::string>();
 }
 
@@ -184,7 +193,8 @@ Result<std::string> ReadString(const json& j, const std::string& source, const s
 // checks its flags.
 Result<SweepOptimizer> ReadOptimizer(const json& j, const std::string& source, std::size_t index) {
   const std::string where = "optimizers[" + std::to_string(index) + "]";
-  if (!j.is_object()) return SpecError(source, where, "expected an object, got " + j.dump());
+  if (!j.is_object())
+    return SpecError(source, where, "expected an object, got " + internal::DumpJson(j));
   static const std::set<std::string> optimizer_keys = {"name",
                                                        "solver",
                                                        "linear_solver",
@@ -271,8 +281,9 @@ Status ParseSweep(const json& j,
   }
   const json& list = j["optimizers"];
   if (!list.is_array() || list.empty()) {
-    return SpecError(
-        source, "optimizers", "expected a non-empty list of objects, got " + list.dump());
+    return SpecError(source,
+                     "optimizers",
+                     "expected a non-empty list of objects, got " + internal::DumpJson(list));
   }
   for (std::size_t k = 0; k < list.size(); ++k) {
     auto o = ReadOptimizer(list[k], source, k);
@@ -332,12 +343,9 @@ Result<Optimizer::Options> SweepOptimizerOptions(const SweepOptimizer& o) {
 Result<CampaignSpec> CampaignSpec::Parse(const std::string& text,
                                          const std::string& source,
                                          const std::string& base_dir) {
-  json j;
-  try {
-    j = json::parse(text);
-  } catch (const json::parse_error& e) {
-    return Status::ParseError(source + ": not valid JSON: " + e.what());
-  }
+  auto parsed = internal::ParseJson(text, source);
+  if (!parsed.ok()) return parsed.status();
+  json j = std::move(*parsed);
   if (!j.is_object()) {
     return Status::ParseError(source + ": expected a JSON object of the campaign's axes");
   }
@@ -402,7 +410,7 @@ std::string CampaignSpec::ToJson() const {
                                  {"robust_on", o.robust_on},
                                  {"gnc_starts", o.gnc_starts}});
     }
-    return j.dump(2);
+    return internal::DumpJson(j, 2);
   }
   j["worlds"] = json::array();
   for (WorldType w : worlds) j["worlds"].push_back(ToString(w));
@@ -417,7 +425,7 @@ std::string CampaignSpec::ToJson() const {
   j["particles"] = particles;
   j["seif_active"] = seif_active;
   j["seif_exact"] = seif_exact;
-  return j.dump(2);
+  return internal::DumpJson(j, 2);
 }
 
 std::vector<CampaignCell> CampaignCells(const CampaignSpec& spec) {

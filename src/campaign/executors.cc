@@ -4,6 +4,7 @@
 
 #include <fcntl.h>
 #include <spawn.h>
+#include <sys/file.h>
 #include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -137,6 +138,19 @@ Result<ExecutionReport> RunShardsLocally(const CampaignFolder& folder,
   if (options.jobs < 1) return Status::InvalidArgument("--jobs must be >= 1");
   if (options.retries < 0) return Status::InvalidArgument("--retries must be >= 0");
   if (Status s = MakeFolder(folder.dir() + "/logs"); !s.ok()) return s;
+  // One executor per folder at a time: a second would run the same shards.
+  const std::string lock_path = folder.dir() + "/campaign.lock";
+  const int lock = ::open(lock_path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  if (lock < 0) return Status::IoError("cannot open '" + lock_path + "': " + std::strerror(errno));
+  if (::flock(lock, LOCK_EX | LOCK_NB) != 0) {
+    ::close(lock);
+    return Status::InvalidArgument("another process runs the shards of '" + folder.dir() +
+                                   "' now (it holds campaign.lock); wait for it, or stop it");
+  }
+  struct Unlock {
+    int fd;
+    ~Unlock() { ::close(fd); }
+  } unlock{lock};
   ExecutionReport report;
   std::deque<Running> queue;
   for (const Shard& s : shards) queue.push_back({s, 0});
@@ -201,6 +215,31 @@ std::string SlurmArrayList(const std::vector<Shard>& shards) {
 
 namespace {
 
+// What Slurm takes literally in an output file name: % starts a pattern
+// (%a, %j) and \\ escapes; both doubled.
+std::string SlurmFilename(const std::string& path) {
+  std::string out;
+  for (char c : path) {
+    if (c == '%' || c == '\\') out += c;
+    out += c;
+  }
+  return out;
+}
+
+// A value of a directive: only the characters Slurm's values use, so that
+// nothing can end the #SBATCH line or the option (a newline there would be
+// a command in the script).
+Status CheckDirective(const std::string& flag,
+                      const std::string& value,
+                      const char* allowed,
+                      const char* what) {
+  if (value.empty()) return Status::Ok();
+  if (value.find_first_not_of(allowed) != std::string::npos) {
+    return Status::InvalidArgument(flag + " '" + value + "': expected " + what);
+  }
+  return Status::Ok();
+}
+
 std::string Directives(const std::string& name, const SlurmOptions& options) {
   std::ostringstream s;
   s << "#SBATCH --job-name=" << name << "\n";
@@ -236,8 +275,7 @@ std::string SlurmShardScript(const CampaignFolder& folder,
       << "#SBATCH --array=0-" << SlurmTasks(shards, options) - 1 << "\n";
   }
   s << "#SBATCH --ntasks=1\n#SBATCH --cpus-per-task=1\n"
-    << "#SBATCH --chdir=" << dir << "\n"
-    << "#SBATCH --output=" << dir << "/slurm/task-%a.out\n";
+    << "# (--chdir and --output are on sbatch's command line: a path may hold any character.)\n";
   if (k == 1) {
     s << "shards=$SLURM_ARRAY_TASK_ID\n";
   } else {
@@ -266,8 +304,7 @@ std::string SlurmMergeScript(const CampaignFolder& folder, const SlurmOptions& o
   s << "#!/bin/bash\n"
     << "# Merges the campaign once every shard task has ended (a dependent job).\n"
     << Directives("fullslam-merge", options) << "#SBATCH --ntasks=1\n#SBATCH --cpus-per-task=1\n"
-    << "#SBATCH --chdir=" << dir << "\n"
-    << "#SBATCH --output=" << dir << "/slurm/merge.out\n"
+    << "# (--chdir and --output are on sbatch's command line: a path may hold any character.)\n"
     << "exec " << Quote(options.program) << " campaign merge " << Quote(dir) << "\n";
   return s.str();
 }
@@ -311,6 +348,32 @@ Result<std::string> Sbatch(const SlurmOptions& options,
 
 }  // namespace
 
+Status ValidateSlurmOptions(const SlurmOptions& options) {
+  if (options.retries < 0) return Status::InvalidArgument("--retries must be >= 0");
+  if (options.shards_per_task < 1) return Status::InvalidArgument("--shards-per-task must be >= 1");
+  const char* alnum = "abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789";
+  if (Status s = CheckDirective("--partition",
+                                options.partition,
+                                (std::string(alnum) + "_.-,").c_str(),
+                                "partition names (letters, digits, _ . - ,)");
+      !s.ok()) {
+    return s;
+  }
+  if (Status s = CheckDirective("--time",
+                                options.time,
+                                "0123456789:-",
+                                "a Slurm time: minutes, MM:SS, HH:MM:SS or D-HH:MM:SS");
+      !s.ok()) {
+    return s;
+  }
+  if (Status s = CheckDirective(
+          "--mem", options.mem, "0123456789KMGTkmgt", "a size: a number with K, M, G or T");
+      !s.ok()) {
+    return s;
+  }
+  return Status::Ok();
+}
+
 Result<SlurmSubmission> SubmitToSlurm(const CampaignFolder& folder,
                                       const std::vector<Shard>& pending,
                                       const SlurmOptions& options) {
@@ -318,8 +381,7 @@ Result<SlurmSubmission> SubmitToSlurm(const CampaignFolder& folder,
     return Status::InvalidArgument("every shard of '" + folder.dir() +
                                    "' is done; nothing to submit (run `fullslam campaign merge`)");
   }
-  if (options.retries < 0) return Status::InvalidArgument("--retries must be >= 0");
-  if (options.shards_per_task < 1) return Status::InvalidArgument("--shards-per-task must be >= 1");
+  if (Status s = ValidateSlurmOptions(options); !s.ok()) return s;
   auto dir = AbsolutePath(folder.dir());
   if (!dir.ok()) return dir.status();
   auto absolute = CampaignFolder::Open(*dir);
@@ -336,10 +398,15 @@ Result<SlurmSubmission> SubmitToSlurm(const CampaignFolder& folder,
   SlurmSubmission submission;
   submission.tasks = SlurmTasks(pending, options);
   submission.shards = static_cast<int>(pending.size());
-  auto array = Sbatch(options, {}, shard_script, nullptr);
+  const std::vector<std::string> where = {"--chdir=" + *dir};
+  std::vector<std::string> array_args = where;
+  array_args.push_back("--output=" + SlurmFilename(*dir) + "/slurm/task-%a.out");
+  auto array = Sbatch(options, array_args, shard_script, nullptr);
   if (!array.ok()) return array.status();
   submission.array_job = *array;
-  std::vector<std::string> merge_args = {"--dependency=afterany:" + *array};
+  std::vector<std::string> merge_args = where;
+  merge_args.push_back("--output=" + SlurmFilename(*dir) + "/slurm/merge.out");
+  merge_args.push_back("--dependency=afterany:" + *array);
   if (options.wait) merge_args.emplace_back("--wait");
   auto merge = Sbatch(
       options, merge_args, merge_script, options.wait ? &submission.merge_exit_code : nullptr);

@@ -10,6 +10,8 @@
 #include <limits>
 #include <sstream>
 #include <string>
+#include <tuple>
+#include <vector>
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
@@ -121,6 +123,10 @@ TEST(CampaignSpec, BadSpecsNameTheKeyAndWhatWasExpected) {
       {R"({"worlds": ["uniform"], "steps": 10, "estimators": ["ekf"], "runs": 1, "seed": 1,
            "association": 3})",
        "'association': expected known, nn or jcbb"},
+      {R"({"worlds": ["uniform"], "steps": 10, "estimators": ["ekf"], "runs": 1, "seed": 1e400})",
+       "number overflow"},
+      {R"({"worlds": ["uniform"], "steps": 10, "estimators": ["ekf"], "runs": 1, "seed": 1, "seed": 2})",
+       "the key 'seed' is given twice"},
   };
   for (const auto& [text, expected] : cases) {
     auto spec = CampaignSpec::Parse(text, "bad.json");
@@ -128,6 +134,13 @@ TEST(CampaignSpec, BadSpecsNameTheKeyAndWhatWasExpected) {
     EXPECT_THAT(spec.status().message(), HasSubstr("bad.json")) << text;
     EXPECT_THAT(spec.status().message(), HasSubstr(expected)) << text;
   }
+  // Nested 100 000 deep: refused before anything recurses over it.
+  const std::string deep = R"({"worlds": ["uniform"], "steps": 10, "estimators": ["ekf"], "runs": 1,
+      "seed": 1, "noise": )" +
+                           std::string(100000, '[') + std::string(100000, ']') + "}";
+  auto spec = CampaignSpec::Parse(deep, "deep.json");
+  ASSERT_FALSE(spec.ok());
+  EXPECT_THAT(spec.status().message(), HasSubstr("nested deeper than"));
 }
 
 TEST(ConsistencyRunRecord, JsonReadsBackToTheSameBitsNonFiniteIncluded) {
@@ -241,6 +254,26 @@ TEST(CampaignFolder, AFailedShardIsRecordedReportedAndRunAloneOnResubmission) {
   std::system(("rm -rf '" + dir + "'").c_str());
 }
 
+// A record with the same id and seed from a campaign of another spec (other
+// estimators, another solve interval) is not this campaign's.
+TEST(CampaignFolder, ARecordOfAnotherCampaignIsNotTrusted) {
+  const std::string a = TempDir("spec_a"), b = TempDir("spec_b");
+  CampaignSpec other = Tiny();
+  other.solve_every = 5;
+  auto fa = CampaignFolder::Create(a, other);
+  auto fb = CampaignFolder::Create(b, Tiny());
+  ASSERT_TRUE(fa.ok() && fb.ok());
+  const Shard shard = fa->shards()[0];
+  ASSERT_TRUE(fa->RunAndStore(shard).ok());
+  ASSERT_EQ(
+      std::system(("cp '" + a + "/shards/" + shard.id + ".json' '" + b + "/shards/'").c_str()), 0);
+  auto read = fb->ReadRecord(shard);
+  ASSERT_FALSE(read.ok());
+  EXPECT_THAT(read.status().message(), HasSubstr("another campaign"));
+  EXPECT_EQ(fb->Pending().size(), fb->shards().size());
+  std::system(("rm -rf '" + a + "' '" + b + "'").c_str());
+}
+
 TEST(CampaignFolder, OpenAndFindShardRefuseWhatIsNotThere) {
   EXPECT_FALSE(CampaignFolder::Open("/nonexistent/folder").ok());
   const std::string dir = TempDir("find");
@@ -284,6 +317,22 @@ TEST(SlurmScripts, TheArrayListsThePendingIndicesAndTheScriptsUseAbsolutePaths) 
   options.shards_per_task = 1;
   // Nothing pending: nothing to submit.
   EXPECT_FALSE(SubmitToSlurm(*folder, {}, options).ok());
+  // A value that could end its #SBATCH line is refused before anything is written.
+  for (const auto& [partition, time, mem] :
+       std::vector<std::tuple<std::string, std::string, std::string>>{
+           {"debug\ntouch /tmp/x", "", ""},
+           {"debug --mem=1", "", ""},
+           {"", "1 2", ""},
+           {"", "", "1G\n"},
+           {"", "", "1G;x"}}) {
+    SlurmOptions bad = options;
+    bad.partition = partition;
+    bad.time = time;
+    bad.mem = mem;
+    auto refused = SubmitToSlurm(*folder, some, bad);
+    ASSERT_FALSE(refused.ok()) << partition << time << mem;
+    EXPECT_EQ(refused.status().code(), StatusCode::kInvalidArgument);
+  }
   // No sbatch: a clear error, not a hang.
   options.sbatch = "/nonexistent/sbatch";
   auto submitted = SubmitToSlurm(*folder, some, options);
@@ -408,6 +457,28 @@ TEST(Sweep, EachCellIsTheOptimizersSolveAndAGoneFileFailsTheShard) {
   EXPECT_THAT(j["cells"][4]["error"].get<std::string>(), HasSubstr("duplicate_vertex.g2o"));
   EXPECT_THAT(Slurp(dir + "/results.csv"), HasSubstr("loop3d-gn,"));
   EXPECT_THAT(Slurp(dir + "/report.html"), HasSubstr("Benchmark sweep"));
+
+  EXPECT_THAT(Slurp(dir + "/shards.csv"), HasSubstr(",loop2d-gn,0,ok,"));
+
+  // A binary file is a failed cell (its parse error quoted in valid JSON);
+  // a comma in a file name is quoted in results.csv.
+  std::string garbage(3000, '\0');
+  for (std::size_t i = 0; i < garbage.size(); ++i)
+    garbage[i] = static_cast<char>((i * 7919 + 13) % 256);
+  std::ofstream(dir + "/com,ma.g2o", std::ios::binary) << garbage;
+  auto binary = CampaignSpec::Parse(
+      R"({"datasets": ["com,ma.g2o"], "optimizers": [{"name": "gn"}]})", "binary.json", dir);
+  ASSERT_TRUE(binary.ok()) << binary.status().ToString();
+  const std::string bdir = dir + "/binary";
+  auto bfolder = CampaignFolder::Create(bdir, *binary);
+  ASSERT_TRUE(bfolder.ok());
+  ASSERT_TRUE(bfolder->RunAndStore(bfolder->shards()[0]).ok());
+  auto bmerge = MergeCampaign(*bfolder);
+  ASSERT_TRUE(bmerge.ok());
+  EXPECT_TRUE(bmerge->missing.empty());
+  EXPECT_EQ(nlohmann::json::parse(bmerge->json)["cells"][0]["status"], "failed");
+  ASSERT_TRUE(WriteCampaignOutputs(*binary, *bmerge, bdir).ok());
+  EXPECT_THAT(Slurp(bdir + "/results.csv"), HasSubstr(",\"" + dir + "/com,ma.g2o\","));
 
   CampaignSpec gone = *spec;
   gone.datasets[0] = dir + "/no_such.g2o";

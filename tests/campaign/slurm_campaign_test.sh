@@ -31,10 +31,13 @@ grep -q -- "--array=0-39" slurm/slurm/shards.sh || fail "the array job is not 0-
   -o serial -q > /dev/null
 cmp slurm/campaign.json jobs/campaign.json || fail "--slurm and --jobs 2 differ"
 cmp slurm/campaign.json serial/campaign.json || fail "--slurm and consistency differ"
-# Five shards per task: 8 tasks, the same bytes.
-"$fullslam" campaign spec.json -o packed --slurm --wait --shards-per-task 5 | tee packed.txt
+# Five shards per task: 8 tasks, the same bytes; a folder whose name holds
+# a space, quotes, a % and a $ (the scripts and sbatch's options keep it whole).
+packed="packed dir 'q\" %a \$HOME"
+"$fullslam" campaign spec.json -o "$packed" --slurm --wait --shards-per-task 5 | tee packed.txt
 grep -q "submitted 40 shards in 8 tasks" packed.txt || fail "--shards-per-task 5 did not make 8 tasks"
-cmp slurm/campaign.json packed/campaign.json || fail "--shards-per-task 5 differs"
+cmp slurm/campaign.json "$packed/campaign.json" || fail "--shards-per-task 5 differs"
+[[ -f "$packed/slurm/merge.out" ]] || fail "the merge job's output is not in the folder"
 
 # A shard whose record cannot be written (a folder where it goes).
 mkdir -p planted/shards/uniform-s60-n1-r0007.json

@@ -1,4 +1,4 @@
-// The ten subcommands of `fullslam`, for the CLI tests that must cover each.
+// The eleven subcommands of `fullslam`, for the CLI tests that must cover each.
 #ifndef FULLSLAM_TESTS_TESTING_CLI_COMMANDS_H_
 #define FULLSLAM_TESTS_TESTING_CLI_COMMANDS_H_
 
@@ -11,6 +11,7 @@ inline constexpr const char* kCliCommands[] = {"optimize",
                                                "ekf",
                                                "run",
                                                "consistency",
+                                               "campaign",
                                                "corrupt",
                                                "eval",
                                                "plot"};

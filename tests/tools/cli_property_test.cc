@@ -506,6 +506,12 @@ void CliPropertyTest::SetUpTestSuite() {
       "--slurm");
   Add({"campaign", "in/spec.json"}, Expect::kRefused, "-o");
   Add({"campaign", "in/sweep.json", "-o", "out/cp", "-q"}, Expect::kAccepted);
+  Add({"campaign", "in/spec.json", "-o", "out/cp", "--slurm", "--partition", "debug\ntouch x"},
+      Expect::kRefused,
+      "--partition");
+  Add({"campaign", "in/spec.json", "-o", "out/cp", "--slurm", "--mem", "1G --x"},
+      Expect::kRefused,
+      "--mem");
   Add({"campaign", "in/sweep_missing.json", "-o", "out/cp"}, Expect::kRefused, "nope.g2o");
   Add({"campaign", "merge", "in/folder"}, Expect::kRefused, "in/folder");
   Add({"campaign", "shard", "in/folder", "0"}, Expect::kRefused, "in/folder");

@@ -30,6 +30,7 @@
 #include "fullslam/cli.h"
 #include "fullslam/commands.h"
 #include "fullslam/interrupt.h"
+#include "fullslam/io/atomic_file.h"
 
 namespace fullslam::tools {
 namespace {
@@ -91,10 +92,18 @@ int MergeAndReport(const CampaignFolder& folder, const Console& console) {
     return console.Error(s);
   }
   for (const auto& m : merge->missing) {
-    console.Result("shard %s (seed %llu) is missing: %s",
-                   m.shard.id.c_str(),
-                   static_cast<unsigned long long>(m.shard.seed),
-                   m.failures.empty() ? "it has not run" : m.failures.back().c_str());
+    const std::string why =
+        m.failures.empty()
+            ? "it has not run, or its failures could not be recorded (logs/" + m.shard.id + ".out)"
+            : m.failures.back();
+    if (folder.spec().kind == CampaignKind::kSweep) {
+      console.Result("shard %s is missing: %s", m.shard.id.c_str(), why.c_str());
+    } else {
+      console.Result("shard %s (seed %llu) is missing: %s",
+                     m.shard.id.c_str(),
+                     static_cast<unsigned long long>(m.shard.seed),
+                     why.c_str());
+    }
   }
   console.Result("campaign %s: %zu of %zu shards done, %zu cells -> %s/campaign.json",
                  merge->missing.empty() ? "complete" : "incomplete",
@@ -130,17 +139,22 @@ int RunLocally(const CampaignFolder& folder, const CampaignArgs& args, const Con
   return MergeAndReport(folder, console);
 }
 
-int Submit(const CampaignFolder& folder, const CampaignArgs& args, const Console& console) {
-  auto self = SelfPath();
-  if (!self.ok()) return console.Error(self.status());
+SlurmOptions SlurmOptionsOf(const CampaignArgs& args) {
   SlurmOptions options;
-  options.program = *self;
   options.partition = args.partition;
   options.time = args.time;
   options.mem = args.mem;
   options.retries = args.retries;
   options.shards_per_task = args.shards_per_task;
   options.wait = args.wait;
+  return options;
+}
+
+int Submit(const CampaignFolder& folder, const CampaignArgs& args, const Console& console) {
+  auto self = SelfPath();
+  if (!self.ok()) return console.Error(self.status());
+  SlurmOptions options = SlurmOptionsOf(args);
+  options.program = *self;
   const std::vector<Shard> pending = folder.Pending();
   if (pending.empty()) return MergeAndReport(folder, console);
   auto submission = SubmitToSlurm(folder, pending, options);
@@ -163,12 +177,24 @@ int RunCampaign(const CampaignArgs& args) {
     return console.UsageError("expected SPEC.json -o DIR, or the subcommand merge or shard");
   }
   if (args.output_dir.empty()) return console.UsageError("-o,--output is required");
-  if (!args.slurm &&
-      (!args.partition.empty() || !args.time.empty() || !args.mem.empty() || args.wait)) {
-    return console.UsageError("--partition, --time, --mem and --wait go with --slurm");
+  if (!args.slurm && (!args.partition.empty() || !args.time.empty() || !args.mem.empty() ||
+                      args.wait || args.shards_per_task != 1)) {
+    return console.UsageError(
+        "--partition, --time, --mem, --shards-per-task and --wait go with --slurm");
+  }
+  if (Status s = ValidateSlurmOptions(SlurmOptionsOf(args)); args.slurm && !s.ok()) {
+    return console.UsageError(s);
   }
   auto spec = ReadSpec(args.spec_path);
   if (!spec.ok()) return console.ErrorOrUsage(spec.status());
+  // The folder keeps its own normalized copy as spec.json: the user's spec
+  // cannot be that file (it would be compared with itself, or replaced).
+  auto given = IdentifyFile(args.spec_path);
+  auto own = IdentifyFile(args.output_dir + "/spec.json");
+  if (given.ok() && own.ok() && *given == *own) {
+    return console.UsageError("the spec '" + args.spec_path + "' is " + args.output_dir +
+                              "/spec.json, the campaign's own copy; keep the spec outside -o");
+  }
   auto folder = CampaignFolder::Create(args.output_dir, *spec);
   if (!folder.ok()) return console.ErrorOrUsage(folder.status());
   return args.slurm ? Submit(*folder, args, console) : RunLocally(*folder, args, console);

@@ -20,7 +20,8 @@
 //   DIR/shards/<id>.failed.json the attempts that failed (error, host)
 //   DIR/campaign.json …         what MergeCampaign's outputs write
 // A shard counts as done only when its record reads back with a valid
-// checksum; a resubmission runs the others.
+// checksum and names this campaign (the CRC of the normalized spec); a
+// resubmission runs the others.
 //
 // Thread-safety: the functions are stateless. Two processes may run
 // different shards of one folder at once (each writes only its own files,

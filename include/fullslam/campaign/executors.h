@@ -18,6 +18,8 @@
 //    every task has ended, however it ended. Slurm does placement,
 //    accounting and the node's limits (--partition, --time, --mem passed
 //    through); the task retries the shard itself, like the local executor.
+// RunShardsLocally holds DIR/campaign.lock (flock) while it runs: a second
+// executor on the folder is refused rather than running the same shards.
 // Thread-safety: the functions are stateless; RunShardsLocally waits for
 // its children and must not run beside another caller of waitpid(-1).
 #ifndef FULLSLAM_CAMPAIGN_EXECUTORS_H_
@@ -78,6 +80,10 @@ struct SlurmSubmission {
   int shards = 0;            // … for this many shards.
   int merge_exit_code = -1;  // With `wait`: the merge job's exit code.
 };
+// --partition, --time and --mem hold only the characters of their Slurm
+// values (nothing that could end a #SBATCH line: a newline there would be a
+// command in the script); retries >= 0, shards_per_task >= 1.
+Status ValidateSlurmOptions(const SlurmOptions& options);
 // Nothing pending: an error (there is nothing to submit; merge instead).
 Result<SlurmSubmission> SubmitToSlurm(const CampaignFolder& folder,
                                       const std::vector<Shard>& pending,
