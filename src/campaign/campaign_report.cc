@@ -319,6 +319,7 @@ Status WriteCampaignOutputs(const CampaignSpec& spec,
             : std::vector<std::string>{
                   "campaign.json", "shards.csv", "report.html", "cells.csv", "nees.csv"};
   std::vector<std::string> paths;
+  paths.reserve(names.size() + 2 * cells.size());
   for (const std::string& name : names) paths.push_back(dir + "/" + name);
   // Each cell's figures as SVG files beside the report (for papers).
   for (std::size_t c = 0; c < cells.size() && !sweep; ++c) {
