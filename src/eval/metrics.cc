@@ -3,10 +3,12 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <limits>
 #include <optional>
 #include <tuple>
 #include <utility>
 
+#include <Eigen/Cholesky>
 #include <Eigen/Geometry>
 #include <boost/math/distributions/chi_squared.hpp>
 #include <nlohmann/json.hpp>
@@ -507,6 +509,12 @@ std::pair<double, double> ChiSquareBounds(int dof, int runs, double probability)
   const double lower = boost::math::quantile(chi2, (1.0 - probability) / 2.0);
   const double upper = boost::math::quantile(chi2, (1.0 + probability) / 2.0);
   return {lower / runs, upper / runs};
+}
+
+double Nees(const Eigen::VectorXd& error, const Eigen::MatrixXd& covariance) {
+  const Eigen::LLT<Eigen::MatrixXd> llt(covariance);
+  if (llt.info() != Eigen::Success) return std::numeric_limits<double>::infinity();
+  return error.dot(llt.solve(error));
 }
 
 MonteCarloSummary SummarizeMonteCarlo(const std::vector<std::vector<double>>& series,

@@ -134,7 +134,7 @@ RunMetrics EvaluateRun(const EkfFrontEnd& frontend, const SensorLog& log) {
       while (j + 1 < trajectory.size() && trajectory[j].time_s < t->time_s) ++j;
       if (j < trajectory.size() && trajectory[j].time_s == t->time_s) {
         const Eigen::Vector3d e = trajectory[j].pose.Minus(t->pose);
-        const double nees = e.dot(trajectory[j].covariance.ldlt().solve(e));
+        const double nees = Nees(e, trajectory[j].covariance);
         m.nees_pose.emplace_back(t->time_s, nees);
         nees_sum += nees;
       }
@@ -151,7 +151,7 @@ RunMetrics EvaluateRun(const EkfFrontEnd& frontend, const SensorLog& log) {
     auto it = log.landmarks.find(l.true_id);
     if (it == log.landmarks.end()) continue;
     const Eigen::Vector2d e = frontend.ekf().landmark(static_cast<int>(k)) - it->second;
-    landmark_sum += e.dot(frontend.ekf().landmark_covariance(static_cast<int>(k)).ldlt().solve(e));
+    landmark_sum += Nees(e, frontend.ekf().landmark_covariance(static_cast<int>(k)));
     ++m.nees_landmark_count;
   }
   if (m.nees_landmark_count > 0) {

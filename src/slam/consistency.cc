@@ -15,18 +15,29 @@
 namespace fullslam {
 namespace {
 
-double Nees(const Eigen::VectorXd& e, const Eigen::MatrixXd& covariance) {
-  return e.dot(covariance.ldlt().solve(e));
+// A double as JSON that reads back to the same bits: nlohmann writes the
+// shortest round-trip form; it would write a non-finite one as null.
+nlohmann::json ExactNumber(double v) {
+  if (std::isfinite(v)) return v;
+  if (std::isnan(v)) return "nan";
+  return v > 0 ? "inf" : "-inf";
+}
+
+nlohmann::json ExactNumbers(const std::vector<double>& values) {
+  nlohmann::json out = nlohmann::json::array();
+  for (double v : values) out.push_back(ExactNumber(v));
+  return out;
 }
 
 nlohmann::json SummaryJson(const MonteCarloSummary& s, int dof) {
+  // A filter that claims no uncertainty somewhere has NEES +∞ there: "inf".
   return {{"dof", dof},
-          {"average", s.average},
+          {"average", ExactNumbers(s.average)},
           {"runs", s.runs},
           {"lower", s.lower},
           {"upper", s.upper},
           {"fraction_inside", s.fraction_inside},
-          {"overall_average", s.overall_average}};
+          {"overall_average", ExactNumber(s.overall_average)}};
 }
 
 using RunScores = ConsistencyRunScores;
@@ -407,21 +418,21 @@ std::string ConsistencyCampaign::ToJson(bool times) const {
   j["step_times_s"] = step_times_s;
   j["pose_nees"] = {{"ekf", SummaryJson(ekf_pose, 3)}, {"graph", SummaryJson(graph_pose, 3)}};
   j["landmark_nees"] = {{"count", landmark_count},
-                        {"ekf", ekf_landmark_nees},
-                        {"graph", graph_landmark_nees},
+                        {"ekf", ExactNumber(ekf_landmark_nees)},
+                        {"graph", ExactNumber(graph_landmark_nees)},
                         {"lower", landmark_lower},
                         {"upper", landmark_upper}};
   nlohmann::json estimators_json = nlohmann::json::array();
   for (const auto& e : estimators) {
     estimators_json.push_back({{"name", e.name},
                                {"pose_nees", SummaryJson(e.pose, 3)},
-                               {"landmark_nees", e.landmark_nees},
+                               {"landmark_nees", ExactNumber(e.landmark_nees)},
                                {"run_average",
-                                {{"mean", e.run_average_mean},
-                                 {"lower", e.run_average_lower},
-                                 {"upper", e.run_average_upper}}},
+                                {{"mean", ExactNumber(e.run_average_mean)},
+                                 {"lower", ExactNumber(e.run_average_lower)},
+                                 {"upper", ExactNumber(e.run_average_upper)}}},
                                {"joint",
-                                {{"nees_per_dof", e.joint_nees_per_dof},
+                                {{"nees_per_dof", ExactNumber(e.joint_nees_per_dof)},
                                  {"lower", e.joint_lower},
                                  {"upper", e.joint_upper}}},
                                {"ate_rmse", e.ate_rmse},
@@ -460,20 +471,6 @@ void ConsistencyCampaign::WriteEstimatorsCsv(std::ostream& csv) const {
 
 namespace fullslam {
 namespace {
-
-// A double as JSON that reads back to the same bits: nlohmann writes the
-// shortest round-trip form; it would write a non-finite one as null.
-nlohmann::json ExactNumber(double v) {
-  if (std::isfinite(v)) return v;
-  if (std::isnan(v)) return "nan";
-  return v > 0 ? "inf" : "-inf";
-}
-
-nlohmann::json ExactNumbers(const std::vector<double>& values) {
-  nlohmann::json out = nlohmann::json::array();
-  for (double v : values) out.push_back(ExactNumber(v));
-  return out;
-}
 
 Result<double> ReadNumber(const nlohmann::json& v, const std::string& field) {
   if (v.is_number()) return v.get<double>();

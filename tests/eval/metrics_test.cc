@@ -2,6 +2,8 @@
 
 #include <cmath>
 
+#include <limits>
+
 #include <gtest/gtest.h>
 #include <Eigen/Geometry>
 
@@ -207,6 +209,28 @@ TEST(RelativePoseError, ADeltaLongerThanThePathAndNonFinitePosesAreErrors) {
   std::vector<TimedPose> broken = poses;
   broken[1].translation.x() = std::nan("");
   EXPECT_FALSE(RelativePoseError(broken, poses, 1, PairingOptions{0.01, 0.0}).ok());
+}
+
+}  // namespace
+}  // namespace fullslam
+
+namespace fullslam {
+namespace {
+
+// A covariance that is not positive definite claims no uncertainty along
+// some direction: the NEES is +∞ there, not a value of either sign.
+TEST(Nees, IsTheMahalanobisSquareAndInfiniteForASingularCovariance) {
+  Eigen::Matrix2d p;
+  p << 4.0, 0.0, 0.0, 1.0;
+  EXPECT_DOUBLE_EQ(Nees(Eigen::Vector2d(2.0, 1.0), p), 2.0);
+  Eigen::Matrix3d collapsed = Eigen::Matrix3d::Zero();
+  collapsed(0, 0) = 1e-4;
+  collapsed(1, 1) = 1e-4;  // Heading: no spread at all.
+  EXPECT_EQ(Nees(Eigen::Vector3d(0.01, 0.01, 0.001), collapsed),
+            std::numeric_limits<double>::infinity());
+  Eigen::Matrix2d indefinite;
+  indefinite << 1.0, 2.0, 2.0, 1.0;
+  EXPECT_EQ(Nees(Eigen::Vector2d(1.0, 0.0), indefinite), std::numeric_limits<double>::infinity());
 }
 
 }  // namespace

@@ -235,6 +235,12 @@ Result<RpeStats> RelativePoseError(const std::vector<TimedPose>& estimate,
 // [χ²_{runs·dof}((1−p)/2), χ²_{runs·dof}((1+p)/2)] / runs.
 std::pair<double, double> ChiSquareBounds(int dof, int runs, double probability);
 
+// The NEES eᵀ P⁻¹ e of an error under its claimed covariance; +∞ when P is
+// not positive definite (a filter that claims no uncertainty along some
+// direction: a particle set collapsed onto one pose, say). An LDLᵀ solve of
+// such a P gave values of either sign, 10¹⁶ and beyond, from rounding alone.
+double Nees(const Eigen::VectorXd& error, const Eigen::MatrixXd& covariance);
+
 // A Monte Carlo consistency summary: per step, the average over runs of a
 // chi-square statistic (NEES/NIS) and whether it lies in its two-sided
 // bounds for that many runs.
