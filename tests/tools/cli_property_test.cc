@@ -580,8 +580,14 @@ void CliPropertyTest::SetUpTestSuite() {
   }
 }
 
-TEST_F(CliPropertyTest, EveryCaseKeepsThePromises) {
-  for (const Case& c : cases_) Check(c);
+// The corpus in two halves (every other case), so that a parallel ctest
+// runs them side by side: under the sanitizers each half takes minutes.
+TEST_F(CliPropertyTest, OddCasesKeepThePromises) {
+  for (std::size_t k = 1; k < cases_.size(); k += 2) Check(cases_[k]);
+}
+
+TEST_F(CliPropertyTest, EvenCasesKeepThePromises) {
+  for (std::size_t k = 0; k < cases_.size(); k += 2) Check(cases_[k]);
   std::string counts;
   for (const auto& [command, n] : cases_per_command_)
     counts += command + " " + std::to_string(n) + ", ";
