@@ -108,6 +108,7 @@ fullslam_add_module(campaign
   SOURCES src/campaign/campaign_spec.cc src/campaign/campaign_folder.cc
           src/campaign/campaign_merge.cc src/campaign/campaign_report.cc src/campaign/executors.cc
           src/campaign/sweep.cc src/campaign/json_text.cc
+          src/campaign/files.cc
   DEPS fullslam::slam fullslam::report
   PRIVATE_DEPS nlohmann_json::nlohmann_json ZLIB::ZLIB)
 

@@ -9,56 +9,25 @@
 #include <chrono>
 #include <cstdio>
 #include <cstring>
-#include <fstream>
-#include <sstream>
 
 #include <nlohmann/json.hpp>
 
+#include "campaign/files.h"
 #include "campaign/json_text.h"
 #include "fullslam/campaign/campaign.h"
-#include "fullslam/io/atomic_file.h"
 
 namespace fullslam {
 namespace {
 
+using internal::MakeFolder;
+using internal::ReadText;
+using internal::WriteText;
 using nlohmann::json;
 
 std::string HostName() {
   char name[256] = {};
   if (::gethostname(name, sizeof name - 1) != 0) return "unknown";
   return name;
-}
-
-Result<std::string> ReadText(const std::string& path) {
-  struct stat st {};
-  if (::stat(path.c_str(), &st) != 0) {
-    return Status::IoError("cannot read '" + path + "': " + std::strerror(errno));
-  }
-  if (!S_ISREG(st.st_mode)) return Status::IoError("'" + path + "' is not a regular file");
-  std::ifstream in(path, std::ios::binary);
-  if (!in) return Status::IoError("cannot read '" + path + "': " + std::strerror(errno));
-  std::ostringstream text;
-  text << in.rdbuf();
-  return text.str();
-}
-
-Status WriteText(const std::string& path, const std::string& text) {
-  AtomicFile file;
-  if (Status s = file.Open(path); !s.ok()) return s;
-  file.stream() << text;
-  return file.Commit();
-}
-
-Status MakeFolder(const std::string& dir) {
-  struct stat st {};
-  if (::stat(dir.c_str(), &st) == 0) {
-    if (S_ISDIR(st.st_mode)) return Status::Ok();
-    return Status::IoError("'" + dir + "' is not a folder");
-  }
-  if (::mkdir(dir.c_str(), 0755) != 0 && errno != EEXIST) {
-    return Status::IoError("cannot create the folder '" + dir + "': " + std::strerror(errno));
-  }
-  return Status::Ok();
 }
 
 // What the checksum covers: the record's deterministic part, with the
@@ -206,6 +175,7 @@ Result<CampaignFolder> CampaignFolder::Open(const std::string& dir) {
   folder.dir_ = dir;
   folder.spec_ = *spec;
   folder.shards_ = CampaignShards(*spec);
+  folder.fingerprint_ = Checksum(spec->ToJson());
   return folder;
 }
 
@@ -221,7 +191,7 @@ Result<ShardRecord> CampaignFolder::ReadRecord(const Shard& shard) const {
   const std::string path = dir_ + "/shards/" + shard.id + ".json";
   auto text = ReadText(path);
   if (!text.ok()) return text.status();
-  return ParseRecord(*text, shard, path, Checksum(spec_.ToJson()));
+  return ParseRecord(*text, shard, path, fingerprint_);
 }
 
 std::vector<Shard> CampaignFolder::Pending() const {
@@ -238,7 +208,7 @@ Status CampaignFolder::RunAndStore(const Shard& shard,
   auto record = RunShard(spec_, shard, keep_going);
   Status stored = record.status();
   if (record.ok()) {
-    const json body = RecordBody(*record, Checksum(spec_.ToJson()));
+    const json body = RecordBody(*record, fingerprint_);
     const json file = {{"body", body},
                        {"checksum", Checksum(internal::DumpJson(body))},
                        {"time_s", record->time_s},

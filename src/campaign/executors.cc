@@ -18,7 +18,7 @@
 #include <sstream>
 #include <thread>
 
-#include "fullslam/io/atomic_file.h"
+#include "campaign/files.h"
 
 namespace fullslam {
 namespace {
@@ -94,13 +94,6 @@ Result<std::string> AbsolutePath(const std::string& path) {
   return out;
 }
 
-Status MakeFolder(const std::string& dir) {
-  if (::mkdir(dir.c_str(), 0755) != 0 && errno != EEXIST) {
-    return Status::IoError("cannot create '" + dir + "': " + std::strerror(errno));
-  }
-  return Status::Ok();
-}
-
 struct Running {
   Shard shard;
   int attempt = 0;
@@ -137,7 +130,7 @@ Result<ExecutionReport> RunShardsLocally(const CampaignFolder& folder,
                                          const LocalExecutorOptions& options) {
   if (options.jobs < 1) return Status::InvalidArgument("--jobs must be >= 1");
   if (options.retries < 0) return Status::InvalidArgument("--retries must be >= 0");
-  if (Status s = MakeFolder(folder.dir() + "/logs"); !s.ok()) return s;
+  if (Status s = internal::MakeFolder(folder.dir() + "/logs"); !s.ok()) return s;
   // One executor per folder at a time: a second would run the same shards.
   const std::string lock_path = folder.dir() + "/campaign.lock";
   const int lock = ::open(lock_path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
@@ -312,10 +305,7 @@ std::string SlurmMergeScript(const CampaignFolder& folder, const SlurmOptions& o
 namespace {
 
 Status WriteScript(const std::string& path, const std::string& text) {
-  AtomicFile file;
-  if (Status s = file.Open(path); !s.ok()) return s;
-  file.stream() << text;
-  if (Status s = file.Commit(); !s.ok()) return s;
+  if (Status s = internal::WriteText(path, text); !s.ok()) return s;
   if (::chmod(path.c_str(), 0755) != 0) {
     return Status::IoError("chmod '" + path + "': " + std::strerror(errno));
   }
@@ -386,7 +376,7 @@ Result<SlurmSubmission> SubmitToSlurm(const CampaignFolder& folder,
   if (!dir.ok()) return dir.status();
   auto absolute = CampaignFolder::Open(*dir);
   if (!absolute.ok()) return absolute.status();
-  if (Status s = MakeFolder(*dir + "/slurm"); !s.ok()) return s;
+  if (Status s = internal::MakeFolder(*dir + "/slurm"); !s.ok()) return s;
   const std::string shard_script = *dir + "/slurm/shards.sh";
   const std::string merge_script = *dir + "/slurm/merge.sh";
   std::ostringstream list;

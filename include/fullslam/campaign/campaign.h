@@ -186,6 +186,7 @@ class CampaignFolder {
   std::string dir_;
   CampaignSpec spec_;
   std::vector<Shard> shards_;
+  std::string fingerprint_;  // CRC-32 of the normalized spec: every record carries it.
 };
 
 // The merge of a campaign's records.
