@@ -17,4 +17,23 @@ OnlineEstimator::Innovation OnlineEstimator::Update(int landmark,
   return innovation;
 }
 
+void OnlineEstimator::ComputeInnovations(int landmark,
+                                         const std::vector<Eigen::Vector2d>& z,
+                                         const std::vector<Eigen::Matrix2d>& R,
+                                         std::vector<Innovation>* out) const {
+  out->resize(z.size());
+  for (std::size_t i = 0; i < z.size(); ++i) (*out)[i] = ComputeInnovation(landmark, z[i], R[i]);
+}
+
+OnlineEstimator::OwnAssociation OnlineEstimator::CorrectAssociating(
+    const std::vector<Eigen::Vector2d>& z,
+    const std::vector<Eigen::Matrix2d>& /*R*/,
+    const std::vector<std::vector<int>>& /*candidates*/,
+    int /*max_new*/) {
+  OwnAssociation none;
+  none.landmark.assign(z.size(), -1);
+  none.created.assign(z.size(), false);
+  return none;
+}
+
 }  // namespace fullslam

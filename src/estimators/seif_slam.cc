@@ -1,7 +1,9 @@
 #include "fullslam/estimators/seif_slam.h"
 
 #include <algorithm>
+#include <limits>
 #include <numeric>
+#include <utility>
 
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
@@ -57,27 +59,37 @@ SeifSlam::SeifSlam(const Pose2& start, const Eigen::Matrix3d& start_covariance, 
 }
 
 Eigen::MatrixXd SeifSlam::Gather(const Blocks& blocks) const {
+  // Each block's first row in D, and the landmarks' positions in `blocks`
+  // sorted by landmark, so that a landmark's links are placed by walking its
+  // own link list once: O(|B|·links), not O(|B|²·links).
+  std::vector<int> start(blocks.size());
+  std::vector<std::pair<int, int>> position;  // (landmark, index in blocks)
   int n = 0;
-  for (int b : blocks) n += BlockSize(b);
+  for (std::size_t i = 0; i < blocks.size(); ++i) {
+    start[i] = n;
+    n += BlockSize(blocks[i]);
+    if (blocks[i] >= 0) position.emplace_back(blocks[i], static_cast<int>(i));
+  }
+  std::sort(position.begin(), position.end());
   Eigen::MatrixXd D = Eigen::MatrixXd::Zero(n, n);
-  int ra = 0;
-  for (int a : blocks) {
-    int rb = 0;
-    for (int b : blocks) {
-      if (a < 0 && b < 0) {
-        D.block<3, 3>(ra, rb) = rr_;
-      } else if (a < 0) {
-        D.block<3, 2>(ra, rb) = rl_[static_cast<std::size_t>(b)];
-      } else if (b < 0) {
-        D.block<2, 3>(ra, rb) = rl_[static_cast<std::size_t>(a)].transpose();
-      } else if (a == b) {
-        D.block<2, 2>(ra, rb) = ll_[static_cast<std::size_t>(a)];
-      } else if (const Eigen::Matrix2d* link = FindLink(a, b)) {
-        D.block<2, 2>(ra, rb) = *link;
-      }
-      rb += BlockSize(b);
+  int robot_row = -1;
+  for (std::size_t i = 0; i < blocks.size(); ++i) {
+    if (blocks[i] < 0) robot_row = start[i];
+  }
+  if (robot_row >= 0) D.block<3, 3>(robot_row, robot_row) = rr_;
+  for (const auto& [a, i] : position) {
+    const int ra = start[static_cast<std::size_t>(i)];
+    D.block<2, 2>(ra, ra) = ll_[static_cast<std::size_t>(a)];
+    if (robot_row >= 0) {
+      D.block<3, 2>(robot_row, ra) = rl_[static_cast<std::size_t>(a)];
+      D.block<2, 3>(ra, robot_row) = rl_[static_cast<std::size_t>(a)].transpose();
     }
-    ra += BlockSize(a);
+    for (const auto& [other, link] : links_[static_cast<std::size_t>(a)]) {
+      const auto it = std::lower_bound(
+          position.begin(), position.end(), std::make_pair(other, std::numeric_limits<int>::min()));
+      if (it == position.end() || it->first != other) continue;
+      D.block<2, 2>(ra, start[static_cast<std::size_t>(it->second)]) = link;
+    }
   }
   return D;
 }
@@ -422,6 +434,30 @@ void SeifSlam::ComputeJointInnovation(const std::vector<int>& landmarks,
   *S = H * P * H.transpose();
   for (Eigen::Index a = 0; a < m; ++a)
     S->block<2, 2>(2 * a, 2 * a) += R[static_cast<std::size_t>(a)];
+}
+
+void SeifSlam::ComputeInnovations(int landmark,
+                                  const std::vector<Eigen::Vector2d>& z,
+                                  const std::vector<Eigen::Matrix2d>& R,
+                                  std::vector<Innovation>* out) const {
+  // ComputeJointInnovation's arithmetic for one pair, with the local
+  // recovery of [robot, landmark] done once for all observations.
+  const SlamModel& model = *options_.model;
+  const Eigen::MatrixXd P = Covariance({-1, landmark});
+  Eigen::Matrix<double, 2, 3> H_R;
+  Eigen::Matrix2d H_L;
+  const Eigen::Vector2d h =
+      model.Observe(mu_.head<3>(), mu_.segment<2>(Offset(landmark)), &H_R, &H_L);
+  Eigen::MatrixXd H(2, 5);
+  H << H_R, H_L;
+  const Eigen::MatrixXd S_state = H * P * H.transpose();  // S without R.
+  out->resize(z.size());
+  for (std::size_t i = 0; i < z.size(); ++i) {
+    Innovation& innovation = (*out)[i];
+    innovation.nu = model.MeasurementDifference(z[i], h);
+    innovation.S = S_state + R[i];
+    innovation.mahalanobis2 = innovation.nu.dot(innovation.S.ldlt().solve(innovation.nu));
+  }
 }
 
 SeifSlam::Innovation SeifSlam::ComputeInnovation(int landmark,

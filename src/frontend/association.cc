@@ -53,6 +53,14 @@ class EkfInnovations final : public InnovationModel {
                       const Eigen::Matrix2d& R) const override {
     return ekf_.ComputeInnovation(landmark, z, R).mahalanobis2;
   }
+  void Mahalanobis2All(int landmark,
+                       const std::vector<Eigen::Vector2d>& zs,
+                       const std::vector<Eigen::Matrix2d>& Rs,
+                       std::vector<double>* d2) const override {
+    ekf_.ComputeInnovations(landmark, zs, Rs, &innovations_);
+    d2->resize(zs.size());
+    for (std::size_t i = 0; i < zs.size(); ++i) (*d2)[i] = innovations_[i].mahalanobis2;
+  }
   void JointInnovation(const std::vector<int>& landmarks,
                        const std::vector<Eigen::Vector2d>& zs,
                        const std::vector<Eigen::Matrix2d>& Rs,
@@ -63,6 +71,8 @@ class EkfInnovations final : public InnovationModel {
 
  private:
   const OnlineEstimator& ekf_;
+  // Scratch of Mahalanobis2All; this adapter lives for one Associate call.
+  mutable std::vector<OnlineEstimator::Innovation> innovations_;
 };
 
 class Jcbb {
@@ -219,17 +229,22 @@ std::vector<std::vector<Candidate>> GateObservations(const InnovationModel& ekf,
   const double gate = ChiSquareQuantile(options.gate_probability, 2);
   const double new_gate = ChiSquareQuantile(options.new_landmark_probability, 2);
   std::vector<std::vector<Candidate>> compatible(z.size());
-  for (std::size_t i = 0; i < z.size(); ++i) {
-    double nearest = std::numeric_limits<double>::infinity();
-    for (int l : candidates) {
-      const double d2 = ekf.Mahalanobis2(l, z[i], R[i]);
-      nearest = std::min(nearest, d2);
-      if (d2 < gate) compatible[i].push_back({l, d2});
+  std::vector<double> nearest(z.size(), std::numeric_limits<double>::infinity());
+  std::vector<double> d2;
+  // Landmark by landmark: an estimator's per-landmark work is done once for
+  // the whole scan (InnovationModel::Mahalanobis2All).
+  for (int l : candidates) {
+    ekf.Mahalanobis2All(l, z, R, &d2);
+    for (std::size_t i = 0; i < z.size(); ++i) {
+      nearest[i] = std::min(nearest[i], d2[i]);
+      if (d2[i] < gate) compatible[i].push_back({l, d2[i]});
     }
+  }
+  for (std::size_t i = 0; i < z.size(); ++i) {
     std::sort(compatible[i].begin(),
               compatible[i].end(),
               [](const Candidate& a, const Candidate& b) { return a.d2 < b.d2; });
-    (*landmark)[i] = nearest > new_gate ? kNewLandmark : kAmbiguous;
+    (*landmark)[i] = nearest[i] > new_gate ? kNewLandmark : kAmbiguous;
   }
   return compatible;
 }
@@ -287,6 +302,14 @@ void NearestNeighbour(const std::vector<std::vector<Candidate>>& compatible,
 
 }  // namespace
 
+void InnovationModel::Mahalanobis2All(int landmark,
+                                      const std::vector<Eigen::Vector2d>& zs,
+                                      const std::vector<Eigen::Matrix2d>& Rs,
+                                      std::vector<double>* d2) const {
+  d2->resize(zs.size());
+  for (std::size_t i = 0; i < zs.size(); ++i) (*d2)[i] = Mahalanobis2(landmark, zs[i], Rs[i]);
+}
+
 AssociationResult Associate(const OnlineEstimator& ekf,
                             const std::vector<Eigen::Vector2d>& z,
                             const std::vector<Eigen::Matrix2d>& R,
@@ -330,6 +353,24 @@ AssociationResult Associate(const InnovationModel& ekf,
     result.unsupported = DropUnsupportedPairings(ekf, z, R, options, &result.landmark);
   }
   return result;
+}
+
+std::vector<std::vector<int>> GatedCandidates(const OnlineEstimator& estimator,
+                                              const std::vector<Eigen::Vector2d>& z,
+                                              const std::vector<Eigen::Matrix2d>& R,
+                                              const std::vector<int>& candidates,
+                                              double probability) {
+  AssociationOptions gates;
+  gates.gate_probability = probability;
+  gates.new_landmark_probability = probability;
+  std::vector<int> unused(z.size());
+  const std::vector<std::vector<Candidate>> compatible =
+      GateObservations(EkfInnovations(estimator), z, R, candidates, gates, &unused);
+  std::vector<std::vector<int>> out(z.size());
+  for (std::size_t i = 0; i < z.size(); ++i) {
+    for (const Candidate& c : compatible[i]) out[i].push_back(c.landmark);
+  }
+  return out;
 }
 
 }  // namespace fullslam

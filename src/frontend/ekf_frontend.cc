@@ -299,6 +299,54 @@ void EkfFrontEnd::InsertNewLandmarks(const ScanRecord& scan,
   }
 }
 
+// The estimator decides (OnlineEstimator::AssociatesItself): it chooses
+// among the landmarks inside the new-landmark gate of its moments, and its
+// decisions are recorded as the association's would be — a landmark it
+// starts is tentative until the representative hypothesis has sighted it
+// `confirm_sightings` times — and the landmarks it lost are removed.
+void EkfFrontEnd::CorrectInEstimator(const ScanRecord& scan,
+                                     int scan_index,
+                                     const Measurements& m,
+                                     ScanResult* result) {
+  std::vector<int> all(landmarks_.size());
+  for (std::size_t k = 0; k < all.size(); ++k) all[k] = static_cast<int>(k);
+  const std::vector<std::vector<int>> candidates =
+      GatedCandidates(*ekf_, m.z, m.R, all, options_.gates.new_landmark_probability);
+  const OnlineEstimator::OwnAssociation own =
+      ekf_->CorrectAssociating(m.z, m.R, candidates, options_.max_new_landmarks_per_scan);
+  for (std::size_t k = 0; k < own.new_landmarks.size(); ++k) {
+    Landmark l;
+    l.id = next_id_++;
+    l.true_id = scan.observations[static_cast<std::size_t>(own.created_by[k])].true_id;
+    l.created_scan = scan_index;
+    landmarks_.push_back(l);
+  }
+  int capped = 0;
+  for (std::size_t i = 0; i < own.landmark.size(); ++i) {
+    if (own.landmark[i] < 0) {
+      result->decisions[i].capped = true;
+      ++capped;
+      continue;
+    }
+    Landmark& l = landmarks_[static_cast<std::size_t>(own.landmark[i])];
+    ++l.sightings;
+    if (!l.confirmed && l.sightings >= options_.confirm_sightings) l.confirmed = true;
+    result->decisions[i].landmark_id = l.id;
+    result->decisions[i].created = own.created[i];
+  }
+  result->nis = own.nis;
+  for (auto it = own.orphaned.rbegin(); it != own.orphaned.rend(); ++it) {
+    result->removed_ids.push_back(landmarks_[static_cast<std::size_t>(*it)].id);
+    ekf_->RemoveLandmark(*it);
+    landmarks_.erase(landmarks_.begin() + *it);
+  }
+  if (capped > 0) {
+    result->note = "scan with " + std::to_string(own.landmark.size()) +
+                   " observations: " + std::to_string(capped) + " dropped past " +
+                   std::to_string(options_.max_new_landmarks_per_scan) + " new landmarks";
+  }
+}
+
 // Drops tentative landmarks whose confirmation window has passed, from the
 // back so that the state indices still to visit stay valid.
 void EkfFrontEnd::DropExpiredTentative(int scan_index, ScanResult* result) {
@@ -320,13 +368,18 @@ Status EkfFrontEnd::ProcessScan(const ScanRecord& scan) {
   const Measurements m = ReadObservations(scan, &result);
   // Decide: a state index, kNewLandmark, or dropped (kAmbiguous).
   std::vector<int> decision(m.z.size(), kNewLandmark);
-  if (options_.association == AssociationMethod::kKnown) {
-    Status s = DecideKnown(scan, &decision, &result);
-    if (!s.ok()) return s;
+  const bool own = options_.association != AssociationMethod::kKnown && ekf_->AssociatesItself();
+  if (own) {
+    CorrectInEstimator(scan, scan_index, m, &result);
   } else {
-    decision = DecideByAssociation(m, &result);
+    if (options_.association == AssociationMethod::kKnown) {
+      Status s = DecideKnown(scan, &decision, &result);
+      if (!s.ok()) return s;
+    } else {
+      decision = DecideByAssociation(m, &result);
+    }
+    CorrectAssociated(decision, m, &result);
   }
-  CorrectAssociated(decision, m, &result);
   for (double nis : result.nis) {
     // S = H P Hᵀ + R with R positive definite can only lose definiteness
     // when P did: every estimate after this would be noise.
@@ -341,7 +394,7 @@ Status EkfFrontEnd::ProcessScan(const ScanRecord& scan) {
     return Status::SolverFailure(ScanWhere(scan.time_s) +
                                  ": the EKF state is not finite after the correction");
   }
-  InsertNewLandmarks(scan, scan_index, decision, m, &result);
+  if (!own) InsertNewLandmarks(scan, scan_index, decision, m, &result);
   if (!ekf_->IsFinite()) {
     return Status::SolverFailure(ScanWhere(scan.time_s) +
                                  ": the EKF state is not finite after the map insertion");

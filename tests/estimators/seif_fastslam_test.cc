@@ -1,4 +1,5 @@
 // SEIF and FastSLAM 2.0 against their exact references (docs/estimators.md).
+#include <map>
 #include <memory>
 #include <vector>
 
@@ -129,6 +130,85 @@ TEST(FastSlam2, IsDeterministicForASeedAndSharesItsMaps) {
   // changes between compilers (gcc -O3: under half; clang -O1 with the
   // sanitizers: 2164 of 3150), so the bound is three quarters.
   EXPECT_LT(a.CountMapNodes(), 50 * 63 * 3 / 4);
+}
+
+// Per-particle data association on the linear world: no true ids given, each
+// particle matches or starts landmarks itself; the most likely particle's
+// decisions must follow the true landmarks.
+TEST(FastSlam2, PerParticleAssociationFollowsTheTrueLandmarks) {
+  // 20 landmarks drawn from N(0, 10² I): a few pairs a gate apart.
+  const testing::LinearWorld w = testing::MakeLinearWorld(40, 20, 2);
+  FastSlam2::Options o;
+  o.unmapped_density = 0.01;
+  o.model = LinearModel();
+  o.particles = 50;
+  o.per_particle_association = true;
+  FastSlam2 fs(Pose2::FromVector(w.start), w.P0, o);
+  ASSERT_TRUE(fs.AssociatesItself());
+  std::map<int, int> true_of;  // Estimator index → the true id that started it.
+  int right = 0, total = 0;
+  for (const testing::LinearStep& s : w.steps) {
+    fs.PredictOdometry(s.odometry, w.Q);
+    fs.BeginScan();
+    const std::vector<Eigen::Matrix2d> Rs(s.z.size(), w.R);
+    const std::vector<std::vector<int>> candidates(s.z.size(), AllLandmarks(fs));
+    const auto own = fs.CorrectAssociating(s.z, Rs, candidates, 100);
+    ASSERT_EQ(own.new_landmarks.size(), own.created_by.size());
+    for (std::size_t k = 0; k < own.new_landmarks.size(); ++k) {
+      true_of[own.new_landmarks[k]] = s.seen[static_cast<std::size_t>(own.created_by[k])];
+    }
+    for (std::size_t a = 0; a < s.z.size(); ++a) {
+      ASSERT_GE(own.landmark[a], 0);
+      if (own.created[a]) continue;
+      ++total;
+      right += true_of.at(own.landmark[a]) == s.seen[a] ? 1 : 0;
+    }
+    ASSERT_TRUE(own.orphaned.empty() || own.orphaned.front() >= 0);
+    for (auto it = own.orphaned.rbegin(); it != own.orphaned.rend(); ++it) {
+      // Shift the bookkeeping as RemoveLandmark shifts the indices.
+      std::map<int, int> shifted;
+      for (const auto& [index, id] : true_of) {
+        if (index != *it) shifted[index > *it ? index - 1 : index] = id;
+      }
+      true_of.swap(shifted);
+      fs.RemoveLandmark(*it);
+    }
+  }
+  EXPECT_GT(total, 200);
+  EXPECT_GE(right, total * 98 / 100) << right << " of " << total;
+  // Every true landmark, and a few duplicates started where the gate was
+  // wide (measured: 23).
+  EXPECT_LE(fs.num_landmarks(), 25);
+  EXPECT_GE(fs.num_landmarks(), 20);
+  EXPECT_TRUE(fs.IsFinite());
+}
+
+// Within one scan a particle gives a landmark to one observation only; an
+// observation outside every gate starts a landmark.
+TEST(FastSlam2, PerParticleAssociationIsExclusiveAndStartsTheUnmatched) {
+  FastSlam2::Options o;
+  o.model = LinearModel();
+  o.particles = 20;
+  o.per_particle_association = true;
+  const Eigen::Matrix2d R = 0.01 * Eigen::Matrix2d::Identity();
+  FastSlam2 fs(Pose2(), 1e-6 * Eigen::Matrix3d::Identity(), o);
+  const std::vector<Eigen::Vector2d> first{{5, 0}, {0, 5}};
+  auto own = fs.CorrectAssociating(first, {R, R}, {{}, {}}, 100);
+  EXPECT_EQ(own.landmark, (std::vector<int>{0, 1}));
+  EXPECT_EQ(own.created, (std::vector<bool>{true, true}));
+  // Two sightings of landmark 0, one of 1, one far from both.
+  const std::vector<Eigen::Vector2d> second{{5.01, 0}, {4.99, 0}, {0, 5}, {-20, 0}};
+  const std::vector<int> both{0, 1};
+  own = fs.CorrectAssociating(second, {R, R, R, R}, {both, both, both, both}, 100);
+  EXPECT_EQ(own.landmark[0], 0);
+  EXPECT_TRUE(own.created[1]) << "landmark 0 is taken by the first sighting";
+  EXPECT_EQ(own.landmark[2], 1);
+  EXPECT_TRUE(own.created[3]);
+  EXPECT_EQ(fs.num_landmarks(), 4);
+  // The per-scan limit drops what it cannot start.
+  own = fs.CorrectAssociating({{30, 30}, {-30, 30}}, {R, R}, {{}, {}}, 1);
+  EXPECT_EQ(own.new_landmarks.size(), 1u);
+  EXPECT_EQ(own.landmark[1], -1);
 }
 
 TEST(EstimatorFactory, UnknownNamesListTheValidOnes) {

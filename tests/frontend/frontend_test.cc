@@ -169,6 +169,32 @@ TEST(EkfFrontEnd, TentativeClutterLandmarksAreRemoved) {
   }
 }
 
+// FastSLAM 2.0 deciding per particle (no NN/JCBB): on a simulated world its
+// decisions, as the front end records them, match the true ids.
+TEST(EkfFrontEnd, FastSlamPerParticleAssociationMatchesTheTrueIds) {
+  Simulator::Options o;
+  o.steps = 300;
+  o.seed = 5;
+  const SensorLog log = Simulate(o);
+  EkfFrontEnd::Options options;
+  options.association = AssociationMethod::kJcbb;  // Not known: the particles decide.
+  options.estimator.kind = EstimatorKind::kFastSlam2;
+  options.estimator.fastslam2.particles = 30;
+  options.estimator.fastslam2.per_particle_association = true;
+  EkfFrontEnd frontend(log, options);
+  ASSERT_TRUE(frontend.Run(log).ok());
+  const RunMetrics m = EvaluateRun(frontend, log);
+  ASSERT_TRUE(m.precision.has_value() && m.recall.has_value());
+  RecordProperty("precision", std::to_string(*m.precision));
+  RecordProperty("recall", std::to_string(*m.recall));
+  EXPECT_GE(*m.precision, 0.95);
+  EXPECT_GE(*m.recall, 0.9);
+  int confirmed_without_truth = 0;
+  for (const auto& l : frontend.landmarks())
+    confirmed_without_truth += l.confirmed && l.true_id < 0;
+  EXPECT_EQ(confirmed_without_truth, 0);
+}
+
 TEST(EkfFrontEnd, AverageNeesOverMonteCarloRunsIsWithinItsBounds) {
   // Known correspondences, short runs with mild non-linearity: the average
   // pose NEES over 30 runs lies inside its two-sided 95% bounds.

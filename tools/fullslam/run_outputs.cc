@@ -51,6 +51,11 @@ void AddFrontEndFlags(CLI::App* cmd, FrontEndArgs* args) {
          "--seif-active", args->seif_active, "SEIF active landmarks (0: no sparsification)")
       ->check(Integer(0, 100000))
       ->capture_default_str();
+  cmd->add_flag("--particle-association",
+                args->particle_association,
+                "FastSLAM 2.0: each particle associates each observation itself (the paper's "
+                "unknown data association) instead of NN/JCBB on the mixture; not with "
+                "--association known");
 }
 
 Status ApplyFrontEndArgs(const FrontEndArgs& args, EkfFrontEnd::Options* options) {
@@ -64,6 +69,16 @@ Status ApplyFrontEndArgs(const FrontEndArgs& args, EkfFrontEnd::Options* options
   options->estimator.fastslam2.particles = args.particles;
   options->estimator.fastslam2.seed = args.particle_seed;
   options->estimator.seif.max_active_landmarks = args.seif_active;
+  if (args.particle_association &&
+      (*kind != EstimatorKind::kFastSlam2 || *method == AssociationMethod::kKnown)) {
+    return Status::InvalidArgument(
+        "--particle-association: needs --estimator fastslam2 and an association other than "
+        "known (got --estimator " +
+        args.estimator + ", --association " + args.association + ")");
+  }
+  options->estimator.fastslam2.per_particle_association = args.particle_association;
+  options->estimator.fastslam2.new_landmark_probability = args.new_gate;
+  options->estimator.fastslam2.unmapped_density = args.unmapped_density;
   options->gates.gate_probability = args.gate;
   options->gates.new_landmark_probability = args.new_gate;
   options->gates.unmapped_density = args.unmapped_density;

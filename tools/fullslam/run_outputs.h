@@ -35,10 +35,11 @@ struct FrontEndArgs {
   int particles = 100;
   std::uint64_t particle_seed = 1;
   int seif_active = 12;
+  bool particle_association = false;
 };
 // Adds --association, --fej/--no-fej, --gate, --new-gate,
 // --unmapped-density, --confirm, --estimator, --particles, --particle-seed
-// and --seif-active to `cmd`.
+// --seif-active and --particle-association to `cmd`.
 void AddFrontEndFlags(CLI::App* cmd, FrontEndArgs* args);
 // Sets the front end's options from the flags (an error for a bad value).
 Status ApplyFrontEndArgs(const FrontEndArgs& args, EkfFrontEnd::Options* options);

@@ -51,6 +51,14 @@ class OnlineEstimator {
   virtual Innovation ComputeInnovation(int landmark,
                                        const Eigen::Vector2d& z,
                                        const Eigen::Matrix2d& R) const = 0;
+  // The gate's question: every observation z[i] (noise R[i]) against one
+  // landmark; (*out)[i] is exactly ComputeInnovation(landmark, z[i], R[i]).
+  // By default one call each; an estimator whose per-landmark work is
+  // costly (SeifSlam's local covariance recovery) does that work once.
+  virtual void ComputeInnovations(int landmark,
+                                  const std::vector<Eigen::Vector2d>& z,
+                                  const std::vector<Eigen::Matrix2d>& R,
+                                  std::vector<Innovation>* out) const;
   // Joint innovation of several (landmark, z, R) triples: ν stacked, S (2m×2m).
   virtual void ComputeJointInnovation(const std::vector<int>& landmarks,
                                       const std::vector<Eigen::Vector2d>& z,
@@ -66,6 +74,37 @@ class OnlineEstimator {
                            const std::vector<Eigen::Matrix2d>& R) = 0;
   // Appends a landmark from observation z; returns its index.
   virtual int AddLandmark(const Eigen::Vector2d& z, const Eigen::Matrix2d& R) = 0;
+
+  // Estimators that decide a scan's data association themselves (FastSlam2
+  // with per-particle association: each particle its own). The front end
+  // then gates on the estimator's moments, hands over every observation's
+  // candidates, and takes the decisions back instead of running NN/JCBB,
+  // UpdateBatch and AddLandmark.
+  virtual bool AssociatesItself() const { return false; }
+  struct OwnAssociation {
+    // Per observation, the decision of the estimator's representative
+    // hypothesis (FastSlam2: the most likely particle): a landmark index
+    // (those ≥ num_landmarks() before the call are new), or −1 when the
+    // observation was dropped by `max_new` (Decision::capped).
+    std::vector<int> landmark;
+    std::vector<bool> created;
+    // New landmark indices in order, each with the observation that created it.
+    std::vector<int> new_landmarks;
+    std::vector<int> created_by;
+    // The representative's νᵀ S⁻¹ ν of each associated observation.
+    std::vector<double> nis;
+    // Landmarks no hypothesis holds any more (FastSlam2: lost at
+    // resampling), ascending: their moments are NaN and the caller removes
+    // them (RemoveLandmark, from the back).
+    std::vector<int> orphaned;
+  };
+  // Corrects with one scan: candidates[i] are the landmarks observation i
+  // may go to; at most `max_new` landmarks are created. Only called when
+  // AssociatesItself(); the default is an empty decision set.
+  virtual OwnAssociation CorrectAssociating(const std::vector<Eigen::Vector2d>& z,
+                                            const std::vector<Eigen::Matrix2d>& R,
+                                            const std::vector<std::vector<int>>& candidates,
+                                            int max_new);
   virtual void RemoveLandmark(int index) = 0;
 
   virtual Pose2 pose() const = 0;

@@ -65,6 +65,11 @@ class SeifSlam final : public OnlineEstimator {
   Innovation ComputeInnovation(int landmark,
                                const Eigen::Vector2d& z,
                                const Eigen::Matrix2d& R) const override;
+  // One local recovery of [robot, landmark] for all the observations.
+  void ComputeInnovations(int landmark,
+                          const std::vector<Eigen::Vector2d>& z,
+                          const std::vector<Eigen::Matrix2d>& R,
+                          std::vector<Innovation>* out) const override;
   void ComputeJointInnovation(const std::vector<int>& landmarks,
                               const std::vector<Eigen::Vector2d>& z,
                               const std::vector<Eigen::Matrix2d>& R,

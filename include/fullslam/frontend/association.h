@@ -89,6 +89,13 @@ class InnovationModel {
   virtual double Mahalanobis2(int landmark,
                               const Eigen::Vector2d& z,
                               const Eigen::Matrix2d& R) const = 0;
+  // D² of every observation zs[i] (noise Rs[i]) against `landmark`, into
+  // (*d2)[i]: the gate asks this once per landmark. By default Mahalanobis2
+  // for each.
+  virtual void Mahalanobis2All(int landmark,
+                               const std::vector<Eigen::Vector2d>& zs,
+                               const std::vector<Eigen::Matrix2d>& Rs,
+                               std::vector<double>* d2) const;
   // The stacked innovation ν and its covariance S of the pairings
   // (landmarks[i], zs[i], Rs[i]).
   virtual void JointInnovation(const std::vector<int>& landmarks,
@@ -113,6 +120,15 @@ AssociationResult Associate(const OnlineEstimator& ekf,
                             const std::vector<int>& candidates,
                             AssociationMethod method,
                             const AssociationOptions& options);
+
+// Per observation, the candidates whose D² against the estimator's moments
+// is below χ²₂(probability), nearest first: what an estimator that
+// associates itself (OnlineEstimator::AssociatesItself) chooses from.
+std::vector<std::vector<int>> GatedCandidates(const OnlineEstimator& estimator,
+                                              const std::vector<Eigen::Vector2d>& z,
+                                              const std::vector<Eigen::Matrix2d>& R,
+                                              const std::vector<int>& candidates,
+                                              double probability);
 
 }  // namespace fullslam
 

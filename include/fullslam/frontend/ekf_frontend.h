@@ -25,7 +25,12 @@
 //
 // The filter is any online estimator (estimators/estimator_factory.h:
 // Options::estimator.kind, the EKF by default); the front end is the same
-// for all of them.
+// for all of them, except that an estimator which associates itself
+// (FastSLAM 2.0 with per-particle association) gets each scan's candidates
+// — the landmarks inside the new-landmark gate of its moments — in place of
+// NN/JCBB, and the front end records the decisions it returns: new landmarks
+// tentative until confirmed as above, and the landmarks the estimator lost
+// removed (ScanResult::removed_ids).
 // Thread-safety: none; one EkfFrontEnd per thread. The const accessors are
 // safe concurrently while no thread calls Process or Run.
 #ifndef FULLSLAM_FRONTEND_EKF_FRONTEND_H_
@@ -144,6 +149,10 @@ class EkfFrontEnd {
   void InsertNewLandmarks(const ScanRecord& scan,
                           int scan_index,
                           const std::vector<int>& decision,
+                          const Measurements& m,
+                          ScanResult* result);
+  void CorrectInEstimator(const ScanRecord& scan,
+                          int scan_index,
                           const Measurements& m,
                           ScanResult* result);
   void DropExpiredTentative(int scan_index, ScanResult* result);
