@@ -42,7 +42,7 @@ function(fullslam_add_module name)
     PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
   target_link_libraries(fullslam_${name} PUBLIC ${ARG_DEPS} PRIVATE ${ARG_PRIVATE_DEPS})
   set_target_properties(fullslam_${name} PROPERTIES EXPORT_NAME ${name})
-  fullslam_set_warnings(fullslam_${name})
+  fullslam_set_warnings(fullslam_${name} TIDY_SOURCES)
   fullslam_set_sanitizers(fullslam_${name})
   install(TARGETS fullslam_${name} EXPORT fullslamTargets
     ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}

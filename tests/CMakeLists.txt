@@ -5,6 +5,12 @@ add_library(fullslam_testing INTERFACE)
 target_include_directories(fullslam_testing INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(fullslam_testing INTERFACE fullslam::fullslam GTest::gmock GTest::gtest GTest::gtest_main)
 
+# Extra compile options for the test executables' own sources (not the
+# libraries they test): CI's sanitizer build gives -O0, since the tests' own
+# code is assertions and set-up while the work they check runs in the
+# libraries, built at the configuration's level.
+set(FULLSLAM_TEST_COMPILE_OPTIONS "" CACHE STRING "Extra compile options for the test sources")
+
 # fullslam_add_test(name SOURCES... [COST C]): COST puts the executable's tests
 # first in a parallel ctest run (ctest starts the dearest first), so a long
 # test does not start last and run alone at the end.
@@ -14,6 +20,7 @@ function(fullslam_add_test name)
   target_link_libraries(${name} PRIVATE fullslam_testing)
   fullslam_set_warnings(${name})
   fullslam_set_sanitizers(${name} NO_FUZZ_COVERAGE)
+  target_compile_options(${name} PRIVATE ${FULLSLAM_TEST_COMPILE_OPTIONS})
   target_compile_definitions(${name} PRIVATE
     FULLSLAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     FULLSLAM_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/tests/data")

@@ -49,7 +49,7 @@ json RecordBody(const ShardRecord& r, const std::string& campaign) {
 }
 
 std::string Checksum(const std::string& text) {
-  const uLong crc = crc32(crc32(0L, Z_NULL, 0),
+  const uLong crc = crc32(crc32(0L, nullptr, 0),
                           reinterpret_cast<const Bytef*>(text.data()),
                           static_cast<uInt>(text.size()));
   char hex[16];

@@ -85,7 +85,7 @@ void WriteChunk(const char type[4], const std::string& data, std::ostream& out) 
   chunk.append(type, 4);
   chunk += data;
   const auto* bytes = reinterpret_cast<const Bytef*>(chunk.data());
-  const uLong crc = crc32(crc32(0L, Z_NULL, 0), bytes + 4, static_cast<uInt>(chunk.size() - 4));
+  const uLong crc = crc32(crc32(0L, nullptr, 0), bytes + 4, static_cast<uInt>(chunk.size() - 4));
   PutU32(static_cast<std::uint32_t>(crc), &chunk);
   out.write(chunk.data(), static_cast<std::streamsize>(chunk.size()));
 }
