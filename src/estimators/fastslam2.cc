@@ -186,12 +186,15 @@ void FastSlam2::UpdateBatch(const std::vector<int>& landmarks,
     Particle& p = particles_[k];
     // The proposal: the pose Gaussian refined by each observation in turn;
     // the weight is the chain of their predictive likelihoods.
+    // (A particle without the landmark — per-particle association — skips it.)
     for (std::size_t a = 0; a < landmarks.size(); ++a) {
+      if (partial_maps_ && Find(p, landmarks[a]) == nullptr) continue;
       log_likelihood[k] += RefineProposal(&p, Get(p, landmarks[a]), z[a], R[a]);
     }
     DrawPose(&p);
     // Each landmark's EKF at the drawn pose.
     for (std::size_t a = 0; a < landmarks.size(); ++a) {
+      if (partial_maps_ && Find(p, landmarks[a]) == nullptr) continue;
       Set(&p, landmarks[a], Corrected(p, Get(p, landmarks[a]), z[a], R[a]));
     }
   }
@@ -358,11 +361,9 @@ std::vector<int> FastSlam2::FindOrphans() {
     const int index = static_cast<int>(it - slot_of_.begin());
     std::size_t holders = 0;
     for (const Particle& p : particles_) holders += Find(p, index) != nullptr ? 1 : 0;
-    if (holders == 0) {
-      orphaned.push_back(index);
-    } else if (holders < particles_.size()) {
-      still_partial.push_back(slot);
-    }
+    if (holders == 0) orphaned.push_back(index);
+    // An orphan stays partial until RemoveLandmark: its moments are NaN.
+    if (holders < particles_.size()) still_partial.push_back(slot);
   }
   partial_slots_.swap(still_partial);
   partial_maps_ = !partial_slots_.empty();

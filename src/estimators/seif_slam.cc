@@ -442,6 +442,8 @@ void SeifSlam::ComputeInnovations(int landmark,
                                   std::vector<Innovation>* out) const {
   // ComputeJointInnovation's arithmetic for one pair, with the local
   // recovery of [robot, landmark] done once for all observations.
+  out->resize(z.size());
+  if (z.empty()) return;
   const SlamModel& model = *options_.model;
   const Eigen::MatrixXd P = Covariance({-1, landmark});
   Eigen::Matrix<double, 2, 3> H_R;
@@ -451,7 +453,6 @@ void SeifSlam::ComputeInnovations(int landmark,
   Eigen::MatrixXd H(2, 5);
   H << H_R, H_L;
   const Eigen::MatrixXd S_state = H * P * H.transpose();  // S without R.
-  out->resize(z.size());
   for (std::size_t i = 0; i < z.size(); ++i) {
     Innovation& innovation = (*out)[i];
     innovation.nu = model.MeasurementDifference(z[i], h);

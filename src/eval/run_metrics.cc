@@ -166,9 +166,7 @@ RunMetrics EvaluateRun(const EkfFrontEnd& frontend, const SensorLog& log) {
       m.nis.push_back(nis);
       nis_sum += nis;
     }
-    for (const auto& d : scan.decisions) {
-      if (d.created) true_id_of_landmark[d.landmark_id] = d.true_id;
-    }
+    for (const auto& [id, true_id] : scan.started) true_id_of_landmark[id] = true_id;
     for (const auto& d : scan.decisions) {
       if (d.true_id != kUnknownId) have_ids = true;
       m.ambiguous += d.ambiguous ? 1 : 0;

@@ -286,6 +286,7 @@ void EkfFrontEnd::InsertNewLandmarks(const ScanRecord& scan,
     l.created_scan = scan_index;
     l.confirmed = known || options_.confirm_sightings <= 1;
     landmarks_.push_back(l);
+    result->started.emplace_back(l.id, true_id);
     if (known) index_of_true_id_[true_id] = index;
     result->decisions[i].landmark_id = l.id;
     result->decisions[i].created = true;
@@ -320,6 +321,7 @@ void EkfFrontEnd::CorrectInEstimator(const ScanRecord& scan,
     l.true_id = scan.observations[static_cast<std::size_t>(own.created_by[k])].true_id;
     l.created_scan = scan_index;
     landmarks_.push_back(l);
+    result->started.emplace_back(l.id, l.true_id);
   }
   int capped = 0;
   for (std::size_t i = 0; i < own.landmark.size(); ++i) {

@@ -146,7 +146,7 @@ TEST(FastSlam2, PerParticleAssociationFollowsTheTrueLandmarks) {
   FastSlam2 fs(Pose2::FromVector(w.start), w.P0, o);
   ASSERT_TRUE(fs.AssociatesItself());
   std::map<int, int> true_of;  // Estimator index → the true id that started it.
-  int right = 0, total = 0;
+  int right = 0, total = 0, orphans = 0;
   for (const testing::LinearStep& s : w.steps) {
     fs.PredictOdometry(s.odometry, w.Q);
     fs.BeginScan();
@@ -163,7 +163,7 @@ TEST(FastSlam2, PerParticleAssociationFollowsTheTrueLandmarks) {
       ++total;
       right += true_of.at(own.landmark[a]) == s.seen[a] ? 1 : 0;
     }
-    ASSERT_TRUE(own.orphaned.empty() || own.orphaned.front() >= 0);
+    orphans += static_cast<int>(own.orphaned.size());
     for (auto it = own.orphaned.rbegin(); it != own.orphaned.rend(); ++it) {
       // Shift the bookkeeping as RemoveLandmark shifts the indices.
       std::map<int, int> shifted;
@@ -181,6 +181,15 @@ TEST(FastSlam2, PerParticleAssociationFollowsTheTrueLandmarks) {
   EXPECT_LE(fs.num_landmarks(), 25);
   EXPECT_GE(fs.num_landmarks(), 20);
   EXPECT_TRUE(fs.IsFinite());
+  // Some landmarks were lost at resampling (measured: 7 in 15 resamplings);
+  // once they are removed, every landmark left is held by some particle:
+  // finite moments.
+  EXPECT_GT(fs.resamplings(), 0);
+  EXPECT_GT(orphans, 0);
+  for (int i = 0; i < fs.num_landmarks(); ++i) {
+    EXPECT_TRUE(fs.landmark(i).allFinite()) << i;
+    EXPECT_TRUE(fs.landmark_covariance(i).allFinite()) << i;
+  }
 }
 
 // Within one scan a particle gives a landmark to one observation only; an

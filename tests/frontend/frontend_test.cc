@@ -1,5 +1,7 @@
 #include "fullslam/frontend/ekf_frontend.h"
 
+#include <cmath>
+
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
@@ -189,6 +191,11 @@ TEST(EkfFrontEnd, FastSlamPerParticleAssociationMatchesTheTrueIds) {
   RecordProperty("recall", std::to_string(*m.recall));
   EXPECT_GE(*m.precision, 0.95);
   EXPECT_GE(*m.recall, 0.9);
+  ASSERT_TRUE(m.nees_landmark_mean.has_value());
+  EXPECT_TRUE(std::isfinite(*m.nees_landmark_mean));
+  std::size_t removed = 0;
+  for (const auto& s : frontend.scans()) removed += s.removed_ids.size();
+  EXPECT_GT(removed, 0u);  // Lost at resampling or never confirmed (measured: 70).
   int confirmed_without_truth = 0;
   for (const auto& l : frontend.landmarks())
     confirmed_without_truth += l.confirmed && l.true_id < 0;

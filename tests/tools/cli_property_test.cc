@@ -359,7 +359,11 @@ void CliPropertyTest::AddNumericOptionVariants(const std::vector<std::string>& b
       refused.push_back("1.5");
       refused.push_back("99999999999999999999999");
     }
-    for (const std::string& value : refused) {
+    // Under the sanitizers only the values that are accepted: a refused one
+    // never leaves the option parser, which the sanitized CLI options
+    // fuzzer (tests/fuzz) covers; they are two thirds of the numeric
+    // cases. The Release suite runs every one.
+    for (const std::string& value : kSanitized ? std::vector<std::string>{} : refused) {
       std::vector<std::string> args = base;
       args.push_back(name);
       args.push_back(value);

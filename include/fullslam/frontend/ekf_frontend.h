@@ -30,7 +30,10 @@
 // — the landmarks inside the new-landmark gate of its moments — in place of
 // NN/JCBB, and the front end records the decisions it returns: new landmarks
 // tentative until confirmed as above, and the landmarks the estimator lost
-// removed (ScanResult::removed_ids).
+// removed (ScanResult::removed_ids). Sightings are those of the estimator's
+// representative hypothesis (FastSLAM: the most likely particle at each
+// scan), so a landmark only the others started and the representative does
+// not confirm within the window is removed from every hypothesis.
 // Thread-safety: none; one EkfFrontEnd per thread. The const accessors are
 // safe concurrently while no thread calls Process or Run.
 #ifndef FULLSLAM_FRONTEND_EKF_FRONTEND_H_
@@ -40,6 +43,7 @@
 #include <map>
 #include <memory>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "fullslam/common/status.h"
@@ -88,8 +92,14 @@ class EkfFrontEnd {
     double time_s = 0.0;
     std::vector<Decision> decisions;  // Per observation, in the scan's order.
     std::vector<double> nis;          // Per correction: νᵀ S⁻¹ ν (2 dof).
-    std::vector<int> removed_ids;     // Tentative landmarks dropped after this scan.
-    std::string note;                 // What a per-scan limit dropped; empty if none.
+    // Landmarks dropped after this scan: tentative ones past their window,
+    // and (an estimator that associates itself) those it lost.
+    std::vector<int> removed_ids;
+    // (stable id, true id of the observation that started it) of every
+    // landmark this scan added — with an estimator that associates itself,
+    // also those only its other hypotheses started.
+    std::vector<std::pair<int, int>> started;
+    std::string note;  // What a per-scan limit dropped; empty if none.
   };
 
   struct PoseEstimate {
