@@ -24,6 +24,10 @@ target_link_libraries(fullslam_commands PUBLIC fullslam::fullslam CLI11::CLI11 n
 target_include_directories(fullslam_commands PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 fullslam_set_warnings(fullslam_commands TIDY_SOURCES)
 fullslam_set_sanitizers(fullslam_commands)
+# Extra compile options for the commands (flags → library → print; the
+# work is in the libraries): CI's sanitizer build gives -O0, as for the tests.
+set(FULLSLAM_COMMAND_COMPILE_OPTIONS "" CACHE STRING "Extra compile options for the command sources")
+target_compile_options(fullslam_commands PRIVATE ${FULLSLAM_COMMAND_COMPILE_OPTIONS})
 
 add_executable(fullslam_cli fullslam/main.cc)
 set_target_properties(fullslam_cli PROPERTIES OUTPUT_NAME fullslam)
