@@ -6,10 +6,16 @@ target_include_directories(fullslam_testing INTERFACE ${CMAKE_CURRENT_SOURCE_DIR
 target_link_libraries(fullslam_testing INTERFACE fullslam::fullslam GTest::gmock GTest::gtest GTest::gtest_main)
 
 # Extra compile options for the test executables' own sources (not the
-# libraries they test): CI's sanitizer build gives -O0, since the tests' own
-# code is assertions and set-up while the work they check runs in the
-# libraries, built at the configuration's level.
-set(FULLSLAM_TEST_COMPILE_OPTIONS "" CACHE STRING "Extra compile options for the test sources")
+# libraries they test, which keep the configuration's level): the tests' own
+# code is assertions and set-up, so in optimised configurations it is built
+# at -O1 (a Release build of the tests took 588 CPU-s at -O3, most of the
+# build), and CI's sanitizer build gives -O0.
+set(fullslam_test_default_options "")
+if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
+  set(fullslam_test_default_options "$<$<CONFIG:Release,RelWithDebInfo,MinSizeRel>:-O1>")
+endif()
+set(FULLSLAM_TEST_COMPILE_OPTIONS "${fullslam_test_default_options}" CACHE STRING
+    "Extra compile options for the test sources")
 
 # fullslam_add_test(name SOURCES... [COST C]): COST puts the executable's tests
 # first in a parallel ctest run (ctest starts the dearest first), so a long
