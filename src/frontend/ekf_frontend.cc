@@ -205,12 +205,23 @@ Status EkfFrontEnd::DecideKnown(const ScanRecord& scan,
   return Status::Ok();
 }
 
+std::vector<int> EkfFrontEnd::AllLandmarkIndices() const {
+  std::vector<int> all(landmarks_.size());
+  for (std::size_t k = 0; k < all.size(); ++k) all[k] = static_cast<int>(k);
+  return all;
+}
+
+EkfFrontEnd::Landmark& EkfFrontEnd::RecordSighting(int index) {
+  Landmark& l = landmarks_[static_cast<std::size_t>(index)];
+  ++l.sightings;
+  if (!l.confirmed && l.sightings >= options_.confirm_sightings) l.confirmed = true;
+  return l;
+}
+
 // Data association against every landmark in the state (association.h).
 std::vector<int> EkfFrontEnd::DecideByAssociation(const Measurements& m, ScanResult* result) {
-  std::vector<int> candidates(landmarks_.size());
-  for (std::size_t k = 0; k < candidates.size(); ++k) candidates[k] = static_cast<int>(k);
   const AssociationResult a =
-      Associate(*ekf_, m.z, m.R, candidates, options_.association, options_.gates);
+      Associate(*ekf_, m.z, m.R, AllLandmarkIndices(), options_.association, options_.gates);
   jcbb_exhaustions_ += a.jcbb_budget_exhausted ? 1 : 0;
   unsupported_ += a.unsupported;
   result->note = a.note;
@@ -231,10 +242,7 @@ void EkfFrontEnd::CorrectAssociated(const std::vector<int>& decision,
       update_landmarks.push_back(decision[i]);
       update_z.push_back(m.z[i]);
       update_noise.push_back(m.R[i]);
-      Landmark& l = landmarks_[static_cast<std::size_t>(decision[i])];
-      result->decisions[i].landmark_id = l.id;
-      ++l.sightings;
-      if (!l.confirmed && l.sightings >= options_.confirm_sightings) l.confirmed = true;
+      result->decisions[i].landmark_id = RecordSighting(decision[i]).id;
     } else if (decision[i] == kAmbiguous) {
       result->decisions[i].ambiguous = !result->decisions[i].ignored;
     }
@@ -309,10 +317,8 @@ void EkfFrontEnd::CorrectInEstimator(const ScanRecord& scan,
                                      int scan_index,
                                      const Measurements& m,
                                      ScanResult* result) {
-  std::vector<int> all(landmarks_.size());
-  for (std::size_t k = 0; k < all.size(); ++k) all[k] = static_cast<int>(k);
-  const std::vector<std::vector<int>> candidates =
-      GatedCandidates(*ekf_, m.z, m.R, all, options_.gates.new_landmark_probability);
+  const std::vector<std::vector<int>> candidates = GatedCandidates(
+      *ekf_, m.z, m.R, AllLandmarkIndices(), options_.gates.new_landmark_probability);
   const OnlineEstimator::OwnAssociation own =
       ekf_->CorrectAssociating(m.z, m.R, candidates, options_.max_new_landmarks_per_scan);
   for (std::size_t k = 0; k < own.new_landmarks.size(); ++k) {
@@ -330,9 +336,7 @@ void EkfFrontEnd::CorrectInEstimator(const ScanRecord& scan,
       ++capped;
       continue;
     }
-    Landmark& l = landmarks_[static_cast<std::size_t>(own.landmark[i])];
-    ++l.sightings;
-    if (!l.confirmed && l.sightings >= options_.confirm_sightings) l.confirmed = true;
+    const Landmark& l = RecordSighting(own.landmark[i]);
     result->decisions[i].landmark_id = l.id;
     result->decisions[i].created = own.created[i];
   }

@@ -148,6 +148,11 @@ class EkfFrontEnd {
   };
 
   Status ProcessScan(const ScanRecord& scan);
+  // 0 … n−1: every landmark in the state, the association's candidates.
+  std::vector<int> AllLandmarkIndices() const;
+  // Counts a sighting of the landmark at `index`, confirming it when it has
+  // enough; returns it.
+  Landmark& RecordSighting(int index);
   // The steps of ProcessScan, in order.
   Status CheckScan(const ScanRecord& scan) const;
   Measurements ReadObservations(const ScanRecord& scan, ScanResult* result) const;
