@@ -655,19 +655,26 @@ std::size_t HoldBackwardStamps(std::vector<CarmenMessage>* messages) {
 }
 
 // Coarse stamps: spreads each run of equal times evenly up to the next
-// distinct one (a run at the end stays). Returns how many messages moved.
+// distinct one; a run at the end, which has no next stamp, at the mean
+// message interval of the log before it (none when the whole log is one
+// run). Returns how many messages moved.
 std::size_t SpreadEqualStamps(std::vector<CarmenMessage>* messages) {
   std::vector<CarmenMessage>& ms = *messages;
   std::size_t spread = 0;
   for (std::size_t i = 0; i < ms.size();) {
     std::size_t j = i + 1;
     while (j < ms.size() && ms[j].time == ms[i].time) ++j;
-    if (j - i > 1 && j < ms.size()) {
-      const double t0 = ms[i].time, t1 = ms[j].time;
-      for (std::size_t k = i; k < j; ++k) {
-        ms[k].time = t0 + (t1 - t0) * static_cast<double>(k - i) / static_cast<double>(j - i);
-      }
-      spread += j - i;
+    const std::size_t run = j - i;
+    double step = 0.0;
+    if (run > 1 && j < ms.size()) {
+      step = (ms[j].time - ms[i].time) / static_cast<double>(run);
+    } else if (run > 1 && i > 0) {
+      step = (ms[i].time - ms[0].time) / static_cast<double>(i);
+    }
+    if (step > 0.0) {
+      const double t0 = ms[i].time;
+      for (std::size_t k = i; k < j; ++k) ms[k].time = t0 + step * static_cast<double>(k - i);
+      spread += run;
     }
     i = j;
   }
@@ -675,7 +682,7 @@ std::size_t SpreadEqualStamps(std::vector<CarmenMessage>* messages) {
 }
 
 // The odometry increment between two ODOM poses, with the options' noise
-// model (standard deviations growing with distance and turn).
+// model (variances growing linearly with distance and turn: a random walk).
 OdometryRecord CarmenOdometry(double time_s,
                               const Pose2& from,
                               const Pose2& to,
@@ -684,10 +691,13 @@ OdometryRecord CarmenOdometry(double time_s,
   o.time_s = time_s;
   o.increment = from.Inverse() * to;
   const double d = o.increment.translation().norm();
-  const double sxy = options.xy_per_m * d + options.xy_floor;
-  const double sth = options.theta_per_rad * std::abs(o.increment.theta()) +
-                     options.theta_per_m * d + options.theta_floor;
-  o.covariance = Eigen::Vector3d(sxy * sxy, sxy * sxy, sth * sth).asDiagonal();
+  const double turn = std::abs(o.increment.theta());
+  const auto square = [](double v) { return v * v; };
+  const double vxy = square(options.xy_per_sqrt_m) * d + square(options.xy_per_sqrt_rad) * turn +
+                     square(options.xy_floor);
+  const double vth = square(options.theta_per_sqrt_m) * d +
+                     square(options.theta_per_sqrt_rad) * turn + square(options.theta_floor);
+  o.covariance = Eigen::Vector3d(vxy, vxy, vth).asDiagonal();
   return o;
 }
 
@@ -731,7 +741,8 @@ Result<SensorLog> ImportCarmenLines(const std::string& path,
     report->notes.push_back(std::to_string(spread) + " of " + std::to_string(messages.size()) +
                             " messages share their timestamp with others (held stamps, or "
                             "stamps printed too coarsely); each such run is spread evenly up to "
-                            "the next stamp");
+                            "the next stamp (a run at the end at the log's mean message "
+                            "interval)");
   }
   SensorLog log;
   log.name = "CARMEN log " + path;

@@ -42,6 +42,9 @@ Status LaserSlam::Options::Validate() const {
   if (!(loop_gate_probability > 0 && loop_gate_probability < 1)) {
     return Status::InvalidArgument("laser slam: loop_gate_probability must be in (0, 1)");
   }
+  if (!(odometry_gate_probability > 0 && odometry_gate_probability <= 1)) {
+    return Status::InvalidArgument("laser slam: odometry_gate_probability must be in (0, 1]");
+  }
   if (!(min_match_sigma.array() > 0).all() || !min_match_sigma.allFinite()) {
     return Status::InvalidArgument("laser slam: min_match_sigma must be finite and > 0");
   }
@@ -110,6 +113,41 @@ MatchReference LaserSlam::LocalMap(Key first, Key last, Key frame) const {
   return MatchReference::FromScans(poses, scans);
 }
 
+bool LaserSlam::AgreesWithOdometry(const ScanMatch& match, const Pose2& increment) const {
+  if (!motion_.pending() || options_.odometry_gate_probability >= 1.0) return true;
+  const Eigen::Vector2d d = match.relative.translation() - increment.translation();
+  const Eigen::Matrix3d floor = options_.min_match_sigma.cwiseAbs2().asDiagonal();
+  const Eigen::Matrix2d S = (motion_.covariance() + match.covariance + floor).topLeftCorner<2, 2>();
+  return d.dot(S.ldlt().solve(d)) <= ChiSquareQuantile(options_.odometry_gate_probability, 2);
+}
+
+std::optional<ScanMatch> LaserSlam::MatchIncrement(const MatchReference& reference,
+                                                   const std::vector<Eigen::Vector2d>& points,
+                                                   const Pose2& increment) {
+  const auto usable = [&](const ScanMatch& m) {
+    return m.ok && m.score >= options_.min_match_score;
+  };
+  ScanMatch match = MatchPointToLine(reference, points, increment, options_.icp);
+  if (usable(match) && AgreesWithOdometry(match, increment)) return match;
+  // ICP is local, and may slide along a corridor to a pose the odometry
+  // rules out: search a window around the odometry instead.
+  CorrelativeOptions recover = options_.loop_search;
+  recover.search_xy = options_.recovery_window_xy;
+  recover.search_theta = options_.recovery_window_theta;
+  recover.min_score = options_.min_match_score;
+  match = MatchCorrelative(reference, points, increment, recover);
+  if (usable(match) && AgreesWithOdometry(match, increment)) {
+    ++matches_recovered_;
+    return match;
+  }
+  if (usable(match)) {
+    ++matches_refused_;
+    refused_matches_.emplace_back(static_cast<Key>(times_.size()), match.relative);
+  }
+  ++matches_failed_;
+  return std::nullopt;
+}
+
 Status LaserSlam::AddKeyframe(const LaserScanRecord& scan) {
   const Key k = static_cast<Key>(times_.size());
   std::vector<Eigen::Vector2d> points = ScanToPoints(scan);
@@ -121,20 +159,11 @@ Status LaserSlam::AddKeyframe(const LaserScanRecord& scan) {
     const Key last = k - 1;
     const auto start = std::chrono::steady_clock::now();
     const MatchReference reference = LocalMap(last - options_.local_map_keyframes + 1, last, last);
-    ScanMatch match = MatchPointToLine(reference, points, increment, options_.icp);
-    if (!match.ok || match.score < options_.min_match_score) {
-      // ICP is local: where the odometry is too far off for it, search.
-      CorrelativeOptions recover = options_.loop_search;
-      recover.search_xy = options_.recovery_window_xy;
-      recover.search_theta = options_.recovery_window_theta;
-      recover.min_score = options_.min_match_score;
-      match = MatchCorrelative(reference, points, increment, recover);
-      if (match.ok) ++matches_recovered_;
-    }
+    const std::optional<ScanMatch> match = MatchIncrement(reference, points, increment);
     match_time_s_ += Seconds(start);
-    const bool matched = match.ok && match.score >= options_.min_match_score;
+    const bool matched = match.has_value();
     const Pose2 base = mapper_.Pose2Estimate(last).value();
-    if (Status s = mapper_.AddPose(k, base * (matched ? match.relative : increment)); !s.ok()) {
+    if (Status s = mapper_.AddPose(k, base * (matched ? match->relative : increment)); !s.ok()) {
       return s;
     }
     auto odometry = mapper_.AddFactor(Factor::BetweenPose2(
@@ -145,10 +174,8 @@ Status LaserSlam::AddKeyframe(const LaserScanRecord& scan) {
     if (!odometry.ok()) return odometry.status();
     if (matched) {
       auto f = mapper_.AddFactor(Factor::BetweenPose2(
-          last, k, match.relative, MatchInformation(match.covariance, options_.min_match_sigma)));
+          last, k, match->relative, MatchInformation(match->covariance, options_.min_match_sigma)));
       if (!f.ok()) return f.status();
-    } else {
-      ++matches_failed_;
     }
   }
   motion_.Clear();

@@ -290,6 +290,77 @@ TEST(CarmenImport, ReadsScansTruthAndOdometryWithoutTheReanchoringJumps) {
   EXPECT_TRUE(ImportCarmen(path, CarmenOptions(), nullptr).ok());  // The report is optional.
 }
 
+// The odometry's noise is a random walk: one stretch logged as one ODOM
+// step or as ten gets the same composed variance (to the floors), where a
+// per-record σ linear in the distance would give ten times less variance.
+TEST(CarmenImport, OdometryVarianceDoesNotDependOnTheLoggingRate) {
+  const auto composed_variance = [](int records) {
+    const std::string path =
+        ::testing::TempDir() + "/rate_carmen_" + std::to_string(records) + ".log";
+    {
+      std::ofstream out(path);
+      // The scan, then the corrected logs' re-anchoring ODOM (stamped 0).
+      out << "FLASER 3 1 2 3 0 0 0 0 0 0 1.0 pippo 1.0\nODOM 0 0 0 0 0 0 0 pippo 0\n";
+      for (int i = 1; i <= records; ++i) {
+        const double f = static_cast<double>(i) / records;
+        out << "ODOM " << 2.0 * f << " 0 " << 0.5 * f << " 0 0 0 " << 1.0 + f << " pippo 1\n";
+      }
+      out << "FLASER 3 1 2 3 2 0 0.5 2 0 0.5 2.5 pippo 2.5\n";
+    }
+    CarmenOptions options;
+    options.xy_floor = 0.0;
+    options.theta_floor = 0.0;
+    auto log = ImportCarmen(path, options, nullptr);
+    EXPECT_TRUE(log.ok()) << log.status().ToString();
+    Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+    for (const auto& r : log->records) {
+      if (const auto* o = std::get_if<OdometryRecord>(&r)) sum += o->covariance.diagonal();
+    }
+    return sum;
+  };
+  const Eigen::Vector3d one = composed_variance(1), ten = composed_variance(10);
+  // Along a straight-and-turning chord the steps' distances add up to the
+  // arc's length, slightly more than the one step's chord.
+  EXPECT_NEAR(ten.x() / one.x(), 1.0, 0.05);
+  EXPECT_NEAR(ten.z() / one.z(), 1.0, 0.05);
+  const CarmenOptions o;
+  const double d = 2.0, turn = 0.5;
+  EXPECT_NEAR(one.x(),
+              o.xy_per_sqrt_m * o.xy_per_sqrt_m * d + o.xy_per_sqrt_rad * o.xy_per_sqrt_rad * turn,
+              1e-12);
+}
+
+// Stamps printed too coarsely to tell messages apart are spread up to the
+// next stamp; a run at the end of the log, with no next stamp, at the
+// log's mean message interval, so every scan keeps a time of its own.
+TEST(CarmenImport, ARunOfEqualStampsAtTheEndIsSpreadToo) {
+  const std::string path = ::testing::TempDir() + "/coarse_carmen.log";
+  {
+    std::ofstream out(path);
+    out << "FLASER 3 1 2 3 0 0 0 0 0 0 10 pippo 10\n"
+           "ODOM 0.1 0 0 0 0 0 20 pippo 20\n"
+           "FLASER 3 1 2 3 0.1 0 0 0.1 0 0 20 pippo 20\n"
+           "ODOM 0.2 0 0 0 0 0 30 pippo 30\n"
+           "FLASER 3 1 2 3 0.2 0 0 0.2 0 0 30 pippo 30\n"
+           "ODOM 0.3 0 0 0 0 0 30 pippo 30\n"
+           "FLASER 3 1 2 3 0.3 0 0 0.3 0 0 30 pippo 30\n";
+  }
+  ImportReport report;
+  auto log = ImportCarmen(path, CarmenOptions(), &report);
+  ASSERT_TRUE(log.ok()) << log.status().ToString();
+  std::vector<double> scan_times;
+  for (const auto& r : log->records) {
+    if (const auto* s = std::get_if<LaserScanRecord>(&r)) scan_times.push_back(s->time_s);
+  }
+  ASSERT_EQ(scan_times.size(), 4u);
+  for (std::size_t i = 1; i < scan_times.size(); ++i) {
+    EXPECT_GT(scan_times[i], scan_times[i - 1]) << i;
+  }
+  bool noted = false;
+  for (const auto& n : report.notes) noted |= n.find("a run at the end") != std::string::npos;
+  EXPECT_TRUE(noted);
+}
+
 TEST(CarmenImport, BadLinesNameFileAndLine) {
   const std::string path = ::testing::TempDir() + "/bad_carmen.log";
   {

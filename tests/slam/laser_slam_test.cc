@@ -3,6 +3,12 @@
 // loop check that refuses a pair of keyframes that do not overlap.
 #include "fullslam/slam/laser_slam.h"
 
+#include <cmath>
+#include <variant>
+#include <vector>
+
+#include <Eigen/Geometry>
+
 #include <gtest/gtest.h>
 
 #include "fullslam/eval/run_metrics.h"
@@ -83,12 +89,65 @@ TEST(LaserSlam, APlantedFalseLoopClosureIsRejectedAndATrueOneVerified) {
   EXPECT_FALSE(slam.AddLoopClosure(0, 1000000, Pose2(), confident).ok());
 }
 
+// The log's true pose at each of the given times.
+std::vector<Pose2> TruthAt(const SensorLog& log, const std::vector<TimedPose>& at) {
+  std::vector<Pose2> out;
+  for (const TimedPose& p : at) {
+    const TruthRecord* best = nullptr;
+    for (const auto& r : log.records) {
+      const auto* t = std::get_if<TruthRecord>(&r);
+      if (t != nullptr &&
+          (best == nullptr || std::abs(t->time_s - p.time_s) < std::abs(best->time_s - p.time_s))) {
+        best = t;
+      }
+    }
+    out.push_back(best != nullptr ? best->pose : Pose2());
+  }
+  return out;
+}
+
+// Along a street of the grid the scan-to-map match can slide: the scan fits
+// the map about as well at the last keyframe's pose as half a metre on, and
+// ICP, degenerate along the street, may end there. The odometry rules that
+// out: the gate refuses such matches, and every refused one is wrong
+// against the truth while the odometry is right.
+TEST(LaserSlam, AMatchTheOdometryRulesOutIsRefused) {
+  const SensorLog log = ScannedManhattan(200);
+  LaserSlam::Options o;
+  o.loop_closures = false;
+  LaserSlam gated(log, o);
+  ASSERT_TRUE(gated.Run(log).ok());
+  ASSERT_GE(gated.matches_refused(), 1u);
+  ASSERT_EQ(gated.refused_matches().size(), gated.matches_refused());
+  const std::vector<Pose2> truth = TruthAt(log, gated.GraphTrajectory());
+  const std::vector<TimedPose> odometry = gated.DeadReckoning();
+  const auto pose2 = [](const TimedPose& p) {
+    return Pose2(p.translation.x(),
+                 p.translation.y(),
+                 Eigen::AngleAxisd(p.rotation).angle() * Eigen::AngleAxisd(p.rotation).axis().z());
+  };
+  for (const auto& [k, relative] : gated.refused_matches()) {
+    const auto i = static_cast<std::size_t>(k);
+    const Pose2 true_motion = truth[i - 1].Inverse() * truth[i];
+    const Pose2 odometry_motion = pose2(odometry[i - 1]).Inverse() * pose2(odometry[i]);
+    EXPECT_GT((relative.translation() - true_motion.translation()).norm(), 0.2) << k;
+    EXPECT_LT((odometry_motion.translation() - true_motion.translation()).norm(), 0.1) << k;
+  }
+  o.odometry_gate_probability = 1.0;  // No test: nothing refused.
+  LaserSlam ungated(log, o);
+  ASSERT_TRUE(ungated.Run(log).ok());
+  EXPECT_EQ(ungated.matches_refused(), 0u);
+}
+
 TEST(LaserSlam, RefusesBadOptionsAndLogsWithoutScans) {
   LaserSlam::Options o;
   o.keyframe_distance = 0.0;
   EXPECT_FALSE(o.Validate().ok());
   o = LaserSlam::Options();
   o.loop_gate_probability = 1.0;
+  EXPECT_FALSE(o.Validate().ok());
+  o = LaserSlam::Options();
+  o.odometry_gate_probability = 0.0;
   EXPECT_FALSE(o.Validate().ok());
   SensorLog empty;
   LaserSlam slam(empty, LaserSlam::Options());

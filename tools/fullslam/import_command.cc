@@ -1,8 +1,10 @@
 // fullslam import victoria-park|utias|freiburg DIR -o FILE.log
 // fullslam import carmen FILE[.gz] -o FILE.log
+#include <cstddef>
 #include <cstdio>
 #include <memory>
 #include <string>
+#include <utility>
 
 #include <CLI/CLI.hpp>
 
@@ -94,16 +96,24 @@ void AddImportCommand(CLI::App* app, std::function<int()>* run) {
          "--max-range", args->carmen.max_range, "carmen: readings at or beyond are no returns [m]")
       ->check(Above(0))
       ->capture_default_str();
-  cmd->add_option("--odom-xy-per-m",
-                  args->carmen.xy_per_m,
-                  "carmen: odometry translation noise (sigma) per metre moved")
-      ->check(AtLeast(0))
-      ->capture_default_str();
-  cmd->add_option("--odom-theta-per-rad",
-                  args->carmen.theta_per_rad,
-                  "carmen: odometry heading noise (sigma) per radian turned")
-      ->check(AtLeast(0))
-      ->capture_default_str();
+  // The odometry's random walk (CarmenOptions): a sigma after one metre
+  // moved or one radian turned; variances add along the path.
+  const std::pair<const char*, double*> odometry_noise[] = {
+      {"--odom-xy-per-sqrt-m", &args->carmen.xy_per_sqrt_m},
+      {"--odom-xy-per-sqrt-rad", &args->carmen.xy_per_sqrt_rad},
+      {"--odom-theta-per-sqrt-m", &args->carmen.theta_per_sqrt_m},
+      {"--odom-theta-per-sqrt-rad", &args->carmen.theta_per_sqrt_rad}};
+  const char* what[] = {"translation noise (sigma, each axis) after one metre moved [m]",
+                        "translation noise (sigma, each axis) after one radian turned [m]",
+                        "heading noise (sigma) after one metre moved [rad]",
+                        "heading noise (sigma) after one radian turned [rad]"};
+  for (std::size_t i = 0; i < 4; ++i) {
+    cmd->add_option(odometry_noise[i].first,
+                    *odometry_noise[i].second,
+                    std::string("carmen: odometry ") + what[i] + "; variances add along the path")
+        ->check(AtLeast(0))
+        ->capture_default_str();
+  }
   AddQuietFlag(cmd, &args->quiet);
   cmd->callback([run, args] { *run = [args] { return RunImport(*args); }; });
 }

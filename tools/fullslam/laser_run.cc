@@ -80,6 +80,7 @@ nlohmann::json Summary(const LaserRunArgs& args,
                  {"local_map_keyframes", args.local_map_keyframes},
                  {"loop_search_every", args.loop_search_every},
                  {"loop_min_score", args.loop_min_score},
+                 {"odometry_gate_probability", args.odometry_gate_probability},
                  {"solve_every_keyframes", args.solve_every},
                  {"max_iterations", args.max_iterations}};
   j["graph"] = Accuracy(slam.GraphTrajectory(), log);
@@ -99,6 +100,7 @@ nlohmann::json Summary(const LaserRunArgs& args,
   j["keyframes"] = slam.GraphTrajectory().size();
   j["matches_failed"] = slam.matches_failed();
   j["matches_recovered"] = slam.matches_recovered();
+  j["matches_refused"] = slam.matches_refused();
   j["time"] = {{"match_s", slam.match_time_s()},
                {"loop_search_s", slam.loop_time_s()},
                {"solve_s", slam.solve_time_s()},
@@ -123,6 +125,7 @@ int RunLaserSlam(const LaserRunArgs& args) {
   options.local_map_keyframes = args.local_map_keyframes;
   options.loop_search_every = args.loop_search_every;
   options.loop_min_score = args.loop_min_score;
+  options.odometry_gate_probability = args.odometry_gate_probability;
   options.solver.callback = [](const Optimizer::IterationReport&) { return !Interrupted(); };
   if (Status s = options.Validate(); !s.ok()) return console.UsageError(s);
   ProtectInputFile(args.log);

@@ -7,6 +7,8 @@
 
 #include <string>
 
+#include "fullslam/slam/laser_slam.h"
+
 namespace fullslam::tools {
 
 struct LaserRunArgs {
@@ -19,6 +21,7 @@ struct LaserRunArgs {
   int local_map_keyframes = 3;
   int loop_search_every = 3;
   double loop_min_score = 0.75;
+  double odometry_gate_probability = LaserSlam::Options().odometry_gate_probability;
 };
 
 // The process exit code (cli.h's kExit*).

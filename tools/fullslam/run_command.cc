@@ -664,6 +664,12 @@ void AddRunCommand(CLI::App* app, std::function<int()>* run) {
                   "scan-matching: fraction of a scan's points a loop match must explain")
       ->check(InRange(0, 1))
       ->capture_default_str();
+  cmd->add_option("--odometry-gate",
+                  args->laser.odometry_gate_probability,
+                  "scan-matching: a scan-to-map match whose translation differs from the "
+                  "odometry's beyond this chi-square probability is not used (1: no test)")
+      ->check(InRange(1e-12, 1))
+      ->capture_default_str();
   AddFrontEndFlags(cmd, &args->frontend);
   cmd->add_option("--robust",
                   args->robust,

@@ -36,8 +36,8 @@
 // CARMEN logs (laser2d/*-corrected.log.gz; gzipped or plain, read with
 //   zlib): ODOM x y θ tv rv accel t host t_logger becomes an ODOM increment
 //   between consecutive odometry poses, with covariance diag(σ_xy², σ_xy²,
-//   σ_θ²), σ_xy = xy_per_m·d + xy_floor, σ_θ = theta_per_rad·|Δθ| +
-//   theta_per_m·d + theta_floor (d the distance moved); FLASER n r₁…rₙ x y θ
+//   σ_θ²) from CarmenOptions' random-walk model (variances linear in the
+//   distance moved and the angle turned); FLASER n r₁…rₙ x y θ
 //   ox oy oθ t host t_logger becomes a LASER scan (n beams over `fov`
 //   centred ahead: spacing fov/(n−1) for odd n — 361 over 180° —, fov/n for
 //   even n — 180 at 1° —; readings ≥ max_range are no returns) and a TRUTH
@@ -50,7 +50,8 @@
 //   Times are the IPC timestamps, in file order (a stamp that goes backwards
 //   is held at the latest one); where a log prints them too coarsely to
 //   tell messages apart (CSAIL: "1.13486e+09", 10 s steps) each run of equal
-//   stamps is spread evenly up to the next stamp, and the report says so.
+//   stamps is spread evenly up to the next stamp (a run at the end, which
+//   has none, at the log's mean message interval), and the report says so.
 //   PARAM, SYNC, NEFF and comments are skipped (counted). An ODOM or FLASER
 //   line must hold exactly the values its layout (and FLASER's beam count)
 //   announces: the fields are found by position.
@@ -112,13 +113,23 @@ struct CarmenOptions {
   double max_range = 80.0;              // Readings at or beyond are no returns [m].
   double fov = 3.14159265358979323846;  // Of a FLASER scan [rad].
   double sigma_range = 0.03;            // Laser range noise [m].
-  // Odometry noise, from Intel's odometry against its corrected poses between
-  // scans (mean errors 5.9 cm and 2.7° per ~0.55 m, 18° step).
-  double xy_per_m = 0.1;    // Translation noise per metre moved.
-  double xy_floor = 0.002;  // [m]
-  double theta_per_rad = 0.15;
-  double theta_per_m = 0.02;   // [rad/m]
-  double theta_floor = 0.002;  // [rad]
+  // Odometry noise as a random walk: each ODOM increment's variance grows
+  // linearly with the distance d it moved and the angle |Δθ| it turned,
+  //   σ_x² = σ_y² = xy_per_sqrt_m²·d + xy_per_sqrt_rad²·|Δθ| + floor²,
+  //   σ_θ² = theta_per_sqrt_m²·d + theta_per_sqrt_rad²·|Δθ| + floor²,
+  // so that the variance composed over a stretch does not depend on how
+  // often the robot logged its odometry (a per-record σ linear in d would
+  // shrink with the logging rate). Fitted to Intel's odometry against its
+  // corrected poses, scan to scan (902 intervals of 0.55 m and 0.67 rad on
+  // average, the 2% largest errors left out): variances per metre 0.0023 m²
+  // and 0.0050 rad², per radian 0.00032 m² and 0.00029 rad². CSAIL's fit is
+  // 2–3 times larger.
+  double xy_per_sqrt_m = 0.05;       // [m/√m]
+  double xy_per_sqrt_rad = 0.02;     // [m/√rad]
+  double theta_per_sqrt_m = 0.07;    // [rad/√m]
+  double theta_per_sqrt_rad = 0.02;  // [rad/√rad]
+  double xy_floor = 0.001;           // Per record [m].
+  double theta_floor = 0.001;        // Per record [rad].
 };
 Result<SensorLog> ImportCarmen(const std::string& path,
                                const CarmenOptions& options,

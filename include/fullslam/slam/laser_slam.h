@@ -11,9 +11,13 @@
 //    started at the odometry increment; a match of score ≥ min_match_score
 //    becomes a pose–pose factor with the matcher's covariance (floored at
 //    min_match_sigma), beside the odometry factor of the composed motion
-//    (MotionAccumulator); where ICP fails, the correlative matcher searches
-//    a small window around the odometry (recovery_window_*); a match that
-//    still fails leaves the odometry factor alone;
+//    (MotionAccumulator); a match must agree with the odometry — the
+//    difference passes a χ²₃ gate at odometry_gate_probability under the sum
+//    of the two covariances (the matcher's floored) — so that ICP sliding
+//    along a corridor is caught; where ICP fails or disagrees, the
+//    correlative matcher searches a small window around the odometry
+//    (recovery_window_*), under the same test; a match that still fails
+//    leaves the odometry factor alone;
 //  - loop closures: every loop_search_every keyframes, older keyframes (at least
 //    loop_min_separation keyframes back) are candidates when the difference
 //    of the two positions passes a χ²₂ gate at loop_gate_probability under
@@ -35,6 +39,7 @@
 #include <functional>
 #include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <Eigen/Core>
@@ -63,6 +68,10 @@ class LaserSlam {
     // matcher searches this window around the odometry instead.
     double recovery_window_xy = 0.5;      // [m]
     double recovery_window_theta = 0.35;  // [rad]
+    // A match whose difference to the odometry fails χ²₃ at this is not
+    // used (1: no test). The odometry's covariance is the log's (its
+    // noise model should be realistic: CARMEN imports are fitted to Intel).
+    double odometry_gate_probability = 0.99999;
     // Floor under the matcher's σ (x, y [m], θ [rad]): a scan's own
     // covariance ignores the map's errors.
     Eigen::Vector3d min_match_sigma = Eigen::Vector3d(0.01, 0.01, 0.003);
@@ -138,7 +147,13 @@ class LaserSlam {
   const Mapper& mapper() const { return mapper_; }
   const LoopCounts& loops() const { return loops_; }
   std::size_t scans_seen() const { return scans_seen_; }
+  // Keyframes left with the odometry factor alone, and of those, the ones
+  // whose match scored well but disagreed with the odometry.
   std::size_t matches_failed() const { return matches_failed_; }
+  std::size_t matches_refused() const { return matches_refused_; }
+  // Those refused matches: the keyframe and the relative pose (from the
+  // keyframe before) the matcher claimed.
+  const std::vector<std::pair<Key, Pose2>>& refused_matches() const { return refused_matches_; }
   // ICP failures the correlative search recovered.
   std::size_t matches_recovered() const { return matches_recovered_; }
   double match_time_s() const { return match_time_s_; }
@@ -147,6 +162,13 @@ class LaserSlam {
 
  private:
   Status AddKeyframe(const LaserScanRecord& scan);
+  // The new keyframe's match against the local map: ICP from the odometry,
+  // else the correlative search around it; none when neither scores or
+  // agrees with the odometry.
+  std::optional<ScanMatch> MatchIncrement(const MatchReference& reference,
+                                          const std::vector<Eigen::Vector2d>& points,
+                                          const Pose2& increment);
+  bool AgreesWithOdometry(const ScanMatch& match, const Pose2& increment) const;
   // Keyframes [first, last] as one reference in keyframe `frame`'s frame.
   MatchReference LocalMap(Key first, Key last, Key frame) const;
   Status SearchLoops(Key current);
@@ -164,7 +186,8 @@ class LaserSlam {
   int since_solve_ = 0;
   LoopCounts loops_;
   std::vector<FactorId> loop_factors_;
-  std::size_t scans_seen_ = 0, matches_failed_ = 0, matches_recovered_ = 0;
+  std::vector<std::pair<Key, Pose2>> refused_matches_;
+  std::size_t scans_seen_ = 0, matches_failed_ = 0, matches_recovered_ = 0, matches_refused_ = 0;
   double match_time_s_ = 0.0, loop_time_s_ = 0.0, solve_time_s_ = 0.0;
   bool finished_ = false;
 };
