@@ -30,6 +30,11 @@ Status LaserSlam::Options::Validate() const {
     return Status::InvalidArgument(
         "laser slam: recovery windows must be finite and > 0, loop_search_every >= 1");
   }
+  if (loop_consistency_window < 0 ||
+      !(loop_consistency_probability > 0 && loop_consistency_probability < 1)) {
+    return Status::InvalidArgument(
+        "laser slam: loop_consistency_window must be >= 0, loop_consistency_probability in (0, 1)");
+  }
   if (local_map_keyframes < 1 || solve_every < 1 || loop_min_separation < 1 ||
       loop_max_candidates < 1 || loop_local_map < 0) {
     return Status::InvalidArgument(
@@ -304,33 +309,214 @@ Status LaserSlam::SearchLoops(Key current) {
       ++loops_.rejected;
       continue;
     }
-    auto f = mapper_.AddLoopClosure(c.keyframe,
-                                    current,
-                                    match->relative,
-                                    MatchInformation(match->covariance, options_.min_match_sigma));
-    if (!f.ok()) return f.status();
-    loop_factors_.push_back(*f);
-    ++loops_.accepted;
+    const Eigen::Matrix3d covariance =
+        MatchInformation(match->covariance, options_.min_match_sigma).inverse();
+    auto admitted = AdmitLoop({c.keyframe, current, match->relative, covariance});
     loop_time_s_ += Seconds(start);
-    return SolveNow();  // One closure per keyframe: the next search sees it solved.
+    if (!admitted.ok()) return admitted.status();
+    // One closure per keyframe: the next search sees it solved.
+    return *admitted ? SolveNow() : Status::Ok();
   }
   loop_time_s_ += Seconds(start);
   return Status::Ok();
+}
+
+namespace {
+
+// The relative pose T_i⁻¹ T_j of two keyframes and its covariance from their
+// joint marginal (6×6, i first); zero for one keyframe with itself.
+std::pair<Pose2, Eigen::Matrix3d> Chain(const Mapper& mapper,
+                                        Key i,
+                                        Key j,
+                                        const Eigen::MatrixXd& joint) {
+  const Pose2 a = mapper.Pose2Estimate(i).value(), b = mapper.Pose2Estimate(j).value();
+  if (i == j) return {Pose2(), Eigen::Matrix3d::Zero()};
+  Pose2::Jacobian J_a, J_b;
+  const Pose2 relative = a.Between(b, &J_a, &J_b);
+  Eigen::Matrix<double, 3, 6> J;
+  J << J_a, J_b;
+  return {relative, J * joint * J.transpose()};
+}
+
+// x ⊕ y with the covariance of independent x and y pushed through.
+std::pair<Pose2, Eigen::Matrix3d> ComposeUncertain(const std::pair<Pose2, Eigen::Matrix3d>& x,
+                                                   const std::pair<Pose2, Eigen::Matrix3d>& y) {
+  Pose2::Jacobian J_x, J_y;
+  const Pose2 c = x.first.Compose(y.first, &J_x, &J_y);
+  return {c, J_x * x.second * J_x.transpose() + J_y * y.second * J_y.transpose()};
+}
+
+}  // namespace
+
+Status LaserSlam::EnterLoop(const LoopHypothesis& loop) {
+  auto f = mapper_.AddLoopClosure(
+      loop.candidate, loop.current, loop.relative, loop.covariance.inverse());
+  if (!f.ok()) return f.status();
+  loop_factors_.push_back(*f);
+  admitted_loops_.push_back(loop);
+  ++loops_.accepted;
+  return Status::Ok();
+}
+
+Result<bool> LaserSlam::AdmitLoop(const LoopHypothesis& loop) {
+  const int window = options_.loop_consistency_window;
+  if (window == 0) {
+    if (Status s = EnterLoop(loop); !s.ok()) return s;
+    return true;
+  }
+  // Pending loops no later one confirmed within the window are dropped.
+  const auto expired = [&](const LoopHypothesis& p) { return loop.current - p.current > window; };
+  loops_.unconfirmed += static_cast<std::size_t>(
+      std::count_if(pending_loops_.begin(), pending_loops_.end(), expired));
+  pending_loops_.erase(std::remove_if(pending_loops_.begin(), pending_loops_.end(), expired),
+                       pending_loops_.end());
+  // Partners: pending and admitted loops whose two ends are both within the
+  // window of this one's, so the cycle through them is short.
+  std::vector<std::pair<bool, std::size_t>> partners;  // (pending?, index)
+  const auto near = [&](const LoopHypothesis& p) {
+    return std::abs(loop.current - p.current) <= window &&
+           std::abs(loop.candidate - p.candidate) <= window;
+  };
+  for (std::size_t i = 0; i < pending_loops_.size(); ++i) {
+    if (near(pending_loops_[i])) partners.emplace_back(true, i);
+  }
+  for (std::size_t i = admitted_loops_.size(); i-- > 0 && partners.size() < 16;) {
+    if (near(admitted_loops_[i])) partners.emplace_back(false, i);
+  }
+  auto consistent = ConsistentPartners(loop, partners);
+  if (!consistent.ok()) return consistent.status();
+  if (consistent->empty()) {
+    pending_loops_.push_back(loop);
+    return false;
+  }
+  if (Status s = EnterLoop(loop); !s.ok()) return s;
+  std::vector<std::size_t> confirmed;
+  for (const auto& [is_pending, i] : *consistent) {
+    if (is_pending) confirmed.push_back(i);
+  }
+  std::sort(confirmed.rbegin(), confirmed.rend());
+  for (std::size_t i : confirmed) {
+    if (Status s = EnterLoop(pending_loops_[i]); !s.ok()) return s;
+    pending_loops_.erase(pending_loops_.begin() + static_cast<std::ptrdiff_t>(i));
+  }
+  return true;
+}
+
+Status LaserSlam::ConfirmPendingAtTheEnd() {
+  // No later loop will come: a pending loop may still be confirmed by a
+  // neighbouring scan matched to the same place (weaker evidence — under
+  // aliasing a neighbour shifts with it — so only here, where the last
+  // stretch of a log would otherwise keep its drift).
+  std::vector<LoopHypothesis> pending;
+  pending.swap(pending_loops_);
+  for (const LoopHypothesis& loop : pending) {
+    auto neighbour = NeighbourPartner(loop);
+    if (!neighbour.ok()) return neighbour.status();
+    if (!*neighbour) {
+      ++loops_.unconfirmed;
+      continue;
+    }
+    const LoopHypothesis partner = pending_loops_.back();
+    pending_loops_.clear();
+    for (const LoopHypothesis& h : {loop, partner}) {
+      if (Status s = EnterLoop(h); !s.ok()) return s;
+    }
+  }
+  return Status::Ok();
+}
+
+Result<bool> LaserSlam::NeighbourPartner(const LoopHypothesis& loop) {
+  const Pose2 at = mapper_.Pose2Estimate(loop.current).value();
+  for (Key back = 1; back <= 2; ++back) {
+    const Key neighbour = loop.current - back;
+    if (neighbour - loop.candidate < options_.loop_min_separation) break;
+    const Pose2 predicted = loop.relative * at.Between(mapper_.Pose2Estimate(neighbour).value());
+    const std::optional<ScanMatch> match =
+        VerifyLoop(loop.candidate, neighbour, predicted, options_.loop_min_window_xy, 0.2);
+    if (!match) continue;
+    const Eigen::Matrix3d covariance =
+        MatchInformation(match->covariance, options_.min_match_sigma).inverse();
+    pending_loops_.push_back({loop.candidate, neighbour, match->relative, covariance});
+    auto consistent = ConsistentPartners(loop, {{true, pending_loops_.size() - 1}});
+    if (!consistent.ok()) return consistent.status();
+    if (!consistent->empty()) return true;  // Left in pending_loops_, last.
+    pending_loops_.pop_back();
+  }
+  return false;
+}
+
+Result<std::vector<std::pair<bool, std::size_t>>> LaserSlam::ConsistentPartners(
+    const LoopHypothesis& loop, const std::vector<std::pair<bool, std::size_t>>& partners) {
+  std::vector<std::pair<bool, std::size_t>> out;
+  if (partners.empty()) return out;
+  std::vector<std::vector<Key>> groups;
+  const auto partner = [&](const std::pair<bool, std::size_t>& p) -> const LoopHypothesis& {
+    return p.first ? pending_loops_[p.second] : admitted_loops_[p.second];
+  };
+  for (const auto& p : partners) {
+    groups.push_back({loop.current, partner(p).current});
+    groups.push_back({partner(p).candidate, loop.candidate});
+  }
+  auto joints = mapper_.JointMarginals(groups);
+  if (!joints.ok()) return joints.status();
+  const double gate = ChiSquareQuantile(options_.loop_consistency_probability, 3);
+  for (std::size_t i = 0; i < partners.size(); ++i) {
+    const LoopHypothesis& other = partner(partners[i]);
+    // The cycle candidate → current (this loop) → other's current (the
+    // graph) → other's candidate (the other loop, inverted) → candidate (the
+    // graph) is the identity when both loops are right.
+    Pose2::Jacobian J_inv;
+    const Pose2 other_inverse = other.relative.Inverse(&J_inv);
+    auto cycle = ComposeUncertain({loop.relative, loop.covariance},
+                                  Chain(mapper_, loop.current, other.current, (*joints)[2 * i]));
+    cycle = ComposeUncertain(cycle, {other_inverse, J_inv * other.covariance * J_inv.transpose()});
+    cycle = ComposeUncertain(cycle,
+                             Chain(mapper_, other.candidate, loop.candidate, (*joints)[2 * i + 1]));
+    const Eigen::Vector3d e = cycle.first.ToVector();
+    if (e.dot(cycle.second.ldlt().solve(e)) <= gate) out.push_back(partners[i]);
+  }
+  return out;
+}
+
+namespace {
+
+Status CheckLoopCovariance(const Eigen::Matrix3d& covariance) {
+  if (!covariance.allFinite() || covariance.determinant() <= 0) {
+    return Status::InvalidArgument(
+        "laser slam: a loop closure's covariance must be positive definite");
+  }
+  return Status::Ok();
+}
+
+}  // namespace
+
+Result<bool> LaserSlam::ProposeLoopClosure(Key candidate,
+                                           Key current,
+                                           const Pose2& relative,
+                                           const Eigen::Matrix3d& covariance) {
+  if (Status s = CheckLoopCovariance(covariance); !s.ok()) return s;
+  const Key keyframes = static_cast<Key>(times_.size());
+  if (candidate < 0 || current < 0 || candidate >= keyframes || current >= keyframes) {
+    return Status::InvalidArgument("laser slam: a loop closure between unknown keyframes");
+  }
+  const Eigen::Matrix3d information = MatchInformation(covariance, options_.min_match_sigma);
+  auto admitted = AdmitLoop({candidate, current, relative, information.inverse()});
+  if (!admitted.ok()) return admitted.status();
+  if (*admitted) {
+    if (Status s = SolveNow(); !s.ok()) return s;
+  }
+  return *admitted;
 }
 
 Status LaserSlam::AddLoopClosure(Key candidate,
                                  Key current,
                                  const Pose2& relative,
                                  const Eigen::Matrix3d& covariance) {
-  if (!covariance.allFinite() || covariance.determinant() <= 0) {
-    return Status::InvalidArgument(
-        "laser slam: a loop closure's covariance must be positive definite");
+  if (Status s = CheckLoopCovariance(covariance); !s.ok()) return s;
+  const Eigen::Matrix3d information = MatchInformation(covariance, options_.min_match_sigma);
+  if (Status s = EnterLoop({candidate, current, relative, information.inverse()}); !s.ok()) {
+    return s;
   }
-  auto f = mapper_.AddLoopClosure(
-      candidate, current, relative, MatchInformation(covariance, options_.min_match_sigma));
-  if (!f.ok()) return f.status();
-  loop_factors_.push_back(*f);
-  ++loops_.accepted;
   return SolveNow();
 }
 
@@ -351,6 +537,7 @@ Status LaserSlam::SolveNow() {
 Status LaserSlam::Finish() {
   if (finished_) return Status::Ok();
   finished_ = true;
+  if (Status s = ConfirmPendingAtTheEnd(); !s.ok()) return s;
   if (times_.empty()) return Status::InvalidArgument("laser slam: the log has no LASER scan");
   return SolveNow();
 }

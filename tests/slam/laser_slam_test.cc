@@ -139,6 +139,55 @@ TEST(LaserSlam, AMatchTheOdometryRulesOutIsRefused) {
   EXPECT_EQ(ungated.matches_refused(), 0u);
 }
 
+// The loop set's consistency test through the pipeline API: a loop waits
+// until another closes a cycle with it through the graph. Two false loops
+// (look-alike places claimed to be one) do not agree with each other and
+// never enter; two true loops a few keyframes apart do, and enter together.
+TEST(LaserSlam, ALoopEntersOnlyWithAConsistentPartner) {
+  const SensorLog log = ScannedManhattan(200);
+  LaserSlam::Options o;
+  o.loop_closures = false;
+  o.loop_consistency_window = 30;
+  LaserSlam slam(log, o);
+  for (const auto& r : log.records) ASSERT_TRUE(slam.Process(r).ok());
+  const std::vector<Pose2> truth = TruthAt(log, slam.GraphTrajectory());
+  const auto n = static_cast<Key>(truth.size());
+  ASSERT_GT(n, 150);
+  const Eigen::Matrix3d confident = Eigen::Vector3d(1e-4, 1e-4, 1e-6).asDiagonal();
+  const auto true_relative = [&](Key a, Key b) {
+    return truth[static_cast<std::size_t>(a)].Inverse() * truth[static_cast<std::size_t>(b)];
+  };
+  // False: the first keyframes and the last ones claimed to be one place.
+  auto first_false = slam.ProposeLoopClosure(0, n - 1, Pose2(), confident);
+  ASSERT_TRUE(first_false.ok()) << first_false.status().message();
+  EXPECT_FALSE(*first_false);
+  auto second_false = slam.ProposeLoopClosure(5, n - 4, Pose2(0.5, 0.0, 0.0), confident);
+  ASSERT_TRUE(second_false.ok());
+  EXPECT_FALSE(*second_false);
+  EXPECT_EQ(slam.loops().accepted, 0u);
+  // True: keyframes 10 → 120 and 14 → 125 at their true relative poses.
+  auto first_true = slam.ProposeLoopClosure(10, 120, true_relative(10, 120), confident);
+  ASSERT_TRUE(first_true.ok());
+  EXPECT_FALSE(*first_true);  // Waits for a partner…
+  auto second_true = slam.ProposeLoopClosure(14, 125, true_relative(14, 125), confident);
+  ASSERT_TRUE(second_true.ok());
+  EXPECT_TRUE(*second_true);  // …which confirms it: both enter.
+  EXPECT_EQ(slam.loops().accepted, 2u);
+  ASSERT_TRUE(slam.Finish().ok());
+  EXPECT_EQ(slam.loops().accepted, 2u);
+  EXPECT_EQ(slam.loops().unconfirmed, 2u);  // The false pair never entered.
+  EXPECT_EQ(slam.loops().outliers, 0u);
+  EXPECT_FALSE(slam.ProposeLoopClosure(0, n + 5, Pose2(), confident).ok());
+  EXPECT_FALSE(slam.ProposeLoopClosure(0, 5, Pose2(), Eigen::Matrix3d::Zero()).ok());
+  // Without the test a proposed loop enters at once.
+  o.loop_consistency_window = 0;
+  LaserSlam direct(log, o);
+  for (const auto& r : log.records) ASSERT_TRUE(direct.Process(r).ok());
+  auto entered = direct.ProposeLoopClosure(10, 120, true_relative(10, 120), confident);
+  ASSERT_TRUE(entered.ok());
+  EXPECT_TRUE(*entered);
+}
+
 TEST(LaserSlam, RefusesBadOptionsAndLogsWithoutScans) {
   LaserSlam::Options o;
   o.keyframe_distance = 0.0;
@@ -148,6 +197,9 @@ TEST(LaserSlam, RefusesBadOptionsAndLogsWithoutScans) {
   EXPECT_FALSE(o.Validate().ok());
   o = LaserSlam::Options();
   o.odometry_gate_probability = 0.0;
+  EXPECT_FALSE(o.Validate().ok());
+  o = LaserSlam::Options();
+  o.loop_consistency_window = -1;
   EXPECT_FALSE(o.Validate().ok());
   SensorLog empty;
   LaserSlam slam(empty, LaserSlam::Options());

@@ -81,6 +81,7 @@ nlohmann::json Summary(const LaserRunArgs& args,
                  {"loop_search_every", args.loop_search_every},
                  {"loop_min_score", args.loop_min_score},
                  {"odometry_gate_probability", args.odometry_gate_probability},
+                 {"loop_consistency_window", args.loop_consistency_window},
                  {"solve_every_keyframes", args.solve_every},
                  {"max_iterations", args.max_iterations}};
   j["graph"] = Accuracy(slam.GraphTrajectory(), log);
@@ -93,6 +94,7 @@ nlohmann::json Summary(const LaserRunArgs& args,
                         {"verified", l.verified},
                         {"accepted", l.accepted},
                         {"rejected", l.rejected},
+                        {"unconfirmed", l.unconfirmed},
                         {"outliers", l.outliers}};
   const double span = LogSpan(log);
   const auto scans = static_cast<double>(slam.scans_seen());
@@ -126,6 +128,7 @@ int RunLaserSlam(const LaserRunArgs& args) {
   options.loop_search_every = args.loop_search_every;
   options.loop_min_score = args.loop_min_score;
   options.odometry_gate_probability = args.odometry_gate_probability;
+  options.loop_consistency_window = args.loop_consistency_window;
   options.solver.callback = [](const Optimizer::IterationReport&) { return !Interrupted(); };
   if (Status s = options.Validate(); !s.ok()) return console.UsageError(s);
   ProtectInputFile(args.log);
@@ -189,7 +192,7 @@ int RunLaserSlam(const LaserRunArgs& args) {
   const nlohmann::json& g = j["graph"];
   console.Result(
       "run (scan matching): %zu scans, %zu keyframes in %.3f s (%.0fx real time); loop closures: "
-      "%zu candidates, %zu accepted, %zu rejected, %zu outliers\n"
+      "%zu candidates, %zu accepted, %zu rejected, %zu unconfirmed, %zu outliers\n"
       "  ATE vs reference [m]: graph %s, odometry %s; RPE per keyframe: %s m, %s rad -> %s",
       slam.scans_seen(),
       slam.GraphTrajectory().size(),
@@ -198,6 +201,7 @@ int RunLaserSlam(const LaserRunArgs& args) {
       slam.loops().candidates,
       slam.loops().accepted,
       slam.loops().rejected,
+      slam.loops().unconfirmed,
       slam.loops().outliers,
       show(g["ate_rmse"]).c_str(),
       show(j["odometry"]["ate_rmse"]).c_str(),

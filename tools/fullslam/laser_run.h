@@ -22,6 +22,7 @@ struct LaserRunArgs {
   int loop_search_every = 3;
   double loop_min_score = 0.75;
   double odometry_gate_probability = LaserSlam::Options().odometry_gate_probability;
+  int loop_consistency_window = LaserSlam::Options().loop_consistency_window;
 };
 
 // The process exit code (cli.h's kExit*).

@@ -670,6 +670,12 @@ void AddRunCommand(CLI::App* app, std::function<int()>* run) {
                   "odometry's beyond this chi-square probability is not used (1: no test)")
       ->check(InRange(1e-12, 1))
       ->capture_default_str();
+  cmd->add_option("--loop-consistency",
+                  args->laser.loop_consistency_window,
+                  "scan-matching: a verified loop enters the graph only with a consistent partner "
+                  "loop whose ends are within this many keyframes of its own (0: off)")
+      ->check(Integer(0, 1e6))
+      ->capture_default_str();
   AddFrontEndFlags(cmd, &args->frontend);
   cmd->add_option("--robust",
                   args->robust,

@@ -96,18 +96,33 @@ class LaserSlam {
     // corridor or in a periodic world; 0 turns the test off.
     double loop_ambiguity_radius = 1.0;
     double loop_ambiguity_ratio = 0.9;
+    // Pairwise consistency of the loop set (off at 0): a verified loop
+    // enters the graph only with a partner — another verified loop whose two
+    // ends are both within this many keyframes of its own — such that the
+    // cycle through the two loops and the graph's chains between their ends
+    // closes (χ²₃ at loop_consistency_probability under the loops'
+    // covariances and the chains' from the graph's joint marginals). Until
+    // then it waits; at Finish a waiting loop may still be confirmed by a
+    // neighbouring scan matched to the same place; one never confirmed is
+    // dropped (`unconfirmed`). Off by default: on Intel it keeps every false
+    // loop out (4 of 109 accepted without it, 0 of 90 with window 30) but
+    // loses true ones where a place is seen once, and GNC already rejects
+    // the false ones there (ATE 0.085 m off, 0.127 m at 30, 0.106 m at 100).
+    int loop_consistency_window = 0;
+    double loop_consistency_probability = 0.9999;
 
     static Optimizer::Options DefaultSolver();
     Status Validate() const;
   };
 
   struct LoopCounts {
-    std::size_t searches = 0;    // Keyframes whose candidates were looked at.
-    std::size_t candidates = 0;  // Inside the gate.
-    std::size_t verified = 0;    // Put to the matchers.
-    std::size_t accepted = 0;    // Passed both scores: a factor.
-    std::size_t rejected = 0;    // Failed a score.
-    std::size_t outliers = 0;    // Accepted, then rejected by the outlier method.
+    std::size_t searches = 0;     // Keyframes whose candidates were looked at.
+    std::size_t candidates = 0;   // Inside the gate.
+    std::size_t verified = 0;     // Put to the matchers.
+    std::size_t accepted = 0;     // Passed both scores: a factor.
+    std::size_t rejected = 0;     // Failed a score.
+    std::size_t outliers = 0;     // Accepted, then rejected by the outlier method.
+    std::size_t unconfirmed = 0;  // Verified, but no consistent partner came.
   };
 
   LaserSlam(const SensorLog& log, Options options);
@@ -130,6 +145,15 @@ class LaserSlam {
                                       double window_xy,
                                       double window_theta) const;
 
+  // A loop from a pipeline's own place recognition put to the consistency
+  // test (Options::loop_consistency_window; with 0 it enters at once): true
+  // when it entered the graph — with the waiting loops it confirms — and the
+  // graph was solved; false while it waits for a partner. Errors as
+  // AddLoopClosure.
+  Result<bool> ProposeLoopClosure(Key candidate,
+                                  Key current,
+                                  const Pose2& relative,
+                                  const Eigen::Matrix3d& covariance);
   // A loop closure from a pipeline's own place recognition: `relative` is
   // `current` in `candidate`'s frame with its covariance; added as a loop
   // closure (the outlier method may reject it) and solved at once.
@@ -172,6 +196,29 @@ class LaserSlam {
   // Keyframes [first, last] as one reference in keyframe `frame`'s frame.
   MatchReference LocalMap(Key first, Key last, Key frame) const;
   Status SearchLoops(Key current);
+  // A verified loop: `current` in `candidate`'s frame with its covariance
+  // (the floored matcher's).
+  struct LoopHypothesis {
+    Key candidate;
+    Key current;
+    Pose2 relative;
+    Eigen::Matrix3d covariance;
+  };
+  // The consistency test (Options::loop_consistency_window): true when the
+  // loop, and the pending ones it confirms, entered the graph.
+  Result<bool> AdmitLoop(const LoopHypothesis& loop);
+  // A loop-closure factor for it (the outlier method may still reject it).
+  Status EnterLoop(const LoopHypothesis& loop);
+  // Verifies one of the two keyframes before loop.current against the same
+  // place at the pose the loop predicts; true when it closes the cycle with
+  // the loop, and then it is the last of pending_loops_.
+  Result<bool> NeighbourPartner(const LoopHypothesis& loop);
+  // At Finish: each pending loop a neighbour confirms enters the graph.
+  Status ConfirmPendingAtTheEnd();
+  // Of the partners ((pending?, index) into pending_loops_ or
+  // admitted_loops_), those whose cycle with `loop` closes.
+  Result<std::vector<std::pair<bool, std::size_t>>> ConsistentPartners(
+      const LoopHypothesis& loop, const std::vector<std::pair<bool, std::size_t>>& partners);
   Status SolveNow();
 
   Options options_;
@@ -187,6 +234,8 @@ class LaserSlam {
   LoopCounts loops_;
   std::vector<FactorId> loop_factors_;
   std::vector<std::pair<Key, Pose2>> refused_matches_;
+  std::vector<LoopHypothesis> pending_loops_;   // Verified, waiting for a partner.
+  std::vector<LoopHypothesis> admitted_loops_;  // In the graph.
   std::size_t scans_seen_ = 0, matches_failed_ = 0, matches_recovered_ = 0, matches_refused_ = 0;
   double match_time_s_ = 0.0, loop_time_s_ = 0.0, solve_time_s_ = 0.0;
   bool finished_ = false;
