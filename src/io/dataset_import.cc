@@ -656,11 +656,17 @@ std::size_t HoldBackwardStamps(std::vector<CarmenMessage>* messages) {
 
 // Coarse stamps: spreads each run of equal times evenly up to the next
 // distinct one; a run at the end, which has no next stamp, at the mean
-// message interval of the log before it (none when the whole log is one
-// run). Returns how many messages moved.
-std::size_t SpreadEqualStamps(std::vector<CarmenMessage>* messages) {
+// message interval of the log before it (from its first stamp above zero;
+// none when there is no such interval).
+struct Spread {
+  std::size_t moved = 0;  // Messages whose stamp moved.
+  bool end_run = false;   // The last run among them.
+};
+Spread SpreadEqualStamps(std::vector<CarmenMessage>* messages) {
   std::vector<CarmenMessage>& ms = *messages;
-  std::size_t spread = 0;
+  Spread spread;
+  std::size_t first_stamped = 0;  // The first message stamped above zero.
+  while (first_stamped < ms.size() && !(ms[first_stamped].time > 0.0)) ++first_stamped;
   for (std::size_t i = 0; i < ms.size();) {
     std::size_t j = i + 1;
     while (j < ms.size() && ms[j].time == ms[i].time) ++j;
@@ -668,13 +674,14 @@ std::size_t SpreadEqualStamps(std::vector<CarmenMessage>* messages) {
     double step = 0.0;
     if (run > 1 && j < ms.size()) {
       step = (ms[j].time - ms[i].time) / static_cast<double>(run);
-    } else if (run > 1 && i > 0) {
-      step = (ms[i].time - ms[0].time) / static_cast<double>(i);
+    } else if (run > 1 && i > first_stamped) {
+      step = (ms[i].time - ms[first_stamped].time) / static_cast<double>(i - first_stamped);
+      spread.end_run = step > 0.0;
     }
     if (step > 0.0) {
       const double t0 = ms[i].time;
       for (std::size_t k = i; k < j; ++k) ms[k].time = t0 + step * static_cast<double>(k - i);
-      spread += run;
+      spread.moved += run;
     }
     i = j;
   }
@@ -737,12 +744,12 @@ Result<SensorLog> ImportCarmenLines(const std::string& path,
                             " timestamps went backwards and were held at the latest one "
                             "(messages kept in file order)");
   }
-  if (const std::size_t spread = SpreadEqualStamps(&messages); spread > 0) {
-    report->notes.push_back(std::to_string(spread) + " of " + std::to_string(messages.size()) +
-                            " messages share their timestamp with others (held stamps, or "
-                            "stamps printed too coarsely); each such run is spread evenly up to "
-                            "the next stamp (a run at the end at the log's mean message "
-                            "interval)");
+  if (const Spread spread = SpreadEqualStamps(&messages); spread.moved > 0) {
+    report->notes.push_back(
+        std::to_string(spread.moved) + " of " + std::to_string(messages.size()) +
+        " messages share their timestamp with others (held stamps, or stamps printed too "
+        "coarsely); each such run is spread evenly up to the next stamp" +
+        (spread.end_run ? " (the run at the end at the log's mean message interval)" : ""));
   }
   SensorLog log;
   log.name = "CARMEN log " + path;

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdlib>
 #include <utility>
 
 #include <Eigen/Dense>
@@ -134,6 +135,9 @@ std::optional<ScanMatch> LaserSlam::MatchIncrement(const MatchReference& referen
   };
   ScanMatch match = MatchPointToLine(reference, points, increment, options_.icp);
   if (usable(match) && AgreesWithOdometry(match, increment)) return match;
+  // The first match that scored but disagreed with the odometry.
+  std::optional<Pose2> refused;
+  if (usable(match)) refused = match.relative;
   // ICP is local, and may slide along a corridor to a pose the odometry
   // rules out: search a window around the odometry instead.
   CorrelativeOptions recover = options_.loop_search;
@@ -145,9 +149,10 @@ std::optional<ScanMatch> LaserSlam::MatchIncrement(const MatchReference& referen
     ++matches_recovered_;
     return match;
   }
-  if (usable(match)) {
+  if (!refused && usable(match)) refused = match.relative;
+  if (refused) {
     ++matches_refused_;
-    refused_matches_.emplace_back(static_cast<Key>(times_.size()), match.relative);
+    refused_matches_.emplace_back(static_cast<Key>(times_.size()), *refused);
   }
   ++matches_failed_;
   return std::nullopt;
@@ -323,27 +328,17 @@ Status LaserSlam::SearchLoops(Key current) {
 
 namespace {
 
-// The relative pose T_i⁻¹ T_j of two keyframes and its covariance from their
-// joint marginal (6×6, i first); zero for one keyframe with itself.
-std::pair<Pose2, Eigen::Matrix3d> Chain(const Mapper& mapper,
-                                        Key i,
-                                        Key j,
-                                        const Eigen::MatrixXd& joint) {
-  const Pose2 a = mapper.Pose2Estimate(i).value(), b = mapper.Pose2Estimate(j).value();
-  if (i == j) return {Pose2(), Eigen::Matrix3d::Zero()};
+// Between(a, b) = a⁻¹ b of the estimates and its Jacobians (a first).
+Pose2 BetweenOf(const Mapper& mapper, Key a, Key b, Eigen::Matrix<double, 3, 6>* J) {
   Pose2::Jacobian J_a, J_b;
-  const Pose2 relative = a.Between(b, &J_a, &J_b);
-  Eigen::Matrix<double, 3, 6> J;
-  J << J_a, J_b;
-  return {relative, J * joint * J.transpose()};
+  const Pose2 relative =
+      mapper.Pose2Estimate(a).value().Between(mapper.Pose2Estimate(b).value(), &J_a, &J_b);
+  *J << J_a, J_b;
+  return relative;
 }
 
-// x ⊕ y with the covariance of independent x and y pushed through.
-std::pair<Pose2, Eigen::Matrix3d> ComposeUncertain(const std::pair<Pose2, Eigen::Matrix3d>& x,
-                                                   const std::pair<Pose2, Eigen::Matrix3d>& y) {
-  Pose2::Jacobian J_x, J_y;
-  const Pose2 c = x.first.Compose(y.first, &J_x, &J_y);
-  return {c, J_x * x.second * J_x.transpose() + J_y * y.second * J_y.transpose()};
+double Mahalanobis2(const Eigen::Vector3d& e, const Eigen::Matrix3d& covariance) {
+  return e.dot(covariance.ldlt().solve(e));
 }
 
 }  // namespace
@@ -354,6 +349,7 @@ Status LaserSlam::EnterLoop(const LoopHypothesis& loop) {
   if (!f.ok()) return f.status();
   loop_factors_.push_back(*f);
   admitted_loops_.push_back(loop);
+  admitted_loops_.back().factor = *f;
   ++loops_.accepted;
   return Status::Ok();
 }
@@ -370,32 +366,36 @@ Result<bool> LaserSlam::AdmitLoop(const LoopHypothesis& loop) {
       std::count_if(pending_loops_.begin(), pending_loops_.end(), expired));
   pending_loops_.erase(std::remove_if(pending_loops_.begin(), pending_loops_.end(), expired),
                        pending_loops_.end());
-  // Partners: pending and admitted loops whose two ends are both within the
-  // window of this one's, so the cycle through them is short.
-  std::vector<std::pair<bool, std::size_t>> partners;  // (pending?, index)
+  // Partners have both ends within the window of this loop's, so the
+  // cycle through them is short.
   const auto near = [&](const LoopHypothesis& p) {
     return std::abs(loop.current - p.current) <= window &&
            std::abs(loop.candidate - p.candidate) <= window;
   };
+  std::vector<std::size_t> partners;
   for (std::size_t i = 0; i < pending_loops_.size(); ++i) {
-    if (near(pending_loops_[i])) partners.emplace_back(true, i);
+    if (near(pending_loops_[i])) partners.push_back(i);
   }
-  for (std::size_t i = admitted_loops_.size(); i-- > 0 && partners.size() < 16;) {
-    if (near(admitted_loops_[i])) partners.emplace_back(false, i);
+  auto confirmed = ConsistentPartners(loop, partners);
+  if (!confirmed.ok()) return confirmed.status();
+  // A loop near one the graph holds (and the outlier method kept) is
+  // checked against the graph itself, which that loop has already corrected.
+  bool agrees = false;
+  for (const LoopHypothesis& a : admitted_loops_) {
+    if (near(a) && outlier_factors_.count(a.factor) == 0) {
+      auto test = AgreesWithGraph(loop);
+      if (!test.ok()) return test.status();
+      agrees = *test;
+      break;
+    }
   }
-  auto consistent = ConsistentPartners(loop, partners);
-  if (!consistent.ok()) return consistent.status();
-  if (consistent->empty()) {
+  if (confirmed->empty() && !agrees) {
     pending_loops_.push_back(loop);
     return false;
   }
   if (Status s = EnterLoop(loop); !s.ok()) return s;
-  std::vector<std::size_t> confirmed;
-  for (const auto& [is_pending, i] : *consistent) {
-    if (is_pending) confirmed.push_back(i);
-  }
-  std::sort(confirmed.rbegin(), confirmed.rend());
-  for (std::size_t i : confirmed) {
+  std::sort(confirmed->rbegin(), confirmed->rend());
+  for (std::size_t i : *confirmed) {
     if (Status s = EnterLoop(pending_loops_[i]); !s.ok()) return s;
     pending_loops_.erase(pending_loops_.begin() + static_cast<std::ptrdiff_t>(i));
   }
@@ -410,22 +410,21 @@ Status LaserSlam::ConfirmPendingAtTheEnd() {
   std::vector<LoopHypothesis> pending;
   pending.swap(pending_loops_);
   for (const LoopHypothesis& loop : pending) {
-    auto neighbour = NeighbourPartner(loop);
-    if (!neighbour.ok()) return neighbour.status();
-    if (!*neighbour) {
+    auto partner = NeighbourPartner(loop);
+    if (!partner.ok()) return partner.status();
+    if (!partner->has_value()) {
       ++loops_.unconfirmed;
       continue;
     }
-    const LoopHypothesis partner = pending_loops_.back();
-    pending_loops_.clear();
-    for (const LoopHypothesis& h : {loop, partner}) {
+    for (const LoopHypothesis& h : {loop, **partner}) {
       if (Status s = EnterLoop(h); !s.ok()) return s;
     }
   }
   return Status::Ok();
 }
 
-Result<bool> LaserSlam::NeighbourPartner(const LoopHypothesis& loop) {
+Result<std::optional<LaserSlam::LoopHypothesis>> LaserSlam::NeighbourPartner(
+    const LoopHypothesis& loop) {
   const Pose2 at = mapper_.Pose2Estimate(loop.current).value();
   for (Key back = 1; back <= 2; ++back) {
     const Key neighbour = loop.current - back;
@@ -437,45 +436,63 @@ Result<bool> LaserSlam::NeighbourPartner(const LoopHypothesis& loop) {
     const Eigen::Matrix3d covariance =
         MatchInformation(match->covariance, options_.min_match_sigma).inverse();
     pending_loops_.push_back({loop.candidate, neighbour, match->relative, covariance});
-    auto consistent = ConsistentPartners(loop, {{true, pending_loops_.size() - 1}});
-    if (!consistent.ok()) return consistent.status();
-    if (!consistent->empty()) return true;  // Left in pending_loops_, last.
+    auto consistent = ConsistentPartners(loop, {pending_loops_.size() - 1});
+    const LoopHypothesis candidate = pending_loops_.back();
     pending_loops_.pop_back();
+    if (!consistent.ok()) return consistent.status();
+    if (!consistent->empty()) return std::optional<LoopHypothesis>(candidate);
   }
-  return false;
+  return std::optional<LoopHypothesis>();
 }
 
-Result<std::vector<std::pair<bool, std::size_t>>> LaserSlam::ConsistentPartners(
-    const LoopHypothesis& loop, const std::vector<std::pair<bool, std::size_t>>& partners) {
-  std::vector<std::pair<bool, std::size_t>> out;
+Result<std::vector<std::size_t>> LaserSlam::ConsistentPartners(
+    const LoopHypothesis& loop, const std::vector<std::size_t>& partners) {
+  std::vector<std::size_t> out;
   if (partners.empty()) return out;
+  // The cycle candidate → current (this loop) → other's current (the graph)
+  // → other's candidate (the other loop, inverted) → candidate (the graph)
+  // is the identity when both loops are right. The two graph chains are
+  // correlated (earlier loops tie the places together): one joint marginal
+  // of the four poses per partner.
   std::vector<std::vector<Key>> groups;
-  const auto partner = [&](const std::pair<bool, std::size_t>& p) -> const LoopHypothesis& {
-    return p.first ? pending_loops_[p.second] : admitted_loops_[p.second];
-  };
-  for (const auto& p : partners) {
-    groups.push_back({loop.current, partner(p).current});
-    groups.push_back({partner(p).candidate, loop.candidate});
+  for (std::size_t i : partners) {
+    const LoopHypothesis& other = pending_loops_[i];
+    groups.push_back({loop.current, other.current, other.candidate, loop.candidate});
   }
   auto joints = mapper_.JointMarginals(groups);
   if (!joints.ok()) return joints.status();
   const double gate = ChiSquareQuantile(options_.loop_consistency_probability, 3);
-  for (std::size_t i = 0; i < partners.size(); ++i) {
-    const LoopHypothesis& other = partner(partners[i]);
-    // The cycle candidate → current (this loop) → other's current (the
-    // graph) → other's candidate (the other loop, inverted) → candidate (the
-    // graph) is the identity when both loops are right.
-    Pose2::Jacobian J_inv;
+  for (std::size_t n = 0; n < partners.size(); ++n) {
+    const LoopHypothesis& other = pending_loops_[partners[n]];
+    Eigen::Matrix<double, 3, 6> J_near, J_far;
+    const Pose2 near_chain = BetweenOf(mapper_, loop.current, other.current, &J_near);
+    const Pose2 far_chain = BetweenOf(mapper_, other.candidate, loop.candidate, &J_far);
+    // c1 = loop ⊕ near, c2 = c1 ⊕ other⁻¹, cycle = c2 ⊕ far; J_x_y = ∂x/∂y.
+    Pose2::Jacobian J_inv, J_c1_loop, J_c1_near, J_c2_c1, J_c2_other, J_cycle_c2, J_cycle_far;
     const Pose2 other_inverse = other.relative.Inverse(&J_inv);
-    auto cycle = ComposeUncertain({loop.relative, loop.covariance},
-                                  Chain(mapper_, loop.current, other.current, (*joints)[2 * i]));
-    cycle = ComposeUncertain(cycle, {other_inverse, J_inv * other.covariance * J_inv.transpose()});
-    cycle = ComposeUncertain(cycle,
-                             Chain(mapper_, other.candidate, loop.candidate, (*joints)[2 * i + 1]));
-    const Eigen::Vector3d e = cycle.first.ToVector();
-    if (e.dot(cycle.second.ldlt().solve(e)) <= gate) out.push_back(partners[i]);
+    const Pose2 c1 = loop.relative.Compose(near_chain, &J_c1_loop, &J_c1_near);
+    const Pose2 c2 = c1.Compose(other_inverse, &J_c2_c1, &J_c2_other);
+    const Pose2 cycle = c2.Compose(far_chain, &J_cycle_c2, &J_cycle_far);
+    const Eigen::Matrix3d J_loop = J_cycle_c2 * J_c2_c1 * J_c1_loop;
+    const Eigen::Matrix3d J_other = J_cycle_c2 * J_c2_other * J_inv;
+    Eigen::Matrix<double, 3, 12> J_graph;
+    J_graph << J_cycle_c2 * J_c2_c1 * J_c1_near * J_near, J_cycle_far * J_far;
+    const Eigen::Matrix3d covariance = J_loop * loop.covariance * J_loop.transpose() +
+                                       J_other * other.covariance * J_other.transpose() +
+                                       J_graph * (*joints)[n] * J_graph.transpose();
+    if (Mahalanobis2(cycle.ToVector(), covariance) <= gate) out.push_back(partners[n]);
   }
   return out;
+}
+
+Result<bool> LaserSlam::AgreesWithGraph(const LoopHypothesis& loop) {
+  auto joint = mapper_.JointMarginal({loop.candidate, loop.current});
+  if (!joint.ok()) return joint.status();
+  Eigen::Matrix<double, 3, 6> J;
+  const Pose2 predicted = BetweenOf(mapper_, loop.candidate, loop.current, &J);
+  const Eigen::Matrix3d covariance = loop.covariance + J * (*joint) * J.transpose();
+  return Mahalanobis2(loop.relative.Minus(predicted), covariance) <=
+         ChiSquareQuantile(options_.loop_consistency_probability, 3);
 }
 
 namespace {
@@ -495,6 +512,11 @@ Result<bool> LaserSlam::ProposeLoopClosure(Key candidate,
                                            const Pose2& relative,
                                            const Eigen::Matrix3d& covariance) {
   if (Status s = CheckLoopCovariance(covariance); !s.ok()) return s;
+  if (finished_ && options_.loop_consistency_window > 0) {
+    return Status::InvalidArgument(
+        "laser slam: ProposeLoopClosure after Finish: no later loop could confirm it (use "
+        "AddLoopClosure)");
+  }
   const Key keyframes = static_cast<Key>(times_.size());
   if (candidate < 0 || current < 0 || candidate >= keyframes || current >= keyframes) {
     return Status::InvalidArgument("laser slam: a loop closure between unknown keyframes");
@@ -531,15 +553,22 @@ Status LaserSlam::SolveNow() {
                                  " failed: " + summary.BriefReport());
   }
   loops_.outliers = summary.num_outliers;
+  outlier_factors_.clear();
+  for (const auto& loop : summary.loop_closures) {
+    if (!loop.inlier) outlier_factors_.insert(loop.factor);
+  }
   return Status::Ok();
 }
 
 Status LaserSlam::Finish() {
-  if (finished_) return Status::Ok();
+  if (finished_) return finish_status_;
   finished_ = true;
-  if (Status s = ConfirmPendingAtTheEnd(); !s.ok()) return s;
-  if (times_.empty()) return Status::InvalidArgument("laser slam: the log has no LASER scan");
-  return SolveNow();
+  if (times_.empty()) {
+    finish_status_ = Status::InvalidArgument("laser slam: the log has no LASER scan");
+  } else if (finish_status_ = ConfirmPendingAtTheEnd(); finish_status_.ok()) {
+    finish_status_ = SolveNow();
+  }
+  return finish_status_;
 }
 
 Status LaserSlam::Run(const SensorLog& log,

@@ -311,18 +311,21 @@ TEST(CarmenImport, OdometryVarianceDoesNotDependOnTheLoggingRate) {
     options.xy_floor = 0.0;
     options.theta_floor = 0.0;
     auto log = ImportCarmen(path, options, nullptr);
-    EXPECT_TRUE(log.ok()) << log.status().ToString();
     Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+    if (!log.ok()) {
+      ADD_FAILURE() << log.status().ToString();
+      return sum;
+    }
     for (const auto& r : log->records) {
       if (const auto* o = std::get_if<OdometryRecord>(&r)) sum += o->covariance.diagonal();
     }
     return sum;
   };
   const Eigen::Vector3d one = composed_variance(1), ten = composed_variance(10);
-  // Along a straight-and-turning chord the steps' distances add up to the
-  // arc's length, slightly more than the one step's chord.
-  EXPECT_NEAR(ten.x() / one.x(), 1.0, 0.05);
-  EXPECT_NEAR(ten.z() / one.z(), 1.0, 0.05);
+  // The steps are collinear: their distances and turns add up to the one
+  // step's exactly.
+  EXPECT_NEAR(ten.x() / one.x(), 1.0, 1e-9);
+  EXPECT_NEAR(ten.z() / one.z(), 1.0, 1e-9);
   const CarmenOptions o;
   const double d = 2.0, turn = 0.5;
   EXPECT_NEAR(one.x(),
@@ -357,8 +360,19 @@ TEST(CarmenImport, ARunOfEqualStampsAtTheEndIsSpreadToo) {
     EXPECT_GT(scan_times[i], scan_times[i - 1]) << i;
   }
   bool noted = false;
-  for (const auto& n : report.notes) noted |= n.find("a run at the end") != std::string::npos;
+  for (const auto& n : report.notes) noted |= n.find("the run at the end") != std::string::npos;
   EXPECT_TRUE(noted);
+  // A log whose only coarse run is in the middle says nothing of an end run.
+  {
+    std::ofstream out(path);
+    out << "FLASER 3 1 2 3 0 0 0 0 0 0 10 pippo 10\n"
+           "ODOM 0.1 0 0 0 0 0 10 pippo 10\n"
+           "FLASER 3 1 2 3 0.1 0 0 0.1 0 0 20 pippo 20\n";
+  }
+  ImportReport middle;
+  ASSERT_TRUE(ImportCarmen(path, CarmenOptions(), &middle).ok());
+  for (const auto& n : middle.notes)
+    EXPECT_EQ(n.find("the run at the end"), std::string::npos) << n;
 }
 
 TEST(CarmenImport, BadLinesNameFileAndLine) {

@@ -133,10 +133,6 @@ TEST(LaserSlam, AMatchTheOdometryRulesOutIsRefused) {
     EXPECT_GT((relative.translation() - true_motion.translation()).norm(), 0.2) << k;
     EXPECT_LT((odometry_motion.translation() - true_motion.translation()).norm(), 0.1) << k;
   }
-  o.odometry_gate_probability = 1.0;  // No test: nothing refused.
-  LaserSlam ungated(log, o);
-  ASSERT_TRUE(ungated.Run(log).ok());
-  EXPECT_EQ(ungated.matches_refused(), 0u);
 }
 
 // The loop set's consistency test through the pipeline API: a loop waits

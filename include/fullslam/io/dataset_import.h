@@ -123,7 +123,7 @@ struct CarmenOptions {
   // corrected poses, scan to scan (902 intervals of 0.55 m and 0.67 rad on
   // average, the 2% largest errors left out): variances per metre 0.0023 m²
   // and 0.0050 rad², per radian 0.00032 m² and 0.00029 rad². CSAIL's fit is
-  // 2–3 times larger.
+  // 2–3 times larger per metre and 10 times per radian turned.
   double xy_per_sqrt_m = 0.05;       // [m/√m]
   double xy_per_sqrt_rad = 0.02;     // [m/√rad]
   double theta_per_sqrt_m = 0.07;    // [rad/√m]

@@ -12,8 +12,9 @@
 //    becomes a pose–pose factor with the matcher's covariance (floored at
 //    min_match_sigma), beside the odometry factor of the composed motion
 //    (MotionAccumulator); a match must agree with the odometry — the
-//    difference passes a χ²₃ gate at odometry_gate_probability under the sum
-//    of the two covariances (the matcher's floored) — so that ICP sliding
+//    difference of the translations passes a χ²₂ gate at
+//    odometry_gate_probability under the sum of the two covariances (the
+//    matcher's floored) — so that ICP sliding
 //    along a corridor is caught; where ICP fails or disagrees, the
 //    correlative matcher searches a small window around the odometry
 //    (recovery_window_*), under the same test; a match that still fails
@@ -38,6 +39,7 @@
 #include <cstddef>
 #include <functional>
 #include <optional>
+#include <set>
 #include <string>
 #include <utility>
 #include <vector>
@@ -68,8 +70,8 @@ class LaserSlam {
     // matcher searches this window around the odometry instead.
     double recovery_window_xy = 0.5;      // [m]
     double recovery_window_theta = 0.35;  // [rad]
-    // A match whose difference to the odometry fails χ²₃ at this is not
-    // used (1: no test). The odometry's covariance is the log's (its
+    // A match whose translation's difference to the odometry's fails χ²₂
+    // at this is not used (1: no test). The odometry's covariance is the log's (its
     // noise model should be realistic: CARMEN imports are fitted to Intel).
     double odometry_gate_probability = 0.99999;
     // Floor under the matcher's σ (x, y [m], θ [rad]): a scan's own
@@ -101,13 +103,15 @@ class LaserSlam {
     // ends are both within this many keyframes of its own — such that the
     // cycle through the two loops and the graph's chains between their ends
     // closes (χ²₃ at loop_consistency_probability under the loops'
-    // covariances and the chains' from the graph's joint marginals). Until
-    // then it waits; at Finish a waiting loop may still be confirmed by a
+    // covariances and the chains' from one joint marginal of the four
+    // poses), or — near a loop the graph holds and the outlier method kept —
+    // when it agrees with the graph's own relative pose of its keyframes.
+    // Until then it waits; at Finish a waiting loop may still be confirmed by a
     // neighbouring scan matched to the same place; one never confirmed is
     // dropped (`unconfirmed`). Off by default: on Intel it keeps every false
     // loop out (4 of 109 accepted without it, 0 of 90 with window 30) but
     // loses true ones where a place is seen once, and GNC already rejects
-    // the false ones there (ATE 0.085 m off, 0.127 m at 30, 0.106 m at 100).
+    // the false ones there (ATE 0.085 m off, 0.128 m at 30, 0.132 m at 100).
     int loop_consistency_window = 0;
     double loop_consistency_probability = 0.9999;
 
@@ -197,12 +201,13 @@ class LaserSlam {
   MatchReference LocalMap(Key first, Key last, Key frame) const;
   Status SearchLoops(Key current);
   // A verified loop: `current` in `candidate`'s frame with its covariance
-  // (the floored matcher's).
+  // (the floored matcher's); its factor once in the graph.
   struct LoopHypothesis {
     Key candidate;
     Key current;
     Pose2 relative;
     Eigen::Matrix3d covariance;
+    FactorId factor = 0;
   };
   // The consistency test (Options::loop_consistency_window): true when the
   // loop, and the pending ones it confirms, entered the graph.
@@ -210,15 +215,17 @@ class LaserSlam {
   // A loop-closure factor for it (the outlier method may still reject it).
   Status EnterLoop(const LoopHypothesis& loop);
   // Verifies one of the two keyframes before loop.current against the same
-  // place at the pose the loop predicts; true when it closes the cycle with
-  // the loop, and then it is the last of pending_loops_.
-  Result<bool> NeighbourPartner(const LoopHypothesis& loop);
+  // place at the pose the loop predicts: that loop when it closes the cycle
+  // with `loop`.
+  Result<std::optional<LoopHypothesis>> NeighbourPartner(const LoopHypothesis& loop);
   // At Finish: each pending loop a neighbour confirms enters the graph.
   Status ConfirmPendingAtTheEnd();
-  // Of the partners ((pending?, index) into pending_loops_ or
-  // admitted_loops_), those whose cycle with `loop` closes.
-  Result<std::vector<std::pair<bool, std::size_t>>> ConsistentPartners(
-      const LoopHypothesis& loop, const std::vector<std::pair<bool, std::size_t>>& partners);
+  // Of the pending loops (indices into pending_loops_), those whose cycle
+  // with `loop` through the graph closes.
+  Result<std::vector<std::size_t>> ConsistentPartners(const LoopHypothesis& loop,
+                                                      const std::vector<std::size_t>& partners);
+  // The loop against the graph's own relative pose of its two keyframes.
+  Result<bool> AgreesWithGraph(const LoopHypothesis& loop);
   Status SolveNow();
 
   Options options_;
@@ -236,6 +243,8 @@ class LaserSlam {
   std::vector<std::pair<Key, Pose2>> refused_matches_;
   std::vector<LoopHypothesis> pending_loops_;   // Verified, waiting for a partner.
   std::vector<LoopHypothesis> admitted_loops_;  // In the graph.
+  std::set<FactorId> outlier_factors_;          // Loops the last solve rejected.
+  Status finish_status_;
   std::size_t scans_seen_ = 0, matches_failed_ = 0, matches_recovered_ = 0, matches_refused_ = 0;
   double match_time_s_ = 0.0, loop_time_s_ = 0.0, solve_time_s_ = 0.0;
   bool finished_ = false;
