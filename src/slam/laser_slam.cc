@@ -77,11 +77,11 @@ Mapper::Options MapperOptions(const LaserSlam::Options& o) {
   return m;
 }
 
-// A match's information: its covariance with the floor added.
-Eigen::Matrix3d MatchInformation(const Eigen::Matrix3d& covariance, const Eigen::Vector3d& floor) {
-  const Eigen::Matrix3d floored =
-      0.5 * (covariance + covariance.transpose()) + floor.cwiseAbs2().asDiagonal().toDenseMatrix();
-  return floored.inverse();
+// A match's covariance, symmetrised, with the floor (σ per axis) added: a
+// scan's own covariance ignores the map's errors.
+Eigen::Matrix3d FlooredCovariance(const Eigen::Matrix3d& covariance, const Eigen::Vector3d& floor) {
+  return 0.5 * (covariance + covariance.transpose()) +
+         floor.cwiseAbs2().asDiagonal().toDenseMatrix();
 }
 
 }  // namespace
@@ -122,8 +122,9 @@ MatchReference LaserSlam::LocalMap(Key first, Key last, Key frame) const {
 bool LaserSlam::AgreesWithOdometry(const ScanMatch& match, const Pose2& increment) const {
   if (!motion_.pending() || options_.odometry_gate_probability >= 1.0) return true;
   const Eigen::Vector2d d = match.relative.translation() - increment.translation();
-  const Eigen::Matrix3d floor = options_.min_match_sigma.cwiseAbs2().asDiagonal();
-  const Eigen::Matrix2d S = (motion_.covariance() + match.covariance + floor).topLeftCorner<2, 2>();
+  const Eigen::Matrix2d S =
+      (motion_.covariance() + FlooredCovariance(match.covariance, options_.min_match_sigma))
+          .topLeftCorner<2, 2>();
   return d.dot(S.ldlt().solve(d)) <= ChiSquareQuantile(options_.odometry_gate_probability, 2);
 }
 
@@ -184,7 +185,10 @@ Status LaserSlam::AddKeyframe(const LaserScanRecord& scan) {
     if (!odometry.ok()) return odometry.status();
     if (matched) {
       auto f = mapper_.AddFactor(Factor::BetweenPose2(
-          last, k, match->relative, MatchInformation(match->covariance, options_.min_match_sigma)));
+          last,
+          k,
+          match->relative,
+          FlooredCovariance(match->covariance, options_.min_match_sigma).inverse()));
       if (!f.ok()) return f.status();
     }
   }
@@ -315,7 +319,7 @@ Status LaserSlam::SearchLoops(Key current) {
       continue;
     }
     const Eigen::Matrix3d covariance =
-        MatchInformation(match->covariance, options_.min_match_sigma).inverse();
+        FlooredCovariance(match->covariance, options_.min_match_sigma);
     auto admitted = AdmitLoop({c.keyframe, current, match->relative, covariance});
     loop_time_s_ += Seconds(start);
     if (!admitted.ok()) return admitted.status();
@@ -434,7 +438,7 @@ Result<std::optional<LaserSlam::LoopHypothesis>> LaserSlam::NeighbourPartner(
         VerifyLoop(loop.candidate, neighbour, predicted, options_.loop_min_window_xy, 0.2);
     if (!match) continue;
     const Eigen::Matrix3d covariance =
-        MatchInformation(match->covariance, options_.min_match_sigma).inverse();
+        FlooredCovariance(match->covariance, options_.min_match_sigma);
     pending_loops_.push_back({loop.candidate, neighbour, match->relative, covariance});
     auto consistent = ConsistentPartners(loop, {pending_loops_.size() - 1});
     const LoopHypothesis candidate = pending_loops_.back();
@@ -521,8 +525,8 @@ Result<bool> LaserSlam::ProposeLoopClosure(Key candidate,
   if (candidate < 0 || current < 0 || candidate >= keyframes || current >= keyframes) {
     return Status::InvalidArgument("laser slam: a loop closure between unknown keyframes");
   }
-  const Eigen::Matrix3d information = MatchInformation(covariance, options_.min_match_sigma);
-  auto admitted = AdmitLoop({candidate, current, relative, information.inverse()});
+  auto admitted = AdmitLoop(
+      {candidate, current, relative, FlooredCovariance(covariance, options_.min_match_sigma)});
   if (!admitted.ok()) return admitted.status();
   if (*admitted) {
     if (Status s = SolveNow(); !s.ok()) return s;
@@ -535,8 +539,9 @@ Status LaserSlam::AddLoopClosure(Key candidate,
                                  const Pose2& relative,
                                  const Eigen::Matrix3d& covariance) {
   if (Status s = CheckLoopCovariance(covariance); !s.ok()) return s;
-  const Eigen::Matrix3d information = MatchInformation(covariance, options_.min_match_sigma);
-  if (Status s = EnterLoop({candidate, current, relative, information.inverse()}); !s.ok()) {
+  if (Status s = EnterLoop(
+          {candidate, current, relative, FlooredCovariance(covariance, options_.min_match_sigma)});
+      !s.ok()) {
     return s;
   }
   return SolveNow();
