@@ -92,7 +92,7 @@ fullslam_add_module(backend
           src/backend/solve.cc src/backend/outliers.cc src/backend/chordal.cc src/backend/cost_functions.cc
           src/backend/manifolds.cc src/backend/selected_inverse.cc src/backend/problem.cc
           src/backend/landmark_merge.cc src/backend/noise_calibration.cc
-          src/backend/variance_components.cc
+          src/backend/variance_components.cc src/backend/replay.cc
   DEPS fullslam::graph
   PRIVATE_DEPS Ceres::ceres nlohmann_json::nlohmann_json Boost::headers)
 

@@ -7,3 +7,9 @@ target_compile_definitions(fullslam_benchmarks PRIVATE FULLSLAM_SOURCE_DIR="${PR
 # Shares the dataset lookup of the tests (tests/testing/datasets.h).
 target_include_directories(fullslam_benchmarks PRIVATE ${PROJECT_SOURCE_DIR}/tests)
 fullslam_set_warnings(fullslam_benchmarks)
+
+# fullslam_replay_benchmark: incremental solving against the batch solve
+# (a plain program: one row per graph file, figures printed).
+add_executable(fullslam_replay_benchmark replay_benchmark.cc)
+target_link_libraries(fullslam_replay_benchmark PRIVATE fullslam::fullslam)
+fullslam_set_warnings(fullslam_replay_benchmark)

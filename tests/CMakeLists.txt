@@ -75,7 +75,7 @@ if(TARGET fullslam_cli)
 endif()
 fullslam_add_test(backend_test backend/optimizer_test.cc backend/manifolds_test.cc
                   backend/mapper_test.cc backend/robust_test.cc backend/selected_inverse_test.cc
-                  backend/engine_test.cc backend/landmark_merge_test.cc)
+                  backend/engine_test.cc backend/landmark_merge_test.cc backend/incremental_test.cc)
 target_include_directories(backend_test PRIVATE ${PROJECT_SOURCE_DIR}/src)
 target_link_libraries(backend_test PRIVATE Ceres::ceres)
 fullslam_add_test(datasets_test backend/datasets_test.cc)

@@ -7,10 +7,13 @@
 #include <string>
 #include <unordered_map>
 
+#include <boost/math/distributions/chi_squared.hpp>
+
 #include "backend/landmark_merge.h"
 #include "backend/problem.h"
 #include "fullslam/geometry/range_bearing.h"
 #include "fullslam/graph/custom_factor.h"
+#include "fullslam/graph/factor_errors.h"
 
 namespace fullslam {
 
@@ -31,7 +34,24 @@ Status Mapper::MergeOptions::Validate() const {
   return Status::Ok();
 }
 
+Status Mapper::IncrementalOptions::Validate() const {
+  if (window_poses < 1) {
+    return Status::InvalidArgument("incremental.window_poses = " + std::to_string(window_poses) +
+                                   " must be >= 1");
+  }
+  if (!(full_solve_probability > 0.0 && full_solve_probability < 1.0)) {
+    return Status::InvalidArgument("incremental.full_solve_probability = " +
+                                   std::to_string(full_solve_probability) + " must be in (0, 1)");
+  }
+  if (full_every_poses < 0) {
+    return Status::InvalidArgument(
+        "incremental.full_every_poses = " + std::to_string(full_every_poses) + " must be >= 0");
+  }
+  return Status::Ok();
+}
+
 Status Mapper::Options::Validate() const {
+  if (Status s = incremental.Validate(); !s.ok()) return s;
   if (solve_every < 0) {
     return Status::InvalidArgument("solve_every = " + std::to_string(solve_every) +
                                    " must be >= 0");
@@ -76,6 +96,14 @@ struct Mapper::Impl {
   std::vector<MergeRecord> merges;
   std::vector<MergeSummary> passes;
   std::unordered_map<Key, std::size_t> merged_away;
+  // Incremental solving: what the last update (local or full) had seen,
+  // the poses in the order added, and why the next update must be full.
+  std::size_t factors_at_update = 0;
+  std::size_t variables_at_update = 0;
+  std::vector<Key> poses;
+  bool full_solved = false;  // A full solve has succeeded.
+  bool disturbed = false;    // The graph changed where a window cannot see it.
+  int poses_since_full = 0;
 
   internal::SolveEngine& Engine() {
     if (!engine || !options.keep_problem) {
@@ -93,6 +121,10 @@ struct Mapper::Impl {
   }
 
   Optimizer::Summary Solve();
+  Optimizer::Summary Update();
+  const char* FullSolveReason() const;
+  std::vector<Key> Window() const;
+  void MarkUpdated();
   Status AddVariable(const Variable& v);
   Result<FactorId> AddFactor(const Factor& f);
   Status CheckKnown(Key id, VariableType type) const;
@@ -130,6 +162,12 @@ Optimizer::Summary Mapper::Impl::Solve() {
   summary = Engine().Solve(start);
   solves.push_back(summary);
   poses_since_solve = 0;
+  if (summary.ok()) {
+    full_solved = true;
+    disturbed = false;
+    poses_since_full = 0;
+    MarkUpdated();
+  }
   if (summary.ok() && options.merge.enabled) {
     // A failed pass changes nothing; its summary says why.
     if (Result<MergeSummary> pass = MergePass(); !pass.ok()) {
@@ -138,6 +176,65 @@ Optimizer::Summary Mapper::Impl::Solve() {
       passes.push_back(failed);
     }
   }
+  return summary;
+}
+
+void Mapper::Impl::MarkUpdated() {
+  factors_at_update = graph.factors().size();
+  variables_at_update = graph.variables().size();
+}
+
+// Why the next update must be a full solve (IncrementalOptions), or null.
+const char* Mapper::Impl::FullSolveReason() const {
+  if (!full_solved) return "no full solve yet";
+  if (!options.keep_problem) return "the problem is not kept";
+  if (disturbed) return "the graph changed outside the window";
+  const int every = options.incremental.full_every_poses;
+  if (every > 0 && poses_since_full >= every) return "full_every_poses";
+  const auto& factors = graph.factors();
+  for (std::size_t k = factors_at_update; k < factors.size(); ++k) {
+    const Factor& f = factors[k];
+    if (!f.enabled) continue;
+    const int dim = f.type == FactorType::kCustom ? f.custom->residual_dim() : f.dim;
+    const double bound = boost::math::quantile(boost::math::chi_squared(dim),
+                                               options.incremental.full_solve_probability);
+    if (!(FactorChi2(f, graph) <= bound)) return "a new factor disagrees with the estimate";
+  }
+  return nullptr;
+}
+
+// The variables a local update moves: those added since the last update,
+// the newest window_poses poses, and the variables the new factors touch
+// that are not poses (a landmark re-sighted).
+std::vector<Key> Mapper::Impl::Window() const {
+  std::vector<Key> window;
+  const auto& variables = graph.variables();
+  for (std::size_t i = variables_at_update; i < variables.size(); ++i) {
+    window.push_back(variables[i].id);
+  }
+  const auto newest = static_cast<std::size_t>(options.incremental.window_poses);
+  for (std::size_t p = poses.size() > newest ? poses.size() - newest : 0; p < poses.size(); ++p) {
+    window.push_back(poses[p]);
+  }
+  std::sort(window.begin(), window.end());
+  window.erase(std::unique(window.begin(), window.end()), window.end());
+  return window;
+}
+
+Optimizer::Summary Mapper::Impl::Update() {
+  if (!status.ok() || FullSolveReason() != nullptr) return Solve();
+  const auto start = std::chrono::steady_clock::now();
+  Optimizer::Summary summary = Engine().SolveLocal(Window(), start);
+  if (!summary.ok()) {
+    // The window could not take it: the whole graph can.
+    Optimizer::Summary full = Solve();
+    full.notes.push_back("the local solve failed (" + summary.message + "): solved in full");
+    solves.back() = full;
+    return full;
+  }
+  solves.push_back(summary);
+  poses_since_solve = 0;
+  MarkUpdated();
   return summary;
 }
 
@@ -158,7 +255,12 @@ Status Mapper::Impl::AddVariable(const Variable& v) {
                                      " has a quaternion of norm " + std::to_string(norm));
     }
   }
-  return graph.AddVariable(v);
+  if (Status s = graph.AddVariable(v); !s.ok()) return s;
+  if (IsPose(v.type)) {
+    poses.push_back(v.id);
+    ++poses_since_full;
+  }
+  return Status::Ok();
 }
 
 Result<FactorId> Mapper::Impl::AddFactor(const Factor& f) {
@@ -189,7 +291,11 @@ Status Mapper::Impl::MaybeScheduledSolve(Key new_pose) {
     return Status::InvalidArgument("duplicate variable id " + std::to_string(new_pose));
   }
   if (options.solve_every > 0 && poses_since_solve >= options.solve_every) {
-    Solve();
+    if (options.incremental.enabled) {
+      Update();
+    } else {
+      Solve();
+    }
     scheduled = true;
   }
   return Status::Ok();
@@ -290,6 +396,7 @@ void Mapper::Impl::Merge(const Passed& pair, const std::map<Key, internal::Sight
   }
   merged_away[r.removed] = merges.size();
   merges.push_back(std::move(r));
+  disturbed = true;
 }
 
 Result<Mapper::MergeSummary> Mapper::Impl::MergePass() {
@@ -391,6 +498,7 @@ Status Mapper::Impl::UndoMerge(std::size_t index) {
   }
   merged_away.erase(r.removed);
   r.undone = true;
+  disturbed = true;
   return Status::Ok();
 }
 
@@ -461,6 +569,7 @@ Status Mapper::SetFixed(Key id, bool fixed) {
   Variable* v = impl_->graph.FindMutableVariable(id);
   if (v == nullptr)
     return Status::InvalidArgument("variable " + std::to_string(id) + " is unknown");
+  if (v->fixed != fixed) impl_->disturbed = true;
   v->fixed = fixed;
   return Status::Ok();
 }
@@ -541,6 +650,7 @@ Status Mapper::SetFactorEnabled(FactorId id, bool enabled) {
                                    " was moved by a landmark merge; UndoMerge restores it");
   }
   // The engine follows at the next solve or covariance.
+  if (m.graph.factors()[id].enabled != enabled) m.disturbed = true;
   m.graph.mutable_factors()[id].enabled = enabled;
   return Status::Ok();
 }
@@ -552,6 +662,8 @@ Status Mapper::RemoveFactor(FactorId id) {
 }
 
 Optimizer::Summary Mapper::Solve() { return impl_->Solve(); }
+
+Optimizer::Summary Mapper::Update() { return impl_->Update(); }
 
 const std::vector<Optimizer::Summary>& Mapper::solves() const { return impl_->solves; }
 

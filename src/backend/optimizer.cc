@@ -179,8 +179,9 @@ std::string Optimizer::Summary::BriefReport() const {
   char buffer[512];
   std::snprintf(buffer,
                 sizeof(buffer),
-                "%s: chi2 %.9g -> %.9g in %d iterations, %.3f s (solve %.3f s), %s, %s%s%s",
+                "%s: %schi2 %.9g -> %.9g in %d iterations, %.3f s (solve %.3f s), %s, %s%s%s",
                 fullslam::ToString(termination),
+                local ? "window " : "",
                 initial_chi2,
                 final_chi2,
                 iterations,

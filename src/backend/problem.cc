@@ -131,7 +131,7 @@ SolveEngine::~SolveEngine() {
 
 // ---------------------------------------------------------------- problem
 
-void SolveEngine::Sync() {
+void SolveEngine::Sync(bool only_new) {
   const auto& variables = graph_->variables();
   const auto& factors = graph_->factors();
   // Every block this pass may make (a switch per new loop closure at most)
@@ -145,12 +145,14 @@ void SolveEngine::Sync() {
   Reserve(blocks_.size() + (variables.size() - value_block_.size()) + switches);
   while (value_block_.size() < variables.size()) {
     value_block_.push_back(blocks_.size());
+    block_variable_.push_back(value_block_.size() - 1);
     blocks_.push_back(variables[value_block_.size() - 1].value);
     active_.push_back(0);
     constant_.push_back(0);
   }
+  const std::size_t first = only_new ? slots_.size() : 0;
   slots_.resize(factors.size());
-  for (std::size_t k = 0; k < factors.size(); ++k) {
+  for (std::size_t k = first; k < factors.size(); ++k) {
     const bool want = factors[k].enabled && !slots_[k].gnc_out;
     const bool have = slots_[k].residual != nullptr;
     if (want && !have) AddResidual(k);
@@ -217,6 +219,7 @@ void SolveEngine::AddResidual(std::size_t k) {
       if (slot.switch_value == nullptr) {
         FULLSLAM_CHECK(blocks_.size() < blocks_.capacity());  // Sync reserved it.
         slot.switch_block = blocks_.size();
+        block_variable_.push_back(kNoVariable);
         blocks_.push_back({1.0});
         slot.switch_value = blocks_.back().data();
       }
@@ -373,6 +376,143 @@ Optimizer::Summary SolveEngine::Solve(std::chrono::steady_clock::time_point star
   }
   ClassifyLoops(&summary);
   WriteBack(&summary);
+  summary.time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return summary;
+}
+
+std::size_t SolveEngine::VariableOfBlock(const double* block) const {
+  // Blocks are rows of blocks_ (one buffer): the row is the block's index.
+  const auto* row = reinterpret_cast<const std::array<double, 7>*>(block);
+  return block_variable_[static_cast<std::size_t>(row - blocks_.data())];
+}
+
+// The manifold of variable i's block (none for points and switches).
+ceres::Manifold* SolveEngine::LocalManifold(std::size_t i) {
+  if (i == kNoVariable) return nullptr;
+  switch (graph_->variables()[i].type) {
+    case VariableType::kPose2:
+      return &pose2_manifold_;
+    case VariableType::kPose3:
+      return &pose3_manifold_;
+    case VariableType::kPoint2:
+    case VariableType::kPoint3:
+      break;
+  }
+  return nullptr;
+}
+
+// Held in a local solve: the last full solve's gauge, and what the graph
+// or the options fix (a variable added since has no gauge flag yet).
+bool SolveEngine::HeldInLocalSolve(std::size_t i) const {
+  const Variable& v = graph_->variables()[i];
+  return constant_[i] != 0 || v.fixed ||
+         std::find(options_.fixed.begin(), options_.fixed.end(), v.id) != options_.fixed.end();
+}
+
+Optimizer::Summary SolveEngine::SolveLocal(const std::vector<Key>& window,
+                                           std::chrono::steady_clock::time_point start) {
+  Optimizer::Summary summary;
+  summary.local = true;
+  summary.minimizer = ToString(options_.minimizer);
+  // The caller (Mapper::Update) solves in full after any factor was enabled
+  // or disabled: only the new factors need adding (a pass over all of them
+  // per update was 15% of an incremental Victoria Park run).
+  Sync(true);
+  const auto& variables = graph_->variables();
+  // The window's free blocks and every residual block on them.
+  std::unordered_set<const double*> free;
+  std::vector<ceres::ResidualBlockId> residuals;
+  std::unordered_set<ceres::ResidualBlockId> seen;
+  std::vector<ceres::ResidualBlockId> on_block;
+  for (Key id : window) {
+    const Variable* v = graph_->FindVariable(id);
+    if (v == nullptr) continue;
+    const auto i = static_cast<std::size_t>(v - variables.data());
+    if (active_[i] == 0 || HeldInLocalSolve(i)) continue;
+    double* block = value(i).data();
+    if (!free.insert(block).second) continue;
+    problem_->GetResidualBlocksForParameterBlock(block, &on_block);
+    for (ceres::ResidualBlockId r : on_block) {
+      if (seen.insert(r).second) residuals.push_back(r);
+    }
+  }
+  // Not owned: the kept problem owns the cost functions; the engine the
+  // losses and manifolds.
+  ceres::Problem::Options owner;
+  owner.cost_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  owner.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  owner.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  ceres::Problem local(owner);
+  std::vector<double*> blocks;
+  int tangent = 0;
+  bool anchored = false;  // A held block in the window's problem: no gauge freedom.
+  for (ceres::ResidualBlockId r : residuals) {
+    problem_->GetParameterBlocksForResidualBlock(r, &blocks);
+    for (double* b : blocks) {
+      if (local.HasParameterBlock(b)) continue;
+      const std::size_t i = VariableOfBlock(b);
+      if (i != kNoVariable) value(i) = variables[i].value;
+      local.AddParameterBlock(b, problem_->ParameterBlockSize(b), LocalManifold(i));
+      if (free.count(b) == 0) {
+        local.SetParameterBlockConstant(b);
+        anchored = true;
+      } else {
+        tangent += problem_->ParameterBlockTangentSize(b);
+      }
+    }
+    // Ceres hands back const pointers to what the kept problem holds; the
+    // window's problem only evaluates them, and does not own them.
+    local.AddResidualBlock(
+        const_cast<ceres::CostFunction*>(problem_->GetCostFunctionForResidualBlock(r)),
+        const_cast<ceres::LossFunction*>(problem_->GetLossFunctionForResidualBlock(r)),
+        blocks);
+  }
+  summary.num_variables = free.size();
+  summary.num_factors = residuals.size();
+  summary.num_residuals = static_cast<std::size_t>(local.NumResiduals());
+  if (free.empty() || !anchored) {
+    summary.termination = free.empty() ? Termination::kConverged : Termination::kFailure;
+    summary.message =
+        free.empty() ? "nothing to optimise" : "the window is not anchored to a held variable";
+    return summary;
+  }
+  const auto window_chi2 = [&] {
+    ceres::Problem::EvaluateOptions plain;
+    plain.apply_loss_function = false;
+    double cost = 0.0;
+    local.Evaluate(plain, &cost, nullptr, nullptr, nullptr);
+    return 2.0 * cost / cost_scale_;
+  };
+  summary.initial_chi2 = window_chi2();
+  ceres::Solver::Options solver = MakeSolverOptions(options_, false, {}, {}, &summary);
+  // A window of a few poses: dense normal equations beat CHOLMOD's
+  // symbolic analysis, redone for every new problem.
+  if (tangent <= 256) {
+    solver.linear_solver_type = ceres::DENSE_NORMAL_CHOLESKY;
+    summary.linear_solver = "DENSE_NORMAL_CHOLESKY";
+  }
+  RunCeres(options_, solver, &local, cost_scale_, start, &summary);
+  bool finite = true;
+  for (const double* b : free) {
+    const std::size_t i = VariableOfBlock(b);
+    for (int d = 0; d < AmbientSize(variables[i].type); ++d) {
+      finite = finite && std::isfinite(b[d]);
+    }
+  }
+  if (summary.ok() && !finite) {
+    summary.termination = Termination::kFailure;
+    summary.message = "the solution has non-finite values";
+  }
+  auto& mutable_variables = graph_->mutable_variables();
+  for (const double* b : free) {
+    const std::size_t i = VariableOfBlock(b);
+    if (summary.ok()) {
+      mutable_variables[i].value = value(i);
+    } else {
+      value(i) = variables[i].value;
+    }
+  }
+  summary.final_chi2 = summary.ok() ? window_chi2() : summary.initial_chi2;
   summary.time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return summary;
 }

@@ -54,6 +54,20 @@ class SolveEngine {
   // started (IterationReport::time_s, Summary::time_s count from it).
   Optimizer::Summary Solve(std::chrono::steady_clock::time_point start, int start_index = 0);
 
+  // A local solve: the variables `window` move, every other one is held at
+  // its current value. The problem is made of the residual blocks on the
+  // window's variables only (the kept problem's cost functions, losses and
+  // manifolds, shared, not copied), so its cost does not grow with the
+  // graph. Variables the gauge or the options hold stay held; a window
+  // variable in no enabled factor is skipped. The graph must have been
+  // solved in full once (the gauge is the last full solve's), and no factor
+  // enabled or disabled since the last full solve. The summary's
+  // `local` is set; its χ² and counts are the window's factors'; the
+  // window's estimates are written back when it is ok(). No outlier
+  // method runs: loop closures keep their weights (GNC) and switches.
+  Optimizer::Summary SolveLocal(const std::vector<Key>& window,
+                                std::chrono::steady_clock::time_point start);
+
   // Covariances at the graph's current values: joint (the full matrix,
   // blocks in the order of `ids`) or the diagonal blocks side by side
   // (rows: the largest tangent size). See Optimizer::Marginals.
@@ -80,7 +94,10 @@ class SolveEngine {
   struct Slot;  // Per factor: residual, loss, outlier state.
   class MarginalTable;
 
-  void Sync();
+  // Brings the problem in step with the graph: every factor's residual in
+  // or out as enabled; `only_new`: only the factors added since the last
+  // Sync (the others unchanged since, the caller's promise).
+  void Sync(bool only_new = false);
   std::size_t IndexOf(Key id) const;
   void AddParameter(std::size_t i);
   void AddResidual(std::size_t k);
@@ -91,6 +108,9 @@ class SolveEngine {
   double Chi2AtValues(std::size_t k) const;
   double InlierBound(std::size_t k) const;
   std::vector<double*> Blocks(std::size_t k);
+  std::size_t VariableOfBlock(const double* block) const;
+  bool HeldInLocalSolve(std::size_t i) const;
+  ceres::Manifold* LocalManifold(std::size_t i);
 
   ceres::Solver::Options SolverOptions(Optimizer::Summary* summary);
   void RunGnc(const ceres::Solver::Options& solver,
@@ -129,6 +149,9 @@ class SolveEngine {
   // bigger one is made and the problem rebuilt on it (Reserve).
   std::vector<std::array<double, 7>> blocks_;
   std::vector<std::size_t> value_block_;  // Per variable: its block.
+  // Per block: its variable, or kNoVariable for a switch.
+  static constexpr std::size_t kNoVariable = static_cast<std::size_t>(-1);
+  std::vector<std::size_t> block_variable_;
   std::array<double, 7>& value(std::size_t i) { return blocks_[value_block_[i]]; }
   const std::array<double, 7>& value(std::size_t i) const { return blocks_[value_block_[i]]; }
   void Reserve(std::size_t blocks);

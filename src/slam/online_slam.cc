@@ -8,6 +8,7 @@
 namespace fullslam {
 
 Status OnlineSlam::Options::Validate() const {
+  if (Status s = incremental.Validate(); !s.ok()) return s;
   if (solve_every < 0) {
     return Status::InvalidArgument("solve_every = " + std::to_string(solve_every) +
                                    " must be >= 0");
@@ -34,6 +35,7 @@ Mapper::Options MapperOptions(const OnlineSlam::Options& options) {
   m.keep_problem = options.keep_problem;
   m.merge = options.merge;
   m.merge.enabled = false;  // OnlineSlam runs the passes on its own schedule.
+  m.incremental = options.incremental;
   return m;
 }
 
@@ -84,6 +86,18 @@ Status OnlineSlam::FlushMotion() {
   if (!motion_.pending()) return Status::Ok();
   if (options_.solve_every > 0 && steps_since_solve_ >= options_.solve_every) {
     if (Status s = SolveNow(); !s.ok()) return s;
+  } else if (options_.incremental.enabled) {
+    Optimizer::Summary update = mapper_.Update();
+    if (!update.local) {
+      if (Status s = AfterFullSolve(std::move(update)); !s.ok()) return s;
+    } else if (!update.ok()) {
+      // Mapper::Update falls back to a full solve when a window fails.
+      return Status::SolverFailure("update at step " + std::to_string(current_pose_) +
+                                   " failed: " + update.BriefReport());
+    } else {
+      ++window_updates_.count;
+      window_updates_.time_s += update.time_s;
+    }
   }
   const Key next = current_pose_ + 1;
   auto added = mapper_.AddOdometry(current_pose_, next, motion_.increment(), motion_.Information());
@@ -143,9 +157,13 @@ Status OnlineSlam::AddScanFactors(const ScanRecord& scan) {
   return Status::Ok();
 }
 
-Status OnlineSlam::SolveNow() {
+Status OnlineSlam::SolveNow() { return AfterFullSolve(mapper_.Solve()); }
+
+// Records a full solve and runs what follows one: the back-end
+// association passes when due, the newest pose's marginal.
+Status OnlineSlam::AfterFullSolve(Optimizer::Summary summary) {
   SolveRecord record;
-  record.summary = mapper_.Solve();
+  record.summary = std::move(summary);
   steps_since_solve_ = 0;
   if (!record.summary.ok()) {
     return Status::SolverFailure("solve at step " + std::to_string(current_pose_) +

@@ -1,5 +1,7 @@
 #include "fullslam/slam/online_slam.h"
 
+#include <cmath>
+
 #include <gtest/gtest.h>
 
 #include "fullslam/eval/association_score.h"
@@ -152,6 +154,18 @@ TEST(OnlineSlam, GraphAssignmentsFollowMergesAndReassociation) {
   EXPECT_FALSE(bad.Validate().ok());
 }
 
+// The largest distance between the two runs' graph poses (+∞ when their
+// trajectories differ in length).
+double MaxTranslationDifference(const OnlineSlam& a, const OnlineSlam& b) {
+  const auto ta = a.GraphTrajectory(), tb = b.GraphTrajectory();
+  if (ta.size() != tb.size()) return HUGE_VAL;
+  double worst = 0;
+  for (std::size_t k = 0; k < ta.size(); ++k) {
+    worst = std::max(worst, (ta[k].translation - tb[k].translation).norm());
+  }
+  return worst;
+}
+
 TEST(OnlineSlam, KeptAndRebuiltProblemsGiveTheSameTrajectory) {
   const SensorLog log = Simulate(200, 5);
   OnlineSlam::Options kept, rebuilt;
@@ -161,13 +175,30 @@ TEST(OnlineSlam, KeptAndRebuiltProblemsGiveTheSameTrajectory) {
   OnlineSlam a(log, kept), b(log, rebuilt);
   ASSERT_TRUE(a.Run(log).ok());
   ASSERT_TRUE(b.Run(log).ok());
-  const auto ta = a.GraphTrajectory(), tb = b.GraphTrajectory();
-  ASSERT_EQ(ta.size(), tb.size());
-  double worst = 0;
-  for (std::size_t k = 0; k < ta.size(); ++k) {
-    worst = std::max(worst, (ta[k].translation - tb[k].translation).norm());
-  }
-  EXPECT_LT(worst, 1e-6);
+  EXPECT_LT(MaxTranslationDifference(a, b), 1e-6);
+}
+
+TEST(OnlineSlam, IncrementalUpdatesEndAtThePeriodicSolvesTrajectory) {
+  const SensorLog log = Simulate(300, 5);
+  OnlineSlam::Options periodic, incremental;
+  periodic.frontend.association = incremental.frontend.association = AssociationMethod::kKnown;
+  periodic.solver.function_tolerance = incremental.solver.function_tolerance = 1e-12;
+  periodic.solve_every = 40;
+  incremental.solve_every = 0;  // The rule alone schedules the full solves.
+  incremental.incremental.enabled = true;
+  OnlineSlam a(log, periodic), b(log, incremental);
+  ASSERT_TRUE(a.Run(log).ok());
+  ASSERT_TRUE(b.Run(log).ok());
+  // Windows between a few full solves (re-sightings that disagree), one
+  // per pose in all, and the same final graph.
+  EXPECT_GT(b.window_updates().count, 200U);
+  EXPECT_GE(b.solves().size(), 2U);
+  EXPECT_EQ(b.window_updates().count + b.solves().size(), b.GraphTrajectory().size());
+  EXPECT_EQ(a.window_updates().count, 0U);
+  EXPECT_LT(MaxTranslationDifference(a, b), 1e-6);
+  EXPECT_NEAR(a.solves().back().summary.final_chi2,
+              b.solves().back().summary.final_chi2,
+              1e-6 * a.solves().back().summary.final_chi2);
 }
 
 TEST(OnlineSlam, MarginalsGiveAPoseNeesPerSolve) {

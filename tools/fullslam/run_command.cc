@@ -33,6 +33,10 @@ struct RunArgs {
   std::string log;
   std::string output_dir;
   int solve_every = 100;
+  bool solve_every_given = false;
+  // Incremental solving (Mapper::IncrementalOptions); defaults as there.
+  bool incremental = false;
+  int window_poses = Mapper::IncrementalOptions().window_poses;
   std::string robust;  // KERNEL[:SCALE] on the range–bearing factors.
   FrontEndArgs frontend;
   std::string solver = "gn";
@@ -121,7 +125,11 @@ Result<OnlineSlam::Options> SlamOptions(const RunArgs& args) {
   options.solver.linear_solver = *linear;
   options.solver.max_iterations = args.max_iterations;
   options.solver.callback = [](const Optimizer::IterationReport&) { return !Interrupted(); };
-  options.solve_every = args.solve_every;
+  // With --incremental the rule schedules the full solves; --solve-every
+  // given as well adds its own.
+  options.solve_every = args.incremental && !args.solve_every_given ? 0 : args.solve_every;
+  options.incremental.enabled = args.incremental;
+  options.incremental.window_poses = args.window_poses;
   options.keep_problem = !args.rebuild;
   options.merge.enabled = args.merge_landmarks;
   options.merge.significance = args.merge_significance;
@@ -381,20 +389,23 @@ nlohmann::json Summary(const RunArgs& args,
   nlohmann::json j;
   j["log"] = args.log;
   j["association"] = args.frontend.association;
-  j["config"] = {{"solve_every", args.solve_every},
-                 {"association", args.frontend.association},
-                 {"fej", args.frontend.fej},
-                 {"gate", args.frontend.gate},
-                 {"new_gate", args.frontend.new_gate},
-                 {"unmapped_density", args.frontend.unmapped_density},
-                 {"robust", args.robust.empty() ? "none" : args.robust},
-                 {"confirm", args.frontend.confirm},
-                 {"solver", args.solver},
-                 {"linear_solver", args.linear_solver},
-                 {"max_iterations", args.max_iterations},
-                 {"keep_problem", !args.rebuild},
-                 {"merge_landmarks", args.merge_landmarks},
-                 {"reassociate", args.reassociate}};
+  j["config"] = {
+      {"solve_every", args.incremental && !args.solve_every_given ? 0 : args.solve_every},
+      {"incremental", args.incremental},
+      {"window_poses", args.window_poses},
+      {"association", args.frontend.association},
+      {"fej", args.frontend.fej},
+      {"gate", args.frontend.gate},
+      {"new_gate", args.frontend.new_gate},
+      {"unmapped_density", args.frontend.unmapped_density},
+      {"robust", args.robust.empty() ? "none" : args.robust},
+      {"confirm", args.frontend.confirm},
+      {"solver", args.solver},
+      {"linear_solver", args.linear_solver},
+      {"max_iterations", args.max_iterations},
+      {"keep_problem", !args.rebuild},
+      {"merge_landmarks", args.merge_landmarks},
+      {"reassociate", args.reassociate}};
   j["ekf"] = EkfSummary(slam.frontend(), evaluation.ekf);
   j["graph"] = {{"landmarks", slam.GraphLandmarks().size()},
                 {"poses", slam.GraphTrajectory().size()},
@@ -408,6 +419,8 @@ nlohmann::json Summary(const RunArgs& args,
   j["solves"] = slam.solves().size();
   j["solve_time_s"] = {
       {"total", totals.solve_total_s}, {"last", last.summary.time_s}, {"last_poses", last.poses}};
+  j["window_updates"] = {{"count", slam.window_updates().count},
+                         {"time_s", slam.window_updates().time_s}};
   j["steps"] = totals.steps;
   j["run_time_s"] = totals.run_s;
   j["log_duration_s"] = totals.log_duration_s;
@@ -431,13 +444,26 @@ void PrintSummary(const Console& console,
            std::to_string(a->robust->rejected) + " of " + std::to_string(a->count) + " rejected)";
   };
   const auto& last = slam.solves().back();
+  const int solve_every = args.incremental && !args.solve_every_given ? 0 : args.solve_every;
+  std::string schedule = "solve every " + std::to_string(solve_every);
+  std::string windows;
+  if (args.incremental) {
+    schedule = solve_every > 0 ? "incremental, " + schedule : "incremental";
+    char text[96];
+    std::snprintf(text,
+                  sizeof text,
+                  ", %zu window updates in %.3f s",
+                  slam.window_updates().count,
+                  slam.window_updates().time_s);
+    windows = text;
+  }
   console.Result(
-      "run (%s, solve every %d): %d steps, %zu scans in %.3f s (%.0fx real time); "
-      "%zu solves, %.3f s solving (last %.3f s at %zu poses)\n"
+      "run (%s, %s): %d steps, %zu scans in %.3f s (%.0fx real time); "
+      "%zu solves, %.3f s solving (last %.3f s at %zu poses)%s\n"
       "  ATE vs %s [m]: graph %s, EKF %s, odometry %s; landmarks: graph %zu, EKF %d; map error "
       "[m]: graph %s, EKF %s -> %s",
       args.frontend.association.c_str(),
-      args.solve_every,
+      schedule.c_str(),
       totals.steps,
       slam.frontend().scans().size(),
       totals.run_s,
@@ -446,6 +472,7 @@ void PrintSummary(const Console& console,
       totals.solve_total_s,
       last.summary.time_s,
       last.poses,
+      windows.c_str(),
       e.ate_reference.empty() ? "nothing" : e.ate_reference.c_str(),
       show_ate(e.graph_ate).c_str(),
       show_ate(e.ekf_ate).c_str(),
@@ -584,6 +611,12 @@ int RunOnline(const RunArgs& args) {
               "--front-end scan-matching has no landmarks: --calibrate-noise, "
               "--merge-landmarks and --reassociate are for --front-end landmarks"));
     }
+    if (args.incremental) {
+      return Console("run", args.quiet)
+          .UsageError(Status::InvalidArgument(
+              "--incremental is for --front-end landmarks: the scan-matching front end solves "
+              "on its own schedule (every --solve-every keyframes and after each loop)"));
+    }
     LaserRunArgs laser = args.laser;
     laser.log = args.log;
     laser.output_dir = args.output_dir;
@@ -635,10 +668,21 @@ void AddRunCommand(CLI::App* app, std::function<int()>* run) {
       "run", "Online full SLAM: EKF front end, pose-landmark graph solved every K steps");
   cmd->add_option("log", args->log, "Sensor log (fullslam format)")->required();
   cmd->add_option("-o,--output", args->output_dir, "Output folder")->required();
-  cmd->add_option("--solve-every",
-                  args->solve_every,
-                  "Solve the graph every K motion steps (0: at the end only)")
-      ->check(Integer(0, 1e9))
+  CLI::Option* solve_every = cmd->add_option("--solve-every",
+                                             args->solve_every,
+                                             "Solve the graph every K motion steps (0: at the end "
+                                             "only; with --incremental, 0 unless given)")
+                                 ->check(Integer(0, 1e9))
+                                 ->capture_default_str();
+  cmd->add_flag("--incremental",
+                args->incremental,
+                "Update the graph before every new pose: a solve of the newest poses and the "
+                "landmarks they see, in full when a new sighting disagrees with the estimate or "
+                "the graph changed (docs/design.md, incremental solving)");
+  cmd->add_option("--window-poses",
+                  args->window_poses,
+                  "With --incremental: the newest poses a window solve moves")
+      ->check(Integer(1, 1e6))
       ->capture_default_str();
   cmd->add_option("--front-end",
                   args->front_end,
@@ -749,7 +793,10 @@ void AddRunCommand(CLI::App* app, std::function<int()>* run) {
       ->capture_default_str();
   AddCalibrationFlags(cmd, &args->calibration);
   AddQuietFlag(cmd, &args->quiet);
-  cmd->callback([run, args] { *run = [args] { return RunOnline(*args); }; });
+  cmd->callback([run, args, solve_every] {
+    args->solve_every_given = solve_every->count() > 0;
+    *run = [args] { return RunOnline(*args); };
+  });
 }
 
 }  // namespace fullslam::tools

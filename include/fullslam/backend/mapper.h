@@ -125,6 +125,36 @@ class Mapper {
     bool undone = false;
   };
 
+  // Incremental solving (Update()): between full solves, only the window
+  // is solved — the variables added since the last update (new poses, new
+  // landmarks) and the newest `window_poses` poses — with every other
+  // variable held (a problem of the window's factors alone, so an update's
+  // cost does not grow with the graph). Landmarks seen before are held: a
+  // window localises the new poses against the map (freeing a re-sighted
+  // tree brought in its hundreds of older sightings: Victoria Park's run
+  // took 49 s instead of 9). An update is a full solve instead when
+  //  - no full solve has run yet, or `full_every_poses` poses were added
+  //    since the last one;
+  //  - a new factor disagrees with the current estimate: its χ² there is
+  //    beyond χ²_dim⁻¹(full_solve_probability) (a loop closure after drift,
+  //    a landmark re-sighted after a long gap); odometry chained off the
+  //    estimate and a landmark placed by its first sighting have χ² 0;
+  //  - the graph changed where a window cannot see it: a factor enabled,
+  //    disabled or removed, a merge or its undo, a variable fixed or freed;
+  //  - a local solve failed.
+  // Solve() is always the full solve, unchanged: a pipeline that ends with
+  // it gets the batch optimum of its graph.
+  struct IncrementalOptions {
+    // solve_every's scheduled solves are Update()s (Update() itself works
+    // either way).
+    bool enabled = false;
+    int window_poses = 10;                 // ≥ 1.
+    double full_solve_probability = 0.99;  // In (0, 1).
+    int full_every_poses = 0;              // ≥ 0; 0: only the rules above.
+
+    Status Validate() const;
+  };
+
   struct Options {
     // Minimiser, linear solver, tolerances, threads, fixed variables.
     Optimizer::Options solver;
@@ -138,6 +168,8 @@ class Mapper {
     bool keep_problem = true;
     // Landmark merging (MergeOptions); off by default.
     MergeOptions merge;
+    // Incremental solving (IncrementalOptions); off by default.
+    IncrementalOptions incremental;
 
     Status Validate() const;
   };
@@ -203,7 +235,12 @@ class Mapper {
   Status RemoveFactor(FactorId id);
 
   // ---- Solving.
+  // The full solve: every variable, the outlier method, a merge pass.
   Optimizer::Summary Solve();
+  // An incremental solve (IncrementalOptions): local, or full when a rule
+  // asks (the summary's `local` says which). Landmark merging runs after the
+  // full ones only (it needs the whole graph's marginals).
+  Optimizer::Summary Update();
   // Summaries of every solve so far (scheduled ones included), in order.
   const std::vector<Optimizer::Summary>& solves() const;
   // Summary of the scheduled solve the last Add* call triggered, if any.

@@ -184,6 +184,10 @@ class Optimizer {
     std::size_t num_variables = 0;  // Optimised (not fixed, touched).
     std::size_t num_residuals = 0;
     std::size_t num_factors = 0;
+    // A local solve (Mapper::Update between full solves): only a window of
+    // variables moved; the χ² and the counts above are those of the factors
+    // on the window, not of the whole graph.
+    bool local = false;
     // Ceres's FullReport(): where the time went (preprocessing, Jacobians,
     // linear solver). Empty when Ceres did not run.
     std::string solver_report;

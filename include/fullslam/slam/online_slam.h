@@ -66,6 +66,13 @@ class OnlineSlam {
     Optimizer::Options solver;
     // Solve the graph every this many new poses (0: only at the end).
     int solve_every = 100;
+    // Incremental solving (Mapper::IncrementalOptions): with `enabled`, a
+    // Mapper::Update() before every new pose — a window solve, or a full
+    // one when the Mapper's rule asks (a re-sighting that disagrees with
+    // the estimate, a changed graph). A full one is a solve like the
+    // periodic ones (solves(), merges, re-association, the newest pose's
+    // marginal); solve_every > 0 still solves in full on its schedule too.
+    Mapper::IncrementalOptions incremental;
     // A pose per motion record instead of per scan (Victoria Park has 10
     // motion records per scan: 69k poses instead of 7k).
     bool pose_per_motion = false;
@@ -133,6 +140,12 @@ class OnlineSlam {
   const Mapper& mapper() const { return mapper_; }
   Mapper& mutable_mapper() { return mapper_; }
   const std::vector<SolveRecord>& solves() const { return solves_; }
+  // Options::incremental: the window updates between the full solves.
+  struct WindowUpdates {
+    std::size_t count = 0;
+    double time_s = 0.0;
+  };
+  const WindowUpdates& window_updates() const { return window_updates_; }
   Key landmark_id_offset() const { return landmark_offset_; }
 
   // The graph's trajectory (time of each pose's motion record) and the
@@ -160,6 +173,7 @@ class OnlineSlam {
   Status FlushMotion();
   Status AddScanFactors(const ScanRecord& scan);
   Status SolveNow();
+  Status AfterFullSolve(Optimizer::Summary summary);
   // The landmark a factor carries now, following re-association moves and
   // merges; none when switched off.
   std::optional<int> LandmarkOfSighting(FactorId factor,
@@ -180,6 +194,7 @@ class OnlineSlam {
   std::map<int, bool> in_graph_;
   std::map<int, std::vector<PendingFactor>> pending_;
   std::vector<SolveRecord> solves_;
+  WindowUpdates window_updates_;
   SightingReassociation reassociation_;
   int graph_landmarks_made_ = 0;
   // Every observation: where it was, its true id, its first graph factor.
