@@ -26,6 +26,7 @@ struct MapperOptions {
   int solve_every = Mapper::Options().solve_every;
   bool keep_problem = Mapper::Options().keep_problem;
   Mapper::MergeOptions merge;
+  Mapper::IncrementalOptions incremental;
 
   Mapper::Options ToLibrary() const {
     Mapper::Options o;
@@ -33,6 +34,7 @@ struct MapperOptions {
     o.solve_every = solve_every;
     o.keep_problem = keep_problem;
     o.merge = merge;
+    o.incremental = incremental;
     return o;
   }
 };
@@ -92,6 +94,23 @@ void BindMergeTypes(py::module_& m) {
       .def_readonly("kept_shift", &Record::kept_shift)
       .def_readonly("undone", &Record::undone);
 
+  using Incremental = Mapper::IncrementalOptions;
+  py::class_<Incremental>(
+      m,
+      "IncrementalOptions",
+      "Mapper.update(): a window solve (the new variables and the newest window_poses poses),\n"
+      "in full when a new factor's χ² at the estimate exceeds the full_solve_probability\n"
+      "quantile, the graph changed, or full_every_poses poses were added.")
+      .def(py::init([](const py::kwargs& kwargs) { return NewFromKwargs<Incremental>(kwargs); }))
+      .def_readwrite(
+          "enabled", &Incremental::enabled, "solve_every's scheduled solves are updates.")
+      .def_readwrite("window_poses", &Incremental::window_poses, "The newest poses a window moves.")
+      .def_readwrite("full_solve_probability", &Incremental::full_solve_probability)
+      .def_readwrite("full_every_poses",
+                     &Incremental::full_every_poses,
+                     "A full solve after this many poses (0: only the rule).")
+      .def("__repr__", &OptionsRepr);
+
   py::class_<MapperOptions>(m, "MapperOptions", "Mapper::Options: solver, solve_every, ...")
       .def(py::init([](const py::kwargs& kwargs) { return NewFromKwargs<MapperOptions>(kwargs); }))
       .def_readwrite("solver", &MapperOptions::solver, "OptimizerOptions of every solve.")
@@ -102,6 +121,7 @@ void BindMergeTypes(py::module_& m) {
                      &MapperOptions::keep_problem,
                      "Keep the Ceres problem between solves (False: rebuild each solve).")
       .def_readwrite("merge", &MapperOptions::merge, "Landmark merging (off by default).")
+      .def_readwrite("incremental", &MapperOptions::incremental, "Incremental solving (update()).")
       .def("__repr__", &OptionsRepr);
 }
 
@@ -260,6 +280,11 @@ void BindMapperState(py::class_<Mapper>& c) {
           "solve",
           [](Mapper& m) { return CheckSummary(WithoutGil([&] { return m.Solve(); })); },
           "Solves from the last estimates. Raises as Optimizer.optimize does.")
+      .def(
+          "update",
+          [](Mapper& m) { return CheckSummary(WithoutGil([&] { return m.Update(); })); },
+          "An incremental solve (IncrementalOptions): a window, or in full when the rule asks\n"
+          "(Summary.local says which). solve() at the end gives the batch optimum.")
       .def_property_readonly("solves", &Mapper::solves, "Every solve's Summary, in order.")
       .def_property_readonly(
           "last_scheduled_solve",

@@ -153,6 +153,9 @@ void BindSummary(py::module_& m) {
       .def_readonly("num_variables", &Summary::num_variables)
       .def_readonly("num_residuals", &Summary::num_residuals)
       .def_readonly("num_factors", &Summary::num_factors)
+      .def_readonly("local",
+                    &Summary::local,
+                    "A window solve (Mapper.update): χ² and counts are the window's factors'.")
       .def_readonly("solver_report", &Summary::solver_report, "Ceres's FullReport().")
       .def_readonly("loop_closures", &Summary::loop_closures, "Each enabled loop closure.")
       .def_readonly("num_outliers", &Summary::num_outliers)

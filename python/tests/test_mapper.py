@@ -112,3 +112,23 @@ def test_from_graph(test_data):
     fresh = fullslam.read_graph_string("EDGE_SE2 0 1 1 0 0 1 0 0 1 0 1\n")
     with pytest.raises(fullslam.Error):
         fullslam.Mapper.from_graph(fresh)
+
+
+def test_update_solves_a_window_then_in_full_on_a_disagreeing_loop():
+    options = fullslam.MapperOptions(incremental=fullslam.IncrementalOptions(window_poses=3))
+    assert options.incremental.window_poses == 3
+    m = fullslam.Mapper(options)
+    m.add_pose(0, fullslam.Pose2())
+    first = m.update()
+    assert not first.local  # No full solve before it.
+    step = fullslam.Pose2(1.0, 0.0, 0.0)
+    for i in range(1, 8):
+        m.add_odometry(i - 1, i, step, INFO)
+        assert m.update().local
+    # A loop closure a metre off the chained estimate: the rule solves in full.
+    m.add_loop_closure(7, 0, fullslam.Pose2(-6.0, 0.0, 0.0), INFO)
+    full = m.update()
+    assert not full.local and full.ok
+    assert m.solve().ok
+    with pytest.raises(fullslam.InvalidArgumentError):
+        fullslam.Mapper(incremental=fullslam.IncrementalOptions(window_poses=0))
