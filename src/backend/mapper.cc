@@ -1,6 +1,7 @@
 #include "fullslam/backend/mapper.h"
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <functional>
@@ -104,6 +105,7 @@ struct Mapper::Impl {
   bool full_solved = false;  // A full solve has succeeded.
   bool disturbed = false;    // The graph changed where a window cannot see it.
   int poses_since_full = 0;
+  mutable std::array<double, 8> full_solve_bounds{};  // FullSolveBound's, 0 until computed.
 
   internal::SolveEngine& Engine() {
     if (!engine || !options.keep_problem) {
@@ -123,6 +125,7 @@ struct Mapper::Impl {
   Optimizer::Summary Solve();
   Optimizer::Summary Update();
   const char* FullSolveReason() const;
+  double FullSolveBound(int dim) const;
   std::vector<Key> Window() const;
   void MarkUpdated();
   Status AddVariable(const Variable& v);
@@ -184,6 +187,21 @@ void Mapper::Impl::MarkUpdated() {
   variables_at_update = graph.variables().size();
 }
 
+// χ²_dim⁻¹(full_solve_probability), one quantile per dimension (each costs
+// an inverse incomplete gamma; an update tests every new factor).
+double Mapper::Impl::FullSolveBound(int dim) const {
+  const auto slot = static_cast<std::size_t>(dim);
+  if (slot >= full_solve_bounds.size()) {
+    return boost::math::quantile(boost::math::chi_squared(dim),
+                                 options.incremental.full_solve_probability);
+  }
+  if (full_solve_bounds[slot] == 0.0) {
+    full_solve_bounds[slot] = boost::math::quantile(boost::math::chi_squared(dim),
+                                                    options.incremental.full_solve_probability);
+  }
+  return full_solve_bounds[slot];
+}
+
 // Why the next update must be a full solve (IncrementalOptions), or null.
 const char* Mapper::Impl::FullSolveReason() const {
   if (!full_solved) return "no full solve yet";
@@ -196,9 +214,9 @@ const char* Mapper::Impl::FullSolveReason() const {
     const Factor& f = factors[k];
     if (!f.enabled) continue;
     const int dim = f.type == FactorType::kCustom ? f.custom->residual_dim() : f.dim;
-    const double bound = boost::math::quantile(boost::math::chi_squared(dim),
-                                               options.incremental.full_solve_probability);
-    if (!(FactorChi2(f, graph) <= bound)) return "a new factor disagrees with the estimate";
+    if (!(FactorChi2(f, graph) <= FullSolveBound(dim))) {
+      return "a new factor disagrees with the estimate";
+    }
   }
   return nullptr;
 }

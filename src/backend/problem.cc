@@ -313,8 +313,18 @@ double SolveEngine::Chi2AtValues(std::size_t k) const {
 }
 
 double SolveEngine::InlierBound(std::size_t k) const {
-  return boost::math::quantile(boost::math::chi_squared(graph_->factors()[k].dim),
-                               options_.inlier_probability);
+  // One quantile per dimension: the inverse incomplete gamma behind it was
+  // 4% of an incremental M3500 replay when computed per loop and solve.
+  const int dim = graph_->factors()[k].dim;
+  const auto slot = static_cast<std::size_t>(dim);
+  if (slot < inlier_bounds_.size()) {
+    if (inlier_bounds_[slot] == 0.0) {
+      inlier_bounds_[slot] =
+          boost::math::quantile(boost::math::chi_squared(dim), options_.inlier_probability);
+    }
+    return inlier_bounds_[slot];
+  }
+  return boost::math::quantile(boost::math::chi_squared(dim), options_.inlier_probability);
 }
 
 // ------------------------------------------------------------------ solve
@@ -491,7 +501,7 @@ Optimizer::Summary SolveEngine::SolveLocal(const std::vector<Key>& window,
     solver.linear_solver_type = ceres::DENSE_NORMAL_CHOLESKY;
     summary.linear_solver = "DENSE_NORMAL_CHOLESKY";
   }
-  RunCeres(options_, solver, &local, cost_scale_, start, &summary);
+  RunCeres(options_, solver, &local, cost_scale_, start, &summary, false);
   bool finite = true;
   for (const double* b : free) {
     const std::size_t i = VariableOfBlock(b);

@@ -166,6 +166,8 @@ class SolveEngine {
   // make the iterations depend on a common scale of the information (at
   // 1e-12 a solve stopped at the initial guess). 0: not fixed yet.
   double cost_scale_ = 0.0;
+  // InlierBound per factor dimension (0: not computed yet).
+  mutable std::array<double, 8> inlier_bounds_{};
   std::unique_ptr<ceres::LossFunction> unit_loss_;  // No kernel, scaled.
   std::unique_ptr<ceres::Problem> problem_;
 };

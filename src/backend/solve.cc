@@ -117,12 +117,25 @@ double InformationScale(const Graph& graph) {
   return count > 0 ? std::exp(log_sum / count) : 1.0;
 }
 
+namespace {
+
+// The callback aborts on a non-finite cost: that is a failure, not the user's.
+void NoteNonFiniteCost(const ceres::Solver::Summary& ceres_summary, Optimizer::Summary* summary) {
+  if (summary->termination == Termination::kUserAbort && !std::isfinite(ceres_summary.final_cost)) {
+    summary->termination = Termination::kFailure;
+    summary->message = "the cost became non-finite";
+  }
+}
+
+}  // namespace
+
 void RunCeres(const Optimizer::Options& options,
               ceres::Solver::Options solver,
               ceres::Problem* problem,
               double cost_scale,
               std::chrono::steady_clock::time_point start,
-              Optimizer::Summary* summary) {
+              Optimizer::Summary* summary,
+              bool full_report) {
   CallbackAdapter adapter(options.callback, start, cost_scale);
   solver.callbacks.push_back(&adapter);
   std::string why;
@@ -154,6 +167,7 @@ void RunCeres(const Optimizer::Options& options,
       break;
   }
   summary->message = ceres_summary.message;
+  if (!full_report) return NoteNonFiniteCost(ceres_summary, summary);
   // Ceres's costs are of the normalised problem: say so, or its "Initial
   // cost" would contradict the χ² reported beside it.
   char note[160];
@@ -163,10 +177,7 @@ void RunCeres(const Optimizer::Options& options,
                 "by its common scale)\n",
                 cost_scale);
   summary->solver_report = note + ceres_summary.FullReport();
-  if (summary->termination == Termination::kUserAbort && !std::isfinite(ceres_summary.final_cost)) {
-    summary->termination = Termination::kFailure;
-    summary->message = "the cost became non-finite";
-  }
+  NoteNonFiniteCost(ceres_summary, summary);
 }
 
 }  // namespace fullslam::internal

@@ -45,12 +45,15 @@ double InformationScale(const Graph& graph);
 // message, iterations, solve_time_s and solver_report. `cost_scale`: the
 // factor by which `problem`'s cost is the user's χ²/2 (SolveEngine divides
 // by InformationScale); the callback's χ² is reported in the user's units.
+// `full_report`: fill solver_report with Ceres's FullReport() (a window
+// solve after every pose skips it: formatting it cost more than the solve).
 void RunCeres(const Optimizer::Options& options,
               ceres::Solver::Options solver,
               ceres::Problem* problem,
               double cost_scale,
               std::chrono::steady_clock::time_point start,
-              Optimizer::Summary* summary);
+              Optimizer::Summary* summary,
+              bool full_report = true);
 
 }  // namespace fullslam::internal
 
