@@ -35,8 +35,22 @@ trap 'rm -rf "$tmp"' EXIT
 
 # median of the numbers on stdin
 median() { sort -g | awk '{v[NR] = $1} END {print v[int((NR + 1) / 2)]}'; }
-# whole-process wall seconds and peak KiB of "$@", one line "wall kib"
-measure() { /usr/bin/time -f '%e %M' -o "$tmp/time" "$@" > "$tmp/out" 2>&1; cat "$tmp/time"; }
+# "$@" run $runs times: median whole-process wall seconds and peak MiB
+measure() {
+  local walls=() mems=() w m
+  for ((r = 0; r < runs; ++r)); do
+    /usr/bin/time -f '%e %M' -o "$tmp/time" "$@" > "$tmp/out" 2>&1
+    read -r w m < "$tmp/time"
+    walls+=("$w") mems+=("$m")
+  done
+  echo "$(printf '%s\n' "${walls[@]}" | median)" \
+    "$(printf '%s\n' "${mems[@]}" | median | awk '{printf "%.1f", $1 / 1024}')"
+}
+# the chi2 of a graph file's values (fullslam's evaluation of any solver's output)
+chi2_of() {
+  "$fullslam" optimize "$1" --init file --max-iterations 1 -o "$tmp/check.g2o" 2>&1 |
+    sed -n 's/^converged: chi2 \([^ ]*\) .*/\1/p; s/^no convergence: chi2 \([^ ]*\) .*/\1/p' | head -1
+}
 
 if wanted incremental; then
   echo "== incremental solving: an update after every pose, the newest pose read, a full solve at the end"
@@ -66,7 +80,7 @@ if wanted ekf; then
 fi
 
 if wanted offline; then
-  echo "== offline: fullslam optimize (defaults) whole process, median of $runs${G2O_BIN:+; g2o ${G2O_SOLVER:-gn_var_cholmod} -i 100}"
+  echo "== offline: fullslam optimize (defaults) whole process, median of $runs${G2O_BIN:+; g2o ${G2O_SOLVER:-gn_var_cholmod} -i -100 (until its gain is below 1e-6)}"
   printf '  %-40s %9s %9s %14s' file wall_s MiB chi2
   [[ -n ${G2O_BIN:-} ]] && printf ' %9s %9s %14s %7s' g2o_s g2o_MiB g2o_chi2 ratio
   echo
@@ -75,27 +89,12 @@ if wanted offline; then
            pose2d/se-sync/intel.g2o pose2d/carlone_via_cpl-slam/M3500.g2o pose2d/se-sync/city10000.g2o \
            pose2d/risam/csail.g2o pose3d/se-sync/torus3D.g2o landmark2d/cityTrees10000/cityTrees10000.g2o; do
     [[ -f $data/$f ]] || continue
-    walls=() mems=()
-    for ((r = 0; r < runs; ++r)); do
-      read -r w m < <(measure "$fullslam" optimize "$data/$f" -o "$tmp/ours.g2o" --quiet)
-      walls+=("$w") mems+=("$m")
-    done
-    ours=$(printf '%s\n' "${walls[@]}" | median)
-    ours_mib=$(printf '%s\n' "${mems[@]}" | median | awk '{printf "%.1f", $1 / 1024}')
-    chi2=$("$fullslam" optimize "$tmp/ours.g2o" --init file --max-iterations 1 -o "$tmp/check.g2o" 2>&1 \
-      | sed -n 's/^converged: chi2 \([^ ]*\) .*/\1/p; s/^no convergence: chi2 \([^ ]*\) .*/\1/p' | head -1)
-    printf '  %-40s %9s %9s %14s' "$f" "$ours" "$ours_mib" "$chi2"
+    read -r ours ours_mib < <(measure "$fullslam" optimize "$data/$f" -o "$tmp/ours.g2o" --quiet)
+    printf '  %-40s %9s %9s %14s' "$f" "$ours" "$ours_mib" "$(chi2_of "$tmp/ours.g2o")"
     if [[ -n ${G2O_BIN:-} ]]; then
-      walls=() mems=()
-      for ((r = 0; r < runs; ++r)); do
-        read -r w m < <(measure "$G2O_BIN" -solver "${G2O_SOLVER:-gn_var_cholmod}" -i 100 -o "$tmp/g2o.g2o" "$data/$f")
-        walls+=("$w") mems+=("$m")
-      done
-      theirs=$(printf '%s\n' "${walls[@]}" | median)
-      theirs_mib=$(printf '%s\n' "${mems[@]}" | median | awk '{printf "%.1f", $1 / 1024}')
-      g2o_chi2=$("$fullslam" optimize "$tmp/g2o.g2o" --init file --max-iterations 1 -o "$tmp/check.g2o" 2>&1 \
-        | sed -n 's/^converged: chi2 \([^ ]*\) .*/\1/p; s/^no convergence: chi2 \([^ ]*\) .*/\1/p' | head -1)
-      printf ' %9s %9s %14s %7s' "$theirs" "$theirs_mib" "$g2o_chi2" \
+      read -r theirs theirs_mib < <(measure "$G2O_BIN" -solver "${G2O_SOLVER:-gn_var_cholmod}" -i -100 \
+        -o "$tmp/g2o.g2o" "$data/$f")
+      printf ' %9s %9s %14s %7s' "$theirs" "$theirs_mib" "$(chi2_of "$tmp/g2o.g2o")" \
         "$(awk -v a="$ours" -v b="$theirs" 'BEGIN {printf "%.2f", b > 0 ? a / b : 0}')"
     fi
     echo

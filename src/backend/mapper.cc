@@ -1,10 +1,10 @@
 #include "fullslam/backend/mapper.h"
 
 #include <algorithm>
-#include <array>
 #include <chrono>
 #include <cmath>
 #include <functional>
+#include <map>
 #include <string>
 #include <unordered_map>
 
@@ -105,7 +105,9 @@ struct Mapper::Impl {
   bool full_solved = false;  // A full solve has succeeded.
   bool disturbed = false;    // The graph changed where a window cannot see it.
   int poses_since_full = 0;
-  mutable std::array<double, 8> full_solve_bounds{};  // FullSolveBound's, 0 until computed.
+  // Per landmark (any variable but a pose): poses.size() when it was added.
+  std::unordered_map<Key, std::size_t> made_at_pose;
+  mutable std::map<std::pair<int, double>, double> quantiles;  // Chi2Quantile's.
 
   internal::SolveEngine& Engine() {
     if (!engine || !options.keep_problem) {
@@ -124,8 +126,9 @@ struct Mapper::Impl {
 
   Optimizer::Summary Solve();
   Optimizer::Summary Update();
-  const char* FullSolveReason() const;
-  double FullSolveBound(int dim) const;
+  std::string FullSolveReason() const;
+  double Chi2Quantile(int dim, double probability) const;
+  bool LinksPoses(const Factor& f) const;
   std::vector<Key> Window() const;
   void MarkUpdated();
   Status AddVariable(const Variable& v);
@@ -187,43 +190,75 @@ void Mapper::Impl::MarkUpdated() {
   variables_at_update = graph.variables().size();
 }
 
-// χ²_dim⁻¹(full_solve_probability), one quantile per dimension (each costs
-// an inverse incomplete gamma; an update tests every new factor).
-double Mapper::Impl::FullSolveBound(int dim) const {
-  const auto slot = static_cast<std::size_t>(dim);
-  if (slot >= full_solve_bounds.size()) {
-    return boost::math::quantile(boost::math::chi_squared(dim),
-                                 options.incremental.full_solve_probability);
+// χ²⁻¹_dim(probability), each computed once (an inverse incomplete gamma;
+// an update tests its new factors).
+double Mapper::Impl::Chi2Quantile(int dim, double probability) const {
+  const auto key = std::make_pair(dim, probability);
+  auto it = quantiles.find(key);
+  if (it == quantiles.end()) {
+    it = quantiles.emplace(key, boost::math::quantile(boost::math::chi_squared(dim), probability))
+             .first;
   }
-  if (full_solve_bounds[slot] == 0.0) {
-    full_solve_bounds[slot] = boost::math::quantile(boost::math::chi_squared(dim),
-                                                    options.incremental.full_solve_probability);
-  }
-  return full_solve_bounds[slot];
+  return it->second;
 }
 
-// Why the next update must be a full solve (IncrementalOptions), or null.
-const char* Mapper::Impl::FullSolveReason() const {
+// Whether factor f links two poses: a loop closure, or odometry between
+// poses already there (what reveals drift before any window is solved).
+bool Mapper::Impl::LinksPoses(const Factor& f) const {
+  int poses_seen = 0;
+  for (int slot = 0; slot < f.num_keys(); ++slot) {
+    poses_seen += IsPose(graph.variable(f.key(slot)).type) ? 1 : 0;
+  }
+  return poses_seen >= 2;
+}
+
+// Why the next update must be a full solve before any window is tried
+// (IncrementalOptions), or empty. The new factors that link poses are
+// tested at the current estimate, jointly (their χ² summed against χ²⁻¹ of
+// the summed dimensions) and each alone against the Bonferroni bound for
+// their number: a window would bend to meet a loop closure after drift
+// (spread over its odometry, the χ² left is small). Sightings are left to
+// the window's own test (SolveLocal): before the window has placed the new
+// pose, the odometry step's error inflates their χ² (tested here, a
+// quarter of a simulated run's updates went full on true associations).
+std::string Mapper::Impl::FullSolveReason() const {
   if (!full_solved) return "no full solve yet";
   if (!options.keep_problem) return "the problem is not kept";
   if (disturbed) return "the graph changed outside the window";
   const int every = options.incremental.full_every_poses;
   if (every > 0 && poses_since_full >= every) return "full_every_poses";
   const auto& factors = graph.factors();
+  std::vector<std::pair<double, int>> tested;  // (χ², dimension) per new pose link.
   for (std::size_t k = factors_at_update; k < factors.size(); ++k) {
     const Factor& f = factors[k];
-    if (!f.enabled) continue;
+    if (!f.enabled || !LinksPoses(f)) continue;
     const int dim = f.type == FactorType::kCustom ? f.custom->residual_dim() : f.dim;
-    if (!(FactorChi2(f, graph) <= FullSolveBound(dim))) {
-      return "a new factor disagrees with the estimate";
-    }
+    tested.emplace_back(FactorChi2(f, graph), dim);
   }
-  return nullptr;
+  if (tested.empty()) return "";
+  const double p = options.incremental.full_solve_probability;
+  const double single = 1.0 - (1.0 - p) / static_cast<double>(tested.size());
+  double sum = 0.0;
+  int dims = 0;
+  for (const auto& [chi2, dim] : tested) {
+    if (!(chi2 <= Chi2Quantile(dim, single))) {
+      return "a new factor between poses disagrees with the estimate (chi2 " +
+             std::to_string(chi2) + ")";
+    }
+    sum += chi2;
+    dims += dim;
+  }
+  if (!(sum <= Chi2Quantile(dims, p))) {
+    return "the new factors between poses disagree with the estimate (chi2 " + std::to_string(sum) +
+           " over " + std::to_string(dims) + " dimensions)";
+  }
+  return "";
 }
 
 // The variables a local update moves: those added since the last update,
-// the newest window_poses poses, and the variables the new factors touch
-// that are not poses (a landmark re-sighted).
+// the newest window_poses poses, and the landmarks (any non-pose variable)
+// the new factors touch that were made while one of those poses was the
+// newest. Older landmarks are held (the map the window is localised in).
 std::vector<Key> Mapper::Impl::Window() const {
   std::vector<Key> window;
   const auto& variables = graph.variables();
@@ -231,8 +266,14 @@ std::vector<Key> Mapper::Impl::Window() const {
     window.push_back(variables[i].id);
   }
   const auto newest = static_cast<std::size_t>(options.incremental.window_poses);
-  for (std::size_t p = poses.size() > newest ? poses.size() - newest : 0; p < poses.size(); ++p) {
-    window.push_back(poses[p]);
+  const std::size_t first = poses.size() > newest ? poses.size() - newest : 0;
+  for (std::size_t p = first; p < poses.size(); ++p) window.push_back(poses[p]);
+  const auto& factors = graph.factors();
+  for (std::size_t k = factors_at_update; k < factors.size(); ++k) {
+    for (int slot = 0; slot < factors[k].num_keys(); ++slot) {
+      const auto made = made_at_pose.find(factors[k].key(slot));
+      if (made != made_at_pose.end() && made->second >= first) window.push_back(made->first);
+    }
   }
   std::sort(window.begin(), window.end());
   window.erase(std::unique(window.begin(), window.end()), window.end());
@@ -240,13 +281,20 @@ std::vector<Key> Mapper::Impl::Window() const {
 }
 
 Optimizer::Summary Mapper::Impl::Update() {
-  if (!status.ok() || FullSolveReason() != nullptr) return Solve();
-  const auto start = std::chrono::steady_clock::now();
-  Optimizer::Summary summary = Engine().SolveLocal(Window(), start);
-  if (!summary.ok()) {
-    // The window could not take it: the whole graph can.
+  if (!status.ok()) return Solve();
+  if (const std::string why = FullSolveReason(); !why.empty()) {
     Optimizer::Summary full = Solve();
-    full.notes.push_back("the local solve failed (" + summary.message + "): solved in full");
+    full.notes.push_back("update solved in full: " + why);
+    if (!solves.empty()) solves.back() = full;
+    return full;
+  }
+  const auto start = std::chrono::steady_clock::now();
+  Optimizer::Summary summary =
+      Engine().SolveLocal(Window(), options.incremental.full_solve_probability, start);
+  if (!summary.ok()) {
+    // The window could not take it (or explain its data): the whole graph can.
+    Optimizer::Summary full = Solve();
+    full.notes.push_back("update solved in full: " + summary.message);
     solves.back() = full;
     return full;
   }
@@ -277,6 +325,8 @@ Status Mapper::Impl::AddVariable(const Variable& v) {
   if (IsPose(v.type)) {
     poses.push_back(v.id);
     ++poses_since_full;
+  } else {
+    made_at_pose[v.id] = poses.size() > 0 ? poses.size() - 1 : 0;
   }
   return Status::Ok();
 }

@@ -209,6 +209,7 @@ std::string Optimizer::Summary::ToJson() const {
   j["num_variables"] = num_variables;
   j["num_residuals"] = num_residuals;
   j["num_factors"] = num_factors;
+  if (local) j["local"] = true;  // Only a window solve says so (Mapper::Update).
   j["outlier_method"] = outlier_method;
   j["loop_closures"] = loop_closures.size();
   j["outliers"] = num_outliers;

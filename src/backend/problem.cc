@@ -117,6 +117,7 @@ void SolveEngine::Reserve(std::size_t blocks) {
     if (slot.switch_value != nullptr) slot.switch_value = blocks_[slot.switch_block].data();
   }
   std::fill(active_.begin(), active_.end(), 0);
+  residual_factor_.clear();
   for (std::size_t k : present) AddResidual(k);
 }
 
@@ -140,7 +141,10 @@ void SolveEngine::Sync(bool only_new) {
   if (options_.outliers == OutlierMethod::kSwitchable) {
     for (std::size_t k = slots_.size(); k < factors.size(); ++k)
       switches += factors[k].IsLoopClosure();
-    for (const Slot& slot : slots_) switches += slot.switch_value == nullptr;
+    // Only new factors enter with only_new: an update stays O(new factors).
+    if (!only_new) {
+      for (const Slot& slot : slots_) switches += slot.switch_value == nullptr;
+    }
   }
   Reserve(blocks_.size() + (variables.size() - value_block_.size()) + switches);
   while (value_block_.size() < variables.size()) {
@@ -227,6 +231,7 @@ void SolveEngine::AddResidual(std::size_t k) {
       blocks.push_back(s);
       slot.residual =
           problem_->AddResidualBlock(new SwitchedCost(std::move(cost)), unit_loss_.get(), blocks);
+      residual_factor_[slot.residual] = k;
       slot.switch_prior = problem_->AddResidualBlock(
           new SwitchPriorCost(options_.switch_sigma), unit_loss_.get(), s);
       problem_->SetParameterLowerBound(s, 0, 0.0);
@@ -242,6 +247,7 @@ void SolveEngine::AddResidual(std::size_t k) {
   }
   ceres::LossFunction* loss = slot.loss ? slot.scaled.get() : unit_loss_.get();
   slot.residual = problem_->AddResidualBlock(cost.release(), loss, blocks);
+  residual_factor_[slot.residual] = k;
 }
 
 // Takes factor k out of the problem, and any variable it leaves without
@@ -249,6 +255,7 @@ void SolveEngine::AddResidual(std::size_t k) {
 void SolveEngine::RemoveResidual(std::size_t k) {
   Slot& slot = slots_[k];
   problem_->RemoveResidualBlock(slot.residual);
+  residual_factor_.erase(slot.residual);
   slot.residual = nullptr;
   if (slot.switch_prior != nullptr) {
     problem_->RemoveResidualBlock(slot.switch_prior);
@@ -420,6 +427,7 @@ bool SolveEngine::HeldInLocalSolve(std::size_t i) const {
 }
 
 Optimizer::Summary SolveEngine::SolveLocal(const std::vector<Key>& window,
+                                           double consistency_probability,
                                            std::chrono::steady_clock::time_point start) {
   Optimizer::Summary summary;
   summary.local = true;
@@ -446,6 +454,12 @@ Optimizer::Summary SolveEngine::SolveLocal(const std::vector<Key>& window,
       if (seen.insert(r).second) residuals.push_back(r);
     }
   }
+  // Ceres keeps a block's residuals in a hash set of pointers: in the
+  // factors' order the window's problem (and so its bits) is the same in
+  // every process.
+  std::sort(residuals.begin(), residuals.end(), [this](auto a, auto b) {
+    return residual_factor_.at(a) < residual_factor_.at(b);
+  });
   // Not owned: the kept problem owns the cost functions; the engine the
   // losses and manifolds.
   ceres::Problem::Options owner;
@@ -455,9 +469,12 @@ Optimizer::Summary SolveEngine::SolveLocal(const std::vector<Key>& window,
   ceres::Problem local(owner);
   std::vector<double*> blocks;
   int tangent = 0;
-  bool anchored = false;  // A held block in the window's problem: no gauge freedom.
+  // A held block or a unary factor (a prior, a GPS fix) in the window's
+  // problem: no gauge freedom left to it.
+  bool anchored = false;
   for (ceres::ResidualBlockId r : residuals) {
     problem_->GetParameterBlocksForResidualBlock(r, &blocks);
+    anchored = anchored || blocks.size() == 1;
     for (double* b : blocks) {
       if (local.HasParameterBlock(b)) continue;
       const std::size_t i = VariableOfBlock(b);
@@ -491,7 +508,8 @@ Optimizer::Summary SolveEngine::SolveLocal(const std::vector<Key>& window,
     plain.apply_loss_function = false;
     double cost = 0.0;
     local.Evaluate(plain, &cost, nullptr, nullptr, nullptr);
-    return 2.0 * cost / cost_scale_;
+    // Without the losses, which carry cost_scale_: the user's χ² / 2.
+    return 2.0 * cost;
   };
   summary.initial_chi2 = window_chi2();
   ceres::Solver::Options solver = MakeSolverOptions(options_, false, {}, {}, &summary);
@@ -513,6 +531,18 @@ Optimizer::Summary SolveEngine::SolveLocal(const std::vector<Key>& window,
     summary.termination = Termination::kFailure;
     summary.message = "the solution has non-finite values";
   }
+  if (summary.ok()) {
+    // The least-squares consistency test of the window's solution: χ² of
+    // its factors against χ²⁻¹ of their degrees of freedom.
+    summary.final_chi2 = window_chi2();
+    const int dof = local.NumResiduals() - tangent;
+    if (dof > 0 && !(summary.final_chi2 <= boost::math::quantile(boost::math::chi_squared(dof),
+                                                                 consistency_probability))) {
+      summary.termination = Termination::kFailure;
+      summary.message = "the window's chi2 " + std::to_string(summary.final_chi2) + " is beyond " +
+                        "the bound for its " + std::to_string(dof) + " degrees of freedom";
+    }
+  }
   auto& mutable_variables = graph_->mutable_variables();
   for (const double* b : free) {
     const std::size_t i = VariableOfBlock(b);
@@ -522,7 +552,7 @@ Optimizer::Summary SolveEngine::SolveLocal(const std::vector<Key>& window,
       value(i) = variables[i].value;
     }
   }
-  summary.final_chi2 = summary.ok() ? window_chi2() : summary.initial_chi2;
+  if (!summary.ok()) summary.final_chi2 = summary.initial_chi2;
   summary.time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return summary;
 }

@@ -24,6 +24,7 @@
 #include <deque>
 #include <functional>
 #include <memory>
+#include <unordered_map>
 #include <vector>
 
 #include <ceres/ceres.h>
@@ -62,10 +63,15 @@ class SolveEngine {
   // variable in no enabled factor is skipped. The graph must have been
   // solved in full once (the gauge is the last full solve's), and no factor
   // enabled or disabled since the last full solve. The summary's
-  // `local` is set; its χ² and counts are the window's factors'; the
-  // window's estimates are written back when it is ok(). No outlier
-  // method runs: loop closures keep their weights (GNC) and switches.
+  // `local` is set; its χ² and counts are the window's factors'. A
+  // solution whose χ² is beyond χ²⁻¹(consistency_probability) of the
+  // window's degrees of freedom (residuals − free tangent dimensions) is a
+  // failure: the window cannot explain its data (a loop closure after
+  // drift, a re-sighting off the map). The window's estimates are written
+  // back only when the summary is ok(). No outlier method runs: loop
+  // closures keep their weights (GNC) and switches.
   Optimizer::Summary SolveLocal(const std::vector<Key>& window,
+                                double consistency_probability,
                                 std::chrono::steady_clock::time_point start);
 
   // Covariances at the graph's current values: joint (the full matrix,
@@ -159,6 +165,8 @@ class SolveEngine {
   std::vector<int> active_;     // Per variable: residual blocks in the problem on it.
   std::vector<char> constant_;  // Per variable: held constant.
   std::vector<Slot> slots_;     // Per factor.
+  // The factor of each residual block in the problem (a switch prior's not).
+  std::unordered_map<ceres::ResidualBlockId, std::size_t> residual_factor_;
   // The problem is Ceres's with every residual block's cost multiplied by
   // cost_scale_ = 1 / InformationScale (solve.h), fixed when the first
   // block is added: Ceres's gradient tolerance, LM diagonal clamps and

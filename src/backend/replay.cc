@@ -100,17 +100,23 @@ Variable PlacePose(const Graph& graph,
   return v;
 }
 
-// Where landmark `fresh` starts: where factor f (a sighting from a pose the
+// Where landmark `fresh` starts: where the first sighting of it among
+// `step`'s factors (a pose–point or range–bearing factor from a pose the
 // mapper has) puts it, else the graph's value.
-Variable PlaceLandmark(const Graph& graph, const Mapper& mapper, const Factor& f, Key fresh) {
+Variable PlaceLandmark(const Graph& graph,
+                       const Mapper& mapper,
+                       const std::vector<std::size_t>& step,
+                       Key fresh) {
   Variable v = graph.variable(fresh);
-  if (f.keys[1] != fresh || !mapper.graph().HasVariable(f.keys[0])) return v;
-  const Variable& pose = mapper.graph().variable(f.keys[0]);
-  const Eigen::Vector2d z(f.measurement[0], f.measurement[1]);
-  if (f.type == FactorType::kPosePoint2) {
-    v.SetPoint2(pose.AsPose2().TransformFrom(z));
-  } else if (f.type == FactorType::kRangeBearing2) {
-    v.SetPoint2(InverseRangeBearing(pose.AsPose2(), z));
+  for (std::size_t k : step) {
+    const Factor& f = graph.factors()[k];
+    const bool sighting = f.type == FactorType::kPosePoint2 || f.type == FactorType::kRangeBearing2;
+    if (!sighting || f.keys[1] != fresh || !mapper.graph().HasVariable(f.keys[0])) continue;
+    const Pose2 pose = mapper.graph().variable(f.keys[0]).AsPose2();
+    const Eigen::Vector2d z(f.measurement[0], f.measurement[1]);
+    v.SetPoint2(f.type == FactorType::kPosePoint2 ? pose.TransformFrom(z)
+                                                  : InverseRangeBearing(pose, z));
+    break;
   }
   return v;
 }
@@ -127,7 +133,8 @@ Status AddStep(const Graph& graph, const Schedule& schedule, std::size_t t, Mapp
     for (int slot = 0; slot < f.num_keys(); ++slot) {
       const Key id = f.key(slot);
       if (mapper->graph().HasVariable(id)) continue;
-      if (Status s = mapper->AddVariable(PlaceLandmark(graph, *mapper, f, id)); !s.ok()) return s;
+      const Variable placed = PlaceLandmark(graph, *mapper, schedule.factors[t], id);
+      if (Status s = mapper->AddVariable(placed); !s.ok()) return s;
     }
     if (Result<FactorId> r = mapper->AddFactor(f); !r.ok()) {
       return Status::InvalidArgument("factor " + std::to_string(k) + ": " + r.status().message());

@@ -87,13 +87,11 @@ Status OnlineSlam::FlushMotion() {
   if (options_.solve_every > 0 && steps_since_solve_ >= options_.solve_every) {
     if (Status s = SolveNow(); !s.ok()) return s;
   } else if (options_.incremental.enabled) {
+    // A window that fails is solved in full by Mapper::Update: a local
+    // summary is a successful one.
     Optimizer::Summary update = mapper_.Update();
     if (!update.local) {
       if (Status s = AfterFullSolve(std::move(update)); !s.ok()) return s;
-    } else if (!update.ok()) {
-      // Mapper::Update falls back to a full solve when a window fails.
-      return Status::SolverFailure("update at step " + std::to_string(current_pose_) +
-                                   " failed: " + update.BriefReport());
     } else {
       ++window_updates_.count;
       window_updates_.time_s += update.time_s;

@@ -10,6 +10,8 @@
 #include "fullslam/backend/initialization.h"
 #include "fullslam/backend/mapper.h"
 #include "fullslam/backend/replay.h"
+#include "fullslam/geometry/range_bearing.h"
+#include "fullslam/graph/factor_errors.h"
 
 namespace fullslam {
 namespace {
@@ -88,7 +90,7 @@ TEST(Incremental, UpdatesEndAtTheBatchOptimumOfAGraphWithLoopClosures) {
   // Both kinds ran: windows between full solves, full solves when the
   // laps come back (the rule), and none failed.
   EXPECT_GT(replay->local_solves, 100U);
-  EXPECT_GE(replay->full_solves, 2U);
+  EXPECT_GE(replay->full_solves, 3U);  // The first, then at least two by the rule.
   EXPECT_EQ(replay->failed_solves, 0U);
   EXPECT_EQ(replay->newest.size(), graph.variables().size());
   Optimizer::Summary batch;
@@ -103,6 +105,31 @@ TEST(Incremental, UpdatesEndAtTheBatchOptimumOfAGraphWithLoopClosures) {
   ASSERT_TRUE(full.ok());
   EXPECT_EQ(full->local_solves, 0U);
   EXPECT_NEAR(full->final_solve.final_chi2, batch.final_chi2, 1e-6 * batch.final_chi2);
+  // Along the way the newest pose stays near what a full solve gives (5 cm
+  // RMS; dead reckoning drifts by 0.5 m over a lap).
+  double sum = 0.0;
+  ASSERT_EQ(replay->newest.size(), full->newest.size());
+  for (std::size_t t = 0; t < replay->newest.size(); ++t) {
+    const Pose2 a = replay->newest[t].AsPose2(), b = full->newest[t].AsPose2();
+    sum += (a.translation() - b.translation()).squaredNorm();
+  }
+  EXPECT_LT(std::sqrt(sum / static_cast<double>(replay->newest.size())), 0.1);
+}
+
+TEST(Incremental, ReplaysGiveTheSameBitsWhateverTheHeap) {
+  const Graph graph = ThreeLaps(5);
+  Result<ReplaySummary> first = Replay(graph, Incremental());
+  ASSERT_TRUE(first.ok());
+  // Other allocations in between move every block the next replay makes.
+  std::vector<std::vector<double>> clutter;
+  for (int i = 0; i < 200; ++i) clutter.emplace_back(static_cast<std::size_t>(37 * i + 5), 1.0);
+  Result<ReplaySummary> second = Replay(graph, Incremental());
+  ASSERT_TRUE(second.ok());
+  ASSERT_EQ(first->newest.size(), second->newest.size());
+  for (std::size_t t = 0; t < first->newest.size(); ++t) {
+    ASSERT_EQ(first->newest[t].value, second->newest[t].value) << "step " << t;
+  }
+  EXPECT_EQ(first->final_solve.final_chi2, second->final_solve.final_chi2);
 }
 
 // A chain of `n` poses with exact odometry, solved in full once.
@@ -127,10 +154,14 @@ TEST(Incremental, ALocalUpdateMovesOnlyItsWindow) {
   const Pose2 chained = mapper.Pose2Estimate(30).value();
   Factor prior = Factor::PriorPose2(30, chained * Pose2(0.05, 0.05, 0.0), kLoopInformation);
   ASSERT_TRUE(mapper.AddFactor(prior).ok());
+  const double chi2_before = TotalChi2(mapper.graph());
   const Optimizer::Summary update = mapper.Update();
   ASSERT_TRUE(update.ok()) << update.BriefReport();
   EXPECT_TRUE(update.local);
   EXPECT_LT(update.final_chi2, update.initial_chi2);
+  // The chain's other factors are exact: the window's χ² is the graph's.
+  EXPECT_NEAR(update.initial_chi2, chi2_before, 1e-9 * chi2_before);
+  EXPECT_NEAR(update.final_chi2, TotalChi2(mapper.graph()), 1e-9 * chi2_before);
   const int window = Mapper::Options().incremental.window_poses;
   for (int i = 0; i < 31; ++i) {
     const Pose2 now = mapper.Pose2Estimate(i).value();
@@ -168,6 +199,9 @@ TEST(Incremental, TheRuleSendsDisagreementAndChangesToAFullSolve) {
   ASSERT_TRUE(mapper.SetFactorEnabled(disagreeing.value(), false).ok());
   EXPECT_FALSE(mapper.Update().local);
   EXPECT_TRUE(mapper.Update().local);
+  // Fixing a variable: full.
+  ASSERT_TRUE(mapper.SetFixed(3, true).ok());
+  EXPECT_FALSE(mapper.Update().local);
   // full_every_poses forces one after that many poses.
   Mapper::Options every = Incremental();
   every.incremental.full_every_poses = 3;
@@ -179,6 +213,56 @@ TEST(Incremental, TheRuleSendsDisagreementAndChangesToAFullSolve) {
     local.push_back(scheduled.Update().local);
   }
   EXPECT_EQ(local, (std::vector<bool>{false, true, true, false, true, true, false}));
+}
+
+TEST(Incremental, ALandmarkFirstSeenInTheWindowMovesWithItsResightings) {
+  Mapper mapper = ChainSolvedOnce(20);
+  const Eigen::Matrix2d information = Eigen::Vector2d(100, 2500).asDiagonal();
+  // First seen from pose 19 (placed by that sighting), then an update.
+  const Eigen::Vector2d landmark(20.0, 3.0);
+  const auto sight = [&](Key pose, double bias) {
+    const Eigen::Vector2d z = ObserveRangeBearing(mapper.Pose2Estimate(pose).value(), landmark) +
+                              Eigen::Vector2d(bias, 0);
+    return mapper.AddRangeBearing(pose, 500, z[0], z[1], information).ok();
+  };
+  ASSERT_TRUE(sight(19, 0.0));
+  ASSERT_TRUE(mapper.Update().local);
+  const Eigen::Vector2d placed = mapper.Point2Estimate(500).value();
+  // Re-sighted from a new pose, 3 cm further: a window update moves it.
+  ASSERT_TRUE(mapper.AddOdometry(19, 20, Pose2(1, 0, 0.1), kOdometryInformation).ok());
+  ASSERT_TRUE(sight(20, 0.03));
+  const Optimizer::Summary update = mapper.Update();
+  ASSERT_TRUE(update.local) << update.BriefReport();
+  EXPECT_GT((mapper.Point2Estimate(500).value() - placed).norm(), 1e-3);
+}
+
+TEST(Incremental, AReSightingTheWindowCannotExplainGoesToAFullSolve) {
+  Mapper mapper = ChainSolvedOnce(30);
+  const Eigen::Matrix2d information = Eigen::Vector2d(100, 2500).asDiagonal();
+  const Eigen::Vector2d landmark(25.0, 8.0);
+  const auto sight = [&](Key pose, double bias) {
+    const Eigen::Vector2d z = ObserveRangeBearing(mapper.Pose2Estimate(pose).value(), landmark) +
+                              Eigen::Vector2d(bias, 0);
+    return mapper.AddRangeBearing(pose, 500, z[0], z[1], information).ok();
+  };
+  ASSERT_TRUE(sight(29, 0.0));
+  ASSERT_TRUE(mapper.Update().local);
+  for (int i = 30; i < 45; ++i) {  // The landmark leaves the window: held.
+    ASSERT_TRUE(mapper.AddOdometry(i - 1, i, Pose2(1, 0, 0.1), kOdometryInformation).ok());
+    ASSERT_TRUE(mapper.Update().local);
+  }
+  // Consistent: a window.
+  ASSERT_TRUE(mapper.AddOdometry(44, 45, Pose2(1, 0, 0.1), kOdometryInformation).ok());
+  ASSERT_TRUE(sight(45, 0.02));
+  EXPECT_TRUE(mapper.Update().local);
+  // Two metres off the map: the window's test sends it to a full solve.
+  ASSERT_TRUE(mapper.AddOdometry(45, 46, Pose2(1, 0, 0.1), kOdometryInformation).ok());
+  ASSERT_TRUE(sight(46, 2.0));
+  const Optimizer::Summary update = mapper.Update();
+  EXPECT_FALSE(update.local);
+  ASSERT_FALSE(update.notes.empty());
+  EXPECT_NE(update.notes.back().find("degrees of freedom"), std::string::npos)
+      << update.notes.back();
 }
 
 TEST(Incremental, SolveEveryRunsUpdatesWhenEnabledAndOptionsAreChecked) {
@@ -205,6 +289,11 @@ TEST(Incremental, SolveEveryRunsUpdatesWhenEnabledAndOptionsAreChecked) {
   ASSERT_TRUE(g.AddVariable(Variable::Uninitialized(1, VariableType::kPoint2)).ok());
   g.AddFactor(Factor::PriorPoint2(1, Eigen::Vector2d(1, 1), Eigen::Matrix2d::Identity()));
   EXPECT_FALSE(Replay(g, Incremental()).ok());
+  // … but a sighting in the same step places it, whatever the factors' order.
+  g.AddFactor(Factor::PosePoint2(0, 1, Eigen::Vector2d(1, 1), Eigen::Matrix2d::Identity()));
+  Result<ReplaySummary> placed = Replay(g, Incremental());
+  ASSERT_TRUE(placed.ok()) << placed.status().ToString();
+  EXPECT_LT((placed->graph.variable(1).AsPoint2() - Eigen::Vector2d(1, 1)).norm(), 1e-9);
 }
 
 }  // namespace

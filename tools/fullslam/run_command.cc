@@ -37,6 +37,7 @@ struct RunArgs {
   // Incremental solving (Mapper::IncrementalOptions); defaults as there.
   bool incremental = false;
   int window_poses = Mapper::IncrementalOptions().window_poses;
+  bool window_poses_given = false;
   std::string robust;  // KERNEL[:SCALE] on the range–bearing factors.
   FrontEndArgs frontend;
   std::string solver = "gn";
@@ -611,7 +612,7 @@ int RunOnline(const RunArgs& args) {
               "--front-end scan-matching has no landmarks: --calibrate-noise, "
               "--merge-landmarks and --reassociate are for --front-end landmarks"));
     }
-    if (args.incremental) {
+    if (args.incremental || args.window_poses_given) {
       return Console("run", args.quiet)
           .UsageError(Status::InvalidArgument(
               "--incremental is for --front-end landmarks: the scan-matching front end solves "
@@ -627,6 +628,12 @@ int RunOnline(const RunArgs& args) {
   }
   const auto start = std::chrono::steady_clock::now();
   const Console console("run", args.quiet);
+  if (args.incremental && args.rebuild) {
+    // A rebuilt problem has no window to solve: every update would be full.
+    return console.UsageError(Status::InvalidArgument(
+        "--incremental needs the kept problem: drop --rebuild (with it every update is a full "
+        "solve)"));
+  }
   EnableGracefulStop();
   auto options = SlamOptions(args);
   if (!options.ok()) return console.UsageError(options.status());
@@ -674,16 +681,19 @@ void AddRunCommand(CLI::App* app, std::function<int()>* run) {
                                              "only; with --incremental, 0 unless given)")
                                  ->check(Integer(0, 1e9))
                                  ->capture_default_str();
-  cmd->add_flag("--incremental",
-                args->incremental,
-                "Update the graph before every new pose: a solve of the newest poses and the "
-                "landmarks they see, in full when a new sighting disagrees with the estimate or "
-                "the graph changed (docs/design.md, incremental solving)");
-  cmd->add_option("--window-poses",
-                  args->window_poses,
-                  "With --incremental: the newest poses a window solve moves")
-      ->check(Integer(1, 1e6))
-      ->capture_default_str();
+  CLI::Option* incremental =
+      cmd->add_flag("--incremental",
+                    args->incremental,
+                    "Update the graph before every new pose: a solve of the newest poses and the "
+                    "landmarks first seen from them, in full when the data disagrees with that "
+                    "window or the graph changed (docs/design.md, incremental solving)");
+  CLI::Option* window_poses =
+      cmd->add_option("--window-poses",
+                      args->window_poses,
+                      "With --incremental: the newest poses a window solve moves")
+          ->check(Integer(1, 1e6))
+          ->needs(incremental)
+          ->capture_default_str();
   cmd->add_option("--front-end",
                   args->front_end,
                   "landmarks: the EKF front end and a pose-landmark graph (a log of observations); "
@@ -793,8 +803,9 @@ void AddRunCommand(CLI::App* app, std::function<int()>* run) {
       ->capture_default_str();
   AddCalibrationFlags(cmd, &args->calibration);
   AddQuietFlag(cmd, &args->quiet);
-  cmd->callback([run, args, solve_every] {
+  cmd->callback([run, args, solve_every, window_poses] {
     args->solve_every_given = solve_every->count() > 0;
+    args->window_poses_given = window_poses->count() > 0;
     *run = [args] { return RunOnline(*args); };
   });
 }

@@ -126,22 +126,31 @@ class Mapper {
   };
 
   // Incremental solving (Update()): between full solves, only the window
-  // is solved — the variables added since the last update (new poses, new
-  // landmarks) and the newest `window_poses` poses — with every other
+  // is solved — the variables added since the last update, the newest
+  // `window_poses` poses and the landmarks the new factors see that were
+  // added while one of those poses was the newest — with every other
   // variable held (a problem of the window's factors alone, so an update's
-  // cost does not grow with the graph). Landmarks seen before are held: a
-  // window localises the new poses against the map (freeing a re-sighted
-  // tree brought in its hundreds of older sightings: Victoria Park's run
-  // took 49 s instead of 9). An update is a full solve instead when
+  // cost does not grow with the graph). Older landmarks are held: a window
+  // localises the new poses against the map (freeing every re-sighted tree
+  // brought in its hundreds of older sightings: Victoria Park's run took
+  // 49 s instead of 9). An update is a full solve instead when
   //  - no full solve has run yet, or `full_every_poses` poses were added
   //    since the last one;
-  //  - a new factor disagrees with the current estimate: its χ² there is
-  //    beyond χ²_dim⁻¹(full_solve_probability) (a loop closure after drift,
-  //    a landmark re-sighted after a long gap); odometry chained off the
-  //    estimate and a landmark placed by its first sighting have χ² 0;
+  //  - the new factors between poses (loop closures, odometry between poses
+  //    already there) disagree with the current estimate: their χ² summed
+  //    beyond χ²⁻¹(full_solve_probability) of their summed dimensions, or
+  //    one beyond its Bonferroni bound (probability 1 − (1 − p)/n over the
+  //    n of them) — a loop closure after drift, which a window would only
+  //    bend to meet; chained odometry has χ² 0;
+  //  - the window's solution does not explain its data: the χ² of the
+  //    window's factors after its solve is beyond χ²⁻¹(full_solve_probability)
+  //    of their degrees of freedom (residuals − free tangent dimensions) —
+  //    landmarks re-sighted off the map; the window's estimates are then
+  //    dropped and the full solve starts from the ones before;
+  //  - keep_problem is false (every update is then a full solve);
   //  - the graph changed where a window cannot see it: a factor enabled,
   //    disabled or removed, a merge or its undo, a variable fixed or freed;
-  //  - a local solve failed.
+  //  - a window solve failed.
   // Solve() is always the full solve, unchanged: a pipeline that ends with
   // it gets the batch optimum of its graph.
   struct IncrementalOptions {
