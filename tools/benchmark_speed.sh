@@ -36,10 +36,14 @@ trap 'rm -rf "$tmp"' EXIT
 # median of the numbers on stdin
 median() { sort -g | awk '{v[NR] = $1} END {print v[int((NR + 1) / 2)]}'; }
 # "$@" run $runs times: median whole-process wall seconds and peak MiB
+# ("failed failed" when it exits non-zero)
 measure() {
   local walls=() mems=() w m
   for ((r = 0; r < runs; ++r)); do
-    /usr/bin/time -f '%e %M' -o "$tmp/time" "$@" > "$tmp/out" 2>&1
+    if ! /usr/bin/time -f '%e %M' -o "$tmp/time" "$@" > "$tmp/out" 2>&1; then
+      echo failed failed
+      return
+    fi
     read -r w m < "$tmp/time"
     walls+=("$w") mems+=("$m")
   done
@@ -92,10 +96,17 @@ if wanted offline; then
     read -r ours ours_mib < <(measure "$fullslam" optimize "$data/$f" -o "$tmp/ours.g2o" --quiet)
     printf '  %-40s %9s %9s %14s' "$f" "$ours" "$ours_mib" "$(chi2_of "$tmp/ours.g2o")"
     if [[ -n ${G2O_BIN:-} ]]; then
+      rm -f "$tmp/g2o.g2o"
       read -r theirs theirs_mib < <(measure "$G2O_BIN" -solver "${G2O_SOLVER:-gn_var_cholmod}" -i -100 \
         -o "$tmp/g2o.g2o" "$data/$f")
-      printf ' %9s %9s %14s %7s' "$theirs" "$theirs_mib" "$(chi2_of "$tmp/g2o.g2o")" \
-        "$(awk -v a="$ours" -v b="$theirs" 'BEGIN {printf "%.2f", b > 0 ? a / b : 0}')"
+      # g2o exits 0 on a file it cannot read (LANDMARK2 lines): no output then.
+      [[ -s $tmp/g2o.g2o ]] || theirs=unread
+      if [[ $theirs == unread || $theirs == failed ]]; then
+        printf ' %9s' "g2o: $theirs"
+      else
+        printf ' %9s %9s %14s %7s' "$theirs" "$theirs_mib" "$(chi2_of "$tmp/g2o.g2o")" \
+          "$(awk -v a="$ours" -v b="$theirs" 'BEGIN {printf "%.2f", (b > 0 ? a / b : 0)}')"
+      fi
     fi
     echo
   done
