@@ -59,25 +59,32 @@ chi2_of() {
 if wanted incremental; then
   echo "== incremental solving: an update after every pose, the newest pose read, a full solve at the end"
   "$build/benchmarks/fullslam_replay_benchmark" --repeat "$runs" \
-    "$data/pose2d/se-sync/intel.g2o" "$data/pose2d/se-sync/city10000.g2o"
+    "$data/pose2d/se-sync/intel.g2o" "$data/pose2d/se-sync/city10000.g2o" || echo "  failed"
 fi
 
 if wanted run; then
   echo "== Victoria Park, run --association jcbb (one run each)"
-  "$fullslam" import victoria-park "$data/landmark2d/victoria_park" -o "$tmp/vp.log" > /dev/null
-  for mode in periodic incremental; do
-    flags=()
-    [[ $mode == incremental ]] && flags=(--incremental)
-    "$fullslam" run "$tmp/vp.log" -o "$tmp/vp_$mode" --association jcbb --quiet "${flags[@]}" \
-      | head -1 | sed "s/^/  $mode: /"
-  done
+  if "$fullslam" import victoria-park "$data/landmark2d/victoria_park" -o "$tmp/vp.log" > /dev/null; then
+    for mode in periodic incremental; do
+      flags=()
+      [[ $mode == incremental ]] && flags=(--incremental)
+      if "$fullslam" run "$tmp/vp.log" -o "$tmp/vp_$mode" --association jcbb --quiet "${flags[@]}" \
+        > "$tmp/run.txt" 2>&1; then
+        sed -n "1s/^/  $mode: /p" "$tmp/run.txt"
+      else
+        echo "  $mode: failed ($(tail -1 "$tmp/run.txt"))"
+      fi
+    done
+  else
+    echo "  import of Victoria Park failed"
+  fi
 fi
 
 if wanted ekf; then
   echo "== EKF update against the streaming floor (median of $runs)"
-  "$build/benchmarks/fullslam_benchmarks" --benchmark_filter='BM_(EkfUpdate|StreamingFloor)/(800|1600)$' \
+  { "$build/benchmarks/fullslam_benchmarks" --benchmark_filter='BM_(EkfUpdate|StreamingFloor)/(800|1600)$' \
     --benchmark_repetitions="$runs" --benchmark_report_aggregates_only=true --benchmark_format=csv \
-    2> /dev/null | awk -F, '/_median/ {gsub(/"/, "", $1); split($1, a, "/"); sub(/_median/, "", a[2]);
+    2> /dev/null || echo "failed"; } | awk -F, '/_median/ {gsub(/"/, "", $1); split($1, a, "/"); sub(/_median/, "", a[2]);
       t[a[1] "/" a[2]] = $3; n[a[2]] = 1}
       END {for (k in n) printf "  %s landmarks: update %.0f us, floor %.0f us, ratio %.2f\n", k,
            t["BM_EkfUpdate/" k], t["BM_StreamingFloor/" k], t["BM_EkfUpdate/" k] / t["BM_StreamingFloor/" k]}'
@@ -93,14 +100,19 @@ if wanted offline; then
            pose2d/se-sync/intel.g2o pose2d/carlone_via_cpl-slam/M3500.g2o pose2d/se-sync/city10000.g2o \
            pose2d/risam/csail.g2o pose3d/se-sync/torus3D.g2o landmark2d/cityTrees10000/cityTrees10000.g2o; do
     [[ -f $data/$f ]] || continue
+    rm -f "$tmp/ours.g2o"
     read -r ours ours_mib < <(measure "$fullslam" optimize "$data/$f" -o "$tmp/ours.g2o" --quiet)
+    if [[ $ours == failed ]]; then
+      echo "  $f: fullslam failed"
+      continue
+    fi
     printf '  %-40s %9s %9s %14s' "$f" "$ours" "$ours_mib" "$(chi2_of "$tmp/ours.g2o")"
     if [[ -n ${G2O_BIN:-} ]]; then
       rm -f "$tmp/g2o.g2o"
       read -r theirs theirs_mib < <(measure "$G2O_BIN" -solver "${G2O_SOLVER:-gn_var_cholmod}" -i -100 \
         -o "$tmp/g2o.g2o" "$data/$f")
       # g2o exits 0 on a file it cannot read (LANDMARK2 lines): no output then.
-      [[ -s $tmp/g2o.g2o ]] || theirs=unread
+      [[ $theirs == failed || -s $tmp/g2o.g2o ]] || theirs=unread
       if [[ $theirs == unread || $theirs == failed ]]; then
         printf ' %9s' "g2o: $theirs"
       else

@@ -445,9 +445,10 @@ class GraphDocument:
     def variables_without_estimate(self) -> int: ...
 
 class IncrementalOptions:
-    """Mapper.update(): a window solve (the new variables and the newest window_poses poses),
-    in full when a new factor's χ² at the estimate exceeds the full_solve_probability
-    quantile, the graph changed, or full_every_poses poses were added."""
+    """Mapper.update(): a window solve (the new variables, the newest window_poses poses and
+    the landmarks first seen from them), in full when new loop closures disagree with the
+    estimate or the window's solution fails its χ² test (full_solve_probability), the graph
+    changed, or full_every_poses poses were added (Mapper::IncrementalOptions)."""
     def __init__(self, **kwargs) -> None:
         ...
     @property

@@ -98,9 +98,10 @@ void BindMergeTypes(py::module_& m) {
   py::class_<Incremental>(
       m,
       "IncrementalOptions",
-      "Mapper.update(): a window solve (the new variables and the newest window_poses poses),\n"
-      "in full when a new factor's χ² at the estimate exceeds the full_solve_probability\n"
-      "quantile, the graph changed, or full_every_poses poses were added.")
+      "Mapper.update(): a window solve (the new variables, the newest window_poses poses and\n"
+      "the landmarks first seen from them), in full when new loop closures disagree with the\n"
+      "estimate or the window's solution fails its χ² test (full_solve_probability), the graph\n"
+      "changed, or full_every_poses poses were added (Mapper::IncrementalOptions).")
       .def(py::init([](const py::kwargs& kwargs) { return NewFromKwargs<Incremental>(kwargs); }))
       .def_readwrite(
           "enabled", &Incremental::enabled, "solve_every's scheduled solves are updates.")

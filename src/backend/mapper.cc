@@ -7,6 +7,7 @@
 #include <map>
 #include <string>
 #include <unordered_map>
+#include <unordered_set>
 
 #include <boost/math/distributions/chi_squared.hpp>
 
@@ -105,7 +106,8 @@ struct Mapper::Impl {
   bool full_solved = false;  // A full solve has succeeded.
   bool disturbed = false;    // The graph changed where a window cannot see it.
   int poses_since_full = 0;
-  // Per landmark (any variable but a pose): poses.size() when it was added.
+  // Per landmark (any variable but a pose): the index in `poses` of the
+  // newest pose when it was added.
   std::unordered_map<Key, std::size_t> made_at_pose;
   mutable std::map<std::pair<int, double>, double> quantiles;  // Chi2Quantile's.
 
@@ -129,6 +131,7 @@ struct Mapper::Impl {
   std::string FullSolveReason() const;
   double Chi2Quantile(int dim, double probability) const;
   bool LinksPoses(const Factor& f) const;
+  bool PlacesAPose(const Factor& f, std::unordered_set<Key>* unplaced) const;
   std::vector<Key> Window() const;
   void MarkUpdated();
   Status AddVariable(const Variable& v);
@@ -202,6 +205,16 @@ double Mapper::Impl::Chi2Quantile(int dim, double probability) const {
   return it->second;
 }
 
+// Whether f is the first link of a pose in `unplaced` to a pose that is
+// not (the factor that placed it); that pose is then placed.
+bool Mapper::Impl::PlacesAPose(const Factor& f, std::unordered_set<Key>* unplaced) const {
+  if (f.num_keys() != 2) return false;
+  const bool a = unplaced->count(f.key(0)) != 0, b = unplaced->count(f.key(1)) != 0;
+  if (a == b) return false;
+  unplaced->erase(a ? f.key(0) : f.key(1));
+  return true;
+}
+
 // Whether factor f links two poses: a loop closure, or odometry between
 // poses already there (what reveals drift before any window is solved).
 bool Mapper::Impl::LinksPoses(const Factor& f) const {
@@ -228,10 +241,18 @@ std::string Mapper::Impl::FullSolveReason() const {
   const int every = options.incremental.full_every_poses;
   if (every > 0 && poses_since_full >= every) return "full_every_poses";
   const auto& factors = graph.factors();
+  // A new pose's first link to the poses before it placed it (χ² 0): it
+  // carries no evidence, and counted it would loosen both bounds.
+  std::unordered_set<Key> unplaced;
+  const auto& variables = graph.variables();
+  for (std::size_t i = variables_at_update; i < variables.size(); ++i) {
+    if (IsPose(variables[i].type)) unplaced.insert(variables[i].id);
+  }
   std::vector<std::pair<double, int>> tested;  // (χ², dimension) per new pose link.
   for (std::size_t k = factors_at_update; k < factors.size(); ++k) {
     const Factor& f = factors[k];
     if (!f.enabled || !LinksPoses(f)) continue;
+    if (PlacesAPose(f, &unplaced)) continue;
     const int dim = f.type == FactorType::kCustom ? f.custom->residual_dim() : f.dim;
     tested.emplace_back(FactorChi2(f, graph), dim);
   }

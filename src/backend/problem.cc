@@ -503,15 +503,20 @@ Optimizer::Summary SolveEngine::SolveLocal(const std::vector<Key>& window,
         free.empty() ? "nothing to optimise" : "the window is not anchored to a held variable";
     return summary;
   }
-  const auto window_chi2 = [&] {
-    ceres::Problem::EvaluateOptions plain;
-    plain.apply_loss_function = false;
+  // χ² of the window's factors in the user's units: plain (the summary's,
+  // as g2o counts it), or through the losses (kernels, DCS, GNC weights:
+  // what the consistency test judges, so a loop the outlier method
+  // rejected does not fail every window near it). The losses carry
+  // cost_scale_.
+  const auto window_chi2 = [&](bool robust) {
+    ceres::Problem::EvaluateOptions evaluate;
+    evaluate.apply_loss_function = robust;
     double cost = 0.0;
-    local.Evaluate(plain, &cost, nullptr, nullptr, nullptr);
-    // Without the losses, which carry cost_scale_: the user's χ² / 2.
-    return 2.0 * cost;
+    local.Evaluate(evaluate, &cost, nullptr, nullptr, nullptr);
+    return 2.0 * cost / (robust ? cost_scale_ : 1.0);
   };
-  summary.initial_chi2 = window_chi2();
+
+  summary.initial_chi2 = window_chi2(false);
   ceres::Solver::Options solver = MakeSolverOptions(options_, false, {}, {}, &summary);
   // A window of a few poses: dense normal equations beat CHOLMOD's
   // symbolic analysis, redone for every new problem.
@@ -534,12 +539,13 @@ Optimizer::Summary SolveEngine::SolveLocal(const std::vector<Key>& window,
   if (summary.ok()) {
     // The least-squares consistency test of the window's solution: χ² of
     // its factors against χ²⁻¹ of their degrees of freedom.
-    summary.final_chi2 = window_chi2();
+    summary.final_chi2 = window_chi2(false);
+    const double judged = window_chi2(true);
     const int dof = local.NumResiduals() - tangent;
-    if (dof > 0 && !(summary.final_chi2 <= boost::math::quantile(boost::math::chi_squared(dof),
-                                                                 consistency_probability))) {
+    if (dof > 0 && !(judged <= boost::math::quantile(boost::math::chi_squared(dof),
+                                                     consistency_probability))) {
       summary.termination = Termination::kFailure;
-      summary.message = "the window's chi2 " + std::to_string(summary.final_chi2) + " is beyond " +
+      summary.message = "the window's chi2 " + std::to_string(judged) + " is beyond " +
                         "the bound for its " + std::to_string(dof) + " degrees of freedom";
     }
   }

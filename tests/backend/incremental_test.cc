@@ -215,6 +215,38 @@ TEST(Incremental, TheRuleSendsDisagreementAndChangesToAFullSolve) {
   EXPECT_EQ(local, (std::vector<bool>{false, true, true, false, true, true, false}));
 }
 
+TEST(Incremental, ALoopThatCameWithItsPoseIsTestedAlone) {
+  Mapper mapper = ChainSolvedOnce(40);
+  // A new pose by odometry (χ² 0, it placed the pose) and a loop closure
+  // 0.35 m off: χ² 12.25, beyond χ²₃⁻¹(0.99) = 11.34 — the odometry must
+  // not loosen the bound to two factors' (Bonferroni 12.84).
+  ASSERT_TRUE(mapper.AddOdometry(39, 40, Pose2(1, 0, 0.1), kOdometryInformation).ok());
+  const Pose2 p20 = mapper.Pose2Estimate(20).value(), p40 = mapper.Pose2Estimate(40).value();
+  ASSERT_TRUE(
+      mapper.AddLoopClosure(40, 20, p40.Between(p20) * Pose2(0.35, 0, 0), kLoopInformation).ok());
+  const Optimizer::Summary update = mapper.Update();
+  EXPECT_FALSE(update.local);
+}
+
+TEST(Incremental, ALoopTheOutlierMethodRejectedDoesNotFailTheWindowsNearIt) {
+  Mapper::Options options = Incremental();
+  options.solver.outliers = OutlierMethod::kDcs;
+  Mapper mapper(options);
+  ASSERT_TRUE(mapper.AddPose(0, Pose2()).ok());
+  for (int i = 1; i < 30; ++i) {
+    ASSERT_TRUE(mapper.AddOdometry(i - 1, i, Pose2(1, 0, 0.1), kOdometryInformation).ok());
+  }
+  // A false loop: 10 m off. The full solve weighs it down (DCS).
+  ASSERT_TRUE(mapper.AddLoopClosure(29, 5, Pose2(10, 0, 0), kLoopInformation).ok());
+  ASSERT_FALSE(mapper.Update().local);
+  int local = 0;
+  for (int i = 30; i < 36; ++i) {  // Pose 29 stays in the windows.
+    ASSERT_TRUE(mapper.AddOdometry(i - 1, i, Pose2(1, 0, 0.1), kOdometryInformation).ok());
+    local += mapper.Update().local ? 1 : 0;
+  }
+  EXPECT_EQ(local, 6);
+}
+
 TEST(Incremental, ALandmarkFirstSeenInTheWindowMovesWithItsResightings) {
   Mapper mapper = ChainSolvedOnce(20);
   const Eigen::Matrix2d information = Eigen::Vector2d(100, 2500).asDiagonal();
