@@ -37,18 +37,19 @@ Graph ThreeLaps(unsigned seed) {
   }
   Graph g;
   for (int i = 0; i < n; ++i) EXPECT_TRUE(g.AddVariable(Variable::FromPose2(i, Pose2())).ok());
+  const auto at = [&](int i) { return truth[static_cast<std::size_t>(i)]; };
   const auto noisy = [&](const Pose2& d, auto& t, auto& r) {
     return Pose2(d.x() + t(rng), d.y() + t(rng), d.theta() + r(rng));
   };
   for (int i = 1; i < n; ++i) {
     g.AddFactor(Factor::BetweenPose2(
-        i - 1, i, noisy(truth[i - 1].Between(truth[i]), xy, heading), kOdometryInformation));
+        i - 1, i, noisy(at(i - 1).Between(at(i)), xy, heading), kOdometryInformation));
     for (int back = lap; back <= 2 * lap && back <= i; back += lap) {
       if (back == 2 * lap && i % 4 != 0) continue;
       const int j = i - back;
       g.AddFactor(Factor::BetweenPose2(j,
                                        i,
-                                       noisy(truth[j].Between(truth[i]), loop_xy, loop_heading),
+                                       noisy(at(j).Between(at(i)), loop_xy, loop_heading),
                                        kLoopInformation,
                                        FactorRole::kLoopClosure));
     }
@@ -59,8 +60,10 @@ Graph ThreeLaps(unsigned seed) {
 Mapper::Options Incremental() {
   Mapper::Options options;
   options.incremental.enabled = true;
-  options.solver.function_tolerance = 1e-12;
-  options.solver.gradient_tolerance = 1e-14;
+  // To the last digits: the two ends are compared to 1e-6 in the estimates
+  // (at 1e-12 the sanitizer build's solve stopped 1.05e-6 away).
+  options.solver.function_tolerance = 1e-15;
+  options.solver.gradient_tolerance = 1e-16;
   return options;
 }
 
