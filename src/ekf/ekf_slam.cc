@@ -134,15 +134,23 @@ void EkfSlam::SymmetricDowndate(const Eigen::Ref<const Eigen::MatrixXd>& U) {
   // Column j of P loses Σ_k U(:,k) U(j,k), from the first row of j's block
   // down (the stored part). Inside a diagonal block element (i, j) and
   // (j, i) see the same products in the same order, so those blocks stay
-  // exactly symmetric. Two columns of U per pass (one fused, vectorised
-  // expression), so a correction streams the stored half of P once.
+  // exactly symmetric. Up to four columns of U per pass (one fused,
+  // vectorised expression), so a correction of one or two landmarks streams
+  // the stored half of P once, of a scan of m landmarks ⌈m/2⌉ times.
   const auto k = U.cols();
   for (int j = 0; j < dim_; ++j) {
     const int top = BlockStart(j);
     auto column = P_.col(j).segment(top, dim_ - top);
     const auto u = U.middleRows(top, dim_ - top);
     Eigen::Index c = 0;
-    for (; c + 1 < k; c += 2) column -= u.col(c) * U(j, c) + u.col(c + 1) * U(j, c + 1);
+    for (; c + 3 < k; c += 4) {
+      column -= u.col(c) * U(j, c) + u.col(c + 1) * U(j, c + 1) + u.col(c + 2) * U(j, c + 2) +
+                u.col(c + 3) * U(j, c + 3);
+    }
+    if (c + 1 < k) {
+      column -= u.col(c) * U(j, c) + u.col(c + 1) * U(j, c + 1);
+      c += 2;
+    }
     if (c < k) column -= u.col(c) * U(j, c);
   }
 }

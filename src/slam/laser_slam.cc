@@ -577,7 +577,7 @@ Status LaserSlam::Finish() {
 }
 
 Status LaserSlam::Run(const SensorLog& log,
-                      const std::function<void(std::size_t, std::size_t)>& progress) {
+                      const std::function<bool(std::size_t, std::size_t)>& progress) {
   return internal::RunRecords(this, log, progress);
 }
 

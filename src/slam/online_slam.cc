@@ -1,8 +1,16 @@
 #include "fullslam/slam/online_slam.h"
 
 #include <algorithm>
+#include <exception>
+#include <memory>
+#include <optional>
+#include <thread>
 #include <unordered_map>
+#include <utility>
+#include <variant>
 
+#include "fullslam/common/check.h"
+#include "slam/bounded_queue.h"
 #include "slam/run_records.h"
 
 namespace fullslam {
@@ -67,7 +75,41 @@ OnlineSlam::OnlineSlam(const SensorLog& log, Options options)
 
 Status OnlineSlam::Process(const LogRecord& record) {
   if (finished_) return Status::InvalidArgument("OnlineSlam::Process after Finish");
-  if (Status s = frontend_.Process(record); !s.ok()) return s;
+  return TakeStep(record, RunFrontEnd(record));
+}
+
+OnlineSlam::FrontEndStep OnlineSlam::RunFrontEnd(const LogRecord& record) {
+  FrontEndStep step;
+  step.status = frontend_.Process(record);
+  if (!step.status.ok() || !std::holds_alternative<ScanRecord>(record)) return step;
+  step.scan = true;
+  step.scan_index = static_cast<int>(frontend_.scans().size()) - 1;
+  const auto& result = frontend_.scans().back();
+  step.decisions.reserve(result.decisions.size());
+  for (const auto& d : result.decisions) step.decisions.emplace_back(d.landmark_id, d.true_id);
+  step.removed_ids = result.removed_ids;
+  // The list changes only when a landmark is added, confirmed or dropped.
+  const auto& landmarks = frontend_.landmarks();
+  const auto same = [&landmarks](const std::vector<std::pair<int, bool>>& list) {
+    return std::equal(
+        list.begin(),
+        list.end(),
+        landmarks.begin(),
+        landmarks.end(),
+        [](const auto& a, const auto& b) { return a.first == b.id && a.second == b.confirmed; });
+  };
+  if (!last_landmarks_ || !same(*last_landmarks_)) {
+    auto list = std::make_shared<std::vector<std::pair<int, bool>>>();
+    list->reserve(landmarks.size());
+    for (const auto& l : landmarks) list->emplace_back(l.id, l.confirmed);
+    last_landmarks_ = std::move(list);
+  }
+  step.landmarks = last_landmarks_;
+  return step;
+}
+
+Status OnlineSlam::TakeStep(const LogRecord& record, const FrontEndStep& step) {
+  if (!step.status.ok()) return step.status;
   if (motion_.Add(record)) {
     dead_reckoning_motion_ = dead_reckoning_motion_ * LastIncrement(record);
     return options_.pose_per_motion ? FlushMotion() : Status::Ok();
@@ -77,7 +119,7 @@ Status OnlineSlam::Process(const LogRecord& record) {
     // not stamped together, e.g. CARMEN's, stamp it with the scan's time).
     if (motion_.pending()) motion_.set_time_s(std::max(motion_.time_s(), scan->time_s));
     if (Status s = FlushMotion(); !s.ok()) return s;
-    return AddScanFactors(*scan);
+    return AddScanFactors(*scan, step);
   }
   return Status::Ok();
 }
@@ -108,13 +150,10 @@ Status OnlineSlam::FlushMotion() {
   return Status::Ok();
 }
 
-Status OnlineSlam::AddScanFactors(const ScanRecord& scan) {
-  const auto& result = frontend_.scans().back();
-  const int scan_index = static_cast<int>(frontend_.scans().size()) - 1;
-  for (std::size_t i = 0; i < result.decisions.size(); ++i) {
-    observations_.push_back(
-        {scan_index, static_cast<int>(i), result.decisions[i].true_id, std::nullopt});
-    const int id = result.decisions[i].landmark_id;
+Status OnlineSlam::AddScanFactors(const ScanRecord& scan, const FrontEndStep& step) {
+  for (std::size_t i = 0; i < step.decisions.size(); ++i) {
+    const auto [id, true_id] = step.decisions[i];
+    observations_.push_back({step.scan_index, static_cast<int>(i), true_id, std::nullopt});
     if (id < 0) continue;
     pending_[id].push_back({observations_.size() - 1,
                             current_pose_,
@@ -123,11 +162,10 @@ Status OnlineSlam::AddScanFactors(const ScanRecord& scan) {
                             scan.Covariance(i).inverse(),
                             scan.observations[i].descriptor});
   }
-  for (int id : result.removed_ids) pending_.erase(id);
+  for (int id : step.removed_ids) pending_.erase(id);
   if (pending_.empty()) return Status::Ok();
   // Move the factors of confirmed landmarks into the graph.
-  std::unordered_map<int, bool> confirmed;
-  for (const auto& l : frontend_.landmarks()) confirmed.emplace(l.id, l.confirmed);
+  std::unordered_map<int, bool> confirmed(step.landmarks->begin(), step.landmarks->end());
   for (auto it = pending_.begin(); it != pending_.end();) {
     auto c = confirmed.find(it->first);
     if (c == confirmed.end()) {  // Gone from the filter without a removal note.
@@ -226,9 +264,65 @@ Status OnlineSlam::Finish() {
   return Status::Ok();
 }
 
-Status OnlineSlam::Run(const SensorLog& log,
-                       const std::function<void(std::size_t, std::size_t)>& progress) {
-  return internal::RunRecords(this, log, progress);
+Status OnlineSlam::Run(const SensorLog& log, const Progress& progress) {
+  if (!options_.pipeline) return internal::RunRecords(this, log, progress);
+  if (finished_) return Status::InvalidArgument("OnlineSlam::Run after Finish");
+  return RunPipelined(log, progress);
+}
+
+// The front end on a thread of its own, the graph on this one. The front end
+// touches only itself (it never reads the graph) and hands the graph a copy
+// of what it decided; the graph takes the steps in log order, so the result
+// is Process()'s. Whoever stops first closes the queue, which ends the other.
+Status OnlineSlam::RunPipelined(const SensorLog& log, const Progress& progress) {
+  // Enough records for the front end to run on through a full solve of a
+  // long run (a second is ~25 000 Victoria Park records) while holding
+  // little: a step is a status and a scan's decisions (the landmark lists
+  // are shared).
+  constexpr std::size_t kStepsAhead = std::size_t{1} << 15;
+  internal::BoundedQueue<FrontEndStep> steps(kStepsAhead);
+  std::exception_ptr front_end_error;  // What the front end threw, for this thread.
+  std::thread front_end([this, &log, &steps, &front_end_error] {
+    try {
+      for (const LogRecord& record : log.records) {
+        FrontEndStep step = RunFrontEnd(record);
+        const bool failed = !step.status.ok();
+        if (!steps.Push(std::move(step)) || failed) break;
+      }
+    } catch (...) {
+      front_end_error = std::current_exception();
+    }
+    steps.Close();
+  });
+  // Closed and joined on every way out, exceptions included.
+  struct Join {
+    internal::BoundedQueue<FrontEndStep>& steps;
+    std::thread& thread;
+    ~Join() {
+      steps.Close();
+      thread.join();
+    }
+  };
+  Status result;
+  std::size_t taken = 0;
+  {
+    const Join join{steps, front_end};
+    const std::size_t total = log.records.size();
+    for (; taken < total && result.ok(); ++taken) {
+      // A step per record up to and with the front end's first failure; none
+      // only after it threw.
+      std::optional<FrontEndStep> step = steps.Pop();
+      if (!step) break;
+      result = TakeStep(log.records[taken], *step);
+      if (result.ok() && progress && !progress(taken + 1, total)) {
+        result = Status::Cancelled("run stopped after record " + std::to_string(taken + 1));
+      }
+    }
+  }
+  if (front_end_error) std::rethrow_exception(front_end_error);
+  if (!result.ok()) return result;
+  FULLSLAM_CHECK(taken == log.records.size()) << "front end stopped at record " << taken;
+  return Finish();
 }
 
 std::vector<TimedPose> OnlineSlam::GraphTrajectory() const {

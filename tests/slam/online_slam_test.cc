@@ -1,6 +1,8 @@
 #include "fullslam/slam/online_slam.h"
 
 #include <cmath>
+#include <string>
+#include <variant>
 
 #include <gtest/gtest.h>
 
@@ -199,6 +201,84 @@ TEST(OnlineSlam, IncrementalUpdatesEndAtThePeriodicSolvesTrajectory) {
   EXPECT_NEAR(a.solves().back().summary.final_chi2,
               b.solves().back().summary.final_chi2,
               1e-6 * a.solves().back().summary.final_chi2);
+}
+
+// Every estimate, bit for bit: the pipelined Run must be Process() in order.
+void ExpectSameRun(const OnlineSlam& a, const OnlineSlam& b) {
+  const auto ta = a.GraphTrajectory(), tb = b.GraphTrajectory();
+  ASSERT_EQ(ta.size(), tb.size());
+  for (std::size_t k = 0; k < ta.size(); ++k) {
+    EXPECT_EQ(ta[k].translation, tb[k].translation) << "pose " << k;
+    EXPECT_EQ(ta[k].rotation.coeffs(), tb[k].rotation.coeffs()) << "pose " << k;
+  }
+  EXPECT_EQ(a.GraphLandmarks(), b.GraphLandmarks());
+  ASSERT_EQ(a.solves().size(), b.solves().size());
+  EXPECT_EQ(a.solves().back().summary.final_chi2, b.solves().back().summary.final_chi2);
+  EXPECT_EQ(a.window_updates().count, b.window_updates().count);
+  const auto ga = a.GraphAssignments(), gb = b.GraphAssignments();
+  ASSERT_EQ(ga.size(), gb.size());
+  for (std::size_t i = 0; i < ga.size(); ++i) EXPECT_EQ(ga[i].landmark, gb[i].landmark);
+}
+
+TEST(OnlineSlam, PipelinedRunIsTheOneThreadRun) {
+  const SensorLog log = Simulate(300, 7, WorldType::kVictoria);
+  for (const bool incremental : {false, true}) {
+    OnlineSlam::Options serial;
+    serial.frontend.association = AssociationMethod::kJcbb;
+    serial.solve_every = incremental ? 0 : 30;
+    serial.incremental.enabled = incremental;
+    serial.merge.enabled = true;
+    serial.pipeline = false;
+    OnlineSlam::Options pipelined = serial;
+    pipelined.pipeline = true;
+    OnlineSlam a(log, serial), b(log, pipelined);
+    std::size_t a_calls = 0, b_calls = 0;
+    ASSERT_TRUE(a.Run(log, [&](std::size_t, std::size_t) { return ++a_calls > 0; }).ok());
+    ASSERT_TRUE(b.Run(log, [&](std::size_t, std::size_t) { return ++b_calls > 0; }).ok());
+    EXPECT_EQ(a_calls, log.records.size());
+    EXPECT_EQ(b_calls, log.records.size());
+    ExpectSameRun(a, b);
+    EXPECT_EQ(a.frontend().trajectory().back().pose.translation(),
+              b.frontend().trajectory().back().pose.translation());
+  }
+}
+
+TEST(OnlineSlam, PipelinedRunStopsWhenAskedAndOnTheFrontEndsError) {
+  SensorLog log = Simulate(200, 3);
+  OnlineSlam::Options options;
+  options.frontend.association = AssociationMethod::kKnown;
+  options.solve_every = 20;
+  for (const bool pipeline : {false, true}) {
+    options.pipeline = pipeline;
+    OnlineSlam stopped(log, options);
+    std::size_t last = 0;
+    const Status s = stopped.Run(log, [&](std::size_t done, std::size_t) {
+      last = done;
+      return done < 100;
+    });
+    EXPECT_EQ(s.code(), StatusCode::kCancelled) << pipeline;
+    EXPECT_EQ(last, 100U);
+  }
+  // A motion record the front end refuses, half-way: the same error either
+  // way, and the graph never takes a record after it.
+  std::size_t bad = log.records.size() / 2;
+  while (!std::holds_alternative<OdometryRecord>(log.records[bad])) ++bad;
+  std::get<OdometryRecord>(log.records[bad]).covariance(0, 0) = -1.0;
+  std::string messages[2];
+  for (const bool pipeline : {false, true}) {
+    options.pipeline = pipeline;
+    OnlineSlam slam(log, options);
+    std::size_t taken = 0;
+    const Status s = slam.Run(log, [&](std::size_t done, std::size_t) {
+      taken = done;
+      return true;
+    });
+    EXPECT_EQ(s.code(), StatusCode::kInvalidArgument);
+    EXPECT_EQ(taken, bad);
+    messages[pipeline ? 1 : 0] = s.message();
+  }
+  EXPECT_EQ(messages[0], messages[1]);
+  EXPECT_NE(messages[0].find("odometry covariance"), std::string::npos) << messages[0];
 }
 
 TEST(OnlineSlam, MarginalsGiveAPoseNeesPerSolve) {

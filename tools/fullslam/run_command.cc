@@ -35,7 +35,9 @@ struct RunArgs {
   int solve_every = 100;
   bool solve_every_given = false;
   // Incremental solving (Mapper::IncrementalOptions); defaults as there.
+  // On unless --solve-every asks for a period (then on with --incremental).
   bool incremental = false;
+  bool incremental_given = false;
   int window_poses = Mapper::IncrementalOptions().window_poses;
   bool window_poses_given = false;
   std::string robust;  // KERNEL[:SCALE] on the range–bearing factors.
@@ -44,6 +46,7 @@ struct RunArgs {
   std::string linear_solver = "auto";
   int max_iterations = 100;
   bool rebuild = false;
+  bool one_thread = false;
   bool no_covariances = false;
   bool quiet = false;
   // Landmark merging in the graph (Mapper::MergeOptions); defaults as there.
@@ -110,6 +113,10 @@ class Progress {
   int printed_ = 0;
 };
 
+// The period of the full solves: --solve-every when given, none otherwise
+// (the incremental rule schedules them).
+int PeriodicSolves(const RunArgs& args) { return args.solve_every_given ? args.solve_every : 0; }
+
 Result<OnlineSlam::Options> SlamOptions(const RunArgs& args) {
   OnlineSlam::Options options;
   if (Status s = ApplyFrontEndArgs(args.frontend, &options.frontend); !s.ok()) return s;
@@ -126,12 +133,13 @@ Result<OnlineSlam::Options> SlamOptions(const RunArgs& args) {
   options.solver.linear_solver = *linear;
   options.solver.max_iterations = args.max_iterations;
   options.solver.callback = [](const Optimizer::IterationReport&) { return !Interrupted(); };
-  // With --incremental the rule schedules the full solves; --solve-every
-  // given as well adds its own.
-  options.solve_every = args.incremental && !args.solve_every_given ? 0 : args.solve_every;
+  // The rule schedules the full solves; --solve-every replaces it with a
+  // period (and adds one to it with --incremental).
+  options.solve_every = PeriodicSolves(args);
   options.incremental.enabled = args.incremental;
   options.incremental.window_poses = args.window_poses;
   options.keep_problem = !args.rebuild;
+  options.pipeline = !args.one_thread;
   options.merge.enabled = args.merge_landmarks;
   options.merge.significance = args.merge_significance;
   options.merge.gating_radius = args.merge_radius;
@@ -154,21 +162,21 @@ Result<OnlineSlam::Options> SlamOptions(const RunArgs& args) {
 Result<int> Process(const RunArgs& args, const SensorLog& log, OnlineSlam* slam) {
   const Status interrupted = Status::Cancelled("interrupted; no output written");
   Progress progress(args.quiet);
-  int steps = 0;
+  std::vector<int> steps_after(log.records.size() + 1, 0);  // Motion steps in the first k.
   for (std::size_t i = 0; i < log.records.size(); ++i) {
     const LogRecord& r = log.records[i];
-    if (Status s = slam->Process(r); !s.ok()) {
-      if (Interrupted()) return interrupted;
-      return Status(s.code(), args.log + ": " + s.message());
-    }
-    if (std::holds_alternative<OdometryRecord>(r) || std::holds_alternative<VelocityRecord>(r)) {
-      ++steps;
-    }
-    if (Interrupted()) return interrupted;
-    progress.Update(i + 1, log.records.size(), steps);
+    const bool motion =
+        std::holds_alternative<OdometryRecord>(r) || std::holds_alternative<VelocityRecord>(r);
+    steps_after[i + 1] = steps_after[i] + (motion ? 1 : 0);
   }
-  if (Status s = slam->Finish(); !s.ok()) return Interrupted() ? interrupted : s;
-  return steps;
+  const Status s = slam->Run(log, [&](std::size_t done, std::size_t total) {
+    if (Interrupted()) return false;
+    progress.Update(done, total, steps_after[done]);
+    return true;
+  });
+  if (Interrupted()) return interrupted;
+  if (!s.ok()) return Status(s.code(), args.log + ": " + s.message());
+  return steps_after.back();
 }
 
 // The graph's landmark covariances (one Ceres Covariance over all of them;
@@ -390,23 +398,23 @@ nlohmann::json Summary(const RunArgs& args,
   nlohmann::json j;
   j["log"] = args.log;
   j["association"] = args.frontend.association;
-  j["config"] = {
-      {"solve_every", args.incremental && !args.solve_every_given ? 0 : args.solve_every},
-      {"incremental", args.incremental},
-      {"window_poses", args.window_poses},
-      {"association", args.frontend.association},
-      {"fej", args.frontend.fej},
-      {"gate", args.frontend.gate},
-      {"new_gate", args.frontend.new_gate},
-      {"unmapped_density", args.frontend.unmapped_density},
-      {"robust", args.robust.empty() ? "none" : args.robust},
-      {"confirm", args.frontend.confirm},
-      {"solver", args.solver},
-      {"linear_solver", args.linear_solver},
-      {"max_iterations", args.max_iterations},
-      {"keep_problem", !args.rebuild},
-      {"merge_landmarks", args.merge_landmarks},
-      {"reassociate", args.reassociate}};
+  j["config"] = {{"solve_every", PeriodicSolves(args)},
+                 {"incremental", args.incremental},
+                 {"window_poses", args.window_poses},
+                 {"association", args.frontend.association},
+                 {"fej", args.frontend.fej},
+                 {"gate", args.frontend.gate},
+                 {"new_gate", args.frontend.new_gate},
+                 {"unmapped_density", args.frontend.unmapped_density},
+                 {"robust", args.robust.empty() ? "none" : args.robust},
+                 {"confirm", args.frontend.confirm},
+                 {"solver", args.solver},
+                 {"linear_solver", args.linear_solver},
+                 {"max_iterations", args.max_iterations},
+                 {"keep_problem", !args.rebuild},
+                 {"pipeline", !args.one_thread},
+                 {"merge_landmarks", args.merge_landmarks},
+                 {"reassociate", args.reassociate}};
   j["ekf"] = EkfSummary(slam.frontend(), evaluation.ekf);
   j["graph"] = {{"landmarks", slam.GraphLandmarks().size()},
                 {"poses", slam.GraphTrajectory().size()},
@@ -445,7 +453,7 @@ void PrintSummary(const Console& console,
            std::to_string(a->robust->rejected) + " of " + std::to_string(a->count) + " rejected)";
   };
   const auto& last = slam.solves().back();
-  const int solve_every = args.incremental && !args.solve_every_given ? 0 : args.solve_every;
+  const int solve_every = PeriodicSolves(args);
   std::string schedule = "solve every " + std::to_string(solve_every);
   std::string windows;
   if (args.incremental) {
@@ -612,7 +620,7 @@ int RunOnline(const RunArgs& args) {
               "--front-end scan-matching has no landmarks: --calibrate-noise, "
               "--merge-landmarks and --reassociate are for --front-end landmarks"));
     }
-    if (args.incremental || args.window_poses_given) {
+    if (args.incremental_given || args.window_poses_given) {
       return Console("run", args.quiet)
           .UsageError(Status::InvalidArgument(
               "--incremental is for --front-end landmarks: the scan-matching front end solves "
@@ -628,11 +636,19 @@ int RunOnline(const RunArgs& args) {
   }
   const auto start = std::chrono::steady_clock::now();
   const Console console("run", args.quiet);
+  if (args.window_poses_given && !args.incremental) {
+    return console.UsageError(Status::InvalidArgument(
+        "--window-poses is for the incremental schedule: drop --solve-every or add "
+        "--incremental"));
+  }
   if (args.incremental && args.rebuild) {
     // A rebuilt problem has no window to solve: every update would be full.
     return console.UsageError(Status::InvalidArgument(
-        "--incremental needs the kept problem: drop --rebuild (with it every update is a full "
-        "solve)"));
+        args.incremental_given
+            ? "--incremental needs the kept problem: drop --rebuild (with it every update is a "
+              "full solve)"
+            : "--rebuild needs a periodic schedule (--solve-every K): the default schedule "
+              "updates the kept problem before every pose"));
   }
   EnableGracefulStop();
   auto options = SlamOptions(args);
@@ -672,27 +688,29 @@ int RunOnline(const RunArgs& args) {
 void AddRunCommand(CLI::App* app, std::function<int()>* run) {
   auto args = std::make_shared<RunArgs>();
   CLI::App* cmd = app->add_subcommand(
-      "run", "Online full SLAM: EKF front end, pose-landmark graph solved every K steps");
+      "run",
+      "Online full SLAM: EKF front end, pose-landmark graph updated before every pose (or "
+      "solved every K steps)");
   cmd->add_option("log", args->log, "Sensor log (fullslam format)")->required();
   cmd->add_option("-o,--output", args->output_dir, "Output folder")->required();
-  CLI::Option* solve_every = cmd->add_option("--solve-every",
-                                             args->solve_every,
-                                             "Solve the graph every K motion steps (0: at the end "
-                                             "only; with --incremental, 0 unless given)")
-                                 ->check(Integer(0, 1e9))
-                                 ->capture_default_str();
+  CLI::Option* solve_every =
+      cmd->add_option("--solve-every",
+                      args->solve_every,
+                      "Solve the graph in full every K motion steps instead of the incremental "
+                      "schedule (0: at the end only; with --incremental as well, both)")
+          ->check(Integer(0, 1e9));
   CLI::Option* incremental =
       cmd->add_flag("--incremental",
-                    args->incremental,
-                    "Update the graph before every new pose: a solve of the newest poses and the "
-                    "landmarks first seen from them, in full when the data disagrees with that "
-                    "window or the graph changed (docs/design.md, incremental solving)");
+                    args->incremental_given,
+                    "Update the graph before every new pose even with --solve-every (the default "
+                    "without it): a solve of the newest poses and the landmarks first seen from "
+                    "them, in full when the data disagrees with that window or the graph changed "
+                    "(docs/design.md, incremental solving)");
   CLI::Option* window_poses =
       cmd->add_option("--window-poses",
                       args->window_poses,
-                      "With --incremental: the newest poses a window solve moves")
+                      "The newest poses an incremental update's window solve moves")
           ->check(Integer(1, 1e6))
-          ->needs(incremental)
           ->capture_default_str();
   cmd->add_option("--front-end",
                   args->front_end,
@@ -743,6 +761,10 @@ void AddRunCommand(CLI::App* app, std::function<int()>* run) {
                  "Most solver iterations per solve");
   cmd->add_flag(
       "--rebuild", args->rebuild, "Build the Ceres problem anew for every solve (to compare)");
+  cmd->add_flag("--one-thread",
+                args->one_thread,
+                "Run the front end and the graph on one thread (by default the front end runs "
+                "ahead on a second one; the results are the same)");
   cmd->add_flag("--no-covariances", args->no_covariances, "Skip the graph's landmark covariances");
   cmd->add_flag("--merge-landmarks",
                 args->merge_landmarks,
@@ -803,8 +825,10 @@ void AddRunCommand(CLI::App* app, std::function<int()>* run) {
       ->capture_default_str();
   AddCalibrationFlags(cmd, &args->calibration);
   AddQuietFlag(cmd, &args->quiet);
-  cmd->callback([run, args, solve_every, window_poses] {
+  cmd->callback([run, args, solve_every, incremental, window_poses] {
     args->solve_every_given = solve_every->count() > 0;
+    args->incremental_given = incremental->count() > 0;
+    args->incremental = args->incremental_given || !args->solve_every_given;
     args->window_poses_given = window_poses->count() > 0;
     *run = [args] { return RunOnline(*args); };
   });

@@ -134,7 +134,7 @@ class LaserSlam {
   Status Process(const LogRecord& record);
   Status Finish();
   Status Run(const SensorLog& log,
-             const std::function<void(std::size_t, std::size_t)>& progress = {});
+             const std::function<bool(std::size_t, std::size_t)>& progress = {});
 
   // The loop check of one candidate pair of keyframes: the correlative
   // matcher of `current`'s scan against `candidate`'s local map (its

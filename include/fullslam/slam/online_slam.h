@@ -36,8 +36,8 @@
 //  - new poses start at the odometry chained off the last optimised pose.
 // Pose ids are step numbers; landmark ids are landmark_id_offset() + the
 // front end's stable landmark id.
-// Thread-safety: none; one OnlineSlam, one thread at a time (a solve may use
-// Options::solver.num_threads inside). The const methods are safe
+// Thread-safety: none; one OnlineSlam, one thread at a time (Run may use a
+// second thread for the front end, a solve Options::solver.num_threads). The const methods are safe
 // concurrently while no thread calls Process, Finish or Run; different
 // instances are independent.
 #ifndef FULLSLAM_SLAM_ONLINE_SLAM_H_
@@ -45,7 +45,9 @@
 
 #include <functional>
 #include <map>
+#include <memory>
 #include <optional>
+#include <utility>
 #include <vector>
 
 #include "fullslam/backend/mapper.h"
@@ -95,6 +97,11 @@ class OnlineSlam {
     int association_every = 1;
     // Most extra solve rounds at Finish() while a pass merges or moves.
     int final_merge_rounds = 5;
+    // Run() runs the front end on a second thread, a bounded number of
+    // records ahead of the graph (the front end never reads the graph), so
+    // the filter and the solves overlap on two cores; the results are those
+    // of Process() record by record, bit for bit. False: one thread.
+    bool pipeline = true;
 
     Status Validate() const;
   };
@@ -131,10 +138,12 @@ class OnlineSlam {
   Status Process(const LogRecord& record);
   // The final solve (call once, after the last record).
   Status Finish();
-  // Every record, then Finish(). `progress(done, total)` is called after
-  // each record when given.
-  Status Run(const SensorLog& log,
-             const std::function<void(std::size_t, std::size_t)>& progress = {});
+  // Called after each record the graph has taken (done of total); false
+  // stops the run.
+  using Progress = std::function<bool(std::size_t done, std::size_t total)>;
+  // Every record, then Finish() (on two threads with Options::pipeline).
+  // A progress that returns false ends it with Status::Cancelled, unfinished.
+  Status Run(const SensorLog& log, const Progress& progress = {});
 
   const EkfFrontEnd& frontend() const { return frontend_; }
   const Mapper& mapper() const { return mapper_; }
@@ -169,9 +178,27 @@ class OnlineSlam {
     std::optional<double> descriptor;
   };
 
+  // What the graph takes from the front end after one record: a copy, so
+  // the front end may run ahead on another thread.
+  struct FrontEndStep {
+    Status status;
+    bool scan = false;
+    int scan_index = -1;
+    // Per observation: (the landmark it went to or -1, its true id).
+    std::vector<std::pair<int, int>> decisions;
+    std::vector<int> removed_ids;
+    // Every landmark of the front end after the record: (id, confirmed);
+    // one list shared by the steps after which it did not change.
+    std::shared_ptr<const std::vector<std::pair<int, bool>>> landmarks;
+  };
+  FrontEndStep RunFrontEnd(const LogRecord& record);
+  // The graph's part of Process.
+  Status TakeStep(const LogRecord& record, const FrontEndStep& step);
+  Status RunPipelined(const SensorLog& log, const Progress& progress);
+
   // Adds the composed motion since the last pose as a new pose, if any.
   Status FlushMotion();
-  Status AddScanFactors(const ScanRecord& scan);
+  Status AddScanFactors(const ScanRecord& scan, const FrontEndStep& step);
   Status SolveNow();
   Status AfterFullSolve(Optimizer::Summary summary);
   // The landmark a factor carries now, following re-association moves and
@@ -204,6 +231,8 @@ class OnlineSlam {
   };
   std::vector<ObservationRecord> observations_;
   bool finished_ = false;
+  // The front end's side: the landmark list of its last scan step.
+  std::shared_ptr<const std::vector<std::pair<int, bool>>> last_landmarks_;
 };
 
 }  // namespace fullslam
