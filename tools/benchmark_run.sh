@@ -23,7 +23,7 @@ done
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 row() {  # row NAME LOG ASSOCIATION METRIC(ate|map)
-  if ! "$bin" run "$2" -o "$work/out" --quiet --association "$3" "${extra[@]}" > /dev/null 2> "$work/err"; then
+  if ! "$bin" run "$2" -o "$work/out" --quiet --association "$3" --solve-every 100 "${extra[@]}" > /dev/null 2> "$work/err"; then
     printf '| %s | %s | failed: %s |\n' "$1" "$3" "$(tail -1 "$work/err")"; return
   fi
   python3 - "$work/out/summary.json" "$1" "$3" "$4" <<'PY'

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The speed table: incremental solving against the batch solve (INTEL,
-# city10000), the online run on Victoria Park (periodic and incremental),
+# city10000), the online run on Victoria Park (a solve every 100 poses on one
+# thread, the default schedule on one thread and on two),
 # the EKF update against the memory floor, and the offline datasets —
 # whole-process wall time and peak memory of `fullslam optimize`, side by
 # side with g2o when G2O_BIN names its command-line tool (built outside the
@@ -63,17 +64,21 @@ if wanted incremental; then
 fi
 
 if wanted run; then
-  echo "== Victoria Park, run --association jcbb (one run each)"
+  echo "== Victoria Park, run --association jcbb ($runs run(s) of each schedule)"
   if "$fullslam" import victoria-park "$data/landmark2d/victoria_park" -o "$tmp/vp.log" > /dev/null; then
-    for mode in periodic incremental; do
+    for mode in "periodic, one thread" "default, one thread" default; do
       flags=()
-      [[ $mode == incremental ]] && flags=(--incremental)
-      if "$fullslam" run "$tmp/vp.log" -o "$tmp/vp_$mode" --association jcbb --quiet "${flags[@]}" \
-        > "$tmp/run.txt" 2>&1; then
-        sed -n "1s/^/  $mode: /p" "$tmp/run.txt"
-      else
-        echo "  $mode: failed ($(tail -1 "$tmp/run.txt"))"
-      fi
+      [[ $mode == periodic* ]] && flags=(--solve-every 100)
+      [[ $mode == *"one thread" ]] && flags+=(--one-thread)
+      for ((r = 0; r < runs; ++r)); do
+        if "$fullslam" run "$tmp/vp.log" -o "$tmp/vp_run" --association jcbb --quiet "${flags[@]}" \
+          > "$tmp/run.txt" 2>&1; then
+          sed -n "1s/^/  $mode: /p" "$tmp/run.txt"
+        else
+          echo "  $mode: failed ($(tail -1 "$tmp/run.txt"))"
+        fi
+        rm -rf "$tmp/vp_run"
+      done
     done
   else
     echo "  import of Victoria Park failed"
