@@ -29,6 +29,7 @@ find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(Ceres 2.1 REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(Boost 1.71 REQUIRED)
+find_package(Threads REQUIRED)  # OnlineSlam::Run's front-end thread.
 find_package(ZLIB REQUIRED)  # Gzipped CARMEN logs; the PNG map preview.  # Boost.Math (header-only): chi-square quantiles.
 
 # One small target per module (docs/design.md, "Modules"); each links only what it may use.
@@ -101,7 +102,7 @@ fullslam_add_module(slam
           src/slam/graph_association.cc src/slam/motion_accumulator.cc src/slam/laser_slam.cc
           src/slam/log_noise.cc
   DEPS fullslam::frontend fullslam::backend fullslam::eval fullslam::sim
-  PRIVATE_DEPS nlohmann_json::nlohmann_json)
+  PRIVATE_DEPS nlohmann_json::nlohmann_json Threads::Threads)
 
 # Campaigns: a consistency study's shards, their store, merge and executors (local, Slurm).
 fullslam_add_module(campaign

@@ -226,6 +226,8 @@ Result<ConsistencyRun> RunConsistencyRun(const CampaignOptions& options, int r) 
   slam_options.frontend.association = options.association;
   slam_options.solve_every = options.solve_every;
   slam_options.marginals = true;
+  // Campaigns run one shard per core already: one thread per run.
+  slam_options.pipeline = false;
   if (options.keep_going) {
     slam_options.solver.callback = [keep_going = options.keep_going](
                                        const Optimizer::IterationReport&) { return keep_going(); };

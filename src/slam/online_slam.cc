@@ -74,7 +74,7 @@ OnlineSlam::OnlineSlam(const SensorLog& log, Options options)
 }
 
 Status OnlineSlam::Process(const LogRecord& record) {
-  if (finished_) return Status::InvalidArgument("OnlineSlam::Process after Finish");
+  if (Status s = CheckUsable("Process"); !s.ok()) return s;
   return TakeStep(record, RunFrontEnd(record));
 }
 
@@ -82,7 +82,6 @@ OnlineSlam::FrontEndStep OnlineSlam::RunFrontEnd(const LogRecord& record) {
   FrontEndStep step;
   step.status = frontend_.Process(record);
   if (!step.status.ok() || !std::holds_alternative<ScanRecord>(record)) return step;
-  step.scan = true;
   step.scan_index = static_cast<int>(frontend_.scans().size()) - 1;
   const auto& result = frontend_.scans().back();
   step.decisions.reserve(result.decisions.size());
@@ -246,6 +245,7 @@ Status OnlineSlam::AfterFullSolve(Optimizer::Summary summary) {
 }
 
 Status OnlineSlam::Finish() {
+  if (ran_ahead_) return CheckUsable("Finish");
   if (finished_) return Status::Ok();
   finished_ = true;
   if (Status s = FlushMotion(); !s.ok()) return s;
@@ -265,9 +265,20 @@ Status OnlineSlam::Finish() {
 }
 
 Status OnlineSlam::Run(const SensorLog& log, const Progress& progress) {
+  if (Status s = CheckUsable("Run"); !s.ok()) return s;
   if (!options_.pipeline) return internal::RunRecords(this, log, progress);
-  if (finished_) return Status::InvalidArgument("OnlineSlam::Run after Finish");
   return RunPipelined(log, progress);
+}
+
+Status OnlineSlam::CheckUsable(const char* call) const {
+  if (ran_ahead_) {
+    return Status::InvalidArgument(std::string("OnlineSlam::") + call +
+                                   " after a pipelined Run stopped early (its front end had "
+                                   "run ahead of the graph): start a new OnlineSlam");
+  }
+  if (finished_)
+    return Status::InvalidArgument(std::string("OnlineSlam::") + call + " after Finish");
+  return Status::Ok();
 }
 
 // The front end on a thread of its own, the graph on this one. The front end
@@ -319,8 +330,11 @@ Status OnlineSlam::RunPipelined(const SensorLog& log, const Progress& progress) 
       }
     }
   }
-  if (front_end_error) std::rethrow_exception(front_end_error);
+  // The front end may have failed past where the graph stopped: the
+  // graph's status is what a run on one thread returns.
+  if (taken < log.records.size()) ran_ahead_ = true;
   if (!result.ok()) return result;
+  if (front_end_error) std::rethrow_exception(front_end_error);
   FULLSLAM_CHECK(taken == log.records.size()) << "front end stopped at record " << taken;
   return Finish();
 }

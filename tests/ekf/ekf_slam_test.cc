@@ -1,6 +1,7 @@
 #include "fullslam/ekf/ekf_slam.h"
 
 #include <cmath>
+#include <vector>
 
 #include <Eigen/Eigenvalues>
 
@@ -65,6 +66,30 @@ TEST(EkfSlam, CovarianceStaysExactlySymmetric) {
     }
   }
   EXPECT_EQ(ekf.Asymmetry(), 0.0);
+  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(ekf.covariance());
+  EXPECT_GT(eig.eigenvalues().minCoeff(), 0.0);
+}
+
+TEST(EkfSlam, BatchesOfEveryWidthKeepTheCovarianceExactlySymmetric) {
+  // Five landmarks, batches of 1 to 5: the downdate's passes of four, two
+  // and one columns of U (k = 2 … 10), and every split between them.
+  EkfSlam ekf = TwoLandmarkFilter(false);
+  ekf.AddLandmark(Eigen::Vector2d(6, 2.0), kR);
+  ekf.AddLandmark(Eigen::Vector2d(3, -1.5), kR);
+  for (int step = 0; step < 100; ++step) {
+    ekf.PredictOdometry(Pose2(0.05, 0.0, 0.01), Eigen::Vector3d(1e-4, 1e-4, 1e-5).asDiagonal());
+    ekf.BeginScan();
+    const int width = 1 + step % 5;
+    std::vector<int> landmarks;
+    std::vector<Eigen::Vector2d> z;
+    for (int k = 0; k < width; ++k) {
+      const int l = (step + k) % 5;
+      landmarks.push_back(l);
+      z.push_back(ObserveRangeBearing(ekf.pose(), ekf.landmark(l)) + Eigen::Vector2d(0.01, -0.002));
+    }
+    ekf.UpdateBatch(landmarks, z, std::vector<Eigen::Matrix2d>(landmarks.size(), kR));
+    ASSERT_EQ(ekf.Asymmetry(), 0.0) << "step " << step << ", " << width << " landmarks";
+  }
   Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(ekf.covariance());
   EXPECT_GT(eig.eigenvalues().minCoeff(), 0.0);
 }

@@ -258,6 +258,13 @@ TEST(OnlineSlam, PipelinedRunStopsWhenAskedAndOnTheFrontEndsError) {
     });
     EXPECT_EQ(s.code(), StatusCode::kCancelled) << pipeline;
     EXPECT_EQ(last, 100U);
+    // On one thread the run may go on where it stopped; pipelined, the
+    // front end had run ahead, so the object refuses.
+    const Status more = stopped.Process(log.records[100]);
+    EXPECT_EQ(more.ok(), !pipeline) << more.message();
+    if (pipeline) {
+      EXPECT_NE(more.message().find("stopped early"), std::string::npos);
+    }
   }
   // A motion record the front end refuses, half-way: the same error either
   // way, and the graph never takes a record after it.

@@ -47,6 +47,7 @@
 #include <map>
 #include <memory>
 #include <optional>
+#include <string>
 #include <utility>
 #include <vector>
 
@@ -139,10 +140,15 @@ class OnlineSlam {
   // The final solve (call once, after the last record).
   Status Finish();
   // Called after each record the graph has taken (done of total); false
-  // stops the run.
+  // stops the run. With Options::pipeline it runs while the front end works
+  // ahead on its own thread: it may read the graph's side (mapper(),
+  // solves(), …), not frontend().
   using Progress = std::function<bool(std::size_t done, std::size_t total)>;
   // Every record, then Finish() (on two threads with Options::pipeline).
   // A progress that returns false ends it with Status::Cancelled, unfinished.
+  // A pipelined run that stops early (cancelled, a solve or the front end
+  // failed) leaves its front end ahead of the graph: the accessors still
+  // read what was done, but Process, Finish and Run then refuse.
   Status Run(const SensorLog& log, const Progress& progress = {});
 
   const EkfFrontEnd& frontend() const { return frontend_; }
@@ -182,8 +188,7 @@ class OnlineSlam {
   // the front end may run ahead on another thread.
   struct FrontEndStep {
     Status status;
-    bool scan = false;
-    int scan_index = -1;
+    int scan_index = -1;  // For a scan: its index among the front end's.
     // Per observation: (the landmark it went to or -1, its true id).
     std::vector<std::pair<int, int>> decisions;
     std::vector<int> removed_ids;
@@ -195,6 +200,9 @@ class OnlineSlam {
   // The graph's part of Process.
   Status TakeStep(const LogRecord& record, const FrontEndStep& step);
   Status RunPipelined(const SensorLog& log, const Progress& progress);
+  // Why `call` may not run now (after Finish, or a pipelined run that
+  // stopped early); OK otherwise.
+  Status CheckUsable(const char* call) const;
 
   // Adds the composed motion since the last pose as a new pose, if any.
   Status FlushMotion();
@@ -231,6 +239,7 @@ class OnlineSlam {
   };
   std::vector<ObservationRecord> observations_;
   bool finished_ = false;
+  bool ran_ahead_ = false;  // A pipelined Run stopped before the graph took every record.
   // The front end's side: the landmark list of its last scan step.
   std::shared_ptr<const std::vector<std::pair<int, bool>>> last_landmarks_;
 };
