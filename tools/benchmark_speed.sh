@@ -38,15 +38,19 @@ trap 'rm -rf "$tmp"' EXIT
 median() { sort -g | awk '{v[NR] = $1} END {print v[int((NR + 1) / 2)]}'; }
 # "$@" run $runs times: median whole-process wall seconds and peak MiB
 # ("failed failed" when it exits non-zero)
+# (wall to the millisecond: time(1)'s %e has 10 ms steps, a fifth of the
+# small datasets' runs)
 measure() {
-  local walls=() mems=() w m
+  local walls=() mems=() m start end
   for ((r = 0; r < runs; ++r)); do
-    if ! /usr/bin/time -f '%e %M' -o "$tmp/time" "$@" > "$tmp/out" 2>&1; then
+    start=$(date +%s%N)
+    if ! /usr/bin/time -f '%M' -o "$tmp/time" "$@" > "$tmp/out" 2>&1; then
       echo failed failed
       return
     fi
-    read -r w m < "$tmp/time"
-    walls+=("$w") mems+=("$m")
+    end=$(date +%s%N)
+    read -r m < "$tmp/time"
+    walls+=("$(awk -v a="$start" -v b="$end" 'BEGIN {printf "%.3f", (b - a) / 1e9}')") mems+=("$m")
   done
   echo "$(printf '%s\n' "${walls[@]}" | median)" \
     "$(printf '%s\n' "${mems[@]}" | median | awk '{printf "%.1f", $1 / 1024}')"

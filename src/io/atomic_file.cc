@@ -20,9 +20,11 @@ namespace {
 // array (no allocation in the handler), each slot published by an atomic
 // state after its name is written.
 constexpr int kSignalSlots = 64;
+// Every member has a constant initialiser, so the array is zero pages of
+// .bss: no start-up code writes it (which cost each run 64 page faults).
 struct SignalSlot {
   std::atomic<int> state{0};  // 0 free, 1 holds a temporary file's name.
-  char path[PATH_MAX];
+  char path[PATH_MAX]{};
 };
 SignalSlot g_slots[kSignalSlots];
 
