@@ -5,8 +5,8 @@
 // problems are small (one unknown per pose for the 2D headings, three with
 // three right-hand sides for the 3D rotations, two or three for the
 // translations).
+#include <algorithm>
 #include <cmath>
-#include <functional>
 #include <unordered_map>
 #include <vector>
 
@@ -22,51 +22,69 @@
 namespace fullslam {
 namespace {
 
-// Σ tr((A X − B)ᵀ W (A X − B)) over blocks of rows; variables X of `dim`
-// rows and m columns each (m right-hand sides sharing one matrix: the 3D
-// rotation rows), some held at given values.
+// Every chordal system has one shape: per edge, rows x_b − M x_a ≈ z with
+// weight W, over variables of D unknowns and R right-hand sides (2D
+// headings: D = R = 1, M = 1; translations: M = I; 3D rotation rows: D = R
+// = 3, M = Zᵀ). Fixed sizes throughout: no allocation per edge or product
+// (an edge of dynamic matrices cost five, and the page faults of their
+// memory were a fifth of a small dataset's whole run).
+template <int D, int R>
+struct EdgeRows {
+  using Square = Eigen::Matrix<double, D, D>;
+  using Value = Eigen::Matrix<double, D, R>;
+  std::size_t a = 0, b = 0;  // The variables (pose indices).
+  Square M;
+  Value z;
+  Square W;
+  bool loop = false;  // A loop closure (odometry is always trusted).
+};
+
+// Σ tr(rᵀ W r), r = x_b − M x_a − z, over the edges; some variables held at
+// given values.
+template <int D, int R>
 class LinearLeastSquares {
  public:
-  LinearLeastSquares(int dim, std::vector<char> fixed, std::vector<Eigen::MatrixXd> values)
-      : dim_(dim), fixed_(std::move(fixed)), values_(std::move(values)) {
+  using Edge = EdgeRows<D, R>;
+  using Value = typename Edge::Value;
+  using Square = typename Edge::Square;
+
+  LinearLeastSquares(const std::vector<char>& fixed, const std::vector<Value>& values)
+      : fixed_(fixed), values_(values) {
     free_index_.assign(fixed_.size(), -1);
     for (std::size_t i = 0; i < fixed_.size(); ++i) {
       if (!fixed_[i]) free_index_[i] = num_free_++;
     }
-    const Eigen::Index columns = values_.empty() ? 1 : values_.front().cols();
-    g_ = Eigen::MatrixXd::Zero(static_cast<Eigen::Index>(num_free_) * dim_, columns);
+    g_ = Eigen::MatrixXd::Zero(static_cast<Eigen::Index>(num_free_) * D, R);
   }
 
-  // Rows Σ_k A_k X_k = B with weight W.
-  void Add(const std::vector<std::pair<std::size_t, Eigen::MatrixXd>>& terms,
-           Eigen::MatrixXd b,
-           const Eigen::MatrixXd& W) {
-    std::vector<std::pair<int, const Eigen::MatrixXd*>> free;
-    for (const auto& [v, A] : terms) {
-      if (fixed_[v]) {
-        b -= A * values_[v];
-      } else {
-        free.emplace_back(free_index_[v], &A);
-      }
+  void Reserve(std::size_t edges) { triplets_.reserve(edges * 4 * D * D); }
+
+  void Add(const Edge& e, double weight) {
+    const Square W = weight * e.W;
+    const Square minus_M = -e.M;
+    // The held variables' parts move to the right-hand side.
+    Value c = e.z;
+    if (fixed_[e.a]) c -= minus_M * values_[e.a];
+    if (fixed_[e.b]) c -= values_[e.b];
+    const int a = fixed_[e.a] ? -1 : free_index_[e.a];
+    const int b = fixed_[e.b] ? -1 : free_index_[e.b];
+    const Square At_W = minus_M.transpose() * W;
+    if (a >= 0) {
+      g_.template middleRows<D>(static_cast<Eigen::Index>(a) * D) += At_W * c;
+      AddBlock(a, a, At_W * minus_M);
+      if (b >= 0) AddBlock(a, b, At_W);
     }
-    for (const auto& [ri, Ai] : free) {
-      g_.middleRows(static_cast<Eigen::Index>(ri) * dim_, dim_) += Ai->transpose() * W * b;
-      for (const auto& [ci, Aj] : free) {
-        const Eigen::MatrixXd block = Ai->transpose() * W * *Aj;
-        for (int r = 0; r < dim_; ++r) {
-          for (int c = 0; c < dim_; ++c) {
-            if (block(r, c) != 0.0)
-              triplets_.emplace_back(ri * dim_ + r, ci * dim_ + c, block(r, c));
-          }
-        }
-      }
+    if (b >= 0) {
+      g_.template middleRows<D>(static_cast<Eigen::Index>(b) * D) += W * c;
+      if (a >= 0) AddBlock(b, a, W * minus_M);
+      AddBlock(b, b, W);
     }
   }
 
   // The solution per variable (fixed ones keep their values); false when
   // the system is singular (a part without a fixed variable).
-  bool Solve(std::vector<Eigen::MatrixXd>* out) const {
-    const auto n = static_cast<Eigen::Index>(num_free_) * dim_;
+  bool Solve(std::vector<Value>* out) const {
+    const auto n = static_cast<Eigen::Index>(num_free_) * D;
     *out = values_;
     if (n == 0) return true;
     Eigen::SparseMatrix<double> H(n, n);
@@ -77,20 +95,28 @@ class LinearLeastSquares {
     if (ldlt.info() != Eigen::Success || !x.allFinite()) return false;
     for (std::size_t i = 0; i < fixed_.size(); ++i) {
       if (!fixed_[i]) {
-        (*out)[i] = x.middleRows(static_cast<Eigen::Index>(free_index_[i]) * dim_, dim_);
+        (*out)[i] = x.template middleRows<D>(static_cast<Eigen::Index>(free_index_[i]) * D);
       }
     }
     return true;
   }
 
  private:
-  int dim_;
-  std::vector<char> fixed_;
-  std::vector<Eigen::MatrixXd> values_;
+  void AddBlock(int row, int column, const Square& block) {
+    for (int r = 0; r < D; ++r) {
+      for (int c = 0; c < D; ++c) {
+        if (block(r, c) != 0.0) triplets_.emplace_back(row * D + r, column * D + c, block(r, c));
+      }
+    }
+  }
+
+  const std::vector<char>& fixed_;
+  // Read for the fixed variables only, so it may be the vector Solve writes.
+  const std::vector<Value>& values_;
   std::vector<int> free_index_;
   int num_free_ = 0;
   std::vector<Eigen::Triplet<double>> triplets_;
-  Eigen::MatrixXd g_;
+  Eigen::MatrixXd g_;  // Aᵀ W z of every free variable, R columns.
 };
 
 Eigen::Matrix3d ProjectToRotation(const Eigen::Matrix3d& M) {
@@ -103,59 +129,57 @@ Eigen::Matrix3d ProjectToRotation(const Eigen::Matrix3d& M) {
 double ChiSquare99(int dof) { return boost::math::quantile(boost::math::chi_squared(dof), 0.99); }
 
 // A positive weight from an information block (its mean diagonal).
-double ScalarWeight(const Eigen::MatrixXd& block) {
+template <class Block>
+double ScalarWeight(const Block& block) {
   const double w = block.trace() / static_cast<double>(block.rows());
   return w > 0.0 ? w : 1.0;
 }
 
-// One edge's rows of a linear problem: Σ_k A_k x_k ≈ b with weight W.
-struct EdgeRows {
-  std::vector<std::pair<std::size_t, Eigen::MatrixXd>> terms;
-  Eigen::MatrixXd b;  // One column per right-hand side.
-  Eigen::MatrixXd W;
-  bool loop = false;  // A loop closure (odometry is always trusted).
-};
-
-double EdgeChi2(const EdgeRows& e, const std::vector<Eigen::MatrixXd>& x) {
-  Eigen::MatrixXd r = -e.b;
-  for (const auto& [v, A] : e.terms) r += A * x[v];
-  return (r.transpose() * e.W * r).trace();
+template <int D, int R>
+double EdgeChi2(const EdgeRows<D, R>& e, const std::vector<typename EdgeRows<D, R>::Value>& x) {
+  const typename EdgeRows<D, R>::Value r = x[e.b] - e.M * x[e.a] - e.z;
+  const typename EdgeRows<D, R>::Value weighted = e.W * r;
+  return r.cwiseProduct(weighted).sum();  // tr(rᵀ W r).
 }
 
 // Solves the weighted linear least squares over `edges`; with a `schedule`, the
 // loop closures' weights follow graduated non-convexity with the truncated
 // least-squares cost (outliers.h), bound `cbar2`: on a linear problem every
 // round is solved exactly, so GNC's convex start is reached from anywhere.
-bool SolveEdges(int dim,
-                const std::vector<char>& fixed,
-                const std::vector<Eigen::MatrixXd>& values,
-                const std::vector<EdgeRows>& edges,
+template <int D, int R>
+bool SolveEdges(const std::vector<char>& fixed,
+                const std::vector<typename EdgeRows<D, R>::Value>& values,
+                const std::vector<EdgeRows<D, R>>& edges,
                 const GncSchedule* schedule,
                 double cbar2,
-                std::vector<Eigen::MatrixXd>* out,
-                const std::function<Eigen::MatrixXd(const Eigen::MatrixXd&)>& project = {}) {
+                std::vector<typename EdgeRows<D, R>::Value>* out,
+                bool project_rotations = false) {
+  using Value = typename EdgeRows<D, R>::Value;
   std::vector<double> weight(edges.size(), 1.0);
   auto solve = [&] {
-    LinearLeastSquares problem(dim, fixed, values);
+    LinearLeastSquares<D, R> problem(fixed, values);
+    problem.Reserve(edges.size());
     for (std::size_t k = 0; k < edges.size(); ++k) {
-      if (weight[k] > 0.0) problem.Add(edges[k].terms, edges[k].b, weight[k] * edges[k].W);
+      if (weight[k] > 0.0) problem.Add(edges[k], weight[k]);
     }
     return problem.Solve(out);
   };
   // Residuals are taken at the projected solution (3D: on SO(3); the
   // relaxation alone can shrink rotations towards 0 and hide outliers).
-  std::vector<Eigen::MatrixXd> at;
+  std::vector<Value> at;
   auto evaluate_at = [&] {
     at = *out;
-    if (project) {
-      for (auto& v : at) v = project(v);
+    if constexpr (D == 3 && R == 3) {
+      if (project_rotations) {
+        for (auto& v : at) v = ProjectToRotation(v.transpose()).transpose();
+      }
     }
   };
   if (!solve()) return false;
   if (schedule == nullptr) return true;
   evaluate_at();
   double max_ratio = 0.0;
-  for (const EdgeRows& e : edges) {
+  for (const auto& e : edges) {
     if (e.loop) max_ratio = std::max(max_ratio, EdgeChi2(e, at) / cbar2);
   }
   internal::GncRound gnc(*schedule, max_ratio, /*trusted=*/false);
@@ -188,46 +212,46 @@ struct ChordalPoses {
 Status ChordalPoses2d(const ChordalPoses& c) {
   std::vector<Variable>& variables = *c.variables;
   const std::vector<std::size_t>& poses = c.poses;
-  const std::vector<char>& fixed = c.fixed;
-  const GncSchedule* gnc = c.gnc;
-  const auto& edges = c.edges;
   const std::size_t n = poses.size();
   // Headings: θ_b − θ_a = z_θ + 2πk, k from the tree's headings.
-  std::vector<Eigen::MatrixXd> theta(n, Eigen::MatrixXd(1, 1));
+  using Heading = EdgeRows<1, 1>;
+  std::vector<Heading::Value> theta(n);
   for (std::size_t p = 0; p < n; ++p) theta[p](0, 0) = variables[poses[p]].value[2];
-  const Eigen::MatrixXd minus = -Eigen::MatrixXd::Identity(1, 1);
-  const Eigen::MatrixXd plus = Eigen::MatrixXd::Identity(1, 1);
-  std::vector<EdgeRows> rows;
-  for (const ChordalPoses::Edge& e : edges) {
+  std::vector<Heading> rows;
+  rows.reserve(c.edges.size());
+  for (const ChordalPoses::Edge& e : c.edges) {
     const double z = e.f->measurement[2];
     const double k = std::round((theta[e.b](0, 0) - theta[e.a](0, 0) - z) / (2 * kPi));
-    rows.push_back(
-        {{{e.a, minus}, {e.b, plus}},
-         Eigen::MatrixXd::Constant(1, 1, z + 2 * kPi * k),
-         Eigen::MatrixXd::Constant(1, 1, ScalarWeight(e.f->information.block(2, 2, 1, 1))),
-         e.f->IsLoopClosure()});
+    rows.push_back({e.a,
+                    e.b,
+                    Heading::Square::Identity(),
+                    Heading::Value::Constant(z + 2 * kPi * k),
+                    Heading::Square::Constant(ScalarWeight(e.f->information.block<1, 1>(2, 2))),
+                    e.f->IsLoopClosure()});
   }
-  if (!SolveEdges(1, fixed, theta, rows, gnc, ChiSquare99(1), &theta)) {
+  if (!SolveEdges(c.fixed, theta, rows, c.gnc, ChiSquare99(1), &theta)) {
     return Status::SolverFailure("chordal: singular heading system");
   }
   // Translations: t_b − t_a = R(θ_a) z_t, weighted by R Ω_t Rᵀ.
-  std::vector<Eigen::MatrixXd> t(n, Eigen::MatrixXd(2, 1));
+  using Translation = EdgeRows<2, 1>;
+  std::vector<Translation::Value> t(n);
   for (std::size_t p = 0; p < n; ++p) {
     t[p] << variables[poses[p]].value[0], variables[poses[p]].value[1];
   }
-  const Eigen::MatrixXd identity2 = Eigen::Matrix2d::Identity();
-  std::vector<EdgeRows> translation_rows;
-  for (const ChordalPoses::Edge& e : edges) {
+  std::vector<Translation> translation_rows;
+  translation_rows.reserve(c.edges.size());
+  for (const ChordalPoses::Edge& e : c.edges) {
     const Eigen::Matrix2d R = Eigen::Rotation2Dd(theta[e.a](0, 0)).toRotationMatrix();
     const Eigen::Vector2d z(e.f->measurement[0], e.f->measurement[1]);
     const Eigen::Matrix2d W = R * e.f->information.topLeftCorner<2, 2>() * R.transpose();
     translation_rows.push_back(
-        {{{e.a, -identity2}, {e.b, identity2}}, R * z, W, e.f->IsLoopClosure()});
+        {e.a, e.b, Eigen::Matrix2d::Identity(), R * z, W, e.f->IsLoopClosure()});
   }
-  if (!SolveEdges(2, fixed, t, translation_rows, gnc, ChiSquare99(2), &t))
+  if (!SolveEdges(c.fixed, t, translation_rows, c.gnc, ChiSquare99(2), &t)) {
     return Status::SolverFailure("chordal: singular translation system");
+  }
   for (std::size_t p = 0; p < n; ++p) {
-    if (!fixed[p]) {
+    if (!c.fixed[p]) {
       variables[poses[p]].SetPose2(Pose2(t[p](0, 0), t[p](1, 0), theta[p](0, 0)));
     }
   }
@@ -239,60 +263,61 @@ Status ChordalPoses2d(const ChordalPoses& c) {
 Status ChordalPoses3d(const ChordalPoses& c) {
   std::vector<Variable>& variables = *c.variables;
   const std::vector<std::size_t>& poses = c.poses;
-  const std::vector<char>& fixed = c.fixed;
-  const GncSchedule* gnc = c.gnc;
-  const auto& edges = c.edges;
   const std::size_t n = poses.size();
   // Rotations: R_b = R_a Z row by row — row k of R_b (as a column, r_bk)
   // equals Zᵀ r_ak: one 3-unknown-per-pose system with the three rows as
   // its right-hand sides (the chordal relaxation of ‖R_b − R_a Z‖²_F with
   // a scalar weight is exactly that, I₃ ⊗ one matrix). Each pose's
   // unknown is Rᵀ (its columns are R's rows).
-  std::vector<Eigen::MatrixXd> r(n, Eigen::MatrixXd(3, 3));
+  using Rotation = EdgeRows<3, 3>;
+  std::vector<Rotation::Value> r(n);
   for (std::size_t p = 0; p < n; ++p) {
     r[p] = variables[poses[p]].AsPose3().rotation().toRotationMatrix().transpose();
   }
-  const Eigen::MatrixXd identity3 = Eigen::Matrix3d::Identity();
-  std::vector<EdgeRows> rotation_rows;
-  for (const ChordalPoses::Edge& e : edges) {
+  std::vector<Rotation> rotation_rows;
+  rotation_rows.reserve(c.edges.size());
+  for (const ChordalPoses::Edge& e : c.edges) {
     const Eigen::Quaterniond q(
         e.f->measurement[6], e.f->measurement[3], e.f->measurement[4], e.f->measurement[5]);
     const Eigen::Matrix3d Z = q.normalized().toRotationMatrix();
     // The rotation block of g2o's (t, q.vec) error is in half-angle units.
-    const double w = ScalarWeight(e.f->information.block(3, 3, 3, 3)) / 4.0;
+    const double w = ScalarWeight(e.f->information.block<3, 3>(3, 3)) / 4.0;
     // ‖R_b − R_a Z‖²_F ≈ 2‖δθ‖²: half of it weighs like a 3-dof χ².
-    rotation_rows.push_back({{{e.a, -Eigen::MatrixXd(Z.transpose())}, {e.b, identity3}},
-                             Eigen::MatrixXd::Zero(3, 3),
-                             0.5 * w * identity3,
+    rotation_rows.push_back({e.a,
+                             e.b,
+                             Z.transpose(),
+                             Eigen::Matrix3d::Zero(),
+                             0.5 * w * Eigen::Matrix3d::Identity(),
                              e.f->IsLoopClosure()});
   }
-  auto to_rotation = [](const Eigen::MatrixXd& v) {
-    return Eigen::MatrixXd(ProjectToRotation(Eigen::Matrix3d(v.transpose())).transpose());
-  };
-  if (!SolveEdges(3, fixed, r, rotation_rows, gnc, ChiSquare99(3), &r, to_rotation))
+  if (!SolveEdges(c.fixed, r, rotation_rows, c.gnc, ChiSquare99(3), &r, true)) {
     return Status::SolverFailure("chordal: singular rotation system");
+  }
   std::vector<Eigen::Matrix3d> R(n);
   for (std::size_t p = 0; p < n; ++p) {
-    R[p] = fixed[p] ? variables[poses[p]].AsPose3().rotation().toRotationMatrix()
-                    : ProjectToRotation(Eigen::Matrix3d(r[p].transpose()));
+    R[p] = c.fixed[p] ? variables[poses[p]].AsPose3().rotation().toRotationMatrix()
+                      : ProjectToRotation(r[p].transpose());
   }
-  std::vector<Eigen::MatrixXd> t(n, Eigen::MatrixXd(3, 1));
+  using Translation = EdgeRows<3, 1>;
+  std::vector<Translation::Value> t(n);
   for (std::size_t p = 0; p < n; ++p) {
     t[p] = Eigen::Vector3d(
         variables[poses[p]].value[0], variables[poses[p]].value[1], variables[poses[p]].value[2]);
   }
-  std::vector<EdgeRows> translation_rows;
-  for (const ChordalPoses::Edge& e : edges) {
+  std::vector<Translation> translation_rows;
+  translation_rows.reserve(c.edges.size());
+  for (const ChordalPoses::Edge& e : c.edges) {
     const Eigen::Vector3d z(e.f->measurement[0], e.f->measurement[1], e.f->measurement[2]);
     const Eigen::Matrix3d W = R[e.a] * e.f->information.topLeftCorner<3, 3>() * R[e.a].transpose();
     translation_rows.push_back(
-        {{{e.a, -identity3}, {e.b, identity3}}, R[e.a] * z, W, e.f->IsLoopClosure()});
+        {e.a, e.b, Eigen::Matrix3d::Identity(), R[e.a] * z, W, e.f->IsLoopClosure()});
   }
-  if (!SolveEdges(3, fixed, t, translation_rows, gnc, ChiSquare99(3), &t))
+  if (!SolveEdges(c.fixed, t, translation_rows, c.gnc, ChiSquare99(3), &t)) {
     return Status::SolverFailure("chordal: singular translation system");
+  }
   for (std::size_t p = 0; p < n; ++p) {
-    if (!fixed[p]) {
-      variables[poses[p]].SetPose3(Pose3(Eigen::Quaterniond(R[p]), Eigen::Vector3d(t[p].col(0))));
+    if (!c.fixed[p]) {
+      variables[poses[p]].SetPose3(Pose3(Eigen::Quaterniond(R[p]), Eigen::Vector3d(t[p])));
     }
   }
   return Status::Ok();
