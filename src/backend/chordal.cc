@@ -61,22 +61,22 @@ class LinearLeastSquares {
 
   void Add(const Edge& e, double weight) {
     const Square W = weight * e.W;
-    const Square minus_M = -e.M;
+    const Square minus_m = -e.M;
     // The held variables' parts move to the right-hand side.
     Value c = e.z;
-    if (fixed_[e.a]) c -= minus_M * values_[e.a];
+    if (fixed_[e.a]) c -= minus_m * values_[e.a];
     if (fixed_[e.b]) c -= values_[e.b];
     const int a = fixed_[e.a] ? -1 : free_index_[e.a];
     const int b = fixed_[e.b] ? -1 : free_index_[e.b];
-    const Square At_W = minus_M.transpose() * W;
+    const Square at_w = minus_m.transpose() * W;
     if (a >= 0) {
-      g_.template middleRows<D>(static_cast<Eigen::Index>(a) * D) += At_W * c;
-      AddBlock(a, a, At_W * minus_M);
-      if (b >= 0) AddBlock(a, b, At_W);
+      g_.template middleRows<D>(static_cast<Eigen::Index>(a) * D) += at_w * c;
+      AddBlock(a, a, at_w * minus_m);
+      if (b >= 0) AddBlock(a, b, at_w);
     }
     if (b >= 0) {
       g_.template middleRows<D>(static_cast<Eigen::Index>(b) * D) += W * c;
-      if (a >= 0) AddBlock(b, a, W * minus_M);
+      if (a >= 0) AddBlock(b, a, W * minus_m);
       AddBlock(b, b, W);
     }
   }
