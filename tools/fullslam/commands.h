@@ -23,6 +23,10 @@ void AddExtractCommand(CLI::App* app, std::function<int()>* run);
 void AddCampaignCommand(CLI::App* app, std::function<int()>* run);
 // All eleven, in the order --help lists them.
 void AddAllCommands(CLI::App* app, std::function<int()>* run);
+// The command argv[1] names alone, or all of them when it names none (a
+// global flag, a typo): building every command's options costs each run
+// ~1.5 ms and 60 fresh heap pages, a thirtieth of a small graph's optimize.
+void AddCommandsFor(CLI::App* app, std::function<int()>* run, int argc, char** argv);
 
 }  // namespace fullslam::tools
 

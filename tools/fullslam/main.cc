@@ -18,7 +18,7 @@ int Main(int argc, char** argv) {
   app.require_subcommand(1);
   app.set_version_flag("--version", "fullslam 0.1.0");
   std::function<int()> run;
-  fullslam::tools::AddAllCommands(&app, &run);
+  fullslam::tools::AddCommandsFor(&app, &run, argc, argv);
   // Every command: a signal removes the outputs' temporary files
   // (interrupt.h); commands that poll for it stop gracefully instead.
   fullslam::tools::InstallInterruptHandler();
