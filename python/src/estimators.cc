@@ -241,9 +241,8 @@ void BindOnlineSlam(py::module_& m) {
       .def_readwrite("solve_every", &O::solve_every)
       .def_readwrite("pose_per_motion", &O::pose_per_motion)
       .def_readwrite("keep_problem", &O::keep_problem)
-      .def_readwrite("pipeline",
-                     &O::pipeline,
-                     "run() runs the front end on a second thread (same results).")
+      .def_readwrite(
+          "pipeline", &O::pipeline, "run() runs the front end on a second thread (same results).")
       .def_readwrite("marginals", &O::marginals, "Newest pose's marginal at every solve.")
       .def_property(
           "landmark_robust",
