@@ -162,21 +162,19 @@ Result<OnlineSlam::Options> SlamOptions(const RunArgs& args) {
 Result<int> Process(const RunArgs& args, const SensorLog& log, OnlineSlam* slam) {
   const Status interrupted = Status::Cancelled("interrupted; no output written");
   Progress progress(args.quiet);
-  std::vector<int> steps_after(log.records.size() + 1, 0);  // Motion steps in the first k.
-  for (std::size_t i = 0; i < log.records.size(); ++i) {
-    const LogRecord& r = log.records[i];
-    const bool motion =
-        std::holds_alternative<OdometryRecord>(r) || std::holds_alternative<VelocityRecord>(r);
-    steps_after[i + 1] = steps_after[i] + (motion ? 1 : 0);
-  }
+  int steps = 0;  // Motion records the graph has taken.
   const Status s = slam->Run(log, [&](std::size_t done, std::size_t total) {
+    const LogRecord& r = log.records[done - 1];
+    if (std::holds_alternative<OdometryRecord>(r) || std::holds_alternative<VelocityRecord>(r)) {
+      ++steps;
+    }
     if (Interrupted()) return false;
-    progress.Update(done, total, steps_after[done]);
+    progress.Update(done, total, steps);
     return true;
   });
   if (Interrupted()) return interrupted;
   if (!s.ok()) return Status(s.code(), args.log + ": " + s.message());
-  return steps_after.back();
+  return steps;
 }
 
 // The graph's landmark covariances (one Ceres Covariance over all of them;
@@ -699,13 +697,12 @@ void AddRunCommand(CLI::App* app, std::function<int()>* run) {
                       "Solve the graph in full every K motion steps instead of the incremental "
                       "schedule (0: at the end only; with --incremental as well, both)")
           ->check(Integer(0, 1e9));
-  CLI::Option* incremental =
-      cmd->add_flag("--incremental",
-                    args->incremental_given,
-                    "Update the graph before every new pose even with --solve-every (the default "
-                    "without it): a solve of the newest poses and the landmarks first seen from "
-                    "them, in full when the data disagrees with that window or the graph changed "
-                    "(docs/design.md, incremental solving)");
+  cmd->add_flag("--incremental",
+                args->incremental_given,
+                "Update the graph before every new pose even with --solve-every (the default "
+                "without it): a solve of the newest poses and the landmarks first seen from "
+                "them, in full when the data disagrees with that window or the graph changed "
+                "(docs/design.md, incremental solving)");
   CLI::Option* window_poses =
       cmd->add_option("--window-poses",
                       args->window_poses,
@@ -825,9 +822,8 @@ void AddRunCommand(CLI::App* app, std::function<int()>* run) {
       ->capture_default_str();
   AddCalibrationFlags(cmd, &args->calibration);
   AddQuietFlag(cmd, &args->quiet);
-  cmd->callback([run, args, solve_every, incremental, window_poses] {
+  cmd->callback([run, args, solve_every, window_poses] {
     args->solve_every_given = solve_every->count() > 0;
-    args->incremental_given = incremental->count() > 0;
     args->incremental = args->incremental_given || !args->solve_every_given;
     args->window_poses_given = window_poses->count() > 0;
     *run = [args] { return RunOnline(*args); };
