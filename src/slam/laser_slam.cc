@@ -130,33 +130,88 @@ bool LaserSlam::AgreesWithOdometry(const ScanMatch& match, const Pose2& incremen
 
 std::optional<ScanMatch> LaserSlam::MatchIncrement(const MatchReference& reference,
                                                    const std::vector<Eigen::Vector2d>& points,
-                                                   const Pose2& increment) {
+                                                   const Pose2& increment,
+                                                   std::optional<ScanMatch>* refused) {
   const auto usable = [&](const ScanMatch& m) {
     return m.ok && m.score >= options_.min_match_score;
   };
-  ScanMatch match = MatchPointToLine(reference, points, increment, options_.icp);
-  if (usable(match) && AgreesWithOdometry(match, increment)) return match;
-  // The first match that scored but disagreed with the odometry.
-  std::optional<Pose2> refused;
-  if (usable(match)) refused = match.relative;
-  // ICP is local, and may slide along a corridor to a pose the odometry
-  // rules out: search a window around the odometry instead.
-  CorrelativeOptions recover = options_.loop_search;
-  recover.search_xy = options_.recovery_window_xy;
-  recover.search_theta = options_.recovery_window_theta;
-  recover.min_score = options_.min_match_score;
-  match = MatchCorrelative(reference, points, increment, recover);
-  if (usable(match) && AgreesWithOdometry(match, increment)) {
-    ++matches_recovered_;
-    return match;
+  const auto note_refused = [&](const ScanMatch& m) {
+    if (!*refused && usable(m)) *refused = m;
+  };
+  ScanMatch icp = MatchPointToLine(reference, points, increment, options_.icp);
+  const bool icp_used = usable(icp) && AgreesWithOdometry(icp, increment);
+  if (icp_used && !options_.correlative_every_keyframe) return icp;
+  note_refused(icp);
+  // ICP is local: after a turn the odometry got wrong it converges to the
+  // nearest fit, and it may slide along a corridor to a pose the odometry
+  // rules out. The correlative search covers a window around the odometry.
+  CorrelativeOptions window = options_.loop_search;
+  window.search_xy = options_.recovery_window_xy;
+  window.search_theta = options_.recovery_window_theta;
+  window.min_score = options_.min_match_score;
+  ScanMatch correlative = MatchCorrelative(reference, points, increment, window);
+  const bool correlative_used = usable(correlative) && AgreesWithOdometry(correlative, increment);
+  // Both are ICP optima (the correlative one refined from the grid's best);
+  // a tie goes to the one started at the odometry.
+  constexpr double kTie = 0.02;
+  if (correlative_used && (!icp_used || correlative.score > icp.score + kTie)) {
+    if (!icp_used) ++matches_recovered_;
+    refused->reset();
+    return correlative;
   }
-  if (!refused && usable(match)) refused = match.relative;
-  if (refused) {
+  if (icp_used) {
+    refused->reset();
+    return icp;
+  }
+  note_refused(correlative);
+  if (*refused) {
     ++matches_refused_;
-    refused_matches_.emplace_back(static_cast<Key>(times_.size()), *refused);
+    refused_matches_.emplace_back(static_cast<Key>(times_.size()), (*refused)->relative);
   }
   ++matches_failed_;
   return std::nullopt;
+}
+
+namespace {
+// Scan matches are not odometry: the role keeps them out of what reads the
+// odometry chain (noise calibration's odometry channels, log_noise.h).
+constexpr FactorRole kScanMatchRole = FactorRole::kOther;
+}  // namespace
+
+Status LaserSlam::AddKeyframeFactors(Key last,
+                                     Key k,
+                                     const Pose2& increment,
+                                     const std::optional<ScanMatch>& match,
+                                     const std::optional<ScanMatch>& refused) {
+  auto odometry = mapper_.AddFactor(Factor::BetweenPose2(
+      last,
+      k,
+      increment,
+      motion_.pending() ? motion_.Information() : 1e6 * Eigen::Matrix3d::Identity()));
+  if (!odometry.ok()) return odometry.status();
+  if (match) {
+    auto f = mapper_.AddFactor(Factor::BetweenPose2(
+        last,
+        k,
+        match->relative,
+        FlooredCovariance(match->covariance, options_.min_match_sigma).inverse(),
+        kScanMatchRole));
+    return f.status();
+  }
+  if (!refused || !options_.keep_refused_heading) return Status::Ok();
+  // The refused match's turn around the odometry's translation: the
+  // translation's information is negligible (σ 100 m) but keeps Ω positive
+  // definite, as every factor's must be.
+  const double floor = options_.min_match_sigma(2);
+  Eigen::Matrix3d information = 1e-4 * Eigen::Matrix3d::Identity();
+  information(2, 2) = 1.0 / std::max(refused->covariance(2, 2), floor * floor);
+  auto f = mapper_.AddFactor(
+      Factor::BetweenPose2(last,
+                           k,
+                           Pose2(increment.x(), increment.y(), refused->relative.theta()),
+                           information,
+                           kScanMatchRole));
+  return f.status();
 }
 
 Status LaserSlam::AddKeyframe(const LaserScanRecord& scan) {
@@ -170,27 +225,14 @@ Status LaserSlam::AddKeyframe(const LaserScanRecord& scan) {
     const Key last = k - 1;
     const auto start = std::chrono::steady_clock::now();
     const MatchReference reference = LocalMap(last - options_.local_map_keyframes + 1, last, last);
-    const std::optional<ScanMatch> match = MatchIncrement(reference, points, increment);
+    std::optional<ScanMatch> refused;
+    const std::optional<ScanMatch> match = MatchIncrement(reference, points, increment, &refused);
     match_time_s_ += Seconds(start);
-    const bool matched = match.has_value();
     const Pose2 base = mapper_.Pose2Estimate(last).value();
-    if (Status s = mapper_.AddPose(k, base * (matched ? match->relative : increment)); !s.ok()) {
+    if (Status s = mapper_.AddPose(k, base * (match ? match->relative : increment)); !s.ok()) {
       return s;
     }
-    auto odometry = mapper_.AddFactor(Factor::BetweenPose2(
-        last,
-        k,
-        increment,
-        motion_.pending() ? motion_.Information() : 1e6 * Eigen::Matrix3d::Identity()));
-    if (!odometry.ok()) return odometry.status();
-    if (matched) {
-      auto f = mapper_.AddFactor(Factor::BetweenPose2(
-          last,
-          k,
-          match->relative,
-          FlooredCovariance(match->covariance, options_.min_match_sigma).inverse()));
-      if (!f.ok()) return f.status();
-    }
+    if (Status s = AddKeyframeFactors(last, k, increment, match, refused); !s.ok()) return s;
   }
   motion_.Clear();
   times_.push_back(scan.time_s);

@@ -3,6 +3,7 @@
 // loop check that refuses a pair of keyframes that do not overlap.
 #include "fullslam/slam/laser_slam.h"
 
+#include <algorithm>
 #include <cmath>
 #include <variant>
 #include <vector>
@@ -110,7 +111,8 @@ std::vector<Pose2> TruthAt(const SensorLog& log, const std::vector<TimedPose>& a
 // the map about as well at the last keyframe's pose as half a metre on, and
 // ICP, degenerate along the street, may end there. The odometry rules that
 // out: the gate refuses such matches, and every refused one is wrong
-// against the truth while the odometry is right.
+// against the truth (≥ 0.15 m, twice the odometry's error) while the
+// odometry is right (< 0.1 m).
 TEST(LaserSlam, AMatchTheOdometryRulesOutIsRefused) {
   const SensorLog log = ScannedManhattan(200);
   LaserSlam::Options o;
@@ -130,8 +132,44 @@ TEST(LaserSlam, AMatchTheOdometryRulesOutIsRefused) {
     const auto i = static_cast<std::size_t>(k);
     const Pose2 true_motion = truth[i - 1].Inverse() * truth[i];
     const Pose2 odometry_motion = pose2(odometry[i - 1]).Inverse() * pose2(odometry[i]);
-    EXPECT_GT((relative.translation() - true_motion.translation()).norm(), 0.2) << k;
-    EXPECT_LT((odometry_motion.translation() - true_motion.translation()).norm(), 0.1) << k;
+    const double odometry_error =
+        (odometry_motion.translation() - true_motion.translation()).norm();
+    EXPECT_GT((relative.translation() - true_motion.translation()).norm(),
+              std::max(0.15, 2.0 * odometry_error))
+        << k;
+    EXPECT_LT(odometry_error, 0.1) << k;
+    // Its heading is right and stays in the graph: a factor informative in
+    // rotation only, around the odometry's translation.
+    int heading_factors = 0;
+    for (const Factor& f : gated.mapper().graph().factors()) {
+      if (f.type != FactorType::kBetweenPose2 || f.keys[0] != k - 1 || f.keys[1] != k) continue;
+      if (f.information(0, 0) > 1e-3) continue;
+      ++heading_factors;
+      EXPECT_NEAR(f.measurement[0], odometry_motion.x(), 1e-9) << k;
+      EXPECT_NEAR(f.measurement[1], odometry_motion.y(), 1e-9) << k;
+      EXPECT_LT(std::abs(WrapAngle(f.measurement[2] - true_motion.theta())), 0.01) << k;
+      EXPECT_GT(f.information(2, 2), 1e3) << k;
+    }
+    EXPECT_EQ(heading_factors, 1) << k;
+  }
+}
+
+// Without keep_refused_heading a refused keyframe has its odometry factor
+// alone.
+TEST(LaserSlam, ARefusedMatchGivesNoFactorWhenTold) {
+  const SensorLog log = ScannedManhattan(200);
+  LaserSlam::Options o;
+  o.loop_closures = false;
+  o.keep_refused_heading = false;
+  LaserSlam slam(log, o);
+  ASSERT_TRUE(slam.Run(log).ok());
+  ASSERT_GE(slam.matches_refused(), 1u);
+  for (const auto& [k, relative] : slam.refused_matches()) {
+    int factors = 0;
+    for (const Factor& f : slam.mapper().graph().factors()) {
+      factors += f.num_keys() == 2 && f.keys[0] == k - 1 && f.keys[1] == k ? 1 : 0;
+    }
+    EXPECT_EQ(factors, 1) << k;
   }
 }
 

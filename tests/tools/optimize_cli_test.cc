@@ -519,13 +519,11 @@ TEST(ExtractCli, SimulatedScansToExtractedTreesToTheOnlinePipeline) {
   EXPECT_THAT(r.output, HasSubstr("fullslam extract"));
 }
 
-// A simulated log whose true noise is twice what it states.
-std::string MisstatedLog() {
-  const std::string truth = TempPath("calib_true.log"), log = TempPath("calib_half.log");
-  const RunResult r = RunCli(
-      "simulate --world uniform --steps 300 --seed 6 --odom-xy-sigma 0.04 --odom-theta-sigma 0.01 "
-      "--range-sigma 0.2 --bearing-sigma 0.02 -o " +
-      truth);
+// `simulate ARGS`, written to `log` stating half the σ of its ODOM records
+// and SCAN readings.
+std::string SimulateStatingHalfTheNoise(const std::string& args, const std::string& log) {
+  const std::string truth = log + ".true";
+  const RunResult r = RunCli("simulate " + args + " -o " + truth);
   EXPECT_EQ(r.exit_code, 0) << r.output;
   auto read = fullslam::ReadSensorLogFile(truth);
   EXPECT_TRUE(read.ok());
@@ -538,6 +536,14 @@ std::string MisstatedLog() {
   }
   EXPECT_TRUE(fullslam::WriteSensorLogFile(*read, log).ok());
   return log;
+}
+
+// A simulated log whose true noise is twice what it states.
+std::string MisstatedLog() {
+  return SimulateStatingHalfTheNoise(
+      "--world uniform --steps 300 --seed 6 --odom-xy-sigma 0.04 --odom-theta-sigma 0.01 "
+      "--range-sigma 0.2 --bearing-sigma 0.02",
+      TempPath("calib_half.log"));
 }
 
 TEST(RunCli, CalibrateNoiseReportsEachChannelAndRunsAgainWithIt) {
@@ -580,6 +586,65 @@ TEST(RunCli, CalibrateNoiseReportsEachChannelAndRunsAgainWithIt) {
     }
   }
   EXPECT_EQ(c["calibrated_log"].get<std::string>(), calibrated);
+}
+
+// A simulated laser log whose ODOM records state half the odometry's σ.
+std::string MisstatedScanLog() {
+  return SimulateStatingHalfTheNoise(
+      "--world manhattan --steps 150 --seed 2 --scans --fov 3.14159 --max-range 12 "
+      "--laser-resolution 0.0174533",
+      TempPath("scans_misstated.log"));
+}
+
+// The scan-matching front end's outputs, and --calibrate-noise on its
+// graph: the odometry's σ comes out well above what the log states (it is
+// twice; measured 1.59–1.67, the simulator's own odometry reads 0.7–0.95 of
+// its stated σ), and the second run's χ²/dof is nearer 1.
+TEST(RunCli, ScanMatchingCalibratesTheOdometryFromItsOwnGraph) {
+  const std::string log = MisstatedScanLog(), dir = TempPath("run_scans_calib");
+  RunResult r =
+      RunCli("run " + log + " -o " + dir + " --front-end scan-matching --calibrate-noise");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("running again with the calibrated noise"));
+  EXPECT_THAT(r.output, HasSubstr("noise calibration:"));
+  for (const char* file : {"graph_trajectory.tum",
+                           "odometry.tum",
+                           "graph.g2o",
+                           "map.pgm",
+                           "map.yaml",
+                           "map.png",
+                           "summary.json"}) {
+    EXPECT_TRUE(Exists(dir + "/" + file)) << file;
+  }
+  const nlohmann::json j = ReadJsonFile(dir + "/summary.json");
+  EXPECT_TRUE(j["config"]["calibrate_noise"].get<bool>());
+  EXPECT_TRUE(j["config"]["correlative_every_keyframe"].get<bool>());
+  EXPECT_TRUE(j["config"]["keep_refused_heading"].get<bool>());
+  const auto& c = j["calibration"];
+  for (const char* channel : {"odometry_x", "odometry_y", "odometry_theta"}) {
+    const auto& e = c["channels"][channel];
+    ASSERT_TRUE(e["estimable"].get<bool>()) << channel;
+    EXPECT_GT(e["scale"].get<double>(), 1.3) << channel;
+    EXPECT_LT(e["scale"].get<double>(), 3.0) << channel;
+  }
+  EXPECT_FALSE(c["channels"]["range"]["estimable"].get<bool>());
+  // Measured 1.59 → 1.16 (the scan matches' own σ, floored, stay as stated).
+  EXPECT_GT(c["before"]["graph_chi2_per_dof"].get<double>(), 1.3);
+  EXPECT_LT(c["after"]["graph_chi2_per_dof"].get<double>(), 1.3);
+  EXPECT_EQ(j["graph"]["ate_rmse"].get<double>(), c["after"]["graph_ate_rmse"].get<double>());
+  EXPECT_LT(j["graph"]["ate_rmse"].get<double>(), j["odometry"]["ate_rmse"].get<double>());
+  // Without landmarks there is nothing to merge or re-associate.
+  r = RunCli("run " + log + " -o " + TempPath("run_scans_merge") +
+             " --front-end scan-matching --merge-landmarks");
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("--merge-landmarks"));
+  r = RunCli("run " + log + " -o " + TempPath("run_scans_flags") +
+             " --front-end scan-matching --icp-first --no-refused-heading --no-loop-closures");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const nlohmann::json k = ReadJsonFile(TempPath("run_scans_flags") + "/summary.json");
+  EXPECT_FALSE(k["config"]["correlative_every_keyframe"].get<bool>());
+  EXPECT_FALSE(k["config"]["keep_refused_heading"].get<bool>());
+  EXPECT_FALSE(k["config"]["calibrate_noise"].get<bool>());
 }
 
 TEST(RunCli, CalibratedLogIsAnOutputLikeAnyOther) {

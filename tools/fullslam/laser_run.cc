@@ -1,6 +1,7 @@
 #include "fullslam/laser_run.h"
 
 #include <chrono>
+#include <memory>
 #include <variant>
 #include <vector>
 
@@ -82,6 +83,8 @@ nlohmann::json Summary(const LaserRunArgs& args,
                  {"loop_min_score", args.loop_min_score},
                  {"odometry_gate_probability", args.odometry_gate_probability},
                  {"loop_consistency_window", args.loop_consistency_window},
+                 {"correlative_every_keyframe", !args.icp_first},
+                 {"keep_refused_heading", !args.no_refused_heading},
                  {"solve_every_keyframes", args.solve_every},
                  {"max_iterations", args.max_iterations}};
   j["graph"] = Accuracy(slam.GraphTrajectory(), log);
@@ -114,6 +117,58 @@ nlohmann::json Summary(const LaserRunArgs& args,
   return j;
 }
 
+// Feeds every record of `log` to `slam` and finishes it; an interrupt or
+// the first error (naming `path`) as the status.
+Status RunOverLog(LaserSlam* slam, const SensorLog& log, const std::string& path) {
+  const Status interrupted = Status::Cancelled("interrupted; no output written");
+  for (const LogRecord& r : log.records) {
+    if (Interrupted()) return interrupted;
+    if (Status s = slam->Process(r); !s.ok()) return Status(s.code(), path + ": " + s.message());
+  }
+  if (Status s = slam->Finish(); !s.ok()) {
+    return Interrupted() ? interrupted : Status(s.code(), path + ": " + s.message());
+  }
+  return Status::Ok();
+}
+
+// What --calibrate-noise reports of each run (there is no EKF here).
+RunFigures LaserFigures(const LaserSlam& slam, const SensorLog& log, double run_s) {
+  RunFigures f;
+  const auto ate = AteAgainstLog(Positions(slam.GraphTrajectory()), log);
+  if (ate) f.graph_ate_rmse = ate->rmse;
+  f.graph = GraphChi2Dof(slam.mapper().graph());
+  f.run_time_s = run_s;
+  return f;
+}
+
+// The run, and with --calibrate-noise the second run on the calibrated log
+// (*calibrated, which the returned LaserSlam reads).
+Result<std::unique_ptr<LaserSlam>> RunLaser(const LaserRunArgs& args,
+                                            const LaserSlam::Options& options,
+                                            const SensorLog& log,
+                                            const Console& console,
+                                            RunCalibration* calibration,
+                                            SensorLog* calibrated) {
+  const auto first_start = std::chrono::steady_clock::now();
+  auto slam = std::make_unique<LaserSlam>(log, options);
+  if (Status s = RunOverLog(slam.get(), log, args.log); !s.ok()) return s;
+  if (!args.calibration.enabled) return slam;
+  console.Progress("calibrating the odometry's noise from the graph");
+  auto scaled = calibration->Calibrate(slam->mapper().graph(),
+                                       options.solver,
+                                       {},
+                                       log,
+                                       LaserFigures(*slam, log, Seconds(first_start)));
+  if (!scaled.ok()) return scaled.status();
+  *calibrated = std::move(scaled).value();
+  console.Progress("running again with the calibrated noise");
+  const auto second_start = std::chrono::steady_clock::now();
+  slam = std::make_unique<LaserSlam>(*calibrated, options);
+  if (Status s = RunOverLog(slam.get(), *calibrated, args.log); !s.ok()) return s;
+  calibration->RecordAfter(LaserFigures(*slam, *calibrated, Seconds(second_start)));
+  return slam;
+}
+
 }  // namespace
 
 int RunLaserSlam(const LaserRunArgs& args) {
@@ -129,6 +184,8 @@ int RunLaserSlam(const LaserRunArgs& args) {
   options.loop_min_score = args.loop_min_score;
   options.odometry_gate_probability = args.odometry_gate_probability;
   options.loop_consistency_window = args.loop_consistency_window;
+  options.correlative_every_keyframe = !args.icp_first;
+  options.keep_refused_heading = !args.no_refused_heading;
   options.solver.callback = [](const Optimizer::IterationReport&) { return !Interrupted(); };
   if (Status s = options.Validate(); !s.ok()) return console.UsageError(s);
   ProtectInputFile(args.log);
@@ -140,22 +197,18 @@ int RunLaserSlam(const LaserRunArgs& args) {
     if (!file.ok()) return console.Error(file.status());
     files.push_back(*file);
   }
+  RunCalibration calibration(args.calibration);
+  if (Status s = calibration.OpenOutput(args.log); !s.ok()) return console.ErrorOrUsage(s);
   auto log = ReadSensorLogFile(args.log);
   if (!log.ok()) return console.Error(log.status());
   if (Status s = CheckHasScans(*log, args.log); !s.ok()) return console.Error(s);
   if (Status s = WriteTruth(*log, &out); !s.ok()) return console.Error(s);
-  LaserSlam slam(*log, options);
   const auto run_start = std::chrono::steady_clock::now();
-  for (const LogRecord& r : log->records) {
-    if (Interrupted()) return console.Error(Status::Cancelled("interrupted; no output written"));
-    if (Status s = slam.Process(r); !s.ok()) {
-      return console.Error(Status(s.code(), args.log + ": " + s.message()));
-    }
-  }
-  if (Status s = slam.Finish(); !s.ok()) {
-    if (Interrupted()) return console.Error(Status::Cancelled("interrupted; no output written"));
-    return console.Error(Status(s.code(), args.log + ": " + s.message()));
-  }
+  SensorLog calibrated_log;
+  auto ran = RunLaser(args, options, *log, console, &calibration, &calibrated_log);
+  if (!ran.ok()) return console.Error(ran.status());
+  const LaserSlam& slam = **ran;
+  // Both runs and the calibration between them count against real time.
   const double run_s = Seconds(run_start);
   *files[0] << "# timestamp tx ty tz qx qy qz qw (fullslam run: graph, scan matching)\n";
   WriteTum(slam.GraphTrajectory(), *files[0]);
@@ -165,6 +218,8 @@ int RunLaserSlam(const LaserRunArgs& args) {
     return console.Error(s);
   }
   nlohmann::json j = Summary(args, slam, *log, run_s);
+  j["config"]["calibrate_noise"] = args.calibration.enabled;
+  if (args.calibration.enabled) j["calibration"] = calibration.ToJson();
   // The map at the graph's keyframe poses: built before anything is
   // written, so that an error leaves no output.
   const std::vector<Pose2> poses = slam.KeyframePoses();
@@ -186,6 +241,7 @@ int RunLaserSlam(const LaserRunArgs& args) {
     return console.Error(s);
   }
   if (Status s = out.Commit(); !s.ok()) return console.Error(s);
+  if (Status s = calibration.Commit(); !s.ok()) return console.Error(s);
   const auto show = [](const nlohmann::json& v) {
     return v.is_null() ? std::string("n/a") : std::to_string(v.get<double>());
   };
@@ -208,6 +264,7 @@ int RunLaserSlam(const LaserRunArgs& args) {
       g["rpe"].is_null() ? "n/a" : show(g["rpe"]["translation_m"]["mean"]).c_str(),
       g["rpe"].is_null() ? "n/a" : show(g["rpe"]["rotation_rad"]["mean"]).c_str(),
       args.output_dir.c_str());
+  if (args.calibration.enabled) calibration.Print(console);
   return kExitOk;
 }
 

@@ -7,6 +7,7 @@
 
 #include <string>
 
+#include "fullslam/run_calibration.h"
 #include "fullslam/slam/laser_slam.h"
 
 namespace fullslam::tools {
@@ -23,6 +24,12 @@ struct LaserRunArgs {
   double loop_min_score = 0.75;
   double odometry_gate_probability = LaserSlam::Options().odometry_gate_probability;
   int loop_consistency_window = LaserSlam::Options().loop_consistency_window;
+  bool icp_first = !LaserSlam::Options().correlative_every_keyframe;
+  bool no_refused_heading = !LaserSlam::Options().keep_refused_heading;
+  // --calibrate-noise: the odometry's noise calibrated from the first run's
+  // graph (its odometry factors against the scan matches and loops), and
+  // the log run again with it.
+  CalibrationArgs calibration;
 };
 
 // The process exit code (cli.h's kExit*).

@@ -58,19 +58,27 @@ Result<SensorLog> RunCalibration::Calibrate(const OnlineSlam& first,
                                             const SensorLog& log,
                                             const OnlineSlam::Options& slam_options,
                                             double first_run_s) {
-  before_ = FiguresOf(first, log, first_run_s);
-  NoiseCalibrationOptions options;
-  options.solver = slam_options.solver;
-  options.confidence = args_.confidence;
-  options.outlier_probability = args_.outlier_probability;
   const Graph& graph = first.mapper().graph();
   auto parts = VelocityNoiseParts(log, graph, slam_options.pose_per_motion);
   if (!parts.ok()) {
     notes_.push_back("no velocity parts (" + parts.status().message() + ")");
     parts = std::vector<FactorNoiseParts>();
   }
-  auto calibration = CalibrateNoise(graph, options, *parts);
-  if (!calibration.ok() && !parts->empty() &&
+  return Calibrate(graph, slam_options.solver, *parts, log, FiguresOf(first, log, first_run_s));
+}
+
+Result<SensorLog> RunCalibration::Calibrate(const Graph& graph,
+                                            const Optimizer::Options& solver,
+                                            const std::vector<FactorNoiseParts>& parts,
+                                            const SensorLog& log,
+                                            const RunFigures& before) {
+  before_ = before;
+  NoiseCalibrationOptions options;
+  options.solver = solver;
+  options.confidence = args_.confidence;
+  options.outlier_probability = args_.outlier_probability;
+  auto calibration = CalibrateNoise(graph, options, parts);
+  if (!calibration.ok() && !parts.empty() &&
       calibration.status().code() == StatusCode::kInvalidArgument) {
     notes_.push_back("velocity parts refused (" + calibration.status().message() +
                      "); calibrated by odometry components");

@@ -61,8 +61,17 @@ class RunCalibration {
                               const SensorLog& log,
                               const OnlineSlam::Options& options,
                               double first_run_s);
+  // The same from any run's final graph on `log` (the scan-matching front
+  // end's: odometry factors and scan matches), with `before` its figures
+  // and `parts` as CalibrateNoise takes them.
+  Result<SensorLog> Calibrate(const Graph& graph,
+                              const Optimizer::Options& solver,
+                              const std::vector<FactorNoiseParts>& parts,
+                              const SensorLog& log,
+                              const RunFigures& before);
   // The re-run's figures, on the calibrated log.
   void RecordAfter(const OnlineSlam& second, const SensorLog& calibrated, double run_time_s);
+  void RecordAfter(const RunFigures& after) { after_ = after; }
 
   // summary.json's "calibration" block.
   nlohmann::json ToJson() const;

@@ -612,11 +612,11 @@ int RunCalibrated(const RunContext& context,
 
 int RunOnline(const RunArgs& args) {
   if (args.front_end == "scan-matching") {
-    if (args.calibration.enabled || args.merge_landmarks || args.reassociate) {
+    if (args.merge_landmarks || args.reassociate) {
       return Console("run", args.quiet)
           .UsageError(Status::InvalidArgument(
-              "--front-end scan-matching has no landmarks: --calibrate-noise, "
-              "--merge-landmarks and --reassociate are for --front-end landmarks"));
+              "--front-end scan-matching has no landmarks: --merge-landmarks and --reassociate "
+              "are for --front-end landmarks"));
     }
     if (args.incremental_given || args.window_poses_given) {
       return Console("run", args.quiet)
@@ -630,6 +630,7 @@ int RunOnline(const RunArgs& args) {
     laser.quiet = args.quiet;
     laser.loop_closures = !args.no_loop_closures;
     laser.max_iterations = args.max_iterations;
+    laser.calibration = args.calibration;
     return RunLaserSlam(laser);
   }
   const auto start = std::chrono::steady_clock::now();
@@ -739,6 +740,14 @@ void AddRunCommand(CLI::App* app, std::function<int()>* run) {
                   "odometry's beyond this chi-square probability is not used (1: no test)")
       ->check(InRange(1e-12, 1))
       ->capture_default_str();
+  cmd->add_flag("--icp-first",
+                args->laser.icp_first,
+                "scan-matching: the correlative search only where ICP fails or is refused (by "
+                "default every keyframe gets both and keeps the better-scoring match)");
+  cmd->add_flag("--no-refused-heading",
+                args->laser.no_refused_heading,
+                "scan-matching: a match refused by the odometry gate gives no factor (by default "
+                "its heading enters, informative in rotation only)");
   cmd->add_option("--loop-consistency",
                   args->laser.loop_consistency_window,
                   "scan-matching: a verified loop enters the graph only with a consistent partner "

@@ -15,10 +15,14 @@
 //    difference of the translations passes a χ²₂ gate at
 //    odometry_gate_probability under the sum of the two covariances (the
 //    matcher's floored) — so that ICP sliding
-//    along a corridor is caught; where ICP fails or disagrees, the
-//    correlative matcher searches a small window around the odometry
-//    (recovery_window_*), under the same test; a match that still fails
-//    leaves the odometry factor alone;
+//    along a corridor is caught; the correlative matcher searches a window
+//    around the odometry (recovery_window_*) on every keyframe
+//    (correlative_every_keyframe; else only where ICP fails or disagrees),
+//    under the same test, and the better-scoring of the two usable matches
+//    is kept; where both fail, a match that scored but disagreed still
+//    gives its heading (keep_refused_heading: a pose–pose factor informative
+//    in rotation only — along a corridor the translation slides, the turn
+//    does not), and the odometry factor gives the rest;
 //  - loop closures: every loop_search_every keyframes, older keyframes (at least
 //    loop_min_separation keyframes back) are candidates when the difference
 //    of the two positions passes a χ²₂ gate at loop_gate_probability under
@@ -66,10 +70,22 @@ class LaserSlam {
     double keyframe_angle = 0.2;     // [rad]
     int local_map_keyframes = 3;
     double min_match_score = 0.5;
-    // When ICP fails (or scores below min_match_score), the correlative
-    // matcher searches this window around the odometry instead.
-    double recovery_window_xy = 0.5;      // [m]
-    double recovery_window_theta = 0.35;  // [rad]
+    // The correlative matcher's window around the odometry for a new
+    // keyframe. CSAIL's odometry is off by up to 0.5 rad between two scans:
+    // 0.5 m / 0.35 rad left those turns to the odometry (ATE 2.9–4.3 m),
+    // 0.8–1.2 m / 0.6–0.9 rad gave 0.16–0.29 m.
+    double recovery_window_xy = 1.0;     // [m]
+    double recovery_window_theta = 0.7;  // [rad]
+    // Search that window on every keyframe, not only where ICP fails, and
+    // keep whichever usable match scores higher (ICP on a tie, within
+    // 0.02): ICP from the odometry converges to the nearest fit, which is
+    // not the best one after a turn the odometry got wrong. Costs one
+    // correlative search per keyframe (Intel: ~5 ms).
+    bool correlative_every_keyframe = true;
+    // A keyframe whose matches all disagree with the odometry keeps the
+    // heading of the first that scored (its rotation variance, floored),
+    // as a factor with information 1e-4 in translation around the odometry's.
+    bool keep_refused_heading = true;
     // A match whose translation's difference to the odometry's fails χ²₂
     // at this is not used (1: no test). The odometry's covariance is the log's (its
     // noise model should be realistic: CARMEN imports are fitted to Intel).
@@ -176,13 +192,15 @@ class LaserSlam {
   const LoopCounts& loops() const { return loops_; }
   std::size_t scans_seen() const { return scans_seen_; }
   // Keyframes left with the odometry factor alone, and of those, the ones
-  // whose match scored well but disagreed with the odometry.
+  // whose match scored well but disagreed with the odometry (each keeps that
+  // match's heading with keep_refused_heading).
   std::size_t matches_failed() const { return matches_failed_; }
   std::size_t matches_refused() const { return matches_refused_; }
   // Those refused matches: the keyframe and the relative pose (from the
   // keyframe before) the matcher claimed.
   const std::vector<std::pair<Key, Pose2>>& refused_matches() const { return refused_matches_; }
-  // ICP failures the correlative search recovered.
+  // Keyframes where ICP failed or was refused and the correlative search's
+  // match was used.
   std::size_t matches_recovered() const { return matches_recovered_; }
   double match_time_s() const { return match_time_s_; }
   double loop_time_s() const { return loop_time_s_; }
@@ -190,12 +208,21 @@ class LaserSlam {
 
  private:
   Status AddKeyframe(const LaserScanRecord& scan);
-  // The new keyframe's match against the local map: ICP from the odometry,
-  // else the correlative search around it; none when neither scores or
-  // agrees with the odometry.
+  // The new keyframe's match against the local map: ICP from the odometry
+  // and (always, or where ICP fails) the correlative search around it, the
+  // better usable one; none when neither scores and agrees with the
+  // odometry — then *refused is the first that scored, if any.
   std::optional<ScanMatch> MatchIncrement(const MatchReference& reference,
                                           const std::vector<Eigen::Vector2d>& points,
-                                          const Pose2& increment);
+                                          const Pose2& increment,
+                                          std::optional<ScanMatch>* refused);
+  // The factors of keyframe k after `last`: the odometry's, then the match's
+  // or the refused match's heading.
+  Status AddKeyframeFactors(Key last,
+                            Key k,
+                            const Pose2& increment,
+                            const std::optional<ScanMatch>& match,
+                            const std::optional<ScanMatch>& refused);
   bool AgreesWithOdometry(const ScanMatch& match, const Pose2& increment) const;
   // Keyframes [first, last] as one reference in keyframe `frame`'s frame.
   MatchReference LocalMap(Key first, Key last, Key frame) const;
