@@ -202,9 +202,8 @@ Status LaserSlam::AddKeyframeFactors(Key last,
   // The refused match's turn around the odometry's translation: the
   // translation's information is negligible (σ 100 m) but keeps Ω positive
   // definite, as every factor's must be.
-  const double floor = options_.min_match_sigma(2);
   Eigen::Matrix3d information = 1e-4 * Eigen::Matrix3d::Identity();
-  information(2, 2) = 1.0 / std::max(refused->covariance(2, 2), floor * floor);
+  information(2, 2) = 1.0 / FlooredCovariance(refused->covariance, options_.min_match_sigma)(2, 2);
   auto f = mapper_.AddFactor(
       Factor::BetweenPose2(last,
                            k,

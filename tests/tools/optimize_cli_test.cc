@@ -647,6 +647,27 @@ TEST(RunCli, ScanMatchingCalibratesTheOdometryFromItsOwnGraph) {
   EXPECT_FALSE(k["config"]["calibrate_noise"].get<bool>());
 }
 
+// A laser that sees nothing matches no scan: the graph is the odometry
+// chain, which determines no channel. A clear error, and no output.
+TEST(RunCli, ScanMatchingCalibrationWithNothingToCalibrateIsAnError) {
+  const std::string log = TempPath("scans_blind.log"), dir = TempPath("run_scans_blind");
+  const std::string calibrated = TempPath("scans_blind_calibrated.log");
+  std::remove(calibrated.c_str());
+  RunResult r = RunCli(
+      "simulate --world manhattan --steps 40 --seed 2 --scans --fov 0.2 "
+      "--max-range 0.3 -o " +
+      log);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  r = RunCli("run " + log + " -o " + dir +
+             " --front-end scan-matching --no-loop-closures --calibrate-noise --calibrated-log " +
+             calibrated);
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("no noise channel could be estimated"));
+  EXPECT_THAT(r.output, HasSubstr("odometry_theta: redundancy"));
+  EXPECT_FALSE(Exists(dir + "/summary.json"));
+  EXPECT_FALSE(Exists(calibrated));
+}
+
 TEST(RunCli, CalibratedLogIsAnOutputLikeAnyOther) {
   const std::string log = MisstatedLog(), dir = TempPath("run_calib_bad");
   RunResult r = RunCli("run " + log + " -o " + dir + " --calibrate-noise --calibrated-log " + log);

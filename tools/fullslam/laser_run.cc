@@ -123,7 +123,10 @@ Status RunOverLog(LaserSlam* slam, const SensorLog& log, const std::string& path
   const Status interrupted = Status::Cancelled("interrupted; no output written");
   for (const LogRecord& r : log.records) {
     if (Interrupted()) return interrupted;
-    if (Status s = slam->Process(r); !s.ok()) return Status(s.code(), path + ": " + s.message());
+    if (Status s = slam->Process(r); !s.ok()) {
+      // A solve stopped by the interrupt fails with the solver's own words.
+      return Interrupted() ? interrupted : Status(s.code(), path + ": " + s.message());
+    }
   }
   if (Status s = slam->Finish(); !s.ok()) {
     return Interrupted() ? interrupted : Status(s.code(), path + ": " + s.message());
@@ -142,30 +145,33 @@ RunFigures LaserFigures(const LaserSlam& slam, const SensorLog& log, double run_
 }
 
 // The run, and with --calibrate-noise the second run on the calibrated log
-// (*calibrated, which the returned LaserSlam reads).
+// (*calibrated, which the returned LaserSlam reads); *run_s the time of the
+// run returned (the first run's is in the calibration's "before").
 Result<std::unique_ptr<LaserSlam>> RunLaser(const LaserRunArgs& args,
                                             const LaserSlam::Options& options,
                                             const SensorLog& log,
                                             const Console& console,
                                             RunCalibration* calibration,
-                                            SensorLog* calibrated) {
+                                            SensorLog* calibrated,
+                                            double* run_s) {
   const auto first_start = std::chrono::steady_clock::now();
   auto slam = std::make_unique<LaserSlam>(log, options);
   if (Status s = RunOverLog(slam.get(), log, args.log); !s.ok()) return s;
+  *run_s = Seconds(first_start);
   if (!args.calibration.enabled) return slam;
   console.Progress("calibrating the odometry's noise from the graph");
-  auto scaled = calibration->Calibrate(slam->mapper().graph(),
-                                       options.solver,
-                                       {},
-                                       log,
-                                       LaserFigures(*slam, log, Seconds(first_start)));
+  auto scaled = calibration->Calibrate(
+      slam->mapper().graph(), options.solver, {}, log, LaserFigures(*slam, log, *run_s));
+  if (Interrupted()) return Status::Cancelled("interrupted; no output written");
   if (!scaled.ok()) return scaled.status();
+  if (Status s = calibration->CheckEstimable(); !s.ok()) return s;
   *calibrated = std::move(scaled).value();
   console.Progress("running again with the calibrated noise");
   const auto second_start = std::chrono::steady_clock::now();
   slam = std::make_unique<LaserSlam>(*calibrated, options);
   if (Status s = RunOverLog(slam.get(), *calibrated, args.log); !s.ok()) return s;
-  calibration->RecordAfter(LaserFigures(*slam, *calibrated, Seconds(second_start)));
+  *run_s = Seconds(second_start);
+  calibration->RecordAfter(LaserFigures(*slam, *calibrated, *run_s));
   return slam;
 }
 
@@ -203,13 +209,11 @@ int RunLaserSlam(const LaserRunArgs& args) {
   if (!log.ok()) return console.Error(log.status());
   if (Status s = CheckHasScans(*log, args.log); !s.ok()) return console.Error(s);
   if (Status s = WriteTruth(*log, &out); !s.ok()) return console.Error(s);
-  const auto run_start = std::chrono::steady_clock::now();
   SensorLog calibrated_log;
-  auto ran = RunLaser(args, options, *log, console, &calibration, &calibrated_log);
+  double run_s = 0.0;
+  auto ran = RunLaser(args, options, *log, console, &calibration, &calibrated_log, &run_s);
   if (!ran.ok()) return console.Error(ran.status());
   const LaserSlam& slam = **ran;
-  // Both runs and the calibration between them count against real time.
-  const double run_s = Seconds(run_start);
   *files[0] << "# timestamp tx ty tz qx qy qz qw (fullslam run: graph, scan matching)\n";
   WriteTum(slam.GraphTrajectory(), *files[0]);
   *files[1] << "# timestamp tx ty tz qx qy qz qw (fullslam run: odometry only)\n";

@@ -15,8 +15,8 @@ void AddCalibrationFlags(CLI::App* cmd, CalibrationArgs* args) {
       cmd->add_flag("--calibrate-noise",
                     args->enabled,
                     "Calibrate each noise channel (odometry x, y, theta or the commands' v, omega; "
-                    "range, bearing) from the final graph's residuals, then run the EKF and the "
-                    "graph again with it");
+                    "range, bearing) from the final graph's residuals, then run again with it "
+                    "(the EKF and the graph; scan-matching: the odometry channels)");
   cmd->add_option(
          "--calibrated-log", args->calibrated_log, "Also write the log with the calibrated noise")
       ->needs(calibrate);
@@ -101,6 +101,19 @@ Result<SensorLog> RunCalibration::Calibrate(const Graph& graph,
     }
   }
   return calibrated;
+}
+
+Status RunCalibration::CheckEstimable() const {
+  std::string reasons;
+  for (const NoiseChannelEstimate& e : calibration_.channels) {
+    if (e.estimable) return Status::Ok();
+    if (e.samples + e.excluded > 0) {
+      reasons += std::string(reasons.empty() ? "" : "; ") + ToString(e.channel) + ": " + e.reason;
+    }
+  }
+  return Status::InvalidArgument(
+      "--calibrate-noise: no noise channel could be estimated from the graph" +
+      (reasons.empty() ? std::string(" (no odometry or sighting factors)") : " (" + reasons + ")"));
 }
 
 void RunCalibration::RecordAfter(const OnlineSlam& second,
@@ -291,22 +304,42 @@ void RunCalibration::Print(const Console& console) const {
                    Show(stated_.sigma_omega).c_str(),
                    Show(calibrated_.sigma_omega).c_str());
   }
-  console.Result("  log: sigma_range %s -> %s m, sigma_bearing %s -> %s rad",
-                 Show(stated_.sigma_range).c_str(),
-                 Show(calibrated_.sigma_range).c_str(),
-                 Show(stated_.sigma_bearing).c_str(),
-                 Show(calibrated_.sigma_bearing).c_str());
-  console.Result(
-      "  before -> after: EKF NIS mean %s -> %s; graph chi2/dof %.4g -> %.4g; ATE graph "
-      "%s -> %s, EKF %s -> %s",
-      Show(before_.nis_mean).c_str(),
-      Show(after_.nis_mean).c_str(),
-      before_.graph.PerDof(),
-      after_.graph.PerDof(),
-      Show(before_.graph_ate_rmse).c_str(),
-      Show(after_.graph_ate_rmse).c_str(),
-      Show(before_.ekf_ate_rmse).c_str(),
-      Show(after_.ekf_ate_rmse).c_str());
+  if (stated_.odom_sigma && calibrated_.odom_sigma) {
+    const Eigen::Vector3d& a = *stated_.odom_sigma;
+    const Eigen::Vector3d& b = *calibrated_.odom_sigma;
+    console.Result(
+        "  log: ODOM sigma per record (RMS) x %.4g -> %.4g m, y %.4g -> %.4g m, theta %.4g -> "
+        "%.4g rad",
+        a.x(),
+        b.x(),
+        a.y(),
+        b.y(),
+        a.z(),
+        b.z());
+  }
+  if (stated_.scans > 0) {
+    console.Result("  log: sigma_range %s -> %s m, sigma_bearing %s -> %s rad",
+                   Show(stated_.sigma_range).c_str(),
+                   Show(calibrated_.sigma_range).c_str(),
+                   Show(stated_.sigma_bearing).c_str(),
+                   Show(calibrated_.sigma_bearing).c_str());
+  }
+  // A run without the EKF (the scan-matching front end) has no NIS.
+  const std::string ekf =
+      before_.nis_mean || after_.nis_mean
+          ? "EKF NIS mean " + Show(before_.nis_mean) + " -> " + Show(after_.nis_mean) + "; "
+          : std::string();
+  const std::string ekf_ate =
+      before_.ekf_ate_rmse || after_.ekf_ate_rmse
+          ? ", EKF " + Show(before_.ekf_ate_rmse) + " -> " + Show(after_.ekf_ate_rmse)
+          : std::string();
+  console.Result("  before -> after: %sgraph chi2/dof %.4g -> %.4g; ATE graph %s -> %s%s",
+                 ekf.c_str(),
+                 before_.graph.PerDof(),
+                 after_.graph.PerDof(),
+                 Show(before_.graph_ate_rmse).c_str(),
+                 Show(after_.graph_ate_rmse).c_str(),
+                 ekf_ate.c_str());
   for (const std::string& note : notes_) console.Note("noise calibration: " + note);
 }
 

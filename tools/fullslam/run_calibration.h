@@ -69,6 +69,9 @@ class RunCalibration {
                               const std::vector<FactorNoiseParts>& parts,
                               const SensorLog& log,
                               const RunFigures& before);
+  // After Calibrate: an error (naming each channel's reason) when no
+  // channel was estimable, so that a second run would change nothing.
+  Status CheckEstimable() const;
   // The re-run's figures, on the calibrated log.
   void RecordAfter(const OnlineSlam& second, const SensorLog& calibrated, double run_time_s);
   void RecordAfter(const RunFigures& after) { after_ = after; }

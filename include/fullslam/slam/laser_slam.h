@@ -83,8 +83,10 @@ class LaserSlam {
     // correlative search per keyframe (Intel: ~5 ms).
     bool correlative_every_keyframe = true;
     // A keyframe whose matches all disagree with the odometry keeps the
-    // heading of the first that scored (its rotation variance, floored),
-    // as a factor with information 1e-4 in translation around the odometry's.
+    // heading of the first that scored (its rotation variance plus the
+    // floor's, as a used match's), as a factor with information 1e-4 in
+    // translation around the odometry's. Such a factor adds 3 residuals of
+    // which one constrains: the graph's χ²/dof reads a little low.
     bool keep_refused_heading = true;
     // A match whose translation's difference to the odometry's fails χ²₂
     // at this is not used (1: no test). The odometry's covariance is the log's (its
@@ -191,9 +193,10 @@ class LaserSlam {
   const Mapper& mapper() const { return mapper_; }
   const LoopCounts& loops() const { return loops_; }
   std::size_t scans_seen() const { return scans_seen_; }
-  // Keyframes left with the odometry factor alone, and of those, the ones
-  // whose match scored well but disagreed with the odometry (each keeps that
-  // match's heading with keep_refused_heading).
+  // Keyframes without a match factor (the odometry's alone, or with a
+  // refused match's heading), and of those, the ones whose match scored
+  // well but disagreed with the odometry (each keeps that match's heading
+  // with keep_refused_heading).
   std::size_t matches_failed() const { return matches_failed_; }
   std::size_t matches_refused() const { return matches_refused_; }
   // Those refused matches: the keyframe and the relative pose (from the
