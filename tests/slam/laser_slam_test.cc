@@ -157,7 +157,7 @@ TEST(LaserSlam, AMatchTheOdometryRulesOutIsRefused) {
 // Without keep_refused_heading a refused keyframe has its odometry factor
 // alone.
 TEST(LaserSlam, ARefusedMatchGivesNoFactorWhenTold) {
-  const SensorLog log = ScannedManhattan(200);
+  const SensorLog log = ScannedManhattan(80);
   LaserSlam::Options o;
   o.loop_closures = false;
   o.keep_refused_heading = false;

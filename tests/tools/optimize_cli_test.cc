@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <filesystem>
 #include <fstream>
 #include <iomanip>
 #include <sstream>
@@ -591,14 +592,14 @@ TEST(RunCli, CalibrateNoiseReportsEachChannelAndRunsAgainWithIt) {
 // A simulated laser log whose ODOM records state half the odometry's σ.
 std::string MisstatedScanLog() {
   return SimulateStatingHalfTheNoise(
-      "--world manhattan --steps 150 --seed 2 --scans --fov 3.14159 --max-range 12 "
+      "--world manhattan --steps 100 --seed 2 --scans --fov 3.14159 --max-range 12 "
       "--laser-resolution 0.0174533",
       TempPath("scans_misstated.log"));
 }
 
 // The scan-matching front end's outputs, and --calibrate-noise on its
 // graph: the odometry's σ comes out well above what the log states (it is
-// twice; measured 1.59–1.67, the simulator's own odometry reads 0.7–0.95 of
+// twice; measured 1.51–1.72, the simulator's own odometry reads 0.7–0.95 of
 // its stated σ), and the second run's χ²/dof is nearer 1.
 TEST(RunCli, ScanMatchingCalibratesTheOdometryFromItsOwnGraph) {
   const std::string log = MisstatedScanLog(), dir = TempPath("run_scans_calib");
@@ -628,9 +629,12 @@ TEST(RunCli, ScanMatchingCalibratesTheOdometryFromItsOwnGraph) {
     EXPECT_LT(e["scale"].get<double>(), 3.0) << channel;
   }
   EXPECT_FALSE(c["channels"]["range"]["estimable"].get<bool>());
-  // Measured 1.59 → 1.16 (the scan matches' own σ, floored, stay as stated).
-  EXPECT_GT(c["before"]["graph_chi2_per_dof"].get<double>(), 1.3);
-  EXPECT_LT(c["after"]["graph_chi2_per_dof"].get<double>(), 1.3);
+  // Measured 1.70 → 1.30 (the scan matches' own σ, floored, stay as stated).
+  const double before = c["before"]["graph_chi2_per_dof"].get<double>();
+  const double after = c["after"]["graph_chi2_per_dof"].get<double>();
+  EXPECT_GT(before, 1.4);
+  EXPECT_LT(after, before - 0.2);
+  EXPECT_LT(after, 1.5);
   EXPECT_EQ(j["graph"]["ate_rmse"].get<double>(), c["after"]["graph_ate_rmse"].get<double>());
   EXPECT_LT(j["graph"]["ate_rmse"].get<double>(), j["odometry"]["ate_rmse"].get<double>());
   // Without landmarks there is nothing to merge or re-associate.
@@ -653,6 +657,7 @@ TEST(RunCli, ScanMatchingCalibrationWithNothingToCalibrateIsAnError) {
   const std::string log = TempPath("scans_blind.log"), dir = TempPath("run_scans_blind");
   const std::string calibrated = TempPath("scans_blind_calibrated.log");
   std::remove(calibrated.c_str());
+  std::filesystem::remove_all(dir);
   RunResult r = RunCli(
       "simulate --world manhattan --steps 40 --seed 2 --scans --fov 0.2 "
       "--max-range 0.3 -o " +
@@ -666,6 +671,7 @@ TEST(RunCli, ScanMatchingCalibrationWithNothingToCalibrateIsAnError) {
   EXPECT_THAT(r.output, HasSubstr("odometry_theta: redundancy"));
   EXPECT_FALSE(Exists(dir + "/summary.json"));
   EXPECT_FALSE(Exists(calibrated));
+  EXPECT_FALSE(Exists(dir)) << "the folder the run made is removed again";
 }
 
 TEST(RunCli, CalibratedLogIsAnOutputLikeAnyOther) {

@@ -1,6 +1,7 @@
 #include "fullslam/run_outputs.h"
 
 #include <sys/stat.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <cerrno>
@@ -86,6 +87,12 @@ Status ApplyFrontEndArgs(const FrontEndArgs& args, EkfFrontEnd::Options* options
   return Status::Ok();
 }
 
+OutputFolder::~OutputFolder() {
+  files_.clear();  // Discards what was not committed.
+  // rmdir removes only an empty folder: never anything a user put there.
+  if (created_ && !committed_) ::rmdir(dir_.c_str());
+}
+
 Status OutputFolder::Create(const std::string& dir) {
   dir_ = dir;
   struct stat st {};
@@ -97,6 +104,7 @@ Status OutputFolder::Create(const std::string& dir) {
     return Status::IoError("cannot create the output folder '" + dir +
                            "': " + std::strerror(errno));
   }
+  created_ = true;
   return Status::Ok();
 }
 
@@ -113,6 +121,7 @@ Status OutputFolder::Commit() {
     if (Status s = f.Commit(); !s.ok()) return s;
   }
   files_.clear();
+  committed_ = true;
   return Status::Ok();
 }
 

@@ -47,6 +47,12 @@ Status ApplyFrontEndArgs(const FrontEndArgs& args, EkfFrontEnd::Options* options
 // Files in one folder, each written to a temporary and renamed on Commit().
 class OutputFolder {
  public:
+  OutputFolder() = default;
+  OutputFolder(const OutputFolder&) = delete;
+  OutputFolder& operator=(const OutputFolder&) = delete;
+  // Without a Commit, the files opened are discarded, and a folder Create
+  // made is removed again when it is empty (a failed run leaves nothing).
+  ~OutputFolder();
   // Creates the folder if needed.
   Status Create(const std::string& dir);
   // Opens `name` in the folder; the stream is valid until Commit().
@@ -57,6 +63,7 @@ class OutputFolder {
  private:
   std::string dir_;
   std::deque<AtomicFile> files_;
+  bool created_ = false, committed_ = false;
 };
 
 // A 2D pose as a TUM pose (rotation about z).
