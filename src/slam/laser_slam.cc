@@ -141,7 +141,7 @@ std::optional<ScanMatch> LaserSlam::MatchIncrement(const MatchReference& referen
   ScanMatch icp = MatchPointToLine(reference, points, increment, options_.icp);
   const bool icp_used = usable(icp) && AgreesWithOdometry(icp, increment);
   if (icp_used && !options_.correlative_every_keyframe) return icp;
-  note_refused(icp);
+  if (!icp_used) note_refused(icp);
   // ICP is local: after a turn the odometry got wrong it converges to the
   // nearest fit, and it may slide along a corridor to a pose the odometry
   // rules out. The correlative search covers a window around the odometry.
@@ -155,14 +155,13 @@ std::optional<ScanMatch> LaserSlam::MatchIncrement(const MatchReference& referen
   // a tie goes to the one started at the odometry.
   constexpr double kTie = 0.02;
   if (correlative_used && (!icp_used || correlative.score > icp.score + kTie)) {
-    if (!icp_used) ++matches_recovered_;
-    refused->reset();
+    if (!icp_used) {
+      ++matches_recovered_;
+      refused->reset();  // ICP's refused match was replaced by a used one.
+    }
     return correlative;
   }
-  if (icp_used) {
-    refused->reset();
-    return icp;
-  }
+  if (icp_used) return icp;
   note_refused(correlative);
   if (*refused) {
     ++matches_refused_;

@@ -85,6 +85,7 @@ nlohmann::json Summary(const LaserRunArgs& args,
                  {"loop_consistency_window", args.loop_consistency_window},
                  {"correlative_every_keyframe", !args.icp_first},
                  {"keep_refused_heading", !args.no_refused_heading},
+                 {"calibrate_noise", args.calibration.enabled},
                  {"solve_every_keyframes", args.solve_every},
                  {"max_iterations", args.max_iterations}};
   j["graph"] = Accuracy(slam.GraphTrajectory(), log);
@@ -222,7 +223,6 @@ int RunLaserSlam(const LaserRunArgs& args) {
     return console.Error(s);
   }
   nlohmann::json j = Summary(args, slam, *log, run_s);
-  j["config"]["calibrate_noise"] = args.calibration.enabled;
   if (args.calibration.enabled) j["calibration"] = calibration.ToJson();
   // The map at the graph's keyframe poses: built before anything is
   // written, so that an error leaves no output.
