@@ -5,7 +5,7 @@
 # error for UTIAS, whose shared copy has no robot truth), the landmark
 # counts, the support test's dropped pairings and the real-time factor.
 # Logs: data/sim_*.log, a 5000-step Victoria-like simulation, and the real
-# Victoria Park and UTIAS MR.CLAM 1 logs where ../shared/datasets has them.
+# Victoria Park and UTIAS MR.CLAM 1 (robots 1 and 2) logs where ../shared/datasets has them.
 #
 # usage: tools/benchmark_run.sh [--bin build/tools/fullslam] [--data DIR] [-- EXTRA RUN FLAGS]
 set -euo pipefail
@@ -46,12 +46,14 @@ done
 "$bin" simulate --world victoria --steps 5000 --seed 7 -o "$work/vic5000.log" > /dev/null
 for a in known jcbb; do row "vic5000 (simulate --world victoria --steps 5000 --seed 7)" "$work/vic5000.log" "$a" ate; done
 if [[ -d $data/landmark2d/victoria_park ]]; then
-  "$bin" import victoria-park "$data/landmark2d/victoria_park" -o "$work/vp.log" > /dev/null
+  "$bin" import victoria-park "$data/landmark2d/victoria_park" -o "$work/vp.log" --quiet > /dev/null
   row "Victoria Park (vs GPS)" "$work/vp.log" jcbb ate
 else
   echo "Victoria Park: datasets not found at '$data' (set FULLSLAM_DATASETS or --data); skipped" >&2
 fi
 if [[ -d $data/range_bearing/mrclam/MRCLAM_Dataset1 ]]; then
-  "$bin" import utias "$data/range_bearing/mrclam/MRCLAM_Dataset1" --robot 1 -o "$work/utias1.log" > /dev/null
-  for a in known jcbb; do row "UTIAS MR.CLAM 1 robot 1 (map error)" "$work/utias1.log" "$a" map; done
+  for robot in 1 2; do
+    "$bin" import utias "$data/range_bearing/mrclam/MRCLAM_Dataset1" --robot $robot -o "$work/utias$robot.log" --quiet > /dev/null
+    for a in known jcbb; do row "UTIAS MR.CLAM 1 robot $robot (map error)" "$work/utias$robot.log" "$a" map; done
+  done
 fi

@@ -240,6 +240,9 @@ void BindOnlineSlam(py::module_& m) {
       .def_readwrite("frontend", &O::frontend)
       .def_readwrite("solve_every", &O::solve_every)
       .def_readwrite("pose_per_motion", &O::pose_per_motion)
+      .def_readwrite("poses_from_filter",
+                     &O::poses_from_filter,
+                     "New poses start at the newest estimate composed with the filter's motion.")
       .def_readwrite("keep_problem", &O::keep_problem)
       .def_readwrite(
           "pipeline", &O::pipeline, "run() runs the front end on a second thread (same results).")

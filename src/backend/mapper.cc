@@ -676,6 +676,15 @@ Result<FactorId> Mapper::AddOdometry(Key from,
       });
 }
 
+Result<FactorId> Mapper::AddOdometry(
+    Key from, Key to, const Pose2& z, const Eigen::Matrix3d& information, const Pose2& initial) {
+  if (Status s = impl_->CheckKnown(from, VariableType::kPose2); !s.ok()) return s;
+  return impl_->AddIntroducing(
+      Factor::BetweenPose2(from, to, z, information), from, to, VariableType::kPose2, [&] {
+        return Variable::FromPose2(to, initial);
+      });
+}
+
 Result<FactorId> Mapper::AddOdometry(Key from,
                                      Key to,
                                      const Pose3& z,

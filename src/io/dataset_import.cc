@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <fstream>
 #include <functional>
 #include <istream>
@@ -274,6 +275,10 @@ Result<SensorLog> ImportVictoriaPark(const std::string& dir,
   return Checked(std::move(log), dir);
 }
 
+const char* ToString(MotionNoise model) {
+  return model == MotionNoise::kWhite ? "white" : "per-record";
+}
+
 Result<SensorLog> ImportUtias(const std::string& dir, const UtiasOptions& o, ImportReport* report) {
   if (o.robot < 1 || o.robot > 5) {
     return Status::InvalidArgument("--robot " + std::to_string(o.robot) + ": expected 1..5");
@@ -320,12 +325,16 @@ Result<SensorLog> ImportUtias(const std::string& dir, const UtiasOptions& o, Imp
       command_times,
       scan_times,
       [&](double t0, double t1, std::size_t c) {
+        const double dt = t1 - t0;
+        // White noise: the mean of the error over dt has variance σ²/dt
+        // (a record with dt = 0 moves nothing; σ² keeps its variance finite).
+        const double per = o.motion_noise == MotionNoise::kWhite && dt > 0.0 ? 1.0 / dt : 1.0;
         log.records.emplace_back(VelocityRecord{t1,
                                                 odometry->rows[c][1],
                                                 odometry->rows[c][2],
-                                                t1 - t0,
-                                                o.sigma_v * o.sigma_v,
-                                                o.sigma_omega * o.sigma_omega});
+                                                dt,
+                                                o.sigma_v * o.sigma_v * per,
+                                                o.sigma_omega * o.sigma_omega * per});
       },
       [&](std::size_t s) {
         if (scan_times[s] < log.start_time_s.value()) {
@@ -363,6 +372,16 @@ Result<SensorLog> ImportUtias(const std::string& dir, const UtiasOptions& o, Imp
   if (report != nullptr) {
     report->notes.push_back(std::to_string(odometry->rows.size()) + " odometry rows, " +
                             std::to_string(kept) + " landmark observations kept");
+    char noise[160];
+    std::snprintf(noise,
+                  sizeof noise,
+                  "motion noise %s: sigma_v %g, sigma_omega %g%s",
+                  ToString(o.motion_noise),
+                  o.sigma_v,
+                  o.sigma_omega,
+                  o.motion_noise == MotionNoise::kWhite ? " per sqrt(s) (variance sigma^2/dt)"
+                                                        : " per record");
+    report->notes.emplace_back(noise);
     report->notes.push_back(std::to_string(robots_seen) +
                             " observations of other robots dropped (subjects 1-5)");
     report->notes.push_back(std::to_string(unknown) + " observations of unknown barcodes dropped");

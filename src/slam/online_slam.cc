@@ -67,7 +67,8 @@ OnlineSlam::OnlineSlam(const SensorLog& log, Options options)
       reassociation_(options_.reassociation) {
   while (landmark_offset_ <= static_cast<Key>(log.NumMotions()) + 1) landmark_offset_ *= 10;
   const Pose2 start = log.start.value_or(Pose2());
-  (void)mapper_.AddPose(0, start);  // Held by the gauge (smallest id).
+  (void)mapper_.AddPose(0, start);                // Held by the gauge (smallest id).
+  filter_pose_ = filter_at_newest_pose_ = start;  // The filter starts there too.
   pose_times_.push_back(log.start_time_s.value_or(0.0));
   dead_reckoning_.push_back(start);
   dead_reckoning_motion_ = start;
@@ -81,6 +82,7 @@ Status OnlineSlam::Process(const LogRecord& record) {
 OnlineSlam::FrontEndStep OnlineSlam::RunFrontEnd(const LogRecord& record) {
   FrontEndStep step;
   step.status = frontend_.Process(record);
+  if (step.status.ok()) step.filter_pose = frontend_.estimator().pose();
   if (!step.status.ok() || !std::holds_alternative<ScanRecord>(record)) return step;
   step.scan_index = static_cast<int>(frontend_.scans().size()) - 1;
   const auto& result = frontend_.scans().back();
@@ -109,6 +111,7 @@ OnlineSlam::FrontEndStep OnlineSlam::RunFrontEnd(const LogRecord& record) {
 
 Status OnlineSlam::TakeStep(const LogRecord& record, const FrontEndStep& step) {
   if (!step.status.ok()) return step.status;
+  filter_pose_ = step.filter_pose;
   if (motion_.Add(record)) {
     dead_reckoning_motion_ = dead_reckoning_motion_ * LastIncrement(record);
     return options_.pose_per_motion ? FlushMotion() : Status::Ok();
@@ -139,8 +142,15 @@ Status OnlineSlam::FlushMotion() {
     }
   }
   const Key next = current_pose_ + 1;
-  auto added = mapper_.AddOdometry(current_pose_, next, motion_.increment(), motion_.Information());
+  // The newest estimate is there: the mapper made it.
+  const Pose2 newest = mapper_.Pose2Estimate(current_pose_).value();
+  const Pose2 initial = options_.poses_from_filter
+                            ? newest * (filter_at_newest_pose_.Inverse() * filter_pose_)
+                            : newest * motion_.increment();
+  auto added =
+      mapper_.AddOdometry(current_pose_, next, motion_.increment(), motion_.Information(), initial);
   if (!added.ok()) return added.status();
+  filter_at_newest_pose_ = filter_pose_;
   current_pose_ = next;
   pose_times_.push_back(motion_.time_s());
   dead_reckoning_.push_back(dead_reckoning_motion_);

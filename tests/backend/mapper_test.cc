@@ -135,6 +135,25 @@ TEST(Mapper, NewPosesChainOffTheOptimisedEstimate) {
   EXPECT_NEAR(added.theta(), expected.theta(), 1e-12);
 }
 
+TEST(Mapper, AGivenInitialPoseIsWhereANewPoseStarts) {
+  const LoopProblem p = MakeLoop(20);
+  Mapper mapper;
+  Feed(p, &mapper);
+  const Pose2 z(1.0, 0.0, 0.1), initial(3.0, -2.0, 0.5);
+  ASSERT_TRUE(mapper.AddOdometry(19, 20, z, p.odometry_information, initial).ok());
+  const Pose2 added = mapper.Pose2Estimate(20).value();
+  EXPECT_EQ(added.x(), initial.x());
+  EXPECT_EQ(added.y(), initial.y());
+  EXPECT_EQ(added.theta(), initial.theta());
+  // An existing pose keeps its estimate; a non-finite start is refused.
+  ASSERT_TRUE(mapper.AddOdometry(19, 20, z, p.odometry_information, Pose2()).ok());
+  EXPECT_EQ(mapper.Pose2Estimate(20).value().x(), initial.x());
+  const std::size_t factors = mapper.graph().factors().size();
+  EXPECT_FALSE(mapper.AddOdometry(20, 21, z, p.odometry_information, Pose2(NAN, 0.0, 0.0)).ok());
+  EXPECT_EQ(mapper.graph().factors().size(), factors);
+  EXPECT_FALSE(mapper.Pose2Estimate(21).ok());
+}
+
 TEST(Mapper, DisablingAFactorEqualsSolvingWithoutIt) {
   const LoopProblem p = MakeLoop(20);
   Optimizer::Options tight;

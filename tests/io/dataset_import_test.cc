@@ -420,6 +420,58 @@ TEST(CarmenImport, IntelOdometryIsRawOdometry) {
   EXPECT_LT(median, 0.1);   // …but close to them: 5 cm per 0.55 m step.
 }
 
+// A small MRCLAM folder: uneven command rows and one scan between them.
+std::string WriteTinyMrclam() {
+  const std::filesystem::path dir =
+      std::filesystem::temp_directory_path() /
+      ("fullslam_tiny_mrclam_" + std::to_string(::testing::UnitTest::GetInstance()->random_seed()));
+  std::filesystem::create_directories(dir);
+  std::ofstream(dir / "Barcodes.dat") << "# subject barcode\n1 5\n6 63\n";
+  std::ofstream(dir / "Landmark_Groundtruth.dat") << "# id x y\n6 1.0 2.0\n";
+  std::ofstream(dir / "Robot1_Odometry.dat")
+      << "# t v w\n0.0 0.1 0.2\n0.01 0.1 0.2\n0.03 0.2 0.1\n0.33 0.2 0.0\n1.0 0.0 0.0\n";
+  std::ofstream(dir / "Robot1_Measurement.dat") << "# t barcode r b\n0.2 63 2.0 0.1\n";
+  return dir.string();
+}
+
+// Σ dt² var over the VEL records: the variance the records add up to.
+std::pair<double, double> SummedVelocityVariance(const SensorLog& log, double* span) {
+  double v = 0.0, w = 0.0;
+  *span = 0.0;
+  for (const auto& r : log.records) {
+    if (const auto* vel = std::get_if<VelocityRecord>(&r)) {
+      v += vel->dt_s * vel->dt_s * vel->var_v;
+      w += vel->dt_s * vel->dt_s * vel->var_omega;
+      *span += vel->dt_s;
+    }
+  }
+  return {v, w};
+}
+
+TEST(UtiasImport, WhiteMotionNoiseGrowsWithTimeNotWithRecords) {
+  const std::string dir = WriteTinyMrclam();
+  UtiasOptions options;
+  ASSERT_EQ(options.motion_noise, MotionNoise::kWhite);  // The default.
+  auto white = ImportUtias(dir, options, nullptr);
+  ASSERT_TRUE(white.ok()) << white.status().ToString();
+  double span = 0.0;
+  const auto [v, w] = SummedVelocityVariance(*white, &span);
+  // Four commands over 1 s, the third split at the scan (0.2 s): the
+  // variance is σ² · 1 s whatever the cut.
+  EXPECT_NEAR(span, 1.0, 1e-12);
+  EXPECT_NEAR(v, options.sigma_v * options.sigma_v * span, 1e-15);
+  EXPECT_NEAR(w, options.sigma_omega * options.sigma_omega * span, 1e-15);
+  options.motion_noise = MotionNoise::kPerRecord;
+  auto per_record = ImportUtias(dir, options, nullptr);
+  ASSERT_TRUE(per_record.ok()) << per_record.status().ToString();
+  const auto [v2, w2] = SummedVelocityVariance(*per_record, &span);
+  // Σ dt² σ² over the records 0.01, 0.02, 0.17, 0.13 (the split), 0.67 s.
+  const double sum_dt2 = 0.01 * 0.01 + 0.02 * 0.02 + 0.17 * 0.17 + 0.13 * 0.13 + 0.67 * 0.67;
+  EXPECT_NEAR(w2, options.sigma_omega * options.sigma_omega * sum_dt2, 1e-12);
+  EXPECT_LT(v2, v);
+  std::filesystem::remove_all(dir);
+}
+
 TEST(DatasetImport, MissingFilesAreClearErrors) {
   auto log = ImportUtias("/nonexistent", UtiasOptions(), nullptr);
   ASSERT_FALSE(log.ok());

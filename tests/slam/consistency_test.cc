@@ -57,20 +57,21 @@ TEST(ConsistencyCampaign, BadOptionsAndCancellationAreErrors) {
   EXPECT_EQ(c.status().message().rfind("run 0: ", 0), 0U) << c.status().message();
 }
 
-// Seed 26 of the Manhattan world with JCBB gives a rank-deficient graph
-// marginal: it used to end the whole campaign with an error.
+// Seed 389 of the Manhattan world with JCBB gives a rank-deficient graph
+// marginal (one of seeds 100–399): it used to end the whole campaign with
+// an error.
 TEST(ConsistencyCampaign, AFailedRunIsRecordedAndTheOthersAreSummarised) {
   CampaignOptions options;
   options.world = WorldType::kManhattan;
   options.association = AssociationMethod::kJcbb;
   options.runs = 2;
-  options.seed = 25;
+  options.seed = 388;
   auto c = RunConsistencyCampaign(options);
   ASSERT_TRUE(c.ok()) << c.status().ToString();
   EXPECT_EQ(c->succeeded_runs, 1);
   ASSERT_EQ(c->failed_runs.size(), 1U);
   EXPECT_EQ(c->failed_runs[0].run, 1);
-  EXPECT_EQ(c->failed_runs[0].seed, 26U);
+  EXPECT_EQ(c->failed_runs[0].seed, 389U);
   EXPECT_NE(c->failed_runs[0].reason.find("rank deficient"), std::string::npos);
   EXPECT_TRUE(std::isfinite(c->graph_pose.overall_average));
   EXPECT_GT(c->landmark_count, 0U);
@@ -79,13 +80,13 @@ TEST(ConsistencyCampaign, AFailedRunIsRecordedAndTheOthersAreSummarised) {
   const nlohmann::json j = nlohmann::json::parse(c->ToJson());
   EXPECT_EQ(j["succeeded_runs"], 1);
   EXPECT_EQ(j["failed_runs"]["count"], 1);
-  EXPECT_EQ(j["failed_runs"]["runs"][0]["seed"], 26);
+  EXPECT_EQ(j["failed_runs"]["runs"][0]["seed"], 389);
 
   options.runs = 1;
-  options.seed = 26;
+  options.seed = 389;
   auto none = RunConsistencyCampaign(options);
   ASSERT_FALSE(none.ok());
-  EXPECT_NE(none.status().message().find("every run failed; run 0 (seed 26)"), std::string::npos)
+  EXPECT_NE(none.status().message().find("every run failed; run 0 (seed 389)"), std::string::npos)
       << none.status().message();
 }
 
@@ -174,10 +175,10 @@ TEST(ConsistencyCampaign, TheCommandFailsOnlyWhenNoRunSucceeded) {
                                 " -q -o " + dir + " > /dev/null 2>&1";
     return WEXITSTATUS(std::system(command.c_str()));
   };
-  EXPECT_EQ(run("--runs 2 --seed 25"), 0);
+  EXPECT_EQ(run("--runs 2 --seed 388"), 0);
   const nlohmann::json j = nlohmann::json::parse(Slurp(dir + "/consistency.json"));
   EXPECT_EQ(j["failed_runs"]["count"], 1);
-  EXPECT_EQ(run("--runs 1 --seed 26"), 1);
+  EXPECT_EQ(run("--runs 1 --seed 389"), 1);
   EXPECT_EQ(run("--runs 1 --seed -1"), 2);
 }
 #endif

@@ -349,6 +349,38 @@ TEST(OnlineSlam, MotionsBetweenScansAreComposedIntoOnePose) {
   EXPECT_EQ(per_motion.GraphTrajectory().size(), 14U);
 }
 
+// Before any solve a new pose is the newest estimate composed with the
+// filter's motion since it, so the graph's poses telescope to the filter's
+// own (its corrections included); with chained odometry, to dead reckoning.
+TEST(OnlineSlam, NewPosesStartWhereTheFiltersMotionPutsThem) {
+  const SensorLog log = Simulate(120, 5);
+  for (bool from_filter : {true, false}) {
+    OnlineSlam::Options options;
+    options.frontend.association = AssociationMethod::kKnown;
+    options.solve_every = 1000000;  // No solve moves an estimate.
+    options.poses_from_filter = from_filter;
+    OnlineSlam slam(log, options);
+    Key pose = 0;
+    double largest_correction = 0.0;
+    for (const LogRecord& record : log.records) {
+      ASSERT_TRUE(slam.Process(record).ok());
+      if (!std::holds_alternative<ScanRecord>(record)) continue;
+      const std::vector<TimedPose> trajectory = slam.GraphTrajectory();
+      pose = static_cast<Key>(trajectory.size()) - 1;
+      const Eigen::Vector2d graph(trajectory.back().translation.x(),
+                                  trajectory.back().translation.y());
+      const Pose2 filter = slam.frontend().estimator().pose();
+      const TimedPose& dead = slam.DeadReckoning().back();
+      const Eigen::Vector2d reckoned(dead.translation.x(), dead.translation.y());
+      const Eigen::Vector2d expected = from_filter ? filter.translation() : reckoned;
+      EXPECT_LT((graph - expected).norm(), 1e-9) << "pose " << pose;
+      largest_correction = std::max(largest_correction, (filter.translation() - reckoned).norm());
+    }
+    EXPECT_GT(pose, 100);
+    EXPECT_GT(largest_correction, 0.1);  // The two differ: the test tells them apart.
+  }
+}
+
 TEST(OnlineSlam, NonPsdOdometryCovarianceIsRejectedByTheFrontEndsCheck) {
   SensorLog log;
   log.start = Pose2();

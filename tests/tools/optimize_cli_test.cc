@@ -539,6 +539,28 @@ std::string SimulateStatingHalfTheNoise(const std::string& args, const std::stri
   return log;
 }
 
+// Where new poses start changes the path to the optimum, not the optimum.
+TEST(RunCli, ChainedOdometryStartsElsewhereAndEndsAtTheSameGraph) {
+  const std::string log = TempPath("chain.log");
+  ASSERT_EQ(RunCli("simulate --world uniform --steps 200 --seed 3 -o " + log).exit_code, 0);
+  nlohmann::json j[2];
+  for (int chained = 0; chained < 2; ++chained) {
+    const std::string dir = TempPath("run_chain" + std::to_string(chained));
+    const RunResult r = RunCli("run " + log + " -o " + dir + " --association jcbb --quiet" +
+                               (chained ? " --chain-odometry" : ""));
+    ASSERT_EQ(r.exit_code, 0) << r.output;
+    j[chained] = ReadJsonFile(dir + "/summary.json");
+    EXPECT_EQ(j[chained]["config"]["poses_from_filter"].get<bool>(), chained == 0);
+  }
+  EXPECT_EQ(j[0]["ekf"]["ate_rmse"], j[1]["ekf"]["ate_rmse"]);  // The filter never reads the graph.
+  EXPECT_EQ(j[0]["graph"]["landmarks"], j[1]["graph"]["landmarks"]);
+  EXPECT_NEAR(
+      j[0]["graph"]["ate_rmse"].get<double>(), j[1]["graph"]["ate_rmse"].get<double>(), 1e-4);
+  EXPECT_NEAR(j[0]["graph"]["final_chi2"].get<double>(),
+              j[1]["graph"]["final_chi2"].get<double>(),
+              1e-6 * j[1]["graph"]["final_chi2"].get<double>());
+}
+
 // A simulated log whose true noise is twice what it states.
 std::string MisstatedLog() {
   return SimulateStatingHalfTheNoise(
@@ -908,6 +930,7 @@ TEST(CliConventions, UsageErrorsExitTwoDataErrorsOne) {
       {"import nowhere /tmp -o " + TempPath("x.log"), 2, "'nowhere' is not one of"},
       {"import victoria-park /nonexistent -o " + TempPath("x.log"), 1, "/nonexistent"},
       {"import utias /tmp --robot 9 -o " + TempPath("x.log"), 2, "--robot: '9' is not allowed"},
+      {"import utias /tmp --motion-noise pink -o " + TempPath("x.log"), 2, "'pink' is not one of"},
       {"ekf /nonexistent.log -o " + TempPath("ekf_x") + " --gate 2",
        2,
        "--gate: 2 is not allowed; it must be a probability in (0, 1)"},

@@ -23,6 +23,7 @@ struct ImportArgs {
   std::string output;
   VictoriaParkOptions victoria;
   UtiasOptions utias;
+  std::string motion_noise = "white";  // utias: MotionNoise by name.
   FreiburgOptions freiburg;
   CarmenOptions carmen;
   bool quiet = false;
@@ -39,7 +40,10 @@ int RunImport(const ImportArgs& args) {
   if (args.dataset == "victoria-park") {
     log = ImportVictoriaPark(args.dir, args.victoria, &report);
   } else if (args.dataset == "utias") {
-    log = ImportUtias(args.dir, args.utias, &report);
+    UtiasOptions utias = args.utias;
+    utias.motion_noise =
+        args.motion_noise == "white" ? MotionNoise::kWhite : MotionNoise::kPerRecord;
+    log = ImportUtias(args.dir, utias, &report);
   } else if (args.dataset == "freiburg") {
     log = ImportFreiburg(args.dir, args.freiburg, &report);
   } else if (args.dataset == "carmen") {
@@ -74,6 +78,12 @@ void AddImportCommand(CLI::App* app, std::function<int()>* run) {
   cmd->add_option("-o,--output", args->output, "Output sensor log")->required();
   cmd->add_option("--robot", args->utias.robot, "utias: robot number")
       ->check(Integer(1, 5))
+      ->capture_default_str();
+  cmd->add_option("--motion-noise",
+                  args->motion_noise,
+                  "utias: white (sigma_v, sigma_omega are white-noise densities: a record over "
+                  "dt gets sigma^2/dt) or per-record (each record sigma^2, whatever its dt)")
+      ->check(OneOf({"white", "per-record"}))
       ->capture_default_str();
   cmd->add_option("--range-sigma", args->victoria.sigma_range, "victoria-park: range noise [m]")
       ->check(Above(0))

@@ -47,6 +47,7 @@ struct RunArgs {
   int max_iterations = 100;
   bool rebuild = false;
   bool one_thread = false;
+  bool chain_odometry = false;  // New poses at chained odometry, not the filter's motion.
   bool no_covariances = false;
   bool quiet = false;
   // Landmark merging in the graph (Mapper::MergeOptions); defaults as there.
@@ -140,6 +141,7 @@ Result<OnlineSlam::Options> SlamOptions(const RunArgs& args) {
   options.incremental.window_poses = args.window_poses;
   options.keep_problem = !args.rebuild;
   options.pipeline = !args.one_thread;
+  options.poses_from_filter = !args.chain_odometry;
   options.merge.enabled = args.merge_landmarks;
   options.merge.significance = args.merge_significance;
   options.merge.gating_radius = args.merge_radius;
@@ -411,6 +413,7 @@ nlohmann::json Summary(const RunArgs& args,
                  {"max_iterations", args.max_iterations},
                  {"keep_problem", !args.rebuild},
                  {"pipeline", !args.one_thread},
+                 {"poses_from_filter", !args.chain_odometry},
                  {"merge_landmarks", args.merge_landmarks},
                  {"reassociate", args.reassociate}};
   j["ekf"] = EkfSummary(slam.frontend(), evaluation.ekf);
@@ -767,6 +770,11 @@ void AddRunCommand(CLI::App* app, std::function<int()>* run) {
                  "Most solver iterations per solve");
   cmd->add_flag(
       "--rebuild", args->rebuild, "Build the Ceres problem anew for every solve (to compare)");
+  cmd->add_flag("--chain-odometry",
+                args->chain_odometry,
+                "Start each new graph pose at the odometry chained off the newest estimate (by "
+                "default: at the newest estimate composed with the filter's motion since it, its "
+                "corrections included)");
   cmd->add_flag("--one-thread",
                 args->one_thread,
                 "Run the front end and the graph on one thread (by default the front end runs "

@@ -8,8 +8,9 @@
 //    (Options::keep_problem; rebuilding every solve is there to measure
 //    against), so each solve starts from the last one's estimates;
 //  - a pose added by AddOdometry starts at the odometry chained off the
-//    current estimate of the pose it follows; a landmark first seen by
-//    AddRangeBearing starts at the inverse range–bearing of that sighting;
+//    current estimate of the pose it follows (or at the initial pose
+//    given); a landmark first seen by AddRangeBearing starts at the
+//    inverse range–bearing of that sighting;
 //  - the engine is Optimizer's (optimizer.h; one implementation,
 //    src/backend/problem.h): the same cost, manifolds, gauge (the
 //    smallest-id pose of each part without a fixed variable or a prior is
@@ -218,6 +219,10 @@ class Mapper {
                                const Pose2& z,
                                const Eigen::Matrix3d& information);
   Result<FactorId> AddOdometry(Key from, Key to, const Pose3& z, const Matrix6d& information);
+  // The same, a new `to` starting at `initial` (e.g. a front end's estimate)
+  // instead of estimate(from) ⊕ z; `initial` is not used when `to` exists.
+  Result<FactorId> AddOdometry(
+      Key from, Key to, const Pose2& z, const Eigen::Matrix3d& information, const Pose2& initial);
   // A loop closure between two poses already added (role kLoopClosure: the
   // outlier method may reject it), with an optional robust kernel.
   Result<FactorId> AddLoopClosure(

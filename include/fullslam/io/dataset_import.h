@@ -28,6 +28,13 @@
 //   = subject numbers, positions from Landmark_Groundtruth.dat), subjects 1–5
 //   are the other robots and are dropped (counted), as are unknown barcodes.
 //   The robot starts at the origin (its ground truth is not in the copy).
+//   Motion noise (UtiasOptions::motion_noise): by default σ_v, σ_ω are
+//   white-noise densities, so a record over dt gets the variance of the
+//   mean error over dt, σ²/dt, and the pose variance over any stretch grows
+//   with its duration (σ²·T), however the commands are cut into records;
+//   per-record gives every record σ² (the pose variance then grows with
+//   Σ dt², which shrinks as the record rate rises: robot 1's rows over a
+//   37 s gap without sightings give a heading σ of 0.09 rad, white 0.61).
 // Freiburg EKF-SLAM simulation (range_bearing/freiburg_ekf_slam_sim):
 //   ODOMETRY r1 t r2 (rotate, translate, rotate) becomes the increment
 //   (t cos r1, t sin r1, r1 + r2), one step per second; SENSOR id range
@@ -88,10 +95,17 @@ Result<SensorLog> ImportVictoriaPark(const std::string& dir,
                                      const VictoriaParkOptions& options,
                                      ImportReport* report);
 
+enum class MotionNoise {
+  kWhite,      // σ is a white-noise density: a record over dt has variance σ²/dt.
+  kPerRecord,  // Every record has variance σ², whatever its dt.
+};
+const char* ToString(MotionNoise model);
+
 struct UtiasOptions {
-  int robot = 1;                // 1..5
-  double sigma_v = 0.05;        // [m/s]
-  double sigma_omega = 0.1;     // [rad/s]
+  int robot = 1;             // 1..5
+  double sigma_v = 0.05;     // [m/s] (white: over one second, m/s·√s)
+  double sigma_omega = 0.1;  // [rad/s] (white: rad/s·√s)
+  MotionNoise motion_noise = MotionNoise::kWhite;
   double sigma_range = 0.15;    // [m]
   double sigma_bearing = 0.05;  // [rad]
 };

@@ -33,7 +33,12 @@
 //    its own decisions: the EKF is the baseline;
 //  - GraphAssignments() says where every observation of the log ended up in
 //    the graph, to score it beside the front end's (association_score.h);
-//  - new poses start at the odometry chained off the last optimised pose.
+//  - a new pose starts at the graph's newest pose composed with the
+//    filter's motion since that pose, the filter's corrections included
+//    (Options::poses_from_filter; else at the odometry chained off it):
+//    after a long gap without sightings the filter's first update pulls
+//    the pose back onto the map, and the solve starts from there instead of
+//    from the drift.
 // Pose ids are step numbers; landmark ids are landmark_id_offset() + the
 // front end's stable landmark id.
 // Thread-safety: none; one OnlineSlam, one thread at a time (Run may use a
@@ -79,6 +84,9 @@ class OnlineSlam {
     // A pose per motion record instead of per scan (Victoria Park has 10
     // motion records per scan: 69k poses instead of 7k).
     bool pose_per_motion = false;
+    // New poses start where the filter's motion puts them (the header's
+    // promise); false: at the odometry chained off the newest estimate.
+    bool poses_from_filter = true;
     // Keep the Ceres problem between solves (see Mapper::Options).
     bool keep_problem = true;
     // After every solve, the marginal covariance of the newest pose (for
@@ -195,6 +203,7 @@ class OnlineSlam {
     // Every landmark of the front end after the record: (id, confirmed);
     // one list shared by the steps after which it did not change.
     std::shared_ptr<const std::vector<std::pair<int, bool>>> landmarks;
+    Pose2 filter_pose;  // The filter's pose after the record.
   };
   FrontEndStep RunFrontEnd(const LogRecord& record);
   // The graph's part of Process.
@@ -225,6 +234,10 @@ class OnlineSlam {
   std::vector<double> pose_times_;
   std::vector<Pose2> dead_reckoning_;  // Per pose.
   Pose2 dead_reckoning_motion_;        // After every motion record.
+  // The filter's pose after the newest record, and when the newest graph
+  // pose was added (Options::poses_from_filter).
+  Pose2 filter_pose_;
+  Pose2 filter_at_newest_pose_;
   // Landmarks in the graph, and factors of landmarks not yet confirmed.
   std::map<int, bool> in_graph_;
   std::map<int, std::vector<PendingFactor>> pending_;
