@@ -587,8 +587,8 @@ class Mapper:
         """Any factor on variables already added; returns its id."""
         ...
     @overload
-    def add_odometry(self, from_: int, to: int, z: Pose2, information: Array) -> int:
-        """Odometry from → to; a new `to` starts at estimate(from) ⊕ z. Returns the factor id."""
+    def add_odometry(self, from_: int, to: int, z: Pose2, information: Array, initial: Optional[Pose2] = None) -> int:
+        """Odometry from → to; a new `to` starts at `initial` if given (e.g. a front end's estimate), else at estimate(from) ⊕ z. Returns the factor id."""
         ...
     @overload
     def add_odometry(self, from_: int, to: int, z: Pose3, information: Array) -> int:

@@ -4,6 +4,7 @@
 // merging. Calls that may solve (solve(), and add_odometry / add_pose with
 // solve_every) run without the GIL, as Optimizer.optimize does.
 #include <memory>
+#include <optional>
 #include <string>
 #include <utility>
 #include <vector>
@@ -175,14 +176,24 @@ void BindMapperAdd(py::class_<Mapper>& c) {
           "Any factor on variables already added; returns its id.")
       .def(
           "add_odometry",
-          [](Mapper& m, Key a, Key b, const Pose2& z, const Eigen::Matrix3d& info) {
-            return Unwrap(WithoutGil([&] { return m.AddOdometry(a, b, z, info); }));
+          [](Mapper& m,
+             Key a,
+             Key b,
+             const Pose2& z,
+             const Eigen::Matrix3d& info,
+             const std::optional<Pose2>& initial) {
+            return Unwrap(WithoutGil([&] {
+              return initial ? m.AddOdometry(a, b, z, info, *initial)
+                             : m.AddOdometry(a, b, z, info);
+            }));
           },
           py::arg("from_"),
           py::arg("to"),
           py::arg("z"),
           py::arg("information"),
-          "Odometry from → to; a new `to` starts at estimate(from) ⊕ z. Returns the factor id.")
+          py::arg("initial") = py::none(),
+          "Odometry from → to; a new `to` starts at `initial` if given (e.g. a front end's "
+          "estimate), else at estimate(from) ⊕ z. Returns the factor id.")
       .def(
           "add_odometry",
           [](Mapper& m, Key a, Key b, const Pose3& z, const Matrix6d& info) {

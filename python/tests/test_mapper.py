@@ -34,6 +34,9 @@ def test_incremental_add_solve_and_estimates():
         m.add_odometry(50, 51, fullslam.Pose2(), INFO)
     with pytest.raises(fullslam.InvalidArgumentError):
         m.add_loop_closure(0, 1, fullslam.Pose2(), -np.eye(3))
+    # A new pose starts at `initial` when one is given.
+    m.add_odometry(8, 20, fullslam.Pose2(1, 0, 0), INFO, initial=fullslam.Pose2(5, -2, 0.5))
+    np.testing.assert_allclose(m.pose2(20).to_vector(), [5.0, -2.0, 0.5], atol=0)
 
 
 def test_marginals_are_numpy_and_consistent():

@@ -66,15 +66,19 @@ struct Rms {
 
 LogNoiseModel DescribeLogNoise(const SensorLog& log) {
   LogNoiseModel m;
-  Rms v, omega, range, bearing, odom[3];
+  Rms range, bearing, odom[3];
+  // VEL: the variance the records add per second, Σ dt² var / Σ dt (a
+  // white-noise log's density σ²; a per-record log's σ² times its mean dt).
+  double v_sum = 0.0, omega_sum = 0.0, seconds = 0.0;
   for (const LogRecord& record : log.records) {
     if (const auto* o = std::get_if<OdometryRecord>(&record)) {
       ++m.odom_records;
       for (int i = 0; i < 3; ++i) odom[i].Add(o->covariance(i, i));
     } else if (const auto* vel = std::get_if<VelocityRecord>(&record)) {
       ++m.vel_records;
-      v.Add(vel->var_v);
-      omega.Add(vel->var_omega);
+      v_sum += vel->dt_s * vel->dt_s * vel->var_v;
+      omega_sum += vel->dt_s * vel->dt_s * vel->var_omega;
+      seconds += vel->dt_s;
     } else if (const auto* scan = std::get_if<ScanRecord>(&record)) {
       ++m.scans;
       range.Add(scan->var_range);
@@ -84,8 +88,10 @@ LogNoiseModel DescribeLogNoise(const SensorLog& log) {
       }
     }
   }
-  m.sigma_v = v.Get();
-  m.sigma_omega = omega.Get();
+  if (seconds > 0.0) {
+    m.sigma_v = std::sqrt(v_sum / seconds);
+    m.sigma_omega = std::sqrt(omega_sum / seconds);
+  }
   m.sigma_range = range.Get();
   m.sigma_bearing = bearing.Get();
   if (m.odom_records > 0)
@@ -126,7 +132,8 @@ struct PendingMotion {
   bool odom = false;  // An ODOM record is in it: no parts.
   Pose2 increment;
   Eigen::Matrix3d Q_v = Eigen::Matrix3d::Zero(), Q_omega = Eigen::Matrix3d::Zero();
-  double var_v = 0.0, var_omega = 0.0;
+  // Σ dt² var over the VEL records and Σ dt: what they add per second.
+  double var_v = 0.0, var_omega = 0.0, seconds = 0.0;
   int records = 0;
 
   void Add(const Pose2& step, const Eigen::Matrix3d& step_v, const Eigen::Matrix3d& step_omega) {
@@ -175,10 +182,12 @@ Result<std::vector<FactorNoiseParts>> VelocityNoiseParts(const SensorLog& log,
                                      std::to_string(pose) + " to the next");
     }
     if (!motion.odom) {
-      const auto n = static_cast<double>(motion.records);
+      // The stated variance per second (a white-noise log's density σ²),
+      // as DescribeLogNoise gives it; a factor of dt = 0 records states 0.
+      const double per = motion.seconds > 0.0 ? 1.0 / motion.seconds : 0.0;
       out.push_back({f->second,
-                     {{NoiseChannel::kVelocityV, motion.Q_v, motion.var_v / n},
-                      {NoiseChannel::kVelocityOmega, motion.Q_omega, motion.var_omega / n}}});
+                     {{NoiseChannel::kVelocityV, motion.Q_v, motion.var_v * per},
+                      {NoiseChannel::kVelocityOmega, motion.Q_omega, motion.var_omega * per}}});
     }
     motion = PendingMotion();
     ++pose;
@@ -191,8 +200,9 @@ Result<std::vector<FactorNoiseParts>> VelocityNoiseParts(const SensorLog& log,
       motion.Add(step,
                  v->var_v * J.col(0) * J.col(0).transpose(),
                  v->var_omega * J.col(1) * J.col(1).transpose());
-      motion.var_v += v->var_v;
-      motion.var_omega += v->var_omega;
+      motion.var_v += v->dt_s * v->dt_s * v->var_v;
+      motion.var_omega += v->dt_s * v->dt_s * v->var_omega;
+      motion.seconds += v->dt_s;
       ++motion.records;
     } else if (const auto* o = std::get_if<OdometryRecord>(&record)) {
       motion.Add(o->increment, Eigen::Matrix3d::Zero(), Eigen::Matrix3d::Zero());

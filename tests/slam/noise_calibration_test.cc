@@ -275,7 +275,8 @@ TEST(NoiseCalibration, VelocityPartsRecoverTwiceTheStatedCommandNoise) {
     EXPECT_NEAR(e.scale, 2.0, 0.25) << ToString(channel);
     EXPECT_STREQ(UnitOf(channel), channel == NoiseChannel::kVelocityV ? "m/s" : "rad/s");
   }
-  EXPECT_NEAR(c->channel(NoiseChannel::kVelocityV).sigma_stated, 0.04, 1e-12);
+  // Stated per second: σ_v 0.04 on every 0.5 s record adds 0.04² · 0.5 m²/s² a second.
+  EXPECT_NEAR(c->channel(NoiseChannel::kVelocityV).sigma_stated, 0.04 * std::sqrt(0.5), 1e-12);
   // The odometry is all in parts: no components to estimate.
   EXPECT_FALSE(c->channel(NoiseChannel::kOdometryX).estimable);
   EXPECT_NE(c->channel(NoiseChannel::kOdometryX).reason.find("by components"), std::string::npos);
@@ -481,6 +482,18 @@ TEST(LogNoise, ScalesOdometryVelocityAndScanNoisePerChannel) {
   EXPECT_EQ(m.vel_records, 1u);
   EXPECT_EQ(m.observations_with_covariance, 1u);
   EXPECT_DOUBLE_EQ(*m.sigma_v, 0.5);
+  // VEL σ is per second: white-noise records (var = q/dt) read back √q.
+  SensorLog white;
+  for (double dt : {0.01, 0.3, 0.05}) {
+    VelocityRecord r;
+    r.dt_s = dt;
+    r.var_v = 0.0025 / dt;
+    r.var_omega = 0.01 / dt;
+    white.records.emplace_back(r);
+  }
+  const LogNoiseModel w = DescribeLogNoise(white);
+  EXPECT_NEAR(*w.sigma_v, 0.05, 1e-12);
+  EXPECT_NEAR(*w.sigma_omega, 0.1, 1e-12);
   EXPECT_DOUBLE_EQ(m.odom_sigma->z(), 4.0);
   EXPECT_DOUBLE_EQ(*m.sigma_range, 0.2);
   s.bearing = 0.0;

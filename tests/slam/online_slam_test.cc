@@ -354,9 +354,12 @@ TEST(OnlineSlam, MotionsBetweenScansAreComposedIntoOnePose) {
 // own (its corrections included); with chained odometry, to dead reckoning.
 TEST(OnlineSlam, NewPosesStartWhereTheFiltersMotionPutsThem) {
   const SensorLog log = Simulate(120, 5);
-  for (bool from_filter : {true, false}) {
+  for (int variant = 0; variant < 3; ++variant) {
+    const bool from_filter = variant != 1;
     OnlineSlam::Options options;
     options.frontend.association = AssociationMethod::kKnown;
+    // Any filter of the family: the UKF's pose is its own mean.
+    if (variant == 2) options.frontend.estimator.kind = EstimatorKind::kUkf;
     options.solve_every = 1000000;  // No solve moves an estimate.
     options.poses_from_filter = from_filter;
     OnlineSlam slam(log, options);
@@ -374,6 +377,11 @@ TEST(OnlineSlam, NewPosesStartWhereTheFiltersMotionPutsThem) {
       const Eigen::Vector2d reckoned(dead.translation.x(), dead.translation.y());
       const Eigen::Vector2d expected = from_filter ? filter.translation() : reckoned;
       EXPECT_LT((graph - expected).norm(), 1e-9) << "pose " << pose;
+      const double graph_heading =
+          2.0 * std::atan2(trajectory.back().rotation.z(), trajectory.back().rotation.w());
+      const double expected_heading =
+          from_filter ? filter.theta() : 2.0 * std::atan2(dead.rotation.z(), dead.rotation.w());
+      EXPECT_NEAR(std::remainder(graph_heading - expected_heading, 2.0 * M_PI), 0.0, 1e-9);
       largest_correction = std::max(largest_correction, (filter.translation() - reckoned).norm());
     }
     EXPECT_GT(pose, 100);

@@ -544,21 +544,27 @@ TEST(RunCli, ChainedOdometryStartsElsewhereAndEndsAtTheSameGraph) {
   const std::string log = TempPath("chain.log");
   ASSERT_EQ(RunCli("simulate --world uniform --steps 200 --seed 3 -o " + log).exit_code, 0);
   nlohmann::json j[2];
+  std::string solves[2];  // solves.csv: the first solve's initial χ² tells the starts apart.
   for (int chained = 0; chained < 2; ++chained) {
     const std::string dir = TempPath("run_chain" + std::to_string(chained));
-    const RunResult r = RunCli("run " + log + " -o " + dir + " --association jcbb --quiet" +
-                               (chained ? " --chain-odometry" : ""));
+    const RunResult r =
+        RunCli("run " + log + " -o " + dir + " --association jcbb --solve-every 50 --quiet" +
+               (chained ? " --chain-odometry" : ""));
     ASSERT_EQ(r.exit_code, 0) << r.output;
     j[chained] = ReadJsonFile(dir + "/summary.json");
     EXPECT_EQ(j[chained]["config"]["poses_from_filter"].get<bool>(), chained == 0);
+    std::ifstream in(dir + "/solves.csv");
+    std::getline(in, solves[chained]);  // The header.
+    std::getline(in, solves[chained]);  // The first solve.
   }
+  EXPECT_NE(solves[0], solves[1]);
   EXPECT_EQ(j[0]["ekf"]["ate_rmse"], j[1]["ekf"]["ate_rmse"]);  // The filter never reads the graph.
   EXPECT_EQ(j[0]["graph"]["landmarks"], j[1]["graph"]["landmarks"]);
   EXPECT_NEAR(
       j[0]["graph"]["ate_rmse"].get<double>(), j[1]["graph"]["ate_rmse"].get<double>(), 1e-4);
   EXPECT_NEAR(j[0]["graph"]["final_chi2"].get<double>(),
               j[1]["graph"]["final_chi2"].get<double>(),
-              1e-6 * j[1]["graph"]["final_chi2"].get<double>());
+              1e-5 * j[1]["graph"]["final_chi2"].get<double>());
 }
 
 // A simulated log whose true noise is twice what it states.

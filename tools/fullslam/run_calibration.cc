@@ -298,7 +298,7 @@ void RunCalibration::Print(const Console& console) const {
                  c.excluded_odometry,
                  c.excluded_sightings);
   if (stated_.vel_records > 0) {
-    console.Result("  log: sigma_v %s -> %s m/s, sigma_omega %s -> %s rad/s",
+    console.Result("  log: VEL sigma per sqrt(s) v %s -> %s m/s, omega %s -> %s rad/s",
                    Show(stated_.sigma_v).c_str(),
                    Show(calibrated_.sigma_v).c_str(),
                    Show(stated_.sigma_omega).c_str(),

@@ -139,7 +139,8 @@ const char* UnitOf(NoiseChannel channel);
 
 // One part of an odometry factor's covariance: Q, the covariance that the
 // channel's stated noise alone gives the factor, and that noise's variance
-// as stated (e.g. the mean var_v of the composed commands), for reporting.
+// as stated (e.g. the variance per second the composed VEL commands add,
+// Σ dt² var_v / Σ dt), for reporting.
 struct NoisePart {
   NoiseChannel channel = NoiseChannel::kVelocityV;
   Eigen::Matrix3d covariance = Eigen::Matrix3d::Zero();

@@ -66,11 +66,13 @@ Result<std::vector<FactorNoiseParts>> VelocityNoiseParts(const SensorLog& log,
                                                          const Graph& graph,
                                                          bool pose_per_motion);
 
-// What a log states, RMS over its records (empty where it has none of them).
+// What a log states, RMS over its records (empty where it has none of them);
+// VEL: the σ whose square the records add per second, √(Σ dt² var / Σ dt)
+// (a white-noise log's density; empty when no VEL record has a dt).
 struct LogNoiseModel {
   std::size_t odom_records = 0, vel_records = 0, scans = 0;
   std::size_t observations_with_covariance = 0;      // OBS lines with their own covariance.
-  std::optional<double> sigma_v, sigma_omega;        // VEL: [m/s], [rad/s].
+  std::optional<double> sigma_v, sigma_omega;        // VEL: [m/s per √s], [rad/s per √s].
   std::optional<Eigen::Vector3d> odom_sigma;         // ODOM: x, y [m], θ [rad] per record.
   std::optional<double> sigma_range, sigma_bearing;  // SCAN variances: [m], [rad].
 };

@@ -38,7 +38,8 @@
 //    (Options::poses_from_filter; else at the odometry chained off it):
 //    after a long gap without sightings the filter's first update pulls
 //    the pose back onto the map, and the solve starts from there instead of
-//    from the drift.
+//    from the drift (with pose_per_motion the pose at a scan exists before
+//    the scan's correction, which then enters the next pose's start).
 // Pose ids are step numbers; landmark ids are landmark_id_offset() + the
 // front end's stable landmark id.
 // Thread-safety: none; one OnlineSlam, one thread at a time (Run may use a
