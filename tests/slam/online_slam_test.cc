@@ -373,7 +373,7 @@ TEST(OnlineSlam, NewPosesStartWhereTheFiltersMotionPutsThem) {
       const Eigen::Vector2d graph(trajectory.back().translation.x(),
                                   trajectory.back().translation.y());
       const Pose2 filter = slam.frontend().estimator().pose();
-      const TimedPose& dead = slam.DeadReckoning().back();
+      const TimedPose dead = slam.DeadReckoning().back();  // A copy: the vector is a temporary.
       const Eigen::Vector2d reckoned(dead.translation.x(), dead.translation.y());
       const Eigen::Vector2d expected = from_filter ? filter.translation() : reckoned;
       EXPECT_LT((graph - expected).norm(), 1e-9) << "pose " << pose;
