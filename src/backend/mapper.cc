@@ -670,10 +670,7 @@ Result<FactorId> Mapper::AddOdometry(Key from,
                                      const Pose2& z,
                                      const Eigen::Matrix3d& information) {
   if (Status s = impl_->CheckKnown(from, VariableType::kPose2); !s.ok()) return s;
-  return impl_->AddIntroducing(
-      Factor::BetweenPose2(from, to, z, information), from, to, VariableType::kPose2, [&] {
-        return Variable::FromPose2(to, impl_->graph.variable(from).AsPose2() * z);
-      });
+  return AddOdometry(from, to, z, information, impl_->graph.variable(from).AsPose2() * z);
 }
 
 Result<FactorId> Mapper::AddOdometry(

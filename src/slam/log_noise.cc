@@ -62,23 +62,33 @@ struct Rms {
   }
 };
 
+// Running sums of VEL records' Σ dt² var and Σ dt: the variance the
+// records add per second (a white-noise log's density σ²; a per-record
+// log's σ² times its mean dt).
+struct PerSecond {
+  double sum = 0.0, seconds = 0.0;
+  void Add(double dt, double variance) {
+    sum += dt * dt * variance;
+    seconds += dt;
+  }
+  // 0 when the records span no time.
+  double Variance() const { return seconds > 0.0 ? sum / seconds : 0.0; }
+};
+
 }  // namespace
 
 LogNoiseModel DescribeLogNoise(const SensorLog& log) {
   LogNoiseModel m;
   Rms range, bearing, odom[3];
-  // VEL: the variance the records add per second, Σ dt² var / Σ dt (a
-  // white-noise log's density σ²; a per-record log's σ² times its mean dt).
-  double v_sum = 0.0, omega_sum = 0.0, seconds = 0.0;
+  PerSecond v, omega;
   for (const LogRecord& record : log.records) {
     if (const auto* o = std::get_if<OdometryRecord>(&record)) {
       ++m.odom_records;
       for (int i = 0; i < 3; ++i) odom[i].Add(o->covariance(i, i));
     } else if (const auto* vel = std::get_if<VelocityRecord>(&record)) {
       ++m.vel_records;
-      v_sum += vel->dt_s * vel->dt_s * vel->var_v;
-      omega_sum += vel->dt_s * vel->dt_s * vel->var_omega;
-      seconds += vel->dt_s;
+      v.Add(vel->dt_s, vel->var_v);
+      omega.Add(vel->dt_s, vel->var_omega);
     } else if (const auto* scan = std::get_if<ScanRecord>(&record)) {
       ++m.scans;
       range.Add(scan->var_range);
@@ -88,9 +98,9 @@ LogNoiseModel DescribeLogNoise(const SensorLog& log) {
       }
     }
   }
-  if (seconds > 0.0) {
-    m.sigma_v = std::sqrt(v_sum / seconds);
-    m.sigma_omega = std::sqrt(omega_sum / seconds);
+  if (v.seconds > 0.0) {
+    m.sigma_v = std::sqrt(v.Variance());
+    m.sigma_omega = std::sqrt(omega.Variance());
   }
   m.sigma_range = range.Get();
   m.sigma_bearing = bearing.Get();
@@ -132,9 +142,7 @@ struct PendingMotion {
   bool odom = false;  // An ODOM record is in it: no parts.
   Pose2 increment;
   Eigen::Matrix3d Q_v = Eigen::Matrix3d::Zero(), Q_omega = Eigen::Matrix3d::Zero();
-  // Σ dt² var over the VEL records and Σ dt: what they add per second.
-  double var_v = 0.0, var_omega = 0.0, seconds = 0.0;
-  int records = 0;
+  PerSecond var_v, var_omega;  // The VEL records' stated noise, per second.
 
   void Add(const Pose2& step, const Eigen::Matrix3d& step_v, const Eigen::Matrix3d& step_omega) {
     if (!pending) {
@@ -182,12 +190,11 @@ Result<std::vector<FactorNoiseParts>> VelocityNoiseParts(const SensorLog& log,
                                      std::to_string(pose) + " to the next");
     }
     if (!motion.odom) {
-      // The stated variance per second (a white-noise log's density σ²),
-      // as DescribeLogNoise gives it; a factor of dt = 0 records states 0.
-      const double per = motion.seconds > 0.0 ? 1.0 / motion.seconds : 0.0;
-      out.push_back({f->second,
-                     {{NoiseChannel::kVelocityV, motion.Q_v, motion.var_v * per},
-                      {NoiseChannel::kVelocityOmega, motion.Q_omega, motion.var_omega * per}}});
+      // Stated per second, as DescribeLogNoise states the log.
+      out.push_back(
+          {f->second,
+           {{NoiseChannel::kVelocityV, motion.Q_v, motion.var_v.Variance()},
+            {NoiseChannel::kVelocityOmega, motion.Q_omega, motion.var_omega.Variance()}}});
     }
     motion = PendingMotion();
     ++pose;
@@ -200,14 +207,11 @@ Result<std::vector<FactorNoiseParts>> VelocityNoiseParts(const SensorLog& log,
       motion.Add(step,
                  v->var_v * J.col(0) * J.col(0).transpose(),
                  v->var_omega * J.col(1) * J.col(1).transpose());
-      motion.var_v += v->dt_s * v->dt_s * v->var_v;
-      motion.var_omega += v->dt_s * v->dt_s * v->var_omega;
-      motion.seconds += v->dt_s;
-      ++motion.records;
+      motion.var_v.Add(v->dt_s, v->var_v);
+      motion.var_omega.Add(v->dt_s, v->var_omega);
     } else if (const auto* o = std::get_if<OdometryRecord>(&record)) {
       motion.Add(o->increment, Eigen::Matrix3d::Zero(), Eigen::Matrix3d::Zero());
       motion.odom = true;
-      ++motion.records;
     } else if (!std::holds_alternative<ScanRecord>(record)) {
       continue;
     }
