@@ -144,6 +144,7 @@ void BindFrontEndOptions(py::module_& m) {
       .def_readwrite("unmapped_density", &AssociationOptions::unmapped_density)
       .def_readwrite("support_ratio", &AssociationOptions::support_ratio)
       .def_readwrite("max_joint_observations", &AssociationOptions::max_joint_observations)
+      .def_readwrite("mutual_exclusion", &AssociationOptions::mutual_exclusion)
       .def("__repr__", &OptionsRepr);
   using O = EkfFrontEnd::Options;
   py::class_<O>(m, "EkfFrontEndOptions", "EkfFrontEnd::Options: the same names and defaults.")

@@ -111,6 +111,8 @@ def test_every_record_type_roundtrips_through_a_file(tmp_path):
     log.name = "records"
     gates = fullslam.AssociationOptions(gate_probability=0.95)
     assert gates.gate_probability == 0.95 and gates.jcbb_node_budget == 200000
+    assert not gates.mutual_exclusion
+    assert fullslam.AssociationOptions(mutual_exclusion=True).mutual_exclusion
     log.records = [
         fullslam.VelocityRecord(time_s=0.5, v=1.0, omega=0.1, dt_s=0.5, var_v=0.01, var_omega=1e-4),
         fullslam.PositionRecord(time_s=0.6, position=[1.0, 2.0]),

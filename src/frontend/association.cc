@@ -219,18 +219,22 @@ int DropUnsupportedPairings(const InnovationModel& ekf,
 
 // Individual compatibility of every (observation, landmark) pair: keeps only
 // the gated pairs, nearest first, and starts each decision as "new" or
-// "ambiguous" from the nearest D². Memory O(m + gated pairs).
+// "ambiguous" from the nearest D². `rivals` (when given) gets, per
+// observation, the landmarks inside its new-landmark gate: those that make
+// it ambiguous. Memory O(m + pairs inside the new-landmark gate).
 std::vector<std::vector<Candidate>> GateObservations(const InnovationModel& ekf,
                                                      const std::vector<Eigen::Vector2d>& z,
                                                      const std::vector<Eigen::Matrix2d>& R,
                                                      const std::vector<int>& candidates,
                                                      const AssociationOptions& options,
-                                                     std::vector<int>* landmark) {
+                                                     std::vector<int>* landmark,
+                                                     std::vector<std::vector<int>>* rivals) {
   const double gate = ChiSquareQuantile(options.gate_probability, 2);
   const double new_gate = ChiSquareQuantile(options.new_landmark_probability, 2);
   std::vector<std::vector<Candidate>> compatible(z.size());
   std::vector<double> nearest(z.size(), std::numeric_limits<double>::infinity());
   std::vector<double> d2;
+  if (rivals != nullptr) rivals->assign(z.size(), {});
   // Landmark by landmark: an estimator's per-landmark work is done once for
   // the whole scan (InnovationModel::Mahalanobis2All).
   for (int l : candidates) {
@@ -238,6 +242,7 @@ std::vector<std::vector<Candidate>> GateObservations(const InnovationModel& ekf,
     for (std::size_t i = 0; i < z.size(); ++i) {
       nearest[i] = std::min(nearest[i], d2[i]);
       if (d2[i] < gate) compatible[i].push_back({l, d2[i]});
+      if (rivals != nullptr && d2[i] <= new_gate) (*rivals)[i].push_back(l);
     }
   }
   for (std::size_t i = 0; i < z.size(); ++i) {
@@ -300,6 +305,34 @@ void NearestNeighbour(const std::vector<std::vector<Candidate>>& compatible,
   }
 }
 
+// Mutual exclusion: one scan sees a landmark once, so an observation the
+// joint decision left unpaired is not of a landmark the scan's other
+// observations took. When every landmark inside its new-landmark gate was
+// taken, nothing in the map can explain it: it is new. Observations past the
+// joint limit were never weighed and keep their decision. Returns how many
+// it made new.
+int NewByExclusion(const std::vector<std::vector<int>>& rivals,
+                   const std::vector<char>& weighed,
+                   std::vector<int>* landmark) {
+  std::vector<int> taken;
+  for (int l : *landmark) {
+    if (l >= 0) taken.push_back(l);
+  }
+  std::sort(taken.begin(), taken.end());
+  int made_new = 0;
+  for (std::size_t i = 0; i < landmark->size(); ++i) {
+    if ((*landmark)[i] != kAmbiguous || !weighed[i]) continue;
+    const bool all_taken = std::all_of(rivals[i].begin(), rivals[i].end(), [&](int l) {
+      return std::binary_search(taken.begin(), taken.end(), l);
+    });
+    if (all_taken) {
+      (*landmark)[i] = kNewLandmark;
+      ++made_new;
+    }
+  }
+  return made_new;
+}
+
 }  // namespace
 
 void InnovationModel::Mahalanobis2All(int landmark,
@@ -327,8 +360,15 @@ AssociationResult Associate(const InnovationModel& ekf,
                             const AssociationOptions& options) {
   AssociationResult result;
   result.landmark.assign(z.size(), kNewLandmark);
+  std::vector<std::vector<int>> rivals;
   const std::vector<std::vector<Candidate>> compatible =
-      GateObservations(ekf, z, R, candidates, options, &result.landmark);
+      GateObservations(ekf,
+                       z,
+                       R,
+                       candidates,
+                       options,
+                       &result.landmark,
+                       options.mutual_exclusion ? &rivals : nullptr);
   const std::vector<int> observations = JointObservations(compatible, options, &result);
   if (observations.empty()) return result;
   if (method == AssociationMethod::kNearestNeighbour) {
@@ -352,6 +392,13 @@ AssociationResult Associate(const InnovationModel& ekf,
   if (options.unmapped_density > 0) {
     result.unsupported = DropUnsupportedPairings(ekf, z, R, options, &result.landmark);
   }
+  if (options.mutual_exclusion) {
+    // Weighed: those with no gated candidate and those the joint test saw.
+    std::vector<char> weighed(z.size(), 0);
+    for (std::size_t i = 0; i < z.size(); ++i) weighed[i] = compatible[i].empty() ? 1 : 0;
+    for (int i : observations) weighed[static_cast<std::size_t>(i)] = 1;
+    result.new_by_exclusion = NewByExclusion(rivals, weighed, &result.landmark);
+  }
   return result;
 }
 
@@ -365,7 +412,7 @@ std::vector<std::vector<int>> GatedCandidates(const OnlineEstimator& estimator,
   gates.new_landmark_probability = probability;
   std::vector<int> unused(z.size());
   const std::vector<std::vector<Candidate>> compatible =
-      GateObservations(EkfInnovations(estimator), z, R, candidates, gates, &unused);
+      GateObservations(EkfInnovations(estimator), z, R, candidates, gates, &unused, nullptr);
   std::vector<std::vector<int>> out(z.size());
   for (std::size_t i = 0; i < z.size(); ++i) {
     for (const Candidate& c : compatible[i]) out[i].push_back(c.landmark);

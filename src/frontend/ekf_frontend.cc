@@ -224,6 +224,7 @@ std::vector<int> EkfFrontEnd::DecideByAssociation(const Measurements& m, ScanRes
       Associate(*ekf_, m.z, m.R, AllLandmarkIndices(), options_.association, options_.gates);
   jcbb_exhaustions_ += a.jcbb_budget_exhausted ? 1 : 0;
   unsupported_ += a.unsupported;
+  new_by_exclusion_ += a.new_by_exclusion;
   result->note = a.note;
   return a.landmark;
 }

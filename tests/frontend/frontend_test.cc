@@ -76,6 +76,45 @@ TEST(Association, ObservationBetweenTheGatesIsDroppedNotGuessed) {
   }
 }
 
+TEST(Association, MutualExclusionMakesAnObservationOfATakenLandmarkNew) {
+  // One landmark mapped at (10, 0); a scan sees it and, 0.35 m behind it, a
+  // second object inside its new-landmark gate. One scan sees a landmark
+  // once: with mutual exclusion the second is new, without it dropped.
+  EkfSlam ekf(Pose2(), 1e-8 * Eigen::Matrix3d::Identity(), EkfSlam::Options());
+  const Eigen::Matrix2d R = Eigen::Vector2d(0.01, 1e-4).asDiagonal();
+  ekf.AddLandmark(Eigen::Vector2d(10, 0), R);
+  const double sigma = std::sqrt(0.02);  // Range innovation σ (landmark + sensor).
+  const std::vector<Eigen::Vector2d> z = {{10 + 0.2 * sigma, 0}, {10 + 2.5 * sigma, 0}};
+  AssociationOptions gates;
+  gates.unmapped_density = 0;  // The pairing alone, without the support test.
+  for (auto method : {AssociationMethod::kNearestNeighbour, AssociationMethod::kJcbb}) {
+    SCOPED_TRACE(ToString(method));
+    gates.mutual_exclusion = false;
+    const AssociationResult off = Associate(ekf, z, {R, R}, {0}, method, gates);
+    EXPECT_THAT(off.landmark, testing::ElementsAre(0, kAmbiguous));
+    EXPECT_EQ(off.new_by_exclusion, 0);
+    gates.mutual_exclusion = true;
+    const AssociationResult on = Associate(ekf, z, {R, R}, {0}, method, gates);
+    EXPECT_THAT(on.landmark, testing::ElementsAre(0, kNewLandmark));
+    EXPECT_EQ(on.new_by_exclusion, 1);
+    // Alone in its scan, the same observation is ambiguous either way.
+    EXPECT_EQ(Associate(ekf, {z[1]}, {R}, {0}, method, gates).landmark[0], 0);
+    EXPECT_EQ(Associate(ekf, {{10 + 3.5 * sigma, 0}}, {R}, {0}, method, gates).landmark[0],
+              kAmbiguous);
+  }
+  // A second landmark, untaken, inside the unpaired observation's
+  // new-landmark gate (D² 13.7) keeps it ambiguous: something in the map may
+  // still explain it.
+  ekf.AddLandmark(Eigen::Vector2d(10 + 6 * sigma, 0), R);
+  const AssociationResult two =
+      Associate(ekf, {z[0], {10 + 2.3 * sigma, 0}}, {R, R}, {0}, AssociationMethod::kJcbb, gates);
+  EXPECT_THAT(two.landmark, testing::ElementsAre(0, kNewLandmark));
+  const AssociationResult rival = Associate(
+      ekf, {z[0], {10 + 2.3 * sigma, 0}}, {R, R}, {0, 1}, AssociationMethod::kJcbb, gates);
+  EXPECT_THAT(rival.landmark, testing::ElementsAre(0, kAmbiguous));
+  EXPECT_EQ(rival.new_by_exclusion, 0);
+}
+
 // A filter that has driven blind: pose σ ≈ 3 m, one landmark mapped 10 m ahead.
 EkfSlam LostFilter(double position_sigma) {
   Eigen::Matrix3d P =

@@ -9,8 +9,10 @@
 #include <filesystem>
 #include <fstream>
 #include <iomanip>
+#include <map>
 #include <sstream>
 #include <string>
+#include <tuple>
 #include <utility>
 #include <variant>
 #include <vector>
@@ -415,6 +417,76 @@ TEST(RunCli, WritesBothEstimatesTheGraphAndASummary) {
   text << t.rdbuf();
   EXPECT_THAT(text.str(), HasSubstr("graph (full SLAM)"));
   EXPECT_THAT(text.str(), HasSubstr("odometry only"));
+}
+
+// Precision as association_score.h defines it, from one column of
+// associations.csv: each landmark's identity is the true id most of its
+// rows carry (the smaller on ties).
+double PrecisionOfColumn(const std::vector<std::vector<std::string>>& rows, std::size_t column) {
+  std::map<std::string, std::map<int, int>> counts;
+  for (const auto& row : rows) {
+    if (!row[column].empty()) ++counts[row[column]][std::stoi(row[3])];
+  }
+  int assigned = 0, correct = 0;
+  for (const auto& [landmark, by_id] : counts) {
+    int identity = 0, most = -1;
+    for (const auto& [id, n] : by_id) {
+      if (n > most) std::tie(identity, most) = std::pair(id, n);
+      assigned += n;
+    }
+    if (identity >= 0) correct += most;
+  }
+  return assigned > 0 ? static_cast<double>(correct) / assigned : 0.0;
+}
+
+TEST(RunCli, AssociationsFileHoldsBothDecisionSetsAsTheSummaryScoresThem) {
+  const std::string dir = TempPath("run_associations");
+  const std::string log = std::string(FULLSLAM_SOURCE_DIR) + "/data/sim_ambiguous.log";
+  RunResult r = RunCli("run " + log + " -o " + dir +
+                       " --association jcbb --solve-every 100 --merge-landmarks --quiet");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  std::ifstream in(dir + "/associations.csv");
+  std::string line;
+  ASSERT_TRUE(std::getline(in, line));
+  EXPECT_EQ(line, "scan,time_s,observation,true_id,ekf_decision,ekf_landmark,graph_landmark");
+  std::vector<std::vector<std::string>> rows;
+  std::map<std::string, int> decisions;
+  while (std::getline(in, line)) {
+    std::vector<std::string> fields;
+    std::stringstream cells(line);
+    for (std::string cell; std::getline(cells, cell, ',');) fields.push_back(cell);
+    if (fields.size() == 6) fields.emplace_back();  // An empty last column.
+    ASSERT_EQ(fields.size(), 7u) << line;
+    ++decisions[fields[4]];
+    rows.push_back(std::move(fields));
+  }
+  std::ifstream log_in(log);
+  std::size_t observations = 0;
+  while (std::getline(log_in, line)) observations += line.rfind("OBS ", 0) == 0 ? 1 : 0;
+  EXPECT_EQ(rows.size(), observations);
+  EXPECT_GT(decisions["matched"], 0);
+  EXPECT_GT(decisions["new"], 0);
+  EXPECT_GT(decisions["ambiguous"], 0);  // The twins 0.5 m apart and the clutter.
+  const nlohmann::json j = ReadJsonFile(dir + "/summary.json");
+  EXPECT_NEAR(PrecisionOfColumn(rows, 5), j["ekf"]["precision"].get<double>(), 1e-12);
+  EXPECT_NEAR(PrecisionOfColumn(rows, 6), j["graph"]["precision"].get<double>(), 1e-12);
+  EXPECT_EQ(j["config"]["mutual_exclusion"].get<bool>(), false);
+}
+
+TEST(RunCli, MutualExclusionTurnsUnpairedObservationsOfTakenLandmarksIntoNewOnes) {
+  const std::string log = std::string(FULLSLAM_SOURCE_DIR) + "/data/sim_ambiguous.log";
+  long made_new[2] = {0, 0};
+  for (int on = 0; on < 2; ++on) {
+    const std::string dir = TempPath(on ? "run_exclusion_on" : "run_exclusion_off");
+    const RunResult r = RunCli("run " + log + " -o " + dir + " --association jcbb --quiet" +
+                               (on ? " --mutual-exclusion" : ""));
+    ASSERT_EQ(r.exit_code, 0) << r.output;
+    const nlohmann::json j = ReadJsonFile(dir + "/summary.json");
+    EXPECT_EQ(j["config"]["mutual_exclusion"].get<bool>(), on == 1);
+    made_new[on] = j["ekf"]["new_by_exclusion"].get<long>();
+  }
+  EXPECT_EQ(made_new[0], 0);
+  EXPECT_GT(made_new[1], 0);
 }
 
 // sim_uniform.log with its TRUTH poses turned into GPS-like POSITION fixes

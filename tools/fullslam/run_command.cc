@@ -9,6 +9,7 @@
 #include <map>
 #include <memory>
 #include <string>
+#include <unordered_map>
 #include <utility>
 #include <vector>
 
@@ -207,8 +208,49 @@ constexpr const char* kOutputs[] = {"ekf_trajectory.tum",
                                     "graph.g2o",
                                     "solves.csv",
                                     "series.csv",
+                                    "associations.csv",
                                     "summary.json"};
-enum Output { kEkfTum, kGraphTum, kOdometryTum, kEkfMap, kGraphMap, kGraphG2o, kSolves, kSeries };
+enum Output {
+  kEkfTum,
+  kGraphTum,
+  kOdometryTum,
+  kEkfMap,
+  kGraphMap,
+  kGraphG2o,
+  kSolves,
+  kSeries,
+  kAssociations
+};
+
+// What the filter did with one observation, in a word.
+const char* FilterDecision(const EkfFrontEnd::Decision& d) {
+  if (d.ignored) return "ignored";
+  if (d.capped) return "capped";
+  if (d.ambiguous) return "ambiguous";
+  if (d.landmark_id < 0) return "none";
+  return d.created ? "new" : "matched";
+}
+
+// Both sets of decisions side by side, one row per observation: the
+// filter's at decision time and where the observation ended in its map (a
+// confirmed landmark) and in the graph's.
+void WriteAssociations(const OnlineSlam& slam, std::ostream& out) {
+  out << "scan,time_s,observation,true_id,ekf_decision,ekf_landmark,graph_landmark\n";
+  std::unordered_map<int, bool> confirmed;
+  for (const auto& l : slam.frontend().landmarks()) confirmed.emplace(l.id, l.confirmed);
+  const auto& scans = slam.frontend().scans();
+  for (const auto& a : slam.GraphAssignments()) {
+    const auto& scan = scans[static_cast<std::size_t>(a.scan)];
+    const auto& d = scan.decisions[static_cast<std::size_t>(a.observation)];
+    const auto c = confirmed.find(d.landmark_id);
+    out << a.scan << ',' << FormatDouble(scan.time_s) << ',' << a.observation << ',' << a.true_id
+        << ',' << FilterDecision(d) << ',';
+    if (d.landmark_id >= 0 && c != confirmed.end() && c->second) out << d.landmark_id;
+    out << ',';
+    if (a.landmark) out << *a.landmark;
+    out << '\n';
+  }
+}
 
 Status WriteEstimates(const RunArgs& args,
                       const OnlineSlam& slam,
@@ -254,6 +296,7 @@ Status WriteEstimates(const RunArgs& args,
            << FormatDouble(s.summary.initial_chi2) << ',' << FormatDouble(s.summary.final_chi2)
            << '\n';
   }
+  WriteAssociations(slam, *files[kAssociations]);
   return Status::Ok();
 }
 
@@ -406,6 +449,7 @@ nlohmann::json Summary(const RunArgs& args,
                  {"gate", args.frontend.gate},
                  {"new_gate", args.frontend.new_gate},
                  {"unmapped_density", args.frontend.unmapped_density},
+                 {"mutual_exclusion", args.frontend.mutual_exclusion},
                  {"robust", args.robust.empty() ? "none" : args.robust},
                  {"confirm", args.frontend.confirm},
                  {"solver", args.solver},

@@ -36,6 +36,11 @@ void AddFrontEndFlags(CLI::App* cmd, FrontEndArgs* args) {
                   "(0 turns it off)")
       ->check(AtLeast(0))
       ->capture_default_str();
+  cmd->add_flag("--mutual-exclusion,!--no-mutual-exclusion",
+                args->mutual_exclusion,
+                "An observation left unpaired whose every landmark inside the new-landmark gate "
+                "was taken by another observation of its scan is a new landmark, not ambiguous "
+                "(one scan sees a landmark once)");
   cmd->add_option("--confirm", args->confirm, "Sightings that confirm a tentative landmark")
       ->check(Integer(1, 1000))
       ->capture_default_str();
@@ -83,6 +88,7 @@ Status ApplyFrontEndArgs(const FrontEndArgs& args, EkfFrontEnd::Options* options
   options->gates.gate_probability = args.gate;
   options->gates.new_landmark_probability = args.new_gate;
   options->gates.unmapped_density = args.unmapped_density;
+  options->gates.mutual_exclusion = args.mutual_exclusion;
   options->confirm_sightings = args.confirm;
   return Status::Ok();
 }
@@ -225,6 +231,7 @@ nlohmann::json EkfSummary(const EkfFrontEnd& frontend, const RunMetrics& metrics
   j["scans"] = frontend.scans().size();
   j["jcbb_budget_exhausted_scans"] = frontend.jcbb_budget_exhaustions();
   j["unsupported_pairings_dropped"] = frontend.unsupported_pairings();
+  j["new_by_exclusion"] = frontend.new_by_exclusion();
   return j;
 }
 

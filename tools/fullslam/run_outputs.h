@@ -29,6 +29,7 @@ struct FrontEndArgs {
   double gate = 0.99;
   double new_gate = 0.9999;
   double unmapped_density = 0.1;
+  bool mutual_exclusion = false;
   int confirm = 3;
   // The online filter (estimators/estimator_factory.h) and its own knobs.
   std::string estimator = "ekf";
@@ -38,7 +39,7 @@ struct FrontEndArgs {
   bool particle_association = false;
 };
 // Adds --association, --fej/--no-fej, --gate, --new-gate,
-// --unmapped-density, --confirm, --estimator, --particles, --particle-seed
+// --unmapped-density, --mutual-exclusion, --confirm, --estimator, --particles, --particle-seed
 // --seif-active and --particle-association to `cmd`.
 void AddFrontEndFlags(CLI::App* cmd, FrontEndArgs* args);
 // Sets the front end's options from the flags (an error for a bad value).

@@ -56,6 +56,12 @@ struct AssociationOptions {
   // and JCBB O(k³) per node, so a scan of thousands of observations must
   // not reach it whole. Far above a normal scan (the data/ logs: ≤ 28).
   int max_joint_observations = 100;
+  // Mutual exclusion (one scan sees a landmark once): an observation left
+  // unpaired, whose every landmark inside the new-landmark gate was paired
+  // with another observation of the scan, is new rather than ambiguous. Two
+  // landmarks closer than the gate are otherwise mapped as one for good:
+  // the second of each pair seen together is always dropped.
+  bool mutual_exclusion = false;
 };
 
 // Decision for one observation.
@@ -67,6 +73,8 @@ struct AssociationResult {
   long jcbb_nodes = 0;
   bool jcbb_budget_exhausted = false;
   int unsupported = 0;  // Pairings dropped by the support test (now kAmbiguous).
+  // Unpaired observations made new by mutual exclusion (options.mutual_exclusion).
+  int new_by_exclusion = 0;
   // Gated observations past `max_joint_observations`, dropped as ambiguous;
   // `note` says so for the caller to report (empty when none).
   int joint_limited = 0;

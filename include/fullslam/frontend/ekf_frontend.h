@@ -136,6 +136,8 @@ class EkfFrontEnd {
   long jcbb_budget_exhaustions() const { return jcbb_exhaustions_; }
   // Pairings dropped by the association's support test (association.h).
   long unsupported_pairings() const { return unsupported_; }
+  // Observations made new by mutual exclusion (AssociationOptions).
+  long new_by_exclusion() const { return new_by_exclusion_; }
   // The scans' notes (ScanResult::note), each prefixed with the scan and time.
   const std::vector<std::string>& notes() const { return notes_; }
 
@@ -186,6 +188,7 @@ class EkfFrontEnd {
   std::vector<ScanResult> scans_;
   long jcbb_exhaustions_ = 0;
   long unsupported_ = 0;
+  long new_by_exclusion_ = 0;
   int motion_steps_ = 0;
   std::vector<std::string> notes_;
 };
