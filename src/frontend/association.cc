@@ -321,7 +321,8 @@ int NewByExclusion(const std::vector<std::vector<int>>& rivals,
   std::sort(taken.begin(), taken.end());
   int made_new = 0;
   for (std::size_t i = 0; i < landmark->size(); ++i) {
-    if ((*landmark)[i] != kAmbiguous || !weighed[i]) continue;
+    // No rival at all (a gate wider than the new-landmark gate): not this rule's.
+    if ((*landmark)[i] != kAmbiguous || !weighed[i] || rivals[i].empty()) continue;
     const bool all_taken = std::all_of(rivals[i].begin(), rivals[i].end(), [&](int l) {
       return std::binary_search(taken.begin(), taken.end(), l);
     });

@@ -348,6 +348,11 @@ Result<SightingReassociation::Summary> SightingReassociation::Pass(
   // sighting is not evidence against it); past that gate it is a new
   // landmark if no candidate is within it either, else switched off.
   const double new_gate = ChiSquareQuantile(options_.gates.new_landmark_probability, 2);
+  // The pass has its own rule for new landmarks (header): the front end's
+  // mutual exclusion would make every examined sighting whose candidates
+  // the scan holds a landmark of its own.
+  AssociationOptions gates = options_.gates;
+  gates.mutual_exclusion = false;
   std::vector<std::vector<int>> decisions(scans.size());
   for (std::size_t k = 0; k < scans.size(); ++k) {
     const ScanExam& scan = scans[k];
@@ -361,8 +366,7 @@ Result<SightingReassociation::Summary> SightingReassociation::Pass(
     std::vector<int> candidates(scan.landmarks.size());
     for (std::size_t j = 0; j < candidates.size(); ++j) candidates[j] = static_cast<int>(j);
     const GraphScanInnovations model(graph.variable(scan.pose).AsPose2(), points, (*joint)[k]);
-    decisions[k] =
-        Associate(model, z, R, candidates, AssociationMethod::kJcbb, options_.gates).landmark;
+    decisions[k] = Associate(model, z, R, candidates, AssociationMethod::kJcbb, gates).landmark;
     for (std::size_t m = 0; m < z.size(); ++m) {
       const Sighting& s = sightings[scan.sightings[m]];
       const auto own = std::find(scan.landmarks.begin(), scan.landmarks.end(), s.landmark);

@@ -97,11 +97,33 @@ TEST(Association, MutualExclusionMakesAnObservationOfATakenLandmarkNew) {
     const AssociationResult on = Associate(ekf, z, {R, R}, {0}, method, gates);
     EXPECT_THAT(on.landmark, testing::ElementsAre(0, kNewLandmark));
     EXPECT_EQ(on.new_by_exclusion, 1);
-    // Alone in its scan, the same observation is ambiguous either way.
+    // Alone in its scan the same observation is matched, and one between
+    // the gates stays ambiguous: nothing took its landmark.
     EXPECT_EQ(Associate(ekf, {z[1]}, {R}, {0}, method, gates).landmark[0], 0);
-    EXPECT_EQ(Associate(ekf, {{10 + 3.5 * sigma, 0}}, {R}, {0}, method, gates).landmark[0],
-              kAmbiguous);
+    const Eigen::Vector2d between(10 + 3.5 * sigma, 0);  // D² 12.25: no gated candidate.
+    EXPECT_EQ(Associate(ekf, {between}, {R}, {0}, method, gates).landmark[0], kAmbiguous);
+    // Beside a sighting that took the landmark, it is new too.
+    EXPECT_THAT(Associate(ekf, {z[0], between}, {R, R}, {0}, method, gates).landmark,
+                testing::ElementsAre(0, kNewLandmark));
+    // Past the joint limit an observation was never weighed: it keeps its
+    // "ambiguous" although the landmark was taken.
+    AssociationOptions limited = gates;
+    limited.max_joint_observations = 1;
+    const AssociationResult past = Associate(ekf, z, {R, R}, {0}, method, limited);
+    EXPECT_THAT(past.landmark, testing::ElementsAre(0, kAmbiguous));
+    EXPECT_EQ(past.joint_limited, 1);
+    EXPECT_EQ(past.new_by_exclusion, 0);
   }
+  // With the support test on (its default density), a pairing it drops
+  // frees its landmark, so the observation stays ambiguous, not new.
+  AssociationOptions supported;
+  supported.mutual_exclusion = true;
+  supported.support_ratio = 1e30;  // Drops every pairing.
+  const AssociationResult dropped =
+      Associate(ekf, z, {R, R}, {0}, AssociationMethod::kJcbb, supported);
+  EXPECT_THAT(dropped.landmark, testing::ElementsAre(kAmbiguous, kAmbiguous));
+  EXPECT_GE(dropped.unsupported, 1);
+  EXPECT_EQ(dropped.new_by_exclusion, 0);
   // A second landmark, untaken, inside the unpaired observation's
   // new-landmark gate (D² 13.7) keeps it ambiguous: something in the map may
   // still explain it.

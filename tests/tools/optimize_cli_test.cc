@@ -421,11 +421,11 @@ TEST(RunCli, WritesBothEstimatesTheGraphAndASummary) {
 
 // Precision as association_score.h defines it, from one column of
 // associations.csv: each landmark's identity is the true id most of its
-// rows carry (the smaller on ties).
+// rows carry (the smaller on ties); rows without a true id (−2) do not count.
 double PrecisionOfColumn(const std::vector<std::vector<std::string>>& rows, std::size_t column) {
   std::map<std::string, std::map<int, int>> counts;
   for (const auto& row : rows) {
-    if (!row[column].empty()) ++counts[row[column]][std::stoi(row[3])];
+    if (!row[column].empty() && std::stoi(row[3]) >= -1) ++counts[row[column]][std::stoi(row[3])];
   }
   int assigned = 0, correct = 0;
   for (const auto& [landmark, by_id] : counts) {
@@ -440,10 +440,12 @@ double PrecisionOfColumn(const std::vector<std::vector<std::string>>& rows, std:
 }
 
 TEST(RunCli, AssociationsFileHoldsBothDecisionSetsAsTheSummaryScoresThem) {
+  // The back end's passes make the graph's decisions differ from the filter's.
   const std::string dir = TempPath("run_associations");
-  const std::string log = std::string(FULLSLAM_SOURCE_DIR) + "/data/sim_ambiguous.log";
+  const std::string log = std::string(FULLSLAM_SOURCE_DIR) + "/data/sim_victoria.log";
   RunResult r = RunCli("run " + log + " -o " + dir +
-                       " --association jcbb --solve-every 100 --merge-landmarks --quiet");
+                       " --association jcbb --solve-every 100 --merge-landmarks --reassociate "
+                       "--quiet");
   ASSERT_EQ(r.exit_code, 0) << r.output;
   std::ifstream in(dir + "/associations.csv");
   std::string line;
@@ -466,7 +468,14 @@ TEST(RunCli, AssociationsFileHoldsBothDecisionSetsAsTheSummaryScoresThem) {
   EXPECT_EQ(rows.size(), observations);
   EXPECT_GT(decisions["matched"], 0);
   EXPECT_GT(decisions["new"], 0);
-  EXPECT_GT(decisions["ambiguous"], 0);  // The twins 0.5 m apart and the clutter.
+  EXPECT_GT(decisions["ambiguous"], 0);
+  std::size_t differ = 0, made_by_graph = 0;
+  for (const auto& row : rows) {
+    differ += row[5] != row[6] ? 1 : 0;
+    made_by_graph += row[6].size() == 10 && row[6][0] == '1' ? 1 : 0;  // Ids from 1000000000.
+  }
+  EXPECT_GT(differ, 100u);
+  EXPECT_GT(made_by_graph, 0u);
   const nlohmann::json j = ReadJsonFile(dir + "/summary.json");
   EXPECT_NEAR(PrecisionOfColumn(rows, 5), j["ekf"]["precision"].get<double>(), 1e-12);
   EXPECT_NEAR(PrecisionOfColumn(rows, 6), j["graph"]["precision"].get<double>(), 1e-12);
@@ -487,6 +496,11 @@ TEST(RunCli, MutualExclusionTurnsUnpairedObservationsOfTakenLandmarksIntoNewOnes
   }
   EXPECT_EQ(made_new[0], 0);
   EXPECT_GT(made_new[1], 0);
+  // Known ids decide by themselves: the flag would do nothing, so it is refused.
+  const RunResult known = RunCli("run " + log + " -o " + TempPath("run_exclusion_known") +
+                                 " --association known --mutual-exclusion --quiet");
+  EXPECT_NE(known.exit_code, 0);
+  EXPECT_THAT(known.output, HasSubstr("--mutual-exclusion: is a rule of nn and jcbb"));
 }
 
 // sim_uniform.log with its TRUTH poses turned into GPS-like POSITION fixes

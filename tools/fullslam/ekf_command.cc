@@ -76,6 +76,7 @@ int RunEkf(const EkfArgs& args) {
   j["association"] = args.frontend.association;
   j["estimator"] = args.frontend.estimator;
   j["fej"] = args.frontend.fej;
+  j["mutual_exclusion"] = args.frontend.mutual_exclusion;
   j["run_time_s"] = run_s;
   j["time_s"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   WriteJson(j, *summary_file.value());

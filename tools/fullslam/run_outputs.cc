@@ -83,6 +83,12 @@ Status ApplyFrontEndArgs(const FrontEndArgs& args, EkfFrontEnd::Options* options
         args.estimator + ", --association " + args.association + ")");
   }
   options->estimator.fastslam2.per_particle_association = args.particle_association;
+  if (args.mutual_exclusion &&
+      (*method == AssociationMethod::kKnown || args.particle_association)) {
+    return Status::InvalidArgument(
+        "--mutual-exclusion: is a rule of nn and jcbb; --association known and "
+        "--particle-association decide otherwise");
+  }
   options->estimator.fastslam2.new_landmark_probability = args.new_gate;
   options->estimator.fastslam2.unmapped_density = args.unmapped_density;
   options->gates.gate_probability = args.gate;

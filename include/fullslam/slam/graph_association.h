@@ -8,7 +8,9 @@
 //    every sighting an earlier pass switched off;
 //  - the examined sightings of one scan (one pose) are re-assigned jointly
 //    by the front end's own association (association.h: the gate, JCBB and
-//    the support test) on the graph's joint marginal of that pose and the
+//    the support test; its mutual_exclusion is not used: the candidates
+//    already leave out what the scan holds, and the rule below decides
+//    what is new) on the graph's joint marginal of that pose and the
 //    candidate landmarks: ν = z − h(x, l), S = H Σ Hᵀ + R with Σ the joint
 //    covariance of (x, l₀ … l_k) from one factorisation per pass. The
 //    candidates of a sighting are the landmarks with an enabled sighting
