@@ -3,7 +3,9 @@
 // correct, record by record) and OnlineSlam (slam/online_slam.h: the front
 // end plus a graph solved every solve_every poses). The library takes
 // landmark indices and noise matrices on trust; they are checked here.
+#include <optional>
 #include <string>
+#include <tuple>
 #include <utility>
 #include <vector>
 
@@ -14,6 +16,7 @@
 #include "common.h"
 #include "fullslam/ekf/ekf_slam.h"
 #include "fullslam/estimators/estimator_factory.h"
+#include "fullslam/eval/association_score.h"
 #include "fullslam/frontend/ekf_frontend.h"
 #include "fullslam/slam/online_slam.h"
 #include "graph_convert.h"
@@ -230,6 +233,15 @@ void BindFrontEnd(py::module_& m) {
             return a;
           },
           "Rows (t, x, y, θ).")
+      .def(
+          "final_assignments",
+          [](const F& f) {
+            std::vector<std::pair<int, std::optional<long long>>> out;
+            for (const auto& a : FrontEndAssignments(f)) out.emplace_back(a.true_id, a.landmark);
+            return out;
+          },
+          "(true_id, landmark id or None) per observation in log order: where each\n"
+          "ended in the filter's map (a confirmed landmark); for score_association.")
       .def_property_readonly("num_confirmed", &F::num_confirmed)
       .def_property_readonly("notes", &F::notes);
 }
@@ -316,6 +328,17 @@ void BindOnlineSlam(py::module_& m) {
           "The graph's trajectory, rows (t, x, y, θ).")
       .def("dead_reckoning", [](const OnlineSlam& s) { return PoseRows(s.DeadReckoning()); })
       .def("graph_landmarks", &OnlineSlam::GraphLandmarks)
+      .def(
+          "graph_assignments",
+          [](const OnlineSlam& s) {
+            std::vector<std::tuple<int, int, int, std::optional<int>>> out;
+            for (const auto& a : s.GraphAssignments()) {
+              out.emplace_back(a.scan, a.observation, a.true_id, a.landmark);
+            }
+            return out;
+          },
+          "(scan, observation, true_id, landmark id or None) per observation in log\n"
+          "order: where each ended in the graph, after merges and re-association.")
       .def(
           "marginal",
           [](OnlineSlam& s, Key id) {

@@ -3,6 +3,7 @@
 // A trajectory is an (N, k) array of rows: k = 3 (t, x, y) positions,
 // k = 4 (t, x, y, θ) planar poses, k = 8 (t, tx, ty, tz, qx, qy, qz, qw) TUM
 // poses. Pairing by time, alignment and the figures are the library's.
+// Association decisions are scored as eval/association_score.h defines it.
 #include <cmath>
 #include <optional>
 #include <string>
@@ -15,6 +16,7 @@
 #include <Eigen/Cholesky>
 
 #include "common.h"
+#include "fullslam/eval/association_score.h"
 #include "fullslam/eval/metrics.h"
 #include "fullslam/eval/trajectory_eval.h"
 #include "fullslam/geometry/pose2.h"
@@ -266,12 +268,40 @@ void BindConsistency(py::module_& m) {
   m.def("summarize", &Summarize, py::arg("errors"), "ErrorStats of a list of errors.");
 }
 
+void BindAssociationScore(py::module_& m) {
+  using S = AssociationScore;
+  py::class_<S>(m, "AssociationScore", "eval/association_score.h: decisions against true ids.")
+      .def_readonly("precision", &S::precision)
+      .def_readonly("recall", &S::recall)
+      .def_readonly("observations", &S::observations)
+      .def_readonly("assigned", &S::assigned)
+      .def_readonly("correct", &S::correct)
+      .def_readonly("of_true", &S::of_true)
+      .def_readonly("recalled", &S::recalled)
+      .def_readonly("landmarks", &S::landmarks)
+      .def_readonly("true_landmarks", &S::true_landmarks)
+      .def("__repr__", [](const S& s) { return s.ToJson(); });
+  m.def(
+      "score_association",
+      [](const std::vector<std::pair<int, std::optional<long long>>>& observations) {
+        std::vector<AssignedObservation> in;
+        in.reserve(observations.size());
+        for (const auto& [true_id, landmark] : observations) in.push_back({true_id, landmark});
+        return ScoreAssociation(in);
+      },
+      py::arg("observations"),
+      "Precision and recall of (true_id, landmark or None) pairs, one per\n"
+      "observation (true_id -1: a false detection; -2: unknown, not scored);\n"
+      "None when no observation has a true id.");
+}
+
 }  // namespace
 
 void BindEval(py::module_& m) {
   BindStats(m);
   BindTrajectoryMetrics(m);
   BindConsistency(m);
+  BindAssociationScore(m);
 }
 
 }  // namespace fullslam::python

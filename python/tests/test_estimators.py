@@ -106,6 +106,33 @@ def test_online_slam_solves_and_gives_marginals():
     assert slam.graph.num_poses == graph_traj.shape[0]
 
 
+def test_association_decisions_are_scored_for_the_filter_and_the_graph():
+    log = small_log()
+    options = fullslam.OnlineSlamOptions(solve_every=40)
+    options.frontend.association = "jcbb"
+    slam = fullslam.OnlineSlam(log, options)
+    slam.run(log)
+    rows = slam.graph_assignments()
+    observations = sum(len(r.observations) for r in log.records
+                       if isinstance(r, fullslam.ScanRecord))
+    assert len(rows) == observations
+    scan, index, true_id, landmark = rows[0]
+    assert (scan, index) == (0, 0) and true_id >= 0 and landmark is not None
+    graph = fullslam.score_association([(t, l) for _, _, t, l in rows])
+    assert isinstance(graph, fullslam.AssociationScore)
+    assert 0.9 < graph.precision <= 1 and 0.5 < graph.recall <= 1
+    assert graph.assigned <= graph.observations == observations
+    # The same landmarks as the filter's map: its final decisions score alike.
+    fe = fullslam.EkfFrontEnd(log, association="jcbb")
+    fe.run(log)
+    ekf = fullslam.score_association(fe.final_assignments())
+    assert ekf.precision == pytest.approx(graph.precision)
+    # One wrong decision lowers the precision; nothing with a true id scores None.
+    worse = fullslam.score_association([(0, 1), (0, 1), (1, 1)])
+    assert worse.precision == pytest.approx(2 / 3) and worse.landmarks == 1
+    assert fullslam.score_association([(-2, 5)]) is None
+
+
 def test_every_record_type_roundtrips_through_a_file(tmp_path):
     log = fullslam.SensorLog()
     log.name = "records"
