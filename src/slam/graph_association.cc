@@ -6,10 +6,13 @@
 #include <cstdint>
 #include <limits>
 #include <map>
+#include <optional>
 #include <string>
+#include <tuple>
 #include <utility>
 
 #include <Eigen/Dense>
+#include <Eigen/Geometry>
 
 #include "fullslam/geometry/angle.h"
 #include "fullslam/geometry/range_bearing.h"
@@ -46,6 +49,13 @@ Status SightingReassociation::Options::Validate() const {
           "reassociation.visibility: detection_probability and significance must be in (0, 1), "
           "window >= 1");
     }
+  }
+  const Islands& i = islands;
+  if (i.enabled && (!(i.gap_heading_sigma > 0 && std::isfinite(i.gap_heading_sigma)) ||
+                    i.min_objects < 1 || i.max_objects < i.min_objects || i.min_sightings < 1)) {
+    return Status::InvalidArgument(
+        "reassociation.islands: gap_heading_sigma must be finite and > 0, min_objects >= 1, "
+        "max_objects >= min_objects, min_sightings >= 1");
   }
   if (gates.new_landmark_probability < gates.gate_probability) {
     return Status::InvalidArgument(
@@ -309,9 +319,360 @@ std::vector<ScanExam> PlanScans(const Graph& graph,
   return out;
 }
 
+// A point fitted to sightings with their poses held at the estimates:
+// Gauss–Newton on Σ eᵀ Ω e from `start`; covariance (Σ Jᵀ Ω J)⁻¹.
+struct PointFit {
+  bool ok = false;
+  Eigen::Vector2d point = Eigen::Vector2d::Zero();
+  Eigen::Matrix2d covariance = Eigen::Matrix2d::Identity();
+};
+
+PointFit FitPoint(const Graph& graph,
+                  const std::vector<Sighting>& sightings,
+                  const std::vector<std::size_t>& members) {
+  PointFit fit;
+  for (std::size_t m : members) {
+    fit.point += InverseRangeBearing(graph.variable(sightings[m].pose).AsPose2(), sightings[m].z) /
+                 static_cast<double>(members.size());
+  }
+  for (int iteration = 0; iteration < 10; ++iteration) {
+    Eigen::Matrix2d H = Eigen::Matrix2d::Zero();
+    Eigen::Vector2d g = Eigen::Vector2d::Zero();
+    for (std::size_t m : members) {
+      Eigen::Matrix2d J;
+      const Eigen::Vector2d e = RangeBearingError(
+          graph.variable(sightings[m].pose).AsPose2(), fit.point, sightings[m].z, nullptr, &J);
+      const Eigen::Matrix2d omega = sightings[m].R.inverse();
+      H += J.transpose() * omega * J;
+      g += J.transpose() * omega * e;
+    }
+    const Eigen::LLT<Eigen::Matrix2d> llt(H);
+    if (llt.info() != Eigen::Success) return fit;
+    const Eigen::Vector2d step = -llt.solve(g);
+    fit.point += step;
+    fit.covariance = llt.solve(Eigen::Matrix2d::Identity());
+    if (step.norm() < 1e-9) break;
+  }
+  fit.ok = fit.point.allFinite() && fit.covariance.allFinite();
+  return fit;
+}
+
+// The covariance (world x, y, θ) of pose `to` given pose `from`, through the
+// odometry chain between them at the estimates; empty when the chain is
+// broken (a pose without its odometry factor).
+std::optional<Eigen::Matrix3d> ChainCovariance(const Graph& graph,
+                                               const std::map<Key, FactorId>& odometry_from,
+                                               Key from,
+                                               Key to) {
+  Eigen::Matrix3d sigma = Eigen::Matrix3d::Zero();
+  Pose2 pose = graph.variable(from).AsPose2();
+  for (Key k = from; k < to; ++k) {
+    auto it = odometry_from.find(k);
+    if (it == odometry_from.end()) return std::nullopt;
+    const Factor& f = graph.factors()[it->second];
+    const Pose2 z(f.measurement[0], f.measurement[1], f.measurement[2]);
+    Pose2::Jacobian J_a, J_b;
+    pose = pose.Compose(z, &J_a, &J_b);
+    const Eigen::Matrix3d q = f.information.topLeftCorner<3, 3>().inverse();
+    sigma = J_a * sigma * J_a.transpose() + J_b * q * J_b.transpose();
+  }
+  return sigma;
+}
+
+// A rigid motion of an island: p → R(θ) p + t.
+struct Rigid {
+  double theta = 0.0;
+  Eigen::Vector2d t = Eigen::Vector2d::Zero();
+  Eigen::Matrix2d R() const { return Eigen::Rotation2Dd(theta).toRotationMatrix(); }
+  Eigen::Vector2d Apply(const Eigen::Vector2d& p) const { return R() * p + t; }
+};
+
+// The motion that takes the segment (pa, pb) onto (qa, qb): its direction,
+// then its midpoint.
+Rigid FromTwoPoints(const Eigen::Vector2d& pa,
+                    const Eigen::Vector2d& pb,
+                    const Eigen::Vector2d& qa,
+                    const Eigen::Vector2d& qb) {
+  Rigid m;
+  const Eigen::Vector2d dp = pb - pa, dq = qb - qa;
+  m.theta = std::atan2(dq.y(), dq.x()) - std::atan2(dp.y(), dp.x());
+  m.t = 0.5 * (qa + qb) - m.R() * (0.5 * (pa + pb));
+  return m;
+}
+
+// The island's objects and the landmarks outside it, each a point fitted
+// to its sightings, and per object the outside landmarks it may be.
+struct IslandProblem {
+  std::vector<PointFit> objects, outer;
+  std::vector<std::vector<std::size_t>> candidates;
+  double floor_variance = 0.0;  // Added to both points' covariances.
+  double gate = 0.0;            // χ²₂ of one object on one landmark.
+};
+
+// Under motion m, each object on the outside landmark nearest by D² (under
+// R Σ_p Rᵀ + Σ_q + floor) inside the gate, one object per landmark, the
+// closer pairs first. paired[k]: index into outer, or −1.
+struct Consensus {
+  std::vector<int> paired;
+  int count = 0;
+  double d2 = 0.0;
+};
+
+Consensus ConsensusUnder(const IslandProblem& p, const Rigid& m) {
+  const Eigen::Matrix2d R = m.R();
+  std::vector<std::tuple<double, std::size_t, std::size_t>> pairs;
+  for (std::size_t k = 0; k < p.objects.size(); ++k) {
+    const Eigen::Vector2d x = m.Apply(p.objects[k].point);
+    const Eigen::Matrix2d sx = R * p.objects[k].covariance * R.transpose();
+    for (std::size_t j : p.candidates[k]) {
+      const Eigen::Matrix2d S =
+          sx + p.outer[j].covariance + p.floor_variance * Eigen::Matrix2d::Identity();
+      const Eigen::Vector2d d = p.outer[j].point - x;
+      const double d2 = d.dot(S.ldlt().solve(d));
+      if (d2 <= p.gate) pairs.emplace_back(d2, k, j);
+    }
+  }
+  std::sort(pairs.begin(), pairs.end());
+  Consensus c;
+  c.paired.assign(p.objects.size(), -1);
+  std::vector<char> taken(p.outer.size(), 0);
+  for (const auto& [d2, k, j] : pairs) {
+    if (c.paired[k] >= 0 || taken[j]) continue;
+    c.paired[k] = static_cast<int>(j);
+    taken[j] = 1;
+    ++c.count;
+    c.d2 += d2;
+  }
+  return c;
+}
+
+// The best consensus over the motions two object–landmark pairs define,
+// among those the gap's covariance allows (the motion's correction at the
+// pivot, (t(pivot) − pivot, θ), inside χ²₃(prior_probability)).
+Consensus BestConsensus(const IslandProblem& p,
+                        const Eigen::Matrix3d& gap,
+                        const Eigen::Vector2d& pivot,
+                        double prior_probability,
+                        double floor_sigma) {
+  const Eigen::LDLT<Eigen::Matrix3d> gap_ldlt(gap);
+  const double prior_gate = ChiSquareQuantile(prior_probability, 3);
+  Consensus best;
+  for (std::size_t a = 0; a < p.objects.size(); ++a) {
+    for (std::size_t b = a + 1; b < p.objects.size(); ++b) {
+      const Eigen::Vector2d pa = p.objects[a].point, pb = p.objects[b].point;
+      const double span = (pb - pa).norm();
+      if (span < 4.0 * floor_sigma) continue;  // Too short to fix a heading.
+      for (std::size_t j : p.candidates[a]) {
+        for (std::size_t k : p.candidates[b]) {
+          const Eigen::Vector2d qa = p.outer[j].point, qb = p.outer[k].point;
+          if (j == k || std::abs((qb - qa).norm() - span) > 3.0 * floor_sigma) continue;
+          Rigid m = FromTwoPoints(pa, pb, qa, qb);
+          m.theta = WrapAngle(m.theta);
+          Eigen::Vector3d delta;
+          delta << m.Apply(pivot) - pivot, m.theta;
+          if (delta.dot(gap_ldlt.solve(delta)) > prior_gate) continue;
+          Consensus c = ConsensusUnder(p, m);
+          if (c.count > best.count || (c.count == best.count && c.d2 < best.d2)) {
+            best = std::move(c);
+          }
+        }
+      }
+    }
+  }
+  return best;
+}
+
+// The stretches of sighted poses that the odometry ties only loosely to
+// what came before: a sighted pose whose odometry chain from the previous
+// sighted pose leaves a heading σ above `gap_heading_sigma` starts one.
+// The stretch from the first pose is the map's own frame (it holds the
+// gauge) and is not an island: each island is matched onto the rest, never
+// the rest onto an island. Each island: its poses (sorted), the covariance
+// of the gap before it and its first pose (the pivot of its correction).
+struct Island {
+  std::vector<Key> poses;
+  Eigen::Matrix3d gap = Eigen::Matrix3d::Zero();
+  Key pivot = 0;
+};
+
+std::vector<Island> FindIslands(const Graph& graph,
+                                const std::vector<Sighting>& sightings,
+                                double gap_heading_sigma) {
+  std::map<Key, FactorId> odometry_from;
+  for (FactorId k = 0; k < graph.factors().size(); ++k) {
+    const Factor& f = graph.factors()[k];
+    if (f.enabled && f.type == FactorType::kBetweenPose2 && f.role == FactorRole::kOdometry &&
+        f.keys[1] == f.keys[0] + 1) {
+      odometry_from.emplace(f.keys[0], k);
+    }
+  }
+  std::set<Key> sighted;
+  for (const Sighting& s : sightings) {
+    if (s.enabled) sighted.insert(s.pose);
+  }
+  std::vector<Island> islands;
+  std::optional<Key> previous;
+  for (Key pose : sighted) {
+    if (previous) {
+      const auto sigma = ChainCovariance(graph, odometry_from, *previous, pose);
+      if (sigma && std::sqrt((*sigma)(2, 2)) > gap_heading_sigma) {
+        islands.emplace_back();
+        islands.back().gap = *sigma;
+        islands.back().pivot = pose;
+      }
+    }
+    if (!islands.empty()) islands.back().poses.push_back(pose);
+    previous = pose;
+  }
+  return islands;
+}
+
+// One island's re-association: the sightings (into the pass's list) of the
+// object on `from` that move to `to` (a landmark, or a new one at `point`).
+struct IslandMove {
+  Key from = 0;
+  std::optional<Key> to;
+  Eigen::Vector2d point = Eigen::Vector2d::Zero();
+  std::vector<std::size_t> sightings;
+};
+
+// The island test (header) of one island; empty when it keeps its decisions.
+std::optional<std::vector<IslandMove>> PlanIsland(const Graph& graph,
+                                                  const std::vector<Sighting>& sightings,
+                                                  const Island& island,
+                                                  const SightingReassociation::Options& options,
+                                                  SightingReassociation::Summary* summary) {
+  const auto& o = options.islands;
+  const std::set<Key> poses(island.poses.begin(), island.poses.end());
+  std::map<Key, std::vector<std::size_t>> inside, outside;
+  for (std::size_t i = 0; i < sightings.size(); ++i) {
+    if (sightings[i].enabled) {
+      (poses.count(sightings[i].pose) ? inside : outside)[sightings[i].landmark].push_back(i);
+    }
+  }
+  const auto enough = [&](const std::vector<std::size_t>& m) {
+    return static_cast<int>(m.size()) >= o.min_sightings;
+  };
+  std::vector<Key> objects, outer_keys;
+  std::vector<Eigen::Vector2d> z;
+  std::vector<Eigen::Matrix2d> R;
+  std::vector<PointFit> outer;
+  for (const auto& [l, members] : inside) {
+    const PointFit fit = enough(members) ? FitPoint(graph, sightings, members) : PointFit();
+    if (!fit.ok) continue;
+    objects.push_back(l);
+    z.push_back(fit.point);
+    R.push_back(fit.covariance);
+  }
+  if (static_cast<int>(objects.size()) < o.min_objects ||
+      static_cast<int>(objects.size()) > o.max_objects) {
+    return std::nullopt;
+  }
+  for (const auto& [l, members] : outside) {
+    const PointFit fit = enough(members) ? FitPoint(graph, sightings, members) : PointFit();
+    if (!fit.ok) continue;
+    outer_keys.push_back(l);
+    outer.push_back(fit);
+  }
+  ++summary->islands_tested;
+  const auto is_outer = [&](Key l) {
+    return std::binary_search(outer_keys.begin(), outer_keys.end(), l);
+  };
+  const auto before = std::count_if(objects.begin(), objects.end(), is_outer);
+  // Candidates: the outside landmarks within 3σ of the gap's correction at
+  // the object (position and heading about the pivot) plus the floor's.
+  const Eigen::Vector2d pivot = graph.variable(island.pivot).AsPose2().translation();
+  IslandProblem problem;
+  problem.floor_variance = o.floor_sigma * o.floor_sigma;
+  problem.gate = ChiSquareQuantile(options.gates.gate_probability, 2);
+  problem.outer = std::move(outer);
+  for (std::size_t k = 0; k < objects.size(); ++k) {
+    PointFit fit;
+    fit.point = z[k];
+    fit.covariance = R[k];
+    const Eigen::Vector2d d = z[k] - pivot;
+    Eigen::Matrix<double, 2, 3> H;
+    H << 1, 0, -d.y(), 0, 1, d.x();
+    const Eigen::Matrix2d spread = H * island.gap * H.transpose();
+    const double radius =
+        3.0 * std::sqrt(Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d>(spread).eigenvalues()(1)) +
+        3.0 * o.floor_sigma;
+    std::vector<std::size_t> near;
+    for (std::size_t j = 0; j < problem.outer.size(); ++j) {
+      if ((problem.outer[j].point - z[k]).norm() <= radius) near.push_back(j);
+    }
+    problem.objects.push_back(fit);
+    problem.candidates.push_back(std::move(near));
+  }
+  const Consensus best = BestConsensus(
+      problem, island.gap, pivot, options.gates.new_landmark_probability, o.floor_sigma);
+  const std::vector<int>& paired = best.paired;
+  if (best.count <= before || best.count < o.min_objects) return std::nullopt;
+  std::vector<IslandMove> moves;
+  for (std::size_t k = 0; k < objects.size(); ++k) {
+    IslandMove m{objects[k], std::nullopt, z[k], inside[objects[k]]};
+    if (paired[k] >= 0) {
+      m.to = outer_keys[static_cast<std::size_t>(paired[k])];
+    } else if (!is_outer(objects[k])) {
+      continue;  // The island's own landmark, matched to nothing: it stays.
+    }
+    if (m.to != objects[k]) moves.push_back(std::move(m));
+  }
+  return moves;
+}
+
 }  // namespace
 
 SightingReassociation::SightingReassociation(Options options) : options_(options) {}
+
+// The sighting `factor` onto landmark `to`: the factor is removed for good
+// and a copy added there (the same measurement, information and kernel).
+Status SightingReassociation::MoveSighting(Mapper* mapper, FactorId factor, Key to) {
+  const Factor f = mapper->graph().factors()[factor];  // A copy: adding may reallocate.
+  Result<FactorId> added = mapper->AddRangeBearing(f.keys[0],
+                                                   to,
+                                                   f.measurement[0],
+                                                   f.measurement[1],
+                                                   f.information.topLeftCorner<2, 2>(),
+                                                   f.robust);
+  if (!added.ok()) return added.status();
+  if (Status s = mapper->RemoveFactor(factor); !s.ok()) return s;
+  switched_off_.erase(factor);
+  moved_to_[factor] = *added;
+  moves_.push_back({factor, *added, f.keys[1], to});
+  return Status::Ok();
+}
+
+// Island by island, each planned at the estimates after the moves of the
+// ones before it (a move changes what is outside the next).
+Status SightingReassociation::ReassociateIslands(Mapper* mapper,
+                                                 const std::function<Key()>& new_landmark_key,
+                                                 Summary* summary) {
+  const Graph& graph = mapper->graph();
+  Summary scratch;
+  const double no_bound = std::numeric_limits<double>::infinity();
+  std::vector<Sighting> sightings = CollectSightings(graph, switched_off_, no_bound, &scratch);
+  const std::vector<Island> islands =
+      FindIslands(graph, sightings, options_.islands.gap_heading_sigma);
+  summary->islands = islands.size();
+  for (const Island& island : islands) {
+    sightings = CollectSightings(graph, switched_off_, no_bound, &scratch);
+    const auto moves = PlanIsland(graph, sightings, island, options_, summary);
+    if (!moves || moves->empty()) continue;
+    ++summary->islands_reassociated;
+    for (const IslandMove& m : *moves) {
+      Key to = m.to ? *m.to : new_landmark_key();
+      if (!m.to) {
+        if (Status s = mapper->AddPoint2(to, m.point); !s.ok()) return s;
+      }
+      for (std::size_t i : m.sightings) {
+        if (Status st = MoveSighting(mapper, sightings[i].factor, to); !st.ok()) return st;
+        ++summary->island_sightings_moved;
+      }
+    }
+  }
+  return Status::Ok();
+}
 
 FactorId SightingReassociation::Current(FactorId factor) const {
   for (auto it = moved_to_.find(factor); it != moved_to_.end(); it = moved_to_.find(factor)) {
@@ -404,17 +765,12 @@ Result<SightingReassociation::Summary> SightingReassociation::Pass(
         }
         continue;
       }
-      const bool created = d < 0;
-      const Factor f = graph.factors()[s.factor];  // A copy: adding may reallocate.
-      Result<FactorId> to = mapper->AddRangeBearing(
-          s.pose, target, s.z(0), s.z(1), f.information.topLeftCorner<2, 2>(), f.robust);
-      if (!to.ok()) return to.status();
-      if (Status st = mapper->RemoveFactor(s.factor); !st.ok()) return st;
-      switched_off_.erase(s.factor);
-      moved_to_[s.factor] = *to;
-      moves_.push_back({s.factor, *to, s.landmark, target});
-      ++(created ? summary.new_landmarks : summary.moved);
+      if (Status st = MoveSighting(mapper, s.factor, target); !st.ok()) return st;
+      ++(d < 0 ? summary.new_landmarks : summary.moved);
     }
+  }
+  if (options_.islands.enabled && new_landmark_key) {
+    if (Status st = ReassociateIslands(mapper, new_landmark_key, &summary); !st.ok()) return st;
   }
   summary.time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   passes_.push_back(summary);

@@ -3,6 +3,7 @@
 // (eval/association_score.h).
 #include <cmath>
 #include <random>
+#include <vector>
 
 #include <gtest/gtest.h>
 
@@ -201,6 +202,102 @@ TEST(SightingReassociationTest, VisibilityRefusesALandmarkThatShouldHaveBeenSeen
   EXPECT_EQ(near.drive.mapper.graph().factors()[short_range.Current(near.wrong)].keys[1], 1002);
 }
 
+// Five landmarks; 15 poses that see them all, 20 blind ones whose odometry
+// is weak (the chain's heading σ ≈ 0.9 rad), and 15 more that see them all
+// again. With `wrong_frame`, the second stretch is associated as a filter
+// that relocalised wrongly would: its sightings of landmark 0 on landmark
+// 1 (1 m away), the other four objects on new landmarks 2001–2004.
+constexpr Key kIslandLandmark = 1000, kCopy = 2000;
+const std::vector<Eigen::Vector2d> kIslandWorld = {{3, 1}, {4, 1}, {2, -3}, {6, -2}, {4, 4}};
+
+struct IslandDrive {
+  Mapper mapper;
+  std::vector<std::vector<FactorId>> second;  // Per landmark: the second stretch's sightings.
+};
+
+IslandDrive MakeIslandDrive(bool wrong_frame) {
+  IslandDrive d;
+  d.second.resize(kIslandWorld.size());
+  std::mt19937 rng(5);
+  std::normal_distribution<double> n_r(0.0, 0.02), n_b(0.0, 0.005);
+  const Eigen::Matrix3d firm = Eigen::Vector3d(1e4, 1e4, 1e4).asDiagonal();
+  const Eigen::Matrix3d weak = Eigen::Vector3d(10, 10, 25).asDiagonal();  // σ 0.32 m, 0.2 rad.
+  const Eigen::Matrix2d information = Eigen::Vector2d(2500, 40000).asDiagonal();
+  EXPECT_TRUE(d.mapper.AddPose(0, Pose2()).ok());
+  for (int i = 0; i < 50; ++i) {
+    const Pose2 truth(0.1 * i, 0.0, 0.0);
+    if (i > 0) {
+      const bool blind = i > 15 && i <= 35;
+      EXPECT_TRUE(d.mapper.AddOdometry(i - 1, i, Pose2(0.1, 0, 0), blind ? weak : firm).ok());
+    }
+    if (i >= 15 && i < 35) continue;
+    for (std::size_t l = 0; l < kIslandWorld.size(); ++l) {
+      const Eigen::Vector2d z = ObserveRangeBearing(truth, kIslandWorld[l]);
+      Key key = kIslandLandmark + static_cast<Key>(l);
+      if (wrong_frame && i >= 35) key = l == 0 ? kIslandLandmark + 1 : kCopy + static_cast<Key>(l);
+      auto f = d.mapper.AddRangeBearing(i, key, z(0) + n_r(rng), z(1) + n_b(rng), information);
+      EXPECT_TRUE(f.ok());
+      if (i >= 35) d.second[l].push_back(*f);
+    }
+  }
+  return d;
+}
+
+SightingReassociation::Options WithIslands() {
+  SightingReassociation::Options o = Enabled();
+  o.islands.enabled = true;
+  return o;
+}
+
+TEST(SightingReassociationTest, AnIslandMappedInAWrongFrameMovesOntoTheMap) {
+  IslandDrive d = MakeIslandDrive(/*wrong_frame=*/true);
+  ASSERT_TRUE(d.mapper.Solve().ok());
+  SightingReassociation r(WithIslands());
+  Key next = 3000;
+  auto pass = r.Pass(&d.mapper, [&] { return next++; });
+  ASSERT_TRUE(pass.ok()) << pass.status().message();
+  EXPECT_EQ(pass->islands, 1u);  // The second stretch: the first is the map's frame.
+  EXPECT_EQ(pass->islands_reassociated, 1u);
+  EXPECT_EQ(pass->island_sightings_moved, 75u);  // 5 objects × 15 sightings.
+  EXPECT_EQ(pass->moved + pass->new_landmarks + pass->switched_off, 0u);
+  const auto& factors = d.mapper.graph().factors();
+  for (std::size_t l = 0; l < kIslandWorld.size(); ++l) {
+    for (FactorId f : d.second[l]) {
+      EXPECT_EQ(factors[r.Current(f)].keys[1], kIslandLandmark + static_cast<Key>(l)) << l;
+      EXPECT_TRUE(factors[r.Current(f)].enabled);
+    }
+  }
+  ASSERT_TRUE(d.mapper.Solve().ok());
+  for (std::size_t l = 0; l < kIslandWorld.size(); ++l) {
+    const Key key = kIslandLandmark + static_cast<Key>(l);
+    EXPECT_LT((*d.mapper.Point2Estimate(key) - kIslandWorld[l]).norm(), 0.05) << l;
+  }
+  // Nothing is left to move.
+  auto again = r.Pass(&d.mapper, [&] { return next++; });
+  ASSERT_TRUE(again.ok());
+  EXPECT_EQ(again->islands_reassociated, 0u);
+}
+
+TEST(SightingReassociationTest, AnIslandInTheRightFrameIsLeftAlone) {
+  IslandDrive d = MakeIslandDrive(/*wrong_frame=*/false);
+  ASSERT_TRUE(d.mapper.Solve().ok());
+  SightingReassociation r(WithIslands());
+  auto pass = r.Pass(&d.mapper, [] { return Key{3000}; });
+  ASSERT_TRUE(pass.ok());
+  EXPECT_EQ(pass->islands, 1u);
+  EXPECT_EQ(pass->islands_tested, 1u);
+  EXPECT_EQ(pass->islands_reassociated + pass->island_sightings_moved, 0u);
+  // Without the test, the wrong frame stays.
+  IslandDrive wrong = MakeIslandDrive(/*wrong_frame=*/true);
+  ASSERT_TRUE(wrong.mapper.Solve().ok());
+  SightingReassociation plain(Enabled());
+  Key next = 3000;
+  auto p = plain.Pass(&wrong.mapper, [&] { return next++; });
+  ASSERT_TRUE(p.ok());
+  EXPECT_EQ(wrong.mapper.graph().factors()[plain.Current(wrong.second[0][0])].keys[1],
+            kIslandLandmark + 1);
+}
+
 TEST(SightingReassociationTest, RefusesBadOptions) {
   Drive d = MakeDrive(-1);
   SightingReassociation::Options o = Enabled();
@@ -219,6 +316,12 @@ TEST(SightingReassociationTest, RefusesBadOptions) {
   EXPECT_FALSE(o.Validate().ok());
   o.visibility.detection_probability = 0.9;
   o.visibility.window = 0;
+  EXPECT_FALSE(o.Validate().ok());
+  o = WithIslands();
+  o.islands.max_objects = 2;  // Below min_objects.
+  EXPECT_FALSE(o.Validate().ok());
+  o = WithIslands();
+  o.islands.gap_heading_sigma = 0;
   EXPECT_FALSE(o.Validate().ok());
 }
 

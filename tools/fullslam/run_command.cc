@@ -58,6 +58,7 @@ struct RunArgs {
   double merge_descriptor_tolerance = Mapper::MergeOptions().descriptor_tolerance;
   // Sighting re-association (slam/graph_association.h); defaults as there.
   bool reassociate = false;
+  bool reassociate_islands = false;
   double reassociate_significance = SightingReassociation::Options().residual_significance;
   double reassociate_radius = SightingReassociation::Options().gating_radius;
   // Its visibility test: on when a sensor range is given.
@@ -149,6 +150,7 @@ Result<OnlineSlam::Options> SlamOptions(const RunArgs& args) {
   options.merge.descriptor_tolerance = args.merge_descriptor_tolerance;
   options.association_every = args.association_every;
   options.reassociation.enabled = args.reassociate;
+  options.reassociation.islands.enabled = args.reassociate_islands;
   options.reassociation.residual_significance = args.reassociate_significance;
   options.reassociation.gating_radius = args.reassociate_radius;
   options.reassociation.gates = options.frontend.gates;  // One set of gates for both.
@@ -401,6 +403,10 @@ nlohmann::json ReassociationJson(const RunArgs& args, const OnlineSlam& slam) {
     t.time_s += p.time_s;
     t.refused_by_visibility += p.refused_by_visibility;
     t.settled += p.settled;
+    t.islands = std::max(t.islands, p.islands);
+    t.islands_tested += p.islands_tested;
+    t.islands_reassociated += p.islands_reassociated;
+    t.island_sightings_moved += p.island_sightings_moved;
   }
   const std::size_t refused_by_visibility = t.refused_by_visibility;
   std::size_t off = 0;
@@ -427,6 +433,12 @@ nlohmann::json ReassociationJson(const RunArgs& args, const OnlineSlam& slam) {
           {"new_landmarks", t.new_landmarks},
           {"switched_off", t.switched_off},
           {"restored", t.restored},
+          {"islands",
+           {{"enabled", args.reassociate_islands},
+            {"found_most", t.islands},
+            {"tested", t.islands_tested},
+            {"reassociated", t.islands_reassociated},
+            {"sightings_moved", t.island_sightings_moved}}},
           {"observations_unassigned_at_end", off},
           {"time_s", t.time_s},
           {"covariance_time_s", t.covariance_time_s},
@@ -658,6 +670,11 @@ int RunCalibrated(const RunContext& context,
 }
 
 int RunOnline(const RunArgs& args) {
+  if (args.reassociate_islands && !args.reassociate) {
+    return Console("run", args.quiet)
+        .UsageError(Status::InvalidArgument(
+            "--reassociate-islands is a step of the re-association pass: add --reassociate"));
+  }
   if (args.front_end == "scan-matching") {
     if (args.merge_landmarks || args.reassociate) {
       return Console("run", args.quiet)
@@ -843,6 +860,11 @@ void AddRunCommand(CLI::App* app, std::function<int()>* run) {
                 "After every solve, re-associate the sightings whose residual fails its "
                 "chi-square test: JCBB per scan on the graph's joint marginals (another "
                 "landmark, a new one, or switched off)");
+  cmd->add_flag("--reassociate-islands",
+                args->reassociate_islands,
+                "With --reassociate: match each stretch of scans that the odometry ties only "
+                "loosely to the rest (a long blind gap) as a whole against the map outside it, "
+                "and move its sightings when that explains more of its landmarks");
   cmd->add_option("--reassociate-significance",
                   args->reassociate_significance,
                   "Significance of a sighting's residual test (larger examines more)")

@@ -82,6 +82,40 @@ class SightingReassociation {
       int window = 5;  // Poses (scans) each side.
     } visibility;
 
+    // The island test, after the per-scan decisions (off by default; it
+    // needs a key for new landmarks). An island starts at a sighted pose
+    // whose odometry chain from the previous sighted pose leaves a heading
+    // σ above gap_heading_sigma (the chain's covariance at the estimates)
+    // and runs to the next such pose; the stretch from the first pose is
+    // the map's frame, never an island. An island with min_objects to
+    // max_objects objects (its landmarks with at least min_sightings
+    // sightings from it, each fitted to those alone, poses held) is
+    // matched as a whole onto the landmarks outside it (each fitted to its
+    // outside sightings): every rigid motion that two object–landmark
+    // pairs define, and that the gap's covariance allows (its correction
+    // at the island's first pose inside χ²₃ at the new-landmark
+    // probability), is scored by how many objects then lie inside the
+    // association gate of a distinct landmark (under both fits'
+    // covariances plus floor_sigma² each). When the best motion pairs
+    // more objects than the island's own decisions do (objects on outside
+    // landmarks) and at least min_objects, the island's sightings move: a
+    // paired object to its landmark, an unpaired one that sat on an
+    // outside landmark to a new one. What undoes a filter that, after a
+    // long blind stretch, matched the first landmarks it saw in a wrong
+    // frame and mapped the rest of the stretch there. Islands are taken in
+    // log order, each at the estimates after the moves before it; the cost
+    // is O(objects² · candidates² · objects · candidates) per island.
+    struct Islands {
+      bool enabled = false;
+      double gap_heading_sigma = 0.15;  // [rad]
+      int min_objects = 3;
+      int max_objects = 30;
+      int min_sightings = 3;
+      // Added to both points' covariances in the match: what the fits with
+      // the poses held leave out (the island's own drift) [m].
+      double floor_sigma = 0.1;
+    } islands;
+
     // 0 < residual_significance < 1; gating_radius finite and > 0; the
     // gates' probabilities in (0, 1); visibility: max_range and
     // field_of_view (≤ 2π) > 0, detection_probability and significance in
@@ -100,6 +134,9 @@ class SightingReassociation {
     std::size_t settled = 0;
     // Candidate landmarks the visibility test refused (per scan).
     std::size_t refused_by_visibility = 0;
+    // The island test: islands found, tested, re-associated, sightings moved.
+    std::size_t islands = 0, islands_tested = 0, islands_reassociated = 0;
+    std::size_t island_sightings_moved = 0;
     double covariance_time_s = 0.0;  // Of time_s: the joint marginals.
     double time_s = 0.0;
     std::string message;  // Why a pass failed (OnlineSlam records it); empty if not.
@@ -128,6 +165,11 @@ class SightingReassociation {
   bool SwitchedOff(FactorId factor) const { return switched_off_.count(factor) != 0; }
 
  private:
+  Status MoveSighting(Mapper* mapper, FactorId factor, Key to);
+  Status ReassociateIslands(Mapper* mapper,
+                            const std::function<Key()>& new_landmark_key,
+                            Summary* summary);
+
   Options options_;
   std::vector<Summary> passes_;
   std::vector<Move> moves_;
