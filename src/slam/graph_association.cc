@@ -52,10 +52,12 @@ Status SightingReassociation::Options::Validate() const {
   }
   const Islands& i = islands;
   if (i.enabled && (!(i.gap_heading_sigma > 0 && std::isfinite(i.gap_heading_sigma)) ||
-                    i.min_objects < 1 || i.max_objects < i.min_objects || i.min_sightings < 1)) {
+                    !(i.floor_sigma > 0 && std::isfinite(i.floor_sigma)) || i.min_objects < 2 ||
+                    i.max_objects < i.min_objects || i.min_sightings < 1 || i.max_candidates < 1)) {
     return Status::InvalidArgument(
-        "reassociation.islands: gap_heading_sigma must be finite and > 0, min_objects >= 1, "
-        "max_objects >= min_objects, min_sightings >= 1");
+        "reassociation.islands: gap_heading_sigma and floor_sigma must be finite and > 0, "
+        "min_objects >= 2 (two pairs define a motion), max_objects >= min_objects, "
+        "min_sightings >= 1, max_candidates >= 1");
   }
   if (gates.new_landmark_probability < gates.gate_probability) {
     return Status::InvalidArgument(
@@ -320,7 +322,8 @@ std::vector<ScanExam> PlanScans(const Graph& graph,
 }
 
 // A point fitted to sightings with their poses held at the estimates:
-// Gauss–Newton on Σ eᵀ Ω e from `start`; covariance (Σ Jᵀ Ω J)⁻¹.
+// Gauss–Newton on Σ eᵀ Ω e from the sightings' mean point; covariance
+// (Σ Jᵀ Ω J)⁻¹.
 struct PointFit {
   bool ok = false;
   Eigen::Vector2d point = Eigen::Vector2d::Zero();
@@ -569,7 +572,12 @@ std::optional<std::vector<IslandMove>> PlanIsland(const Graph& graph,
     return std::nullopt;
   }
   for (const auto& [l, members] : outside) {
-    const PointFit fit = enough(members) ? FitPoint(graph, sightings, members) : PointFit();
+    // A landmark the island sights without it being one of its objects
+    // keeps those sightings: an object moved onto it would share a scan.
+    const bool held =
+        inside.count(l) != 0 && !std::binary_search(objects.begin(), objects.end(), l);
+    const PointFit fit =
+        enough(members) && !held ? FitPoint(graph, sightings, members) : PointFit();
     if (!fit.ok) continue;
     outer_keys.push_back(l);
     outer.push_back(fit);
@@ -597,17 +605,32 @@ std::optional<std::vector<IslandMove>> PlanIsland(const Graph& graph,
     const double radius =
         3.0 * std::sqrt(Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d>(spread).eigenvalues()(1)) +
         3.0 * o.floor_sigma;
-    std::vector<std::size_t> near;
+    std::vector<std::pair<double, std::size_t>> by_distance;
     for (std::size_t j = 0; j < problem.outer.size(); ++j) {
-      if ((problem.outer[j].point - z[k]).norm() <= radius) near.push_back(j);
+      const double distance = (problem.outer[j].point - z[k]).norm();
+      if (distance <= radius) by_distance.emplace_back(distance, j);
     }
+    std::sort(by_distance.begin(), by_distance.end());
+    if (by_distance.size() > static_cast<std::size_t>(o.max_candidates)) {
+      by_distance.resize(static_cast<std::size_t>(o.max_candidates));
+    }
+    std::vector<std::size_t> near;
+    near.reserve(by_distance.size());
+    for (const auto& [distance, j] : by_distance) near.push_back(j);
     problem.objects.push_back(fit);
     problem.candidates.push_back(std::move(near));
   }
   const Consensus best = BestConsensus(
       problem, island.gap, pivot, options.gates.new_landmark_probability, o.floor_sigma);
   const std::vector<int>& paired = best.paired;
-  if (best.count <= before || best.count < o.min_objects) return std::nullopt;
+  // More pairs than the island's own decisions, at least min_objects and
+  // half its objects: a stretch mapping new ground after a gap (none of
+  // its objects mapped, so `before` 0) must not move onto the map because
+  // two or three of them fall near landmarks under some allowed motion.
+  if (best.count <= before || best.count < o.min_objects ||
+      2 * best.count < static_cast<int>(objects.size())) {
+    return std::nullopt;
+  }
   std::vector<IslandMove> moves;
   for (std::size_t k = 0; k < objects.size(); ++k) {
     IslandMove m{objects[k], std::nullopt, z[k], inside[objects[k]]};
@@ -643,20 +666,19 @@ Status SightingReassociation::MoveSighting(Mapper* mapper, FactorId factor, Key 
   return Status::Ok();
 }
 
-// Island by island, each planned at the estimates after the moves of the
-// ones before it (a move changes what is outside the next).
+// Island by island in log order, until one moves (header).
 Status SightingReassociation::ReassociateIslands(Mapper* mapper,
                                                  const std::function<Key()>& new_landmark_key,
                                                  Summary* summary) {
   const Graph& graph = mapper->graph();
   Summary scratch;
   const double no_bound = std::numeric_limits<double>::infinity();
-  std::vector<Sighting> sightings = CollectSightings(graph, switched_off_, no_bound, &scratch);
+  const std::vector<Sighting> sightings =
+      CollectSightings(graph, switched_off_, no_bound, &scratch);
   const std::vector<Island> islands =
       FindIslands(graph, sightings, options_.islands.gap_heading_sigma);
   summary->islands = islands.size();
   for (const Island& island : islands) {
-    sightings = CollectSightings(graph, switched_off_, no_bound, &scratch);
     const auto moves = PlanIsland(graph, sightings, island, options_, summary);
     if (!moves || moves->empty()) continue;
     ++summary->islands_reassociated;
@@ -670,6 +692,10 @@ Status SightingReassociation::ReassociateIslands(Mapper* mapper,
         ++summary->island_sightings_moved;
       }
     }
+    // One island per pass: its poses are still in the old frame until the
+    // next solve, and fits of the landmarks its sightings moved onto would
+    // carry that frame into the next island's match.
+    break;
   }
   return Status::Ok();
 }

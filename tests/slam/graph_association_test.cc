@@ -323,6 +323,12 @@ TEST(SightingReassociationTest, RefusesBadOptions) {
   o = WithIslands();
   o.islands.gap_heading_sigma = 0;
   EXPECT_FALSE(o.Validate().ok());
+  o = WithIslands();
+  o.islands.min_objects = 1;  // One pair defines no motion.
+  EXPECT_FALSE(o.Validate().ok());
+  o = WithIslands();
+  o.islands.floor_sigma = std::nan("");
+  EXPECT_FALSE(o.Validate().ok());
 }
 
 AssignedObservation On(int true_id, long long landmark) {

@@ -91,20 +91,30 @@ class SightingReassociation {
     // max_objects objects (its landmarks with at least min_sightings
     // sightings from it, each fitted to those alone, poses held) is
     // matched as a whole onto the landmarks outside it (each fitted to its
-    // outside sightings): every rigid motion that two object–landmark
-    // pairs define, and that the gap's covariance allows (its correction
-    // at the island's first pose inside χ²₃ at the new-landmark
-    // probability), is scored by how many objects then lie inside the
-    // association gate of a distinct landmark (under both fits'
-    // covariances plus floor_sigma² each). When the best motion pairs
-    // more objects than the island's own decisions do (objects on outside
-    // landmarks) and at least min_objects, the island's sightings move: a
-    // paired object to its landmark, an unpaired one that sat on an
-    // outside landmark to a new one. What undoes a filter that, after a
-    // long blind stretch, matched the first landmarks it saw in a wrong
-    // frame and mapped the rest of the stretch there. Islands are taken in
-    // log order, each at the estimates after the moves before it; the cost
-    // is O(objects² · candidates² · objects · candidates) per island.
+    // outside sightings; a landmark the island sights without it being an
+    // object is left out, since an object moved onto it would share a
+    // scan with that sighting). Each object's candidates are the
+    // max_candidates nearest within 3σ of what the gap's covariance lets
+    // it move (plus 3 floor_sigma). Every rigid motion that two
+    // object–candidate pairs define (objects at least 4 floor_sigma apart,
+    // the two segments' lengths within 3 floor_sigma) and that the gap's
+    // covariance allows (its correction at the island's first pose inside
+    // χ²₃ at the new-landmark probability) is scored by how many objects
+    // then lie inside the association gate of a distinct candidate (under
+    // the two fits' covariances plus floor_sigma²). When the best motion
+    // pairs more objects than the island's own decisions do (objects on
+    // outside landmarks), at least min_objects and at least half its
+    // objects, the island's sightings move: a paired object to its
+    // landmark, an unpaired one that sat on an outside landmark to a new
+    // one. What undoes a filter that, after a long blind stretch, matched
+    // the first landmarks it saw in a wrong frame and mapped the rest of
+    // the stretch there. Islands are taken in log order and a pass moves
+    // at most one: the motion is not applied to the island's poses, so
+    // they keep the old frame until the next solve pulls them over (and
+    // the next island's match would see that frame in the fits). Later
+    // sightings the front end adds to a copy the test emptied go to that
+    // copy. Cost per island: O(objects² · max_candidates² · objects ·
+    // max_candidates).
     struct Islands {
       bool enabled = false;
       double gap_heading_sigma = 0.15;  // [rad]
@@ -114,6 +124,7 @@ class SightingReassociation {
       // Added to both points' covariances in the match: what the fits with
       // the poses held leave out (the island's own drift) [m].
       double floor_sigma = 0.1;
+      int max_candidates = 20;
     } islands;
 
     // 0 < residual_significance < 1; gating_radius finite and > 0; the
