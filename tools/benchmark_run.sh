@@ -6,6 +6,10 @@
 # counts, the support test's dropped pairings and the real-time factor.
 # Logs: data/sim_*.log, a 5000-step Victoria-like simulation, and the real
 # Victoria Park and UTIAS MR.CLAM 1 (robots 1 and 2) logs where ../shared/datasets has them.
+# Then, for UTIAS, the association table against the barcode ids (`run
+# --association jcbb` on the default schedule, without and with the
+# back-end passes): landmarks, precision / recall and the map error over
+# every landmark, the graph's beside the EKF's.
 #
 # usage: tools/benchmark_run.sh [--bin build/tools/fullslam] [--data DIR] [-- EXTRA RUN FLAGS]
 set -euo pipefail
@@ -56,4 +60,27 @@ if [[ -d $data/range_bearing/mrclam/MRCLAM_Dataset1 ]]; then
     "$bin" import utias "$data/range_bearing/mrclam/MRCLAM_Dataset1" --robot $robot -o "$work/utias$robot.log" --quiet > /dev/null
     for a in known jcbb; do row "UTIAS MR.CLAM 1 robot $robot (map error)" "$work/utias$robot.log" "$a" map; done
   done
+fi
+assoc_row() {  # assoc_row NAME LOG FLAGS...
+  local name=$1 log=$2; shift 2
+  if ! "$bin" run "$log" -o "$work/assoc" --quiet --association jcbb "$@" > /dev/null 2> "$work/err"; then
+    printf '| %s | %s | failed: %s |\n' "$name" "$*" "$(tail -1 "$work/err")"; return
+  fi
+  python3 - "$work/assoc/summary.json" "$name" "${*:-none}" <<'PY'
+import json, sys
+j = json.load(open(sys.argv[1])); name, flags = sys.argv[2:4]
+def f(block):
+    return (f"{block['landmarks']}, {block['precision']:.3f} / {block['recall']:.3f}, "
+            f"{block['map_error_all']['rmse']:.3f} m")
+print(f"| {name} | {flags} | {f(j['graph'])} | {f(j['ekf'])} |")
+PY
+}
+if [[ -d $data/range_bearing/mrclam/MRCLAM_Dataset1 ]]; then
+  printf '\n| UTIAS MR.CLAM 1 | flags | graph: landmarks, precision / recall, map error over every landmark | EKF: the same |\n|---|---|---|---|\n'
+  for robot in 1 2; do
+    assoc_row "robot $robot" "$work/utias$robot.log"
+    assoc_row "robot $robot" "$work/utias$robot.log" --merge-landmarks --reassociate --reassociate-islands
+  done
+else
+  echo "UTIAS: datasets not found at '$data' (set FULLSLAM_DATASETS or --data); skipped" >&2
 fi
