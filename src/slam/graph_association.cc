@@ -17,6 +17,7 @@
 #include "fullslam/geometry/angle.h"
 #include "fullslam/geometry/range_bearing.h"
 #include "fullslam/graph/factor_errors.h"
+#include "fullslam/slam/motion_accumulator.h"
 
 namespace fullslam {
 
@@ -367,19 +368,20 @@ std::optional<Eigen::Matrix3d> ChainCovariance(const Graph& graph,
                                                const std::map<Key, FactorId>& odometry_from,
                                                Key from,
                                                Key to) {
-  Eigen::Matrix3d sigma = Eigen::Matrix3d::Zero();
-  Pose2 pose = graph.variable(from).AsPose2();
+  // The chain's increment and covariance in `from`'s frame (the front end's
+  // own accumulator), then turned into the world frame by from's heading.
+  MotionAccumulator chain;
   for (Key k = from; k < to; ++k) {
     auto it = odometry_from.find(k);
     if (it == odometry_from.end()) return std::nullopt;
     const Factor& f = graph.factors()[it->second];
-    const Pose2 z(f.measurement[0], f.measurement[1], f.measurement[2]);
-    Pose2::Jacobian J_a, J_b;
-    pose = pose.Compose(z, &J_a, &J_b);
-    const Eigen::Matrix3d q = f.information.topLeftCorner<3, 3>().inverse();
-    sigma = J_a * sigma * J_a.transpose() + J_b * q * J_b.transpose();
+    chain.Add(0.0,
+              Pose2(f.measurement[0], f.measurement[1], f.measurement[2]),
+              f.information.topLeftCorner<3, 3>().inverse());
   }
-  return sigma;
+  Eigen::Matrix3d G = Eigen::Matrix3d::Identity();
+  G.topLeftCorner<2, 2>() = graph.variable(from).AsPose2().rotation();
+  return Eigen::Matrix3d(G * chain.covariance() * G.transpose());
 }
 
 // A rigid motion of an island: p → R(θ) p + t.

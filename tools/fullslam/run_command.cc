@@ -9,7 +9,6 @@
 #include <map>
 #include <memory>
 #include <string>
-#include <unordered_map>
 #include <utility>
 #include <vector>
 
@@ -18,6 +17,7 @@
 
 #include "fullslam/cli.h"
 #include "fullslam/commands.h"
+#include "fullslam/eval/association_score.h"
 #include "fullslam/eval/trajectory_file.h"
 #include "fullslam/interrupt.h"
 #include "fullslam/io/graph_io.h"
@@ -238,16 +238,17 @@ const char* FilterDecision(const EkfFrontEnd::Decision& d) {
 // confirmed landmark) and in the graph's.
 void WriteAssociations(const OnlineSlam& slam, std::ostream& out) {
   out << "scan,time_s,observation,true_id,ekf_decision,ekf_landmark,graph_landmark\n";
-  std::unordered_map<int, bool> confirmed;
-  for (const auto& l : slam.frontend().landmarks()) confirmed.emplace(l.id, l.confirmed);
+  // The filter's final assignments come in the same order: every decision
+  // of every scan.
+  const std::vector<AssignedObservation> filter = FrontEndAssignments(slam.frontend());
   const auto& scans = slam.frontend().scans();
+  std::size_t k = 0;
   for (const auto& a : slam.GraphAssignments()) {
     const auto& scan = scans[static_cast<std::size_t>(a.scan)];
     const auto& d = scan.decisions[static_cast<std::size_t>(a.observation)];
-    const auto c = confirmed.find(d.landmark_id);
     out << a.scan << ',' << FormatDouble(scan.time_s) << ',' << a.observation << ',' << a.true_id
         << ',' << FilterDecision(d) << ',';
-    if (d.landmark_id >= 0 && c != confirmed.end() && c->second) out << d.landmark_id;
+    if (const auto& landmark = filter[k++].landmark) out << *landmark;
     out << ',';
     if (a.landmark) out << *a.landmark;
     out << '\n';
