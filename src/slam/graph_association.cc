@@ -60,6 +60,15 @@ Status SightingReassociation::Options::Validate() const {
         "min_objects >= 2 (two pairs define a motion), max_objects >= min_objects, "
         "min_sightings >= 1, max_candidates >= 1");
   }
+  const Split& sp = split;
+  if (sp.enabled && (sp.min_pairs < 1 ||
+                     !(sp.separation_probability > 0 && sp.separation_probability < 1) ||
+                     !(sp.fit_fraction >= 0 && sp.fit_fraction <= 1) ||
+                     !(sp.floor_sigma >= 0 && std::isfinite(sp.floor_sigma)))) {
+    return Status::InvalidArgument(
+        "reassociation.split: min_pairs must be >= 1, separation_probability in (0, 1), "
+        "fit_fraction in [0, 1], floor_sigma finite and >= 0");
+  }
   if (gates.new_landmark_probability < gates.gate_probability) {
     return Status::InvalidArgument(
         "reassociation.gates.new_landmark_probability must be >= gate_probability");
@@ -78,6 +87,8 @@ struct Sighting {
   bool enabled = true;
   bool examined = false;
   double chi2 = 0.0;  // eᵀ Ω e at the estimate.
+  // A dropped observation (no factor, no landmark): its index among them.
+  std::optional<std::size_t> dropped;
 };
 
 // One scan's examination: its pose, examined sightings and the candidate
@@ -288,8 +299,10 @@ std::vector<ScanExam> PlanScans(const Graph& graph,
       const bool rival = std::any_of(near[m].begin(), near[m].end(), [&](Key l) {
         return l != s.landmark && held.count(l) == 0;
       });
-      if (s.enabled && !rival && s.chi2 <= new_gate && live.count(s.landmark) != 0 &&
-          held.count(s.landmark) == 0) {
+      if (s.dropped && !rival) {
+        settled[m] = 1;  // Nothing to give it: it stays dropped, without marginals.
+      } else if (s.enabled && !rival && s.chi2 <= new_gate && live.count(s.landmark) != 0 &&
+                 held.count(s.landmark) == 0) {
         settled[m] = 1;
         held.insert(s.landmark);
         ++summary->kept;
@@ -646,6 +659,284 @@ std::optional<std::vector<IslandMove>> PlanIsland(const Graph& graph,
   return moves;
 }
 
+// Where one observation puts its object, at its pose's estimate, with the
+// measurement's covariance there plus floor² per axis.
+struct ObservedPoint {
+  Eigen::Vector2d point = Eigen::Vector2d::Zero();
+  Eigen::Matrix2d covariance = Eigen::Matrix2d::Identity();
+  double D2(const Eigen::Vector2d& c) const {
+    const Eigen::Vector2d d = point - c;
+    return d.dot(covariance.ldlt().solve(d));
+  }
+};
+
+ObservedPoint PointOf(const Pose2& x,
+                      const Eigen::Vector2d& z,
+                      const Eigen::Matrix2d& R,
+                      double floor_sigma) {
+  Eigen::Matrix2d J;
+  ObservedPoint p;
+  p.point = InverseRangeBearing(x, z, nullptr, &J);
+  p.covariance = J * R * J.transpose() + floor_sigma * floor_sigma * Eigen::Matrix2d::Identity();
+  return p;
+}
+
+// One landmark's split problem: its enabled sightings (as points) and the
+// dropped observations paired with some of them (same scan).
+struct SplitProblem {
+  Key landmark = 0;
+  std::vector<std::size_t> sightings;  // Into the pass's sighting list.
+  std::vector<ObservedPoint> points;   // Of `sightings`, in order.
+  struct Pair {
+    std::size_t slot = 0;     // Into `sightings`.
+    std::size_t dropped = 0;  // Into the dropped list.
+    ObservedPoint point;
+  };
+  std::vector<Pair> pairs;
+};
+
+// The two-centre fit: each sighting's side (0 or 1) and each pair's
+// dropped observation on the side its sighting is not.
+struct TwoCentres {
+  Eigen::Vector2d centre[2];
+  std::vector<int> side;  // Per sighting slot.
+};
+
+// The information-weighted mean of the points on `side`.
+Eigen::Vector2d WeightedCentre(const SplitProblem& p, const TwoCentres& t, int side) {
+  Eigen::Matrix2d info = Eigen::Matrix2d::Zero();
+  Eigen::Vector2d sum = Eigen::Vector2d::Zero();
+  const auto add = [&](const ObservedPoint& q) {
+    const Eigen::Matrix2d w = q.covariance.inverse();
+    info += w;
+    sum += w * q.point;
+  };
+  for (std::size_t i = 0; i < p.points.size(); ++i) {
+    if (t.side[i] == side) add(p.points[i]);
+  }
+  for (const auto& pair : p.pairs) {
+    if (t.side[pair.slot] != side) add(pair.point);
+  }
+  if (info.determinant() <= 0.0) return t.centre[side];
+  return info.ldlt().solve(sum);
+}
+
+// Alternates assignment (a pair's members on opposite sides, the cheaper
+// way round; a single sighting to the nearer centre) and centres, from the
+// pairs' sightings against their dropped observations.
+TwoCentres FitTwoCentres(const SplitProblem& p) {
+  TwoCentres t;
+  t.centre[0] = t.centre[1] = Eigen::Vector2d::Zero();
+  for (const auto& pair : p.pairs) {
+    t.centre[0] += p.points[pair.slot].point / static_cast<double>(p.pairs.size());
+    t.centre[1] += pair.point.point / static_cast<double>(p.pairs.size());
+  }
+  t.side.assign(p.points.size(), -1);
+  std::vector<bool> paired(p.points.size(), false);
+  for (const auto& pair : p.pairs) paired[pair.slot] = true;
+  for (int iteration = 0; iteration < 20; ++iteration) {
+    std::vector<int> side(p.points.size());
+    for (std::size_t i = 0; i < p.points.size(); ++i) {
+      side[i] = p.points[i].D2(t.centre[0]) <= p.points[i].D2(t.centre[1]) ? 0 : 1;
+    }
+    for (const auto& pair : p.pairs) {
+      const ObservedPoint& s = p.points[pair.slot];
+      const double straight = s.D2(t.centre[0]) + pair.point.D2(t.centre[1]);
+      const double crossed = s.D2(t.centre[1]) + pair.point.D2(t.centre[0]);
+      side[pair.slot] = straight <= crossed ? 0 : 1;
+    }
+    if (side == t.side) break;
+    t.side = std::move(side);
+    for (int k = 0; k < 2; ++k) t.centre[k] = WeightedCentre(p, t, k);
+  }
+  return t;
+}
+
+// The split problems: dropped observations paired with the sighting of the
+// nearest landmark (within the gating radius) from their own scan.
+std::vector<SplitProblem> PlanSplits(const Graph& graph,
+                                     const std::vector<Sighting>& sightings,
+                                     const std::vector<SightingReassociation::Dropped>& dropped,
+                                     const SightingReassociation::Options& options) {
+  std::map<Key, std::map<Key, std::size_t>> on_pose;  // pose → landmark → sighting.
+  std::map<Key, std::vector<std::size_t>> of_landmark;
+  for (std::size_t i = 0; i < sightings.size(); ++i) {
+    if (!sightings[i].enabled) continue;
+    on_pose[sightings[i].pose][sightings[i].landmark] = i;
+    of_landmark[sightings[i].landmark].push_back(i);
+  }
+  std::vector<Key> landmarks;
+  for (const auto& entry : of_landmark) landmarks.push_back(entry.first);
+  const LandmarkGrid grid(graph, landmarks, options.gating_radius);
+  const double floor = options.split.floor_sigma;
+  std::map<Key, SplitProblem> problems;
+  std::set<std::pair<Key, Key>> paired;  // (landmark, pose): one pair per scan.
+  for (std::size_t d = 0; d < dropped.size(); ++d) {
+    const Variable* x = graph.FindVariable(dropped[d].pose);
+    auto scan = on_pose.find(dropped[d].pose);
+    if (x == nullptr || x->type != VariableType::kPose2 || scan == on_pose.end()) continue;
+    const Eigen::Vector2d z(dropped[d].range, dropped[d].bearing_rad);
+    const ObservedPoint q =
+        PointOf(x->AsPose2(), z, dropped[d].information.inverse(), floor);
+    std::optional<Key> nearest;
+    double best = std::numeric_limits<double>::infinity();
+    for (Key l : grid.Near(q.point)) {
+      const double distance = (graph.variable(l).AsPoint2() - q.point).norm();
+      if (distance < best) best = distance, nearest = l;
+    }
+    if (!nearest || scan->second.count(*nearest) == 0) continue;
+    if (!paired.insert({*nearest, dropped[d].pose}).second) continue;
+    SplitProblem& p = problems[*nearest];
+    p.landmark = *nearest;
+    p.pairs.push_back({0, d, q});
+    p.pairs.back().slot = scan->second.at(*nearest);  // A sighting index for now.
+  }
+  std::vector<SplitProblem> out;
+  for (auto& [landmark, p] : problems) {
+    std::map<std::size_t, std::size_t> slot_of;
+    for (std::size_t i : of_landmark.at(landmark)) {
+      const Sighting& s = sightings[i];
+      slot_of[i] = p.sightings.size();
+      p.sightings.push_back(i);
+      p.points.push_back(PointOf(graph.variable(s.pose).AsPose2(), s.z, s.R, floor));
+    }
+    for (auto& pair : p.pairs) pair.slot = slot_of.at(pair.slot);
+    out.push_back(std::move(p));
+  }
+  return out;
+}
+
+// What one split does: the landmark of the other side (none: a new one at
+// `centre`), A's sightings that move there, and each adopted dropped
+// observation with its landmark (none: the new one).
+struct SplitPlan {
+  Key landmark = 0;  // A.
+  std::optional<Key> other;
+  Eigen::Vector2d centre = Eigen::Vector2d::Zero();
+  std::vector<std::size_t> moves;  // Into the pass's sighting list.
+  std::vector<std::pair<std::size_t, std::optional<Key>>> adoptions;
+};
+
+// The landmark other than `a` whose estimate is inside the gate of `c`
+// (under `covariance`) and that no scan of `poses` sights; the nearest.
+std::optional<Key> ExistingAt(const Graph& graph,
+                              const LandmarkGrid& grid,
+                              Key a,
+                              const Eigen::Vector2d& c,
+                              const Eigen::Matrix2d& covariance,
+                              double gate,
+                              const std::set<Key>& poses,
+                              const std::map<Key, std::set<Key>>& sighted_from) {
+  std::optional<Key> out;
+  double best = gate;
+  for (Key l : grid.Near(c)) {
+    if (l == a) continue;
+    const Eigen::Vector2d d = graph.variable(l).AsPoint2() - c;
+    const double d2 = d.dot(covariance.ldlt().solve(d));
+    if (d2 > best) continue;
+    const bool seen_together = std::any_of(poses.begin(), poses.end(), [&](Key pose) {
+      auto it = sighted_from.find(pose);
+      return it != sighted_from.end() && it->second.count(l) != 0;
+    });
+    if (!seen_together) best = d2, out = l;
+  }
+  return out;
+}
+
+std::optional<SplitPlan> PlanSplit(const Graph& graph,
+                                   const std::vector<Sighting>& sightings,
+                                   const SplitProblem& p,
+                                   const LandmarkGrid& grid,
+                                   const std::map<Key, std::set<Key>>& sighted_from,
+                                   const SightingReassociation::Options& options) {
+  const TwoCentres t = FitTwoCentres(p);
+  int count[2] = {0, 0};
+  for (int side : t.side) ++count[side];
+  const int keep = count[0] >= count[1] ? 0 : 1, other = 1 - keep;
+  const double gate = ChiSquareQuantile(options.gates.gate_probability, 2);
+  Eigen::Matrix2d mean_covariance = Eigen::Matrix2d::Zero();
+  std::set<Key> pair_poses;
+  std::size_t fitting = 0;
+  for (const auto& pair : p.pairs) {
+    const ObservedPoint& s = p.points[pair.slot];
+    mean_covariance += (s.covariance + pair.point.covariance) / (2.0 * static_cast<double>(p.pairs.size()));
+    pair_poses.insert(sightings[p.sightings[pair.slot]].pose);
+    const int side = t.side[pair.slot];
+    if (s.D2(t.centre[side]) <= gate && pair.point.D2(t.centre[1 - side]) <= gate) ++fitting;
+  }
+  SplitPlan plan;
+  plan.landmark = p.landmark;
+  plan.centre = t.centre[other];
+  plan.other = ExistingAt(graph, grid, p.landmark, plan.centre, mean_covariance, gate, pair_poses,
+                          sighted_from);
+  if (!plan.other) {
+    const Eigen::Vector2d d = t.centre[0] - t.centre[1];
+    // The centres' difference, as the pairs estimate it: each pair adds
+    // one look at both objects from one pose.
+    const double pairs = static_cast<double>(p.pairs.size());
+    const double separation = d.dot((2.0 * mean_covariance / pairs).ldlt().solve(d));
+    if (static_cast<int>(p.pairs.size()) < options.split.min_pairs ||
+        separation < ChiSquareQuantile(options.split.separation_probability, 2) ||
+        static_cast<double>(fitting) < options.split.fit_fraction * static_cast<double>(p.pairs.size())) {
+      return std::nullopt;
+    }
+  }
+  const Eigen::Vector2d target =
+      plan.other ? graph.variable(*plan.other).AsPoint2() : plan.centre;
+  // The poses that end up sighting each side: A's pose set less the moves.
+  std::set<Key> on_a, on_other;
+  for (std::size_t i = 0; i < p.points.size(); ++i) {
+    const Key pose = sightings[p.sightings[i]].pose;
+    const bool free = !plan.other || sighted_from.at(pose).count(*plan.other) == 0;
+    if (t.side[i] == other && free && p.points[i].D2(target) <= gate) {
+      plan.moves.push_back(p.sightings[i]);
+      on_other.insert(pose);
+    } else {
+      on_a.insert(pose);
+    }
+  }
+  for (const auto& pair : p.pairs) {
+    const Key pose = sightings[p.sightings[pair.slot]].pose;
+    const bool to_other = t.side[pair.slot] == keep;
+    if (to_other && on_other.count(pose) == 0 && pair.point.D2(target) <= gate) {
+      plan.adoptions.emplace_back(pair.dropped, plan.other);
+    } else if (!to_other && on_a.count(pose) == 0 && pair.point.D2(t.centre[keep]) <= gate) {
+      plan.adoptions.emplace_back(pair.dropped, p.landmark);
+    }
+  }
+  if (plan.moves.empty() && plan.adoptions.empty()) return std::nullopt;
+  return plan;
+}
+
+// The split test's part of the per-scan pass: every dropped observation is
+// examined (JCBB may pair it with a landmark its scan does not hold), and
+// so is every enabled sighting of a landmark a split made or cut.
+void AddSplitExaminations(const Graph& graph,
+                          const std::vector<SightingReassociation::Dropped>& dropped_,
+                          const std::set<Key>& split_landmarks_,
+                          std::vector<Sighting>* sightings,
+                          SightingReassociation::Summary* summary) {
+  for (Sighting& s : *sightings) {
+    if (s.enabled && !s.examined && split_landmarks_.count(s.landmark) != 0) {
+      s.examined = true;
+      ++summary->split_examined;
+    }
+  }
+  for (std::size_t d = 0; d < dropped_.size(); ++d) {
+    const Variable* x = graph.FindVariable(dropped_[d].pose);
+    if (x == nullptr || x->type != VariableType::kPose2) continue;
+    Sighting s;
+    s.pose = dropped_[d].pose;
+    s.landmark = std::numeric_limits<Key>::max();
+    s.z = Eigen::Vector2d(dropped_[d].range, dropped_[d].bearing_rad);
+    s.R = dropped_[d].information.inverse();
+    s.enabled = false;
+    s.examined = true;
+    s.dropped = d;
+    sightings->push_back(s);
+  }
+}
+
 }  // namespace
 
 SightingReassociation::SightingReassociation(Options options) : options_(options) {}
@@ -702,6 +993,117 @@ Status SightingReassociation::ReassociateIslands(Mapper* mapper,
   return Status::Ok();
 }
 
+Status SightingReassociation::AddDropped(const Dropped& d) {
+  const Eigen::LLT<Eigen::Matrix2d> llt(d.information);
+  if (!std::isfinite(d.range) || !std::isfinite(d.bearing_rad) || !d.information.allFinite() ||
+      llt.info() != Eigen::Success) {
+    return Status::InvalidArgument("dropped observation of pose " + std::to_string(d.pose) +
+                                   ": range, bearing and information must be finite, the "
+                                   "information positive definite");
+  }
+  dropped_.push_back(d);
+  return Status::Ok();
+}
+
+// Every landmark with a dropped observation paired to one of its
+// sightings, split at one set of estimates, then applied (header).
+Status SightingReassociation::SplitLandmarks(Mapper* mapper,
+                                             const std::function<Key()>& new_landmark_key,
+                                             Summary* summary) {
+  const Graph& graph = mapper->graph();
+  Summary scratch;
+  const std::vector<Sighting> sightings = CollectSightings(
+      graph, switched_off_, std::numeric_limits<double>::infinity(), &scratch);
+  const std::vector<SplitProblem> problems = PlanSplits(graph, sightings, dropped_, options_);
+  summary->split_candidates = problems.size();
+  std::map<Key, std::set<Key>> sighted_from;
+  std::vector<Key> landmarks;
+  for (const Sighting& s : sightings) {
+    if (!s.enabled) continue;
+    sighted_from[s.pose].insert(s.landmark);
+    landmarks.push_back(s.landmark);
+  }
+  std::sort(landmarks.begin(), landmarks.end());
+  landmarks.erase(std::unique(landmarks.begin(), landmarks.end()), landmarks.end());
+  const LandmarkGrid grid(graph, landmarks, options_.gating_radius);
+  std::vector<SplitPlan> plans;
+  for (const SplitProblem& p : problems) {
+    // A landmark split once is left to the per-scan examinations.
+    if (split_landmarks_.count(p.landmark) != 0) continue;
+    if (auto plan = PlanSplit(graph, sightings, p, grid, sighted_from, options_)) {
+      plans.push_back(std::move(*plan));
+    }
+  }
+  std::vector<bool> adopted(dropped_.size(), false);
+  for (const SplitPlan& plan : plans) {
+    Key other = 0;
+    if (plan.other) {
+      other = *plan.other;
+      ++summary->splits_onto_existing;
+    } else {
+      other = new_landmark_key();
+      if (Status s = mapper->AddPoint2(other, plan.centre); !s.ok()) return s;
+    }
+    ++summary->splits;
+    split_landmarks_.insert(other);
+    split_landmarks_.insert(plan.landmark);
+    for (std::size_t i : plan.moves) {
+      if (Status s = MoveSighting(mapper, sightings[i].factor, other); !s.ok()) return s;
+      ++summary->split_sightings_moved;
+    }
+    for (const auto& [d, landmark] : plan.adoptions) {
+      const Dropped& o = dropped_[d];
+      Result<FactorId> added = mapper->AddRangeBearing(
+          o.pose, landmark ? *landmark : other, o.range, o.bearing_rad, o.information, o.robust);
+      if (!added.ok()) return added.status();
+      adopted_.emplace_back(o.tag, *added);
+      adoption_of_[*added] = o;
+      adopted[d] = true;
+      ++summary->dropped_adopted;
+    }
+  }
+  ForgetAdopted(adopted);
+  return Status::Ok();
+}
+
+void SightingReassociation::ForgetAdopted(const std::vector<bool>& adopted) {
+  std::vector<Dropped> left;
+  for (std::size_t d = 0; d < dropped_.size(); ++d) {
+    if (!adopted[d]) left.push_back(dropped_[d]);
+  }
+  dropped_ = std::move(left);
+}
+
+
+// A landmark whose every enabled sighting is an adoption has nothing of the
+// front end's left (the sightings it was adopted beside moved away): its
+// adoptions go back to the dropped list.
+Status SightingReassociation::RevokeLoneAdoptions(Mapper* mapper, Summary* summary) {
+  if (adoption_of_.empty()) return Status::Ok();
+  const Graph& graph = mapper->graph();
+  std::map<Key, std::pair<std::size_t, std::size_t>> count;  // Sightings, adoptions.
+  const auto& factors = graph.factors();
+  for (FactorId k = 0; k < factors.size(); ++k) {
+    if (!factors[k].enabled || !IsSighting(factors[k], graph)) continue;
+    auto& c = count[factors[k].keys[1]];
+    ++c.first;
+    if (adoption_of_.count(k) != 0) ++c.second;
+  }
+  std::vector<FactorId> revoke;
+  for (const auto& [factor, dropped] : adoption_of_) {
+    if (!factors[factor].enabled) continue;
+    const auto& c = count.at(factors[factor].keys[1]);
+    if (c.first == c.second) revoke.push_back(factor);
+  }
+  for (FactorId factor : revoke) {
+    if (Status s = mapper->RemoveFactor(factor); !s.ok()) return s;
+    dropped_.push_back(adoption_of_.at(factor));
+    adoption_of_.erase(factor);
+    ++summary->adoptions_revoked;
+  }
+  return Status::Ok();
+}
+
 FactorId SightingReassociation::Current(FactorId factor) const {
   for (auto it = moved_to_.find(factor); it != moved_to_.end(); it = moved_to_.find(factor)) {
     factor = it->second;
@@ -716,7 +1118,10 @@ Result<SightingReassociation::Summary> SightingReassociation::Pass(
   const Graph& graph = mapper->graph();
   Summary summary;
   const double bound = -2.0 * std::log(options_.residual_significance);
-  const std::vector<Sighting> sightings = CollectSightings(graph, switched_off_, bound, &summary);
+  std::vector<Sighting> sightings = CollectSightings(graph, switched_off_, bound, &summary);
+  if (options_.split.enabled) {
+    AddSplitExaminations(graph, dropped_, split_landmarks_, &sightings, &summary);
+  }
   const std::vector<ScanExam> scans = PlanScans(graph, sightings, options_, &summary);
   summary.scans = scans.size();
   std::vector<std::vector<Key>> groups;
@@ -766,10 +1171,24 @@ Result<SightingReassociation::Summary> SightingReassociation::Pass(
       }
     }
   }
+  std::vector<bool> adopted(dropped_.size(), false);
   for (std::size_t k = 0; k < scans.size(); ++k) {
     for (std::size_t m = 0; m < scans[k].sightings.size(); ++m) {
       const Sighting& s = sightings[scans[k].sightings[m]];
       const int d = decisions[k][m];
+      if (s.dropped) {  // Given the landmark JCBB pairs it with; else it stays dropped.
+        if (d < 0) continue;
+        const Dropped& o = dropped_[*s.dropped];
+        Result<FactorId> added =
+            mapper->AddRangeBearing(o.pose, scans[k].landmarks[static_cast<std::size_t>(d)],
+                                    o.range, o.bearing_rad, o.information, o.robust);
+        if (!added.ok()) return added.status();
+        adopted_.emplace_back(o.tag, *added);
+        adoption_of_[*added] = o;
+        adopted[*s.dropped] = true;
+        ++summary.dropped_adopted;
+        continue;
+      }
       Key target = 0;
       if (d >= 0) {
         target = scans[k].landmarks[static_cast<std::size_t>(d)];
@@ -797,9 +1216,14 @@ Result<SightingReassociation::Summary> SightingReassociation::Pass(
       ++(d < 0 ? summary.new_landmarks : summary.moved);
     }
   }
+  ForgetAdopted(adopted);
   if (options_.islands.enabled && new_landmark_key) {
     if (Status st = ReassociateIslands(mapper, new_landmark_key, &summary); !st.ok()) return st;
   }
+  if (options_.split.enabled && new_landmark_key && !dropped_.empty()) {
+    if (Status st = SplitLandmarks(mapper, new_landmark_key, &summary); !st.ok()) return st;
+  }
+  if (Status st = RevokeLoneAdoptions(mapper, &summary); !st.ok()) return st;
   summary.time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   passes_.push_back(summary);
   return summary;

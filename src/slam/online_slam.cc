@@ -163,7 +163,20 @@ Status OnlineSlam::AddScanFactors(const ScanRecord& scan, const FrontEndStep& st
   for (std::size_t i = 0; i < step.decisions.size(); ++i) {
     const auto [id, true_id] = step.decisions[i];
     observations_.push_back({step.scan_index, static_cast<int>(i), true_id, std::nullopt});
-    if (id < 0) continue;
+    if (id < 0) {
+      // The split test revisits what the filter left without a landmark.
+      if (options_.reassociation.enabled && options_.reassociation.split.enabled) {
+        SightingReassociation::Dropped d;
+        d.pose = current_pose_;
+        d.range = scan.observations[i].range;
+        d.bearing_rad = scan.observations[i].bearing_rad;
+        d.information = scan.Covariance(i).inverse();
+        d.robust = options_.landmark_robust;
+        d.tag = observations_.size() - 1;
+        if (Status s = reassociation_.AddDropped(d); !s.ok()) return s;
+      }
+      continue;
+    }
     pending_[id].push_back({observations_.size() - 1,
                             current_pose_,
                             scan.observations[i].range,
@@ -239,6 +252,10 @@ Status OnlineSlam::AfterFullSolve(Optimizer::Summary summary) {
       record.reassociation = *pass;
     } else {
       record.reassociation.message = pass.status().message();
+    }
+    // Dropped observations a split gave a sighting are scored from now on.
+    for (const auto& [tag, factor] : reassociation_.adopted()) {
+      observations_[tag].factor = factor;  // The latest adoption of a tag is the one.
     }
   }
   record.landmarks = GraphLandmarks().size();

@@ -59,6 +59,7 @@ struct RunArgs {
   // Sighting re-association (slam/graph_association.h); defaults as there.
   bool reassociate = false;
   bool reassociate_islands = false;
+  bool split_landmarks = false;
   double reassociate_significance = SightingReassociation::Options().residual_significance;
   double reassociate_radius = SightingReassociation::Options().gating_radius;
   // Its visibility test: on when a sensor range is given.
@@ -151,6 +152,7 @@ Result<OnlineSlam::Options> SlamOptions(const RunArgs& args) {
   options.association_every = args.association_every;
   options.reassociation.enabled = args.reassociate;
   options.reassociation.islands.enabled = args.reassociate_islands;
+  options.reassociation.split.enabled = args.split_landmarks;
   options.reassociation.residual_significance = args.reassociate_significance;
   options.reassociation.gating_radius = args.reassociate_radius;
   options.reassociation.gates = options.frontend.gates;  // One set of gates for both.
@@ -408,6 +410,11 @@ nlohmann::json ReassociationJson(const RunArgs& args, const OnlineSlam& slam) {
     t.islands_tested += p.islands_tested;
     t.islands_reassociated += p.islands_reassociated;
     t.island_sightings_moved += p.island_sightings_moved;
+    t.split_candidates = std::max(t.split_candidates, p.split_candidates);
+    t.splits += p.splits;
+    t.splits_onto_existing += p.splits_onto_existing;
+    t.split_sightings_moved += p.split_sightings_moved;
+    t.dropped_adopted += p.dropped_adopted;
   }
   const std::size_t refused_by_visibility = t.refused_by_visibility;
   std::size_t off = 0;
@@ -440,6 +447,13 @@ nlohmann::json ReassociationJson(const RunArgs& args, const OnlineSlam& slam) {
             {"tested", t.islands_tested},
             {"reassociated", t.islands_reassociated},
             {"sightings_moved", t.island_sightings_moved}}},
+          {"split",
+           {{"enabled", args.split_landmarks},
+            {"candidates_most", t.split_candidates},
+            {"splits", t.splits},
+            {"onto_existing", t.splits_onto_existing},
+            {"sightings_moved", t.split_sightings_moved},
+            {"dropped_adopted", t.dropped_adopted}}},
           {"observations_unassigned_at_end", off},
           {"time_s", t.time_s},
           {"covariance_time_s", t.covariance_time_s},
@@ -676,6 +690,11 @@ int RunOnline(const RunArgs& args) {
         .UsageError(Status::InvalidArgument(
             "--reassociate-islands is a step of the re-association pass: add --reassociate"));
   }
+  if (args.split_landmarks && !args.reassociate) {
+    return Console("run", args.quiet)
+        .UsageError(Status::InvalidArgument(
+            "--split-landmarks is a step of the re-association pass: add --reassociate"));
+  }
   if (args.front_end == "scan-matching") {
     if (args.merge_landmarks || args.reassociate) {
       return Console("run", args.quiet)
@@ -866,6 +885,12 @@ void AddRunCommand(CLI::App* app, std::function<int()>* run) {
                 "With --reassociate: match each stretch of scans that the odometry ties only "
                 "loosely to the rest (a long blind gap) as a whole against the map outside it, "
                 "and move its sightings when that explains more of its landmarks");
+  cmd->add_flag("--split-landmarks",
+                args->split_landmarks,
+                "With --reassociate: split a landmark in two where observations the filter "
+                "dropped pair with its sightings in the same scans (two objects the filter "
+                "blended) and the two centres are clearly apart; the dropped observations get "
+                "sightings");
   cmd->add_option("--reassociate-significance",
                   args->reassociate_significance,
                   "Significance of a sighting's residual test (larger examines more)")

@@ -48,10 +48,14 @@
 
 #include <cstddef>
 #include <functional>
+#include <map>
 #include <set>
 #include <string>
 #include <unordered_map>
+#include <utility>
 #include <vector>
+
+#include <Eigen/Core>
 
 #include "fullslam/backend/mapper.h"
 #include "fullslam/common/status.h"
@@ -127,6 +131,37 @@ class SightingReassociation {
       int max_candidates = 20;
     } islands;
 
+    // The split test, after the islands (off by default; it needs a key for
+    // new landmarks and the front end's dropped observations, AddDropped).
+    // Two observations in one scan are two objects: a dropped observation
+    // whose point (at its pose's estimate) lies nearer landmark A than any
+    // other landmark, within gating_radius, from a scan that sights A, is a
+    // pair with that sighting, evidence that A blends two objects the
+    // filter could not tell apart when it decided. With at least min_pairs
+    // pairs, A's sightings and the pairs' dropped points are split into two
+    // clusters by a two-centre fit in which a pair's members always go to
+    // different centres (each sighting's point with its measurement
+    // covariance plus floor_sigma² per axis, the poses held). The split is
+    // made when the centres are apart: their difference's D² under the
+    // pairs' mean point covariance reaches χ²₂ at separation_probability
+    // (twins that one sighting cannot tell apart stay one landmark), and at
+    // least fit_fraction of the pairs have both members inside the
+    // association gate (χ²₂ at gates.gate_probability) of their
+    // centre. The centre holding more of A's sightings keeps A; the other
+    // becomes a landmark, or is an existing one when its centre is inside
+    // the gate of a landmark no pair's scan sights (then one pair is
+    // enough: each dropped point must pass that landmark's gate). A's
+    // sightings on the other side, inside its gate and from scans that do
+    // not sight it, move there; the pairs' dropped observations inside
+    // their centre's gate get a sighting factor there (adopted()).
+    struct Split {
+      bool enabled = false;
+      int min_pairs = 5;
+      double separation_probability = 0.999;
+      double fit_fraction = 0.75;
+      double floor_sigma = 0.05;  // [m]
+    } split;
+
     // 0 < residual_significance < 1; gating_radius finite and > 0; the
     // gates' probabilities in (0, 1); visibility: max_range and
     // field_of_view (≤ 2π) > 0, detection_probability and significance in
@@ -148,6 +183,15 @@ class SightingReassociation {
     // The island test: islands found, tested, re-associated, sightings moved.
     std::size_t islands = 0, islands_tested = 0, islands_reassociated = 0;
     std::size_t island_sightings_moved = 0;
+    // The split test: landmarks with a dropped observation paired to one of
+    // their sightings, splits made (onto a new landmark, onto an existing
+    // one), sightings moved, dropped observations given a sighting.
+    std::size_t split_candidates = 0, splits = 0, splits_onto_existing = 0;
+    std::size_t split_sightings_moved = 0, dropped_adopted = 0;
+    // Sightings of split landmarks examined though their residual passed.
+    std::size_t split_examined = 0;
+    // Adoptions taken back: their landmark held nothing else.
+    std::size_t adoptions_revoked = 0;
     double covariance_time_s = 0.0;  // Of time_s: the joint marginals.
     double time_s = 0.0;
     std::string message;  // Why a pass failed (OnlineSlam records it); empty if not.
@@ -159,7 +203,28 @@ class SightingReassociation {
     Key from_landmark = 0, to_landmark = 0;
   };
 
+  // An observation the front end left without a landmark (ambiguous,
+  // capped, …), kept for the split test; `tag` is the caller's.
+  struct Dropped {
+    Key pose = 0;
+    double range = 0.0, bearing_rad = 0.0;
+    Eigen::Matrix2d information = Eigen::Matrix2d::Identity();
+    RobustLoss robust;
+    std::size_t tag = 0;
+  };
+
   explicit SightingReassociation(Options options);
+
+  // Keeps a dropped observation of pose `d.pose` (a pose of the graph by
+  // the next pass); refused when not finite or the information is not
+  // positive definite.
+  Status AddDropped(const Dropped& d);
+  // (tag, factor) of every adoption of a dropped observation (a split's,
+  // or a pass's JCBB pairing it with a landmark its scan does not hold), in
+  // order: a tag adopted again later appears again (the last is current);
+  // the factor may have moved since (Current()), or been removed when its
+  // adoption was taken back (RevokeLoneAdoptions).
+  const std::vector<std::pair<std::size_t, FactorId>>& adopted() const { return adopted_; }
 
   // One pass at the mapper's current estimates (call after a solve).
   // `new_landmark_key` gives the key of each landmark a pass creates (keys
@@ -181,7 +246,21 @@ class SightingReassociation {
                             const std::function<Key()>& new_landmark_key,
                             Summary* summary);
 
+  Status SplitLandmarks(Mapper* mapper,
+                        const std::function<Key()>& new_landmark_key,
+                        Summary* summary);
+  // Drops the dropped observations flagged in `adopted` (same indexing).
+  void ForgetAdopted(const std::vector<bool>& adopted);
+  Status RevokeLoneAdoptions(Mapper* mapper, Summary* summary);
+
   Options options_;
+  std::vector<Dropped> dropped_;  // Not yet adopted.
+  std::vector<std::pair<std::size_t, FactorId>> adopted_;
+  // Landmarks a split made or cut: their sightings are examined at every
+  // later pass.
+  std::set<Key> split_landmarks_;
+  // The adopted sightings (factor → the dropped observation it was).
+  std::map<FactorId, Dropped> adoption_of_;
   std::vector<Summary> passes_;
   std::vector<Move> moves_;
   std::unordered_map<FactorId, FactorId> moved_to_;
