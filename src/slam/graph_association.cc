@@ -63,11 +63,12 @@ Status SightingReassociation::Options::Validate() const {
   const Split& sp = split;
   if (sp.enabled && (sp.min_pairs < 1 ||
                      !(sp.separation_probability > 0 && sp.separation_probability < 1) ||
+                     !(sp.min_separation_sigma >= 0 && std::isfinite(sp.min_separation_sigma)) ||
                      !(sp.fit_fraction >= 0 && sp.fit_fraction <= 1) ||
                      !(sp.floor_sigma >= 0 && std::isfinite(sp.floor_sigma)))) {
     return Status::InvalidArgument(
         "reassociation.split: min_pairs must be >= 1, separation_probability in (0, 1), "
-        "fit_fraction in [0, 1], floor_sigma finite and >= 0");
+        "min_separation_sigma, floor_sigma finite and >= 0, fit_fraction in [0, 1]");
   }
   if (gates.new_landmark_probability < gates.gate_probability) {
     return Status::InvalidArgument(
@@ -874,9 +875,12 @@ std::optional<SplitPlan> PlanSplit(const Graph& graph,
     // The centres' difference, as the pairs estimate it: each pair adds
     // one look at both objects from one pose.
     const double pairs = static_cast<double>(p.pairs.size());
-    const double separation = d.dot((2.0 * mean_covariance / pairs).ldlt().solve(d));
+    const double one_look = d.dot(mean_covariance.ldlt().solve(d));
+    const double separation = one_look * pairs / 2.0;
+    const double min_sigma = options.split.min_separation_sigma;
     if (static_cast<int>(p.pairs.size()) < options.split.min_pairs ||
         separation < ChiSquareQuantile(options.split.separation_probability, 2) ||
+        one_look < min_sigma * min_sigma ||
         static_cast<double>(fitting) < options.split.fit_fraction * static_cast<double>(p.pairs.size())) {
       return std::nullopt;
     }
@@ -911,25 +915,40 @@ std::optional<SplitPlan> PlanSplit(const Graph& graph,
 // The split test's part of the per-scan pass: every dropped observation is
 // examined (JCBB may pair it with a landmark its scan does not hold), and
 // so is every enabled sighting of a landmark a split made or cut.
+// The split test's part of the per-scan pass: the sightings of split
+// landmarks added since the last pass, and the due dropped observations
+// whose point lies within `radius` of a split landmark (JCBB may pair them
+// with a landmark their scan does not hold); those are then no longer due.
 void AddSplitExaminations(const Graph& graph,
-                          const std::vector<SightingReassociation::Dropped>& dropped_,
-                          const std::set<Key>& split_landmarks_,
+                          const std::vector<SightingReassociation::Dropped>& dropped,
+                          const std::set<Key>& split_landmarks,
+                          FactorId new_from,
+                          double radius,
+                          std::vector<char>* due,
                           std::vector<Sighting>* sightings,
                           SightingReassociation::Summary* summary) {
+  if (split_landmarks.empty()) return;
   for (Sighting& s : *sightings) {
-    if (s.enabled && !s.examined && split_landmarks_.count(s.landmark) != 0) {
+    if (s.enabled && !s.examined && s.factor >= new_from && split_landmarks.count(s.landmark) != 0) {
       s.examined = true;
       ++summary->split_examined;
     }
   }
-  for (std::size_t d = 0; d < dropped_.size(); ++d) {
-    const Variable* x = graph.FindVariable(dropped_[d].pose);
-    if (x == nullptr || x->type != VariableType::kPose2) continue;
+  for (std::size_t d = 0; d < dropped.size(); ++d) {
+    const Variable* x = graph.FindVariable(dropped[d].pose);
+    if (!(*due)[d] || x == nullptr || x->type != VariableType::kPose2) continue;
+    const Eigen::Vector2d z(dropped[d].range, dropped[d].bearing_rad);
+    const Eigen::Vector2d point = InverseRangeBearing(x->AsPose2(), z);
+    const bool near_split = std::any_of(split_landmarks.begin(), split_landmarks.end(), [&](Key l) {
+      return (graph.variable(l).AsPoint2() - point).norm() <= radius;
+    });
+    if (!near_split) continue;
+    (*due)[d] = 0;
     Sighting s;
-    s.pose = dropped_[d].pose;
+    s.pose = dropped[d].pose;
     s.landmark = std::numeric_limits<Key>::max();
-    s.z = Eigen::Vector2d(dropped_[d].range, dropped_[d].bearing_rad);
-    s.R = dropped_[d].information.inverse();
+    s.z = z;
+    s.R = dropped[d].information.inverse();
     s.enabled = false;
     s.examined = true;
     s.dropped = d;
@@ -1002,6 +1021,7 @@ Status SightingReassociation::AddDropped(const Dropped& d) {
                                    "information positive definite");
   }
   dropped_.push_back(d);
+  dropped_due_.push_back(1);
   return Status::Ok();
 }
 
@@ -1045,6 +1065,7 @@ Status SightingReassociation::SplitLandmarks(Mapper* mapper,
       if (Status s = mapper->AddPoint2(other, plan.centre); !s.ok()) return s;
     }
     ++summary->splits;
+    std::fill(dropped_due_.begin(), dropped_due_.end(), 1);
     split_landmarks_.insert(other);
     split_landmarks_.insert(plan.landmark);
     for (std::size_t i : plan.moves) {
@@ -1068,10 +1089,14 @@ Status SightingReassociation::SplitLandmarks(Mapper* mapper,
 
 void SightingReassociation::ForgetAdopted(const std::vector<bool>& adopted) {
   std::vector<Dropped> left;
+  std::vector<char> due;
   for (std::size_t d = 0; d < dropped_.size(); ++d) {
-    if (!adopted[d]) left.push_back(dropped_[d]);
+    if (adopted[d]) continue;
+    left.push_back(dropped_[d]);
+    due.push_back(dropped_due_[d]);
   }
   dropped_ = std::move(left);
+  dropped_due_ = std::move(due);
 }
 
 
@@ -1098,6 +1123,7 @@ Status SightingReassociation::RevokeLoneAdoptions(Mapper* mapper, Summary* summa
   for (FactorId factor : revoke) {
     if (Status s = mapper->RemoveFactor(factor); !s.ok()) return s;
     dropped_.push_back(adoption_of_.at(factor));
+    dropped_due_.push_back(1);
     adoption_of_.erase(factor);
     ++summary->adoptions_revoked;
   }
@@ -1120,7 +1146,9 @@ Result<SightingReassociation::Summary> SightingReassociation::Pass(
   const double bound = -2.0 * std::log(options_.residual_significance);
   std::vector<Sighting> sightings = CollectSightings(graph, switched_off_, bound, &summary);
   if (options_.split.enabled) {
-    AddSplitExaminations(graph, dropped_, split_landmarks_, &sightings, &summary);
+    AddSplitExaminations(graph, dropped_, split_landmarks_, split_examined_from_,
+                         options_.gating_radius, &dropped_due_, &sightings, &summary);
+    split_examined_from_ = graph.factors().size();
   }
   const std::vector<ScanExam> scans = PlanScans(graph, sightings, options_, &summary);
   summary.scans = scans.size();

@@ -1,8 +1,11 @@
 // Back-end sighting re-association (slam/graph_association.h) and the
 // association score both decision sets are measured with
 // (eval/association_score.h).
+#include <algorithm>
 #include <cmath>
+#include <map>
 #include <random>
+#include <set>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -298,6 +301,185 @@ TEST(SightingReassociationTest, AnIslandInTheRightFrameIsLeftAlone) {
             kIslandLandmark + 1);
 }
 
+// Twins 0.6 m apart that a filter blended into one landmark (kA): poses
+// 0–9 see only the first, 30–39 only the second, 10–29 both, where one
+// sighting went to kA and the other was dropped (alternating which). A third
+// landmark kB, far off, is sighted from every pose; at pose 5 its sighting
+// was dropped too (the filter could not tell, the graph can).
+const Eigen::Vector2d kTwin0(4.0, 1.0), kTwin1(4.0, 1.6);
+
+struct TwinDrive {
+  Mapper mapper;
+  std::vector<SightingReassociation::Dropped> dropped;
+  std::vector<FactorId> of_twin[2];  // The sightings on kA, by true twin.
+  std::vector<std::size_t> dropped_twin;  // Per dropped observation: its twin, or 2 for kB.
+};
+
+TwinDrive MakeTwinDrive(bool clutter_instead) {
+  TwinDrive d;
+  std::mt19937 rng(11);
+  std::normal_distribution<double> n_r(0.0, 0.05), n_b(0.0, 0.01);
+  std::uniform_real_distribution<double> u(-1.5, 1.5);
+  const Eigen::Matrix3d firm = Eigen::Vector3d(1e4, 1e4, 1e4).asDiagonal();
+  EXPECT_TRUE(d.mapper.AddPose(0, Pose2()).ok());
+  for (int i = 0; i < 40; ++i) {
+    const Pose2 truth(0.1 * i, 0.0, 0.0);
+    if (i > 0) {
+      EXPECT_TRUE(d.mapper.AddOdometry(i - 1, i, Pose2(0.1, 0, 0), firm).ok());
+    }
+    const auto observe = [&](const Eigen::Vector2d& l) {
+      const Eigen::Vector2d z = ObserveRangeBearing(truth, l);
+      return Eigen::Vector2d(z(0) + n_r(rng), z(1) + n_b(rng));
+    };
+    const auto add = [&](Key key, const Eigen::Vector2d& z) {
+      auto f = d.mapper.AddRangeBearing(i, key, z(0), z(1), kRbInformation);
+      EXPECT_TRUE(f.ok());
+      return *f;
+    };
+    const auto drop = [&](const Eigen::Vector2d& z, std::size_t twin) {
+      SightingReassociation::Dropped o;
+      o.pose = static_cast<Key>(i);
+      o.range = z(0);
+      o.bearing_rad = z(1);
+      o.information = kRbInformation;
+      o.tag = d.dropped.size();
+      d.dropped.push_back(o);
+      d.dropped_twin.push_back(twin);
+    };
+    const Eigen::Vector2d zb = observe(kPointB);
+    if (i == 5) {
+      drop(zb, 2);
+    } else {
+      add(kB, zb);
+    }
+    const bool both = i >= 10 && i < 30;
+    const std::size_t on_a = both ? static_cast<std::size_t>(i % 2) : (i < 10 ? 0 : 1);
+    d.of_twin[on_a].push_back(add(kA, observe(on_a == 0 ? kTwin0 : kTwin1)));
+    if (!both) continue;
+    const Eigen::Vector2d other = on_a == 0 ? kTwin1 : kTwin0;
+    if (clutter_instead) {
+      drop(observe(Eigen::Vector2d(4.0 + u(rng), 1.3 + u(rng))), 3);
+    } else {
+      drop(observe(other), 1 - on_a);
+    }
+  }
+  return d;
+}
+
+// The split alone: the residual test is as good as off (the twins' blend
+// fails it with this noise, and the per-scan pass would make copies first).
+SightingReassociation::Options WithSplit(bool split = true) {
+  SightingReassociation::Options o = Enabled();
+  o.residual_significance = 1e-40;
+  o.split.enabled = split;
+  return o;
+}
+
+TEST(SightingReassociationTest, TwinsTheFilterBlendedAreSplitByTheObservationsItDropped) {
+  TwinDrive d = MakeTwinDrive(/*clutter_instead=*/false);
+  ASSERT_TRUE(d.mapper.Solve().ok());
+  SightingReassociation r(WithSplit());
+  for (const auto& o : d.dropped) ASSERT_TRUE(r.AddDropped(o).ok());
+  Key next = 3000;
+  auto pass = r.Pass(&d.mapper, [&] { return next++; });
+  ASSERT_TRUE(pass.ok()) << pass.status().message();
+  EXPECT_EQ(pass->splits, 1u);
+  EXPECT_EQ(pass->splits_onto_existing, 0u);
+  EXPECT_EQ(next, 3001u);  // One new landmark.
+  // The twins' dropped observations, by the split: those inside the gate
+  // of their centre as the split fitted it.
+  EXPECT_GE(pass->dropped_adopted, 18u);
+  // Solved again, the next pass examines the dropped observations near the
+  // split landmarks: JCBB pairs kB's with kB, which its scan does not hold,
+  // and the twins' the split left.
+  ASSERT_TRUE(d.mapper.Solve().ok());
+  auto second = r.Pass(&d.mapper, [&] { return next++; });
+  ASSERT_TRUE(second.ok());
+  EXPECT_EQ(pass->dropped_adopted + second->dropped_adopted, 21u);
+  EXPECT_EQ(second->splits, 0u);
+  ASSERT_EQ(r.adopted().size(), 21u);
+  const auto& factors = d.mapper.graph().factors();
+  std::map<std::size_t, std::set<Key>> landmarks_of_twin;
+  for (std::size_t t = 0; t < 2; ++t) {
+    for (FactorId f : d.of_twin[t]) landmarks_of_twin[t].insert(factors[r.Current(f)].keys[1]);
+  }
+  for (const auto& [tag, factor] : r.adopted()) {
+    EXPECT_TRUE(factors[factor].enabled);
+    const Key l = factors[r.Current(factor)].keys[1];
+    if (d.dropped_twin[tag] == 2) {
+      EXPECT_EQ(l, kB);
+    } else {
+      landmarks_of_twin[d.dropped_twin[tag]].insert(l);
+    }
+  }
+  // Each twin on one landmark of its own.
+  ASSERT_EQ(landmarks_of_twin[0].size(), 1u);
+  ASSERT_EQ(landmarks_of_twin[1].size(), 1u);
+  const Key l0 = *landmarks_of_twin[0].begin(), l1 = *landmarks_of_twin[1].begin();
+  EXPECT_NE(l0, l1);
+  ASSERT_TRUE(d.mapper.Solve().ok());
+  EXPECT_LT((*d.mapper.Point2Estimate(l0) - kTwin0).norm(), 0.05);
+  EXPECT_LT((*d.mapper.Point2Estimate(l1) - kTwin1).norm(), 0.05);
+  // Nothing is left to split or adopt.
+  auto again = r.Pass(&d.mapper, [&] { return next++; });
+  ASSERT_TRUE(again.ok());
+  EXPECT_EQ(again->splits + again->dropped_adopted + again->moved, 0u);
+}
+
+TEST(SightingReassociationTest, ClutterBesideALandmarkDoesNotSplitIt) {
+  TwinDrive d = MakeTwinDrive(/*clutter_instead=*/true);
+  // The blend of the twins is what it is; what matters is that scattered
+  // dropped points near a landmark make no second one.
+  ASSERT_TRUE(d.mapper.Solve().ok());
+  SightingReassociation r(WithSplit());
+  for (const auto& o : d.dropped) ASSERT_TRUE(r.AddDropped(o).ok());
+  Key next = 3000;
+  auto pass = r.Pass(&d.mapper, [&] { return next++; });
+  ASSERT_TRUE(pass.ok());
+  EXPECT_EQ(pass->split_candidates, 1u);
+  EXPECT_EQ(pass->splits, 0u);
+  EXPECT_EQ(next, 3000u);
+  // Without the split test the twins stay blended and nothing is adopted.
+  TwinDrive plain = MakeTwinDrive(/*clutter_instead=*/false);
+  ASSERT_TRUE(plain.mapper.Solve().ok());
+  SightingReassociation off(WithSplit(false));
+  for (const auto& o : plain.dropped) ASSERT_TRUE(off.AddDropped(o).ok());
+  auto p = off.Pass(&plain.mapper, [&] { return next++; });
+  ASSERT_TRUE(p.ok());
+  EXPECT_EQ(p->splits + p->dropped_adopted, 0u);
+  EXPECT_TRUE(off.adopted().empty());
+}
+
+TEST(SightingReassociationTest, AnAdoptionLeftAloneOnItsLandmarkIsTakenBack) {
+  TwinDrive d = MakeTwinDrive(/*clutter_instead=*/false);
+  ASSERT_TRUE(d.mapper.Solve().ok());
+  SightingReassociation s(WithSplit());
+  for (const auto& o : d.dropped) ASSERT_TRUE(s.AddDropped(o).ok());
+  Key next = 3000;
+  ASSERT_TRUE(s.Pass(&d.mapper, [&] { return next++; }).ok());  // The split.
+  ASSERT_TRUE(d.mapper.Solve().ok());
+  ASSERT_TRUE(s.Pass(&d.mapper, [&] { return next++; }).ok());  // kB's adoption.
+  ASSERT_EQ(d.dropped_twin[0], 2u);  // Pose 5's sighting of kB, the first dropped.
+  ASSERT_EQ(s.adopted().size(), 21u);
+  const auto of_b = std::find_if(s.adopted().begin(), s.adopted().end(),
+                                 [](const auto& a) { return a.first == 0; });
+  ASSERT_NE(of_b, s.adopted().end());
+  const FactorId adopted = of_b->second;
+  EXPECT_EQ(d.mapper.graph().factors()[adopted].keys[1], kB);
+  // kB loses every other sighting: the adoption goes back to the dropped list.
+  const auto& factors = d.mapper.graph().factors();
+  for (FactorId f = 0; f < factors.size(); ++f) {
+    if (f != adopted && factors[f].enabled && factors[f].type == FactorType::kRangeBearing2 &&
+        factors[f].keys[1] == kB) {
+      ASSERT_TRUE(d.mapper.RemoveFactor(f).ok());
+    }
+  }
+  auto again = s.Pass(&d.mapper, [&] { return next++; });
+  ASSERT_TRUE(again.ok());
+  EXPECT_EQ(again->adoptions_revoked, 1u);
+  EXPECT_FALSE(d.mapper.graph().factors()[adopted].enabled);
+}
+
 TEST(SightingReassociationTest, RefusesBadOptions) {
   Drive d = MakeDrive(-1);
   SightingReassociation::Options o = Enabled();
@@ -329,6 +511,23 @@ TEST(SightingReassociationTest, RefusesBadOptions) {
   o = WithIslands();
   o.islands.floor_sigma = std::nan("");
   EXPECT_FALSE(o.Validate().ok());
+  o = WithSplit();
+  o.split.min_pairs = 0;
+  EXPECT_FALSE(o.Validate().ok());
+  o = WithSplit();
+  o.split.separation_probability = 1.0;
+  EXPECT_FALSE(o.Validate().ok());
+  o = WithSplit();
+  o.split.floor_sigma = -1.0;
+  EXPECT_FALSE(o.Validate().ok());
+  // A dropped observation that is not finite is refused and not kept.
+  SightingReassociation kept(WithSplit());
+  SightingReassociation::Dropped bad;
+  bad.range = std::nan("");
+  EXPECT_FALSE(kept.AddDropped(bad).ok());
+  bad.range = 1.0;
+  bad.information = -Eigen::Matrix2d::Identity();
+  EXPECT_FALSE(kept.AddDropped(bad).ok());
 }
 
 AssignedObservation On(int true_id, long long landmark) {

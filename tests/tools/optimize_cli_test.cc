@@ -482,6 +482,30 @@ TEST(RunCli, AssociationsFileHoldsBothDecisionSetsAsTheSummaryScoresThem) {
   EXPECT_EQ(j["config"]["mutual_exclusion"].get<bool>(), false);
 }
 
+TEST(RunCli, SplitLandmarksIsAStepOfReassociationAndReportsItsCounts) {
+  const std::string log = std::string(FULLSLAM_SOURCE_DIR) + "/data/sim_ambiguous.log";
+  const std::string alone = TempPath("run_split_alone");
+  const RunResult refused =
+      RunCli("run " + log + " -o " + alone + " --association jcbb --split-landmarks --quiet");
+  EXPECT_EQ(refused.exit_code, 2) << refused.output;
+  EXPECT_THAT(refused.output, HasSubstr("--split-landmarks is a step of the re-association pass"));
+  EXPECT_FALSE(std::filesystem::exists(alone + "/summary.json"));
+  const std::string dir = TempPath("run_split");
+  const RunResult r = RunCli("run " + log + " -o " + dir +
+                             " --association jcbb --reassociate --split-landmarks --quiet");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const nlohmann::json split = ReadJsonFile(dir + "/summary.json")["reassociation"]["split"];
+  EXPECT_TRUE(split["enabled"].get<bool>());
+  for (const char* key : {"candidates_most", "splits", "onto_existing", "sightings_moved",
+                          "dropped_adopted", "adoptions_revoked", "examined"}) {
+    EXPECT_TRUE(split.contains(key)) << key;
+  }
+  // The 500-step world's dropped observations sit beside landmarks its scans
+  // sight (the twins 0.5 m apart, clutter): some pair, none splits.
+  EXPECT_GE(split["candidates_most"].get<int>(), 1);
+  EXPECT_EQ(split["splits"].get<int>(), 0);
+}
+
 TEST(RunCli, MutualExclusionTurnsUnpairedObservationsOfTakenLandmarksIntoNewOnes) {
   const std::string log = std::string(FULLSLAM_SOURCE_DIR) + "/data/sim_ambiguous.log";
   long made_new[2] = {0, 0};

@@ -415,6 +415,8 @@ nlohmann::json ReassociationJson(const RunArgs& args, const OnlineSlam& slam) {
     t.splits_onto_existing += p.splits_onto_existing;
     t.split_sightings_moved += p.split_sightings_moved;
     t.dropped_adopted += p.dropped_adopted;
+    t.split_examined += p.split_examined;
+    t.adoptions_revoked += p.adoptions_revoked;
   }
   const std::size_t refused_by_visibility = t.refused_by_visibility;
   std::size_t off = 0;
@@ -453,7 +455,9 @@ nlohmann::json ReassociationJson(const RunArgs& args, const OnlineSlam& slam) {
             {"splits", t.splits},
             {"onto_existing", t.splits_onto_existing},
             {"sightings_moved", t.split_sightings_moved},
-            {"dropped_adopted", t.dropped_adopted}}},
+            {"dropped_adopted", t.dropped_adopted},
+            {"adoptions_revoked", t.adoptions_revoked},
+            {"examined", t.split_examined}}},
           {"observations_unassigned_at_end", off},
           {"time_s", t.time_s},
           {"covariance_time_s", t.covariance_time_s},

@@ -142,9 +142,13 @@ class SightingReassociation {
     // clusters by a two-centre fit in which a pair's members always go to
     // different centres (each sighting's point with its measurement
     // covariance plus floor_sigma² per axis, the poses held). The split is
-    // made when the centres are apart: their difference's D² under the
-    // pairs' mean point covariance reaches χ²₂ at separation_probability
-    // (twins that one sighting cannot tell apart stay one landmark), and at
+    // made when the centres are apart, as the pairs measure it (their
+    // difference's D² under 2/n times the pairs' mean point covariance, n
+    // pairs, reaches χ²₂ at separation_probability) and as one sighting
+    // sees it (at least min_separation_sigma under the mean point
+    // covariance: twins that one sighting cannot tell apart stay one
+    // landmark, since their single sightings would be split by chance; at
+    // 2σ about one in six goes to the wrong side), and when at
     // least fit_fraction of the pairs have both members inside the
     // association gate (χ²₂ at gates.gate_probability) of their
     // centre. The centre holding more of A's sightings keeps A; the other
@@ -158,6 +162,7 @@ class SightingReassociation {
       bool enabled = false;
       int min_pairs = 5;
       double separation_probability = 0.999;
+      double min_separation_sigma = 2.0;
       double fit_fraction = 0.75;
       double floor_sigma = 0.05;  // [m]
     } split;
@@ -255,6 +260,12 @@ class SightingReassociation {
 
   Options options_;
   std::vector<Dropped> dropped_;  // Not yet adopted.
+  // Per dropped observation: whether a pass may examine it (once after it
+  // is added, and again after a split).
+  std::vector<char> dropped_due_;
+  // Sightings of split landmarks from this factor on are examined (each
+  // once, at the first pass after it was added).
+  FactorId split_examined_from_ = 0;
   std::vector<std::pair<std::size_t, FactorId>> adopted_;
   // Landmarks a split made or cut: their sightings are examined at every
   // later pass.
