@@ -6,10 +6,11 @@
 # counts, the support test's dropped pairings and the real-time factor.
 # Logs: data/sim_*.log, a 5000-step Victoria-like simulation, and the real
 # Victoria Park and UTIAS MR.CLAM 1 (robots 1 and 2) logs where ../shared/datasets has them.
-# Then, for UTIAS, the association table against the barcode ids (`run
-# --association jcbb` on the default schedule, without and with the
-# back-end passes): landmarks, precision / recall and the map error over
-# every landmark, the graph's beside the EKF's.
+# Then the association tables against the true ids — the simulated logs,
+# and UTIAS against its barcode ids (`run --association jcbb` on the default
+# schedule, without and with the back-end passes): landmarks, precision /
+# recall, the map error over every landmark (and the ATE where there is a
+# truth), the graph's beside the EKF's.
 #
 # usage: tools/benchmark_run.sh [--bin build/tools/fullslam] [--data DIR] [-- EXTRA RUN FLAGS]
 set -euo pipefail
@@ -70,16 +71,24 @@ assoc_row() {  # assoc_row NAME LOG FLAGS...
 import json, sys
 j = json.load(open(sys.argv[1])); name, flags = sys.argv[2:4]
 def f(block):
-    return (f"{block['landmarks']}, {block['precision']:.3f} / {block['recall']:.3f}, "
-            f"{block['map_error_all']['rmse']:.3f} m")
+    ate = block.get('ate_rmse')
+    return (f"{block['landmarks']}, {block['precision']:.4f} / {block['recall']:.3f}, "
+            f"{block['map_error_all']['rmse']:.3f} m" + (f", ATE {ate:.3f} m" if ate else ""))
 print(f"| {name} | {flags} | {f(j['graph'])} | {f(j['ekf'])} |")
 PY
 }
+back_end=(--merge-landmarks --reassociate --reassociate-islands --split-landmarks)
+printf '\n| simulated | flags | graph: landmarks, precision / recall, map error over every landmark, ATE | EKF: the same |\n|---|---|---|---|\n'
+for log in "$work/vic5000.log" data/sim_victoria.log data/sim_ambiguous.log; do
+  assoc_row "$(basename "$log" .log)" "$log"
+  assoc_row "$(basename "$log" .log)" "$log" "${back_end[@]}"
+done
 if [[ -d $data/range_bearing/mrclam/MRCLAM_Dataset1 ]]; then
   printf '\n| UTIAS MR.CLAM 1 | flags | graph: landmarks, precision / recall, map error over every landmark | EKF: the same |\n|---|---|---|---|\n'
   for robot in 1 2; do
     assoc_row "robot $robot" "$work/utias$robot.log"
     assoc_row "robot $robot" "$work/utias$robot.log" --merge-landmarks --reassociate --reassociate-islands
+    assoc_row "robot $robot" "$work/utias$robot.log" "${back_end[@]}"
   done
 else
   echo "UTIAS: datasets not found at '$data' (set FULLSLAM_DATASETS or --data); skipped" >&2
