@@ -61,14 +61,14 @@ Status SightingReassociation::Options::Validate() const {
         "min_sightings >= 1, max_candidates >= 1");
   }
   const Split& sp = split;
-  if (sp.enabled && (sp.min_pairs < 1 ||
-                     !(sp.separation_probability > 0 && sp.separation_probability < 1) ||
-                     !(sp.min_separation_sigma >= 0 && std::isfinite(sp.min_separation_sigma)) ||
-                     !(sp.fit_fraction >= 0 && sp.fit_fraction <= 1) ||
-                     !(sp.floor_sigma >= 0 && std::isfinite(sp.floor_sigma)))) {
+  if (sp.enabled &&
+      (sp.min_pairs < 1 || !(sp.separation_probability > 0 && sp.separation_probability < 1) ||
+       !(sp.min_separation_sigma >= 0 && std::isfinite(sp.min_separation_sigma)) ||
+       !(sp.fit_fraction >= 0 && sp.fit_fraction <= 1) ||
+       !(sp.floor_sigma > 0 && std::isfinite(sp.floor_sigma)))) {
     return Status::InvalidArgument(
         "reassociation.split: min_pairs must be >= 1, separation_probability in (0, 1), "
-        "min_separation_sigma, floor_sigma finite and >= 0, fit_fraction in [0, 1]");
+        "min_separation_sigma finite and >= 0, floor_sigma finite and > 0, fit_fraction in [0, 1]");
   }
   if (gates.new_landmark_probability < gates.gate_probability) {
     return Status::InvalidArgument(
@@ -726,15 +726,25 @@ Eigen::Vector2d WeightedCentre(const SplitProblem& p, const TwoCentres& t, int s
 // way round; a single sighting to the nearer centre) and centres, from the
 // pairs' sightings against their dropped observations.
 TwoCentres FitTwoCentres(const SplitProblem& p) {
+  // The start: each pair's difference (dropped − sighting) is ±(c₁ − c₀)
+  // plus noise, whatever its pose's error, so the principal axis of the
+  // differences orients every pair; the centres are the two sides' means.
+  Eigen::Matrix2d scatter = Eigen::Matrix2d::Zero();
+  for (const auto& pair : p.pairs) {
+    const Eigen::Vector2d v = pair.point.point - p.points[pair.slot].point;
+    scatter += v * v.transpose();
+  }
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> eigen(scatter);
+  const Eigen::Vector2d axis = eigen.eigenvectors().col(1);  // The larger eigenvalue's.
   TwoCentres t;
   t.centre[0] = t.centre[1] = Eigen::Vector2d::Zero();
   for (const auto& pair : p.pairs) {
-    t.centre[0] += p.points[pair.slot].point / static_cast<double>(p.pairs.size());
-    t.centre[1] += pair.point.point / static_cast<double>(p.pairs.size());
+    const Eigen::Vector2d& s = p.points[pair.slot].point;
+    const bool straight = (pair.point.point - s).dot(axis) >= 0.0;
+    t.centre[straight ? 0 : 1] += s / static_cast<double>(p.pairs.size());
+    t.centre[straight ? 1 : 0] += pair.point.point / static_cast<double>(p.pairs.size());
   }
   t.side.assign(p.points.size(), -1);
-  std::vector<bool> paired(p.points.size(), false);
-  for (const auto& pair : p.pairs) paired[pair.slot] = true;
   for (int iteration = 0; iteration < 20; ++iteration) {
     std::vector<int> side(p.points.size());
     for (std::size_t i = 0; i < p.points.size(); ++i) {
@@ -777,8 +787,7 @@ std::vector<SplitProblem> PlanSplits(const Graph& graph,
     auto scan = on_pose.find(dropped[d].pose);
     if (x == nullptr || x->type != VariableType::kPose2 || scan == on_pose.end()) continue;
     const Eigen::Vector2d z(dropped[d].range, dropped[d].bearing_rad);
-    const ObservedPoint q =
-        PointOf(x->AsPose2(), z, dropped[d].information.inverse(), floor);
+    const ObservedPoint q = PointOf(x->AsPose2(), z, dropped[d].information.inverse(), floor);
     std::optional<Key> nearest;
     double best = std::numeric_limits<double>::infinity();
     for (Key l : grid.Near(q.point)) {
@@ -860,7 +869,8 @@ std::optional<SplitPlan> PlanSplit(const Graph& graph,
   std::size_t fitting = 0;
   for (const auto& pair : p.pairs) {
     const ObservedPoint& s = p.points[pair.slot];
-    mean_covariance += (s.covariance + pair.point.covariance) / (2.0 * static_cast<double>(p.pairs.size()));
+    mean_covariance +=
+        (s.covariance + pair.point.covariance) / (2.0 * static_cast<double>(p.pairs.size()));
     pair_poses.insert(sightings[p.sightings[pair.slot]].pose);
     const int side = t.side[pair.slot];
     if (s.D2(t.centre[side]) <= gate && pair.point.D2(t.centre[1 - side]) <= gate) ++fitting;
@@ -868,8 +878,8 @@ std::optional<SplitPlan> PlanSplit(const Graph& graph,
   SplitPlan plan;
   plan.landmark = p.landmark;
   plan.centre = t.centre[other];
-  plan.other = ExistingAt(graph, grid, p.landmark, plan.centre, mean_covariance, gate, pair_poses,
-                          sighted_from);
+  plan.other = ExistingAt(
+      graph, grid, p.landmark, plan.centre, mean_covariance, gate, pair_poses, sighted_from);
   if (!plan.other) {
     const Eigen::Vector2d d = t.centre[0] - t.centre[1];
     // The centres' difference, as the pairs estimate it: each pair adds
@@ -881,12 +891,12 @@ std::optional<SplitPlan> PlanSplit(const Graph& graph,
     if (static_cast<int>(p.pairs.size()) < options.split.min_pairs ||
         separation < ChiSquareQuantile(options.split.separation_probability, 2) ||
         one_look < min_sigma * min_sigma ||
-        static_cast<double>(fitting) < options.split.fit_fraction * static_cast<double>(p.pairs.size())) {
+        static_cast<double>(fitting) <
+            options.split.fit_fraction * static_cast<double>(p.pairs.size())) {
       return std::nullopt;
     }
   }
-  const Eigen::Vector2d target =
-      plan.other ? graph.variable(*plan.other).AsPoint2() : plan.centre;
+  const Eigen::Vector2d target = plan.other ? graph.variable(*plan.other).AsPoint2() : plan.centre;
   // The poses that end up sighting each side: A's pose set less the moves.
   std::set<Key> on_a, on_other;
   for (std::size_t i = 0; i < p.points.size(); ++i) {
@@ -918,32 +928,32 @@ std::optional<SplitPlan> PlanSplit(const Graph& graph,
 // The split test's part of the per-scan pass: the sightings of split
 // landmarks added since the last pass, and the due dropped observations
 // whose point lies within `radius` of a split landmark (JCBB may pair them
-// with a landmark their scan does not hold); those are then no longer due.
+// with a landmark their scan does not hold).
 void AddSplitExaminations(const Graph& graph,
                           const std::vector<SightingReassociation::Dropped>& dropped,
                           const std::set<Key>& split_landmarks,
                           FactorId new_from,
                           double radius,
-                          std::vector<char>* due,
+                          const std::vector<char>& due,
                           std::vector<Sighting>* sightings,
                           SightingReassociation::Summary* summary) {
   if (split_landmarks.empty()) return;
   for (Sighting& s : *sightings) {
-    if (s.enabled && !s.examined && s.factor >= new_from && split_landmarks.count(s.landmark) != 0) {
+    if (s.enabled && !s.examined && s.factor >= new_from &&
+        split_landmarks.count(s.landmark) != 0) {
       s.examined = true;
       ++summary->split_examined;
     }
   }
   for (std::size_t d = 0; d < dropped.size(); ++d) {
     const Variable* x = graph.FindVariable(dropped[d].pose);
-    if (!(*due)[d] || x == nullptr || x->type != VariableType::kPose2) continue;
+    if (!due[d] || x == nullptr || x->type != VariableType::kPose2) continue;
     const Eigen::Vector2d z(dropped[d].range, dropped[d].bearing_rad);
     const Eigen::Vector2d point = InverseRangeBearing(x->AsPose2(), z);
     const bool near_split = std::any_of(split_landmarks.begin(), split_landmarks.end(), [&](Key l) {
       return (graph.variable(l).AsPoint2() - point).norm() <= radius;
     });
     if (!near_split) continue;
-    (*due)[d] = 0;
     Sighting s;
     s.pose = dropped[d].pose;
     s.landmark = std::numeric_limits<Key>::max();
@@ -1014,11 +1024,11 @@ Status SightingReassociation::ReassociateIslands(Mapper* mapper,
 
 Status SightingReassociation::AddDropped(const Dropped& d) {
   const Eigen::LLT<Eigen::Matrix2d> llt(d.information);
-  if (!std::isfinite(d.range) || !std::isfinite(d.bearing_rad) || !d.information.allFinite() ||
-      llt.info() != Eigen::Success) {
+  if (!(d.range > 0 && std::isfinite(d.range)) || !std::isfinite(d.bearing_rad) ||
+      !d.information.allFinite() || llt.info() != Eigen::Success) {
     return Status::InvalidArgument("dropped observation of pose " + std::to_string(d.pose) +
-                                   ": range, bearing and information must be finite, the "
-                                   "information positive definite");
+                                   ": range must be finite and > 0, bearing and information "
+                                   "finite, the information positive definite");
   }
   dropped_.push_back(d);
   dropped_due_.push_back(1);
@@ -1032,8 +1042,8 @@ Status SightingReassociation::SplitLandmarks(Mapper* mapper,
                                              Summary* summary) {
   const Graph& graph = mapper->graph();
   Summary scratch;
-  const std::vector<Sighting> sightings = CollectSightings(
-      graph, switched_off_, std::numeric_limits<double>::infinity(), &scratch);
+  const std::vector<Sighting> sightings =
+      CollectSightings(graph, switched_off_, std::numeric_limits<double>::infinity(), &scratch);
   const std::vector<SplitProblem> problems = PlanSplits(graph, sightings, dropped_, options_);
   summary->split_candidates = problems.size();
   std::map<Key, std::set<Key>> sighted_from;
@@ -1055,6 +1065,13 @@ Status SightingReassociation::SplitLandmarks(Mapper* mapper,
     }
   }
   std::vector<bool> adopted(dropped_.size(), false);
+  // Plans were made at one state; applied one after another, a pose must
+  // still not end with two sightings of one landmark (two plans may share
+  // an existing landmark).
+  const auto sights = [&](Key pose, Key landmark) {
+    auto it = sighted_from.find(pose);
+    return it != sighted_from.end() && it->second.count(landmark) != 0;
+  };
   for (const SplitPlan& plan : plans) {
     Key other = 0;
     if (plan.other) {
@@ -1069,13 +1086,20 @@ Status SightingReassociation::SplitLandmarks(Mapper* mapper,
     split_landmarks_.insert(other);
     split_landmarks_.insert(plan.landmark);
     for (std::size_t i : plan.moves) {
+      const Key pose = sightings[i].pose;
+      if (sights(pose, other)) continue;
       if (Status s = MoveSighting(mapper, sightings[i].factor, other); !s.ok()) return s;
+      sighted_from[pose].erase(sightings[i].landmark);
+      sighted_from[pose].insert(other);
       ++summary->split_sightings_moved;
     }
     for (const auto& [d, landmark] : plan.adoptions) {
       const Dropped& o = dropped_[d];
-      Result<FactorId> added = mapper->AddRangeBearing(
-          o.pose, landmark ? *landmark : other, o.range, o.bearing_rad, o.information, o.robust);
+      const Key target = landmark ? *landmark : other;
+      if (sights(o.pose, target)) continue;
+      sighted_from[o.pose].insert(target);
+      Result<FactorId> added =
+          mapper->AddRangeBearing(o.pose, target, o.range, o.bearing_rad, o.information, o.robust);
       if (!added.ok()) return added.status();
       adopted_.emplace_back(o.tag, *added);
       adoption_of_[*added] = o;
@@ -1099,7 +1123,6 @@ void SightingReassociation::ForgetAdopted(const std::vector<bool>& adopted) {
   dropped_due_ = std::move(due);
 }
 
-
 // A landmark whose every enabled sighting is an adoption has nothing of the
 // front end's left (the sightings it was adopted beside moved away): its
 // adoptions go back to the dropped list.
@@ -1117,8 +1140,11 @@ Status SightingReassociation::RevokeLoneAdoptions(Mapper* mapper, Summary* summa
   std::vector<FactorId> revoke;
   for (const auto& [factor, dropped] : adoption_of_) {
     if (!factors[factor].enabled) continue;
-    const auto& c = count.at(factors[factor].keys[1]);
-    if (c.first == c.second) revoke.push_back(factor);
+    const Key landmark = factors[factor].keys[1];
+    // A split's landmark may hold nothing but the pairs' observations.
+    if (split_landmarks_.count(landmark) != 0) continue;
+    auto c = count.find(landmark);
+    if (c != count.end() && c->second.first == c->second.second) revoke.push_back(factor);
   }
   for (FactorId factor : revoke) {
     if (Status s = mapper->RemoveFactor(factor); !s.ok()) return s;
@@ -1146,9 +1172,14 @@ Result<SightingReassociation::Summary> SightingReassociation::Pass(
   const double bound = -2.0 * std::log(options_.residual_significance);
   std::vector<Sighting> sightings = CollectSightings(graph, switched_off_, bound, &summary);
   if (options_.split.enabled) {
-    AddSplitExaminations(graph, dropped_, split_landmarks_, split_examined_from_,
-                         options_.gating_radius, &dropped_due_, &sightings, &summary);
-    split_examined_from_ = graph.factors().size();
+    AddSplitExaminations(graph,
+                         dropped_,
+                         split_landmarks_,
+                         split_examined_from_,
+                         options_.gating_radius,
+                         dropped_due_,
+                         &sightings,
+                         &summary);
   }
   const std::vector<ScanExam> scans = PlanScans(graph, sightings, options_, &summary);
   summary.scans = scans.size();
@@ -1162,6 +1193,12 @@ Result<SightingReassociation::Summary> SightingReassociation::Pass(
   const auto covariance_start = std::chrono::steady_clock::now();
   Result<std::vector<Eigen::MatrixXd>> joint = mapper->JointMarginals(groups);
   if (!joint.ok()) return joint.status();
+  // Examined: from here on the pass changes the graph (applying decisions
+  // adds factors on variables that exist).
+  for (const Sighting& s : sightings) {
+    if (s.dropped) dropped_due_[*s.dropped] = 0;
+  }
+  split_examined_from_ = graph.factors().size();
   summary.covariance_time_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - covariance_start).count();
   // Decide every scan first, at one set of estimates, then apply. An
@@ -1194,7 +1231,11 @@ Result<SightingReassociation::Summary> SightingReassociation::Pass(
       const auto own = std::find(scan.landmarks.begin(), scan.landmarks.end(), s.landmark);
       if (decisions[k][m] >= 0 || own == scan.landmarks.end()) continue;
       const int j = static_cast<int>(own - scan.landmarks.begin());
-      if (model.Mahalanobis2(j, z[m], R[m]) <= new_gate) {
+      // Not when another observation of the scan took it (a dropped one
+      // JCBB preferred): one scan sees an object once.
+      const bool taken =
+          std::find(decisions[k].begin(), decisions[k].end(), j) != decisions[k].end();
+      if (!taken && model.Mahalanobis2(j, z[m], R[m]) <= new_gate) {
         decisions[k][m] = s.enabled ? j : kAmbiguous;  // Kept; a switched-off one stays off.
       }
     }
@@ -1208,8 +1249,12 @@ Result<SightingReassociation::Summary> SightingReassociation::Pass(
         if (d < 0) continue;
         const Dropped& o = dropped_[*s.dropped];
         Result<FactorId> added =
-            mapper->AddRangeBearing(o.pose, scans[k].landmarks[static_cast<std::size_t>(d)],
-                                    o.range, o.bearing_rad, o.information, o.robust);
+            mapper->AddRangeBearing(o.pose,
+                                    scans[k].landmarks[static_cast<std::size_t>(d)],
+                                    o.range,
+                                    o.bearing_rad,
+                                    o.information,
+                                    o.robust);
         if (!added.ok()) return added.status();
         adopted_.emplace_back(o.tag, *added);
         adoption_of_[*added] = o;

@@ -283,7 +283,9 @@ Status OnlineSlam::Finish() {
     const SolveRecord& last = solves_.back();
     return last.merge.merged > 0 || last.reassociation.moved > 0 ||
            last.reassociation.new_landmarks > 0 || last.reassociation.switched_off > 0 ||
-           last.reassociation.restored > 0 || last.reassociation.island_sightings_moved > 0;
+           last.reassociation.restored > 0 || last.reassociation.island_sightings_moved > 0 ||
+           last.reassociation.splits > 0 || last.reassociation.dropped_adopted > 0 ||
+           last.reassociation.adoptions_revoked > 0;
   };
   for (int round = 0; round < options_.final_merge_rounds && changed(); ++round) {
     if (Status s = SolveNow(); !s.ok()) return s;

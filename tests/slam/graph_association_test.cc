@@ -303,7 +303,10 @@ TEST(SightingReassociationTest, AnIslandInTheRightFrameIsLeftAlone) {
 
 // Twins 0.6 m apart that a filter blended into one landmark (kA): poses
 // 0–9 see only the first, 30–39 only the second, 10–29 both, where one
-// sighting went to kA and the other was dropped (alternating which). A third
+// sighting went to kA and the other was dropped (alternating which; with
+// kFirstKept the first is kept every time and 30–39 see it alone too, so
+// nothing of the second is on kA; with kClutter the dropped observations
+// are scattered points instead of the other twin). A third
 // landmark kB, far off, is sighted from every pose; at pose 5 its sighting
 // was dropped too (the filter could not tell, the graph can).
 const Eigen::Vector2d kTwin0(4.0, 1.0), kTwin1(4.0, 1.6);
@@ -311,11 +314,13 @@ const Eigen::Vector2d kTwin0(4.0, 1.0), kTwin1(4.0, 1.6);
 struct TwinDrive {
   Mapper mapper;
   std::vector<SightingReassociation::Dropped> dropped;
-  std::vector<FactorId> of_twin[2];  // The sightings on kA, by true twin.
+  std::vector<FactorId> of_twin[2];       // The sightings on kA, by true twin.
   std::vector<std::size_t> dropped_twin;  // Per dropped observation: its twin, or 2 for kB.
 };
 
-TwinDrive MakeTwinDrive(bool clutter_instead) {
+enum class TwinCase { kAlternating, kFirstKept, kClutter };
+
+TwinDrive MakeTwinDrive(TwinCase twin_case) {
   TwinDrive d;
   std::mt19937 rng(11);
   std::normal_distribution<double> n_r(0.0, 0.05), n_b(0.0, 0.01);
@@ -329,7 +334,9 @@ TwinDrive MakeTwinDrive(bool clutter_instead) {
     }
     const auto observe = [&](const Eigen::Vector2d& l) {
       const Eigen::Vector2d z = ObserveRangeBearing(truth, l);
-      return Eigen::Vector2d(z(0) + n_r(rng), z(1) + n_b(rng));
+      const double dr = n_r(rng);  // In this order on every compiler.
+      const double db = n_b(rng);
+      return Eigen::Vector2d(z(0) + dr, z(1) + db);
     };
     const auto add = [&](Key key, const Eigen::Vector2d& z) {
       auto f = d.mapper.AddRangeBearing(i, key, z(0), z(1), kRbInformation);
@@ -353,17 +360,32 @@ TwinDrive MakeTwinDrive(bool clutter_instead) {
       add(kB, zb);
     }
     const bool both = i >= 10 && i < 30;
-    const std::size_t on_a = both ? static_cast<std::size_t>(i % 2) : (i < 10 ? 0 : 1);
+    std::size_t on_a = both ? static_cast<std::size_t>(i % 2) : (i < 10 ? 0 : 1);
+    if (twin_case == TwinCase::kFirstKept) on_a = 0;
     d.of_twin[on_a].push_back(add(kA, observe(on_a == 0 ? kTwin0 : kTwin1)));
     if (!both) continue;
     const Eigen::Vector2d other = on_a == 0 ? kTwin1 : kTwin0;
-    if (clutter_instead) {
-      drop(observe(Eigen::Vector2d(4.0 + u(rng), 1.3 + u(rng))), 3);
+    if (twin_case == TwinCase::kClutter) {
+      const double cx = u(rng);
+      const double cy = u(rng);
+      drop(observe(Eigen::Vector2d(4.0 + cx, 1.3 + cy)), 3);
     } else {
       drop(observe(other), 1 - on_a);
     }
   }
   return d;
+}
+
+// Whether some pose has two enabled sightings of one landmark.
+bool SomeScanSightsALandmarkTwice(const Graph& graph) {
+  std::set<std::pair<Key, Key>> seen;
+  for (const Factor& f : graph.factors()) {
+    if (f.enabled && f.type == FactorType::kRangeBearing2 &&
+        !seen.insert({f.keys[0], f.keys[1]}).second) {
+      return true;
+    }
+  }
+  return false;
 }
 
 // The split alone: the residual test is as good as off (the twins' blend
@@ -376,7 +398,7 @@ SightingReassociation::Options WithSplit(bool split = true) {
 }
 
 TEST(SightingReassociationTest, TwinsTheFilterBlendedAreSplitByTheObservationsItDropped) {
-  TwinDrive d = MakeTwinDrive(/*clutter_instead=*/false);
+  TwinDrive d = MakeTwinDrive(TwinCase::kAlternating);
   ASSERT_TRUE(d.mapper.Solve().ok());
   SightingReassociation r(WithSplit());
   for (const auto& o : d.dropped) ASSERT_TRUE(r.AddDropped(o).ok());
@@ -420,14 +442,47 @@ TEST(SightingReassociationTest, TwinsTheFilterBlendedAreSplitByTheObservationsIt
   ASSERT_TRUE(d.mapper.Solve().ok());
   EXPECT_LT((*d.mapper.Point2Estimate(l0) - kTwin0).norm(), 0.05);
   EXPECT_LT((*d.mapper.Point2Estimate(l1) - kTwin1).norm(), 0.05);
+  EXPECT_FALSE(SomeScanSightsALandmarkTwice(d.mapper.graph()));
   // Nothing is left to split or adopt.
   auto again = r.Pass(&d.mapper, [&] { return next++; });
   ASSERT_TRUE(again.ok());
   EXPECT_EQ(again->splits + again->dropped_adopted + again->moved, 0u);
 }
 
+TEST(SightingReassociationTest, ASplitWhoseNewSideHoldsOnlyDroppedObservationsStays) {
+  // The filter kept the first twin every time: nothing of the second is on
+  // kA, so the split moves nothing and the new landmark is the adoptions'.
+  TwinDrive d = MakeTwinDrive(TwinCase::kFirstKept);
+  ASSERT_TRUE(d.mapper.Solve().ok());
+  SightingReassociation r(WithSplit());
+  for (const auto& o : d.dropped) ASSERT_TRUE(r.AddDropped(o).ok());
+  Key next = 3000;
+  auto pass = r.Pass(&d.mapper, [&] { return next++; });
+  ASSERT_TRUE(pass.ok()) << pass.status().message();
+  EXPECT_EQ(pass->splits, 1u);
+  EXPECT_EQ(pass->split_sightings_moved, 0u);
+  EXPECT_GE(pass->dropped_adopted, 18u);
+  EXPECT_EQ(pass->adoptions_revoked, 0u);
+  const auto& factors = d.mapper.graph().factors();
+  for (const auto& [tag, factor] : r.adopted()) {
+    EXPECT_TRUE(factors[r.Current(factor)].enabled) << tag;
+    if (d.dropped_twin[tag] == 1) {
+      EXPECT_EQ(factors[r.Current(factor)].keys[1], Key{3000});
+    }
+  }
+  for (FactorId f : d.of_twin[0]) EXPECT_EQ(factors[r.Current(f)].keys[1], kA);
+  ASSERT_TRUE(d.mapper.Solve().ok());
+  EXPECT_LT((*d.mapper.Point2Estimate(3000) - kTwin1).norm(), 0.05);
+  EXPECT_LT((*d.mapper.Point2Estimate(kA) - kTwin0).norm(), 0.05);
+  auto second = r.Pass(&d.mapper, [&] { return next++; });
+  ASSERT_TRUE(second.ok());
+  EXPECT_EQ(second->adoptions_revoked, 0u);
+  EXPECT_TRUE(factors[r.adopted().front().second].enabled);
+  EXPECT_FALSE(SomeScanSightsALandmarkTwice(d.mapper.graph()));
+}
+
 TEST(SightingReassociationTest, ClutterBesideALandmarkDoesNotSplitIt) {
-  TwinDrive d = MakeTwinDrive(/*clutter_instead=*/true);
+  TwinDrive d = MakeTwinDrive(TwinCase::kClutter);
   // The blend of the twins is what it is; what matters is that scattered
   // dropped points near a landmark make no second one.
   ASSERT_TRUE(d.mapper.Solve().ok());
@@ -440,7 +495,7 @@ TEST(SightingReassociationTest, ClutterBesideALandmarkDoesNotSplitIt) {
   EXPECT_EQ(pass->splits, 0u);
   EXPECT_EQ(next, 3000u);
   // Without the split test the twins stay blended and nothing is adopted.
-  TwinDrive plain = MakeTwinDrive(/*clutter_instead=*/false);
+  TwinDrive plain = MakeTwinDrive(TwinCase::kAlternating);
   ASSERT_TRUE(plain.mapper.Solve().ok());
   SightingReassociation off(WithSplit(false));
   for (const auto& o : plain.dropped) ASSERT_TRUE(off.AddDropped(o).ok());
@@ -448,10 +503,13 @@ TEST(SightingReassociationTest, ClutterBesideALandmarkDoesNotSplitIt) {
   ASSERT_TRUE(p.ok());
   EXPECT_EQ(p->splits + p->dropped_adopted, 0u);
   EXPECT_TRUE(off.adopted().empty());
+  for (FactorId f : plain.of_twin[1]) {
+    EXPECT_EQ(plain.mapper.graph().factors()[off.Current(f)].keys[1], kA);
+  }
 }
 
 TEST(SightingReassociationTest, AnAdoptionLeftAloneOnItsLandmarkIsTakenBack) {
-  TwinDrive d = MakeTwinDrive(/*clutter_instead=*/false);
+  TwinDrive d = MakeTwinDrive(TwinCase::kAlternating);
   ASSERT_TRUE(d.mapper.Solve().ok());
   SightingReassociation s(WithSplit());
   for (const auto& o : d.dropped) ASSERT_TRUE(s.AddDropped(o).ok());
@@ -461,8 +519,8 @@ TEST(SightingReassociationTest, AnAdoptionLeftAloneOnItsLandmarkIsTakenBack) {
   ASSERT_TRUE(s.Pass(&d.mapper, [&] { return next++; }).ok());  // kB's adoption.
   ASSERT_EQ(d.dropped_twin[0], 2u);  // Pose 5's sighting of kB, the first dropped.
   ASSERT_EQ(s.adopted().size(), 21u);
-  const auto of_b = std::find_if(s.adopted().begin(), s.adopted().end(),
-                                 [](const auto& a) { return a.first == 0; });
+  const auto of_b = std::find_if(
+      s.adopted().begin(), s.adopted().end(), [](const auto& a) { return a.first == 0; });
   ASSERT_NE(of_b, s.adopted().end());
   const FactorId adopted = of_b->second;
   EXPECT_EQ(d.mapper.graph().factors()[adopted].keys[1], kB);

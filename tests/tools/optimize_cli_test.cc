@@ -496,8 +496,13 @@ TEST(RunCli, SplitLandmarksIsAStepOfReassociationAndReportsItsCounts) {
   ASSERT_EQ(r.exit_code, 0) << r.output;
   const nlohmann::json split = ReadJsonFile(dir + "/summary.json")["reassociation"]["split"];
   EXPECT_TRUE(split["enabled"].get<bool>());
-  for (const char* key : {"candidates_most", "splits", "onto_existing", "sightings_moved",
-                          "dropped_adopted", "adoptions_revoked", "examined"}) {
+  for (const char* key : {"candidates_most",
+                          "splits",
+                          "onto_existing",
+                          "sightings_moved",
+                          "dropped_adopted",
+                          "adoptions_revoked",
+                          "examined"}) {
     EXPECT_TRUE(split.contains(key)) << key;
   }
   // The 500-step world's dropped observations sit beside landmarks its scans

@@ -151,13 +151,22 @@ class SightingReassociation {
     // 2σ about one in six goes to the wrong side), and when at
     // least fit_fraction of the pairs have both members inside the
     // association gate (χ²₂ at gates.gate_probability) of their
-    // centre. The centre holding more of A's sightings keeps A; the other
+    // centre (the fit starts from the principal axis of the pairs'
+    // differences, which the poses' errors do not move). The centre
+    // holding more of A's sightings keeps A; the other
     // becomes a landmark, or is an existing one when its centre is inside
     // the gate of a landmark no pair's scan sights (then one pair is
     // enough: each dropped point must pass that landmark's gate). A's
     // sightings on the other side, inside its gate and from scans that do
     // not sight it, move there; the pairs' dropped observations inside
-    // their centre's gate get a sighting factor there (adopted()).
+    // their centre's gate get a sighting factor there (adopted()); no pose
+    // ends with two sightings of one landmark. A landmark is split once.
+    // At the passes after a split, the per-scan JCBB also examines, once
+    // each, the sightings the split landmarks gain and the dropped
+    // observations within gating_radius of them (one may be given a
+    // landmark its scan does not hold). An adoption whose landmark (not a
+    // split's) is left with nothing but adoptions, the sightings beside it
+    // having moved away, goes back to the dropped list. floor_sigma > 0.
     struct Split {
       bool enabled = false;
       int min_pairs = 5;
@@ -267,8 +276,10 @@ class SightingReassociation {
   // once, at the first pass after it was added).
   FactorId split_examined_from_ = 0;
   std::vector<std::pair<std::size_t, FactorId>> adopted_;
-  // Landmarks a split made or cut: their sightings are examined at every
-  // later pass.
+  // Landmarks a split made or cut: each sighting they gain afterwards is
+  // examined once (split_examined_from_), and so is each due dropped
+  // observation near them; they are not split again, and their adoptions
+  // are never taken back.
   std::set<Key> split_landmarks_;
   // The adopted sightings (factor → the dropped observation it was).
   std::map<FactorId, Dropped> adoption_of_;

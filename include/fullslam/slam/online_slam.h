@@ -30,7 +30,12 @@
 //    pass) the graph re-associates the sightings whose residual fails its
 //    test (graph_association.h): moved to another landmark, to a new one
 //    (ids from kGraphLandmarkIdBase up) or switched off. The front end keeps
-//    its own decisions: the EKF is the baseline;
+//    its own decisions: the EKF is the baseline. With its split test on
+//    (reassociation.split.enabled) every observation the front end's
+//    decision left without a landmark (ambiguous, capped, …; not the
+//    sightings of a tentative landmark the filter later removed) is kept
+//    (SightingReassociation::AddDropped) for the test; one the graph later
+//    adopts is scored where it ended;
 //  - GraphAssignments() says where every observation of the log ended up in
 //    the graph, to score it beside the front end's (association_score.h);
 //  - a new pose starts at the graph's newest pose composed with the
