@@ -777,6 +777,7 @@ std::vector<SplitProblem> PlanSplits(const Graph& graph,
     of_landmark[sightings[i].landmark].push_back(i);
   }
   std::vector<Key> landmarks;
+  landmarks.reserve(of_landmark.size());
   for (const auto& entry : of_landmark) landmarks.push_back(entry.first);
   const LandmarkGrid grid(graph, landmarks, options.gating_radius);
   const double floor = options.split.floor_sigma;
@@ -884,7 +885,7 @@ std::optional<SplitPlan> PlanSplit(const Graph& graph,
     const Eigen::Vector2d d = t.centre[0] - t.centre[1];
     // The centres' difference, as the pairs estimate it: each pair adds
     // one look at both objects from one pose.
-    const double pairs = static_cast<double>(p.pairs.size());
+    const auto pairs = static_cast<double>(p.pairs.size());
     const double one_look = d.dot(mean_covariance.ldlt().solve(d));
     const double separation = one_look * pairs / 2.0;
     const double min_sigma = options.split.min_separation_sigma;

@@ -397,13 +397,21 @@ SightingReassociation::Options WithSplit(bool split = true) {
   return o;
 }
 
+// Solves the drive, hands `r` its dropped observations and runs a pass
+// whose new landmarks are numbered from *next.
+Result<SightingReassociation::Summary> SolveAndPass(TwinDrive* d,
+                                                    SightingReassociation* r,
+                                                    Key* next) {
+  EXPECT_TRUE(d->mapper.Solve().ok());
+  for (const auto& o : d->dropped) EXPECT_TRUE(r->AddDropped(o).ok());
+  return r->Pass(&d->mapper, [next] { return (*next)++; });
+}
+
 TEST(SightingReassociationTest, TwinsTheFilterBlendedAreSplitByTheObservationsItDropped) {
   TwinDrive d = MakeTwinDrive(TwinCase::kAlternating);
-  ASSERT_TRUE(d.mapper.Solve().ok());
   SightingReassociation r(WithSplit());
-  for (const auto& o : d.dropped) ASSERT_TRUE(r.AddDropped(o).ok());
   Key next = 3000;
-  auto pass = r.Pass(&d.mapper, [&] { return next++; });
+  auto pass = SolveAndPass(&d, &r, &next);
   ASSERT_TRUE(pass.ok()) << pass.status().message();
   EXPECT_EQ(pass->splits, 1u);
   EXPECT_EQ(pass->splits_onto_existing, 0u);
@@ -453,11 +461,9 @@ TEST(SightingReassociationTest, ASplitWhoseNewSideHoldsOnlyDroppedObservationsSt
   // The filter kept the first twin every time: nothing of the second is on
   // kA, so the split moves nothing and the new landmark is the adoptions'.
   TwinDrive d = MakeTwinDrive(TwinCase::kFirstKept);
-  ASSERT_TRUE(d.mapper.Solve().ok());
   SightingReassociation r(WithSplit());
-  for (const auto& o : d.dropped) ASSERT_TRUE(r.AddDropped(o).ok());
   Key next = 3000;
-  auto pass = r.Pass(&d.mapper, [&] { return next++; });
+  auto pass = SolveAndPass(&d, &r, &next);
   ASSERT_TRUE(pass.ok()) << pass.status().message();
   EXPECT_EQ(pass->splits, 1u);
   EXPECT_EQ(pass->split_sightings_moved, 0u);
@@ -485,21 +491,17 @@ TEST(SightingReassociationTest, ClutterBesideALandmarkDoesNotSplitIt) {
   TwinDrive d = MakeTwinDrive(TwinCase::kClutter);
   // The blend of the twins is what it is; what matters is that scattered
   // dropped points near a landmark make no second one.
-  ASSERT_TRUE(d.mapper.Solve().ok());
   SightingReassociation r(WithSplit());
-  for (const auto& o : d.dropped) ASSERT_TRUE(r.AddDropped(o).ok());
   Key next = 3000;
-  auto pass = r.Pass(&d.mapper, [&] { return next++; });
+  auto pass = SolveAndPass(&d, &r, &next);
   ASSERT_TRUE(pass.ok());
   EXPECT_EQ(pass->split_candidates, 1u);
   EXPECT_EQ(pass->splits, 0u);
   EXPECT_EQ(next, 3000u);
   // Without the split test the twins stay blended and nothing is adopted.
   TwinDrive plain = MakeTwinDrive(TwinCase::kAlternating);
-  ASSERT_TRUE(plain.mapper.Solve().ok());
   SightingReassociation off(WithSplit(false));
-  for (const auto& o : plain.dropped) ASSERT_TRUE(off.AddDropped(o).ok());
-  auto p = off.Pass(&plain.mapper, [&] { return next++; });
+  auto p = SolveAndPass(&plain, &off, &next);
   ASSERT_TRUE(p.ok());
   EXPECT_EQ(p->splits + p->dropped_adopted, 0u);
   EXPECT_TRUE(off.adopted().empty());
@@ -510,11 +512,9 @@ TEST(SightingReassociationTest, ClutterBesideALandmarkDoesNotSplitIt) {
 
 TEST(SightingReassociationTest, AnAdoptionLeftAloneOnItsLandmarkIsTakenBack) {
   TwinDrive d = MakeTwinDrive(TwinCase::kAlternating);
-  ASSERT_TRUE(d.mapper.Solve().ok());
   SightingReassociation s(WithSplit());
-  for (const auto& o : d.dropped) ASSERT_TRUE(s.AddDropped(o).ok());
   Key next = 3000;
-  ASSERT_TRUE(s.Pass(&d.mapper, [&] { return next++; }).ok());  // The split.
+  ASSERT_TRUE(SolveAndPass(&d, &s, &next).ok());  // The split.
   ASSERT_TRUE(d.mapper.Solve().ok());
   ASSERT_TRUE(s.Pass(&d.mapper, [&] { return next++; }).ok());  // kB's adoption.
   ASSERT_EQ(d.dropped_twin[0], 2u);  // Pose 5's sighting of kB, the first dropped.
