@@ -18,6 +18,7 @@
 #include "fullslam/estimators/estimator_factory.h"
 #include "fullslam/eval/association_score.h"
 #include "fullslam/frontend/ekf_frontend.h"
+#include "fullslam/slam/graph_association.h"
 #include "fullslam/slam/online_slam.h"
 #include "graph_convert.h"
 #include "options.h"
@@ -246,9 +247,54 @@ void BindFrontEnd(py::module_& m) {
       .def_property_readonly("notes", &F::notes);
 }
 
+// SightingReassociation::Options (slam/graph_association.h): the same
+// names and defaults; the nested tests as their own classes.
+void BindReassociationOptions(py::module_& m) {
+  using R = SightingReassociation::Options;
+  py::class_<R::Visibility>(m, "ReassociationVisibility", "Negative information (visibility).")
+      .def(py::init([](const py::kwargs& kw) { return NewFromKwargs<R::Visibility>(kw); }))
+      .def_readwrite("enabled", &R::Visibility::enabled)
+      .def_readwrite("max_range", &R::Visibility::max_range)
+      .def_readwrite("field_of_view", &R::Visibility::field_of_view, "Full width [rad].")
+      .def_readwrite("detection_probability", &R::Visibility::detection_probability)
+      .def_readwrite("significance", &R::Visibility::significance)
+      .def_readwrite("window", &R::Visibility::window)
+      .def("__repr__", &OptionsRepr);
+  py::class_<R::Islands>(m, "ReassociationIslands", "The island test (a stretch after a gap).")
+      .def(py::init([](const py::kwargs& kw) { return NewFromKwargs<R::Islands>(kw); }))
+      .def_readwrite("enabled", &R::Islands::enabled)
+      .def_readwrite("gap_heading_sigma", &R::Islands::gap_heading_sigma)
+      .def_readwrite("min_objects", &R::Islands::min_objects)
+      .def_readwrite("max_objects", &R::Islands::max_objects)
+      .def_readwrite("min_sightings", &R::Islands::min_sightings)
+      .def_readwrite("floor_sigma", &R::Islands::floor_sigma)
+      .def_readwrite("max_candidates", &R::Islands::max_candidates)
+      .def("__repr__", &OptionsRepr);
+  py::class_<R::Split>(m, "ReassociationSplit", "The split test (a landmark blending two objects).")
+      .def(py::init([](const py::kwargs& kw) { return NewFromKwargs<R::Split>(kw); }))
+      .def_readwrite("enabled", &R::Split::enabled)
+      .def_readwrite("min_pairs", &R::Split::min_pairs)
+      .def_readwrite("separation_probability", &R::Split::separation_probability)
+      .def_readwrite("min_separation_sigma", &R::Split::min_separation_sigma)
+      .def_readwrite("fit_fraction", &R::Split::fit_fraction)
+      .def_readwrite("floor_sigma", &R::Split::floor_sigma)
+      .def("__repr__", &OptionsRepr);
+  py::class_<R>(m, "ReassociationOptions", "Back-end sighting re-association after each solve.")
+      .def(py::init([](const py::kwargs& kw) { return NewFromKwargs<R>(kw); }))
+      .def_readwrite("enabled", &R::enabled)
+      .def_readwrite("residual_significance", &R::residual_significance)
+      .def_readwrite("gates", &R::gates)
+      .def_readwrite("gating_radius", &R::gating_radius)
+      .def_readwrite("visibility", &R::visibility)
+      .def_readwrite("islands", &R::islands)
+      .def_readwrite("split", &R::split)
+      .def("__repr__", &OptionsRepr);
+}
+
 void BindOnlineSlam(py::module_& m) {
+  BindReassociationOptions(m);
   using O = OnlineSlam::Options;
-  py::class_<O>(m, "OnlineSlamOptions", "OnlineSlam::Options (reassociation not bound).")
+  py::class_<O>(m, "OnlineSlamOptions", "OnlineSlam::Options: the same names and defaults.")
       .def(py::init([](const py::kwargs& kw) { return NewFromKwargs<O>(kw); }))
       .def_readwrite("frontend", &O::frontend)
       .def_readwrite("solve_every", &O::solve_every)
@@ -265,6 +311,7 @@ void BindOnlineSlam(py::module_& m) {
           [](const O& o) { return o.landmark_robust; },
           [](O& o, const py::object& r) { o.landmark_robust = RobustLossFromObject(r); })
       .def_readwrite("merge", &O::merge)
+      .def_readwrite("reassociation", &O::reassociation)
       .def_readwrite("association_every", &O::association_every)
       .def_readwrite("final_merge_rounds", &O::final_merge_rounds)
       .def("__repr__", &OptionsRepr);

@@ -106,6 +106,39 @@ def test_online_slam_solves_and_gives_marginals():
     assert slam.graph.num_poses == graph_traj.shape[0]
 
 
+def test_online_slam_takes_the_back_end_association_options():
+    options = fullslam.OnlineSlamOptions()
+    r = options.reassociation
+    assert r.enabled is False and r.split.enabled is False and r.islands.enabled is False
+    assert r.split.min_separation_sigma == pytest.approx(2.0) and r.gating_radius == 3.0
+    r = fullslam.ReassociationOptions(enabled=True, gating_radius=2.5)
+    r.split = fullslam.ReassociationSplit(enabled=True, min_pairs=4)
+    r.islands = fullslam.ReassociationIslands(enabled=True)
+    options.reassociation = r
+    options.reassociation.visibility = fullslam.ReassociationVisibility(enabled=True, max_range=20.0)
+    assert options.reassociation.split.min_pairs == 4 and options.reassociation.islands.enabled
+    assert options.reassociation.visibility.max_range == 20.0
+    assert options.reassociation.gating_radius == 2.5
+    options.merge.enabled = True
+    options.frontend.association = "jcbb"
+    log = small_log()
+    slam = fullslam.OnlineSlam(log, options)
+    slam.run(log)
+    rows = slam.graph_assignments()
+    graph = fullslam.score_association([(t, l) for _, _, t, l in rows])
+    fe = fullslam.EkfFrontEnd(log, association="jcbb")
+    fe.run(log)
+    ekf = fullslam.score_association(fe.final_assignments())
+    assert graph.precision >= ekf.precision - 1e-12 and graph.recall >= ekf.recall - 1e-12
+    # A bad value is refused when the run starts, not silently used.
+    bad = fullslam.OnlineSlamOptions()
+    bad.reassociation.enabled = True
+    bad.reassociation.split.enabled = True
+    bad.reassociation.split.floor_sigma = 0.0
+    with pytest.raises(fullslam.InvalidArgumentError):
+        fullslam.OnlineSlam(log, bad)
+
+
 def test_association_decisions_are_scored_for_the_filter_and_the_graph():
     log = small_log()
     options = fullslam.OnlineSlamOptions(solve_every=40)
