@@ -79,7 +79,13 @@ PY
 }
 back_end=(--merge-landmarks --reassociate --reassociate-islands --split-landmarks)
 printf '\n| simulated | flags | graph: landmarks, precision / recall, map error over every landmark, ATE | EKF: the same |\n|---|---|---|---|\n'
-for log in "$work/vic5000.log" data/sim_victoria.log data/sim_ambiguous.log; do
+# A harder ambiguous world than data/sim_ambiguous.log: 40 twin pairs 0.5 m
+# apart and one false detection per scan, three seeds.
+for seed in 1 2 3; do
+  "$bin" simulate --world uniform --steps 2000 --seed $seed --ambiguous-pairs 40 --clutter 1 \
+    -o "$work/ambiguous40_seed$seed.log" > /dev/null
+done
+for log in "$work/vic5000.log" data/sim_victoria.log data/sim_ambiguous.log "$work"/ambiguous40_seed*.log; do
   assoc_row "$(basename "$log" .log)" "$log"
   assoc_row "$(basename "$log" .log)" "$log" "${back_end[@]}"
 done
