@@ -1036,6 +1036,19 @@ Status SightingReassociation::AddDropped(const Dropped& d) {
   return Status::Ok();
 }
 
+// Dropped observation `d` as a sighting of `landmark` (its measurement,
+// information and kernel), recorded as an adoption.
+Status SightingReassociation::Adopt(Mapper* mapper, std::size_t d, Key landmark, Summary* summary) {
+  const Dropped& o = dropped_[d];
+  Result<FactorId> added =
+      mapper->AddRangeBearing(o.pose, landmark, o.range, o.bearing_rad, o.information, o.robust);
+  if (!added.ok()) return added.status();
+  adopted_.emplace_back(o.tag, *added);
+  adoption_of_[*added] = o;
+  ++summary->dropped_adopted;
+  return Status::Ok();
+}
+
 // Every landmark with a dropped observation paired to one of its
 // sightings, split at one set of estimates, then applied (header).
 Status SightingReassociation::SplitLandmarks(Mapper* mapper,
@@ -1099,13 +1112,8 @@ Status SightingReassociation::SplitLandmarks(Mapper* mapper,
       const Key target = landmark ? *landmark : other;
       if (sights(o.pose, target)) continue;
       sighted_from[o.pose].insert(target);
-      Result<FactorId> added =
-          mapper->AddRangeBearing(o.pose, target, o.range, o.bearing_rad, o.information, o.robust);
-      if (!added.ok()) return added.status();
-      adopted_.emplace_back(o.tag, *added);
-      adoption_of_[*added] = o;
+      if (Status st = Adopt(mapper, d, target, summary); !st.ok()) return st;
       adopted[d] = true;
-      ++summary->dropped_adopted;
     }
   }
   ForgetAdopted(adopted);
@@ -1248,19 +1256,9 @@ Result<SightingReassociation::Summary> SightingReassociation::Pass(
       const int d = decisions[k][m];
       if (s.dropped) {  // Given the landmark JCBB pairs it with; else it stays dropped.
         if (d < 0) continue;
-        const Dropped& o = dropped_[*s.dropped];
-        Result<FactorId> added =
-            mapper->AddRangeBearing(o.pose,
-                                    scans[k].landmarks[static_cast<std::size_t>(d)],
-                                    o.range,
-                                    o.bearing_rad,
-                                    o.information,
-                                    o.robust);
-        if (!added.ok()) return added.status();
-        adopted_.emplace_back(o.tag, *added);
-        adoption_of_[*added] = o;
+        const Key target = scans[k].landmarks[static_cast<std::size_t>(d)];
+        if (Status st = Adopt(mapper, *s.dropped, target, &summary); !st.ok()) return st;
         adopted[*s.dropped] = true;
-        ++summary.dropped_adopted;
         continue;
       }
       Key target = 0;

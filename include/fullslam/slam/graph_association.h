@@ -263,6 +263,8 @@ class SightingReassociation {
   Status SplitLandmarks(Mapper* mapper,
                         const std::function<Key()>& new_landmark_key,
                         Summary* summary);
+  // Dropped observation d as a sighting of `landmark`, recorded.
+  Status Adopt(Mapper* mapper, std::size_t d, Key landmark, Summary* summary);
   // Drops the dropped observations flagged in `adopted` (same indexing).
   void ForgetAdopted(const std::vector<bool>& adopted);
   Status RevokeLoneAdoptions(Mapper* mapper, Summary* summary);
