@@ -511,6 +511,42 @@ TEST(RunCli, SplitLandmarksIsAStepOfReassociationAndReportsItsCounts) {
   EXPECT_EQ(split["splits"].get<int>(), 0);
 }
 
+TEST(RunCli, BackEndPassesRunByDefaultWhereTheFrontEndAssociates) {
+  const std::string log = std::string(FULLSLAM_SOURCE_DIR) + "/data/sim_ambiguous.log";
+  struct Case {
+    const char* flags;
+    const char* passes;  // config.back_end_passes
+    bool merge, reassociate, islands, split;
+  };
+  const Case cases[] = {
+      {"--association jcbb", "default", true, true, true, true},
+      {"--association nn", "default", true, true, true, true},
+      {"--association known", "default", false, false, false, false},
+      {"--association jcbb --no-back-end-association", "off", false, false, false, false},
+      {"--association jcbb --merge-landmarks", "chosen", true, false, false, false},
+      {"--association known --reassociate", "chosen", false, true, false, false},
+  };
+  int index = 0;
+  for (const Case& c : cases) {
+    const std::string dir = TempPath("run_default_passes_" + std::to_string(index++));
+    const RunResult r =
+        RunCli("run " + log + " -o " + dir + " --solve-every 100 --quiet " + c.flags);
+    ASSERT_EQ(r.exit_code, 0) << c.flags << "\n" << r.output;
+    const nlohmann::json j = ReadJsonFile(dir + "/summary.json");
+    EXPECT_EQ(j["config"]["back_end_passes"].get<std::string>(), c.passes) << c.flags;
+    EXPECT_EQ(j["merge"]["enabled"].get<bool>(), c.merge) << c.flags;
+    EXPECT_EQ(j["reassociation"]["enabled"].get<bool>(), c.reassociate) << c.flags;
+    EXPECT_EQ(j["reassociation"]["islands"]["enabled"].get<bool>(), c.islands) << c.flags;
+    EXPECT_EQ(j["reassociation"]["split"]["enabled"].get<bool>(), c.split) << c.flags;
+  }
+  const std::string refused_dir = TempPath("run_passes_refused");
+  const RunResult refused = RunCli("run " + log + " -o " + refused_dir +
+                                   " --no-back-end-association --reassociate --quiet");
+  EXPECT_EQ(refused.exit_code, 2) << refused.output;
+  EXPECT_THAT(refused.output, HasSubstr("--no-back-end-association keeps every back-end pass"));
+  EXPECT_FALSE(std::filesystem::exists(refused_dir + "/summary.json"));
+}
+
 TEST(RunCli, MutualExclusionTurnsUnpairedObservationsOfTakenLandmarksIntoNewOnes) {
   const std::string log = std::string(FULLSLAM_SOURCE_DIR) + "/data/sim_ambiguous.log";
   long made_new[2] = {0, 0};

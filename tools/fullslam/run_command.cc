@@ -2,6 +2,7 @@
 // pose–landmark graph that Ceres solves every K steps (slam/online_slam.h).
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -60,6 +61,10 @@ struct RunArgs {
   bool reassociate = false;
   bool reassociate_islands = false;
   bool split_landmarks = false;
+  // Without any of those four flags, the data-association front ends (nn,
+  // jcbb) get all four passes; --no-back-end-association keeps none.
+  bool passes_chosen = false;
+  bool no_back_end_association = false;
   double reassociate_significance = SightingReassociation::Options().residual_significance;
   double reassociate_radius = SightingReassociation::Options().gating_radius;
   // Its visibility test: on when a sensor range is given.
@@ -489,6 +494,10 @@ nlohmann::json Summary(const RunArgs& args,
                  {"keep_problem", !args.rebuild},
                  {"pipeline", !args.one_thread},
                  {"poses_from_filter", !args.chain_odometry},
+                 {"back_end_passes",
+                  args.passes_chosen             ? "chosen"
+                  : args.no_back_end_association ? "off"
+                                                 : "default"},
                  {"merge_landmarks", args.merge_landmarks},
                  {"reassociate", args.reassociate}};
   j["ekf"] = EkfSummary(slam.frontend(), evaluation.ekf);
@@ -688,7 +697,28 @@ int RunCalibrated(const RunContext& context,
   return Report(context, &second, *calibrated, totals, calibration);
 }
 
-int RunOnline(const RunArgs& args) {
+// The back-end passes by default: all four where the front end associates
+// (nn, jcbb) and none with known ids or --no-back-end-association; any of
+// the four flags picks exactly the passes it names.
+Status ResolveBackEndPasses(RunArgs* args) {
+  if (args->no_back_end_association && args->passes_chosen) {
+    return Status::InvalidArgument(
+        "--no-back-end-association keeps every back-end pass off: drop it or drop "
+        "--merge-landmarks, --reassociate, --reassociate-islands and --split-landmarks");
+  }
+  if (args->passes_chosen || args->no_back_end_association) return Status::Ok();
+  if (args->front_end != "landmarks" || args->frontend.association == "known") {
+    return Status::Ok();
+  }
+  args->merge_landmarks = args->reassociate = true;
+  args->reassociate_islands = args->split_landmarks = true;
+  return Status::Ok();
+}
+
+int RunOnline(RunArgs args) {
+  if (Status s = ResolveBackEndPasses(&args); !s.ok()) {
+    return Console("run", args.quiet).UsageError(s);
+  }
   if (args.reassociate_islands && !args.reassociate) {
     return Console("run", args.quiet)
         .UsageError(Status::InvalidArgument(
@@ -865,10 +895,17 @@ void AddRunCommand(CLI::App* app, std::function<int()>* run) {
                 "Run the front end and the graph on one thread (by default the front end runs "
                 "ahead on a second one; the results are the same)");
   cmd->add_flag("--no-covariances", args->no_covariances, "Skip the graph's landmark covariances");
-  cmd->add_flag("--merge-landmarks",
-                args->merge_landmarks,
-                "After every solve, merge graph landmarks that are one object (chi-square test on "
-                "their joint marginal, never sighted in one scan, descriptors agree)");
+  cmd->add_flag("--no-back-end-association",
+                args->no_back_end_association,
+                "Keep the graph on the front end's decisions: none of the four back-end passes "
+                "below (by default all four run with --association nn or jcbb; naming any of "
+                "them runs exactly those named)");
+  std::vector<CLI::Option*> passes;
+  passes.push_back(cmd->add_flag(
+      "--merge-landmarks",
+      args->merge_landmarks,
+      "After every solve, merge graph landmarks that are one object (chi-square test on "
+      "their joint marginal, never sighted in one scan, descriptors agree)"));
   cmd->add_option("--merge-significance",
                   args->merge_significance,
                   "Significance of the merge test's chi-square(2) bound (smaller merges more)")
@@ -879,22 +916,25 @@ void AddRunCommand(CLI::App* app, std::function<int()>* run) {
                   "Most distance [m] between two landmarks to test them for a merge")
       ->check(Above(0))
       ->capture_default_str();
-  cmd->add_flag("--reassociate",
-                args->reassociate,
-                "After every solve, re-associate the sightings whose residual fails its "
-                "chi-square test: JCBB per scan on the graph's joint marginals (another "
-                "landmark, a new one, or switched off)");
-  cmd->add_flag("--reassociate-islands",
-                args->reassociate_islands,
-                "With --reassociate: match each stretch of scans that the odometry ties only "
-                "loosely to the rest (a long blind gap) as a whole against the map outside it, "
-                "and move its sightings when that explains more of its landmarks");
-  cmd->add_flag("--split-landmarks",
-                args->split_landmarks,
-                "With --reassociate: split a landmark in two where observations the filter "
-                "dropped pair with its sightings in the same scans (two objects the filter "
-                "blended) and the two centres are clearly apart; the dropped observations get "
-                "sightings");
+  passes.push_back(
+      cmd->add_flag("--reassociate",
+                    args->reassociate,
+                    "After every solve, re-associate the sightings whose residual fails its "
+                    "chi-square test: JCBB per scan on the graph's joint marginals (another "
+                    "landmark, a new one, or switched off)"));
+  passes.push_back(
+      cmd->add_flag("--reassociate-islands",
+                    args->reassociate_islands,
+                    "With --reassociate: match each stretch of scans that the odometry ties only "
+                    "loosely to the rest (a long blind gap) as a whole against the map outside it, "
+                    "and move its sightings when that explains more of its landmarks"));
+  passes.push_back(
+      cmd->add_flag("--split-landmarks",
+                    args->split_landmarks,
+                    "With --reassociate: split a landmark in two where observations the filter "
+                    "dropped pair with its sightings in the same scans (two objects the filter "
+                    "blended) and the two centres are clearly apart; the dropped observations get "
+                    "sightings"));
   cmd->add_option("--reassociate-significance",
                   args->reassociate_significance,
                   "Significance of a sighting's residual test (larger examines more)")
@@ -935,8 +975,10 @@ void AddRunCommand(CLI::App* app, std::function<int()>* run) {
       ->capture_default_str();
   AddCalibrationFlags(cmd, &args->calibration);
   AddQuietFlag(cmd, &args->quiet);
-  cmd->callback([run, args, solve_every, window_poses] {
+  cmd->callback([run, args, solve_every, window_poses, passes] {
     args->solve_every_given = solve_every->count() > 0;
+    args->passes_chosen = std::any_of(
+        passes.begin(), passes.end(), [](const CLI::Option* o) { return o->count() > 0; });
     args->incremental = args->incremental_given || !args->solve_every_given;
     args->window_poses_given = window_poses->count() > 0;
     *run = [args] { return RunOnline(*args); };
