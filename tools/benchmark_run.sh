@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Online full SLAM against the EKF (`fullslam run`, solve every 100 poses):
+# Online full SLAM against the EKF on the filter's decisions (`fullslam run`,
+# solve every 100 poses, --no-back-end-association):
 # one row per log and association — ATE of the graph, the EKF and dead
 # reckoning (against the truth, or GPS for Victoria Park; the landmark map
 # error for UTIAS, whose shared copy has no robot truth), the landmark
@@ -8,7 +9,8 @@
 # Victoria Park and UTIAS MR.CLAM 1 (robots 1 and 2) logs where ../shared/datasets has them.
 # Then the association tables against the true ids — the simulated logs,
 # and UTIAS against its barcode ids (`run --association jcbb` on the default
-# schedule, without and with the back-end passes): landmarks, precision /
+# schedule: the default (every back-end pass), none of them
+# (--no-back-end-association) and a chosen few): landmarks, precision /
 # recall, the map error over every landmark (and the ATE where there is a
 # truth), the graph's beside the EKF's.
 #
@@ -28,7 +30,8 @@ done
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 row() {  # row NAME LOG ASSOCIATION METRIC(ate|map)
-  if ! "$bin" run "$2" -o "$work/out" --quiet --association "$3" --solve-every 100 "${extra[@]}" > /dev/null 2> "$work/err"; then
+  if ! "$bin" run "$2" -o "$work/out" --quiet --association "$3" --solve-every 100 \
+    --no-back-end-association "${extra[@]}" > /dev/null 2> "$work/err"; then
     printf '| %s | %s | failed: %s |\n' "$1" "$3" "$(tail -1 "$work/err")"; return
   fi
   python3 - "$work/out/summary.json" "$1" "$3" "$4" <<'PY'
@@ -67,7 +70,7 @@ assoc_row() {  # assoc_row NAME LOG FLAGS...
   if ! "$bin" run "$log" -o "$work/assoc" --quiet --association jcbb "$@" > /dev/null 2> "$work/err"; then
     printf '| %s | %s | failed: %s |\n' "$name" "$*" "$(tail -1 "$work/err")"; return
   fi
-  python3 - "$work/assoc/summary.json" "$name" "${*:-none}" <<'PY'
+  python3 - "$work/assoc/summary.json" "$name" "${*:-(default)}" <<'PY'
 import json, sys
 j = json.load(open(sys.argv[1])); name, flags = sys.argv[2:4]
 def f(block):
@@ -77,7 +80,6 @@ def f(block):
 print(f"| {name} | {flags} | {f(j['graph'])} | {f(j['ekf'])} |")
 PY
 }
-back_end=(--merge-landmarks --reassociate --reassociate-islands --split-landmarks)
 printf '\n| simulated | flags | graph: landmarks, precision / recall, map error over every landmark, ATE | EKF: the same |\n|---|---|---|---|\n'
 # A harder ambiguous world than data/sim_ambiguous.log: 40 twin pairs 0.5 m
 # apart and one false detection per scan, three seeds.
@@ -86,15 +88,15 @@ for seed in 1 2 3; do
     -o "$work/ambiguous40_seed$seed.log" > /dev/null
 done
 for log in "$work/vic5000.log" data/sim_victoria.log data/sim_ambiguous.log "$work"/ambiguous40_seed*.log; do
+  assoc_row "$(basename "$log" .log)" "$log" --no-back-end-association
   assoc_row "$(basename "$log" .log)" "$log"
-  assoc_row "$(basename "$log" .log)" "$log" "${back_end[@]}"
 done
 if [[ -d $data/range_bearing/mrclam/MRCLAM_Dataset1 ]]; then
   printf '\n| UTIAS MR.CLAM 1 | flags | graph: landmarks, precision / recall, map error over every landmark | EKF: the same |\n|---|---|---|---|\n'
   for robot in 1 2; do
-    assoc_row "robot $robot" "$work/utias$robot.log"
+    assoc_row "robot $robot" "$work/utias$robot.log" --no-back-end-association
     assoc_row "robot $robot" "$work/utias$robot.log" --merge-landmarks --reassociate --reassociate-islands
-    assoc_row "robot $robot" "$work/utias$robot.log" "${back_end[@]}"
+    assoc_row "robot $robot" "$work/utias$robot.log"
   done
 else
   echo "UTIAS: datasets not found at '$data' (set FULLSLAM_DATASETS or --data); skipped" >&2
