@@ -429,4 +429,31 @@ std::vector<OnlineSlam::Assignment> OnlineSlam::GraphAssignments() const {
   return out;
 }
 
+Result<SensorLog> LogWithAssignedIds(const SensorLog& log,
+                                     const std::vector<OnlineSlam::Assignment>& assignments) {
+  SensorLog out = log;
+  std::size_t next = 0;
+  int scan = 0;
+  for (LogRecord& record : out.records) {
+    auto* s = std::get_if<ScanRecord>(&record);
+    if (s == nullptr) continue;
+    for (std::size_t i = 0; i < s->observations.size(); ++i, ++next) {
+      if (next >= assignments.size() || assignments[next].scan != scan ||
+          assignments[next].observation != static_cast<int>(i)) {
+        return Status::InvalidArgument(
+            "the assignments do not follow the log's observations: observation " +
+            std::to_string(i) + " of scan " + std::to_string(scan) + " has none");
+      }
+      const std::optional<int>& landmark = assignments[next].landmark;
+      s->observations[i].true_id = landmark ? *landmark : kFalseDetection;
+    }
+    ++scan;
+  }
+  if (next != assignments.size()) {
+    return Status::InvalidArgument("the assignments name " + std::to_string(assignments.size()) +
+                                   " observations; the log has " + std::to_string(next));
+  }
+  return out;
+}
+
 }  // namespace fullslam

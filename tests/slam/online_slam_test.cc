@@ -156,6 +156,44 @@ TEST(OnlineSlam, GraphAssignmentsFollowMergesAndReassociation) {
   EXPECT_FALSE(bad.Validate().ok());
 }
 
+TEST(OnlineSlam, LogWithAssignedIdsLetsAKnownAssociationFilterRepeatTheGraphsDecisions) {
+  const SensorLog log = Simulate(300, 11);
+  const SensorLog twice = Relabelled(log, log.records.size() / 2);
+  OnlineSlam::Options options;
+  options.frontend.association = AssociationMethod::kKnown;
+  options.solve_every = 50;
+  options.merge.enabled = true;  // The copies merge: decisions unlike the ids.
+  OnlineSlam slam(twice, options);
+  ASSERT_TRUE(slam.Run(twice).ok());
+  const auto assignments = slam.GraphAssignments();
+  auto fixed = LogWithAssignedIds(twice, assignments);
+  ASSERT_TRUE(fixed.ok()) << fixed.status().ToString();
+  std::size_t next = 0;
+  for (const auto& r : fixed->records) {
+    const auto* scan = std::get_if<ScanRecord>(&r);
+    if (scan == nullptr) continue;
+    for (const Observation& o : scan->observations) {
+      const auto& a = assignments[next++];
+      EXPECT_EQ(o.true_id, a.landmark ? *a.landmark : kFalseDetection);
+    }
+  }
+  EXPECT_EQ(next, assignments.size());
+  EkfFrontEnd::Options known;
+  known.association = AssociationMethod::kKnown;
+  EkfFrontEnd filter(*fixed, known);
+  ASSERT_TRUE(filter.Run(*fixed).ok());
+  EXPECT_EQ(static_cast<std::size_t>(filter.num_confirmed()), slam.GraphLandmarks().size());
+  EXPECT_LT(slam.GraphLandmarks().size(),
+            static_cast<std::size_t>(slam.frontend().num_confirmed()));
+  // Assignments that do not follow the log are refused.
+  auto short_list = assignments;
+  short_list.pop_back();
+  EXPECT_FALSE(LogWithAssignedIds(twice, short_list).ok());
+  auto shifted = assignments;
+  shifted.front().observation += 1;
+  EXPECT_FALSE(LogWithAssignedIds(twice, shifted).ok());
+}
+
 // The largest distance between the two runs' graph poses (+∞ when their
 // trajectories differ in length).
 double MaxTranslationDifference(const OnlineSlam& a, const OnlineSlam& b) {

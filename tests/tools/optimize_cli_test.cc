@@ -755,6 +755,13 @@ TEST(RunCli, CalibrateNoiseReportsEachChannelAndRunsAgainWithIt) {
   EXPECT_GT(c["before"]["graph_chi2_per_dof"].get<double>(), 3.0);
   EXPECT_NEAR(c["after"]["graph_chi2_per_dof"].get<double>(), 1.0, 0.1);
   EXPECT_EQ(j["ekf"]["nis_mean"].get<double>(), c["after"]["nis_mean"].get<double>());
+  // With known ids the graph's decisions are the filter's: the filter re-run
+  // on them, fixed, repeats both runs' NIS.
+  const nlohmann::json& fixed = c["fixed_decisions"];
+  EXPECT_NEAR(
+      fixed["before"]["nis_mean"].get<double>(), c["before"]["nis_mean"].get<double>(), 1e-9);
+  EXPECT_NEAR(fixed["after"]["nis_mean"].get<double>(), c["after"]["nis_mean"].get<double>(), 1e-9);
+  EXPECT_THAT(r.output, HasSubstr("the filter on the first run's graph decisions, fixed"));
   // The calibrated log states the noise the calibration found.
   auto written = fullslam::ReadSensorLogFile(calibrated);
   ASSERT_TRUE(written.ok()) << written.status().ToString();

@@ -103,6 +103,48 @@ Result<SensorLog> RunCalibration::Calibrate(const Graph& graph,
   return calibrated;
 }
 
+namespace {
+
+// A known-association EKF on `log` (LogWithAssignedIds): its figures.
+Result<RunFigures> FixedDecisionRun(const SensorLog& log, const EkfFrontEnd::Options& options) {
+  const auto start = std::chrono::steady_clock::now();
+  EkfFrontEnd frontend(log, options);
+  if (Status s = frontend.Run(log); !s.ok()) return s;
+  const RunMetrics m = EvaluateRun(frontend, log);
+  RunFigures f;
+  f.nis_mean = m.nis_mean;
+  f.nees_pose_mean = m.nees_pose_mean;
+  if (m.ate) f.ekf_ate_rmse = m.ate->rmse;
+  f.ekf_landmarks = frontend.num_confirmed();
+  f.run_time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return f;
+}
+
+}  // namespace
+
+void RunCalibration::RecordFixedDecisions(const OnlineSlam& first,
+                                          const SensorLog& log,
+                                          const SensorLog& calibrated,
+                                          EkfFrontEnd::Options frontend) {
+  frontend.association = AssociationMethod::kKnown;
+  const std::vector<OnlineSlam::Assignment> decisions = first.GraphAssignments();
+  RunFigures figures[2];
+  const SensorLog* logs[] = {&log, &calibrated};
+  for (int k = 0; k < 2; ++k) {
+    auto fixed = LogWithAssignedIds(*logs[k], decisions);
+    auto run = fixed.ok() ? FixedDecisionRun(*fixed, frontend) : Result<RunFigures>(fixed.status());
+    if (!run.ok()) {  // Reported; the calibrated run stands without it.
+      notes_.push_back(std::string("the filter on the graph's decisions with the ") +
+                       (k == 0 ? "stated" : "calibrated") +
+                       " noise failed: " + run.status().message());
+      return;
+    }
+    figures[k] = *run;
+  }
+  fixed_before_ = figures[0];
+  fixed_after_ = figures[1];
+}
+
 Status RunCalibration::CheckEstimable() const {
   std::string reasons;
   for (const NoiseChannelEstimate& e : calibration_.channels) {
@@ -174,6 +216,15 @@ nlohmann::json FiguresJson(const RunFigures& f) {
           {"run_time_s", f.run_time_s}};
 }
 
+// The filter's figures of RecordFixedDecisions.
+nlohmann::json FixedFiguresJson(const RunFigures& f) {
+  return {{"nis_mean", Optional(f.nis_mean)},
+          {"nees_pose_mean", Optional(f.nees_pose_mean)},
+          {"ekf_ate_rmse", Optional(f.ekf_ate_rmse)},
+          {"ekf_landmarks", f.ekf_landmarks},
+          {"run_time_s", f.run_time_s}};
+}
+
 // The log's own noise figures, as it states them.
 nlohmann::json LogNoiseJson(const LogNoiseModel& m) {
   nlohmann::json j = {{"sigma_v", Optional(m.sigma_v)},
@@ -232,6 +283,10 @@ nlohmann::json RunCalibration::ToJson() const {
        {{"before", c.before.PerDof()}, {"after", c.after.PerDof()}}},
       {"before", FiguresJson(before_)},
       {"after", FiguresJson(after_)},
+      {"fixed_decisions",
+       fixed_before_ && fixed_after_ ? nlohmann::json{{"before", FixedFiguresJson(*fixed_before_)},
+                                                      {"after", FixedFiguresJson(*fixed_after_)}}
+                                     : nlohmann::json()},
       {"time_s", c.time_s},
       {"covariance_time_s", c.covariance_time_s},
       {"interval_time_s", c.interval_time_s},
@@ -340,6 +395,17 @@ void RunCalibration::Print(const Console& console) const {
                  Show(before_.graph_ate_rmse).c_str(),
                  Show(after_.graph_ate_rmse).c_str(),
                  ekf_ate.c_str());
+  if (fixed_before_ && fixed_after_) {
+    console.Result(
+        "  the filter on the first run's graph decisions, fixed: EKF NIS mean %s -> %s; NEES pose "
+        "%s -> %s; ATE EKF %s -> %s",
+        Show(fixed_before_->nis_mean).c_str(),
+        Show(fixed_after_->nis_mean).c_str(),
+        Show(fixed_before_->nees_pose_mean).c_str(),
+        Show(fixed_after_->nees_pose_mean).c_str(),
+        Show(fixed_before_->ekf_ate_rmse).c_str(),
+        Show(fixed_after_->ekf_ate_rmse).c_str());
+  }
   for (const std::string& note : notes_) console.Note("noise calibration: " + note);
 }
 

@@ -75,6 +75,16 @@ class RunCalibration {
   // The re-run's figures, on the calibrated log.
   void RecordAfter(const OnlineSlam& second, const SensorLog& calibrated, double run_time_s);
   void RecordAfter(const RunFigures& after) { after_ = after; }
+  // The filter again on `first`'s graph decisions, fixed (a
+  // known-association EKF with `frontend`'s other options on
+  // LogWithAssignedIds), once with the stated noise (`log`) and once with
+  // the calibrated: the noise's own consistency, apart from what a filter
+  // re-deciding with it associates. Fills the EKF figures of RunFigures;
+  // a filter that fails is a note, and the block stays empty.
+  void RecordFixedDecisions(const OnlineSlam& first,
+                            const SensorLog& log,
+                            const SensorLog& calibrated,
+                            EkfFrontEnd::Options frontend);
 
   // summary.json's "calibration" block.
   nlohmann::json ToJson() const;
@@ -90,6 +100,7 @@ class RunCalibration {
   LogNoiseScales scales_;
   LogNoiseModel stated_, calibrated_;
   RunFigures before_, after_;
+  std::optional<RunFigures> fixed_before_, fixed_after_;  // RecordFixedDecisions.
   std::vector<std::string> notes_;
 };
 

@@ -694,6 +694,8 @@ int RunCalibrated(const RunContext& context,
   totals.steps = *steps;
   totals.run_s = Seconds(run_start);
   calibration->RecordAfter(second, *calibrated, totals.run_s);
+  console.Progress("running the filter on the first run's decisions with each noise");
+  calibration->RecordFixedDecisions(first, log, *calibrated, options.frontend);
   return Report(context, &second, *calibrated, totals, calibration);
 }
 

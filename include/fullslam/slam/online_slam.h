@@ -263,6 +263,16 @@ class OnlineSlam {
   std::shared_ptr<const std::vector<std::pair<int, bool>>> last_landmarks_;
 };
 
+// `log` with the decisions of a run on it as its ids: each observation's
+// true id replaced by the landmark `assignments` (that run's
+// GraphAssignments) put it on, and one without a landmark marked a false
+// detection (kFalseDetection), so that a known-association run on the
+// result repeats those decisions. Noise calibration checks its noise on
+// them (the filter's NIS with the associations fixed). An error when the
+// assignments are not one per observation of the log, in log order.
+Result<SensorLog> LogWithAssignedIds(const SensorLog& log,
+                                     const std::vector<OnlineSlam::Assignment>& assignments);
+
 }  // namespace fullslam
 
 #endif  // FULLSLAM_SLAM_ONLINE_SLAM_H_
