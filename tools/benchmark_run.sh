@@ -29,9 +29,15 @@ while [[ $# -gt 0 ]]; do
 done
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
+# The first table is on the filter's decisions unless the extra flags name
+# back-end passes.
+own=(--no-back-end-association)
+for flag in ${extra[@]+"${extra[@]}"}; do
+  case $flag in --merge-landmarks|--reassociate|--reassociate-islands|--split-landmarks) own=() ;; esac
+done
 row() {  # row NAME LOG ASSOCIATION METRIC(ate|map)
   if ! "$bin" run "$2" -o "$work/out" --quiet --association "$3" --solve-every 100 \
-    --no-back-end-association "${extra[@]}" > /dev/null 2> "$work/err"; then
+    ${own[@]+"${own[@]}"} ${extra[@]+"${extra[@]}"} > /dev/null 2> "$work/err"; then
     printf '| %s | %s | failed: %s |\n' "$1" "$3" "$(tail -1 "$work/err")"; return
   fi
   python3 - "$work/out/summary.json" "$1" "$3" "$4" <<'PY'

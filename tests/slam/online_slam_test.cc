@@ -194,6 +194,27 @@ TEST(OnlineSlam, LogWithAssignedIdsLetsAKnownAssociationFilterRepeatTheGraphsDec
   EXPECT_FALSE(LogWithAssignedIds(twice, shifted).ok());
 }
 
+TEST(OnlineSlam, LogWithAssignedIdsKeepsEmptyScansAndGraphMadeIds) {
+  SensorLog log;
+  ScanRecord empty, two;
+  empty.time_s = 1.0;
+  two.time_s = 2.0;
+  two.observations.resize(2);
+  two.observations[0].true_id = 4;
+  two.observations[1].true_id = 5;
+  log.records = {empty, two};
+  const std::vector<OnlineSlam::Assignment> assignments = {
+      {1, 0, 4, OnlineSlam::kGraphLandmarkIdBase + 3}, {1, 1, 5, std::nullopt}};
+  auto fixed = LogWithAssignedIds(log, assignments);
+  ASSERT_TRUE(fixed.ok()) << fixed.status().ToString();
+  ASSERT_EQ(fixed->records.size(), 2u);
+  EXPECT_TRUE(std::get<ScanRecord>(fixed->records[0]).observations.empty());
+  const ScanRecord& out = std::get<ScanRecord>(fixed->records[1]);
+  EXPECT_EQ(out.observations[0].true_id, OnlineSlam::kGraphLandmarkIdBase + 3);
+  EXPECT_EQ(out.observations[1].true_id, kFalseDetection);
+  EXPECT_EQ(std::get<ScanRecord>(log.records[1]).observations[0].true_id, 4);  // Input untouched.
+}
+
 // The largest distance between the two runs' graph poses (+∞ when their
 // trajectories differ in length).
 double MaxTranslationDifference(const OnlineSlam& a, const OnlineSlam& b) {

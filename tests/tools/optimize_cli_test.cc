@@ -521,7 +521,7 @@ TEST(RunCli, BackEndPassesRunByDefaultWhereTheFrontEndAssociates) {
   const Case cases[] = {
       {"--association jcbb", "default", true, true, true, true},
       {"--association nn", "default", true, true, true, true},
-      {"--association known", "default", false, false, false, false},
+      {"--association known", "none", false, false, false, false},
       {"--association jcbb --no-back-end-association", "off", false, false, false, false},
       {"--association jcbb --merge-landmarks", "chosen", true, false, false, false},
       {"--association known --reassociate", "chosen", false, true, false, false},
@@ -773,6 +773,31 @@ TEST(RunCli, CalibrateNoiseReportsEachChannelAndRunsAgainWithIt) {
     }
   }
   EXPECT_EQ(c["calibrated_log"].get<std::string>(), calibrated);
+}
+
+TEST(RunCli, CalibrateNoiseChecksTheNoiseOnTheGraphsOwnDecisions) {
+  // Twins and clutter: the default back-end passes decide differently from
+  // the filter, and the fixed-decision runs take the graph's decisions.
+  const std::string log = TempPath("calib_ambiguous.log"), dir = TempPath("run_calib_fixed");
+  const RunResult made = RunCli(
+      "simulate --world uniform --steps 500 --seed 1 --ambiguous-pairs 40 --clutter 1 -q -o " +
+      log);
+  ASSERT_EQ(made.exit_code, 0) << made.output;
+  const RunResult r =
+      RunCli("run " + log + " -o " + dir + " --association jcbb --calibrate-noise --quiet");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const nlohmann::json c = ReadJsonFile(dir + "/summary.json")["calibration"];
+  const nlohmann::json& fixed = c["fixed_decisions"];
+  ASSERT_TRUE(fixed.is_object()) << c.dump();
+  const int graph = c["before"]["graph_landmarks"].get<int>();
+  EXPECT_NE(graph, c["before"]["ekf_landmarks"].get<int>());
+  for (const char* run : {"before", "after"}) {
+    EXPECT_EQ(fixed[run]["ekf_landmarks"].get<int>(), graph) << run;
+    EXPECT_EQ(fixed[run]["decisions_not_repeated"].get<int>(), 0) << run;
+    EXPECT_GT(fixed[run]["nis_mean"].get<double>(), 1.5) << run;
+    EXPECT_LT(fixed[run]["nis_mean"].get<double>(), 2.5) << run;
+  }
+  EXPECT_NE(fixed["before"]["nis_mean"].get<double>(), c["before"]["nis_mean"].get<double>());
 }
 
 // A simulated laser log whose ODOM records state half the odometry's σ.

@@ -2,9 +2,12 @@
 
 #include <chrono>
 #include <cmath>
+#include <limits>
+#include <optional>
 #include <string>
 #include <utility>
 
+#include "fullslam/eval/association_score.h"
 #include "fullslam/eval/run_metrics.h"
 #include "fullslam/slam/run_evaluation.h"
 
@@ -117,6 +120,13 @@ Result<RunFigures> FixedDecisionRun(const SensorLog& log, const EkfFrontEnd::Opt
   if (m.ate) f.ekf_ate_rmse = m.ate->rmse;
   f.ekf_landmarks = frontend.num_confirmed();
   f.run_time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  // The ids are the decisions: a known-association filter puts each
+  // observation on the landmark of its id, or drops it.
+  for (const AssignedObservation& o : FrontEndAssignments(frontend)) {
+    if (o.true_id >= 0 && o.landmark != std::optional<long long>(o.true_id)) {
+      ++f.decisions_not_repeated;
+    }
+  }
   return f;
 }
 
@@ -127,6 +137,8 @@ void RunCalibration::RecordFixedDecisions(const OnlineSlam& first,
                                           const SensorLog& calibrated,
                                           EkfFrontEnd::Options frontend) {
   frontend.association = AssociationMethod::kKnown;
+  // Every landmark the graph made enters, however many in one scan.
+  frontend.max_new_landmarks_per_scan = std::numeric_limits<int>::max();
   const std::vector<OnlineSlam::Assignment> decisions = first.GraphAssignments();
   RunFigures figures[2];
   const SensorLog* logs[] = {&log, &calibrated};
@@ -222,6 +234,7 @@ nlohmann::json FixedFiguresJson(const RunFigures& f) {
           {"nees_pose_mean", Optional(f.nees_pose_mean)},
           {"ekf_ate_rmse", Optional(f.ekf_ate_rmse)},
           {"ekf_landmarks", f.ekf_landmarks},
+          {"decisions_not_repeated", f.decisions_not_repeated},
           {"run_time_s", f.run_time_s}};
 }
 
@@ -398,13 +411,15 @@ void RunCalibration::Print(const Console& console) const {
   if (fixed_before_ && fixed_after_) {
     console.Result(
         "  the filter on the first run's graph decisions, fixed: EKF NIS mean %s -> %s; NEES pose "
-        "%s -> %s; ATE EKF %s -> %s",
+        "%s -> %s; ATE EKF %s -> %s; decisions not repeated %zu, %zu",
         Show(fixed_before_->nis_mean).c_str(),
         Show(fixed_after_->nis_mean).c_str(),
         Show(fixed_before_->nees_pose_mean).c_str(),
         Show(fixed_after_->nees_pose_mean).c_str(),
         Show(fixed_before_->ekf_ate_rmse).c_str(),
-        Show(fixed_after_->ekf_ate_rmse).c_str());
+        Show(fixed_after_->ekf_ate_rmse).c_str(),
+        fixed_before_->decisions_not_repeated,
+        fixed_after_->decisions_not_repeated);
   }
   for (const std::string& note : notes_) console.Note("noise calibration: " + note);
 }

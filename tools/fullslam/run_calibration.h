@@ -44,6 +44,9 @@ struct RunFigures {
   std::size_t graph_landmarks = 0;
   int ekf_landmarks = 0;
   double run_time_s = 0.0;
+  // RecordFixedDecisions only: the graph's decisions the filter did not
+  // take (its own limits: e.g. two new landmarks under one id in a scan).
+  std::size_t decisions_not_repeated = 0;
 };
 RunFigures FiguresOf(const OnlineSlam& slam, const SensorLog& log, double run_time_s);
 

@@ -65,6 +65,9 @@ struct RunArgs {
   // jcbb) get all four passes; --no-back-end-association keeps none.
   bool passes_chosen = false;
   bool no_back_end_association = false;
+  // summary.json's config.back_end_passes: default, none (known ids: the
+  // default runs none), chosen or off.
+  std::string back_end_passes = "default";
   double reassociate_significance = SightingReassociation::Options().residual_significance;
   double reassociate_radius = SightingReassociation::Options().gating_radius;
   // Its visibility test: on when a sensor range is given.
@@ -494,10 +497,7 @@ nlohmann::json Summary(const RunArgs& args,
                  {"keep_problem", !args.rebuild},
                  {"pipeline", !args.one_thread},
                  {"poses_from_filter", !args.chain_odometry},
-                 {"back_end_passes",
-                  args.passes_chosen             ? "chosen"
-                  : args.no_back_end_association ? "off"
-                                                 : "default"},
+                 {"back_end_passes", args.back_end_passes},
                  {"merge_landmarks", args.merge_landmarks},
                  {"reassociate", args.reassociate}};
   j["ekf"] = EkfSummary(slam.frontend(), evaluation.ekf);
@@ -696,6 +696,7 @@ int RunCalibrated(const RunContext& context,
   calibration->RecordAfter(second, *calibrated, totals.run_s);
   console.Progress("running the filter on the first run's decisions with each noise");
   calibration->RecordFixedDecisions(first, log, *calibrated, options.frontend);
+  if (Interrupted()) return console.Error(Status::Cancelled("interrupted; no output written"));
   return Report(context, &second, *calibrated, totals, calibration);
 }
 
@@ -708,8 +709,12 @@ Status ResolveBackEndPasses(RunArgs* args) {
         "--no-back-end-association keeps every back-end pass off: drop it or drop "
         "--merge-landmarks, --reassociate, --reassociate-islands and --split-landmarks");
   }
-  if (args->passes_chosen || args->no_back_end_association) return Status::Ok();
+  if (args->passes_chosen || args->no_back_end_association) {
+    args->back_end_passes = args->passes_chosen ? "chosen" : "off";
+    return Status::Ok();
+  }
   if (args->front_end != "landmarks" || args->frontend.association == "known") {
+    args->back_end_passes = "none";
     return Status::Ok();
   }
   args->merge_landmarks = args->reassociate = true;
@@ -724,12 +729,14 @@ int RunOnline(RunArgs args) {
   if (args.reassociate_islands && !args.reassociate) {
     return Console("run", args.quiet)
         .UsageError(Status::InvalidArgument(
-            "--reassociate-islands is a step of the re-association pass: add --reassociate"));
+            "--reassociate-islands is a step of the re-association pass: add --reassociate (naming "
+            "a pass runs only the passes named; the default runs all four)"));
   }
   if (args.split_landmarks && !args.reassociate) {
     return Console("run", args.quiet)
         .UsageError(Status::InvalidArgument(
-            "--split-landmarks is a step of the re-association pass: add --reassociate"));
+            "--split-landmarks is a step of the re-association pass: add --reassociate (naming a "
+            "pass runs only the passes named; the default runs all four)"));
   }
   if (args.front_end == "scan-matching") {
     if (args.merge_landmarks || args.reassociate) {
