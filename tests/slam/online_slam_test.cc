@@ -68,12 +68,19 @@ SensorLog Relabelled(const SensorLog& log, std::size_t from) {
   return out;
 }
 
-TEST(OnlineSlam, MergingFindsTheLandmarksTheFrontEndMappedTwice) {
-  const SensorLog log = Simulate(500, 11);
-  const SensorLog twice = Relabelled(log, log.records.size() / 2);
+// Known ids, a full solve every 50 poses: the copies the relabelling
+// makes stay copies unless a back-end pass finds them.
+OnlineSlam::Options KnownIdsEvery50() {
   OnlineSlam::Options options;
   options.frontend.association = AssociationMethod::kKnown;
   options.solve_every = 50;
+  return options;
+}
+
+TEST(OnlineSlam, MergingFindsTheLandmarksTheFrontEndMappedTwice) {
+  const SensorLog log = Simulate(500, 11);
+  const SensorLog twice = Relabelled(log, log.records.size() / 2);
+  OnlineSlam::Options options = KnownIdsEvery50();
   OnlineSlam right(log, options), duplicated(twice, options);
   ASSERT_TRUE(right.Run(log).ok());
   ASSERT_TRUE(duplicated.Run(twice).ok());
@@ -111,9 +118,7 @@ TEST(OnlineSlam, MergingFindsTheLandmarksTheFrontEndMappedTwice) {
 TEST(OnlineSlam, GraphAssignmentsFollowMergesAndReassociation) {
   const SensorLog log = Simulate(500, 11);
   const SensorLog twice = Relabelled(log, log.records.size() / 2);
-  OnlineSlam::Options options;
-  options.frontend.association = AssociationMethod::kKnown;
-  options.solve_every = 50;
+  OnlineSlam::Options options = KnownIdsEvery50();
   options.association_every = 2;
   options.merge.enabled = true;
   options.reassociation.enabled = true;
@@ -159,9 +164,7 @@ TEST(OnlineSlam, GraphAssignmentsFollowMergesAndReassociation) {
 TEST(OnlineSlam, LogWithAssignedIdsLetsAKnownAssociationFilterRepeatTheGraphsDecisions) {
   const SensorLog log = Simulate(300, 11);
   const SensorLog twice = Relabelled(log, log.records.size() / 2);
-  OnlineSlam::Options options;
-  options.frontend.association = AssociationMethod::kKnown;
-  options.solve_every = 50;
+  OnlineSlam::Options options = KnownIdsEvery50();
   options.merge.enabled = true;  // The copies merge: decisions unlike the ids.
   OnlineSlam slam(twice, options);
   ASSERT_TRUE(slam.Run(twice).ok());
