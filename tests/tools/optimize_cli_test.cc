@@ -26,6 +26,7 @@
 #include "fullslam/io/graph_io.h"
 #include "fullslam/io/sensor_log.h"
 #include "testing/cli_commands.h"
+#include "testing/datasets.h"
 
 namespace {
 
@@ -545,6 +546,33 @@ TEST(RunCli, BackEndPassesRunByDefaultWhereTheFrontEndAssociates) {
   EXPECT_EQ(refused.exit_code, 2) << refused.output;
   EXPECT_THAT(refused.output, HasSubstr("--no-back-end-association keeps every back-end pass"));
   EXPECT_FALSE(std::filesystem::exists(refused_dir + "/summary.json"));
+}
+
+// Issue-level figures on real data: UTIAS MR.CLAM 1, unknown ids, the
+// default run (docs/run.md: 15 and 17 landmarks, precision 0.968 and
+// 0.978, recall 0.931 and 0.933, map error over every landmark 0.115 and
+// 0.132 m; on the filter's decisions alone neither robot meets them).
+TEST(RunCli, UtiasRobotsMeetTheMapTargetsWithTheDefaultBackEndPasses) {
+  const std::string data = fullslam::testing::DatasetsDir();
+  FULLSLAM_SKIP_WITHOUT_DATASETS(data);
+  for (int robot : {1, 2}) {
+    const std::string log = TempPath("utias" + std::to_string(robot) + ".log");
+    const std::string dir = TempPath("run_utias" + std::to_string(robot));
+    const RunResult imported =
+        RunCli("import utias " + data + "/range_bearing/mrclam/MRCLAM_Dataset1 --robot " +
+               std::to_string(robot) + " -q -o " + log);
+    ASSERT_EQ(imported.exit_code, 0) << imported.output;
+    const RunResult r = RunCli("run " + log + " -o " + dir + " --association jcbb --quiet");
+    ASSERT_EQ(r.exit_code, 0) << r.output;
+    const nlohmann::json j = ReadJsonFile(dir + "/summary.json");
+    const nlohmann::json& graph = j["graph"];
+    EXPECT_LE(graph["landmarks"].get<int>(), 18) << robot;
+    EXPECT_GE(graph["precision"].get<double>(), 0.95) << robot;
+    EXPECT_GE(graph["recall"].get<double>(), 0.90) << robot;
+    EXPECT_LE(graph["map_error_all"]["rmse"].get<double>(), 0.30) << robot;
+    EXPECT_GT(graph["precision"].get<double>(), j["ekf"]["precision"].get<double>()) << robot;
+    EXPECT_GT(graph["recall"].get<double>(), j["ekf"]["recall"].get<double>()) << robot;
+  }
 }
 
 TEST(RunCli, MutualExclusionTurnsUnpairedObservationsOfTakenLandmarksIntoNewOnes) {
