@@ -1203,4 +1203,13 @@ ScanMatch MatchCorrelative(const MatchReference& reference,
   return match;
 }
 
+double ScoreAt(const MatchReference& reference,
+               const std::vector<Eigen::Vector2d>& current,
+               const Pose2& pose,
+               double inlier_distance) {
+  if (current.empty() || !reference.status().ok()) return 0.0;
+  return static_cast<double>(CountInliers(reference, current, pose, inlier_distance)) /
+         static_cast<double>(current.size());
+}
+
 }  // namespace fullslam

@@ -42,7 +42,7 @@ Status LaserSlam::Options::Validate() const {
         "laser slam: local_map_keyframes, solve_every, loop_min_separation and "
         "loop_max_candidates must be >= 1, loop_local_map >= 0");
   }
-  for (double p : {min_match_score, loop_min_score}) {
+  for (double p : {min_match_score, loop_min_score, override_gain, override_min_score}) {
     if (!(p >= 0 && p <= 1)) return Status::InvalidArgument("laser slam: scores must be in [0, 1]");
   }
   if (!(loop_gate_probability > 0 && loop_gate_probability < 1)) {
@@ -119,28 +119,54 @@ MatchReference LaserSlam::LocalMap(Key first, Key last, Key frame) const {
   return MatchReference::FromScans(poses, scans);
 }
 
-bool LaserSlam::AgreesWithOdometry(const ScanMatch& match, const Pose2& increment) const {
-  if (!motion_.pending() || options_.odometry_gate_probability >= 1.0) return true;
+double LaserSlam::OdometryDisagreement(const ScanMatch& match, const Pose2& increment) const {
   const Eigen::Vector2d d = match.relative.translation() - increment.translation();
   const Eigen::Matrix2d S =
       (motion_.covariance() + FlooredCovariance(match.covariance, options_.min_match_sigma))
           .topLeftCorner<2, 2>();
-  return d.dot(S.ldlt().solve(d)) <= ChiSquareQuantile(options_.odometry_gate_probability, 2);
+  return d.dot(S.ldlt().solve(d));
 }
 
-std::optional<ScanMatch> LaserSlam::MatchIncrement(const MatchReference& reference,
-                                                   const std::vector<Eigen::Vector2d>& points,
-                                                   const Pose2& increment,
-                                                   std::optional<ScanMatch>* refused) {
+bool LaserSlam::AgreesWithOdometry(const ScanMatch& match, const Pose2& increment) const {
+  if (!motion_.pending() || options_.odometry_gate_probability >= 1.0) return true;
+  return OdometryDisagreement(match, increment) <=
+         ChiSquareQuantile(options_.odometry_gate_probability, 2);
+}
+
+std::optional<ScanMatch> LaserSlam::OverrulingMatch(const MatchReference& reference,
+                                                    const std::vector<Eigen::Vector2d>& points,
+                                                    const Pose2& increment,
+                                                    const ScanMatch& icp,
+                                                    const ScanMatch& correlative) const {
+  if (options_.override_gain >= 1.0) return std::nullopt;
+  const ScanMatch* best = nullptr;
+  for (const ScanMatch* m : {&icp, &correlative}) {
+    if (m->ok && m->score >= options_.override_min_score && (!best || m->score > best->score)) {
+      best = m;
+    }
+  }
+  if (!best) return std::nullopt;
+  const double at_odometry = ScoreAt(reference, points, increment, options_.icp.inlier_distance);
+  if (best->score - at_odometry < options_.override_gain) return std::nullopt;
+  return *best;
+}
+
+LaserSlam::IncrementMatch LaserSlam::MatchIncrement(const MatchReference& reference,
+                                                    const std::vector<Eigen::Vector2d>& points,
+                                                    const Pose2& increment) {
+  IncrementMatch result;
   const auto usable = [&](const ScanMatch& m) {
     return m.ok && m.score >= options_.min_match_score;
   };
   const auto note_refused = [&](const ScanMatch& m) {
-    if (!*refused && usable(m)) *refused = m;
+    if (!result.refused && usable(m)) result.refused = m;
   };
   ScanMatch icp = MatchPointToLine(reference, points, increment, options_.icp);
   const bool icp_used = usable(icp) && AgreesWithOdometry(icp, increment);
-  if (icp_used && !options_.correlative_every_keyframe) return icp;
+  if (icp_used && !options_.correlative_every_keyframe) {
+    result.used = icp;
+    return result;
+  }
   if (!icp_used) note_refused(icp);
   // ICP is local: after a turn the odometry got wrong it converges to the
   // nearest fit, and it may slide along a corridor to a pose the odometry
@@ -155,20 +181,29 @@ std::optional<ScanMatch> LaserSlam::MatchIncrement(const MatchReference& referen
   // a tie goes to the one started at the odometry.
   constexpr double kTie = 0.02;
   if (correlative_used && (!icp_used || correlative.score > icp.score + kTie)) {
-    if (!icp_used) {
-      ++matches_recovered_;
-      refused->reset();  // ICP's refused match was replaced by a used one.
-    }
-    return correlative;
+    if (!icp_used) ++matches_recovered_;
+    result.used = correlative;
+    result.refused.reset();  // ICP's refused match was replaced by a used one.
+    return result;
   }
-  if (icp_used) return icp;
+  if (icp_used) {
+    result.used = icp;
+    return result;
+  }
   note_refused(correlative);
-  if (*refused) {
+  result.used = OverrulingMatch(reference, points, increment, icp, correlative);
+  if (result.used) {
+    ++matches_overriding_odometry_;
+    result.overrules_odometry = true;
+    result.refused.reset();
+    return result;
+  }
+  if (result.refused) {
     ++matches_refused_;
-    refused_matches_.emplace_back(static_cast<Key>(times_.size()), (*refused)->relative);
+    refused_matches_.emplace_back(static_cast<Key>(times_.size()), result.refused->relative);
   }
   ++matches_failed_;
-  return std::nullopt;
+  return result;
 }
 
 namespace {
@@ -180,13 +215,24 @@ constexpr FactorRole kScanMatchRole = FactorRole::kOther;
 Status LaserSlam::AddKeyframeFactors(Key last,
                                      Key k,
                                      const Pose2& increment,
-                                     const std::optional<ScanMatch>& match,
-                                     const std::optional<ScanMatch>& refused) {
+                                     const IncrementMatch& matched) {
+  const std::optional<ScanMatch>& match = matched.used;
+  const std::optional<ScanMatch>& refused = matched.refused;
+  // The odometry of a step the scan overruled understated its error: its
+  // covariance is inflated until the match sits at the gate's edge, so that
+  // the match decides where it constrains and the odometry still speaks
+  // where the scan cannot (along a wall it slides on).
+  double weight = 1.0;
+  if (matched.overrules_odometry && motion_.pending() && options_.odometry_gate_probability < 1.0) {
+    const double d2 = OdometryDisagreement(*match, increment);
+    const double gate = ChiSquareQuantile(options_.odometry_gate_probability, 2);
+    if (d2 > gate) weight = gate / d2;
+  }
   auto odometry = mapper_.AddFactor(Factor::BetweenPose2(
       last,
       k,
       increment,
-      motion_.pending() ? motion_.Information() : 1e6 * Eigen::Matrix3d::Identity()));
+      weight * (motion_.pending() ? motion_.Information() : 1e6 * Eigen::Matrix3d::Identity())));
   if (!odometry.ok()) return odometry.status();
   if (match) {
     auto f = mapper_.AddFactor(Factor::BetweenPose2(
@@ -223,14 +269,14 @@ Status LaserSlam::AddKeyframe(const LaserScanRecord& scan) {
     const Key last = k - 1;
     const auto start = std::chrono::steady_clock::now();
     const MatchReference reference = LocalMap(last - options_.local_map_keyframes + 1, last, last);
-    std::optional<ScanMatch> refused;
-    const std::optional<ScanMatch> match = MatchIncrement(reference, points, increment, &refused);
+    const IncrementMatch match = MatchIncrement(reference, points, increment);
     match_time_s_ += Seconds(start);
     const Pose2 base = mapper_.Pose2Estimate(last).value();
-    if (Status s = mapper_.AddPose(k, base * (match ? match->relative : increment)); !s.ok()) {
+    if (Status s = mapper_.AddPose(k, base * (match.used ? match.used->relative : increment));
+        !s.ok()) {
       return s;
     }
-    if (Status s = AddKeyframeFactors(last, k, increment, match, refused); !s.ok()) return s;
+    if (Status s = AddKeyframeFactors(last, k, increment, match); !s.ok()) return s;
   }
   motion_.Clear();
   times_.push_back(scan.time_s);

@@ -146,6 +146,23 @@ TEST(ScanMatching, PointToLineRecoversAKnownTransformOfANoiseFreeRoomScanExactly
   }
 }
 
+// ScoreAt is the matchers' score at any pose: equal to the match's at the
+// match, high at the truth, low half a metre off, 0 for nothing to score.
+TEST(ScanMatching, ScoreAtIsTheMatchersScoreAtAnyPose) {
+  const World2d room = Room();
+  const MatchReference reference(Scan(room, kReferencePose));
+  const auto current = Scan(room, kCurrentPose);
+  const Pose2 truth = kReferencePose.Between(kCurrentPose);
+  const ScanMatch match = MatchPointToLine(reference, current, truth, IcpOptions());
+  ASSERT_TRUE(match.ok) << match.message;
+  EXPECT_DOUBLE_EQ(ScoreAt(reference, current, match.relative), match.score);
+  EXPECT_GT(ScoreAt(reference, current, truth), 0.95);
+  EXPECT_LT(ScoreAt(reference, current, truth.Plus(Eigen::Vector3d(0.5, 0.0, 0.0))), 0.5);
+  EXPECT_GT(ScoreAt(reference, current, truth, 1.0), ScoreAt(reference, current, truth, 0.01));
+  EXPECT_EQ(ScoreAt(reference, {}, truth), 0.0);
+  EXPECT_EQ(ScoreAt(MatchReference({}), current, truth), 0.0);
+}
+
 TEST(ScanMatching, PointToLineCovarianceIsConsistentOverAMonteCarloOfNoisyScans) {
   const World2d room = Room();
   const Pose2 truth = kReferencePose.Between(kCurrentPose);

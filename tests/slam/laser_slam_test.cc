@@ -154,6 +154,59 @@ TEST(LaserSlam, AMatchTheOdometryRulesOutIsRefused) {
   }
 }
 
+// Wheel slip: one odometry record, 40% along the route, claims 0.4 m more
+// than the robot moved. The gate refuses the right match (its translation
+// is 0.4 m from the odometry's), but the scan overrules the odometry — at
+// the odometry's pose it explains nothing, at the match almost all — so the
+// match is used and the keyframe lands where the truth is (measured 5 mm
+// off). With the override off it is refused and the keyframe keeps the
+// odometry's error. (Where the scan sees a wall it can slide along — 50%
+// along this route — the override still takes the better side, 0.19 m off
+// where the odometry is 0.40 m off: along that wall only the odometry
+// speaks.)
+TEST(LaserSlam, TheScanOverrulesOdometryThatSlipped) {
+  SensorLog log = ScannedManhattan(80);
+  std::size_t odometry_records = 0;
+  for (auto& r : log.records) odometry_records += std::holds_alternative<OdometryRecord>(r);
+  std::size_t seen = 0;
+  double slip_time = 0.0;
+  for (auto& r : log.records) {
+    auto* odometry = std::get_if<OdometryRecord>(&r);
+    if (odometry == nullptr || ++seen != odometry_records * 2 / 5) continue;
+    odometry->increment =
+        Pose2(odometry->increment.x() + 0.4, odometry->increment.y(), odometry->increment.theta());
+    slip_time = odometry->time_s;
+  }
+  ASSERT_GT(slip_time, 0.0);
+  // The worst error of a keyframe's motion from the one before, against
+  // the truth, over the keyframes after the slip.
+  const auto worst_step_error = [&](const LaserSlam& slam) {
+    const std::vector<TimedPose> at = slam.GraphTrajectory();
+    const std::vector<Pose2> truth = TruthAt(log, at);
+    const std::vector<Pose2> graph = slam.KeyframePoses();
+    double worst = 0.0;
+    for (std::size_t k = 1; k < graph.size(); ++k) {
+      if (at[k].time_s < slip_time || at[k - 1].time_s > slip_time + 1e-9) continue;
+      const Pose2 error =
+          (truth[k - 1].Inverse() * truth[k]).Inverse() * (graph[k - 1].Inverse() * graph[k]);
+      worst = std::max(worst, error.translation().norm());
+    }
+    return worst;
+  };
+  LaserSlam::Options o;
+  o.loop_closures = false;
+  LaserSlam overruled(log, o);
+  ASSERT_TRUE(overruled.Run(log).ok());
+  EXPECT_GE(overruled.matches_overriding_odometry(), 1u);
+  EXPECT_LT(worst_step_error(overruled), 0.03);
+  o.override_gain = 1.0;
+  LaserSlam gated(log, o);
+  ASSERT_TRUE(gated.Run(log).ok());
+  EXPECT_EQ(gated.matches_overriding_odometry(), 0u);
+  EXPECT_GE(gated.matches_refused(), overruled.matches_refused() + 1);
+  EXPECT_GT(worst_step_error(gated), 0.2);
+}
+
 // Without keep_refused_heading a refused keyframe has its odometry factor
 // alone.
 TEST(LaserSlam, ARefusedMatchGivesNoFactorWhenTold) {

@@ -82,6 +82,7 @@ nlohmann::json Summary(const LaserRunArgs& args,
                  {"loop_search_every", args.loop_search_every},
                  {"loop_min_score", args.loop_min_score},
                  {"odometry_gate_probability", args.odometry_gate_probability},
+                 {"override_gain", args.override_gain},
                  {"loop_consistency_window", args.loop_consistency_window},
                  {"correlative_every_keyframe", !args.icp_first},
                  {"keep_refused_heading", !args.no_refused_heading},
@@ -107,6 +108,7 @@ nlohmann::json Summary(const LaserRunArgs& args,
   j["matches_failed"] = slam.matches_failed();
   j["matches_recovered"] = slam.matches_recovered();
   j["matches_refused"] = slam.matches_refused();
+  j["matches_overriding_odometry"] = slam.matches_overriding_odometry();
   j["time"] = {{"match_s", slam.match_time_s()},
                {"loop_search_s", slam.loop_time_s()},
                {"solve_s", slam.solve_time_s()},
@@ -190,6 +192,7 @@ int RunLaserSlam(const LaserRunArgs& args) {
   options.loop_search_every = args.loop_search_every;
   options.loop_min_score = args.loop_min_score;
   options.odometry_gate_probability = args.odometry_gate_probability;
+  options.override_gain = args.override_gain;
   options.loop_consistency_window = args.loop_consistency_window;
   options.correlative_every_keyframe = !args.icp_first;
   options.keep_refused_heading = !args.no_refused_heading;

@@ -23,6 +23,7 @@ struct LaserRunArgs {
   int loop_search_every = 3;
   double loop_min_score = 0.75;
   double odometry_gate_probability = LaserSlam::Options().odometry_gate_probability;
+  double override_gain = LaserSlam::Options().override_gain;
   int loop_consistency_window = LaserSlam::Options().loop_consistency_window;
   bool icp_first = !LaserSlam::Options().correlative_every_keyframe;
   bool no_refused_heading = !LaserSlam::Options().keep_refused_heading;

@@ -867,6 +867,12 @@ void AddRunCommand(CLI::App* app, std::function<int()>* run) {
                   "odometry's beyond this chi-square probability is not used (1: no test)")
       ->check(InRange(1e-12, 1))
       ->capture_default_str();
+  cmd->add_option("--override-gain",
+                  args->laser.override_gain,
+                  "scan-matching: where every match fails the odometry gate, the best one is used "
+                  "when it explains this much more of the scan than the odometry's pose (1: never)")
+      ->check(InRange(0, 1))
+      ->capture_default_str();
   cmd->add_flag("--icp-first",
                 args->laser.icp_first,
                 "scan-matching: the correlative search only where ICP fails or is refused (by "

@@ -282,6 +282,15 @@ ScanMatch MatchCorrelative(const MatchReference& reference,
                            const Pose2& initial,
                            const CorrelativeOptions& options);
 
+// The matchers' score of `current` placed at `pose` (T_ref_cur): the
+// fraction of its points with a reference point within inlier_distance; 0
+// for an empty set or a reference that is not ok. How well a pose that no
+// matcher chose (the odometry's, another estimate's) explains the scan.
+double ScoreAt(const MatchReference& reference,
+               const std::vector<Eigen::Vector2d>& current,
+               const Pose2& pose,
+               double inlier_distance = 0.1);
+
 }  // namespace fullslam
 
 #endif  // FULLSLAM_FRONTEND_SCAN_MATCHING_H_

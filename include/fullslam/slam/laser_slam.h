@@ -19,8 +19,10 @@
 //    around the odometry (recovery_window_*) on every keyframe
 //    (correlative_every_keyframe; else only where ICP fails or disagrees),
 //    under the same test, and the better-scoring of the two usable matches
-//    is kept; where both fail, a match that scored but disagreed still
-//    gives its heading (keep_refused_heading: a pose–pose factor informative
+//    is kept; where both fail, the better one is still used when the scan
+//    overrules the odometry — it explains override_gain more of the scan
+//    than the odometry's pose does; otherwise a match that scored but
+//    disagreed still gives its heading (keep_refused_heading: a pose–pose factor informative
 //    in rotation only — along a corridor the translation slides, the turn
 //    does not), and the odometry factor gives the rest;
 //  - loop closures: every loop_search_every keyframes, older keyframes (at least
@@ -92,6 +94,19 @@ class LaserSlam {
     // at this is not used (1: no test). The odometry's covariance is the log's (its
     // noise model should be realistic: CARMEN imports are fitted to Intel).
     double odometry_gate_probability = 0.99999;
+    // Where every match fails (the gate, or min_match_score), the scan may
+    // still overrule the odometry: the better-scoring match, if it scores at
+    // least override_min_score, is used when it explains at least
+    // override_gain more of the scan than the odometry's pose does (ScoreAt
+    // on the same local map). A match that slid along a corridor explains
+    // about as much as the odometry's pose, both lying on the corridor's
+    // walls; after wheel slip or a wrong turn the odometry's pose explains
+    // little. On CSAIL the refused matches the reference calls right gained
+    // 0.20–0.76 over the odometry's pose, the one clearly wrong 0.04 (RPE
+    // 0.0372 → 0.0336 m); Intel overrules once, the simulated worlds never.
+    // 1 turns the override off.
+    double override_gain = 0.2;
+    double override_min_score = 0.4;
     // Floor under the matcher's σ (x, y [m], θ [rad]): a scan's own
     // covariance ignores the map's errors.
     Eigen::Vector3d min_match_sigma = Eigen::Vector3d(0.01, 0.01, 0.003);
@@ -205,28 +220,44 @@ class LaserSlam {
   // Keyframes where ICP failed or was refused and the correlative search's
   // match was used.
   std::size_t matches_recovered() const { return matches_recovered_; }
+  // Keyframes whose match failed the odometry gate (or scored below
+  // min_match_score) and was used because the scan overruled the odometry
+  // (Options::override_gain).
+  std::size_t matches_overriding_odometry() const { return matches_overriding_odometry_; }
   double match_time_s() const { return match_time_s_; }
   double loop_time_s() const { return loop_time_s_; }
   double solve_time_s() const { return solve_time_s_; }
 
  private:
   Status AddKeyframe(const LaserScanRecord& scan);
+  // What the new keyframe's scan said about its motion from the last one.
+  struct IncrementMatch {
+    std::optional<ScanMatch> used;     // A match factor.
+    std::optional<ScanMatch> refused;  // Without `used`: the first that scored.
+    bool overrules_odometry = false;   // `used` failed the gate or the score.
+  };
   // The new keyframe's match against the local map: ICP from the odometry
   // and (always, or where ICP fails) the correlative search around it, the
-  // better usable one; none when neither scores and agrees with the
-  // odometry — then *refused is the first that scored, if any.
-  std::optional<ScanMatch> MatchIncrement(const MatchReference& reference,
-                                          const std::vector<Eigen::Vector2d>& points,
-                                          const Pose2& increment,
-                                          std::optional<ScanMatch>* refused);
-  // The factors of keyframe k after `last`: the odometry's, then the match's
-  // or the refused match's heading.
-  Status AddKeyframeFactors(Key last,
-                            Key k,
-                            const Pose2& increment,
-                            const std::optional<ScanMatch>& match,
-                            const std::optional<ScanMatch>& refused);
+  // better usable one; where neither scores and agrees with the odometry,
+  // the one that overrules it (OverrulingMatch), else none.
+  IncrementMatch MatchIncrement(const MatchReference& reference,
+                                const std::vector<Eigen::Vector2d>& points,
+                                const Pose2& increment);
+  // The factors of keyframe k after `last`: the odometry's (its covariance
+  // inflated where the scan overruled it), then the match's or the refused
+  // match's heading.
+  Status AddKeyframeFactors(Key last, Key k, const Pose2& increment, const IncrementMatch& match);
+  // d² of the match's translation from the odometry's under the sum of the
+  // two covariances (the matcher's floored).
+  double OdometryDisagreement(const ScanMatch& match, const Pose2& increment) const;
   bool AgreesWithOdometry(const ScanMatch& match, const Pose2& increment) const;
+  // Of two matches that failed (score or gate), the better-scoring one when
+  // the scan overrules the odometry with it (Options::override_gain).
+  std::optional<ScanMatch> OverrulingMatch(const MatchReference& reference,
+                                           const std::vector<Eigen::Vector2d>& points,
+                                           const Pose2& increment,
+                                           const ScanMatch& icp,
+                                           const ScanMatch& correlative) const;
   // Keyframes [first, last] as one reference in keyframe `frame`'s frame.
   MatchReference LocalMap(Key first, Key last, Key frame) const;
   Status SearchLoops(Key current);
@@ -276,6 +307,7 @@ class LaserSlam {
   std::set<FactorId> outlier_factors_;          // Loops the last solve rejected.
   Status finish_status_;
   std::size_t scans_seen_ = 0, matches_failed_ = 0, matches_recovered_ = 0, matches_refused_ = 0;
+  std::size_t matches_overriding_odometry_ = 0;
   double match_time_s_ = 0.0, loop_time_s_ = 0.0, solve_time_s_ = 0.0;
   bool finished_ = false;
 };
