@@ -78,6 +78,7 @@ fullslam_add_module(frontend
 fullslam_add_module(eval
   SOURCES src/eval/metrics.cc src/eval/trajectory_file.cc src/eval/outlier_eval.cc
           src/eval/run_metrics.cc src/eval/trajectory_eval.cc src/eval/association_score.cc
+          src/eval/scan_consistency.cc
   DEPS fullslam::common Eigen3::Eigen fullslam::graph fullslam::io fullslam::frontend
   PRIVATE_DEPS Boost::headers nlohmann_json::nlohmann_json)
 fullslam_add_module(report

@@ -44,7 +44,8 @@ fullslam_add_test(estimators_test estimators/exactness_test.cc estimators/models
 fullslam_add_test(frontend_test frontend/frontend_test.cc frontend/extraction_test.cc
                   frontend/scan_matching_test.cc)
 fullslam_add_test(eval_test eval/metrics_test.cc eval/outlier_eval_test.cc eval/pairing_test.cc
-                  eval/run_metrics_test.cc eval/trajectory_eval_test.cc)
+                  eval/run_metrics_test.cc eval/trajectory_eval_test.cc
+                  eval/scan_consistency_test.cc)
 target_link_libraries(eval_test PRIVATE nlohmann_json::nlohmann_json)
 fullslam_add_test(report_test report/svg_plot_test.cc report/html_report_test.cc
                   report/occupancy_grid_test.cc)

@@ -860,6 +860,19 @@ TEST(RunCli, ScanMatchingCalibratesTheOdometryFromItsOwnGraph) {
   EXPECT_TRUE(j["config"]["calibrate_noise"].get<bool>());
   EXPECT_TRUE(j["config"]["correlative_every_keyframe"].get<bool>());
   EXPECT_TRUE(j["config"]["keep_refused_heading"].get<bool>());
+  EXPECT_EQ(j["config"]["override_gain"].get<double>(), 0.2);
+  EXPECT_TRUE(j["matches_overriding_odometry"].is_number_unsigned());
+  // Against the simulator's truth the scans side with the truth: it makes
+  // consecutive scans overlap more tightly than the graph fitted to them
+  // (the argument that, on Intel and CSAIL, weighs the corrected logs).
+  const auto& overlap = j["scan_consistency"];
+  EXPECT_EQ(overlap["pairs"].get<std::size_t>(), j["keyframes"].get<std::size_t>() - 1);
+  EXPECT_GT(overlap["graph"].get<double>(), 0.1);
+  EXPECT_GT(overlap["reference"].get<double>(), overlap["graph"].get<double>());
+  // Measured 37 steps against 17.
+  EXPECT_GT(overlap["reference_tighter"].get<std::size_t>(),
+            overlap["graph_tighter"].get<std::size_t>());
+  EXPECT_THAT(r.output, HasSubstr("consecutive scans within 3 cm: graph "));
   const auto& c = j["calibration"];
   for (const char* channel : {"odometry_x", "odometry_y", "odometry_theta"}) {
     const auto& e = c["channels"][channel];

@@ -1,7 +1,13 @@
 #include "fullslam/laser_run.h"
 
+#include <algorithm>
 #include <chrono>
+#include <cmath>
+#include <cstdio>
 #include <memory>
+#include <optional>
+#include <string>
+#include <utility>
 #include <variant>
 #include <vector>
 
@@ -10,6 +16,7 @@
 #include "fullslam/cli.h"
 #include "fullslam/eval/metrics.h"
 #include "fullslam/eval/run_metrics.h"
+#include "fullslam/eval/scan_consistency.h"
 #include "fullslam/eval/trajectory_file.h"
 #include "fullslam/interrupt.h"
 #include "fullslam/io/graph_io.h"
@@ -48,6 +55,55 @@ nlohmann::json Accuracy(const std::vector<TimedPose>& trajectory, const SensorLo
                   {"translation_m", nlohmann::json::parse(rpe->translation.ToJson())},
                   {"rotation_rad", nlohmann::json::parse(rpe->rotation.ToJson())}};
     }
+  }
+  return j;
+}
+
+// The log's TRUTH pose at each time (within 1 µs: the importers and the
+// simulator write it at the scan's time); none unless every time has one.
+std::optional<std::vector<Pose2>> TruthAt(const SensorLog& log, const std::vector<TimedPose>& at) {
+  std::vector<std::pair<double, Pose2>> truth;
+  for (const auto& r : log.records) {
+    if (const auto* t = std::get_if<TruthRecord>(&r)) truth.emplace_back(t->time_s, t->pose);
+  }
+  std::stable_sort(
+      truth.begin(), truth.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
+  std::vector<Pose2> out;
+  for (const TimedPose& p : at) {
+    const auto it =
+        std::lower_bound(truth.begin(), truth.end(), p.time_s - 1e-6, [](const auto& a, double t) {
+          return a.first < t;
+        });
+    if (it == truth.end() || std::abs(it->first - p.time_s) > 1e-6) return std::nullopt;
+    out.push_back(it->second);
+  }
+  return out;
+}
+
+// How tightly consecutive keyframe scans overlap at the graph's poses and,
+// where the log has TRUTH at every keyframe, at the reference's
+// (eval/scan_consistency.h): the scans' own verdict on a reference.
+Result<nlohmann::json> ScanConsistencyJson(const LaserSlam& slam, const SensorLog& log) {
+  constexpr double kMargin = 0.02;
+  std::vector<std::vector<Eigen::Vector2d>> scans;
+  for (const LaserScanRecord& scan : slam.keyframe_scans()) scans.push_back(ScanToPoints(scan));
+  std::vector<std::vector<Pose2>> trajectories = {slam.KeyframePoses()};
+  const auto truth = TruthAt(log, slam.GraphTrajectory());
+  if (truth) trajectories.push_back(*truth);
+  const ScanConsistencyOptions options;
+  auto c = ConsecutiveScanConsistency(scans, trajectories, options);
+  if (!c.ok()) return c.status();
+  nlohmann::json j = {{"inlier_distance_m", options.inlier_distance},
+                      {"pairs", (*c)[0].pair_fraction.size()},
+                      {"graph", (*c)[0].mean},
+                      {"reference", nullptr},
+                      {"margin", kMargin},
+                      {"graph_tighter", nullptr},
+                      {"reference_tighter", nullptr}};
+  if (truth) {
+    j["reference"] = (*c)[1].mean;
+    j["graph_tighter"] = PairsTighter((*c)[0], (*c)[1], kMargin);
+    j["reference_tighter"] = PairsTighter((*c)[1], (*c)[0], kMargin);
   }
   return j;
 }
@@ -178,6 +234,19 @@ Result<std::unique_ptr<LaserSlam>> RunLaser(const LaserRunArgs& args,
   return slam;
 }
 
+// "0.480 (graph tighter on 574 steps, reference on 151)" or "n/a".
+std::string ReferenceConsistency(const nlohmann::json& c) {
+  if (c["reference"].is_null()) return "n/a";
+  char text[160];
+  std::snprintf(text,
+                sizeof text,
+                "%.3f (graph tighter on %zu steps, reference on %zu)",
+                c["reference"].get<double>(),
+                c["graph_tighter"].get<std::size_t>(),
+                c["reference_tighter"].get<std::size_t>());
+  return text;
+}
+
 }  // namespace
 
 int RunLaserSlam(const LaserRunArgs& args) {
@@ -226,6 +295,9 @@ int RunLaserSlam(const LaserRunArgs& args) {
     return console.Error(s);
   }
   nlohmann::json j = Summary(args, slam, *log, run_s);
+  auto consistency = ScanConsistencyJson(slam, *log);
+  if (!consistency.ok()) return console.Error(consistency.status());
+  j["scan_consistency"] = *consistency;
   if (args.calibration.enabled) j["calibration"] = calibration.ToJson();
   // The map at the graph's keyframe poses: built before anything is
   // written, so that an error leaves no output.
@@ -256,7 +328,8 @@ int RunLaserSlam(const LaserRunArgs& args) {
   console.Result(
       "run (scan matching): %zu scans, %zu keyframes in %.3f s (%.0fx real time); loop closures: "
       "%zu candidates, %zu accepted, %zu rejected, %zu unconfirmed, %zu outliers\n"
-      "  ATE vs reference [m]: graph %s, odometry %s; RPE per keyframe: %s m, %s rad -> %s",
+      "  ATE vs reference [m]: graph %s, odometry %s; RPE per keyframe: %s m, %s rad\n"
+      "  consecutive scans within 3 cm: graph %.3f, reference %s -> %s",
       slam.scans_seen(),
       slam.GraphTrajectory().size(),
       run_s,
@@ -270,6 +343,8 @@ int RunLaserSlam(const LaserRunArgs& args) {
       show(j["odometry"]["ate_rmse"]).c_str(),
       g["rpe"].is_null() ? "n/a" : show(g["rpe"]["translation_m"]["mean"]).c_str(),
       g["rpe"].is_null() ? "n/a" : show(g["rpe"]["rotation_rad"]["mean"]).c_str(),
+      j["scan_consistency"]["graph"].get<double>(),
+      ReferenceConsistency(j["scan_consistency"]).c_str(),
       args.output_dir.c_str());
   if (args.calibration.enabled) calibration.Print(console);
   return kExitOk;
