@@ -146,7 +146,10 @@ std::optional<ScanMatch> LaserSlam::OverrulingMatch(const MatchReference& refere
     }
   }
   if (!best) return std::nullopt;
-  const double at_odometry = ScoreAt(reference, points, increment, options_.icp.inlier_distance);
+  // The odometry's pose scored as the match was, at the same distance.
+  const double inlier_distance =
+      best == &icp ? options_.icp.inlier_distance : options_.loop_search.inlier_distance;
+  const double at_odometry = ScoreAt(reference, points, increment, inlier_distance);
   if (best->score - at_odometry < options_.override_gain) return std::nullopt;
   return *best;
 }
@@ -174,7 +177,11 @@ LaserSlam::IncrementMatch LaserSlam::MatchIncrement(const MatchReference& refere
   CorrelativeOptions window = options_.loop_search;
   window.search_xy = options_.recovery_window_xy;
   window.search_theta = options_.recovery_window_theta;
-  window.min_score = options_.min_match_score;
+  // Below min_match_score a match is not usable, but it may still overrule
+  // the odometry (OverrulingMatch) from override_min_score on.
+  window.min_score = options_.override_gain < 1.0
+                         ? std::min(options_.min_match_score, options_.override_min_score)
+                         : options_.min_match_score;
   ScanMatch correlative = MatchCorrelative(reference, points, increment, window);
   const bool correlative_used = usable(correlative) && AgreesWithOdometry(correlative, increment);
   // Both are ICP optima (the correlative one refined from the grid's best);
@@ -219,9 +226,10 @@ Status LaserSlam::AddKeyframeFactors(Key last,
   const std::optional<ScanMatch>& match = matched.used;
   const std::optional<ScanMatch>& refused = matched.refused;
   // The odometry of a step the scan overruled understated its error: its
-  // covariance is inflated until the match sits at the gate's edge, so that
-  // the match decides where it constrains and the odometry still speaks
-  // where the scan cannot (along a wall it slides on).
+  // covariance (all of it: a wrong turn is as likely as slip) is inflated
+  // by the factor d²/gate by which the match exceeded the gate, so that the
+  // match decides where it constrains and the odometry still speaks where
+  // the scan cannot (along a wall it slides on).
   double weight = 1.0;
   if (matched.overrules_odometry && motion_.pending() && options_.odometry_gate_probability < 1.0) {
     const double d2 = OdometryDisagreement(*match, increment);

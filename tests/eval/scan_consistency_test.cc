@@ -5,6 +5,7 @@
 
 #include <cmath>
 #include <limits>
+#include <string>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -81,6 +82,15 @@ TEST(ScanConsistency, RefusesBadInputAndScoresEmptyScansZero) {
     ScanConsistencyOptions o;
     o.inlier_distance = d;
     EXPECT_FALSE(ConsecutiveScanConsistency(room.scans, {room.truth}, o).ok()) << d;
+  }
+  for (const std::size_t k : {std::size_t{0}, room.scans.size() - 1}) {
+    std::vector<std::vector<Eigen::Vector2d>> hostile = room.scans;
+    hostile[k].emplace_back(std::numeric_limits<double>::quiet_NaN(), 1.0);
+    c = ConsecutiveScanConsistency(hostile, {room.truth});
+    ASSERT_FALSE(c.ok()) << k;
+    EXPECT_NE(c.status().message().find("scan " + std::to_string(k)), std::string::npos);
+    hostile[k].back() = Eigen::Vector2d(2e7, 0.0);
+    EXPECT_FALSE(ConsecutiveScanConsistency(hostile, {room.truth}).ok()) << k;
   }
   std::vector<std::vector<Eigen::Vector2d>> scans = room.scans;
   scans[3].clear();

@@ -161,6 +161,9 @@ TEST(ScanMatching, ScoreAtIsTheMatchersScoreAtAnyPose) {
   EXPECT_GT(ScoreAt(reference, current, truth, 1.0), ScoreAt(reference, current, truth, 0.01));
   EXPECT_EQ(ScoreAt(reference, {}, truth), 0.0);
   EXPECT_EQ(ScoreAt(MatchReference({}), current, truth), 0.0);
+  const MatchReference broken({Eigen::Vector2d(std::numeric_limits<double>::quiet_NaN(), 0.0)});
+  ASSERT_FALSE(broken.status().ok());
+  EXPECT_EQ(ScoreAt(broken, current, truth), 0.0);
 }
 
 TEST(ScanMatching, PointToLineCovarianceIsConsistentOverAMonteCarloOfNoisyScans) {

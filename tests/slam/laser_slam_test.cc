@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <variant>
 #include <vector>
 
@@ -205,6 +206,26 @@ TEST(LaserSlam, TheScanOverrulesOdometryThatSlipped) {
   EXPECT_EQ(gated.matches_overriding_odometry(), 0u);
   EXPECT_GE(gated.matches_refused(), overruled.matches_refused() + 1);
   EXPECT_GT(worst_step_error(gated), 0.2);
+  // The overruled step's odometry factor had its covariance inflated: its
+  // information is below the one the gated run kept for the same step.
+  const auto odometry_information = [](const LaserSlam& slam, Key to) {
+    for (const Factor& f : slam.mapper().graph().factors()) {
+      if (f.role == FactorRole::kOdometry && f.keys[1] == to) return f.information(0, 0);
+    }
+    return -1.0;
+  };
+  int inflated = 0;
+  for (Key k = 1; k < static_cast<Key>(overruled.KeyframePoses().size()); ++k) {
+    const double a = odometry_information(overruled, k), b = odometry_information(gated, k);
+    ASSERT_GT(a, 0.0) << k;
+    if (a < 0.5 * b) ++inflated;
+  }
+  EXPECT_EQ(inflated, static_cast<int>(overruled.matches_overriding_odometry()));
+  // The log as simulated: the odometry is right, and the scan never overrules it.
+  const SensorLog as_simulated = ScannedManhattan(80);
+  LaserSlam clean(as_simulated, LaserSlam::Options());
+  ASSERT_TRUE(clean.Run(as_simulated).ok());
+  EXPECT_EQ(clean.matches_overriding_odometry(), 0u);
 }
 
 // Without keep_refused_heading a refused keyframe has its odometry factor
@@ -288,6 +309,14 @@ TEST(LaserSlam, RefusesBadOptionsAndLogsWithoutScans) {
   o = LaserSlam::Options();
   o.loop_consistency_window = -1;
   EXPECT_FALSE(o.Validate().ok());
+  for (double bad : {-0.1, 1.5, std::numeric_limits<double>::quiet_NaN()}) {
+    o = LaserSlam::Options();
+    o.override_gain = bad;
+    EXPECT_FALSE(o.Validate().ok()) << bad;
+    o = LaserSlam::Options();
+    o.override_min_score = bad;
+    EXPECT_FALSE(o.Validate().ok()) << bad;
+  }
   SensorLog empty;
   LaserSlam slam(empty, LaserSlam::Options());
   EXPECT_FALSE(slam.Finish().ok());

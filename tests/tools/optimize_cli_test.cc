@@ -836,6 +836,50 @@ std::string MisstatedScanLog() {
       TempPath("scans_misstated.log"));
 }
 
+// A slipped wheel reaches the scan-matching front end through the CLI: one
+// odometry record 40% along a simulated street claims 0.4 m more. By
+// default the scan overrules it; --override-gain 1 turns that off (the
+// match is refused), and a gain outside [0, 1] is a usage error.
+TEST(RunCli, ScanMatchingOverrulesSlippedOdometryUnlessTold) {
+  const std::string truth = TempPath("scans_slip.log.true"), log = TempPath("scans_slip.log");
+  ASSERT_EQ(RunCli("simulate --world manhattan --steps 80 --seed 2 --scans --fov 3.14159 "
+                   "--max-range 12 --laser-resolution 0.0174533 -o " +
+                   truth)
+                .exit_code,
+            0);
+  auto read = fullslam::ReadSensorLogFile(truth);
+  ASSERT_TRUE(read.ok());
+  std::size_t odometry = 0, seen = 0;
+  for (const auto& record : read->records) {
+    odometry += std::holds_alternative<fullslam::OdometryRecord>(record) ? 1 : 0;
+  }
+  for (auto& record : read->records) {
+    auto* odom = std::get_if<fullslam::OdometryRecord>(&record);
+    if (odom == nullptr || ++seen != odometry * 2 / 5) continue;
+    odom->increment =
+        fullslam::Pose2(odom->increment.x() + 0.4, odom->increment.y(), odom->increment.theta());
+  }
+  ASSERT_TRUE(fullslam::WriteSensorLogFile(*read, log).ok());
+  std::size_t overruled[2] = {0, 0};
+  for (int off = 0; off < 2; ++off) {
+    const std::string dir = TempPath("run_slip" + std::to_string(off));
+    const RunResult r =
+        RunCli("run " + log + " -o " + dir + " --front-end scan-matching --no-loop-closures" +
+               (off ? " --override-gain 1" : ""));
+    ASSERT_EQ(r.exit_code, 0) << r.output;
+    const nlohmann::json j = ReadJsonFile(dir + "/summary.json");
+    EXPECT_EQ(j["config"]["override_gain"].get<double>(), off ? 1.0 : 0.2);
+    overruled[off] = j["matches_overriding_odometry"].get<std::size_t>();
+  }
+  EXPECT_GE(overruled[0], 1u);
+  EXPECT_EQ(overruled[1], 0u);
+  const RunResult bad = RunCli("run " + log + " -o " + TempPath("run_slip_bad") +
+                               " --front-end scan-matching --override-gain 1.5");
+  EXPECT_EQ(bad.exit_code, 2) << bad.output;
+  EXPECT_THAT(bad.output, HasSubstr("--override-gain"));
+  EXPECT_FALSE(Exists(TempPath("run_slip_bad")));
+}
+
 // The scan-matching front end's outputs, and --calibrate-noise on its
 // graph: the odometry's σ comes out well above what the log states (it is
 // twice; measured 1.51–1.72, the simulator's own odometry reads 0.7–0.95 of

@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <iterator>
 #include <memory>
 #include <optional>
 #include <string>
@@ -59,8 +60,9 @@ nlohmann::json Accuracy(const std::vector<TimedPose>& trajectory, const SensorLo
   return j;
 }
 
-// The log's TRUTH pose at each time (within 1 µs: the importers and the
-// simulator write it at the scan's time); none unless every time has one.
+// The log's nearest TRUTH pose to each time, within the pairing's 10 ms
+// (PairingOptions::max_dt_s, as ATE and RPE pair); none unless every time
+// has one.
 std::optional<std::vector<Pose2>> TruthAt(const SensorLog& log, const std::vector<TimedPose>& at) {
   std::vector<std::pair<double, Pose2>> truth;
   for (const auto& r : log.records) {
@@ -68,13 +70,16 @@ std::optional<std::vector<Pose2>> TruthAt(const SensorLog& log, const std::vecto
   }
   std::stable_sort(
       truth.begin(), truth.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
+  const double tolerance = PairingOptions().max_dt_s;
   std::vector<Pose2> out;
   for (const TimedPose& p : at) {
-    const auto it =
-        std::lower_bound(truth.begin(), truth.end(), p.time_s - 1e-6, [](const auto& a, double t) {
-          return a.first < t;
-        });
-    if (it == truth.end() || std::abs(it->first - p.time_s) > 1e-6) return std::nullopt;
+    auto it = std::lower_bound(
+        truth.begin(), truth.end(), p.time_s, [](const auto& a, double t) { return a.first < t; });
+    if (it != truth.begin() &&
+        (it == truth.end() || p.time_s - std::prev(it)->first < it->first - p.time_s)) {
+      --it;
+    }
+    if (it == truth.end() || !(std::abs(it->first - p.time_s) <= tolerance)) return std::nullopt;
     out.push_back(it->second);
   }
   return out;
@@ -93,6 +98,7 @@ Result<nlohmann::json> ScanConsistencyJson(const LaserSlam& slam, const SensorLo
   const ScanConsistencyOptions options;
   auto c = ConsecutiveScanConsistency(scans, trajectories, options);
   if (!c.ok()) return c.status();
+  if ((*c)[0].pair_fraction.empty()) return nlohmann::json();  // One keyframe: no pair.
   nlohmann::json j = {{"inlier_distance_m", options.inlier_distance},
                       {"pairs", (*c)[0].pair_fraction.size()},
                       {"graph", (*c)[0].mean},
@@ -139,6 +145,7 @@ nlohmann::json Summary(const LaserRunArgs& args,
                  {"loop_min_score", args.loop_min_score},
                  {"odometry_gate_probability", args.odometry_gate_probability},
                  {"override_gain", args.override_gain},
+                 {"override_min_score", LaserSlam::Options().override_min_score},
                  {"loop_consistency_window", args.loop_consistency_window},
                  {"correlative_every_keyframe", !args.icp_first},
                  {"keep_refused_heading", !args.no_refused_heading},
@@ -234,19 +241,23 @@ Result<std::unique_ptr<LaserSlam>> RunLaser(const LaserRunArgs& args,
   return slam;
 }
 
-// "0.480 (graph tighter on 574 steps, reference on 151)" or "n/a".
-std::string ReferenceConsistency(const nlohmann::json& c) {
-  if (c["reference"].is_null()) return "n/a";
+// "0.558", or for the reference "0.480 (graph tighter on 577 steps,
+// reference on 144)"; "n/a" where there is none.
+std::string ConsistencyOf(const nlohmann::json& c, const std::string& which) {
+  if (c.is_null() || c[which].is_null()) return "n/a";
   char text[160];
-  std::snprintf(text,
-                sizeof text,
-                "%.3f (graph tighter on %zu steps, reference on %zu)",
-                c["reference"].get<double>(),
-                c["graph_tighter"].get<std::size_t>(),
-                c["reference_tighter"].get<std::size_t>());
+  if (which == "graph") {
+    std::snprintf(text, sizeof text, "%.3f", c["graph"].get<double>());
+  } else {
+    std::snprintf(text,
+                  sizeof text,
+                  "%.3f (graph tighter on %zu steps, reference on %zu)",
+                  c["reference"].get<double>(),
+                  c["graph_tighter"].get<std::size_t>(),
+                  c["reference_tighter"].get<std::size_t>());
+  }
   return text;
 }
-
 }  // namespace
 
 int RunLaserSlam(const LaserRunArgs& args) {
@@ -295,9 +306,12 @@ int RunLaserSlam(const LaserRunArgs& args) {
     return console.Error(s);
   }
   nlohmann::json j = Summary(args, slam, *log, run_s);
+  // An evaluation that cannot be made loses no run: null and a warning.
   auto consistency = ScanConsistencyJson(slam, *log);
-  if (!consistency.ok()) return console.Error(consistency.status());
-  j["scan_consistency"] = *consistency;
+  if (!consistency.ok()) {
+    console.Note("scan consistency not computed: " + consistency.status().message());
+  }
+  j["scan_consistency"] = consistency.ok() ? *consistency : nlohmann::json();
   if (args.calibration.enabled) j["calibration"] = calibration.ToJson();
   // The map at the graph's keyframe poses: built before anything is
   // written, so that an error leaves no output.
@@ -329,7 +343,7 @@ int RunLaserSlam(const LaserRunArgs& args) {
       "run (scan matching): %zu scans, %zu keyframes in %.3f s (%.0fx real time); loop closures: "
       "%zu candidates, %zu accepted, %zu rejected, %zu unconfirmed, %zu outliers\n"
       "  ATE vs reference [m]: graph %s, odometry %s; RPE per keyframe: %s m, %s rad\n"
-      "  consecutive scans within 3 cm: graph %.3f, reference %s -> %s",
+      "  consecutive scans within 3 cm: graph %s, reference %s -> %s",
       slam.scans_seen(),
       slam.GraphTrajectory().size(),
       run_s,
@@ -343,8 +357,8 @@ int RunLaserSlam(const LaserRunArgs& args) {
       show(j["odometry"]["ate_rmse"]).c_str(),
       g["rpe"].is_null() ? "n/a" : show(g["rpe"]["translation_m"]["mean"]).c_str(),
       g["rpe"].is_null() ? "n/a" : show(g["rpe"]["rotation_rad"]["mean"]).c_str(),
-      j["scan_consistency"]["graph"].get<double>(),
-      ReferenceConsistency(j["scan_consistency"]).c_str(),
+      ConsistencyOf(j["scan_consistency"], "graph").c_str(),
+      ConsistencyOf(j["scan_consistency"], "reference").c_str(),
       args.output_dir.c_str());
   if (args.calibration.enabled) calibration.Print(console);
   return kExitOk;

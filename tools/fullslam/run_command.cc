@@ -869,8 +869,9 @@ void AddRunCommand(CLI::App* app, std::function<int()>* run) {
       ->capture_default_str();
   cmd->add_option("--override-gain",
                   args->laser.override_gain,
-                  "scan-matching: where every match fails the odometry gate, the best one is used "
-                  "when it explains this much more of the scan than the odometry's pose (1: never)")
+                  "scan-matching: where every match fails (the odometry gate or the score), the "
+                  "better one is used when it explains this much more of the scan than the "
+                  "odometry's pose (1: never)")
       ->check(InRange(0, 1))
       ->capture_default_str();
   cmd->add_flag("--icp-first",

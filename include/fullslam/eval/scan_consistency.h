@@ -12,8 +12,9 @@
 // What it promises: one reference (MatchReference, nearest neighbours on a
 // grid) per scan, built once and shared by every trajectory compared; any
 // number of trajectories of the same scans; errors for sizes that do not
-// agree, an inlier distance that is not positive and finite, and non-finite
-// poses. Pure functions: thread-safe.
+// agree, an inlier distance that is not positive and finite, non-finite
+// poses, and a point in any scan that is not finite or lies beyond ±1e7 m.
+// Pure functions: thread-safe.
 #ifndef FULLSLAM_EVAL_SCAN_CONSISTENCY_H_
 #define FULLSLAM_EVAL_SCAN_CONSISTENCY_H_
 

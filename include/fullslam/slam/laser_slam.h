@@ -98,13 +98,17 @@ class LaserSlam {
     // still overrule the odometry: the better-scoring match, if it scores at
     // least override_min_score, is used when it explains at least
     // override_gain more of the scan than the odometry's pose does (ScoreAt
-    // on the same local map). A match that slid along a corridor explains
-    // about as much as the odometry's pose, both lying on the corridor's
-    // walls; after wheel slip or a wrong turn the odometry's pose explains
-    // little. On CSAIL the refused matches the reference calls right gained
-    // 0.20–0.76 over the odometry's pose, the one clearly wrong 0.04 (RPE
-    // 0.0372 → 0.0336 m); Intel overrules once, the simulated worlds never.
-    // 1 turns the override off.
+    // on the same local map, at that matcher's inlier distance). A match
+    // that slid along a corridor explains about as much as the odometry's
+    // pose, both lying on the corridor's walls; after wheel slip or a wrong
+    // turn the odometry's pose explains little. The overruled odometry
+    // factor's covariance is inflated by d²/gate. On CSAIL the refused
+    // matches the reference calls right gained 0.20–0.76 over the
+    // odometry's pose, the one clearly wrong 0.04 (ATE 0.188 → 0.147 m, RPE
+    // 0.0372 → 0.0331 m); Intel overrules 3 times, the simulated worlds never.
+    // 1 turns the override off. No ambiguity test guards it: a match that
+    // slid along a wall while the odometry is off the wall is taken, and
+    // only the odometry speaks along that wall.
     double override_gain = 0.2;
     double override_min_score = 0.4;
     // Floor under the matcher's σ (x, y [m], θ [rad]): a scan's own
@@ -220,9 +224,9 @@ class LaserSlam {
   // Keyframes where ICP failed or was refused and the correlative search's
   // match was used.
   std::size_t matches_recovered() const { return matches_recovered_; }
-  // Keyframes whose match failed the odometry gate (or scored below
-  // min_match_score) and was used because the scan overruled the odometry
-  // (Options::override_gain).
+  // Keyframes whose matches all failed (the odometry gate, or a score
+  // below min_match_score) and whose better match was used because the
+  // scan overruled the odometry (Options::override_gain).
   std::size_t matches_overriding_odometry() const { return matches_overriding_odometry_; }
   double match_time_s() const { return match_time_s_; }
   double loop_time_s() const { return loop_time_s_; }
