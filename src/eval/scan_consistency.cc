@@ -53,16 +53,6 @@ Result<std::vector<ScanConsistency>> ConsecutiveScanConsistency(
     // The reference is scan k in its own frame: the same for every trajectory.
     const MatchReference reference(scans[k]);
     if (!reference.status().ok()) return reference.status();
-    // MatchReference's own bound: every scan is checked, the last one too.
-    constexpr double kMaxCoordinate = 1e7;
-    for (std::size_t k = 0; k < scans.size(); ++k) {
-      for (const Eigen::Vector2d& p : scans[k]) {
-        if (!p.allFinite() || p.cwiseAbs().maxCoeff() > kMaxCoordinate) {
-          return Status::InvalidArgument("scan consistency: scan " + std::to_string(k) +
-                                         " has a point that is not finite or beyond 1e7 m");
-        }
-      }
-    }
     for (std::size_t t = 0; t < trajectories.size(); ++t) {
       const Pose2 relative = trajectories[t][k].Between(trajectories[t][k + 1]);
       out[t].pair_fraction.push_back(
