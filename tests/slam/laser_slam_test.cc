@@ -159,7 +159,7 @@ TEST(LaserSlam, AMatchTheOdometryRulesOutIsRefused) {
 // than the robot moved. The gate refuses the right match (its translation
 // is 0.4 m from the odometry's), but the scan overrules the odometry — at
 // the odometry's pose it explains nothing, at the match almost all — so the
-// match is used and the keyframe lands where the truth is (measured 5 mm
+// match is used and the keyframe lands where the truth is (measured 8 mm
 // off). With the override off it is refused and the keyframe keeps the
 // odometry's error. (Where the scan sees a wall it can slide along — 50%
 // along this route — the override still takes the better side, 0.19 m off
