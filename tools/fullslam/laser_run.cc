@@ -60,9 +60,9 @@ nlohmann::json Accuracy(const std::vector<TimedPose>& trajectory, const SensorLo
   return j;
 }
 
-// The log's nearest TRUTH pose to each time, within the pairing's 10 ms
-// (PairingOptions::max_dt_s, as ATE and RPE pair); none unless every time
-// has one.
+// The log's nearest TRUTH pose to each time, within 10 ms (the tolerance
+// of PairingOptions::max_dt_s, without its interpolation); none unless
+// every time has one.
 std::optional<std::vector<Pose2>> TruthAt(const SensorLog& log, const std::vector<TimedPose>& at) {
   std::vector<std::pair<double, Pose2>> truth;
   for (const auto& r : log.records) {

@@ -101,8 +101,9 @@ class LaserSlam {
     // on the same local map, at that matcher's inlier distance). A match
     // that slid along a corridor explains about as much as the odometry's
     // pose, both lying on the corridor's walls; after wheel slip or a wrong
-    // turn the odometry's pose explains little. The overruled odometry
-    // factor's covariance is inflated by d²/gate. On CSAIL the refused
+    // turn the odometry's pose explains little. Where the match exceeded
+    // the gate, the overruled odometry factor's covariance is inflated by
+    // d²/gate. On CSAIL the refused
     // matches the reference calls right gained 0.20–0.76 over the
     // odometry's pose, the one clearly wrong 0.04 (ATE 0.188 → 0.147 m, RPE
     // 0.0372 → 0.0331 m); Intel overrules 3 times, the simulated worlds never.
