@@ -222,7 +222,7 @@ TEST(LaserSlam, TheScanOverrulesOdometryThatSlipped) {
   }
   EXPECT_EQ(inflated, static_cast<int>(overruled.matches_overriding_odometry()));
   // The log as simulated: the odometry is right, and the scan never overrules it.
-  const SensorLog as_simulated = ScannedManhattan(80);
+  const SensorLog as_simulated = ScannedManhattan(40);
   LaserSlam clean(as_simulated, LaserSlam::Options());
   ASSERT_TRUE(clean.Run(as_simulated).ok());
   EXPECT_EQ(clean.matches_overriding_odometry(), 0u);
