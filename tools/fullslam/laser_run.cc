@@ -1,10 +1,7 @@
 #include "fullslam/laser_run.h"
 
-#include <algorithm>
 #include <chrono>
-#include <cmath>
 #include <cstdio>
-#include <iterator>
 #include <memory>
 #include <optional>
 #include <string>
@@ -60,28 +57,24 @@ nlohmann::json Accuracy(const std::vector<TimedPose>& trajectory, const SensorLo
   return j;
 }
 
-// The log's nearest TRUTH pose to each time, within 10 ms (the tolerance
-// of PairingOptions::max_dt_s, without its interpolation); none unless
-// every time has one.
+// The log's TRUTH pose at each time: PairByTime's nearest sample within
+// 10 ms, never interpolated; none unless every time has one.
 std::optional<std::vector<Pose2>> TruthAt(const SensorLog& log, const std::vector<TimedPose>& at) {
-  std::vector<std::pair<double, Pose2>> truth;
+  std::vector<double> truth_times, at_times;
+  std::vector<Pose2> truth;
   for (const auto& r : log.records) {
-    if (const auto* t = std::get_if<TruthRecord>(&r)) truth.emplace_back(t->time_s, t->pose);
-  }
-  std::stable_sort(
-      truth.begin(), truth.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
-  const double tolerance = PairingOptions().max_dt_s;
-  std::vector<Pose2> out;
-  for (const TimedPose& p : at) {
-    auto it = std::lower_bound(
-        truth.begin(), truth.end(), p.time_s, [](const auto& a, double t) { return a.first < t; });
-    if (it != truth.begin() &&
-        (it == truth.end() || p.time_s - std::prev(it)->first < it->first - p.time_s)) {
-      --it;
+    if (const auto* t = std::get_if<TruthRecord>(&r)) {
+      truth_times.push_back(t->time_s);
+      truth.push_back(t->pose);
     }
-    if (it == truth.end() || !(std::abs(it->first - p.time_s) <= tolerance)) return std::nullopt;
-    out.push_back(it->second);
   }
+  for (const TimedPose& p : at) at_times.push_back(p.time_s);
+  PairingOptions nearest_only;
+  nearest_only.max_gap_s = 0.0;
+  auto pairs = PairByTime(truth_times, at_times, nearest_only);
+  if (!pairs.ok() || pairs->size() != at.size()) return std::nullopt;
+  std::vector<Pose2> out;
+  for (const TimePair& p : *pairs) out.push_back(truth[p.before]);
   return out;
 }
 
@@ -90,13 +83,11 @@ std::optional<std::vector<Pose2>> TruthAt(const SensorLog& log, const std::vecto
 // (eval/scan_consistency.h): the scans' own verdict on a reference.
 Result<nlohmann::json> ScanConsistencyJson(const LaserSlam& slam, const SensorLog& log) {
   constexpr double kMargin = 0.02;
-  std::vector<std::vector<Eigen::Vector2d>> scans;
-  for (const LaserScanRecord& scan : slam.keyframe_scans()) scans.push_back(ScanToPoints(scan));
   std::vector<std::vector<Pose2>> trajectories = {slam.KeyframePoses()};
   const auto truth = TruthAt(log, slam.GraphTrajectory());
   if (truth) trajectories.push_back(*truth);
   const ScanConsistencyOptions options;
-  auto c = ConsecutiveScanConsistency(scans, trajectories, options);
+  auto c = ConsecutiveScanConsistency(slam.keyframe_points(), trajectories, options);
   if (!c.ok()) return c.status();
   if ((*c)[0].pair_fraction.empty()) return nlohmann::json();  // One keyframe: no pair.
   nlohmann::json j = {{"inlier_distance_m", options.inlier_distance},

@@ -209,6 +209,8 @@ class LaserSlam {
   std::vector<TimedPose> DeadReckoning() const;
   // Every keyframe's scan (for maps), by pose id.
   const std::vector<LaserScanRecord>& keyframe_scans() const { return scans_; }
+  // Their points (ScanToPoints), robot frame, as the matchers used them.
+  const std::vector<std::vector<Eigen::Vector2d>>& keyframe_points() const { return points_; }
   std::vector<Pose2> KeyframePoses() const;
   const Mapper& mapper() const { return mapper_; }
   const LoopCounts& loops() const { return loops_; }
